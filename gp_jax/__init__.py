@@ -1,0 +1,1 @@
+"""gp_jax: learning to see symbolic state from actions."""
