@@ -1,0 +1,180 @@
+"""grain input pipeline: records -> static-shape batches for the jit-compiled step.
+
+Per example and epoch, one pre and one post keyframe are drawn with a generator seeded by
+(seed, epoch, example index), so an epoch is the same whatever the worker count; the order
+is shuffled per epoch with a seed derived from (seed, epoch). Frames are JPEG-decoded,
+optionally resized to a target height (boxes scaled alike) and zero-padded to a fixed
+[H, W]. The last batch is padded to the batch size with `mask` 0.
+
+Batch (B batch, O objects, N propositions):
+
+    images   uint8   [B, 2, H, W, 3]   (pre, post) keyframe
+    boxes    float32 [B, 2, O, 4]      x1 y1 x2 y2 in pixels of the padded image
+    present  bool    [B, 2, O]
+    labels   bool    [B, 2, 2, N]      (pre | post, pos | neg, N)
+    state    bool    [B, 2, N]         only when the records hold full states
+    mask     float32 [B]               1 real example, 0 padding
+
+Normalisation happens inside the jitted step (`gp_jax.model.normalize_images`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterator, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from gp_jax.data.images import decode_jpeg, resize_and_pad
+
+
+@dataclasses.dataclass(frozen=True)
+class PipelineConfig:
+    """Settings of the input pipeline.
+
+    Attributes:
+      batch_size: B.
+      height, width: static padded image size H, W (SSv2 frames are 240 high, <= 494 wide).
+      target_height: resize every frame to this height first (None: keep the size).
+      seed: base seed of the shuffling and keyframe draws.
+      shuffle: shuffle the order every epoch (off for evaluation).
+      num_workers: grain worker processes (0: decode in this process).
+      with_state: emit `state` (None: when the records have it).
+    """
+
+    batch_size: int = 32
+    height: int = 240
+    width: int = 496
+    target_height: int | None = None
+    seed: int = 0
+    shuffle: bool = True
+    num_workers: int = 0
+    with_state: bool | None = None
+
+
+def num_batches(num_examples: int, batch_size: int) -> int:
+    """Batches per epoch (the last one padded)."""
+    return math.ceil(num_examples / batch_size)
+
+
+def _phase_view(ex: Mapping[str, Any], phase: str, k: int, cfg: PipelineConfig):
+    image = decode_jpeg(ex[f"{phase}_frames"][k])
+    boxes = np.asarray(ex[f"{phase}_boxes"][k], np.float32)
+    present = np.asarray(ex[f"{phase}_present"][k], bool)
+    image, boxes = resize_and_pad(image, boxes, cfg.height, cfg.width, cfg.target_height)
+    boxes = np.where(present[:, None], boxes, 0.0).astype(np.float32)
+    return image, boxes, present
+
+
+def sample_example(
+    ex: Mapping[str, Any], rng: np.random.Generator, cfg: PipelineConfig, with_state: bool
+) -> dict[str, np.ndarray]:
+    """Draws one pre and one post keyframe of a record and returns one batch row."""
+    kpre = int(rng.integers(len(ex["pre_frames"])))
+    kpost = int(rng.integers(len(ex["post_frames"])))
+    pre = _phase_view(ex, "pre", kpre, cfg)
+    post = _phase_view(ex, "post", kpost, cfg)
+    row = {
+        "images": np.stack([pre[0], post[0]]),
+        "boxes": np.stack([pre[1], post[1]]),
+        "present": np.stack([pre[2], post[2]]),
+        "labels": np.asarray(ex["labels"], bool),
+        "mask": np.float32(1.0),
+    }
+    if with_state:
+        row["state"] = np.asarray(ex["state"], bool)
+    return row
+
+
+class _Load:
+    """index -> batch row; a picklable callable for grain workers."""
+
+    def __init__(self, source: Sequence, cfg: PipelineConfig, epoch: int, with_state: bool):
+        self.source, self.cfg, self.epoch, self.with_state = source, cfg, epoch, with_state
+
+    def __call__(self, index: int) -> dict[str, np.ndarray]:
+        index = int(index)
+        rng = np.random.default_rng((self.cfg.seed, self.epoch, index))
+        return sample_example(self.source[index], rng, self.cfg, self.with_state)
+
+
+class _Collate:
+    """Stacks rows into a batch, padding a short last batch with zero rows (mask 0)."""
+
+    def __init__(self, batch_size: int):
+        self.batch_size = batch_size
+
+    def __call__(self, rows: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+        out = {}
+        for key in rows[0]:
+            x = np.stack([np.asarray(r[key]) for r in rows])
+            pad = self.batch_size - x.shape[0]
+            if pad:
+                x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), x.dtype)])
+            out[key] = x
+        return out
+
+
+def _epoch_seed(seed: int, epoch: int) -> int:
+    return int(np.random.SeedSequence((seed, epoch, 0x5EED)).generate_state(1)[0])
+
+
+def _source_has_state(source: Sequence) -> bool:
+    return len(source) > 0 and "state" in source[0]
+
+
+def epoch_dataset(source: Sequence, epoch: int, cfg: PipelineConfig):
+    """A grain dataset of the batches of one epoch (`num_batches(len(source), B)` of them).
+
+    Args:
+      source: random-access examples (`records.open_split(...)` or any sequence of dicts).
+      epoch: the epoch number; with `cfg.seed` it fixes the order and the keyframes drawn.
+    """
+    import grain
+
+    if len(source) == 0:
+        raise ValueError("epoch_dataset: the source is empty")
+    with_state = _source_has_state(source) if cfg.with_state is None else cfg.with_state
+    ds = grain.MapDataset.range(len(source))
+    if cfg.shuffle:
+        ds = ds.shuffle(seed=_epoch_seed(cfg.seed, epoch))
+    ds = ds.map(_Load(source, cfg, epoch, with_state))
+    ds = ds.batch(cfg.batch_size, drop_remainder=False, batch_fn=_Collate(cfg.batch_size))
+    it = ds.to_iter_dataset()
+    if cfg.num_workers > 0:
+        _ensure_absl_flags()
+        it = it.mp_prefetch(grain.MultiprocessingOptions(num_workers=cfg.num_workers))
+    return it
+
+
+def epoch_batches(source: Sequence, epoch: int, cfg: PipelineConfig) -> Iterator[dict]:
+    """Iterates the batches of one epoch (see `epoch_dataset`).
+
+    With `num_workers > 0` the caller's script needs an `if __name__ == "__main__":` guard.
+    """
+    yield from epoch_dataset(source, epoch, cfg)
+
+
+def _ensure_absl_flags() -> None:
+    # grain's worker processes read absl flags; unparsed flags raise in the workers.
+    from absl import flags
+
+    if not flags.FLAGS.is_parsed():
+        flags.FLAGS.mark_as_parsed()
+
+
+def batch_spec(cfg: PipelineConfig, num_objects: int, num_propositions: int, with_state: bool):
+    """shape and dtype of every batch entry, e.g. to initialise a model before data arrives."""
+    b, h, w = cfg.batch_size, cfg.height, cfg.width
+    spec = {
+        "images": ((b, 2, h, w, 3), np.uint8),
+        "boxes": ((b, 2, num_objects, 4), np.float32),
+        "present": ((b, 2, num_objects), np.bool_),
+        "labels": ((b, 2, 2, num_propositions), np.bool_),
+        "mask": ((b,), np.float32),
+    }
+    if with_state:
+        spec["state"] = ((b, 2, num_propositions), np.bool_)
+    return spec

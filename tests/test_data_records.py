@@ -1,0 +1,228 @@
+"""Records (atomic ArrayRecord shards, tfds metadata) and the grain batch pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gp_jax.data import images, pipeline, records
+
+N, O = 7, 3
+
+
+def _example(i: int, rng: np.random.Generator, with_state: bool = False) -> dict:
+    kpre, kpost = 1 + i % 3, 1 + (i + 1) % 2
+    h, w = (24, 40) if i % 2 else (20, 28)
+
+    def frames(k: int, value: int) -> list[bytes]:
+        return [images.encode_jpeg(np.full((h, w, 3), value + 10 * j, np.uint8)) for j in range(k)]
+
+    def boxes(k: int) -> np.ndarray:
+        b = rng.uniform(0, 10, (k, O, 4)).astype(np.float32)
+        b[..., 2:] += b[..., :2]
+        return b
+
+    ex = {
+        "id": f"v{i}",
+        "action": f"act(a{i % 2})",
+        "action_id": i % 5,
+        "objects": ["hand", "a", "b"],
+        "pre_frames": frames(kpre, 40),
+        "post_frames": frames(kpost, 160),
+        "pre_boxes": boxes(kpre),
+        "post_boxes": boxes(kpost),
+        "pre_present": rng.random((kpre, O)) < 0.7,
+        "post_present": rng.random((kpost, O)) < 0.7,
+        "labels": rng.random((2, 2, N)) < 0.3,
+    }
+    if with_state:
+        ex["state"] = rng.random((2, N)) < 0.5
+    return ex
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("records")
+    rng = np.random.default_rng(0)
+    train = [_example(i, rng) for i in range(11)]
+    test = [_example(100 + i, rng) for i in range(2)]
+    feats = records.features(N, O)
+    assert records.write_split(out, "train", train, feats, examples_per_shard=4) == 11
+    assert records.write_split(out, "test", test, feats, examples_per_shard=4) == 2
+    meta = {"propositions": [f"p{i}" for i in range(N)], "objects": ["hand", "a", "b"]}
+    counts = records.finalize(out, feats, meta)
+    return out, train, test, counts
+
+
+def test_written_examples_read_back_equal(dataset):
+    out, train, test, counts = dataset
+    assert counts == {"test": 2, "train": 11}
+    src = records.open_split(out, "train")
+    assert len(src) == 11
+    for ex, got in zip(train, src, strict=True):
+        assert got["id"] == ex["id"] and got["action"] == ex["action"]
+        assert int(got["action_id"]) == ex["action_id"]
+        assert list(got["objects"]) == ex["objects"]
+        assert got["pre_frames"] == ex["pre_frames"]  # JPEG bytes, untouched
+        assert got["post_frames"] == ex["post_frames"]
+        for key in ("pre_boxes", "post_boxes", "pre_present", "post_present", "labels"):
+            np.testing.assert_array_equal(got[key], ex[key])
+
+
+def test_tfds_reader_decodes_frames_to_arrays(dataset):
+    out, train, *_ = dataset
+    got = records.open_split(out, "train", decode_frames=True)[1]
+    assert got["pre_frames"][0].shape == (24, 40, 3)
+    assert got["pre_frames"][0].dtype == np.uint8
+
+
+def test_metadata_round_trips_with_sizes(dataset):
+    out, *_ = dataset
+    meta = records.read_metadata(out)
+    assert meta["propositions"] == [f"p{i}" for i in range(N)]
+    assert meta["num_propositions"] == N and meta["num_objects"] == O
+    assert meta["split_sizes"] == {"test": 2, "train": 11}
+
+
+def test_finalize_is_repeatable_after_more_shards(tmp_path):
+    rng = np.random.default_rng(1)
+    feats = records.features(N, O)
+    records.write_shard(tmp_path, "train", 0, [_example(0, rng)], feats)
+    records.write_shard(tmp_path, "train", 1, [], feats)  # an all-skipped chunk
+    records.finalize(tmp_path, feats, {})
+    records.write_shard(tmp_path, "train", 2, [_example(1, rng), _example(2, rng)], feats)
+    assert records.finalize(tmp_path, feats, {}) == {"train": 3}
+    assert [e["id"] for e in records.open_split(tmp_path, "train")] == ["v0", "v1", "v2"]
+
+
+def test_interrupted_shard_leaves_no_shard(tmp_path):
+    rng = np.random.default_rng(2)
+    feats = records.features(N, O)
+
+    def examples():
+        yield _example(0, rng)
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        records.write_shard(tmp_path, "train", 0, examples(), feats)
+    assert records.list_parts(tmp_path) == {}
+    assert not list((tmp_path / records.PARTS_DIR).iterdir())
+
+
+def test_bad_example_is_named_with_the_problem(tmp_path):
+    rng = np.random.default_rng(3)
+    feats = records.features(N, O)
+    ex = _example(0, rng)
+    ex["pre_boxes"] = ex["pre_boxes"][:, :2]
+    with pytest.raises(records.RecordError, match=r"'v0'.*pre_boxes.*expected"):
+        records.write_shard(tmp_path, "train", 0, [ex], feats)
+    ex = _example(1, rng)
+    ex["post_frames"] = [np.zeros((4, 4, 3), np.uint8)]
+    with pytest.raises(records.RecordError, match="JPEG bytes"):
+        records.write_shard(tmp_path, "train", 0, [ex], feats)
+
+
+def test_state_feature_round_trips(tmp_path):
+    rng = np.random.default_rng(4)
+    feats = records.features(N, O, with_state=True)
+    exs = [_example(i, rng, with_state=True) for i in range(3)]
+    records.write_split(tmp_path, "train", exs, feats)
+    records.finalize(tmp_path, feats, {})
+    src = records.open_split(tmp_path, "train")
+    for ex, got in zip(exs, src, strict=True):
+        np.testing.assert_array_equal(got["state"], ex["state"])
+    batch = next(iter(pipeline.epoch_batches(src, 0, pipeline.PipelineConfig(batch_size=2))))
+    assert batch["state"].shape == (2, 2, N)
+
+
+CFG = pipeline.PipelineConfig(batch_size=4, height=30, width=48, seed=3)
+
+
+def test_batches_have_static_shapes_and_padding_mask(dataset):
+    out, train, *_ = dataset
+    src = records.open_split(out, "train")
+    batches = list(pipeline.epoch_batches(src, 0, CFG))
+    assert len(batches) == pipeline.num_batches(11, 4) == 3
+    spec = pipeline.batch_spec(CFG, O, N, with_state=False)
+    for b in batches:
+        assert set(b) == set(spec)
+        for k, (shape, dtype) in spec.items():
+            assert b[k].shape == shape and b[k].dtype == dtype, k
+    mask = np.concatenate([b["mask"] for b in batches])
+    np.testing.assert_array_equal(mask, [1.0] * 11 + [0.0])
+    last = batches[-1]
+    assert not last["images"][-1].any() and not last["labels"][-1].any()
+
+
+def test_epoch_visits_each_example_once_with_its_labels(dataset):
+    out, train, *_ = dataset
+    src = records.open_split(out, "train")
+    by_labels = {ex["labels"].tobytes(): ex for ex in train}
+    seen = []
+    for b in pipeline.epoch_batches(src, 0, CFG):
+        for row in range(CFG.batch_size):
+            if b["mask"][row]:
+                ex = by_labels[b["labels"][row].tobytes()]
+                seen.append(ex["id"])
+                # present agrees with one of the example's keyframes; absent boxes are zero
+                pre_p = b["present"][row, 0]
+                assert any((pre_p == p).all() for p in ex["pre_present"])
+                assert not b["boxes"][row, 0][~pre_p].any()
+    assert sorted(seen) == sorted(ex["id"] for ex in train)
+
+
+def test_shuffle_and_keyframes_are_seeded_per_epoch(dataset):
+    out, *_ = dataset
+    src = records.open_split(out, "train")
+
+    def order(epoch: int, cfg=CFG) -> list[bytes]:
+        return [
+            b["labels"][r].tobytes() + b["images"][r, :, 0, 0, 0].tobytes()
+            for b in pipeline.epoch_batches(src, epoch, cfg)
+            for r in range(cfg.batch_size)
+            if b["mask"][r]
+        ]
+
+    assert order(0) == order(0)
+    assert order(0) != order(1)
+    unshuffled = pipeline.PipelineConfig(batch_size=4, height=30, width=48, shuffle=False)
+    labels = [o[: 2 * 2 * N] for o in order(0, unshuffled)]
+    assert labels == [records.open_split(out, "train")[i]["labels"].tobytes() for i in range(11)]
+
+
+def test_keyframe_draw_covers_all_pre_frames(dataset):
+    out, train, *_ = dataset
+    src = records.open_split(out, "train")
+    ex = src[2]  # 3 pre keyframes, distinct grey levels 40, 50, 60
+    assert len(ex["pre_frames"]) == 3
+    cfg = pipeline.PipelineConfig(batch_size=1, height=30, width=48)
+    levels = set()
+    for epoch in range(20):
+        row = pipeline.sample_example(ex, np.random.default_rng((0, epoch, 2)), cfg, False)
+        levels.add(round(float(row["images"][0, 0, 0, 0]), -1))
+    assert levels == {40.0, 50.0, 60.0}
+
+
+def test_resize_to_target_height_scales_boxes():
+    img = np.zeros((20, 40, 3), np.uint8)
+    img[5:10, 10:20] = 255
+    boxes = np.array([[10, 5, 20, 10]], np.float32)
+    out, b = images.resize_and_pad(img, boxes, height=40, width=100, target_height=40)
+    assert out.shape == (40, 100, 3)
+    np.testing.assert_allclose(b, [[20, 10, 40, 20]])
+    assert out[12:18, 22:38].min() > 200 and out[:, 80:].max() == 0
+    # too wide for the pad width: shrunk further, nothing cropped
+    out, b = images.resize_and_pad(img, boxes, height=40, width=60, target_height=40)
+    np.testing.assert_allclose(b, [[15, 7.5, 30, 15]])
+
+
+def test_worker_processes_give_the_same_epoch(dataset):
+    out, *_ = dataset
+    src = records.open_split(out, "train")
+    cfg = pipeline.PipelineConfig(batch_size=4, height=30, width=48, seed=3, num_workers=2)
+    with_workers = list(pipeline.epoch_batches(src, 1, cfg))
+    in_process = list(pipeline.epoch_batches(src, 1, CFG))
+    assert len(with_workers) == len(in_process)
+    for a, b in zip(with_workers, in_process, strict=True):
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
