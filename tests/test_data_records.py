@@ -7,7 +7,7 @@ import pytest
 
 from gp_jax.data import images, pipeline, records
 
-N, O = 7, 3
+N, O = 7, 3  # noqa: E741  (axis names of STYLE.md)
 
 
 def _example(i: int, rng: np.random.Generator, with_state: bool = False) -> dict:

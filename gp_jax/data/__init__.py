@@ -1,0 +1,1 @@
+"""Record schema, readers and the grain input pipeline (no TensorFlow, no JAX)."""

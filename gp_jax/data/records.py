@@ -98,7 +98,7 @@ def feature_sizes(feats) -> tuple[int, int, bool]:
     """(N, O, with_state) of a FeaturesDict made by `features`."""
     n = int(feats["labels"].shape[-1])
     o = int(feats["objects"].shape[0])
-    return n, o, "state" in feats.keys()
+    return n, o, "state" in feats
 
 
 def _check_example(example: Mapping[str, Any], n: int, o: int, with_state: bool) -> dict:
