@@ -1,0 +1,45 @@
+"""The predicate classifier: RoIAlign, ResNet backbone, PredicateNet, weight import.
+
+```python
+from gp_jax import model
+cfg = model.model_config("tiny" | "cpu" | "paper")
+net = model.build_model(cfg, num_predicates=P)
+variables = net.init(rng, images, boxes, present, combos, train=False)
+logits, valid = net.apply(variables, images, boxes, present, combos)   # [B, C, P], [B, C]
+```
+"""
+
+from gp_jax.model import weights
+from gp_jax.model.predicate_net import (
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    PredicateNet,
+    backbone_mask,
+    box_coverage,
+    build_model,
+    combination_boxes,
+    count_params,
+    model_config,
+    normalize_images,
+    trainable_mask,
+)
+from gp_jax.model.resnet import ResNet, stage_channels
+from gp_jax.model.roi_align import roi_align
+
+__all__ = [
+    "IMAGENET_MEAN",
+    "IMAGENET_STD",
+    "PredicateNet",
+    "ResNet",
+    "backbone_mask",
+    "box_coverage",
+    "build_model",
+    "combination_boxes",
+    "count_params",
+    "model_config",
+    "normalize_images",
+    "roi_align",
+    "stage_channels",
+    "trainable_mask",
+    "weights",
+]

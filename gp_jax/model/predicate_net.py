@@ -1,0 +1,359 @@
+"""PredicateNet: image + object boxes -> predicate logits for every argument combination.
+
+DESIGN.md section 3. For a batch of B images with O object boxes each and a combination table
+``combos [C, M]`` (object indices, -1 for an unused slot):
+
+1. The backbone (ResNet stages up to stride 16) runs **once per image**: ``[B, Hf, Wf, Cf]``.
+2. RoIAlign (7x7) of every object box and of every combination's union box, from that one
+   feature map: O + C rois per image, computed together (vmapped over the batch).
+3. Per combination: ``[union roi (Cf) | box channels (M * box_channels) | argument rois (M * Cf)]``
+   on the 7x7 grid. The box channel of slot m is the fraction of each union-box bin covered by
+   argument m's box (the exact, continuous version of the original code's RoIAlign of a binary box
+   mask), repeated ``box_channels`` times. Unused slots and absent objects give zeros.
+4. Head: three bottleneck blocks (ResNet ``layer4`` shape, ``head_width`` wide, no stride) ->
+   global average pool -> Dense(P). BatchNorm statistics of the head are computed over valid
+   combinations only.
+
+Output logits ``[B, C, P]`` (zero where invalid) and validity ``[B, C]``: a combination is valid
+when it uses at least one slot and every object it names is present.
+
+``paper_dataflow=True`` gives the original code's data flow for benchmarks: the backbone is
+re-run on a copy of the image for every (image, combination) row. The parameters are the same;
+only the cost differs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+from jax import Array
+
+from gp_jax.model.resnet import ResNet, conv_init
+from gp_jax.model.roi_align import roi_align
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+PRESETS = ("tiny", "cpu", "paper")
+
+
+def model_config(preset: str = "paper") -> ml_collections.ConfigDict:
+    """Model hyper-parameters for a preset.
+
+    * ``paper``: ResNet-50 conv1..layer3 (stride 16, 1024 channels), frozen; 256 box channels per
+      slot; 2048-wide head. The original code's model.
+    * ``cpu``: ResNet-18 conv1..layer3 (256 channels), trainable, small head: Gridworld on CPU.
+    * ``tiny``: a few-channel ResNet-18 cut with one block per stage, frozen, 16-wide head: tests.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"unknown model preset {preset!r}; expected one of {PRESETS}")
+    cfg = ml_collections.ConfigDict()
+    cfg.preset = preset
+    cfg.backbone = ml_collections.ConfigDict()
+    cfg.backbone.arch = "resnet50"
+    cfg.backbone.width = 64
+    cfg.backbone.num_stages = 3  # stride-16 cut: conv1 .. layer3
+    cfg.backbone.blocks = ml_collections.FieldReference(None, field_type=tuple)
+    cfg.backbone.frozen = True
+    cfg.roi_size = 7
+    cfg.sampling_ratio = -1  # torchvision's default, as in the original code: adaptive
+    cfg.aligned = False  # torchvision's default, as in the original code
+    cfg.box_channels = 256
+    cfg.head_width = 2048
+    cfg.head_blocks = 3
+    if preset == "cpu":
+        cfg.backbone.arch = "resnet18"
+        cfg.backbone.frozen = False
+        cfg.box_channels = 32
+        cfg.head_width = 256
+    elif preset == "tiny":
+        cfg.backbone.arch = "resnet18"
+        cfg.backbone.width = 4
+        cfg.backbone.blocks = (1, 1, 1)
+        cfg.box_channels = 4
+        cfg.head_width = 16
+    return cfg
+
+
+def build_model(cfg: ml_collections.ConfigDict, num_predicates: int, **overrides) -> PredicateNet:
+    """The PredicateNet for a config from :func:`model_config` (overrides: e.g. paper_dataflow)."""
+    if num_predicates < 1:
+        raise ValueError(f"build_model: num_predicates must be >= 1, got {num_predicates}")
+    blocks = cfg.backbone.get("blocks", None)
+    return PredicateNet(
+        num_predicates=int(num_predicates),
+        arch=cfg.backbone.arch,
+        width=int(cfg.backbone.width),
+        num_stages=int(cfg.backbone.num_stages),
+        blocks=None if blocks is None else tuple(int(b) for b in blocks),
+        frozen=bool(cfg.backbone.frozen),
+        roi_size=int(cfg.roi_size),
+        sampling_ratio=int(cfg.sampling_ratio),
+        aligned=bool(cfg.aligned),
+        box_channels=int(cfg.box_channels),
+        head_width=int(cfg.head_width),
+        head_blocks=int(cfg.head_blocks),
+        **overrides,
+    )
+
+
+def normalize_images(images: Array) -> Array:
+    """uint8 [..., 3] RGB in 0..255 -> float32 [..., 3], ImageNet mean/std normalised."""
+    x = jnp.asarray(images).astype(jnp.float32) / 255.0
+    return (x - jnp.asarray(IMAGENET_MEAN, jnp.float32)) / jnp.asarray(IMAGENET_STD, jnp.float32)
+
+
+def combination_boxes(
+    boxes: Array, present: Array, combos: Array
+) -> tuple[Array, Array, Array, Array]:
+    """Argument boxes, union boxes and masks of every combination.
+
+    Args:
+      boxes: [B, O, 4] x1 y1 x2 y2 pixels.
+      present: [B, O] bool.
+      combos: [C, M] int32 object indices, -1 for an unused slot.
+
+    Returns:
+      arg_boxes [B, C, M, 4], arg_mask [B, C, M] (slot used and object present),
+      union [B, C, 4] (the whole image box's stand-in [0, 0, 1, 1] where invalid),
+      valid [B, C] (at least one slot used and every named object present).
+    """
+    used = combos >= 0  # [C, M]
+    idx = jnp.maximum(combos, 0)
+    arg_boxes = boxes[:, idx]  # [B, C, M, 4]
+    arg_present = present[:, idx]  # [B, C, M]
+    arg_mask = arg_present & used[None]
+    valid = jnp.all(arg_present | ~used[None], axis=-1) & jnp.any(used, axis=-1)[None]
+    big = jnp.asarray(jnp.finfo(boxes.dtype).max, boxes.dtype)
+    lo = jnp.where(arg_mask[..., None], arg_boxes[..., :2], big).min(axis=2)
+    hi = jnp.where(arg_mask[..., None], arg_boxes[..., 2:], -big).max(axis=2)
+    union = jnp.concatenate([lo, hi], axis=-1)
+    union = jnp.where(valid[..., None], union, jnp.asarray([0.0, 0.0, 1.0, 1.0], boxes.dtype))
+    return arg_boxes, arg_mask, union, valid
+
+
+def box_coverage(union: Array, arg_boxes: Array, grid: int) -> Array:
+    """Fraction of each union-box bin covered by each argument box.
+
+    Args:
+      union: [..., 4] union boxes.
+      arg_boxes: [..., M, 4] argument boxes.
+      grid: bins per side.
+
+    Returns:
+      [..., M, grid, grid] coverage in [0, 1] (rows y, columns x).
+    """
+
+    def axis(u0: Array, u1: Array, a0: Array, a1: Array) -> Array:
+        # u0, u1: [..., 1]; a0, a1: [..., M] -> [..., M, grid]
+        size = jnp.maximum(u1 - u0, 1e-6) / grid
+        edges = u0[..., None] + size[..., None] * jnp.arange(grid + 1, dtype=u0.dtype)
+        lo = jnp.maximum(edges[..., :-1], a0[..., None])
+        hi = jnp.minimum(edges[..., 1:], a1[..., None])
+        return jnp.clip(hi - lo, 0.0) / size[..., None]
+
+    u = union[..., None, :]
+    cov_y = axis(u[..., 1], u[..., 3], arg_boxes[..., 1], arg_boxes[..., 3])
+    cov_x = axis(u[..., 0], u[..., 2], arg_boxes[..., 0], arg_boxes[..., 2])
+    return jnp.clip(cov_y[..., :, None] * cov_x[..., None, :], 0.0, 1.0)
+
+
+class Head(nn.Module):
+    """Bottleneck blocks (ResNet ``layer4`` shape, no stride) -> global average pool.
+
+    Named ``0``, ``1``, ... like a torchvision stage; the first block projects its input.
+    """
+
+    width: int = 2048
+    num_blocks: int = 3
+
+    @nn.compact
+    def __call__(self, x: Array, train: bool, mask: Array | None = None) -> Array:
+        """[R, h, w, Cin] -> [R, width]. ``mask`` [R] selects rows for BatchNorm statistics."""
+        bn_mask = None if mask is None else mask[:, None, None, None]
+        for i in range(self.num_blocks):
+            block = HeadBlock(self.width // 4, self.width, downsample=i == 0, name=str(i))
+            x = block(x, not train, bn_mask)
+        return x.mean(axis=(1, 2))
+
+
+class HeadBlock(nn.Module):
+    """Stride-1 bottleneck (1x1 -> 3x3 -> 1x1, torchvision names) whose BatchNorm statistics
+    use only the rows selected by ``mask``. ``bn3`` starts at zero scale, as in the original head.
+    """
+
+    planes: int
+    out_features: int
+    downsample: bool = False
+
+    @nn.compact
+    def __call__(self, x: Array, use_running_average: bool, mask: Array | None = None) -> Array:
+        """[R, h, w, Cin] -> [R, h, w, out_features]."""
+
+        def bn(name: str, zero: bool = False) -> nn.BatchNorm:
+            return nn.BatchNorm(
+                momentum=0.9,
+                epsilon=1e-5,
+                scale_init=nn.initializers.zeros if zero else nn.initializers.ones,
+                name=name,
+            )
+
+        def conv(features: int, kernel: int, name: str) -> nn.Conv:
+            pad = (kernel - 1) // 2
+            return nn.Conv(
+                features,
+                (kernel, kernel),
+                padding=((pad, pad), (pad, pad)),
+                use_bias=False,
+                kernel_init=conv_init,
+                name=name,
+            )
+
+        ura = use_running_average
+        out = nn.relu(bn("bn1")(conv(self.planes, 1, "conv1")(x), ura, mask=mask))
+        out = nn.relu(bn("bn2")(conv(self.planes, 3, "conv2")(out), ura, mask=mask))
+        out = bn("bn3", zero=True)(conv(self.out_features, 1, "conv3")(out), ura, mask=mask)
+        identity = x
+        if self.downsample:
+            identity = bn("downsample_bn")(
+                conv(self.out_features, 1, "downsample_conv")(x), ura, mask=mask
+            )
+        return nn.relu(out + identity)
+
+
+class PredicateNet(nn.Module):
+    """Image + boxes -> logits [B, C, P] for every argument combination (module docstring)."""
+
+    num_predicates: int
+    arch: str = "resnet50"
+    width: int = 64
+    num_stages: int = 3
+    blocks: Sequence[int] | None = None
+    frozen: bool = True
+    roi_size: int = 7
+    sampling_ratio: int = -1
+    aligned: bool = False
+    box_channels: int = 256
+    head_width: int = 2048
+    head_blocks: int = 3
+    paper_dataflow: bool = False  # benchmarks only: backbone once per (image, combination) row
+
+    def setup(self) -> None:
+        self.backbone = ResNet(
+            arch=self.arch,
+            width=self.width,
+            num_stages=self.num_stages,
+            blocks=self.blocks,
+            frozen=self.frozen,
+        )
+        self.head = Head(self.head_width, self.head_blocks)
+        self.classifier = nn.Dense(self.num_predicates)
+
+    def features(self, images: Array, train: bool = False) -> Array:
+        """Backbone: [N, H, W, 3] -> [N, Hf, Wf, Cf] (gradient-stopped when frozen)."""
+        return self.backbone(images, train=train)[f"layer{self.num_stages}"]
+
+    def __call__(
+        self,
+        images: Array,
+        boxes: Array,
+        present: Array,
+        combos: Array,
+        train: bool = False,
+    ) -> tuple[Array, Array]:
+        """Predicate logits of every combination.
+
+        Args:
+          images: [B, H, W, 3] float32, normalised (:func:`normalize_images`).
+          boxes: [B, O, 4] float32 x1 y1 x2 y2 in pixels of ``images``.
+          present: [B, O] bool, object has a box in this image.
+          combos: [C, M] int32 object indices (-1 = unused slot), e.g. ``Combinations.table``.
+          train: batch statistics for trainable BatchNorms (mutable=["batch_stats"]).
+
+        Returns:
+          logits [B, C, P] float32 (0 where not valid) and valid [B, C] bool.
+        """
+        images = jnp.asarray(images)
+        if images.ndim != 4 or images.shape[-1] != 3:
+            raise ValueError(f"PredicateNet: images must be [B, H, W, 3], got {images.shape}")
+        boxes = jnp.asarray(boxes, jnp.float32)
+        present = jnp.asarray(present, bool)
+        combos = jnp.asarray(combos, jnp.int32)
+        b, height = images.shape[0], images.shape[1]
+        if boxes.shape[:1] != (b,) or boxes.shape[-1] != 4 or present.shape != boxes.shape[:2]:
+            raise ValueError(
+                f"PredicateNet: expected boxes [B, O, 4] and present [B, O] with B={b}, got "
+                f"boxes {boxes.shape}, present {present.shape}"
+            )
+        if combos.ndim != 2:
+            raise ValueError(f"PredicateNet: combos must be [C, M] int32, got {combos.shape}")
+        c, m = combos.shape
+
+        arg_boxes, arg_mask, union, valid = combination_boxes(boxes, present, combos)
+        out = self.roi_size
+
+        def pool(feats: Array, rois: Array) -> Array:
+            scale = feats.shape[0] / height
+            return roi_align(feats, rois, out, scale, self.sampling_ratio, self.aligned)
+
+        if not self.paper_dataflow:
+            feats = self.features(images, train)  # [B, Hf, Wf, Cf], once per image
+            rois = jnp.concatenate([union, boxes], axis=1)  # [B, C + O, 4]
+            pooled = jax.vmap(pool)(feats, rois)  # [B, C + O, out, out, Cf]
+            union_f = pooled[:, :c]  # [B, C, out, out, Cf]
+            arg_f = pooled[:, c:][:, jnp.maximum(combos, 0)]  # [B, C, M, out, out, Cf]
+        else:
+            # The original data flow: one backbone pass per (image, combination) row.
+            rows = jnp.repeat(images, c, axis=0)  # [B * C, H, W, 3]
+            feats = self.features(rows, train)  # [B * C, Hf, Wf, Cf]
+            rois = jnp.concatenate([union[:, :, None], arg_boxes], axis=2).reshape(b * c, m + 1, 4)
+            pooled = jax.vmap(pool)(feats, rois).reshape(b, c, m + 1, out, out, -1)
+            union_f, arg_f = pooled[:, :, 0], pooled[:, :, 1:]
+        cf = union_f.shape[-1]
+
+        slot = arg_mask.astype(union_f.dtype)  # [B, C, M]
+        arg_f = arg_f * slot[..., None, None, None]
+        arg_f = jnp.moveaxis(arg_f, 2, -2).reshape(b, c, out, out, m * cf)
+        cover = box_coverage(union, arg_boxes, out) * slot[..., None, None]  # [B, C, M, out, out]
+        cover = jnp.moveaxis(cover, 2, -1)  # [B, C, out, out, M]
+        cover = jnp.repeat(cover, self.box_channels, axis=-1)  # slot-major: M * box_channels
+        x = jnp.concatenate([union_f, cover, arg_f], axis=-1)
+        x = x.reshape(b * c, out, out, x.shape[-1])
+
+        rows_valid = valid.reshape(b * c)
+        # With no valid row at all, fall back to every row (avoids empty-batch statistics).
+        bn_rows = rows_valid | ~jnp.any(rows_valid)
+        h = self.head(x, train, bn_rows)  # [B * C, head_width]
+        logits = self.classifier(h).reshape(b, c, self.num_predicates)
+        logits = jnp.where(valid[..., None], logits, 0.0)
+        return logits, valid
+
+
+def backbone_mask(params: dict) -> dict:
+    """Pytree of bools over ``params``: True for backbone leaves, e.g. for ``optax.masked``."""
+    return {
+        k: jax.tree_util.tree_map(lambda _, is_bb=k == "backbone": is_bb, v)
+        for k, v in params.items()
+    }
+
+
+def trainable_mask(params: dict, cfg: ml_collections.ConfigDict) -> dict:
+    """Pytree of bools over ``params``: False for a frozen backbone's leaves.
+
+    Use with ``optax.masked`` (or ``optax.multi_transform``) so that weight decay does not shrink
+    frozen weights, whose gradients are zero.
+    """
+    frozen = bool(cfg.backbone.frozen)
+    return jax.tree_util.tree_map(
+        lambda is_backbone: not (frozen and is_backbone), backbone_mask(params)
+    )
+
+
+def count_params(tree: dict) -> int:
+    """Number of scalars in a pytree of arrays."""
+    return int(sum(np.prod(np.shape(x)) for x in jax.tree_util.tree_leaves(tree)))
