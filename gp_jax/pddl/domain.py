@@ -1,0 +1,557 @@
+"""`Pddl`: a domain plus a problem, resolved, grounded and ready to label.
+
+Objects are the domain's constants followed by the problem's objects.
+Propositions are every predicate over every tuple of distinct objects that
+fits its parameter types, in predicate order, then tuple order (first argument
+slowest). Ground actions (calls) are written `name(a, b)`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import itertools
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from gp_jax.pddl import labels as lb
+from gp_jax.pddl import logic
+from gp_jax.pddl import syntax as sx
+from gp_jax.pddl.syntax import PddlError
+
+ROOT_TYPE = "object"
+
+
+@dataclasses.dataclass(frozen=True)
+class Action:
+    """An action schema: name, typed parameters, lifted precondition and effect."""
+
+    name: str
+    parameters: tuple[tuple[str, tuple[str, ...]], ...]  # (?var, types)
+    precondition: sx.Formula | None
+    effect: sx.Effect | None
+    pos: sx.Pos
+
+
+_CALL = re.compile(r"^\s*([^\s(),]+)\s*(?:\(([^()]*)\))?\s*$")
+
+
+class Pddl:
+    """A PDDL domain and problem: propositions, actions, axioms and their labels.
+
+    Build with `Pddl.load(domain_path, problem_path)` or `Pddl.from_text(...)`.
+    `volatile` names predicates whose truth can change without an action saying
+    so (e.g. `visible`): the frame rule does not carry them.
+    """
+
+    def __init__(
+        self,
+        domain: sx.DomainDef,
+        problem: sx.ProblemDef,
+        volatile: Iterable[str] = (),
+        texts: tuple[str, str] = ("", ""),
+    ):
+        self._domain = domain
+        self._problem = problem
+        self.domain_name = domain.name
+        self.problem_name = problem.name
+        if problem.domain.text != domain.name:
+            raise problem.domain.pos.error(
+                f"the problem is for domain '{problem.domain.text}', expected '{domain.name}'"
+            )
+        self._resolve_types(domain.types)
+        self._resolve_objects(domain.constants + problem.objects)
+        self._resolve_predicates(domain.predicates)
+        self._resolve_actions(domain.actions)
+        self._build_propositions()
+        self.grounder = logic.Grounder(
+            self._prop_key_index, self._objects_of, self._is_of_type, self._parent
+        )
+        self._resolve_axioms(domain.axioms)
+
+        volatile = tuple(volatile)
+        for v in volatile:
+            if v not in self._arity:
+                raise PddlError(f"volatile predicate '{v}' is not declared in domain '{domain.name}'")
+        self.volatile: tuple[str, ...] = volatile
+        self._volatile_mask = np.array(
+            [p in volatile for p in self._prop_predicate_names], dtype=bool
+        )
+        changed = {lit.atom.predicate for a in domain.actions for lit in _effect_literals(a.effect)}
+        self.static_predicates: tuple[str, ...] = tuple(p for p in self.predicates if p not in changed)
+        self.static: np.ndarray = np.array(
+            [p in self.static_predicates for p in self._prop_predicate_names], dtype=bool
+        )
+        self._init = self._resolve_init(problem.init)
+        if problem.goal is not None:
+            self._check_formula(problem.goal, {})
+        self.hash = hashlib.sha256("\0".join(texts).encode()).hexdigest()
+        self._labels: dict[str, lb.Labels] = {}
+        self._ground: dict[str, lb.GroundAction] = {}
+
+    # -- construction -------------------------------------------------------
+
+    @classmethod
+    def from_text(
+        cls,
+        domain_text: str,
+        problem_text: str,
+        volatile: Iterable[str] = (),
+        domain_file: str = "<domain>",
+        problem_file: str = "<problem>",
+    ) -> Pddl:
+        domain = sx.parse_domain(domain_text, domain_file)
+        problem = sx.parse_problem(problem_text, problem_file)
+        return cls(domain, problem, volatile, (domain_text, problem_text))
+
+    @classmethod
+    def load(
+        cls, domain_path: str | Path, problem_path: str | Path, volatile: Iterable[str] = ()
+    ) -> Pddl:
+        texts = []
+        for path in (domain_path, problem_path):
+            try:
+                texts.append(Path(path).read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError) as e:
+                raise PddlError(f"cannot read the PDDL file: {e}", str(path), 0, 0) from None
+        return cls.from_text(texts[0], texts[1], volatile, str(domain_path), str(problem_path))
+
+    def _resolve_types(self, types: Sequence[sx.Param]) -> None:
+        self._parent: dict[str, str | None] = {ROOT_TYPE: None}
+        self._type_pos: dict[str, sx.Pos] = {}
+        for t in types:
+            if t.name == ROOT_TYPE:
+                continue
+            if t.name in self._type_pos:
+                raise t.pos.error(f"duplicate type '{t.name}' (first declared at line {self._type_pos[t.name].line})")
+            if len(t.types) != 1:
+                raise t.pos.error(f"type '{t.name}' must have one parent type, not '(either ...)'")
+            self._parent[t.name] = t.types[0]
+            self._type_pos[t.name] = t.pos
+        for t in types:
+            if t.name == ROOT_TYPE:
+                continue
+            seen = {t.name}
+            parent = self._parent[t.name]
+            while parent is not None:
+                if parent not in self._parent:
+                    raise t.pos.error(f"undeclared type '{parent}' (parent of '{t.name}')")
+                if parent in seen:
+                    raise t.pos.error(f"type '{t.name}' is its own ancestor")
+                seen.add(parent)
+                parent = self._parent[parent]
+
+    def _check_types(self, types: Sequence[str], pos: sx.Pos) -> None:
+        for t in types:
+            if t not in self._parent:
+                raise pos.error(f"undeclared type '{t}': declare it in ':types'")
+
+    def _resolve_objects(self, objects: Sequence[sx.Param]) -> None:
+        self._obj_type: dict[str, str] = {}
+        pos: dict[str, sx.Pos] = {}
+        for o in objects:
+            if o.name in pos:
+                raise o.pos.error(
+                    f"duplicate object '{o.name}' (first declared at {pos[o.name].file}:{pos[o.name].line})"
+                )
+            if len(o.types) != 1:
+                raise o.pos.error(f"object '{o.name}' must have one type, not '(either ...)'")
+            self._check_types(o.types, o.pos)
+            self._obj_type[o.name] = o.types[0]
+            pos[o.name] = o.pos
+        self.objects: tuple[str, ...] = tuple(self._obj_type)
+
+    def _is_of_type(self, obj: str, type_name: str) -> bool:
+        t: str | None = self._obj_type[obj]
+        while t is not None:
+            if t == type_name:
+                return True
+            t = self._parent[t]
+        return False
+
+    @functools.cache  # noqa: B019 - one cache per Pddl, lives as long as it does
+    def _objects_of(self, types: tuple[str, ...]) -> tuple[str, ...]:
+        return tuple(o for o in self.objects if any(self._is_of_type(o, t) for t in types))
+
+    def _check_params(self, params: Sequence[sx.Param], where: str) -> dict[str, tuple[str, ...]]:
+        scope: dict[str, tuple[str, ...]] = {}
+        for p in params:
+            if p.name in scope:
+                raise p.pos.error(f"duplicate parameter '{p.name}' in {where}")
+            self._check_types(p.types, p.pos)
+            scope[p.name] = p.types
+        return scope
+
+    def _resolve_predicates(self, predicates: Sequence[sx.PredicateDef]) -> None:
+        self._arity: dict[str, int] = {}
+        self._pred_types: dict[str, tuple[tuple[str, ...], ...]] = {}
+        for p in predicates:
+            if p.name in self._arity:
+                raise p.pos.error(f"duplicate predicate '{p.name}'")
+            if p.name in self._parent:
+                raise p.pos.error(f"predicate '{p.name}' has the name of a type")
+            self._check_params(p.params, f"predicate '{p.name}'")
+            self._arity[p.name] = len(p.params)
+            self._pred_types[p.name] = tuple(q.types for q in p.params)
+        self.predicates: tuple[str, ...] = tuple(self._arity)
+
+    def _resolve_actions(self, actions: Sequence[sx.ActionDef]) -> None:
+        self.actions: dict[str, Action] = {}
+        for a in actions:
+            if a.name in self.actions:
+                raise a.pos.error(
+                    f"duplicate action '{a.name}' (first declared at line {self.actions[a.name].pos.line})"
+                )
+            scope = self._check_params(a.params, f"action '{a.name}'")
+            if a.precondition is not None:
+                self._check_formula(a.precondition, scope)
+            if a.effect is not None:
+                self._check_effect(a.effect, scope)
+            self.actions[a.name] = Action(
+                a.name, tuple((p.name, p.types) for p in a.params), a.precondition, a.effect, a.pos
+            )
+
+    def _check_term(self, term: sx.Sym, scope: Mapping[str, tuple[str, ...]]) -> None:
+        if term.text.startswith("?"):
+            if term.text not in scope:
+                raise term.pos.error(f"free variable '{term.text}': bind it in a parameter list")
+        elif term.text not in self._obj_type:
+            raise term.pos.error(f"undeclared object '{term.text}'")
+
+    def _check_atom(self, atom: sx.Atom, scope: Mapping[str, tuple[str, ...]], effect: bool) -> None:
+        if atom.predicate in self._arity:
+            arity = self._arity[atom.predicate]
+        elif atom.predicate in self._parent and not effect:
+            arity = 1
+        elif atom.predicate in self._parent:
+            raise atom.pos.error(f"'{atom.predicate}' is a type: an effect cannot change it")
+        else:
+            raise atom.pos.error(f"undeclared predicate '{atom.predicate}'")
+        if len(atom.args) != arity:
+            raise atom.pos.error(
+                f"'{atom.predicate}' takes {arity} argument{'s' * (arity != 1)}, found {len(atom.args)}"
+            )
+        for t in atom.args:
+            self._check_term(t, scope)
+
+    def _check_formula(self, f: sx.Formula, scope: Mapping[str, tuple[str, ...]]) -> None:
+        if isinstance(f, sx.Atom):
+            self._check_atom(f, scope, effect=False)
+        elif isinstance(f, sx.Equals):
+            self._check_term(f.left, scope)
+            self._check_term(f.right, scope)
+        elif isinstance(f, sx.Not):
+            self._check_formula(f.arg, scope)
+        elif isinstance(f, sx.And | sx.Or):
+            for a in f.args:
+                self._check_formula(a, scope)
+        elif isinstance(f, sx.Imply):
+            self._check_formula(f.left, scope)
+            self._check_formula(f.right, scope)
+        elif isinstance(f, sx.Quantified):
+            inner = dict(scope)
+            inner.update(self._check_params(f.params, "a quantifier"))
+            self._check_formula(f.body, inner)
+
+    def _check_effect(self, e: sx.Effect, scope: Mapping[str, tuple[str, ...]]) -> None:
+        if isinstance(e, sx.Literal):
+            self._check_atom(e.atom, scope, effect=True)
+        elif isinstance(e, sx.EffectAnd):
+            for a in e.args:
+                self._check_effect(a, scope)
+        elif isinstance(e, sx.EffectForall):
+            inner = dict(scope)
+            inner.update(self._check_params(e.params, "a forall effect"))
+            self._check_effect(e.body, inner)
+        elif isinstance(e, sx.When):
+            self._check_formula(e.condition, scope)
+            self._check_effect(e.body, scope)
+
+    def _build_propositions(self) -> None:
+        props: list[str] = []
+        keys: dict[tuple[str, tuple[str, ...]], int] = {}
+        pred_names: list[str] = []
+        args_of: list[tuple[str, ...]] = []
+        for p in self.predicates:
+            domains = [self._objects_of(t) for t in self._pred_types[p]]
+            for args in itertools.product(*domains):
+                if len(set(args)) != len(args):
+                    continue
+                keys[(p, args)] = len(props)
+                props.append(format_call(p, args))
+                pred_names.append(p)
+                args_of.append(args)
+        self.propositions: tuple[str, ...] = tuple(props)
+        self._prop_key_index = keys
+        self._prop_index = {s: i for i, s in enumerate(props)}
+        self._prop_predicate_names = tuple(pred_names)
+        self._prop_args = tuple(args_of)
+
+    def _resolve_axioms(self, axioms: Sequence[sx.AxiomDef]) -> None:
+        clauses: list[lb.Clause] = []
+        for ax in axioms:
+            scope = self._check_params(ax.params, "an axiom")
+            self._check_formula(ax.context, scope)
+            self._check_formula(ax.implies, scope)
+            context = logic.literals_of(ax.context)
+            implies = logic.literals_of(ax.implies)
+            where = f"the axiom at {ax.pos.file}:{ax.pos.line}:{ax.pos.column}"
+            for b in self.grounder.bindings(ax.params, {}):
+                ctx = [self.grounder.literal(lit, b) for lit in context]
+                if any(v is False for v in ctx):
+                    continue
+                body = tuple(~lit for lit in ctx if not isinstance(lit, bool))
+                binding = ", ".join(f"{k}={v}" for k, v in b.items())
+                origin = where + (f" with {binding}" if binding else "")
+                for lit in implies:
+                    value = self.grounder.literal(lit, b)
+                    if value is True:
+                        continue
+                    clause = body if value is False else (*body, value)
+                    if not clause:
+                        raise ax.pos.error(f"{origin} can never be satisfied: its context always holds and its conclusion never does")
+                    if logic.is_consistent(clause):
+                        clauses.append(lb.Clause(clause, origin))
+        self.closure = lb.AxiomClosure(clauses)
+
+    def _resolve_init(self, init: Sequence[sx.Atom]) -> np.ndarray:
+        state = np.zeros(len(self.propositions), dtype=bool)
+        for atom in init:
+            self._check_atom(atom, {}, effect=True)
+            value = self.grounder.atom(atom, {})
+            if isinstance(value, bool):
+                raise atom.pos.error(
+                    f"'{format_call(atom.predicate, [a.text for a in atom.args])}' is not a proposition: "
+                    "its objects repeat or do not fit the predicate's parameter types"
+                )
+            state[value] = True
+        return state
+
+    # -- public API ---------------------------------------------------------
+
+    @property
+    def num_propositions(self) -> int:
+        return len(self.propositions)
+
+    def arity(self, predicate: str) -> int:
+        return self._arity[predicate]
+
+    def parameter_types(self, predicate: str) -> tuple[tuple[str, ...], ...]:
+        """The types each argument of `predicate` may take (several for `either`)."""
+        return self._pred_types[predicate]
+
+    def object_type(self, obj: str) -> str:
+        return self._obj_type[obj]
+
+    def is_of_type(self, obj: str, type_name: str) -> bool:
+        return self._is_of_type(obj, type_name)
+
+    def proposition_parts(self, n: int) -> tuple[str, tuple[str, ...]]:
+        """(predicate, objects) of proposition n."""
+        return self._prop_predicate_names[n], self._prop_args[n]
+
+    def index(self, proposition: str) -> int:
+        """Index of a proposition string such as `in(a, b)` (spaces optional)."""
+        name, args = parse_call(proposition)
+        key = format_call(name, args)
+        if key not in self._prop_index:
+            raise KeyError(f"'{proposition}' is not a proposition of domain '{self.domain_name}'")
+        return self._prop_index[key]
+
+    @property
+    def initial_state(self) -> np.ndarray:
+        """The problem's `:init` as a complete state, bool [N] (closed world)."""
+        return self._init.copy()
+
+    @property
+    def goal(self) -> str | None:
+        """The problem's goal formula as PDDL text (None when it has none)."""
+        return None if self._problem.goal is None else _formula_text(self._problem.goal)
+
+    def format_literals(self, literals: Iterable[int]) -> list[str]:
+        return [
+            self.propositions[lit] if lit >= 0 else f"not {self.propositions[~lit]}"
+            for lit in sorted(literals, key=logic.prop_of)
+        ]
+
+    def _action_and_binding(self, call: str) -> tuple[Action, dict[str, str]]:
+        name, args = parse_call(call)
+        if name not in self.actions:
+            raise PddlError(
+                f"unknown action '{name}' in call '{call}': expected one of {', '.join(sorted(self.actions))}",
+                "<call>",
+                1,
+                1,
+            )
+        action = self.actions[name]
+        if len(args) != len(action.parameters):
+            raise PddlError(
+                f"action '{name}' takes {len(action.parameters)} arguments, call '{call}' gives {len(args)}",
+                "<call>",
+                1,
+                1,
+            )
+        binding = {}
+        for (var, types), arg in zip(action.parameters, args, strict=True):
+            if arg not in self._obj_type:
+                raise PddlError(f"unknown object '{arg}' in call '{call}'", "<call>", 1, 1)
+            if not any(self._is_of_type(arg, t) for t in types):
+                raise PddlError(
+                    f"object '{arg}' of type '{self._obj_type[arg]}' does not fit {var} - "
+                    f"{' or '.join(types)} of action '{name}' in call '{call}'",
+                    "<call>",
+                    1,
+                    1,
+                )
+            binding[var] = arg
+        return action, binding
+
+    def ground(self, call: str) -> lb.GroundAction:
+        """Grounded precondition DNF and conditional effect literals of a call."""
+        key = normalize_call(call)
+        if key not in self._ground:
+            action, b = self._action_and_binding(call)
+            pre = logic.TRUE if action.precondition is None else self.grounder.dnf(action.precondition, b)
+            eff = [] if action.effect is None else self.grounder.effects(action.effect, b)
+            self._ground[key] = lb.GroundAction(key, pre, eff)
+        return self._ground[key]
+
+    def action_calls(self) -> list[str]:
+        """Every typed ground call whose precondition is satisfiable with the axioms."""
+        calls = []
+        for action in self.actions.values():
+            domains = [self._objects_of(types) for _, types in action.parameters]
+            for args in itertools.product(*domains):
+                call = format_call(action.name, args)
+                terms, _ = lb.pre_terms(self.ground(call), self.closure)
+                if terms:
+                    calls.append(call)
+        return calls
+
+    def labels(self, call: str) -> lb.Labels:
+        """Pre and post labels of a call as literal sets (computed once per call)."""
+        key = normalize_call(call)
+        if key not in self._labels:
+            self._labels[key] = lb.compute(
+                self.ground(key), self.closure, self.propositions, self.static, self._volatile_mask
+            )
+        return self._labels[key]
+
+    def partial_states(self, call: str) -> np.ndarray:
+        """Label matrix of a call: bool [2, 2, N] = (pre | post, pos | neg, proposition)."""
+        out = np.zeros((2, 2, self.num_propositions), dtype=bool)
+        for i, lits in enumerate((self.labels(call).pre, self.labels(call).post)):
+            for lit in lits:
+                if lit >= 0:
+                    out[i, 0, lit] = True
+                else:
+                    out[i, 1, ~lit] = True
+        return out
+
+    def _check_state(self, state: Sequence[bool]) -> np.ndarray:
+        s = np.asarray(state, dtype=bool)
+        if s.shape != (self.num_propositions,):
+            raise ValueError(f"expected a state of shape ({self.num_propositions},), got {s.shape}")
+        return s
+
+    def is_applicable(self, state: Sequence[bool], call: str) -> bool:
+        """Whether the call's precondition holds in a complete state bool [N]."""
+        s = self._check_state(state)
+        action, b = self._action_and_binding(call)
+        return action.precondition is None or logic.evaluate(action.precondition, b, self.grounder, s)
+
+    def apply(self, state: Sequence[bool], call: str) -> np.ndarray:
+        """Successor of a complete state bool [N]: conditions read before, deletes before adds.
+
+        The precondition is not checked (use `is_applicable`); axioms are not applied.
+        """
+        s = self._check_state(state)
+        action, b = self._action_and_binding(call)
+        adds: set[int] = set()
+        deletes: set[int] = set()
+        if action.effect is not None:
+            logic.effect_changes(action.effect, b, self.grounder, s, adds, deletes)
+        out = s.copy()
+        out[list(deletes)] = False
+        out[list(adds)] = True
+        return out
+
+    def satisfies_axioms(self, state: Sequence[bool]) -> bool:
+        return self.violated_axiom(state) is None
+
+    def violated_axiom(self, state: Sequence[bool]) -> str | None:
+        """Which ground axiom a complete state violates (None when it satisfies all)."""
+        clause = self.closure.satisfied_by(self._check_state(state))
+        return None if clause is None else clause.origin
+
+    def holds(self, state: Sequence[bool], formula: str) -> bool:
+        """Truth of a ground PDDL formula, e.g. `(in trophy hand)`, in a complete state."""
+        f = sx.parse_formula(formula, "<formula>")
+        self._check_formula(f, {})
+        return logic.evaluate(f, {}, self.grounder, self._check_state(state))
+
+
+def _effect_literals(e: sx.Effect | None) -> Iterable[sx.Literal]:
+    if e is None:
+        return
+    if isinstance(e, sx.Literal):
+        yield e
+    elif isinstance(e, sx.EffectAnd):
+        for a in e.args:
+            yield from _effect_literals(a)
+    elif isinstance(e, sx.EffectForall | sx.When):
+        yield from _effect_literals(e.body)
+
+
+def _formula_text(f: sx.Formula) -> str:
+    def params(ps: Sequence[sx.Param]) -> str:
+        return " ".join(f"{p.name} - {p.types[0]}" if len(p.types) == 1 else f"{p.name} - (either {' '.join(p.types)})" for p in ps)
+
+    if isinstance(f, sx.Atom):
+        return "(" + " ".join([f.predicate, *(a.text for a in f.args)]) + ")"
+    if isinstance(f, sx.Equals):
+        return f"(= {f.left.text} {f.right.text})"
+    if isinstance(f, sx.Not):
+        return f"(not {_formula_text(f.arg)})"
+    if isinstance(f, sx.And | sx.Or):
+        word = "and" if isinstance(f, sx.And) else "or"
+        return "(" + " ".join([word, *(_formula_text(a) for a in f.args)]) + ")"
+    if isinstance(f, sx.Imply):
+        return f"(imply {_formula_text(f.left)} {_formula_text(f.right)})"
+    word = "forall" if f.universal else "exists"
+    return f"({word} ({params(f.params)}) {_formula_text(f.body)})"
+
+
+def format_call(name: str, args: Sequence[str]) -> str:
+    """`name(a, b)`; a call or proposition without arguments is just `name`."""
+    return f"{name}({', '.join(args)})" if args else name
+
+
+def parse_call(call: str) -> tuple[str, tuple[str, ...]]:
+    """`put-into(a, b)` or `(put-into a b)` -> ('put-into', ('a', 'b'))."""
+    text = call.strip().lower()
+    if text.startswith("("):
+        if not text.endswith(")"):
+            raise PddlError(f"malformed call '{call}': expected '(name arg ...)'", "<call>", 1, 1)
+        parts = text[1:-1].split()
+        if not parts:
+            raise PddlError(f"malformed call '{call}': expected an action name", "<call>", 1, 1)
+        return parts[0], tuple(parts[1:])
+    m = _CALL.match(text)
+    if m is None:
+        raise PddlError(f"malformed call '{call}': expected 'name(arg, ...)'", "<call>", 1, 1)
+    args = tuple(a.strip() for a in m.group(2).split(",")) if m.group(2) is not None else ()
+    if args == ("",):
+        args = ()
+    if any(not a or " " in a for a in args):
+        raise PddlError(f"malformed call '{call}': expected 'name(arg, ...)'", "<call>", 1, 1)
+    return m.group(1), args
+
+
+def normalize_call(call: str) -> str:
+    name, args = parse_call(call)
+    return format_call(name, args)

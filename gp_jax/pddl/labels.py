@@ -1,0 +1,257 @@
+"""Partial-state labels of a ground action (DESIGN.md section 2).
+
+Pre label: DNF of the grounded precondition, each conjunction closed under the
+axioms (a conflict drops it), intersected. Post label: for each pre
+conjunction, `when` conditions are read in the pre state (unknown ones split
+the conjunction into cases), deletes are applied before adds, the effect
+literals are closed under the axioms (ramifications), the frame rule carries
+the pre literals that the effects leave undecided and that do not conflict,
+and the cases are intersected.
+
+The axiom closure is unit propagation over the clauses of the ground axioms:
+it fires an axiom whenever its context is known true and also draws the
+contrapositives (`in(a, b) -> touching(a, b)` with `not touching(a, b)` gives
+`not in(a, b)`). Every literal it adds holds in every state that satisfies the
+axioms and the starting literals, so the labels stay sound.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Sequence
+
+from gp_jax.pddl import logic
+from gp_jax.pddl.logic import Conjunction, Dnf
+from gp_jax.pddl.syntax import PddlError
+
+
+@dataclasses.dataclass(frozen=True)
+class Clause:
+    """One ground axiom clause; `origin` names the axiom and its binding for errors."""
+
+    literals: tuple[int, ...]
+    origin: str
+
+
+class Conflict(Exception):
+    def __init__(self, clause: Clause):
+        self.clause = clause
+        super().__init__(clause.origin)
+
+
+class AxiomClosure:
+    """Unit propagation over ground axiom clauses."""
+
+    def __init__(self, clauses: Sequence[Clause]):
+        self.clauses = tuple(clauses)
+        self._watch: dict[int, list[Clause]] = {}
+        self._units: list[Clause] = []
+        for c in self.clauses:
+            if len(c.literals) == 1:
+                self._units.append(c)
+            for lit in c.literals:
+                # A clause can become unit or conflicting only when one of its
+                # literals is falsified, i.e. when ~lit is assigned.
+                self._watch.setdefault(~lit, []).append(c)
+
+    def close(self, literals: Iterable[int], base: Conjunction | None = None) -> Conjunction:
+        """Closure of `base | literals`; `base` must already be closed.
+
+        Raises `Conflict` (with the clause) when the literals contradict each
+        other or the axioms.
+        """
+        assigned = set(base) if base is not None else set()
+        queue: list[int] = []
+        for lit in literals:
+            if ~lit in assigned:
+                raise Conflict(Clause((lit,), "the literals contradict each other"))
+            if lit not in assigned:
+                assigned.add(lit)
+                queue.append(lit)
+        if base is None:
+            for c in self._units:
+                (lit,) = c.literals
+                if ~lit in assigned:
+                    raise Conflict(c)
+                if lit not in assigned:
+                    assigned.add(lit)
+                    queue.append(lit)
+        watch = self._watch
+        while queue:
+            lit = queue.pop()
+            for c in watch.get(lit, ()):
+                free = None
+                n_free = 0
+                for m in c.literals:
+                    if m in assigned:
+                        break
+                    if ~m not in assigned:
+                        n_free += 1
+                        free = m
+                else:
+                    if n_free == 0:
+                        raise Conflict(c)
+                    if n_free == 1:
+                        assigned.add(free)
+                        queue.append(free)
+        return frozenset(assigned)
+
+    def satisfied_by(self, state: Sequence[bool]) -> Clause | None:
+        """The first clause violated by a complete state, or None."""
+        for c in self.clauses:
+            if not any(bool(state[m]) if m >= 0 else not state[~m] for m in c.literals):
+                return c
+        return None
+
+
+def collapse(dnf: Dnf) -> Conjunction | None:
+    """The literals common to every consistent conjunction (None if there is none).
+
+    The paper's Theorem 1: for a DNF without contradictory conjunctions this is
+    exactly the set of literals true in every satisfying assignment.
+    """
+    terms = [t for t in dnf if logic.is_consistent(t)]
+    if not terms:
+        return None
+    return frozenset.intersection(*terms)
+
+
+@dataclasses.dataclass(frozen=True)
+class GroundAction:
+    """What the label rules need of one ground action."""
+
+    call: str
+    precondition: Dnf
+    effects: list[tuple[Dnf, int]]  # (condition DNF, effect literal)
+
+
+@dataclasses.dataclass(frozen=True)
+class Labels:
+    pre: Conjunction
+    post: Conjunction
+    pre_terms: tuple[Conjunction, ...]  # closed pre conjunctions (the satisfiable cases)
+
+
+def _describe(lits: Iterable[int], names: Sequence[str]) -> str:
+    return ", ".join(
+        names[lit] if lit >= 0 else f"not {names[~lit]}" for lit in sorted(lits, key=logic.prop_of)
+    )
+
+
+def pre_terms(action: GroundAction, closure: AxiomClosure) -> tuple[list[Conjunction], list[Clause]]:
+    """Closed pre conjunctions and the clauses that dropped the others."""
+    closed: list[Conjunction] = []
+    dropped: list[Clause] = []
+    for term in action.precondition:
+        try:
+            closed.append(closure.close(term))
+        except Conflict as c:
+            dropped.append(c.clause)
+    return closed, dropped
+
+
+def compute(
+    action: GroundAction,
+    closure: AxiomClosure,
+    names: Sequence[str],
+    static: Sequence[bool],
+    volatile: Sequence[bool],
+) -> Labels:
+    """Pre and post labels of one ground action as literal sets."""
+    if not action.precondition:
+        raise PddlError(f"the precondition of {action.call} is unsatisfiable")
+    terms, dropped = pre_terms(action, closure)
+    if not terms:
+        raise PddlError(
+            f"every conjunction of the precondition of {action.call} violates the axioms: "
+            + "; ".join(sorted({c.origin for c in dropped}))
+        )
+    pre = frozenset.intersection(*terms)
+
+    groups: dict[frozenset[Conjunction], list[int]] = {}
+    for cond, lit in action.effects:
+        groups.setdefault(frozenset(cond), []).append(lit)
+    conditional = [(list(cond), lits) for cond, lits in groups.items() if cond != {frozenset()}]
+    unconditional = groups.get(frozenset({frozenset()}), [])
+    negations = [logic.dnf_not(cond) for cond, _ in conditional]
+
+    posts: list[Conjunction] = []
+    for term in terms:
+        cases = [term]
+        for (cond, _), neg in zip(conditional, negations, strict=True):
+            split: list[Conjunction] = []
+            for q in cases:
+                if _known(cond, q) is not None:
+                    split.append(q)
+                    continue
+                for extra in cond + neg:
+                    try:
+                        split.append(closure.close(extra - q, base=q))
+                    except Conflict:
+                        pass
+            cases = split
+        for q in cases:
+            effects = list(unconditional)
+            for cond, lits in conditional:
+                if _known(cond, q):
+                    effects.extend(lits)
+            posts.append(_post_case(action.call, q, effects, closure, names, volatile))
+    if not posts:
+        raise PddlError(f"{action.call} has no post state consistent with the axioms")
+    post = frozenset.intersection(*posts)
+
+    # Static propositions cannot change: what is known of them before is known after.
+    shared = {lit for lit in pre | post if static[logic.prop_of(lit)]}
+    clash = [lit for lit in shared if ~lit in shared]
+    if clash:
+        raise PddlError(
+            f"{action.call}: the static literals {_describe(clash, names)} differ between pre and post"
+        )
+    return Labels(pre | shared, post | shared, tuple(terms))
+
+
+def _known(cond: Dnf, q: Conjunction) -> bool | None:
+    """Truth of a condition DNF under the partial state q (None when unknown)."""
+    if any(t <= q for t in cond):
+        return True
+    if all(any(~lit in q for lit in t) for t in cond):
+        return False
+    return None
+
+
+def _post_case(
+    call: str,
+    q: Conjunction,
+    effects: list[int],
+    closure: AxiomClosure,
+    names: Sequence[str],
+    volatile: Sequence[bool],
+) -> Conjunction:
+    # Deletes before adds: a proposition both deleted and added ends up true.
+    added = {lit for lit in effects if lit >= 0}
+    deleted = {~lit for lit in effects if lit < 0}
+    raw = added | {~d for d in deleted if d not in added}
+    try:
+        e = closure.close(raw)
+    except Conflict as c:
+        raise PddlError(
+            f"the effects of {call} ({_describe(raw, names)}) violate {c.clause.origin}"
+        ) from None
+    carried: list[int] = []
+    for lit in q:
+        prop = logic.prop_of(lit)
+        if volatile[prop] or lit in e or ~lit in e:
+            continue
+        try:
+            closure.close([lit], base=e)
+        except Conflict:
+            continue
+        carried.append(lit)
+    try:
+        return closure.close(carried, base=e)
+    except Conflict as c:
+        raise PddlError(
+            f"{call} is under-specified: its effects ({_describe(raw, names)}) with the unchanged "
+            f"literals ({_describe(carried, names)}) violate {c.clause.origin}; "
+            "state what the action does to these propositions in its effect"
+        ) from None

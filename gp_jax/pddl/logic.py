@@ -1,0 +1,226 @@
+"""Grounding, negation normal form and DNF over proposition literals.
+
+A ground literal is an int: proposition index `n` for "n is true" and `~n`
+(= -n - 1) for "n is false", so `~lit` negates and `lit if lit >= 0 else ~lit`
+is the proposition. A DNF is a list of conjunctions, each a frozenset of
+literals; `[]` is false and `[frozenset()]` is true. Every DNF built here has
+its contradictory conjunctions removed and is absorption-reduced (no
+conjunction is a superset of another).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Iterable, Mapping, Sequence
+
+from gp_jax.pddl import syntax as sx
+
+Conjunction = frozenset[int]
+Dnf = list[Conjunction]
+
+TRUE: Dnf = [frozenset()]
+FALSE: Dnf = []
+
+
+def prop_of(lit: int) -> int:
+    return lit if lit >= 0 else ~lit
+
+
+def is_consistent(conj: Iterable[int]) -> bool:
+    s = set(conj)
+    return not any(~lit in s for lit in s)
+
+
+def simplify(terms: Iterable[Conjunction]) -> Dnf:
+    """Deduplicate and drop conjunctions that contain another one (absorption)."""
+    unique = sorted(set(terms), key=len)
+    out: Dnf = []
+    for t in unique:
+        if not any(u <= t for u in out):
+            out.append(t)
+    return out
+
+
+def dnf_or(parts: Iterable[Dnf]) -> Dnf:
+    return simplify(t for p in parts for t in p)
+
+
+def dnf_and(parts: Iterable[Dnf]) -> Dnf:
+    result: Dnf = TRUE
+    for part in parts:
+        result = simplify(
+            a | b for a in result for b in part if not any(~lit in a for lit in b)
+        )
+        if not result:
+            return FALSE
+    return result
+
+
+def dnf_not(dnf: Dnf) -> Dnf:
+    """Negation of a DNF, again as a DNF (De Morgan, then distribute)."""
+    return dnf_and([[frozenset([~lit])] for lit in term] for term in dnf)
+
+
+class Grounder:
+    """Grounds lifted formulas of one `Pddl` against its objects and propositions.
+
+    `prop_index` maps (predicate, args) to the proposition index; a ground atom
+    that is not a proposition (a repeated object, arguments outside the
+    predicate's types) is false. A type name used as a unary predicate tests the
+    object's type.
+    """
+
+    def __init__(
+        self,
+        prop_index: Mapping[tuple[str, tuple[str, ...]], int],
+        objects_of: Callable[[tuple[str, ...]], tuple[str, ...]],
+        is_of_type: Callable[[str, str], bool],
+        type_names: Iterable[str],
+    ):
+        self.prop_index = prop_index
+        self.objects_of = objects_of
+        self.is_of_type = is_of_type
+        self.type_names = frozenset(type_names)
+
+    def bindings(
+        self, params: Sequence[sx.Param], binding: Mapping[str, str]
+    ) -> Iterable[dict[str, str]]:
+        """Every typed assignment of `params`, extending `binding`."""
+        domains = [self.objects_of(p.types) for p in params]
+        for values in itertools.product(*domains):
+            b = dict(binding)
+            b.update(zip((p.name for p in params), values, strict=True))
+            yield b
+
+    @staticmethod
+    def _value(term: sx.Sym, binding: Mapping[str, str]) -> str:
+        return binding[term.text] if term.text.startswith("?") else term.text
+
+    def atom(self, atom: sx.Atom, binding: Mapping[str, str]) -> int | bool:
+        """A ground atom as a positive literal, or a constant bool."""
+        args = tuple(self._value(a, binding) for a in atom.args)
+        key = (atom.predicate, args)
+        if key in self.prop_index:
+            return self.prop_index[key]
+        if atom.predicate in self.type_names and len(args) == 1:
+            return self.is_of_type(args[0], atom.predicate)
+        return False
+
+    def literal(self, f: sx.Formula, binding: Mapping[str, str]) -> int | bool:
+        """A literal formula (atom, =, or their negation) as a literal or constant."""
+        if isinstance(f, sx.Not):
+            value = self.literal(f.arg, binding)
+            return (not value) if isinstance(value, bool) else ~value
+        if isinstance(f, sx.Equals):
+            return self._value(f.left, binding) == self._value(f.right, binding)
+        if isinstance(f, sx.Atom):
+            return self.atom(f, binding)
+        raise f.pos.error("expected a literal: an atom, '(= a b)' or their negation")
+
+    def dnf(self, f: sx.Formula, binding: Mapping[str, str], negated: bool = False) -> Dnf:
+        """DNF of the grounded formula (negation pushed inward on the way)."""
+        if isinstance(f, (sx.Atom, sx.Equals)):
+            value = self.literal(f, binding)
+            if isinstance(value, bool):
+                return TRUE if value != negated else FALSE
+            return [frozenset([~value if negated else value])]
+        if isinstance(f, sx.Not):
+            return self.dnf(f.arg, binding, not negated)
+        if isinstance(f, sx.And | sx.Or):
+            parts = [self.dnf(a, binding, negated) for a in f.args]
+            conjunctive = isinstance(f, sx.And) != negated
+            return dnf_and(parts) if conjunctive else dnf_or(parts)
+        if isinstance(f, sx.Imply):
+            # a -> b  ==  (not a) or b
+            left = self.dnf(f.left, binding, not negated)
+            right = self.dnf(f.right, binding, negated)
+            return dnf_and([left, right]) if negated else dnf_or([left, right])
+        if isinstance(f, sx.Quantified):
+            parts = [self.dnf(f.body, b, negated) for b in self.bindings(f.params, binding)]
+            conjunctive = f.universal != negated
+            return dnf_and(parts) if conjunctive else dnf_or(parts)
+        raise TypeError(f"not a formula: {f!r}")
+
+    def effects(
+        self, e: sx.Effect, binding: Mapping[str, str], condition: Dnf = TRUE
+    ) -> list[tuple[Dnf, int]]:
+        """Ground effect literals with the DNF of the condition under which each applies.
+
+        Effects on atoms that are not propositions are dropped (they can never hold).
+        """
+        if isinstance(e, sx.Literal):
+            value = self.atom(e.atom, binding)
+            if isinstance(value, bool):
+                return []
+            return [(condition, value if e.positive else ~value)]
+        if isinstance(e, sx.EffectAnd):
+            return [x for a in e.args for x in self.effects(a, binding, condition)]
+        if isinstance(e, sx.EffectForall):
+            return [
+                x for b in self.bindings(e.params, binding) for x in self.effects(e.body, b, condition)
+            ]
+        if isinstance(e, sx.When):
+            cond = dnf_and([condition, self.dnf(e.condition, binding)])
+            return self.effects(e.body, binding, cond) if cond else []
+        raise TypeError(f"not an effect: {e!r}")
+
+
+def literals_of(f: sx.Formula) -> list[sx.Formula]:
+    """The literals of a literal or a conjunction of literals (axiom context / implies)."""
+    if isinstance(f, sx.And):
+        return [lit for a in f.args for lit in literals_of(a)]
+    inner = f.arg if isinstance(f, sx.Not) else f
+    if not isinstance(inner, sx.Atom | sx.Equals):
+        raise f.pos.error(
+            "expected a literal or '(and LITERAL ...)' here: axioms take literals only"
+        )
+    return [f]
+
+
+def evaluate(
+    f: sx.Formula, binding: Mapping[str, str], grounder: Grounder, state: Sequence[bool]
+) -> bool:
+    """Truth of a lifted formula in a complete state, by direct recursion (no DNF)."""
+    if isinstance(f, sx.Atom | sx.Equals):
+        value = grounder.literal(f, binding)
+        return value if isinstance(value, bool) else bool(state[value])
+    if isinstance(f, sx.Not):
+        return not evaluate(f.arg, binding, grounder, state)
+    if isinstance(f, sx.And):
+        return all(evaluate(a, binding, grounder, state) for a in f.args)
+    if isinstance(f, sx.Or):
+        return any(evaluate(a, binding, grounder, state) for a in f.args)
+    if isinstance(f, sx.Imply):
+        return not evaluate(f.left, binding, grounder, state) or evaluate(
+            f.right, binding, grounder, state
+        )
+    if isinstance(f, sx.Quantified):
+        values = (evaluate(f.body, b, grounder, state) for b in grounder.bindings(f.params, binding))
+        return all(values) if f.universal else any(values)
+    raise TypeError(f"not a formula: {f!r}")
+
+
+def effect_changes(
+    e: sx.Effect,
+    binding: Mapping[str, str],
+    grounder: Grounder,
+    state: Sequence[bool],
+    adds: set[int],
+    deletes: set[int],
+) -> None:
+    """Collect the adds and deletes of an effect, conditions read in `state`."""
+    if isinstance(e, sx.Literal):
+        value = grounder.atom(e.atom, binding)
+        if not isinstance(value, bool):
+            (adds if e.positive else deletes).add(value)
+    elif isinstance(e, sx.EffectAnd):
+        for a in e.args:
+            effect_changes(a, binding, grounder, state, adds, deletes)
+    elif isinstance(e, sx.EffectForall):
+        for b in grounder.bindings(e.params, binding):
+            effect_changes(e.body, b, grounder, state, adds, deletes)
+    elif isinstance(e, sx.When):
+        if evaluate(e.condition, binding, grounder, state):
+            effect_changes(e.body, binding, grounder, state, adds, deletes)
+    else:
+        raise TypeError(f"not an effect: {e!r}")
