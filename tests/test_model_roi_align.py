@@ -147,7 +147,7 @@ def test_roi_align_caps_adaptive_samples_at_the_bound(features):
     with_fixed = reference_roi_align(features, box, (2, 2), scale, 3, False)
     np.testing.assert_allclose(capped, with_fixed, atol=1e-5)
     np.testing.assert_allclose(
-        np.asarray(roi_align(features, box, 2, scale, -1, False, max_samples=20)), exact, atol=1e-5
+        np.asarray(roi_align(features, box, 2, scale, -1, False, max_samples=24)), exact, atol=1e-5
     )
 
 
