@@ -45,7 +45,9 @@ class Combinations:
             )
         max_arity = max(arities.values(), default=1)
         n_obj = len(pddl.objects)
-        combos = [c for k in range(1, max_arity + 1) for c in itertools.permutations(range(n_obj), k)]
+        combos = [
+            c for k in range(1, max_arity + 1) for c in itertools.permutations(range(n_obj), k)
+        ]
         index = {c: i for i, c in enumerate(combos)}
         table = np.full((len(combos), max_arity), -1, dtype=np.int32)
         for i, c in enumerate(combos):

@@ -76,13 +76,18 @@ class Pddl:
         volatile = tuple(volatile)
         for v in volatile:
             if v not in self._arity:
-                raise PddlError(f"volatile predicate '{v}' is not declared in domain '{domain.name}'")
+                raise PddlError(
+                    f"volatile predicate '{v}' is not declared in domain '{domain.name}'"
+                )
         self.volatile: tuple[str, ...] = volatile
         self._volatile_mask = np.array(
             [p in volatile for p in self._prop_predicate_names], dtype=bool
         )
         changed = {lit.atom.predicate for a in domain.actions for lit in _effect_literals(a.effect)}
-        self.static_predicates: tuple[str, ...] = tuple(p for p in self.predicates if p not in changed)
+        # A volatile predicate changes without actions, so it is never static.
+        self.static_predicates: tuple[str, ...] = tuple(
+            p for p in self.predicates if p not in changed and p not in volatile
+        )
         self.static: np.ndarray = np.array(
             [p in self.static_predicates for p in self._prop_predicate_names], dtype=bool
         )
@@ -127,7 +132,9 @@ class Pddl:
             if t.name == ROOT_TYPE:
                 continue
             if t.name in self._type_pos:
-                raise t.pos.error(f"duplicate type '{t.name}' (first declared at line {self._type_pos[t.name].line})")
+                raise t.pos.error(
+                    f"duplicate type '{t.name}' (first declared at line {self._type_pos[t.name].line})"
+                )
             if len(t.types) != 1:
                 raise t.pos.error(f"type '{t.name}' must have one parent type, not '(either ...)'")
             self._parent[t.name] = t.types[0]
@@ -222,7 +229,9 @@ class Pddl:
         elif term.text not in self._obj_type:
             raise term.pos.error(f"undeclared object '{term.text}'")
 
-    def _check_atom(self, atom: sx.Atom, scope: Mapping[str, tuple[str, ...]], effect: bool) -> None:
+    def _check_atom(
+        self, atom: sx.Atom, scope: Mapping[str, tuple[str, ...]], effect: bool
+    ) -> None:
         if atom.predicate in self._arity:
             arity = self._arity[atom.predicate]
         elif atom.predicate in self._parent and not effect:
@@ -313,7 +322,9 @@ class Pddl:
                         continue
                     clause = body if value is False else (*body, value)
                     if not clause:
-                        raise ax.pos.error(f"{origin} can never be satisfied: its context always holds and its conclusion never does")
+                        raise ax.pos.error(
+                            f"{origin} can never be satisfied: its context always holds and its conclusion never does"
+                        )
                     if logic.is_consistent(clause):
                         clauses.append(lb.Clause(clause, origin))
         self.closure = lb.AxiomClosure(clauses)
@@ -415,7 +426,11 @@ class Pddl:
         key = normalize_call(call)
         if key not in self._ground:
             action, b = self._action_and_binding(call)
-            pre = logic.TRUE if action.precondition is None else self.grounder.dnf(action.precondition, b)
+            pre = (
+                logic.TRUE
+                if action.precondition is None
+                else self.grounder.dnf(action.precondition, b)
+            )
             eff = [] if action.effect is None else self.grounder.effects(action.effect, b)
             self._ground[key] = lb.GroundAction(key, pre, eff)
         return self._ground[key]
@@ -436,9 +451,14 @@ class Pddl:
         """Pre and post labels of a call as literal sets (computed once per call)."""
         key = normalize_call(call)
         if key not in self._labels:
-            self._labels[key] = lb.compute(
-                self.ground(key), self.closure, self.propositions, self.static, self._volatile_mask
-            )
+            ground = self.ground(key)
+            try:
+                self._labels[key] = lb.compute(
+                    ground, self.closure, self.propositions, self.static, self._volatile_mask
+                )
+            except PddlError as e:
+                # Point at the action's definition in the domain file.
+                raise self.actions[parse_call(key)[0]].pos.error(e.message) from None
         return self._labels[key]
 
     def partial_states(self, call: str) -> np.ndarray:
@@ -462,7 +482,9 @@ class Pddl:
         """Whether the call's precondition holds in a complete state bool [N]."""
         s = self._check_state(state)
         action, b = self._action_and_binding(call)
-        return action.precondition is None or logic.evaluate(action.precondition, b, self.grounder, s)
+        return action.precondition is None or logic.evaluate(
+            action.precondition, b, self.grounder, s
+        )
 
     def apply(self, state: Sequence[bool], call: str) -> np.ndarray:
         """Successor of a complete state bool [N]: conditions read before, deletes before adds.
@@ -509,7 +531,12 @@ def _effect_literals(e: sx.Effect | None) -> Iterable[sx.Literal]:
 
 def _formula_text(f: sx.Formula) -> str:
     def params(ps: Sequence[sx.Param]) -> str:
-        return " ".join(f"{p.name} - {p.types[0]}" if len(p.types) == 1 else f"{p.name} - (either {' '.join(p.types)})" for p in ps)
+        return " ".join(
+            f"{p.name} - {p.types[0]}"
+            if len(p.types) == 1
+            else f"{p.name} - (either {' '.join(p.types)})"
+            for p in ps
+        )
 
     if isinstance(f, sx.Atom):
         return "(" + " ".join([f.predicate, *(a.text for a in f.args)]) + ")"

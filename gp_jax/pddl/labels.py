@@ -138,7 +138,9 @@ def _describe(lits: Iterable[int], names: Sequence[str]) -> str:
     )
 
 
-def pre_terms(action: GroundAction, closure: AxiomClosure) -> tuple[list[Conjunction], list[Clause]]:
+def pre_terms(
+    action: GroundAction, closure: AxiomClosure
+) -> tuple[list[Conjunction], list[Clause]]:
     """Closed pre conjunctions and the clauses that dropped the others."""
     closed: list[Conjunction] = []
     dropped: list[Clause] = []
@@ -205,7 +207,9 @@ def compute(
     clash = [lit for lit in shared if ~lit in shared]
     if clash:
         raise PddlError(
-            f"{action.call}: the static literals {_describe(clash, names)} differ between pre and post"
+            f"{action.call} changes the static propositions {_describe(clash, names)} through "
+            "the axioms: no action effect mentions them, so they cannot change; add them to an "
+            "effect or fix the axioms"
         )
     return Labels(pre | shared, post | shared, tuple(terms))
 

@@ -48,9 +48,7 @@ def dnf_or(parts: Iterable[Dnf]) -> Dnf:
 def dnf_and(parts: Iterable[Dnf]) -> Dnf:
     result: Dnf = TRUE
     for part in parts:
-        result = simplify(
-            a | b for a in result for b in part if not any(~lit in a for lit in b)
-        )
+        result = simplify(a | b for a in result for b in part if not any(~lit in a for lit in b))
         if not result:
             return FALSE
     return result
@@ -58,7 +56,7 @@ def dnf_and(parts: Iterable[Dnf]) -> Dnf:
 
 def dnf_not(dnf: Dnf) -> Dnf:
     """Negation of a DNF, again as a DNF (De Morgan, then distribute)."""
-    return dnf_and([[frozenset([~lit])] for lit in term] for term in dnf)
+    return dnf_and([frozenset([~lit]) for lit in term] for term in dnf)
 
 
 class Grounder:
@@ -157,7 +155,9 @@ class Grounder:
             return [x for a in e.args for x in self.effects(a, binding, condition)]
         if isinstance(e, sx.EffectForall):
             return [
-                x for b in self.bindings(e.params, binding) for x in self.effects(e.body, b, condition)
+                x
+                for b in self.bindings(e.params, binding)
+                for x in self.effects(e.body, b, condition)
             ]
         if isinstance(e, sx.When):
             cond = dnf_and([condition, self.dnf(e.condition, binding)])
@@ -195,7 +195,9 @@ def evaluate(
             f.right, binding, grounder, state
         )
     if isinstance(f, sx.Quantified):
-        values = (evaluate(f.body, b, grounder, state) for b in grounder.bindings(f.params, binding))
+        values = (
+            evaluate(f.body, b, grounder, state) for b in grounder.bindings(f.params, binding)
+        )
         return all(values) if f.universal else any(values)
     raise TypeError(f"not a formula: {f!r}")
 

@@ -81,6 +81,8 @@ class List:
 
 SExpr = Sym | List
 
+MAX_DEPTH = 200  # far beyond real domains; keeps the recursive reader within Python's stack
+
 _GRAMMAR = r"""
 start: _sexpr*
 _sexpr: list | SYMBOL
@@ -111,6 +113,8 @@ def _check_parens(text: str, file: str) -> None:
             in_comment = True
         elif ch == "(":
             opened.append((line, col))
+            if len(opened) > MAX_DEPTH:
+                raise PddlError(f"lists nested deeper than {MAX_DEPTH} levels", file, line, col)
         elif ch == ")":
             if not opened:
                 raise PddlError("unexpected ')': no '(' is open here", file, line, col)
@@ -121,7 +125,9 @@ def _check_parens(text: str, file: str) -> None:
             col += 1
     if opened:
         line, col = opened[-1]
-        raise PddlError("'(' is never closed: expected ')' before the end of the text", file, line, col)
+        raise PddlError(
+            "'(' is never closed: expected ')' before the end of the text", file, line, col
+        )
 
 
 def parse_sexprs(text: str, file: str = "<string>") -> tuple[SExpr, ...]:
@@ -425,14 +431,18 @@ def effect(x: SExpr) -> Effect:
     return Literal(_atom(lst), True, lst.pos)
 
 
-def _keyword_args(items: tuple[SExpr, ...], allowed: tuple[str, ...], where: str) -> dict[str, SExpr]:
+def _keyword_args(
+    items: tuple[SExpr, ...], allowed: tuple[str, ...], where: str
+) -> dict[str, SExpr]:
     """`:key value :key value` pairs; each key at most once, from `allowed`."""
     out: dict[str, SExpr] = {}
     i = 0
     while i < len(items):
         key = _expect_sym(items[i], f"a keyword ({', '.join(allowed)}) in {where}")
         if key.text not in allowed:
-            raise key.pos.error(f"expected one of {', '.join(allowed)} in {where}, found '{key.text}'")
+            raise key.pos.error(
+                f"expected one of {', '.join(allowed)} in {where}, found '{key.text}'"
+            )
         if key.text in out:
             raise key.pos.error(f"duplicate '{key.text}' in {where}")
         if i + 1 >= len(items):
@@ -502,7 +512,9 @@ def parse_domain(text: str, file: str = "<string>") -> DomainDef:
             )
             params = ()
             if ":parameters" in kw:
-                params = _typed_list(_expect_list(kw[":parameters"], "a parameter list").items, True)
+                params = _typed_list(
+                    _expect_list(kw[":parameters"], "a parameter list").items, True
+                )
             pre = formula(kw[":precondition"]) if ":precondition" in kw else None
             eff = effect(kw[":effect"]) if ":effect" in kw else None
             actions.append(ActionDef(aname.text, params, pre, eff, sec.pos))

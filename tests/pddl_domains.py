@@ -1,0 +1,113 @@
+"""Small PDDL domains written for the label tests (brute force must stay cheap: N <= 12)."""
+
+SWITCHES_DOMAIN = """
+; forall / exists / when / imply / or / =, no axioms, untyped
+(define (domain switches)
+  (:requirements :strips :negative-preconditions :disjunctive-preconditions
+                 :quantified-preconditions :conditional-effects :equality)
+  (:predicates (on ?x) (lit ?x) (wired ?x ?y))
+  (:action toggle
+    :parameters (?x)
+    :precondition (or (on ?x) (exists (?y) (wired ?y ?x)))
+    :effect (and (when (on ?x) (not (on ?x)))
+                 (when (not (on ?x)) (on ?x))
+                 (forall (?y) (when (wired ?x ?y) (lit ?y)))))
+  (:action reset
+    :parameters ()
+    :precondition (forall (?x) (imply (lit ?x) (on ?x)))
+    :effect (forall (?x) (and (not (lit ?x)) (not (on ?x)))))
+  (:action wire
+    :parameters (?x ?y)
+    :precondition (and (not (= ?x ?y)) (not (wired ?x ?y)) (not (wired ?y ?x)))
+    :effect (and (wired ?x ?y) (when (lit ?x) (and (lit ?y) (not (on ?y)))))))
+"""
+
+SWITCHES_PROBLEM = """
+(define (problem three) (:domain switches) (:objects a b c) (:init (on a)) (:goal (lit c)))
+"""
+
+KITCHEN_DOMAIN = """
+; state-constraint axioms; every effect keeps a state that satisfies them
+(define (domain kitchen)
+  (:requirements :strips :typing :negative-preconditions :disjunctive-preconditions
+                 :quantified-preconditions :conditional-effects :equality :domain-axioms)
+  (:types sth - object box - sth)
+  (:constants hand - object)
+  (:predicates (in ?x - sth ?y - object) (touching ?x - object ?y - object)
+               (open ?c - box) (closed ?c - box))
+  (:action pick
+    :parameters (?x - sth)
+    :precondition (and (not (in ?x hand)) (forall (?y - sth) (not (in ?y hand)))
+                       (forall (?c - box) (imply (in ?x ?c) (open ?c))))
+    :effect (and (in ?x hand) (touching ?x hand) (touching hand ?x)
+                 (forall (?y - sth) (not (in ?x ?y)))))
+  (:action place
+    :parameters (?x - sth ?c - box)
+    :precondition (and (in ?x hand) (open ?c) (not (= ?x ?c)))
+    :effect (and (not (in ?x hand)) (in ?x ?c) (touching ?x ?c) (touching ?c ?x)
+                 (not (touching ?x hand)) (not (touching hand ?x))))
+  (:action open
+    :parameters (?c - box)
+    :precondition (closed ?c)
+    :effect (and (not (closed ?c)) (open ?c)))
+  (:action close
+    :parameters (?c - box)
+    :precondition (and (open ?c) (forall (?x - sth) (not (in ?x ?c))))
+    :effect (and (closed ?c) (not (open ?c))))
+  (:action touch
+    :parameters (?x - object ?y - object)
+    :precondition (not (= ?x ?y))
+    :effect (and (touching ?x ?y) (touching ?y ?x)))
+  (:axiom :vars (?x - sth ?y - object)
+          :context (in ?x ?y)
+          :implies (and (touching ?x ?y) (touching ?y ?x)))
+  (:axiom :vars (?x ?y - object) :context (touching ?x ?y) :implies (touching ?y ?x))
+  (:axiom :vars (?c - box) :context (open ?c) :implies (not (closed ?c)))
+  (:axiom :vars (?c - box) :context (not (open ?c)) :implies (closed ?c))
+  (:axiom :vars (?x - sth ?y ?z - object)
+          :context (and (in ?x ?y) (not (= ?y ?z)))
+          :implies (not (in ?x ?z))))
+"""
+
+KITCHEN_PROBLEM = """
+(define (problem two) (:domain kitchen) (:objects a - sth b - box) (:init (closed b)))
+"""
+
+SHOP_DOMAIN = """
+; a type hierarchy, either types, a constant, a type name used as a predicate
+(define (domain shop)
+  (:requirements :strips :typing :negative-preconditions :conditional-effects
+                 :quantified-preconditions)
+  (:types item tool - object fruit - item)
+  (:constants knife - tool)
+  (:predicates (held ?x - (either item tool)) (cut ?f - fruit) (clean ?t - tool)
+               (ontable ?x - item))
+  (:action grab
+    :parameters (?x - (either item tool))
+    :precondition (and (not (held ?x)) (forall (?y - object) (not (held ?y))))
+    :effect (and (held ?x) (when (item ?x) (not (ontable ?x)))))
+  (:action slice
+    :parameters (?f - fruit)
+    :precondition (and (held knife) (clean knife) (ontable ?f))
+    :effect (and (cut ?f) (not (clean knife))))
+  (:action wash
+    :parameters (?t - tool)
+    :precondition (held ?t)
+    :effect (clean ?t))
+  (:action drop
+    :parameters (?x - item)
+    :precondition (held ?x)
+    :effect (and (not (held ?x)) (ontable ?x))))
+"""
+
+SHOP_PROBLEM = """
+(define (problem one) (:domain shop) (:objects apple - fruit box - item) (:init (clean knife)))
+"""
+
+KITCHEN = (KITCHEN_DOMAIN, KITCHEN_PROBLEM)
+
+ALL = {
+    "switches": (SWITCHES_DOMAIN, SWITCHES_PROBLEM),
+    "kitchen": (KITCHEN_DOMAIN, KITCHEN_PROBLEM),
+    "shop": (SHOP_DOMAIN, SHOP_PROBLEM),
+}
