@@ -1,0 +1,25 @@
+"""Gridworld: the paper's synthetic environment (Migimatsu & Bohg 2022, Sec. V-A).
+
+An agent in two rooms joined by a lockable door, a lockable chest in one room,
+a key for each lock and a trophy. `domain.pddl` and `problem.pddl` beside this
+file define it; `sampler` draws consistent (pre, post) state pairs of random
+ground actions; `render` draws a state as an image with one box per object.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gp_jax.pddl import Pddl
+
+HERE = Path(__file__).resolve().parent
+DOMAIN_PATH = HERE / "domain.pddl"
+PROBLEM_PATH = HERE / "problem.pddl"
+
+
+def load_pddl() -> Pddl:
+    """The Gridworld domain and problem, parsed and grounded."""
+    return Pddl.load(DOMAIN_PATH, PROBLEM_PATH)
+
+
+__all__ = ["DOMAIN_PATH", "PROBLEM_PATH", "load_pddl"]
