@@ -17,6 +17,7 @@ axioms and the starting literals, so the labels stay sound.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Iterable, Sequence
 
@@ -187,10 +188,8 @@ def compute(
                     split.append(q)
                     continue
                 for extra in cond + neg:
-                    try:
+                    with contextlib.suppress(Conflict):
                         split.append(closure.close(extra - q, base=q))
-                    except Conflict:
-                        pass
             cases = split
         for q in cases:
             effects = list(unconditional)
