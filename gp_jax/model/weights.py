@@ -97,6 +97,11 @@ def _torch_key(collection: str, path: tuple[str, ...]) -> str:
     return ".".join((*path[:-1], leaves[path[-1]]))
 
 
+def _shape(x: Any) -> tuple[int, ...]:
+    # Works for arrays and for jax.ShapeDtypeStruct (variables from jax.eval_shape).
+    return tuple(x.shape) if hasattr(x, "shape") else tuple(np.shape(x))
+
+
 def _to_flax(key: str, value: np.ndarray, leaf: str) -> np.ndarray:
     if leaf == "kernel":
         if value.ndim != 4:
@@ -140,15 +145,16 @@ def torchvision_to_flax(
             key = _torch_key(collection, rel)
             if key not in state:
                 problems.append(
-                    f"missing key {key} (for {collection}/{'/'.join(path)}, shape {tuple(np.shape(current))})"
+                    f"missing key {key} (for {collection}/{'/'.join(path)}, shape {_shape(current)})"
                 )
                 continue
             used.add(key)
             value = _to_flax(key, np.asarray(state[key]), rel[-1])
-            if value.shape != tuple(np.shape(current)):
+            if value.shape != _shape(current):
+                layout = f" (-> {value.shape} in Flax layout)" if rel[-1] == "kernel" else ""
                 problems.append(
-                    f"shape mismatch for {key}: file has {tuple(np.shape(state[key]))}"
-                    f" (-> {value.shape} in Flax layout), model expects {tuple(np.shape(current))}"
+                    f"shape mismatch for {key}: file has {tuple(np.shape(state[key]))}{layout}, "
+                    f"model expects {_shape(current)}"
                 )
                 continue
             flat[path] = np.asarray(value, dtype=np.float32)
