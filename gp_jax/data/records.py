@@ -318,7 +318,12 @@ def finalize(
             lengths.append(c)
             nbytes += p.stat().st_size
         counts[split] = sum(lengths)
-        split_infos.append(tfds.core.SplitInfo(name=split, shard_lengths=lengths, num_bytes=nbytes))
+        if lengths:  # tfds wants files for every split it lists; empty splits live in metadata
+            split_infos.append(
+                tfds.core.SplitInfo(name=split, shard_lengths=lengths, num_bytes=nbytes)
+            )
+    if not split_infos:
+        raise RecordError(f"{out}: every shard is empty; nothing to finalize")
     meta = _jsonable(dict(metadata))
     meta.setdefault("num_propositions", feature_sizes(features)[0])
     meta.setdefault("num_objects", feature_sizes(features)[1])
@@ -397,6 +402,10 @@ class SplitSource(Sequence):
         if not (path / "dataset_info.json").is_file():
             raise RecordError(f"{path}: no dataset_info.json; run records.finalize first")
         builder = tfds.builder_from_directory(self.data_dir)
+        if self.split not in builder.info.splits and read_metadata(path).get(
+            "split_sizes", {}
+        ).get(self.split) == 0:
+            return 0  # an empty split (tfds cannot describe a split without files)
         if self.split not in builder.info.splits:
             raise RecordError(
                 f"{path}: no split {self.split!r}; splits are {sorted(builder.info.splits)}"

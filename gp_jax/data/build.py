@@ -1,0 +1,544 @@
+"""Build compact sharded records from raw SSv2 videos and Something-Else boxes.
+
+Flow: label files -> one entry per listed video -> ground action call through the
+domain's template table -> boxes -> keyframes chosen from box-decidable literals
+(`gp_jax.data.keyframes`) -> decode only the frames needed (PyAV) -> JPEG -> ArrayRecord
+shards (`gp_jax.data.records`), one shard per fixed chunk of candidate videos.
+
+Every listed video (and every boxed video that no label file lists) ends in exactly one
+place of `build_report.json`: `written[split]` or `skipped[reason]`. Reasons:
+
+    test_split_unlabelled   official test split (no labels, no boxes)
+    unknown_template        template not in the labels file
+    excluded_template       the domain's template table does not model it
+    no_boxes                no Something-Else boxes
+    not_in_labels           boxes for a video no label file lists
+    missing_file            no <id>.webm
+    corrupt_video           PyAV cannot decode it, or it ends before its announced length
+    no_usable_keyframes     no pre and post frame consistent with the box literals
+    over_limit              left out by --limit
+
+Resuming: the candidates of each split are cut into fixed chunks of `videos_per_shard`; a
+chunk is done when its shard and its summary (`parts/<split>-<index>.json`, written after
+the shard) exist. A resumed build redoes only unfinished chunks; the configuration is stored
+in `build_config.json` and must match.
+
+Splits as in the paper: test = the official validation split; train and val from the
+official train split, `val_fraction` (15%) of its candidates to val by a seeded permutation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gp_jax.data import keyframes as kf
+from gp_jax.data import records, ssv2
+from gp_jax.data.images import clip_boxes, encode_jpeg
+from gp_jax.data.video import VideoError, read_frames
+
+REPORT_FILE = "build_report.json"
+CONFIG_FILE = "build_config.json"
+SPLITS = ("train", "val", "test")
+REASONS = (
+    "test_split_unlabelled",
+    "unknown_template",
+    "excluded_template",
+    "no_boxes",
+    "not_in_labels",
+    "missing_file",
+    "corrupt_video",
+    "no_usable_keyframes",
+    "over_limit",
+)
+
+
+class BuildError(RuntimeError):
+    """The build cannot go on (bad input, or a resume that does not match)."""
+
+
+@dataclasses.dataclass
+class Domain:
+    """What the build needs of an environment: its Pddl and its template table.
+
+    Attributes:
+      pddl: a `gp_jax.pddl.Pddl` (objects, propositions, predicates, partial_states, hash).
+      call_for: SSv2 record dict (id, label, template, placeholders) -> ground action call,
+        or None when the template is not modelled.
+      name: a short name stored in the metadata.
+      categories: Something-Else standard_category -> object name.
+      visible_predicate, touching_predicate: the predicates boxes can decide.
+    """
+
+    pddl: Any
+    call_for: Callable[[Mapping[str, Any]], str | None]
+    name: str = "custom"
+    categories: Mapping[str, str] = dataclasses.field(
+        default_factory=lambda: dict(ssv2.DEFAULT_CATEGORIES)
+    )
+    visible_predicate: str = "visible"
+    touching_predicate: str = "touching"
+
+    @property
+    def hash(self) -> str:
+        h = getattr(self.pddl, "hash", None)
+        if h:
+            return str(h)
+        text = "\n".join(self.pddl.propositions)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def twentybn_domain() -> Domain:
+    """The 20BN domain and template table of `gp_jax.envs.twentybn`."""
+    try:
+        from gp_jax.envs import twentybn
+        from gp_jax.envs.twentybn import templates
+    except ImportError as e:
+        raise BuildError(f"the 20BN domain (gp_jax.envs.twentybn) is not available: {e}") from e
+    load = getattr(twentybn, "load_pddl", None) or getattr(templates, "load_pddl", None)
+    if load is None or not hasattr(templates, "call_for"):
+        raise BuildError("gp_jax.envs.twentybn lacks load_pddl() or templates.call_for()")
+    return Domain(pddl=load(), call_for=templates.call_for, name="twentybn")
+
+
+@dataclasses.dataclass(frozen=True)
+class BuildConfig:
+    """Settings of a build (all but `workers`, `limit`-free parts are checked on resume)."""
+
+    frames_per_phase: int = 4  # K
+    jpeg_quality: int = 90
+    val_fraction: float = 0.15
+    split_seed: int = 0
+    videos_per_shard: int = 256
+    workers: int = 1
+    limit: int | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class _Task:
+    """Everything a worker needs to process one video (picklable, no Pddl)."""
+
+    id: str
+    split: str
+    shard: int
+    path: str
+    call: str
+    action_id: int
+    objects: tuple[str, ...]
+    labels: np.ndarray  # bool [2, 2, N]
+    lits: tuple[kf.BoxLiterals, kf.BoxLiterals]
+    boxes: ssv2.VideoBoxes
+    k: int
+    quality: int
+
+
+@dataclasses.dataclass
+class _Result:
+    id: str
+    split: str
+    shard: int
+    example: dict | None
+    reason: str | None = None
+    detail: str = ""
+    decode_s: float = 0.0
+    encode_s: float = 0.0
+    total_s: float = 0.0
+
+
+def _select(task: _Task, vb: ssv2.VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None:
+    pre_ok = kf.consistent_frames(task.lits[0], vb.boxes, vb.present)
+    post_ok = kf.consistent_frames(task.lits[1], vb.boxes, vb.present)
+    return kf.select_keyframes(pre_ok, post_ok, task.k)
+
+
+def process_video(task: _Task) -> _Result:
+    """Keyframes of one video -> a record example, or a skip reason."""
+    t0 = time.perf_counter()
+    res = _Result(task.id, task.split, task.shard, None)
+    vb = task.boxes
+    sel = _select(task, vb)
+    frames: dict[int, np.ndarray] = {}
+    if sel is not None:
+        for _attempt in range(2):
+            wanted = vb.frames[np.concatenate(sel)]
+            td = time.perf_counter()
+            try:
+                frames, n = read_frames(task.path, wanted.tolist())
+            except VideoError as e:
+                res.decode_s += time.perf_counter() - td
+                res.reason, res.detail = "corrupt_video", str(e)
+                res.total_s = time.perf_counter() - t0
+                return res
+            res.decode_s += time.perf_counter() - td
+            if len(frames) == len(set(wanted.tolist())):
+                break
+            # boxes for frames past the end of an intact video: drop them and choose again
+            keep = vb.frames < n
+            vb = ssv2.VideoBoxes(vb.frames[keep], vb.boxes[keep], vb.present[keep])
+            sel = _select(task, vb)
+            if sel is None:
+                break
+    if sel is None:
+        res.reason = "no_usable_keyframes"
+        res.detail = "no pre and post frame consistent with the box literals"
+        res.total_s = time.perf_counter() - t0
+        return res
+    te = time.perf_counter()
+    ex: dict[str, Any] = {
+        "id": task.id,
+        "action": task.call,
+        "action_id": task.action_id,
+        "objects": list(task.objects),
+        "labels": task.labels,
+    }
+    for phase, pos in zip(("pre", "post"), sel, strict=True):
+        imgs = [frames[int(t)] for t in vb.frames[pos]]
+        h, w = imgs[0].shape[:2]
+        ex[f"{phase}_frames"] = [encode_jpeg(im, task.quality) for im in imgs]
+        present = vb.present[pos]
+        boxes = np.where(present[..., None], clip_boxes(vb.boxes[pos], w, h), 0.0)
+        ex[f"{phase}_boxes"] = boxes.astype(np.float32)
+        ex[f"{phase}_present"] = present
+    res.encode_s = time.perf_counter() - te
+    res.example = ex
+    res.total_s = time.perf_counter() - t0
+    return res
+
+
+@dataclasses.dataclass
+class _Plan:
+    """What happens to every video before any decoding."""
+
+    skipped: dict[str, list[str]]
+    details: dict[str, str]
+    chunks: dict[str, list[list[_Task]]]  # split -> chunk -> tasks
+
+
+def _sorted_ids(ids: Iterable[str]) -> list[str]:
+    return sorted(ids, key=lambda s: (len(s), s))  # numeric order for digit ids
+
+
+def plan_build(
+    labels: ssv2.Ssv2Labels,
+    box_paths: Sequence[str | os.PathLike],
+    videos_dir: Path,
+    domain: Domain,
+    config: BuildConfig,
+) -> _Plan:
+    """Classifies every video, assigns splits and chunks; labels computed once per call."""
+    p = domain.pddl
+    objects = tuple(p.objects)
+    skipped: dict[str, list[str]] = {r: [] for r in REASONS}
+    details: dict[str, str] = {}
+    listed: set[str] = set()
+    cands: dict[str, tuple[ssv2.VideoEntry, str, int]] = {}  # id -> (entry, call, class id)
+    for split in ("train", "validation", "test"):
+        for e in labels.entries.get(split, []):
+            if e.id in listed:
+                continue  # listed twice: the first listing counts
+            listed.add(e.id)
+            if split == "test":
+                skipped["test_split_unlabelled"].append(e.id)
+                continue
+            cid = labels.class_id(e.template or "")
+            if cid is None:
+                skipped["unknown_template"].append(e.id)
+                details[e.id] = f"template {e.template!r} is not in {labels.files['labels']}"
+                continue
+            try:
+                call = domain.call_for(e.record())
+            except Exception as err:  # a table error: say which video triggers it
+                raise BuildError(
+                    f"call_for failed on video {e.id} ({e.template!r}): {err}"
+                ) from err
+            if call is None:
+                skipped["excluded_template"].append(e.id)
+                continue
+            cands[e.id] = (e, call, cid)
+    seen: set[str] = set()
+    boxes = ssv2.read_boxes(box_paths, objects, domain.categories, keep=set(cands), seen=seen)
+    skipped["not_in_labels"] = _sorted_ids(seen - listed)
+    ready: dict[str, list[str]] = {"train": [], "validation": []}
+    for vid, (e, _call, _cid) in cands.items():
+        if vid not in boxes or boxes[vid].frames.size == 0:
+            skipped["no_boxes"].append(vid)
+        elif not (videos_dir / f"{vid}.webm").is_file():
+            skipped["missing_file"].append(vid)
+            details[vid] = f"{videos_dir / (vid + '.webm')} does not exist"
+        else:
+            ready[e.split].append(vid)
+    train_ids = _sorted_ids(ready["train"])
+    perm = np.random.default_rng(config.split_seed).permutation(len(train_ids))
+    n_val = int(round(config.val_fraction * len(train_ids)))
+    val_set = {train_ids[i] for i in perm[:n_val]}
+    split_ids = {
+        "train": [v for v in train_ids if v not in val_set],
+        "val": [v for v in train_ids if v in val_set],
+        "test": _sorted_ids(ready["validation"]),
+    }
+    if config.limit is not None:
+        budget = config.limit
+        for s in SPLITS:
+            take = split_ids[s][: max(budget, 0)]
+            skipped["over_limit"].extend(split_ids[s][len(take) :])
+            split_ids[s] = take
+            budget -= len(take)
+    # labels and box literals once per action call
+    per_call: dict[str, tuple[np.ndarray, tuple[kf.BoxLiterals, kf.BoxLiterals]]] = {}
+    chunks: dict[str, list[list[_Task]]] = {}
+    for s in SPLITS:
+        tasks = []
+        for i, vid in enumerate(split_ids[s]):
+            e, call, cid = cands[vid]
+            if call not in per_call:
+                lab = np.asarray(p.partial_states(call), bool)
+                lits = tuple(
+                    kf.box_literals(
+                        p.propositions, lab[j], objects,
+                        domain.visible_predicate, domain.touching_predicate,
+                    )
+                    for j in (0, 1)
+                )  # fmt: skip
+                per_call[call] = (lab, lits)
+            lab, lits = per_call[call]
+            tasks.append(
+                _Task(
+                    vid, s, i // config.videos_per_shard, str(videos_dir / f"{vid}.webm"), call,
+                    cid, objects, lab, lits, boxes[vid], config.frames_per_phase,
+                    config.jpeg_quality,
+                )
+            )  # fmt: skip
+        n = config.videos_per_shard
+        chunks[s] = [tasks[j : j + n] for j in range(0, len(tasks), n)]
+    for r in skipped:
+        skipped[r] = _sorted_ids(skipped[r])
+    return _Plan(skipped, details, chunks)
+
+
+def _summary_path(out: Path, split: str, index: int) -> Path:
+    return records.part_path(out, split, index).with_suffix(".json")
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=1, sort_keys=True)
+    os.replace(tmp, path)
+
+
+def _fingerprint(plan: _Plan, domain: Domain, config: BuildConfig) -> dict[str, Any]:
+    chunk_ids = {s: [[t.id for t in c] for c in cs] for s, cs in plan.chunks.items()}
+    digest = hashlib.sha256(json.dumps(chunk_ids, sort_keys=True).encode()).hexdigest()
+    return {
+        "domain_hash": domain.hash,
+        "frames_per_phase": config.frames_per_phase,
+        "jpeg_quality": config.jpeg_quality,
+        "val_fraction": config.val_fraction,
+        "split_seed": config.split_seed,
+        "videos_per_shard": config.videos_per_shard,
+        "limit": config.limit,
+        "chunks_sha256": digest,
+    }
+
+
+def build(
+    labels_dir: str | os.PathLike,
+    videos_dir: str | os.PathLike,
+    box_paths: Sequence[str | os.PathLike],
+    out: str | os.PathLike,
+    domain: Domain,
+    config: BuildConfig = BuildConfig(),
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Runs the build and returns the report (also written to `out/build_report.json`)."""
+    t_start = time.perf_counter()
+    out = Path(out)
+    videos_dir = Path(videos_dir)
+    labels = ssv2.read_labels(labels_dir)
+    plan = plan_build(labels, box_paths, videos_dir, domain, config)
+    fp = _fingerprint(plan, domain, config)
+    cfg_path = out / CONFIG_FILE
+    if cfg_path.exists() or (out / records.PARTS_DIR).exists():
+        if not resume:
+            raise BuildError(
+                f"{out} already holds a build; pass --resume to continue it or remove the folder"
+            )
+        if cfg_path.exists():
+            old = json.loads(cfg_path.read_text())
+            diff = {k: (old.get(k), v) for k, v in fp.items() if old.get(k) != v}
+            if diff:
+                raise BuildError(
+                    f"{cfg_path}: the build to resume was made with other settings or inputs: "
+                    + ", ".join(f"{k} was {a!r}, now {b!r}" for k, (a, b) in diff.items())
+                )
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(cfg_path, fp)
+    n, o = len(domain.pddl.propositions), len(domain.pddl.objects)
+    feats = records.features(num_propositions=n, num_objects=o)
+
+    written: dict[str, list[str]] = {s: [] for s in SPLITS}
+    skipped = {r: list(v) for r, v in plan.skipped.items()}
+    details = dict(plan.details)
+    pending: list[tuple[str, int, list[_Task]]] = []
+    for s, cs in plan.chunks.items():
+        for i, chunk in enumerate(cs):
+            summary = _summary_path(out, s, i)
+            if summary.is_file() and records.part_path(out, s, i).is_file():
+                done = json.loads(summary.read_text())
+                written[s].extend(done["written"])
+                for r, ids in done["skipped"].items():
+                    skipped[r].extend(ids)
+                details.update(done.get("details", {}))
+            else:
+                pending.append((s, i, chunk))
+        # shards beyond this plan's chunks (none unless the inputs changed): remove
+        for idx, path in records.list_parts(out).get(s, []):
+            if idx >= len(cs):
+                path.unlink()
+                _summary_path(out, s, idx).unlink(missing_ok=True)
+    timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
+    num_pending = sum(len(c) for _, _, c in pending)
+    t_process = time.perf_counter()
+    for res_chunk, (s, i, _chunk) in zip(
+        _run(pending, config.workers, num_pending, progress), pending, strict=True
+    ):
+        exs, chunk_skips, chunk_details = [], {}, {}
+        for r in res_chunk:
+            timing["decode_s"] += r.decode_s
+            timing["encode_s"] += r.encode_s
+            timing["video_s"] += r.total_s
+            if r.example is not None:
+                exs.append(r.example)
+            else:
+                chunk_skips.setdefault(r.reason, []).append(r.id)
+                if r.detail:
+                    chunk_details[r.id] = r.detail
+        tw = time.perf_counter()
+        records.write_shard(out, s, i, exs, feats)
+        ids = [e["id"] for e in exs]
+        _write_json(
+            _summary_path(out, s, i),
+            {"written": ids, "skipped": chunk_skips, "details": chunk_details},
+        )
+        timing["write_s"] += time.perf_counter() - tw
+        written[s].extend(ids)
+        for r, v in chunk_skips.items():
+            skipped[r].extend(v)
+        details.update(chunk_details)
+    process_s = time.perf_counter() - t_process
+    # a split without candidates still gets an (empty) shard, so every split is readable
+    for s in SPLITS:
+        if not plan.chunks[s] and not records.part_path(out, s, 0).exists():
+            records.write_shard(out, s, 0, [], feats)
+    p = domain.pddl
+    metadata = {
+        "source": "ssv2+something-else",
+        "domain": domain.name,
+        "domain_hash": domain.hash,
+        "propositions": list(p.propositions),
+        "objects": list(p.objects),
+        "predicates": list(p.predicates),
+        "static": np.asarray(p.static, bool).tolist(),
+        "frames_per_phase": config.frames_per_phase,
+        "jpeg_quality": config.jpeg_quality,
+        "val_fraction": config.val_fraction,
+        "split_seed": config.split_seed,
+    }
+    if any(written.values()):
+        counts_by_split = records.finalize(out, feats, metadata)
+    else:  # nothing to read: no tfds metadata, the report says why
+        counts_by_split = {s: 0 for s in SPLITS}
+    for s in SPLITS:
+        written[s] = _sorted_ids(written[s])
+    skipped = {r: _sorted_ids(v) for r, v in skipped.items()}
+    bytes_written = sum(
+        path.stat().st_size for s in records.list_parts(out).values() for _, path in s
+    )
+    total_written = sum(len(v) for v in written.values())
+    all_ids = [v for ids in written.values() for v in ids] + [
+        v for ids in skipped.values() for v in ids
+    ]
+    if len(all_ids) != len(set(all_ids)):
+        dup = sorted({v for v in all_ids if all_ids.count(v) > 1})[:10]
+        raise BuildError(f"internal error: videos accounted for twice: {dup}")
+    if counts_by_split != {s: len(written[s]) for s in SPLITS}:
+        raise BuildError(f"internal error: shards hold {counts_by_split}, report has "
+                         f"{ {s: len(written[s]) for s in SPLITS} }")  # fmt: skip
+    counts = {
+        "videos": len(all_ids),
+        "written": total_written,
+        "skipped": sum(len(v) for v in skipped.values()),
+        "written_by_split": {s: len(written[s]) for s in SPLITS},
+        "skipped_by_reason": {r: len(v) for r, v in skipped.items()},
+        "processed_this_run": num_pending,
+        "bytes": bytes_written,
+        "bytes_per_written_video": bytes_written / total_written if total_written else 0.0,
+        "action_calls": len({t.call for cs in plan.chunks.values() for c in cs for t in c}),
+    }
+    report = {
+        "written": written,
+        "skipped": skipped,
+        "counts": counts,
+        "details": details,
+        "timing": {
+            **{k: round(v, 4) for k, v in timing.items()},
+            "process_s": round(process_s, 4),
+            "total_s": round(time.perf_counter() - t_start, 4),
+            "workers": config.workers,
+        },
+    }
+    _write_json(out / REPORT_FILE, report)
+    return report
+
+
+def _run(
+    pending: list[tuple[str, int, list[_Task]]], workers: int, total: int, progress: bool
+) -> Iterable[list[_Result]]:
+    """Yields the results of each pending chunk, in order, decoding in `workers` processes."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="video", desc="videos", disable=not progress, smoothing=0.1)
+    try:
+        if workers <= 1:
+            for _, _, chunk in pending:
+                out = []
+                for t in chunk:
+                    out.append(process_video(t))
+                    bar.update(1)
+                yield out
+            return
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(workers) as pool:
+            flat = (t for _, _, chunk in pending for t in chunk)
+            results = pool.imap(process_video, flat, chunksize=4)
+            for _, _, chunk in pending:
+                out = []
+                for _ in chunk:
+                    out.append(next(results))
+                    bar.update(1)
+                yield out
+    finally:
+        bar.close()
+
+
+def format_summary(report: Mapping[str, Any]) -> str:
+    """A few lines for the terminal."""
+    c = report["counts"]
+    lines = [
+        f"videos: {c['videos']}  written: {c['written']}  skipped: {c['skipped']}",
+        "written by split: " + ", ".join(f"{k} {v}" for k, v in c["written_by_split"].items()),
+        "skipped: "
+        + (", ".join(f"{k} {v}" for k, v in c["skipped_by_reason"].items() if v) or "none"),
+        f"size: {c['bytes'] / 1e6:.2f} MB, {c['bytes_per_written_video'] / 1e3:.1f} kB per video",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,352 @@
+"""Reading Something-Something v2 label files and Something-Else box files.
+
+Formats (see DATA-FORMATS.md): label files under two naming schemes
+(`something-something-v2-{labels,train,validation,test}.json` or `{labels,train,...}.json`);
+box files `bounding_box_smthsmth_part*.json`, each mapping a video id to per-frame records
+whose boxes carry a `standard_category` of `hand`, `0000`, `0001`, `0002`.
+
+Every malformed file raises `Ssv2FormatError` naming the file and, for JSON syntax errors,
+the line, column and character offset; for structural errors the video id and frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+LABEL_SCHEMES = (
+    {
+        "labels": "something-something-v2-labels.json",
+        "train": "something-something-v2-train.json",
+        "validation": "something-something-v2-validation.json",
+        "test": "something-something-v2-test.json",
+    },
+    {
+        "labels": "labels.json",
+        "train": "train.json",
+        "validation": "validation.json",
+        "test": "test.json",
+    },
+)
+VIDEO_DIRS = ("videos", "20bn-something-something-v2", ".")
+BOX_FILE_GLOB = "bounding_box_smthsmth_part*.json"
+# Something-Else standard categories -> PDDL object names of the 20BN problem.
+DEFAULT_CATEGORIES = {"hand": "hand", "0000": "a", "0001": "b", "0002": "c"}
+_SLOT = re.compile(r"\[[^\[\]]*\]")
+
+
+class Ssv2FormatError(ValueError):
+    """An SSv2 or Something-Else file does not have the documented format."""
+
+
+def load_json(path: str | os.PathLike) -> Any:
+    """json.load with syntax errors reported as `file:line:col (char N): message`."""
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except OSError as e:
+        raise Ssv2FormatError(f"{path}: cannot read: {e.strerror}") from e
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise Ssv2FormatError(
+            f"{path}:{e.lineno}:{e.colno} (char {e.pos}): malformed JSON: {e.msg}"
+        ) from e
+
+
+def template_key(template: str) -> str:
+    """The labels-file key of a template: its brackets removed."""
+    return template.replace("[", "").replace("]", "")
+
+
+def num_slots(template: str) -> int:
+    """Number of bracketed [something] groups of a template."""
+    return len(_SLOT.findall(template))
+
+
+@dataclasses.dataclass(frozen=True)
+class VideoEntry:
+    """One entry of an SSv2 train/validation/test file (test entries have only an id)."""
+
+    id: str
+    split: str  # official split: "train", "validation" or "test"
+    template: str | None = None
+    label: str | None = None
+    placeholders: tuple[str, ...] = ()
+
+    def record(self) -> dict[str, Any]:
+        """The entry as the SSv2 JSON object (what `templates.call_for` receives)."""
+        out: dict[str, Any] = {"id": self.id}
+        if self.template is not None:
+            out.update(
+                label=self.label, template=self.template, placeholders=list(self.placeholders)
+            )
+        return out
+
+
+@dataclasses.dataclass
+class Ssv2Labels:
+    """The label files of SSv2: class ids and the official splits."""
+
+    classes: dict[str, int]  # template without brackets -> class id
+    entries: dict[str, list[VideoEntry]]  # official split -> entries in file order
+    files: dict[str, Path]
+
+    def class_id(self, template: str) -> int | None:
+        return self.classes.get(template_key(template))
+
+
+def find_label_files(labels_dir: str | os.PathLike) -> dict[str, Path]:
+    """The label files of one naming scheme in `labels_dir` (labels and train required)."""
+    d = Path(labels_dir)
+    for scheme in LABEL_SCHEMES:
+        files = {k: d / v for k, v in scheme.items()}
+        if files["labels"].is_file():
+            missing = [str(p) for k, p in files.items() if k == "train" and not p.is_file()]
+            if missing:
+                raise Ssv2FormatError(f"{d}: found {files['labels'].name} but not {missing[0]}")
+            return {k: p for k, p in files.items() if p.is_file()}
+    names = " or ".join(s["labels"] for s in LABEL_SCHEMES)
+    raise Ssv2FormatError(f"{d}: no SSv2 label file ({names})")
+
+
+def resolve_labels_dir(ssv2: str | os.PathLike) -> Path:
+    """The folder holding the label files: `ssv2/labels/` or `ssv2/` itself."""
+    root = Path(ssv2)
+    for d in (root / "labels", root):
+        try:
+            find_label_files(d)
+            return d
+        except Ssv2FormatError:
+            continue
+    raise Ssv2FormatError(
+        f"{root}: no SSv2 label files in {root / 'labels'} or {root} "
+        "(expected labels.json or something-something-v2-labels.json); use --labels DIR"
+    )
+
+
+def resolve_videos_dir(ssv2: str | os.PathLike) -> Path:
+    """The folder holding `<id>.webm`: `videos/`, `20bn-something-something-v2/` or `ssv2/`."""
+    root = Path(ssv2)
+    for name in VIDEO_DIRS:
+        d = root / name
+        if d.is_dir() and any(p.suffix == ".webm" for p in _first_entries(d)):
+            return d
+    raise Ssv2FormatError(
+        f"{root}: no .webm videos in {', '.join(str(root / n) for n in VIDEO_DIRS)}; "
+        "use --videos DIR"
+    )
+
+
+def _first_entries(d: Path, n: int = 2000) -> Iterable[Path]:
+    with os.scandir(d) as it:
+        for i, e in enumerate(it):
+            if i >= n:
+                return
+            yield Path(e.path)
+
+
+def _entries(path: Path, split: str, data: Any) -> list[VideoEntry]:
+    if not isinstance(data, list):
+        raise Ssv2FormatError(f"{path}: expected a JSON list of videos, got {type(data).__name__}")
+    out = []
+    for i, e in enumerate(data):
+        if not isinstance(e, Mapping) or "id" not in e:
+            raise Ssv2FormatError(f"{path}: entry {i} is not an object with an 'id'")
+        vid = str(e["id"])
+        if split == "test" or "template" not in e:
+            if split != "test":
+                raise Ssv2FormatError(f"{path}: entry {i} (id {vid}) has no 'template'")
+            out.append(VideoEntry(vid, split))
+            continue
+        template = e["template"]
+        placeholders = e.get("placeholders", [])
+        if not isinstance(template, str) or not isinstance(placeholders, list):
+            raise Ssv2FormatError(
+                f"{path}: entry {i} (id {vid}): 'template' must be a string and "
+                "'placeholders' a list"
+            )
+        if len(placeholders) != num_slots(template):
+            raise Ssv2FormatError(
+                f"{path}: entry {i} (id {vid}): {len(placeholders)} placeholders for "
+                f"{num_slots(template)} slots of {template!r}"
+            )
+        out.append(
+            VideoEntry(vid, split, template, str(e.get("label", "")), tuple(map(str, placeholders)))
+        )
+    return out
+
+
+def read_labels(labels_dir: str | os.PathLike) -> Ssv2Labels:
+    """Reads the SSv2 label files of either naming scheme from `labels_dir`."""
+    files = find_label_files(labels_dir)
+    raw = load_json(files["labels"])
+    if not isinstance(raw, Mapping):
+        raise Ssv2FormatError(f"{files['labels']}: expected an object template -> class id")
+    classes = {}
+    for k, v in raw.items():
+        try:
+            classes[str(k)] = int(v)
+        except (TypeError, ValueError) as e:
+            raise Ssv2FormatError(
+                f"{files['labels']}: class id of {k!r} is {v!r}, expected a number string"
+            ) from e
+    entries = {s: _entries(files[s], s, load_json(files[s])) for s in files if s != "labels"}
+    return Ssv2Labels(classes, entries, files)
+
+
+@dataclasses.dataclass(frozen=True)
+class VideoBoxes:
+    """Boxes of one video in compact arrays (F annotated frames, O objects).
+
+    frames:   int32   [F]         0-based frame indices, increasing
+    boxes:    float32 [F, O, 4]   x1 y1 x2 y2 in pixels of the original frame (not clipped)
+    present:  bool    [F, O]
+    """
+
+    frames: np.ndarray
+    boxes: np.ndarray
+    present: np.ndarray
+
+
+def parse_video_boxes(
+    path: Path,
+    video_id: str,
+    records: Any,
+    objects: Sequence[str],
+    categories: Mapping[str, str] = DEFAULT_CATEGORIES,
+) -> VideoBoxes:
+    """Converts the per-frame records of one video to `VideoBoxes`.
+
+    Several boxes of one category in a frame (two hands) keep the largest. Categories that
+    name no object of `objects` are ignored.
+    """
+    col = {name: i for i, name in enumerate(objects)}
+    where = f"{path}: video {video_id}"
+    if not isinstance(records, list):
+        raise Ssv2FormatError(f"{where}: expected a list of frame records")
+    by_frame: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    for j, rec in enumerate(records):
+        if not isinstance(rec, Mapping) or "name" not in rec or "labels" not in rec:
+            raise Ssv2FormatError(f"{where}: frame record {j} lacks 'name' or 'labels'")
+        name = str(rec["name"])
+        m = re.fullmatch(r"(?:.*/)?(\d+)\.jpg", name)
+        if not m:
+            raise Ssv2FormatError(
+                f"{where}: frame record {j} has name {name!r}, expected '<id>/NNNN.jpg'"
+            )
+        t = int(m[1]) - 1
+        if t < 0:
+            raise Ssv2FormatError(f"{where}: frame {name!r} numbered 0; numbers start at 1")
+        boxes = np.zeros((len(objects), 4), np.float32)
+        present = np.zeros(len(objects), bool)
+        area = np.full(len(objects), -1.0)
+        labels = rec["labels"]
+        if not isinstance(labels, list):
+            raise Ssv2FormatError(f"{where}: frame {name!r}: 'labels' is not a list")
+        for box in labels:
+            try:
+                cat = str(box["standard_category"])
+                b2 = box["box2d"]
+                xyxy = np.array([b2["x1"], b2["y1"], b2["x2"], b2["y2"]], np.float32)
+            except (KeyError, TypeError, ValueError) as e:
+                raise Ssv2FormatError(
+                    f"{where}: frame {name!r}: box without standard_category and "
+                    f"box2d x1 y1 x2 y2 ({e!r})"
+                ) from e
+            obj = categories.get(cat)
+            if obj is None or obj not in col:
+                continue
+            if not np.isfinite(xyxy).all():
+                raise Ssv2FormatError(f"{where}: frame {name!r}: non-finite box {xyxy.tolist()}")
+            x1, y1, x2, y2 = xyxy
+            xyxy = np.array([min(x1, x2), min(y1, y2), max(x1, x2), max(y1, y2)], np.float32)
+            a = float((xyxy[2] - xyxy[0]) * (xyxy[3] - xyxy[1]))
+            i = col[obj]
+            if a > area[i]:  # two hands: keep the larger box
+                boxes[i], present[i], area[i] = xyxy, True, a
+        if t in by_frame:  # duplicate frame record: merge, keeping known boxes
+            ob, op, _ = by_frame[t]
+            boxes = np.where(present[:, None], boxes, ob)
+            present = present | op
+        by_frame[t] = (boxes, present, area)
+    ts = sorted(by_frame)
+    o = len(objects)
+    return VideoBoxes(
+        frames=np.asarray(ts, np.int32),
+        boxes=np.stack([by_frame[t][0] for t in ts]) if ts else np.zeros((0, o, 4), np.float32),
+        present=np.stack([by_frame[t][1] for t in ts]) if ts else np.zeros((0, o), bool),
+    )
+
+
+def box_files(paths: Iterable[str | os.PathLike]) -> list[Path]:
+    """Expands folders to their `bounding_box_smthsmth_part*.json` files."""
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted(p.glob(BOX_FILE_GLOB))
+            if not found:
+                raise Ssv2FormatError(f"{p}: no {BOX_FILE_GLOB} files")
+            out.extend(found)
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise Ssv2FormatError(f"{p}: no such box file or folder")
+    return out
+
+
+def read_boxes(
+    paths: Iterable[str | os.PathLike],
+    objects: Sequence[str],
+    categories: Mapping[str, str] = DEFAULT_CATEGORIES,
+    keep: set[str] | None = None,
+    seen: set[str] | None = None,
+) -> dict[str, VideoBoxes]:
+    """Reads Something-Else box files into video id -> `VideoBoxes`.
+
+    Args:
+      paths: box files or folders holding them.
+      objects: object names in record order (boxes per frame follow it).
+      keep: only convert these video ids (others are skipped after parsing the JSON).
+      seen: if given, every video id found in the files is added to it.
+    """
+    out: dict[str, VideoBoxes] = {}
+    for path in box_files(paths):
+        data = load_json(path)
+        if not isinstance(data, Mapping):
+            raise Ssv2FormatError(f"{path}: expected an object video id -> frame records")
+        for vid, recs in data.items():
+            vid = str(vid)
+            if seen is not None:
+                seen.add(vid)
+            if keep is not None and vid not in keep:
+                continue
+            vb = parse_video_boxes(path, vid, recs, objects, categories)
+            if vid in out:  # a video in two parts: concatenate frames
+                prev = out[vid]
+                vb = _merge(prev, vb)
+            out[vid] = vb
+        del data
+    return out
+
+
+def _merge(a: VideoBoxes, b: VideoBoxes) -> VideoBoxes:
+    frames = np.concatenate([a.frames, b.frames])
+    order = np.argsort(frames, kind="stable")
+    frames = frames[order]
+    uniq = np.ones(len(frames), bool)
+    uniq[1:] = frames[1:] != frames[:-1]
+    sel = order[uniq]
+    return VideoBoxes(
+        frames[uniq],
+        np.concatenate([a.boxes, b.boxes])[sel],
+        np.concatenate([a.present, b.present])[sel],
+    )
