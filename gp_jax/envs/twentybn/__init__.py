@@ -1,0 +1,35 @@
+"""The 20BN (Something-Something v2) environment: PDDL domain and template table.
+
+`load_pddl()` reads the packaged `domain.pddl` and `problem.pddl` (objects hand,
+a, b, c) with `visible` volatile; `templates` maps SSv2 records to ground calls.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+
+from gp_jax.pddl import Pddl
+
+#: Predicates whose truth may change without an action saying so.
+VOLATILE: tuple[str, ...] = ("visible",)
+
+
+def domain_text() -> str:
+    """The packaged 20BN domain as PDDL text."""
+    return resources.files(__package__).joinpath("domain.pddl").read_text(encoding="utf-8")
+
+
+def problem_text() -> str:
+    """The packaged 20BN problem (objects a, b, c) as PDDL text."""
+    return resources.files(__package__).joinpath("problem.pddl").read_text(encoding="utf-8")
+
+
+def load_pddl() -> Pddl:
+    """The 20BN domain and problem, parsed, with `visible` volatile."""
+    return Pddl.from_text(
+        domain_text(),
+        problem_text(),
+        volatile=VOLATILE,
+        domain_file="gp_jax/envs/twentybn/domain.pddl",
+        problem_file="gp_jax/envs/twentybn/problem.pddl",
+    )
