@@ -88,15 +88,16 @@ class Combinations:
     def labels_to_grid(self, labels: np.ndarray) -> np.ndarray:
         """[..., 2, 2, N] (pre|post, pos|neg, N) -> [..., 2, C, 2, P]; unused cells are False."""
         labels = np.asarray(labels)
-        lead = labels.shape[:-3]
-        grid = np.zeros((*lead, 2, self.num_combinations, 2, self.num_predicates), labels.dtype)
-        grid[..., self.prop_combination, :, self.prop_predicate] = np.moveaxis(labels, -1, -3)
-        return grid
+        by_sign = np.zeros(
+            (*labels.shape[:-1], self.num_combinations, self.num_predicates), labels.dtype
+        )  # [..., 2, 2, C, P]
+        by_sign[..., self.prop_combination, self.prop_predicate] = labels
+        return np.moveaxis(by_sign, -2, -3)
 
     def grid_to_labels(self, grid: np.ndarray) -> np.ndarray:
         """[..., 2, C, 2, P] -> [..., 2, 2, N], the inverse of `labels_to_grid`."""
-        grid = np.asarray(grid)
-        return np.moveaxis(grid[..., self.prop_combination, :, self.prop_predicate], -3, -1)
+        by_sign = np.moveaxis(np.asarray(grid), -3, -2)  # [..., 2, 2, C, P]
+        return by_sign[..., self.prop_combination, self.prop_predicate]
 
     def metadata(self) -> dict[str, Any]:
         """JSON-ready description (stored in checkpoints and record metadata)."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Iterator
+from typing import NamedTuple
 
 import lark
 
@@ -55,8 +56,11 @@ class PddlError(Exception):
         super().__init__(f"{file}:{line}:{column}: {message}")
 
 
-@dataclasses.dataclass(frozen=True)
-class Pos:
+# The S-expression nodes are NamedTuples: a 20BN-sized domain has ~50k of them
+# and frozen dataclasses would double the parse time.
+
+
+class Pos(NamedTuple):
     file: str
     line: int
     column: int
@@ -65,16 +69,14 @@ class Pos:
         return PddlError(message, self.file, self.line, self.column)
 
 
-@dataclasses.dataclass(frozen=True)
-class Sym:
+class Sym(NamedTuple):
     """An atom of the S-expression: a name, a ?variable, a :keyword or '-'."""
 
     text: str
     pos: Pos
 
 
-@dataclasses.dataclass(frozen=True)
-class List:
+class List(NamedTuple):
     items: tuple[Sym | List, ...]
     pos: Pos
 
@@ -86,7 +88,8 @@ MAX_DEPTH = 200  # far beyond real domains; keeps the recursive reader within Py
 _GRAMMAR = r"""
 start: _sexpr*
 _sexpr: list | SYMBOL
-list: "(" _sexpr* ")"
+list: LPAR _sexpr* ")"
+LPAR: "("
 SYMBOL: /[^\s();]+/
 COMMENT: /;[^\n]*/
 %import common.WS
@@ -95,9 +98,27 @@ COMMENT: /;[^\n]*/
 """
 
 
-@functools.cache
-def _lark() -> lark.Lark:
-    return lark.Lark(_GRAMMAR, parser="lalr", propagate_positions=True)
+class _ToSExpr(lark.Transformer):
+    """Builds `List` / `Sym` inside the LALR parser (no intermediate tree)."""
+
+    def __init__(self, file: str):
+        super().__init__()
+        self.file = file
+
+    def start(self, items: list[SExpr]) -> tuple[SExpr, ...]:
+        return tuple(items)
+
+    def list(self, items: list) -> List:
+        lpar = items[0]
+        return List(tuple(items[1:]), Pos(self.file, lpar.line, lpar.column))
+
+    def SYMBOL(self, tok: lark.Token) -> Sym:  # noqa: N802 - lark names callbacks by terminal
+        return Sym(str(tok).lower(), Pos(self.file, tok.line, tok.column))
+
+
+@functools.lru_cache(maxsize=16)
+def _lark(file: str) -> lark.Lark:
+    return lark.Lark(_GRAMMAR, parser="lalr", lexer="basic", transformer=_ToSExpr(file))
 
 
 def _check_parens(text: str, file: str) -> None:
@@ -134,7 +155,7 @@ def parse_sexprs(text: str, file: str = "<string>") -> tuple[SExpr, ...]:
     """Parse text into top-level S-expressions; symbols are lower-cased."""
     _check_parens(text, file)
     try:
-        tree = _lark().parse(text)
+        return _lark(file).parse(text)
     except lark.exceptions.UnexpectedInput as e:
         raise PddlError(
             "unexpected input: expected a symbol, '(' or ')'",
@@ -142,16 +163,6 @@ def parse_sexprs(text: str, file: str = "<string>") -> tuple[SExpr, ...]:
             getattr(e, "line", 0),
             getattr(e, "column", 0),
         ) from None
-
-    def convert(node: lark.Tree | lark.Token) -> SExpr:
-        if isinstance(node, lark.Token):
-            return Sym(str(node).lower(), Pos(file, node.line, node.column))
-        return List(
-            tuple(convert(c) for c in node.children),
-            Pos(file, node.meta.line, node.meta.column),
-        )
-
-    return tuple(convert(c) for c in tree.children)
 
 
 # ---------------------------------------------------------------------------
