@@ -40,7 +40,7 @@ def tiny():
     cfg = model.model_config("tiny")
     net = model.build_model(cfg, num_predicates=P)
     inputs = _inputs()
-    variables = jax.jit(net.init)(jax.random.key(0), *inputs)
+    variables = jax.jit(net.init)(jax.random.key(0, impl="rbg"), *inputs)  # rbg: fast compile
     # Non-zero residual scales in the head, so that every input channel reaches the logits.
     variables = jax.tree_util.tree_map_with_path(
         lambda path, x: (

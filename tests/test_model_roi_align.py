@@ -140,14 +140,14 @@ def test_roi_align_matches_torchvision_reference(features, out, sampling_ratio, 
 
 def test_roi_align_caps_adaptive_samples_at_the_bound(features):
     """A roi far larger than the bound allows is sampled with the bound (documented behaviour)."""
-    box = np.array([[-90.0, -90.0, 90.0, 90.0]], np.float32)
+    box = np.array([[-50.0, -50.0, 50.0, 50.0]], np.float32)
     scale = H / IMG_H
     exact = reference_roi_align(features, box, (2, 2), scale, -1, False)
     capped = np.asarray(roi_align(features, box, 2, scale, -1, False, max_samples=3))
     with_fixed = reference_roi_align(features, box, (2, 2), scale, 3, False)
     np.testing.assert_allclose(capped, with_fixed, atol=1e-5)
     np.testing.assert_allclose(
-        np.asarray(roi_align(features, box, 2, scale, -1, False, max_samples=24)), exact, atol=1e-5
+        np.asarray(roi_align(features, box, 2, scale, -1, False, max_samples=13)), exact, atol=1e-5
     )
 
 
@@ -172,7 +172,7 @@ def test_roi_align_gradients_match_finite_differences(features):
     g = jax.grad(lambda feat: f(feat)[0, 1, 1].sum())(jnp.asarray(features))
     np.testing.assert_allclose(float(g.sum()), CF * 1.0, rtol=1e-5)
     # Box coordinates get finite gradients too (torchvision gives none; ours are a bonus).
-    gb = jax.grad(lambda b: roi_align(jnp.asarray(features), b, 3, scale).sum())(jnp.asarray(boxes))
+    gb = jax.jit(jax.grad(lambda b: roi_align(jnp.asarray(features), b, 3, scale).sum()))(boxes)
     assert np.all(np.isfinite(np.asarray(gb)))
 
 

@@ -86,7 +86,7 @@ def test_paper_width_backbones_accept_torchvision_state_dict_layout(arch):
 def tiny_resnet():
     net = ResNet(arch="resnet18", width=4, num_stages=3, frozen=True)
     x = jnp.asarray(np.random.default_rng(1).normal(size=(1, 20, 24, 3)), jnp.float32)
-    variables = jax.jit(net.init)(jax.random.key(0), x)
+    variables = jax.jit(net.init)(jax.random.key(0, impl="rbg"), x)  # rbg: fast compile
     return net, variables, x
 
 
