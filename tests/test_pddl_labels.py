@@ -286,3 +286,15 @@ def test_apply_and_is_applicable_on_complete_states():
     assert pddl.satisfies_axioms(s)
     s[pddl.index("touching(a, b)")] = False
     assert "the axiom at" in pddl.violated_axiom(s)
+
+
+def test_static_is_per_proposition_from_ground_effects():
+    domain = """(define (domain d) (:requirements :strips :typing)
+      (:types ball box - object)
+      (:predicates (at ?x - object ?r - object))
+      (:action move :parameters (?b - ball ?r - box) :precondition (and) :effect (at ?b ?r)))"""
+    pddl = Pddl.from_text(domain, "(define (problem p) (:domain d) (:objects k - ball c e - box))")
+    static = {p for p, s in zip(pddl.propositions, pddl.static, strict=True) if s}
+    # Only a ball can be moved into a box: everything else about `at` never changes.
+    assert static == set(pddl.propositions) - {"at(k, c)", "at(k, e)"}
+    assert pddl.static_predicates == ()

@@ -88,9 +88,6 @@ class Pddl:
         self.static_predicates: tuple[str, ...] = tuple(
             p for p in self.predicates if p not in changed and p not in volatile
         )
-        self.static: np.ndarray = np.array(
-            [p in self.static_predicates for p in self._prop_predicate_names], dtype=bool
-        )
         self._init = self._resolve_init(problem.init)
         if problem.goal is not None:
             self._check_formula(problem.goal, {})
@@ -343,6 +340,24 @@ class Pddl:
         return state
 
     # -- public API ---------------------------------------------------------
+
+    @functools.cached_property
+    def static(self) -> np.ndarray:
+        """bool [N]: propositions that no effect of any ground action can change.
+
+        Computed per proposition from the ground effects of every typed call, so
+        `in(chest, room_b)` is static when no action can move a chest even though
+        `in` is not a static predicate. Volatile predicates are never static.
+        """
+        changed = np.zeros(self.num_propositions, dtype=bool)
+        for action in self.actions.values():
+            if action.effect is None:
+                continue
+            params = [sx.Param(var, types, action.pos) for var, types in action.parameters]
+            for b in self.grounder.bindings(params, {}):
+                for _, lit in self.grounder.effects(action.effect, b):
+                    changed[logic.prop_of(lit)] = True
+        return ~changed & ~self._volatile_mask
 
     @property
     def num_propositions(self) -> int:
