@@ -62,7 +62,9 @@ __all__ = [
     "NonFiniteLossError",
     "Steps",
     "TrainState",
+    "abstract_train_state",
     "build_net",
+    "checkpoint_metadata",
     "create_train_state",
     "epoch_seed",
     "fit",
@@ -71,6 +73,7 @@ __all__ = [
     "resolve_loss_weights",
 ]
 
+METADATA_FORMAT = "gp_jax.train/1"
 Batch = Mapping[str, Any]
 # A factory of one epoch's batches, called with the epoch's seed (shuffling, keyframe draws).
 BatchSource = Callable[[int], Iterable[Batch]]
@@ -513,7 +516,7 @@ def _train_step(state: TrainState, batch: Batch, *, spec: StepSpec):
         "loss": value,
         "loss_sum": value * jnp.maximum(num, 1.0),
         "num_examples": num,
-        "grad_norm": optax.global_norm(grads),
+        "grad_norm": optax.tree.norm(grads),
         "learning_rate": spec.optimizer.schedule()(state.step),
         "counts": metrics_lib.counts_from_labels(
             props, batch["labels"], pp, spec.num_predicates, mask, entry_mask
@@ -686,6 +689,35 @@ def _json_config(config: ml_collections.ConfigDict) -> dict[str, Any]:
     return json.loads(config.to_json())
 
 
+def checkpoint_metadata(
+    config: ml_collections.ConfigDict,
+    layout: Layout,
+    *,
+    steps_per_epoch: int,
+    loss_weights: np.ndarray | None = None,
+    backbone_weights_loaded: bool = False,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The JSON metadata saved beside each checkpoint (see :mod:`gp_jax.checkpoint`).
+
+    ``extra`` (e.g. ``{"domain_hash": ...}``) is merged in last and may override keys.
+    """
+    weights_path = str(config.get("backbone_weights", "") or "")
+    out = {
+        "format": METADATA_FORMAT,
+        "config": _json_config(config),
+        **layout.to_json(),
+        "backbone_weights": weights_path or None,
+        "backbone_weights_loaded": bool(backbone_weights_loaded),
+        "loss_weights": None if loss_weights is None else np.asarray(loss_weights).tolist(),
+        "steps_per_epoch": int(steps_per_epoch),
+        "domain_hash": None,
+    }
+    if extra:
+        out.update(dict(extra))
+    return out
+
+
 def fit(
     config: ml_collections.ConfigDict,
     workdir: str | os.PathLike[str],
@@ -777,17 +809,14 @@ def fit(
         state = create_train_state(config, rng, layout, example, steps_per_epoch, net, variables)
     steps = make_steps(config, layout, steps_per_epoch, loss_weights, net)
 
-    full_metadata = {
-        "config": _json_config(config),
-        **layout.to_json(),
-        "backbone_weights": weights_path or None,
-        "backbone_weights_loaded": bool(backbone_loaded),
-        "loss_weights": None if loss_weights is None else np.asarray(loss_weights).tolist(),
-        "steps_per_epoch": int(steps_per_epoch),
-        "format": "gp_jax.train/1",
-    }
-    if metadata:
-        full_metadata.update(dict(metadata))
+    full_metadata = checkpoint_metadata(
+        config,
+        layout,
+        steps_per_epoch=steps_per_epoch,
+        loss_weights=loss_weights,
+        backbone_weights_loaded=backbone_loaded,
+        extra=metadata,
+    )
     log = _MetricsLog(os.path.join(workdir, "metrics.jsonl"), resume_step)
     writer = tensorboardX.SummaryWriter(
         os.path.join(workdir, "tensorboard"), purge_step=resume_step

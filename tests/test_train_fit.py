@@ -1,0 +1,135 @@
+"""Tests of gp_jax.train.fit: logs, checkpoints, seeded epochs, resume, NaN detection."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+
+import jax
+import numpy as np
+import pytest
+from test_train_support import make_batch, make_source, tiny_config, tiny_layout
+
+from gp_jax import checkpoint, train
+
+STEPS = 2  # batches per epoch
+EPOCHS = 2
+
+
+def _fit(workdir, num_epochs, seen=None, **kwargs):
+    config = tiny_config(num_epochs=num_epochs)
+    return train.fit(
+        config,
+        workdir,
+        make_source(STEPS, seen),
+        {"val": make_source(1)},
+        tiny_layout(),
+        steps_per_epoch=STEPS,
+        metadata={"domain_hash": "abc123"},
+        **kwargs,
+    )
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    workdir = tmp_path_factory.mktemp("run_a")
+    seen: list[int] = []
+    with pytest.warns(UserWarning, match="NO PRETRAINED WEIGHTS"):
+        state = _fit(workdir, EPOCHS, seen)
+    return workdir, jax.device_get(state), seen
+
+
+def _records(workdir):
+    with open(os.path.join(workdir, "metrics.jsonl"), encoding="utf-8") as f:
+        return [json.loads(line) for line in f]
+
+
+def test_fit_logs_every_step_and_every_split_per_epoch(uninterrupted):
+    workdir, state, _ = uninterrupted
+    assert int(state.step) == STEPS * EPOCHS
+    records = _records(workdir)
+    steps = [r["step"] for r in records if r["kind"] == "train_step"]
+    assert steps == list(range(1, STEPS * EPOCHS + 1))
+    epochs = [(r["epoch"], r["split"]) for r in records if r["kind"] == "epoch"]
+    assert epochs == [(1, "train"), (1, "val"), (2, "train"), (2, "val")]
+    for r in records:
+        if r["kind"] == "epoch":
+            assert np.isfinite(r["loss"]) and 0.0 <= r["overall_f1"] <= 1.0
+            assert set(r["metrics"]) == {"closed", "in", "visible", "Overall", "Average"}
+            assert r["num_examples"] == (2 * STEPS if r["split"] == "train" else 2)
+    assert glob.glob(os.path.join(workdir, "tensorboard", "events.out.tfevents.*"))
+
+
+def test_fit_shuffles_with_a_fresh_seed_every_epoch(uninterrupted):
+    _, _, seen = uninterrupted
+    want = [train.epoch_seed(0, e) for e in range(EPOCHS)]
+    assert len(set(want)) == EPOCHS
+    # The first call only peeks at the batch shapes.
+    assert seen == [want[0], *want]
+
+
+def test_fit_saves_one_checkpoint_per_epoch_with_metadata(uninterrupted):
+    workdir, state, _ = uninterrupted
+    ckpt = checkpoint.Checkpointer(os.path.join(workdir, "checkpoints"), create=False)
+    assert ckpt.all_steps() == [1, 2]
+    meta = ckpt.restore_metadata()
+    ckpt.close()
+    layout = tiny_layout()
+    assert meta["propositions"] == list(layout.propositions)
+    assert meta["predicates"] == list(layout.predicates)
+    assert meta["objects"] == list(layout.objects)
+    assert meta["table"] == layout.table.tolist()
+    assert meta["prop_predicate"] == layout.prop_predicate.tolist()
+    assert meta["prop_combination"] == layout.prop_combination.tolist()
+    assert meta["domain_hash"] == "abc123"
+    assert meta["backbone_weights_loaded"] is False and meta["backbone_weights"] is None
+    assert meta["config"]["model"]["preset"] == "tiny"
+    assert meta["epoch"] == 2 and meta["steps_per_epoch"] == STEPS
+
+
+def test_resuming_after_an_epoch_ends_where_the_uninterrupted_run_ends(uninterrupted, tmp_path):
+    workdir_a, state_a, _ = uninterrupted
+    with pytest.warns(UserWarning, match="NO PRETRAINED"):
+        _fit(tmp_path, 1)  # "killed" after epoch 1
+    state_b = jax.device_get(_fit(tmp_path, EPOCHS))  # restarted with the same workdir
+    assert int(state_b.step) == int(state_a.step)
+    leaves_a = jax.tree_util.tree_leaves_with_path(state_a)
+    leaves_b = jax.tree.leaves(state_b)
+    assert len(leaves_a) == len(leaves_b)
+    for (path, a), b in zip(leaves_a, leaves_b, strict=True):
+        np.testing.assert_allclose(
+            np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6, err_msg=str(path)
+        )
+    # The log reads like one run: the same steps, losses within float tolerance.
+    ra, rb = _records(workdir_a), _records(tmp_path)
+    assert [(r["kind"], r["step"]) for r in ra] == [(r["kind"], r["step"]) for r in rb]
+    for x, y in zip(ra, rb, strict=True):
+        assert x["loss"] == pytest.approx(y["loss"], rel=1e-5)
+
+
+def test_fit_stops_on_a_non_finite_loss_naming_the_step(tmp_path):
+    def source(seed):
+        rng = np.random.default_rng(seed)
+        batches = [make_batch(rng) for _ in range(STEPS)]
+        batches[1] = dict(batches[1], boxes=np.full_like(batches[1]["boxes"], np.nan))
+        return batches
+
+    config = tiny_config(num_epochs=1)
+    with (
+        pytest.warns(UserWarning, match="NO PRETRAINED"),
+        pytest.raises(train.NonFiniteLossError, match=r"at step 2 \(epoch 1\)"),
+    ):
+        train.fit(config, tmp_path, source, {}, tiny_layout(), steps_per_epoch=STEPS)
+    # Nothing of the diverged epoch was checkpointed.
+    assert checkpoint.Checkpointer(tmp_path / "checkpoints").latest_step() is None
+
+
+def test_fit_refuses_a_workdir_of_another_domain(uninterrupted):
+    workdir, _, _ = uninterrupted
+    layout = tiny_layout()
+    other = train.Layout.from_json(
+        {**layout.to_json(), "propositions": [p + "x" for p in layout.propositions]}
+    )
+    with pytest.raises(ValueError, match="another domain"):
+        train.fit(tiny_config(num_epochs=3), workdir, make_source(1), {}, other, steps_per_epoch=1)

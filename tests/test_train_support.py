@@ -1,0 +1,104 @@
+"""Shared generated fixtures of the training tests: a tiny PDDL domain and random batches.
+
+Imported by test_train*.py, test_checkpoint*.py and test_infer*.py. Every test uses the
+same tiny config and shapes so that the compiled steps are shared within a pytest run.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import ml_collections
+import numpy as np
+
+from gp_jax import configs
+from gp_jax.pddl import Pddl
+from gp_jax.pddl.combos import Combinations
+from gp_jax.train import Layout
+
+TINY_DOMAIN = """
+(define (domain tiny)
+  (:requirements :strips :typing :negative-preconditions :equality)
+  (:types thing)
+  (:constants hand)
+  (:predicates (closed ?x - thing) (in ?x - thing ?y - object) (visible ?x - object))
+  (:action put-into
+    :parameters (?x - thing ?y - thing)
+    :precondition (and (not (= ?x ?y)) (in ?x hand) (not (closed ?y)))
+    :effect (and (in ?x ?y) (not (in ?x hand))))
+  (:action close
+    :parameters (?x - thing)
+    :precondition (not (closed ?x))
+    :effect (closed ?x)))
+"""
+TINY_PROBLEM = "(define (problem tiny-p) (:domain tiny) (:objects a b - thing))"
+
+B, H, W = 2, 32, 32
+
+
+@functools.lru_cache(maxsize=1)
+def tiny_pddl() -> Pddl:
+    return Pddl.from_text(TINY_DOMAIN, TINY_PROBLEM)
+
+
+@functools.lru_cache(maxsize=1)
+def tiny_layout() -> Layout:
+    p = tiny_pddl()
+    return Layout.from_combinations(Combinations.from_pddl(p), p)
+
+
+def tiny_config(**overrides) -> ml_collections.ConfigDict:
+    """The tiny model, quiet, a learning rate that moves the head within a few steps."""
+    config = configs.get_config("tiny")
+    config.learning_rate = 3e-3
+    config.log_every_steps = 1
+    config.progress = False
+    config.num_epochs = 2
+    for k, v in overrides.items():
+        config[k] = v
+    return config
+
+
+def make_batch(rng: np.random.Generator, batch_size: int = B) -> dict[str, np.ndarray]:
+    """A random batch of the pipeline's layout with labels of real ground actions."""
+    p = tiny_pddl()
+    o, n = len(p.objects), p.num_propositions
+    calls = p.action_calls()
+    images = rng.integers(0, 256, (batch_size, 2, H, W, 3), dtype=np.uint8)
+    xy = rng.uniform(0, W / 2, (batch_size, 2, o, 2))
+    wh = rng.uniform(4, W / 2, (batch_size, 2, o, 2))
+    boxes = np.concatenate([xy, xy + wh], axis=-1).astype(np.float32)
+    present = rng.random((batch_size, 2, o)) < 0.8
+    labels = np.stack([p.partial_states(calls[i]) for i in rng.integers(0, len(calls), batch_size)])
+    state = rng.random((batch_size, 2, n)) < 0.3
+    return {
+        "images": images,
+        "boxes": boxes,
+        "present": present,
+        "labels": labels.astype(bool),
+        "state": state,
+        "mask": np.ones((batch_size,), np.float32),
+    }
+
+
+def make_source(num_batches: int, seen_seeds: list[int] | None = None):
+    """A BatchSource: ``source(seed)`` yields ``num_batches`` batches drawn from ``seed``."""
+
+    def source(seed: int):
+        if seen_seeds is not None:
+            seen_seeds.append(seed)
+        rng = np.random.default_rng(seed)
+        return [make_batch(rng) for _ in range(num_batches)]
+
+    return source
+
+
+def test_tiny_layout_follows_the_combination_order():
+    layout = tiny_layout()
+    assert layout.objects == ("hand", "a", "b")
+    assert layout.num_combinations == 3 + 6  # singles, then ordered pairs of distinct objects
+    for n, prop in enumerate(layout.propositions):
+        pred = layout.predicates[layout.prop_predicate[n]]
+        args = [layout.objects[i] for i in layout.table[layout.prop_combination[n]] if i >= 0]
+        assert prop == pred + "(" + ", ".join(args) + ")"
+    assert Layout.from_json(layout.to_json()).to_json() == layout.to_json()
