@@ -17,14 +17,20 @@ DESIGN.md section 3. For a batch of B images with O object boxes each and a comb
 Output logits ``[B, C, P]`` (zero where invalid) and validity ``[B, C]``: a combination is valid
 when it uses at least one slot and every object it names is present.
 
+The first head layer (two 1x1 convolutions) is computed by parts (:class:`CombinationInput`):
+the argument-roi part once per object rather than once per combination, the repeated box channels
+through the sum of their kernel rows. This is exactly the 1x1 convolution of the concatenated
+channels (``factorized_head_input=False`` computes it that way, for tests and benchmarks).
+
 ``paper_dataflow=True`` gives the original code's data flow for benchmarks: the backbone is
-re-run on a copy of the image for every (image, combination) row. The parameters are the same;
-only the cost differs.
+re-run on a copy of the image for every (image, combination) row and the head's input is
+concatenated. The parameters are the same; only the cost differs.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import flax.linen as nn
 import jax
@@ -163,6 +169,69 @@ def box_coverage(union: Array, arg_boxes: Array, grid: int) -> Array:
     return jnp.clip(cov_y[..., :, None] * cov_x[..., None, :], 0.0, 1.0)
 
 
+class CombinationInput(NamedTuple):
+    """The head's input ``[B * C, h, w, Cin]`` kept in factors (never concatenated).
+
+    ``Cin = Cf + M * box_channels + M * Cf``: union roi, box channels (slot-major, each slot's
+    coverage repeated ``box_channels`` times), argument rois (slot-major). A 1x1 convolution of the
+    concatenation equals, exactly, a sum of per-part products: the argument part is computed once
+    per *object* and gathered per combination (O instead of C rows), and the repeated box channels
+    multiply the sum of their kernel rows. Same function, same parameters, fewer multiply-adds.
+    """
+
+    union: Array  # [B, C, h, w, Cf]
+    cover: Array  # [B, C, h, w, M] slot coverage, masked, before the box_channels repeat
+    objects: Array  # [B, O, h, w, Cf] roi features of every object
+    select: Array  # [B, C, M, O] float: one-hot of combination c's slot-m object, 0 if masked
+    box_channels: int
+
+    @property
+    def channels(self) -> int:
+        cf, m = self.union.shape[-1], self.cover.shape[-1]
+        return cf + m * self.box_channels + m * cf
+
+    def dense(self) -> Array:
+        """The concatenated input [B * C, h, w, Cin]."""
+        b, c, h, w, cf = self.union.shape
+        m = self.cover.shape[-1]
+        cover = jnp.repeat(self.cover, self.box_channels, axis=-1)
+        args = jnp.einsum("bcmo,bohwf->bchwmf", self.select, self.objects).reshape(
+            b, c, h, w, m * cf
+        )
+        x = jnp.concatenate([self.union, cover, args], axis=-1)
+        return x.reshape(b * c, h, w, x.shape[-1])
+
+    def project(self, kernel: Array) -> Array:
+        """``dense() @ kernel`` for kernel [Cin, F] -> [B * C, h, w, F], computed by parts."""
+        b, c, h, w, cf = self.union.shape
+        m, kb = self.cover.shape[-1], self.box_channels
+        out = kernel.shape[-1]
+        k_union = kernel[:cf]
+        k_cover = kernel[cf : cf + m * kb].reshape(m, kb, out).sum(axis=1)
+        k_args = kernel[cf + m * kb :].reshape(m, cf, out)
+        y = jnp.einsum("bchwf,fo->bchwo", self.union, k_union)
+        y = y + jnp.einsum("bchwm,mo->bchwo", self.cover, k_cover)
+        per_object = jnp.einsum("bnhwf,mfo->bmnhwo", self.objects, k_args)  # [B, M, O, h, w, F]
+        y = y + jnp.einsum("bcmn,bmnhwo->bchwo", self.select, per_object)
+        return y.reshape(b * c, h, w, out)
+
+
+class Conv1x1(nn.Module):
+    """Bias-free 1x1 convolution (kernel [1, 1, Cin, F] as nn.Conv) that also accepts a
+    :class:`CombinationInput`."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, x: Array | CombinationInput) -> Array:
+        factored = isinstance(x, CombinationInput)
+        cin = x.channels if factored else x.shape[-1]
+        kernel = self.param("kernel", conv_init, (1, 1, cin, self.features))[0, 0]
+        if factored:
+            return x.project(kernel)
+        return jnp.einsum("rhwi,io->rhwo", x, kernel)
+
+
 class Head(nn.Module):
     """Bottleneck blocks (ResNet ``layer4`` shape, no stride) -> global average pool.
 
@@ -173,8 +242,11 @@ class Head(nn.Module):
     num_blocks: int = 3
 
     @nn.compact
-    def __call__(self, x: Array, train: bool, mask: Array | None = None) -> Array:
-        """[R, h, w, Cin] -> [R, width]. ``mask`` [R] selects rows for BatchNorm statistics."""
+    def __call__(
+        self, x: Array | CombinationInput, train: bool, mask: Array | None = None
+    ) -> Array:
+        """[R, h, w, Cin] (or its factors) -> [R, width]. ``mask`` [R] selects rows for
+        BatchNorm statistics."""
         bn_mask = None if mask is None else mask[:, None, None, None]
         for i in range(self.num_blocks):
             block = HeadBlock(self.width // 4, self.width, downsample=i == 0, name=str(i))
@@ -192,8 +264,10 @@ class HeadBlock(nn.Module):
     downsample: bool = False
 
     @nn.compact
-    def __call__(self, x: Array, use_running_average: bool, mask: Array | None = None) -> Array:
-        """[R, h, w, Cin] -> [R, h, w, out_features]."""
+    def __call__(
+        self, x: Array | CombinationInput, use_running_average: bool, mask: Array | None = None
+    ) -> Array:
+        """[R, h, w, Cin] (or its factors, first block only) -> [R, h, w, out_features]."""
 
         def bn(name: str, zero: bool = False) -> nn.BatchNorm:
             return nn.BatchNorm(
@@ -215,13 +289,15 @@ class HeadBlock(nn.Module):
             )
 
         ura = use_running_average
-        out = nn.relu(bn("bn1")(conv(self.planes, 1, "conv1")(x), ura, mask=mask))
+        if isinstance(x, CombinationInput) and not self.downsample:
+            raise ValueError("HeadBlock: a factored input needs the projection shortcut")
+        out = nn.relu(bn("bn1")(Conv1x1(self.planes, name="conv1")(x), ura, mask=mask))
         out = nn.relu(bn("bn2")(conv(self.planes, 3, "conv2")(out), ura, mask=mask))
         out = bn("bn3", zero=True)(conv(self.out_features, 1, "conv3")(out), ura, mask=mask)
         identity = x
         if self.downsample:
             identity = bn("downsample_bn")(
-                conv(self.out_features, 1, "downsample_conv")(x), ura, mask=mask
+                Conv1x1(self.out_features, name="downsample_conv")(x), ura, mask=mask
             )
         return nn.relu(out + identity)
 
@@ -242,6 +318,7 @@ class PredicateNet(nn.Module):
     head_width: int = 2048
     head_blocks: int = 3
     paper_dataflow: bool = False  # benchmarks only: backbone once per (image, combination) row
+    factorized_head_input: bool = True  # first head layer by parts (CombinationInput); exact
 
     def setup(self) -> None:
         self.backbone = ResNet(
@@ -301,29 +378,32 @@ class PredicateNet(nn.Module):
             scale = feats.shape[0] / height
             return roi_align(feats, rois, out, scale, self.sampling_ratio, self.aligned)
 
+        slot = arg_mask.astype(jnp.float32)  # [B, C, M]
+        cover = box_coverage(union, arg_boxes, out) * slot[..., None, None]  # [B, C, M, out, out]
+        cover = jnp.moveaxis(cover, 2, -1)  # [B, C, out, out, M]
         if not self.paper_dataflow:
             feats = self.features(images, train)  # [B, Hf, Wf, Cf], once per image
             rois = jnp.concatenate([union, boxes], axis=1)  # [B, C + O, 4]
             pooled = jax.vmap(pool)(feats, rois)  # [B, C + O, out, out, Cf]
-            union_f = pooled[:, :c]  # [B, C, out, out, Cf]
-            arg_f = pooled[:, c:][:, jnp.maximum(combos, 0)]  # [B, C, M, out, out, Cf]
+            num_objects = boxes.shape[1]
+            select = jax.nn.one_hot(jnp.maximum(combos, 0), num_objects) * slot[..., None]
+            x = CombinationInput(pooled[:, :c], cover, pooled[:, c:], select, self.box_channels)
+            if not self.factorized_head_input:
+                x = x.dense()
         else:
-            # The original data flow: one backbone pass per (image, combination) row.
+            # The original data flow: one backbone pass per (image, combination) row, then the
+            # concatenated channels [union | box channels | argument rois].
             rows = jnp.repeat(images, c, axis=0)  # [B * C, H, W, 3]
             feats = self.features(rows, train)  # [B * C, Hf, Wf, Cf]
             rois = jnp.concatenate([union[:, :, None], arg_boxes], axis=2).reshape(b * c, m + 1, 4)
             pooled = jax.vmap(pool)(feats, rois).reshape(b, c, m + 1, out, out, -1)
-            union_f, arg_f = pooled[:, :, 0], pooled[:, :, 1:]
-        cf = union_f.shape[-1]
-
-        slot = arg_mask.astype(union_f.dtype)  # [B, C, M]
-        arg_f = arg_f * slot[..., None, None, None]
-        arg_f = jnp.moveaxis(arg_f, 2, -2).reshape(b, c, out, out, m * cf)
-        cover = box_coverage(union, arg_boxes, out) * slot[..., None, None]  # [B, C, M, out, out]
-        cover = jnp.moveaxis(cover, 2, -1)  # [B, C, out, out, M]
-        cover = jnp.repeat(cover, self.box_channels, axis=-1)  # slot-major: M * box_channels
-        x = jnp.concatenate([union_f, cover, arg_f], axis=-1)
-        x = x.reshape(b * c, out, out, x.shape[-1])
+            cf = pooled.shape[-1]
+            arg_f = pooled[:, :, 1:] * slot[..., None, None, None]  # [B, C, M, out, out, Cf]
+            arg_f = jnp.moveaxis(arg_f, 2, -2).reshape(b, c, out, out, m * cf)
+            x = jnp.concatenate(
+                [pooled[:, :, 0], jnp.repeat(cover, self.box_channels, axis=-1), arg_f], axis=-1
+            )
+            x = x.reshape(b * c, out, out, x.shape[-1])
 
         rows_valid = valid.reshape(b * c)
         # With no valid row at all, fall back to every row (avoids empty-batch statistics).
