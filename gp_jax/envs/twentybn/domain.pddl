@@ -68,9 +68,15 @@
   ; what is in something touches it; what is held touches the hand
   (:axiom :vars (?x - sth ?y - object)
     :context (in ?x ?y) :implies (touching ?x ?y))
-  ; only holdable things are held
+  ; only holdable things are held; a held thing is lifted in the hand, not
+  ; resting on the table, on or in another thing
   (:axiom :vars (?x - sth)
-    :context (in ?x hand) :implies (is-holdable ?x))
+    :context (in ?x hand) :implies (and (is-holdable ?x) (not (onsurface ?x))))
+  (:axiom :vars (?x - sth ?y - sth)
+    :context (in ?x hand) :implies (and (not (in ?x ?y)) (not (on ?x ?y))))
+  ; a hand that touches something in the video is seen
+  (:axiom :vars (?x - sth)
+    :context (touching ?x hand) :implies (visible hand))
   ; the hand reaches nothing far from the camera
   (:axiom :vars (?x - sth)
     :context (touching ?x hand) :implies (not (far ?x)))
@@ -82,7 +88,7 @@
     :context (fits ?x ?y) :implies (not (fits ?y ?x)))
   ; on: above and touching
   (:axiom :vars (?x - sth ?y - sth)
-    :context (on ?x ?y) :implies (and (above ?x ?y) (touching ?x ?y)))
+    :context (on ?x ?y) :implies (and (above ?x ?y) (touching ?x ?y) (not (in ?y ?x))))
   ; above and under are inverse, and one way
   (:axiom :vars (?x - sth ?y - sth)
     :context (above ?x ?y) :implies (and (under ?y ?x) (not (above ?y ?x))))
@@ -98,7 +104,8 @@
     :context (nextto ?x ?y) :implies (nextto ?y ?x))
   ; attached is symmetric and touching
   (:axiom :vars (?x - sth ?y - sth)
-    :context (attached ?x ?y) :implies (and (attached ?y ?x) (touching ?x ?y)))
+    :context (attached ?x ?y)
+    :implies (and (attached ?y ?x) (touching ?x ?y) (not (is-fluid ?x))))
   ; opposites
   (:axiom :vars (?x - sth)
     :context (open ?x) :implies (not (closed ?x)))
@@ -114,9 +121,16 @@
   (:axiom :vars (?x - sth)
     :context (folded ?x) :implies (and (is-bendable ?x) (not (is-rigid ?x))))
   (:axiom :vars (?x - sth)
-    :context (deformed ?x) :implies (not (is-rigid ?x)))
+    :context (deformed ?x) :implies (is-bendable ?x))
+  (:axiom :vars (?x - sth)
+    :context (twisted ?x) :implies (is-bendable ?x))
   (:axiom :vars (?x - sth)
     :context (stretched ?x) :implies (not (is-rigid ?x)))
+  ; what the hand can bend or tear does not keep its shape
+  (:axiom :vars (?x - sth)
+    :context (is-bendable ?x) :implies (not (is-rigid ?x)))
+  (:axiom :vars (?x - sth)
+    :context (is-tearable ?x) :implies (not (is-rigid ?x)))
   ; a fluid has no shape of its own: none of the shape properties and states
   (:axiom :vars (?x - sth)
     :context (is-fluid ?x)
@@ -142,7 +156,7 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 2 Bending [something] so that it deforms
@@ -161,29 +175,29 @@
   ; 4 Burying [something] in [something]
   (:action bury-in
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (= ?a ?b))
       (not (is-rigid ?b)) (not (in ?a ?b)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (in ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (in ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (not (visible ?a)) (visible ?b)))
 
   ; 5 Closing [something]
   (:action close
     :parameters (?a - sth)
-    :precondition (and (open ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (open ?a) (visible ?a) (visible hand))
     :effect (and (closed ?a) (not (open ?a)) (visible ?a)))
 
   ; 6 Covering [something] with [something]
   (:action cover-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (= ?a ?b))
       (in ?b hand) (not (touching ?a ?b)) (not (touching ?a hand)) (visible ?a) (visible hand))
-    :effect (and (on ?b ?a) (not (in ?b hand)) (not (touching ?b hand))
+    :effect (and (on ?b ?a) (not (in ?b hand)) (not (touching ?b hand)) (not (touching hand ?b))
                  (not (visible ?a)) (visible ?b)))
 
   ; 7 Digging [something] out of [something]
   (:action dig-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (= ?a ?b))
       (in ?a ?b) (not (is-rigid ?b)) (visible ?b) (visible hand))
     :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?a hand)
                  (visible ?a) (visible ?b)))
@@ -193,14 +207,14 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (visible ?b)))
+    :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 9 Dropping [something] in front of [something]
   (:action drop-infront
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (infront ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 10 Dropping [something] into [something]
@@ -210,14 +224,14 @@
       (in ?a hand) (above ?a ?b) (not (in ?a ?b)) (not (touching ?a ?b)) (fits ?a ?b)
       (not (closed ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a ?b) (not (above ?a ?b)) (not (empty ?b))
-                 (not (in ?a hand)) (not (touching ?a hand)) (visible ?b)))
+                 (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 11 Dropping [something] next to [something]
   (:action drop-nextto
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 12 Dropping [something] onto [something]
@@ -225,7 +239,7 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (above ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 13 Failing to put [something] into [something] because [something] does not fit
@@ -239,7 +253,7 @@
   ; 14 Folding [something]
   (:action fold
     :parameters (?a - sth)
-    :precondition (and (not (folded ?a)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (not (folded ?a)) (visible ?a) (visible hand))
     :effect (and (folded ?a) (visible ?a)))
 
   ; 15 Hitting [something] with [something]
@@ -287,70 +301,70 @@
   (:action lay-on-side
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a)))
 
   ; 22 Letting [something] roll along a flat surface
   (:action let-roll-along
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 23 Letting [something] roll down a slanted surface
   (:action let-roll-down
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (not (in ?a hand)) (not (touching ?a hand))))
+    :effect (and (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 24 Letting [something] roll up a slanted surface, so it rolls back down
   (:action let-roll-up
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 25 Lifting a surface with [something] on it but not enough for it to slide down
   (:action lift-surface-no-slide
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (touching ?a hand)) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (touching ?a hand)) (visible ?a)))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a) (visible hand))
+    :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 26 Lifting a surface with [something] on it until it starts sliding down
   (:action lift-surface-slide
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (touching ?a hand)) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (touching ?a hand)) (visible ?a)))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a) (visible hand))
+    :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 27 Lifting [something] up completely without letting it drop down
   (:action lift-up
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (high ?a)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (high ?a)) (visible ?a) (visible hand))
     :effect (and (in ?a hand) (not (onsurface ?a)) (high ?a) (visible ?a) (visible hand)))
 
   ; 28 Lifting [something] up completely, then letting it drop down
   (:action lift-up-drop
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 29 Lifting [something] with [something] on it
   (:action lift-with-on
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (on ?b ?a) (not (touching ?b hand)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (in ?a hand) (on ?b ?a) (not (onsurface ?a)) (not (touching ?b hand))
+    :effect (and (in ?a hand) (on ?b ?a) (not (onsurface ?a)) (not (touching ?b hand)) (not (touching hand ?b))
                  (visible ?a) (visible ?b)))
 
   ; 30 Lifting up one end of [something] without letting it drop down
   (:action lift-end
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (visible ?a) (visible hand))
-    :effect (and (touching ?a hand) (visible ?a) (visible hand)))
+    :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :effect (and (touching ?a hand) (touching hand ?a) (visible ?a) (visible hand)))
 
   ; 31 Lifting up one end of [something], then letting it drop down
   (:action lift-end-drop
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 32 Moving away from [something] with your camera
   (:action move-camera-away
@@ -369,7 +383,7 @@
   (:action move-across-fall
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (visible ?a) (visible hand))
-    :effect (and (not (onsurface ?a)) (not (in ?a hand)) (not (touching ?a hand))))
+    :effect (and (not (onsurface ?a)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 35 Moving [something] across a surface without it falling down
   (:action move-across
@@ -419,7 +433,7 @@
   (:action move-away-from-camera
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (not (far ?a)) (not (far hand)) (visible ?a))
-    :effect (and (touching ?a hand) (not (close ?a)) (not (close hand)) (visible ?a)))
+    :effect (and (touching ?a hand) (touching hand ?a) (not (close ?a)) (not (close hand)) (visible ?a)))
 
   ; 42 Moving [something] closer to [something]
   (:action move-closer-to
@@ -438,7 +452,7 @@
   (:action move-towards-camera
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (not (close ?a)) (not (close hand)) (visible ?a))
-    :effect (and (touching ?a hand) (close ?a) (close hand) (visible ?a)))
+    :effect (and (touching ?a hand) (touching hand ?a) (close ?a) (close hand) (visible ?a)))
 
   ; 45 Moving [something] up
   (:action move-up
@@ -449,19 +463,19 @@
   ; 46 Opening [something]
   (:action open
     :parameters (?a - sth)
-    :precondition (and (closed ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (closed ?a) (visible ?a) (visible hand))
     :effect (and (open ?a) (not (closed ?a)) (visible ?a)))
 
   ; 47 Picking [something] up
   (:action pick-up
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (in ?a hand) (not (onsurface ?a)) (visible ?a) (visible hand)))
 
   ; 48 Piling [something] up
   (:action pile-up
     :parameters (?a - sth)
-    :precondition (and (not (stacked ?a)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (not (stacked ?a)) (visible ?a) (visible hand))
     :effect (and (stacked ?a) (visible ?a)))
 
   ; 49 Plugging [something] into [something]
@@ -469,7 +483,7 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (attached ?a ?b)) (fits ?a ?b) (visible ?b))
-    :effect (and (in ?a ?b) (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (in ?a ?b) (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?b)))
 
   ; 50 Plugging [something] into [something] but pulling it right out as you remove your hand
@@ -482,50 +496,50 @@
   ; 51 Poking a hole into [some substance]
   (:action poke-hole-substance
     :parameters (?a - sth)
-    :precondition (and (not (is-rigid ?a)) (not (has-hole ?a)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (not (is-rigid ?a)) (not (has-hole ?a)) (visible ?a) (visible hand))
     :effect (and (has-hole ?a) (visible ?a)))
 
   ; 52 Poking a hole into [something soft]
   (:action poke-hole-soft
     :parameters (?a - sth)
-    :precondition (and (not (is-rigid ?a)) (not (is-fluid ?a)) (not (has-hole ?a))
+    :precondition (and (not (far ?a)) (not (is-rigid ?a)) (not (is-fluid ?a)) (not (has-hole ?a))
       (visible ?a) (visible hand))
     :effect (and (has-hole ?a) (visible ?a)))
 
   ; 53 Poking a stack of [something] so the stack collapses
   (:action poke-stack-collapse
     :parameters (?a - sth)
-    :precondition (and (stacked ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
     :effect (and (not (stacked ?a)) (visible ?a)))
 
   ; 54 Poking a stack of [something] without the stack collapsing
   (:action poke-stack
     :parameters (?a - sth)
-    :precondition (and (stacked ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
     :effect (and (stacked ?a) (visible ?a)))
 
   ; 55 Poking [something] so it slightly moves
   (:action poke-move
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 56 Poking [something] so lightly that it doesn't or almost doesn't move
   (:action poke-lightly
     :parameters (?a - sth)
-    :precondition (and (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (not (in ?a hand)) (visible ?a)))
 
   ; 57 Poking [something] so that it falls over
   (:action poke-fall-over
     :parameters (?a - sth)
-    :precondition (and (upright ?a) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (upright ?a) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (not (upright ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 58 Poking [something] so that it spins around
   (:action poke-spin
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 59 Pouring [something] into [something]
@@ -558,7 +572,7 @@
   ; 63 Pretending or failing to wipe [something] off of [something]
   (:action pretend-wipe-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 64 Pretending or trying and failing to twist [something]
@@ -576,26 +590,26 @@
   ; 66 Pretending to close [something] without actually closing it
   (:action pretend-close
     :parameters (?a - sth)
-    :precondition (and (open ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (open ?a) (visible ?a) (visible hand))
     :effect (and (open ?a) (visible ?a)))
 
   ; 67 Pretending to open [something] without actually opening it
   (:action pretend-open
     :parameters (?a - sth)
-    :precondition (and (closed ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (closed ?a) (visible ?a) (visible hand))
     :effect (and (closed ?a) (visible ?a)))
 
   ; 68 Pretending to pick [something] up
   (:action pretend-pick-up
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 69 Pretending to poke [something]
   (:action pretend-poke
     :parameters (?a - sth)
-    :precondition (and (not (touching ?a hand)) (visible ?a) (visible hand))
-    :effect (and (not (touching ?a hand)) (visible ?a) (visible hand)))
+    :precondition (and (not (far ?a)) (not (touching ?a hand)) (visible ?a) (visible hand))
+    :effect (and (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a) (visible hand)))
 
   ; 70 Pretending to pour [something] out of [something], but [something] is empty
   ; (the third slot names the container again; nothing of the first is in either)
@@ -657,14 +671,14 @@
   ; 78 Pretending to spread air onto [something]
   (:action pretend-spread-air-onto
     :parameters (?a - sth)
-    :precondition (and (not (touching ?a hand)) (visible ?a) (visible hand))
-    :effect (and (not (touching ?a hand)) (visible ?a)))
+    :precondition (and (not (far ?a)) (not (touching ?a hand)) (visible ?a) (visible hand))
+    :effect (and (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 79 Pretending to sprinkle air onto [something]
   (:action pretend-sprinkle-air-onto
     :parameters (?a - sth)
-    :precondition (and (not (touching ?a hand)) (visible ?a) (visible hand))
-    :effect (and (not (touching ?a hand)) (visible ?a)))
+    :precondition (and (not (far ?a)) (not (touching ?a hand)) (visible ?a) (visible hand))
+    :effect (and (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 80 Pretending to squeeze [something]
   (:action pretend-squeeze
@@ -675,14 +689,14 @@
   ; 81 Pretending to take [something] from [somewhere]
   (:action pretend-take-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (= ?a ?b))
       (touching ?a ?b) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (touching ?a ?b) (not (in ?a hand)) (visible ?a)))
 
   ; 82 Pretending to take [something] out of [something]
   (:action pretend-take-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (= ?a ?b))
       (in ?a ?b) (not (in ?a hand)) (visible ?b) (visible hand))
     :effect (and (in ?a ?b) (not (in ?a hand)) (visible ?b)))
 
@@ -695,26 +709,26 @@
   ; 84 Pretending to turn [something] upside down
   (:action pretend-turn-upside-down
     :parameters (?a - sth)
-    :precondition (and (upright ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
     :effect (and (upright ?a) (visible ?a)))
 
   ; 85 Pulling [something] from behind of [something]
   (:action pull-from-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (behind ?a ?b) (visible ?b) (visible hand))
-    :effect (and (not (behind ?a ?b)) (touching ?a hand) (visible ?a) (visible ?b)))
+    :precondition (and (not (far ?a)) (not (= ?a ?b)) (behind ?a ?b) (visible ?b) (visible hand))
+    :effect (and (not (behind ?a ?b)) (touching ?a hand) (touching hand ?a) (visible ?a) (visible ?b)))
 
   ; 86 Pulling [something] from left to right
   (:action pull-left-to-right
     :parameters (?a - sth)
     :precondition (and (left ?a) (touching ?a hand) (visible ?a))
-    :effect (and (right ?a) (not (left ?a)) (touching ?a hand) (right hand) (visible ?a)))
+    :effect (and (right ?a) (not (left ?a)) (touching ?a hand) (touching hand ?a) (right hand) (visible ?a)))
 
   ; 87 Pulling [something] from right to left
   (:action pull-right-to-left
     :parameters (?a - sth)
     :precondition (and (right ?a) (touching ?a hand) (visible ?a))
-    :effect (and (left ?a) (not (right ?a)) (touching ?a hand) (left hand) (visible ?a)))
+    :effect (and (left ?a) (not (right ?a)) (touching ?a hand) (touching hand ?a) (left hand) (visible ?a)))
 
   ; 88 Pulling [something] onto [something]
   (:action pull-onto
@@ -752,50 +766,50 @@
   ; 93 Pushing [something] from left to right
   (:action push-left-to-right
     :parameters (?a - sth)
-    :precondition (and (left ?a) (left hand) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (left ?a) (left hand) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (right ?a) (not (left ?a)) (not (left hand)) (visible ?a)))
 
   ; 94 Pushing [something] from right to left
   (:action push-right-to-left
     :parameters (?a - sth)
-    :precondition (and (right ?a) (right hand) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (right ?a) (right hand) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (left ?a) (not (right ?a)) (not (right hand)) (visible ?a)))
 
   ; 95 Pushing [something] off of [something]
   (:action push-off-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand)) (visible ?a) (visible ?b))
+    :precondition (and (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand)) (visible ?a) (visible ?b))
     :effect (and (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
 
   ; 96 Pushing [something] onto [something]
   (:action push-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (= ?a ?b))
       (not (on ?a ?b)) (not (in ?a hand)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 97 Pushing [something] so it spins
   (:action push-spin
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (touching ?a hand)) (visible ?a)))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 98 Pushing [something] so that it almost falls off but doesn't
   (:action push-almost-fall-off
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 99 Pushing [something] so that it falls off the table
   (:action push-fall-off-table
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (not (onsurface ?a)) (not (touching ?a hand))))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (not (onsurface ?a)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 100 Pushing [something] so that it slightly moves
   (:action push-slightly
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 101 Pushing [something] with [something]
@@ -810,21 +824,21 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b)) (not (onsurface ?a)) (not (onsurface ?b)) (visible hand))
     :effect (and (onsurface ?a) (onsurface ?b) (not (in ?a hand)) (not (in ?b hand))
-                 (not (touching ?a hand)) (not (touching ?b hand)) (visible ?a) (visible ?b)))
+                 (not (touching ?a hand)) (not (touching hand ?a)) (not (touching ?b hand)) (not (touching hand ?b)) (visible ?a) (visible ?b)))
 
   ; 104 Putting [something] behind [something]
   (:action put-behind
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (visible ?b)))
+    :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 105 Putting [something] in front of [something]
   (:action put-infront
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (infront ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 106 Putting [something] into [something]
@@ -833,7 +847,7 @@
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (touching ?a ?b)) (fits ?a ?b) (not (closed ?b))
       (visible ?a) (visible ?b) (visible hand))
-    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?b)))
 
   ; 107 Putting [something] next to [something]
@@ -841,40 +855,40 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 108 Putting [something] on a flat surface without letting it roll
   (:action put-on-flat-surface
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 109 Putting [something] on a surface
   (:action put-on-surface
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 110 Putting [something] on the edge of [something] so it is not supported and falls down
   (:action put-on-edge-fall
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand)) (visible ?b)))
+    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 111 Putting [something] onto a slanted surface but it doesn't glide down
   (:action put-onto-slanted-no-glide
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 112 Putting [something] onto [something]
   (:action put-onto
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 113 Putting [something] onto [something else that cannot support it] so it falls down
@@ -882,31 +896,31 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand)) (visible ?b)))
+    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 114 Putting [something similar to other things that are already on the table]
   (:action put-similar
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 115 Putting [something] that can't roll onto a slanted surface, so it slides down
   (:action put-onto-slanted-slide
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 116 Putting [something] that can't roll onto a slanted surface, so it stays where it is
   (:action put-onto-slanted-stay
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 117 Putting [something that cannot actually stand upright] upright on the table, so it falls on its side
   (:action put-upright-fall
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a)))
 
   ; 118 Putting [something] underneath [something]
@@ -914,13 +928,13 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (under ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (visible ?b)))
+    :effect (and (onsurface ?a) (under ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 119 Putting [something] upright on the table
   (:action put-upright
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (upright ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (onsurface ?a) (upright ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a)))
 
   ; 120 Putting [something], [something] and [something] on the table
@@ -935,13 +949,13 @@
   ; 121 Removing [something], revealing [something] behind
   (:action remove-revealing
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (infront ?a ?b) (not (visible ?b)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b) (not (visible ?b)) (visible ?a) (visible hand))
     :effect (and (not (infront ?a ?b)) (visible ?b)))
 
   ; 122 Rolling [something] on a flat surface
   (:action roll-on-flat-surface
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 123 Scooping [something] up with [something]
@@ -1014,13 +1028,13 @@
   (:action fall-like-feather
     :parameters (?a - sth)
     :precondition (and (not (is-rigid ?a)) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 135 [Something] falling like a rock
   (:action fall-like-rock
     :parameters (?a - sth)
     :precondition (and (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 136 Spilling [something] behind [something]
   (:action spill-behind
@@ -1044,13 +1058,13 @@
   (:action spin-continue
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 140 Spinning [something] that quickly stops spinning
   (:action spin-stop
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 141 Spreading [something] onto [something]
   (:action spread-onto
@@ -1075,26 +1089,26 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (is-rigid ?a)) (not (closed ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?b)))
 
   ; 146 Taking [one of many similar things on the table]
   (:action take-one-of-many
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (in ?a hand) (not (onsurface ?a))))
 
   ; 147 Taking [something] from [somewhere]
   (:action take-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (touching ?a ?b) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (not (= ?a ?b)) (touching ?a ?b) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (in ?a hand) (not (touching ?a ?b)) (not (on ?a ?b)) (not (in ?a ?b))
                  (not (above ?a ?b)) (not (attached ?a ?b))))
 
   ; 148 Taking [something] out of [something]
   (:action take-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (in ?a ?b) (not (in ?a hand)) (visible ?b) (visible hand))
+    :precondition (and (not (far ?a)) (not (= ?a ?b)) (in ?a ?b) (not (in ?a hand)) (visible ?b) (visible hand))
     :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
   ; 149 Tearing [something] into two pieces
@@ -1113,13 +1127,13 @@
   (:action throw
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (visible ?a) (visible hand))
-    :effect (and (not (in ?a hand)) (not (touching ?a hand))))
+    :effect (and (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 152 Throwing [something] against [something]
   (:action throw-against
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b)) (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (not (in ?a hand)) (not (touching ?a hand)) (visible ?b)))
+    :effect (and (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 153 Throwing [something] in the air and catching it
   (:action throw-catch
@@ -1131,31 +1145,31 @@
   (:action throw-let-fall
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (visible ?a) (visible hand))
-    :effect (and (not (in ?a hand)) (not (touching ?a hand))))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 155 Throwing [something] onto a surface
   (:action throw-onto-surface
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 156 Tilting [something] with [something] on it slightly so it doesn't fall down
   (:action tilt-no-fall
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
-    :effect (and (on ?b ?a) (touching ?a hand) (not (upright ?a)) (visible ?a) (visible ?b)))
+    :effect (and (on ?b ?a) (touching ?a hand) (touching hand ?a) (not (upright ?a)) (visible ?a) (visible ?b)))
 
   ; 157 Tilting [something] with [something] on it until it falls off
   (:action tilt-fall-off
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
-    :effect (and (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a)) (touching ?a hand)
+    :effect (and (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a)) (touching ?a hand) (touching hand ?a)
                  (not (upright ?a)) (visible ?a)))
 
   ; 158 Tipping [something] over
   (:action tip-over
     :parameters (?a - sth)
-    :precondition (and (upright ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
     :effect (and (not (upright ?a)) (visible ?a)))
 
   ; 159 Tipping [something] with [something in it] over, so [something in it] falls out
@@ -1170,8 +1184,8 @@
   ; 160 Touching (without moving) [part] of [something]
   (:action touch-part-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (attached ?a ?b) (visible ?b) (visible hand))
-    :effect (and (touching ?a hand) (attached ?a ?b) (visible ?b) (visible hand)))
+    :precondition (and (not (far ?a)) (not (= ?a ?b)) (attached ?a ?b) (visible ?b) (visible hand))
+    :effect (and (touching ?a hand) (touching hand ?a) (attached ?a ?b) (visible ?b) (visible hand)))
 
   ; 161 Trying but failing to attach [something] to [something] because it doesn't stick
   (:action fail-attach-to
@@ -1196,7 +1210,7 @@
   ; 164 Turning [something] upside down
   (:action turn-upside-down
     :parameters (?a - sth)
-    :precondition (and (upright ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
     :effect (and (not (upright ?a)) (visible ?a)))
 
   ; 165 Turning the camera downwards while filming [something]
@@ -1239,18 +1253,18 @@
   ; 171 Uncovering [something]
   (:action uncover
     :parameters (?a - sth)
-    :precondition (and (not (visible ?a)) (visible hand))
+    :precondition (and (not (far ?a)) (not (visible ?a)) (visible hand))
     :effect (and (visible ?a)))
 
   ; 172 Unfolding [something]
   (:action unfold
     :parameters (?a - sth)
-    :precondition (and (folded ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (folded ?a) (visible ?a) (visible hand))
     :effect (and (not (folded ?a)) (visible ?a)))
 
   ; 173 Wiping [something] off of [something]
   (:action wipe-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
     :effect (and (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
 )
