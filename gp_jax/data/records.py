@@ -48,7 +48,7 @@ _FINAL_RE = re.compile(
     rf"^{DATASET_NAME}-(?P<split>[A-Za-z0-9_]+)\.array_record-\d{{5,}}-of-\d{{5,}}$"
 )
 # One record per group: random access reads one example without decoding its neighbours.
-_WRITER_OPTIONS = "group_size:1"
+_WRITER_OPTIONS = "group_size:1,uncompressed"  # JPEG bytes do not compress
 
 FRAME_KEYS = ("pre_frames", "post_frames")
 
@@ -402,9 +402,10 @@ class SplitSource(Sequence):
         if not (path / "dataset_info.json").is_file():
             raise RecordError(f"{path}: no dataset_info.json; run records.finalize first")
         builder = tfds.builder_from_directory(self.data_dir)
-        if self.split not in builder.info.splits and read_metadata(path).get(
-            "split_sizes", {}
-        ).get(self.split) == 0:
+        if (
+            self.split not in builder.info.splits
+            and read_metadata(path).get("split_sizes", {}).get(self.split) == 0
+        ):
             return 0  # an empty split (tfds cannot describe a split without files)
         if self.split not in builder.info.splits:
             raise RecordError(

@@ -388,7 +388,8 @@ def render_video(
             layout = {k: (v[0] + shift, *v[1:]) for k, v in layout.items()}
         two_hands = "two_hands" in video.defects and i % 3 == 0
         if two_hands:
-            layout["hand2"] = (*second_hand, *_sizes(h)["hand"])
+            hw, hh = _sizes(h)["hand"]
+            layout["hand2"] = (*second_hand, 0.8 * hw, 0.8 * hh)  # a smaller, second hand
         img = bg.copy()
         for name in (*order, "hand2"):
             if name in layout:
@@ -454,8 +455,9 @@ def make_sample(
     """
     if naming not in ("long", "short"):
         raise ValueError(f"naming must be 'long' or 'short', got {naming!r}")
-    if videos < (8 if defects else 3):
-        raise ValueError(f"videos must be >= {8 if defects else 3} (with defects={defects})")
+    least = len(DEFECT_OUTCOMES) + 3 if defects else 3
+    if videos < least:
+        raise ValueError(f"videos must be >= {least} (with defects={defects})")
     rng = np.random.default_rng(seed)
     out = Path(out)
     for d in ("videos", "labels", "boxes"):
@@ -466,18 +468,24 @@ def make_sample(
     n_val = max(1, videos // 5)
     splits = ["test"] * n_test + ["validation"] * n_val + ["train"] * (videos - n_test - n_val)
     defect_names = list(DEFECT_OUTCOMES) if defects else []
+    # defects go to official-train videos first (validation videos stay clean for the test
+    # split), templates rotate from a random start so that a small sample covers them all
+    order = sorted(
+        range(videos), key=lambda i: ({"train": 0, "validation": 1}.get(splits[i], 2), i)
+    )
+    defect_of = {i: defect_names[j] for j, i in enumerate(order[: len(defect_names)])}
+    start = int(rng.integers(len(TEMPLATES)))
     listed: list[SampleVideo] = []
-    labelled = 0
-    for vid, split in zip(ids, splits, strict=True):
-        spec = TEMPLATES[int(rng.integers(len(TEMPLATES)))]
-        tmpl = spec.template
+    normal = 0
+    for i, (vid, split) in enumerate(zip(ids, splits, strict=True)):
         these: list[str] = []
-        if split != "test" and labelled < len(defect_names):
-            these = [defect_names[labelled]]
+        if i in defect_of:
+            these = [defect_of[i]]
             # fixed templates, so that only the defect decides what becomes of the video
             tmpl = DEFECT_TEMPLATES.get(these[0], "Putting [something] into [something]")
-        if split != "test":
-            labelled += 1
+        else:
+            tmpl = TEMPLATES[(start + normal) % len(TEMPLATES)].template
+            normal += 1
         k = tmpl.count("[")
         nouns = [str(x) for x in rng.choice(NOUNS, k, replace=False)]
         w = width or int(WIDTHS[int(rng.integers(len(WIDTHS)))])

@@ -1,0 +1,359 @@
+"""build_shards on `make_sample --defects` output, with a small domain written here.
+
+The 20BN domain is not needed: the build takes any Pddl plus a template -> call function.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from data_prep import build_shards
+from gp_jax.data import build as bd
+from gp_jax.data import images, records, ssv2
+from gp_jax.data.keyframes import parse_proposition
+from gp_jax.data.ssv2_sample import make_sample
+from gp_jax.data.video import read_frames
+from gp_jax.pddl import Pddl
+
+DOMAIN = """
+(define (domain toy)
+  (:requirements :strips :typing :negative-preconditions)
+  (:types obj)
+  (:constants hand - obj)
+  (:predicates (visible ?x - obj) (touching ?x - obj ?y - obj) (in ?x - obj ?y - obj))
+  (:action put-into :parameters (?a - obj ?b - obj)
+    :precondition (and (visible ?a) (visible ?b) (touching hand ?a) (not (in ?a ?b)))
+    :effect (and (in ?a ?b) (not (touching hand ?a))))
+  (:action take-out-of :parameters (?a - obj ?b - obj)
+    :precondition (and (visible ?b) (in ?a ?b))
+    :effect (and (not (in ?a ?b)) (touching hand ?a) (visible ?a)))
+  (:action move :parameters (?a - obj)
+    :precondition (and (visible ?a) (touching hand ?a)) :effect (and (visible ?a)))
+  (:action move-two :parameters (?a - obj ?b - obj)
+    :precondition (and (visible ?a) (visible ?b)) :effect (and (visible ?a) (visible ?b)))
+  (:action place-by :parameters (?a - obj ?b - obj)
+    :precondition (and (visible ?a) (visible ?b) (touching hand ?a))
+    :effect (and (not (touching hand ?a))))
+  (:action hidden-put :parameters (?a - obj ?b - obj)
+    :precondition (and (not (visible ?a)) (visible ?b)) :effect (and (visible ?a)))
+  (:action cover-with :parameters (?a - obj ?b - obj)
+    :precondition (and (visible ?a) (visible ?b) (touching hand ?b))
+    :effect (and (not (visible ?a)) (touching ?b ?a)))
+  (:action uncover :parameters (?a - obj)
+    :precondition (and (not (visible ?a))) :effect (and (visible ?a)))
+  (:action put-on-table :parameters (?a - obj ?b - obj)
+    :precondition (and (not (visible ?a)) (not (visible ?b)))
+    :effect (and (visible ?a) (visible ?b)))
+  (:action put-three :parameters (?a - obj ?b - obj ?c - obj)
+    :precondition (and (not (visible ?c))) :effect (and (visible ?a) (visible ?b) (visible ?c))))
+"""
+PROBLEM = "(define (problem toy-p) (:domain toy) (:objects a b c - obj))"
+TABLE = {
+    "Putting [something] into [something]": "put-into",
+    "Pretending to put [something] into [something]": "hidden-put",  # never usable
+    "Taking [something] out of [something]": "take-out-of",
+    "Pushing [something] from left to right": "move",
+    "Pushing [something] from right to left": "move",
+    "Putting [something] next to [something]": "place-by",
+    "Putting [something] onto [something]": "place-by",
+    "Covering [something] with [something]": "cover-with",
+    "Uncovering [something]": "uncover",
+    "Moving [something] and [something] away from each other": "move-two",
+    "Moving [something] and [something] closer to each other": "move-two",
+    "Putting [something] and [something] on the table": "put-on-table",
+    "Putting [something], [something] and [something] on the table": "put-three",
+    # "Picking [something] up" is left out: excluded_template
+}
+
+
+def call_for(record: dict) -> str | None:
+    name = TABLE.get(record["template"])
+    if name is None:
+        return None
+    return f"{name}({', '.join(('a', 'b', 'c')[: len(record['placeholders'])])})"
+
+
+def toy_domain() -> bd.Domain:
+    return bd.Domain(Pddl.from_text(DOMAIN, PROBLEM, volatile=("visible",)), call_for, name="toy")
+
+
+CONFIG = bd.BuildConfig(frames_per_phase=3, videos_per_shard=3)
+
+
+def _build(sample: Path, out: Path, config: bd.BuildConfig = CONFIG, **kw) -> dict:
+    return bd.build(
+        sample / "labels", sample / "videos", [sample / "boxes"], out, toy_domain(), config,
+        progress=False, **kw,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def sample(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sample")
+    make_sample(out, videos=24, defects=True, seed=1, seconds=1.5)
+    return out
+
+
+@pytest.fixture(scope="module")
+def built(sample, tmp_path_factory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("built")
+    return out, _build(sample, out)
+
+
+def _manifest(sample: Path) -> dict:
+    return json.loads((sample / "sample_manifest.json").read_text())
+
+
+def _listing(sample: Path) -> dict[str, dict]:
+    out = {}
+    for split in ("train", "validation"):
+        for e in json.loads(
+            (sample / "labels" / f"something-something-v2-{split}.json").read_text()
+        ):
+            out[e["id"]] = e
+    return out
+
+
+def _json_boxes(sample: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    for p in sorted((sample / "boxes").glob("*.json")):
+        out.update(json.loads(p.read_text()))
+    return out
+
+
+def test_every_video_is_accounted_for_exactly_once(sample, built):
+    _, report = built
+    manifest = _manifest(sample)
+    ids = [v for s in report["written"].values() for v in s]
+    ids += [v for s in report["skipped"].values() for v in s]
+    assert len(ids) == len(set(ids))
+    assert set(ids) == set(manifest["videos"])
+    assert report["counts"]["videos"] == len(manifest["videos"])
+    on_disk = json.loads((built[0] / bd.REPORT_FILE).read_text())
+    assert on_disk["written"] == report["written"] and on_disk["skipped"] == report["skipped"]
+
+
+def test_defects_are_skipped_for_their_reason(sample, built):
+    _, report = built
+    manifest = _manifest(sample)
+    reason_of = {v: r for r, ids in report["skipped"].items() for v in ids}
+    for vid, reason in manifest["expected_skips"].items():
+        assert reason_of.get(vid) == reason, (vid, reason, reason_of.get(vid))
+    for vid, v in manifest["videos"].items():
+        if v["split"] == "test":
+            assert reason_of[vid] == "test_split_unlabelled"
+        elif v["template"] == "Picking [something] up":
+            assert reason_of[vid] == "excluded_template"
+        elif v["template"].startswith("Pretending"):  # a is always in view: no pre frame
+            assert reason_of[vid] == "no_usable_keyframes"
+    assert {"excluded_template", "no_usable_keyframes"} <= set(reason_of.values())
+    # defects that real data has and that must not cost the video
+    written = {v for s in report["written"].values() for v in s}
+    kept = [d for vid, v in manifest["videos"].items() for d in v["defects"] if vid in written]
+    assert {"two_hands", "missing_object_boxes", "boxes_past_edge"} <= set(kept)
+    assert "truncated" in report["details"][manifest_id(manifest, "truncated_video")]
+
+
+def manifest_id(manifest: dict, defect: str) -> str:
+    return next(v for v, m in manifest["videos"].items() if defect in m["defects"])
+
+
+def test_splits_follow_the_paper(sample, built):
+    _, report = built
+    manifest = _manifest(sample)
+    written = report["written"]
+    assert all(manifest["videos"][v]["split"] == "validation" for v in written["test"])
+    assert all(manifest["videos"][v]["split"] == "train" for v in written["train"] + written["val"])
+    n_train = len(written["train"]) + len(written["val"])
+    # 15% of the eligible official-train videos (decided before decoding) go to val
+    assert abs(len(written["val"]) - 0.15 * n_train) <= 1.5
+
+
+def _frame_matches(json_frame: dict, objects, boxes, present, w: int, h: int) -> bool:
+    cat = {v: k for k, v in ssv2.DEFAULT_CATEGORIES.items()}
+    exp_boxes = np.zeros((len(objects), 4), np.float32)
+    exp_present = np.zeros(len(objects), bool)
+    for i, o in enumerate(objects):
+        bs = [b for b in json_frame["labels"] if b["standard_category"] == cat[o]]
+        if bs:
+            # two hands: the larger box
+            b = max(bs, key=lambda b: (b["box2d"]["x2"] - b["box2d"]["x1"]) * (b["box2d"]["y2"] - b["box2d"]["y1"]))["box2d"]  # fmt: skip
+            exp_boxes[i] = [
+                np.clip(b["x1"], 0, w), np.clip(b["y1"], 0, h),
+                np.clip(b["x2"], 0, w), np.clip(b["y2"], 0, h),
+            ]  # fmt: skip
+            exp_present[i] = True
+    return bool((exp_present == present).all() and np.allclose(exp_boxes, boxes, atol=1e-3))
+
+
+def _lit_ok(props, phase_label, objects, boxes, present) -> bool:
+    """Independent check of the box-decidable literals on one frame."""
+    col = {o: i for i, o in enumerate(objects)}
+    for n, prop in enumerate(props):
+        name, args = parse_proposition(prop)
+        if name == "visible":
+            if phase_label[0, n] and not present[col[args[0]]]:
+                return False
+            if phase_label[1, n] and present[col[args[0]]]:
+                return False
+        if name == "touching" and phase_label[0, n]:
+            x, y = col[args[0]], col[args[1]]
+            if present[x] and present[y]:
+                bx, by = boxes[x], boxes[y]
+                if bx[2] < by[0] or by[2] < bx[0] or bx[3] < by[1] or by[3] < bx[1]:
+                    return False
+    return True
+
+
+def test_records_agree_with_json_labels_and_literals(sample, built):
+    out, report = built
+    listing = _listing(sample)
+    json_boxes = _json_boxes(sample)
+    classes = json.loads((sample / "labels" / "something-something-v2-labels.json").read_text())
+    dom = toy_domain()
+    meta = records.read_metadata(out)
+    assert meta["propositions"] == list(dom.pddl.propositions)
+    assert meta["objects"] == ["hand", "a", "b", "c"]
+    assert meta["predicates"] == ["visible", "touching", "in"]
+    assert meta["domain_hash"] == dom.pddl.hash
+    checked = 0
+    for split in ("train", "val", "test"):
+        src = records.open_split(out, split)
+        assert sorted(e["id"] for e in src) == sorted(report["written"][split])
+        for ex in src:
+            entry = listing[ex["id"]]
+            call = call_for(entry)
+            assert ex["action"] == call
+            assert int(ex["action_id"]) == int(classes[ssv2.template_key(entry["template"])])
+            np.testing.assert_array_equal(ex["labels"], dom.pddl.partial_states(call))
+            video = sample / "videos" / f"{ex['id']}.webm"
+            frames_json = json_boxes[ex["id"]]
+            for j, phase in enumerate(("pre", "post")):
+                k = len(ex[f"{phase}_frames"])
+                assert 1 <= k <= CONFIG.frames_per_phase
+                for q in range(k):
+                    img = images.decode_jpeg(ex[f"{phase}_frames"][q])
+                    h, w = img.shape[:2]
+                    b, p = ex[f"{phase}_boxes"][q], ex[f"{phase}_present"][q]
+                    assert (b[p] >= 0).all() and (b[p][:, 0::2] <= w).all()
+                    assert _lit_ok(dom.pddl.propositions, ex["labels"][j], ex["objects"], b, p)
+                    # the keyframe is a frame of the video whose boxes it carries
+                    cands = [
+                        int(f["name"].split("/")[1][:4]) - 1
+                        for f in frames_json
+                        if _frame_matches(f, ex["objects"], b, p, w, h)
+                    ]
+                    assert cands, (ex["id"], phase, q)
+                    decoded, _ = read_frames(video, cands)
+                    err = [np.abs(decoded[t].astype(float) - img).mean() for t in cands]
+                    assert min(err) < 4.0
+                    checked += 1
+    assert checked >= 10
+
+
+def test_resume_after_interruption_gives_the_same_dataset(sample, built, tmp_path, monkeypatch):
+    out_full, report_full = built
+    out = tmp_path / "resumed"
+    calls = {"n": 0}
+    real = bd.process_video
+
+    def interrupted(task):
+        calls["n"] += 1
+        if calls["n"] == 5:
+            raise KeyboardInterrupt
+        return real(task)
+
+    monkeypatch.setattr(bd, "process_video", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        _build(sample, out)
+    monkeypatch.setattr(bd, "process_video", real)
+    done_before = {p.name for _, ps in records.list_parts(out).items() for _, p in ps}
+    assert done_before and not (out / "dataset_info.json").exists()
+    with pytest.raises(bd.BuildError, match="--resume"):
+        _build(sample, out)
+    report = _build(sample, out, resume=True)
+    assert report["written"] == report_full["written"]
+    assert report["skipped"] == report_full["skipped"]
+    assert 0 < report["counts"]["processed_this_run"] < report_full["counts"]["processed_this_run"]
+    for split in ("train", "val", "test"):
+        a = list(records.open_split(out, split))
+        b = list(records.open_split(out_full, split))
+        assert [e["id"] for e in a] == [e["id"] for e in b]
+        for ea, eb in zip(a, b, strict=True):
+            assert ea["pre_frames"] == eb["pre_frames"] and ea["post_frames"] == eb["post_frames"]
+            np.testing.assert_array_equal(ea["post_boxes"], eb["post_boxes"])
+    # resuming a finished build redoes nothing and duplicates nothing
+    again = _build(sample, out, resume=True)
+    assert again["counts"]["processed_this_run"] == 0
+    assert again["written"] == report_full["written"]
+    with pytest.raises(bd.BuildError, match="frames_per_phase"):
+        _build(sample, out, bd.BuildConfig(frames_per_phase=2, videos_per_shard=3), resume=True)
+
+
+def test_workers_give_the_same_dataset(sample, built, tmp_path):
+    out_full, report_full = built
+    cfg = bd.BuildConfig(frames_per_phase=3, videos_per_shard=3, workers=2)
+    report = _build(sample, tmp_path / "w2", cfg)
+    assert report["written"] == report_full["written"]
+    a = list(records.open_split(tmp_path / "w2", "train"))
+    b = list(records.open_split(out_full, "train"))
+    assert [e["pre_frames"] for e in a] == [e["pre_frames"] for e in b]
+
+
+def test_malformed_json_stops_with_file_and_position(sample, tmp_path, capsys):
+    bad = tmp_path / "bad"
+    shutil.copytree(sample, bad)
+    part = bad / "boxes" / "bounding_box_smthsmth_part2.json"
+    lines = json.dumps(json.loads(part.read_text()), indent=1).split("\n")
+    col = len(lines[6]) + 2
+    lines[6] += " oops"  # line 7: a value followed by garbage
+    part.write_text("\n".join(lines))
+    with pytest.raises(ssv2.Ssv2FormatError, match=rf"part2\.json:7:{col} \(char \d+\): malformed"):
+        _build(bad, tmp_path / "out")
+    rc = build_shards.main(
+        ["--ssv2", str(bad), "--boxes", str(bad / "boxes"), "--out", str(tmp_path / "o2"),
+         "--no-progress"],
+        domain=toy_domain(),
+    )  # fmt: skip
+    assert rc == 1
+    assert f"part2.json:7:{col}" in capsys.readouterr().err
+
+
+def test_cli_finds_layouts_and_short_label_names(tmp_path, capsys):
+    root = tmp_path / "ssv2"
+    make_sample(root, videos=4, seed=5, seconds=1.0, naming="short")
+    (root / "videos").rename(root / "20bn-something-something-v2")
+    for f in (root / "labels").iterdir():
+        f.rename(root / f.name)
+    rc = build_shards.main(
+        ["--ssv2", str(root), "--boxes", str(root / "boxes" / "bounding_box_smthsmth_part1.json"),
+         str(root / "boxes" / "bounding_box_smthsmth_part2.json"), "--out", str(tmp_path / "o"),
+         "--frames-per-phase", "1", "--no-progress", "--limit", "2"],
+        domain=toy_domain(),
+    )  # fmt: skip
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "videos: 4" in printed
+    report = json.loads((tmp_path / "o" / bd.REPORT_FILE).read_text())
+    assert sum(len(v) for v in report["written"].values()) <= 2
+    for split in report["written"]:
+        for ex in records.open_split(tmp_path / "o", split):
+            assert len(ex["pre_frames"]) == 1 and len(ex["post_frames"]) == 1
+
+
+def test_pipeline_batches_built_records(built):
+    from gp_jax.data import pipeline
+
+    out, report = built
+    src = records.open_split(out, "train")
+    cfg = pipeline.PipelineConfig(batch_size=4, height=240, width=432, target_height=240)
+    batch = next(iter(pipeline.epoch_batches(src, 0, cfg)))
+    assert batch["images"].shape == (4, 2, 240, 432, 3)
+    n = len(toy_domain().pddl.propositions)
+    assert batch["labels"].shape == (4, 2, 2, n)
+    assert batch["boxes"][..., 0::2].max() <= 432
