@@ -298,3 +298,13 @@ def test_static_is_per_proposition_from_ground_effects():
     # Only a ball can be moved into a box: everything else about `at` never changes.
     assert static == set(pddl.propositions) - {"at(k, c)", "at(k, e)"}
     assert pddl.static_predicates == ()
+
+
+def test_pddl_pickles_for_worker_processes_with_identical_labels():
+    import pickle
+
+    pddl = Pddl.from_text(*pddl_domains.KITCHEN)
+    copy = pickle.loads(pickle.dumps(pddl))
+    for call in pddl.action_calls():
+        np.testing.assert_array_equal(copy.partial_states(call), pddl.partial_states(call))
+    assert copy.hash == pddl.hash

@@ -168,6 +168,7 @@ class Pddl:
             self._obj_type[o.name] = o.types[0]
             pos[o.name] = o.pos
         self.objects: tuple[str, ...] = tuple(self._obj_type)
+        self._objects_cache: dict[tuple[str, ...], tuple[str, ...]] = {}
 
     def _is_of_type(self, obj: str, type_name: str) -> bool:
         t: str | None = self._obj_type[obj]
@@ -177,9 +178,12 @@ class Pddl:
             t = self._parent[t]
         return False
 
-    @functools.cache  # noqa: B019 - one cache per Pddl, lives as long as it does
     def _objects_of(self, types: tuple[str, ...]) -> tuple[str, ...]:
-        return tuple(o for o in self.objects if any(self._is_of_type(o, t) for t in types))
+        if types not in self._objects_cache:
+            self._objects_cache[types] = tuple(
+                o for o in self.objects if any(self._is_of_type(o, t) for t in types)
+            )
+        return self._objects_cache[types]
 
     def _check_params(self, params: Sequence[sx.Param], where: str) -> dict[str, tuple[str, ...]]:
         scope: dict[str, tuple[str, ...]] = {}
