@@ -180,13 +180,15 @@ def _frame_matches(json_frame: dict, objects, boxes, present, w: int, h: int) ->
     exp_present = np.zeros(len(objects), bool)
     for i, o in enumerate(objects):
         bs = [b for b in json_frame["labels"] if b["standard_category"] == cat[o]]
-        if bs:
-            # two hands: the larger box
-            b = max(bs, key=lambda b: (b["box2d"]["x2"] - b["box2d"]["x1"]) * (b["box2d"]["y2"] - b["box2d"]["y1"]))["box2d"]  # fmt: skip
+        if bs:  # two hands: their union
+            x1, y1 = min(b["box2d"]["x1"] for b in bs), min(b["box2d"]["y1"] for b in bs)
+            x2, y2 = max(b["box2d"]["x2"] for b in bs), max(b["box2d"]["y2"] for b in bs)
             exp_boxes[i] = [
-                np.clip(b["x1"], 0, w), np.clip(b["y1"], 0, h),
-                np.clip(b["x2"], 0, w), np.clip(b["y2"], 0, h),
-            ]  # fmt: skip
+                np.clip(x1, 0, w),
+                np.clip(y1, 0, h),
+                np.clip(x2, 0, w),
+                np.clip(y2, 0, h),
+            ]
             exp_present[i] = True
     return bool((exp_present == present).all() and np.allclose(exp_boxes, boxes, atol=1e-3))
 

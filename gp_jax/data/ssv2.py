@@ -226,8 +226,10 @@ def parse_video_boxes(
 ) -> VideoBoxes:
     """Converts the per-frame records of one video to `VideoBoxes`.
 
-    Several boxes of one category in a frame (two hands) keep the largest. Categories that
-    name no object of `objects` are ignored.
+    Several boxes of one category in a frame (two hands) are merged into their union box:
+    the object `hand` stands for both hands, and a box disjoint from the union is disjoint
+    from each hand (so `not touching` stays sound). Categories that name no object of
+    `objects` are ignored.
     """
     col = {name: i for i, name in enumerate(objects)}
     where = f"{path}: video {video_id}"
@@ -248,7 +250,6 @@ def parse_video_boxes(
             raise Ssv2FormatError(f"{where}: frame {name!r} numbered 0; numbers start at 1")
         boxes = np.zeros((len(objects), 4), np.float32)
         present = np.zeros(len(objects), bool)
-        area = np.full(len(objects), -1.0)
         labels = rec["labels"]
         if not isinstance(labels, list):
             raise Ssv2FormatError(f"{where}: frame {name!r}: 'labels' is not a list")
@@ -269,15 +270,17 @@ def parse_video_boxes(
                 raise Ssv2FormatError(f"{where}: frame {name!r}: non-finite box {xyxy.tolist()}")
             x1, y1, x2, y2 = xyxy
             xyxy = np.array([min(x1, x2), min(y1, y2), max(x1, x2), max(y1, y2)], np.float32)
-            a = float((xyxy[2] - xyxy[0]) * (xyxy[3] - xyxy[1]))
             i = col[obj]
-            if a > area[i]:  # two hands: keep the larger box
-                boxes[i], present[i], area[i] = xyxy, True, a
+            if present[i]:  # a second box of the same thing (two hands): the union
+                xyxy = np.concatenate(
+                    [np.minimum(boxes[i, :2], xyxy[:2]), np.maximum(boxes[i, 2:], xyxy[2:])]
+                )
+            boxes[i], present[i] = xyxy, True
         if t in by_frame:  # duplicate frame record: merge, keeping known boxes
-            ob, op, _ = by_frame[t]
+            ob, op = by_frame[t]
             boxes = np.where(present[:, None], boxes, ob)
             present = present | op
-        by_frame[t] = (boxes, present, area)
+        by_frame[t] = (boxes, present)
     ts = sorted(by_frame)
     o = len(objects)
     return VideoBoxes(

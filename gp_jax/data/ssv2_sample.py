@@ -65,6 +65,7 @@ def _sizes(h: float) -> dict[str, tuple[float, float]]:
         "b": (0.38 * h, 0.3 * h),
         "c": (0.17 * h, 0.2 * h),
         "cloth": (0.34 * h, 0.28 * h),
+        "hand2": (0.22 * h, 0.2 * h),
     }
 
 
@@ -224,6 +225,8 @@ def _move_apart(reverse: bool) -> Script:
         _place(out, "a", pa, h)
         _place(out, "b", pb, h)
         _place(out, "hand", _held(pa, h), h)
+        hx, hy = _held(pb, h)
+        _place(out, "hand2", (hx + 0.1 * h, hy), h)  # a second hand moves b
         return out
 
     return script
@@ -387,9 +390,9 @@ def render_video(
         if shift:
             layout = {k: (v[0] + shift, *v[1:]) for k, v in layout.items()}
         two_hands = "two_hands" in video.defects and i % 3 == 0
-        if two_hands:
+        if two_hands and "hand2" not in layout:
             hw, hh = _sizes(h)["hand"]
-            layout["hand2"] = (*second_hand, 0.8 * hw, 0.8 * hh)  # a smaller, second hand
+            layout["hand2"] = (*second_hand, 0.8 * hw, 0.8 * hh)  # a stray second hand
         img = bg.copy()
         for name in (*order, "hand2"):
             if name in layout:
