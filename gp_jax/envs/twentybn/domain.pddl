@@ -86,6 +86,11 @@
     :implies (and (not (in ?y ?x)) (fits ?x ?y) (not (on ?x ?y))))
   (:axiom :vars (?x - sth ?y - sth)
     :context (fits ?x ?y) :implies (not (fits ?y ?x)))
+  ; what is in or on another thing does not rest on the table itself
+  (:axiom :vars (?x - sth ?y - sth)
+    :context (in ?x ?y) :implies (not (onsurface ?x)))
+  (:axiom :vars (?x - sth ?y - sth)
+    :context (on ?x ?y) :implies (not (onsurface ?x)))
   ; on: above and touching
   (:axiom :vars (?x - sth ?y - sth)
     :context (on ?x ?y) :implies (and (above ?x ?y) (touching ?x ?y) (not (in ?y ?x))))
@@ -154,7 +159,7 @@
   ; 1 Attaching [something] to [something]
   (:action attach-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
@@ -175,7 +180,7 @@
   ; 4 Burying [something] in [something]
   (:action bury-in
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (not (is-rigid ?b)) (not (in ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (not (visible ?a)) (visible ?b)))
@@ -197,7 +202,7 @@
   ; 7 Digging [something] out of [something]
   (:action dig-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (in ?a ?b) (not (is-rigid ?b)) (visible ?b) (visible hand))
     :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?a hand)
                  (visible ?a) (visible ?b)))
@@ -205,14 +210,14 @@
   ; 8 Dropping [something] behind [something]
   (:action drop-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 9 Dropping [something] in front of [something]
   (:action drop-infront
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (infront ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
@@ -220,7 +225,7 @@
   ; 10 Dropping [something] into [something]
   (:action drop-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (above ?a ?b) (not (in ?a ?b)) (not (touching ?a ?b)) (fits ?a ?b)
       (not (closed ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a ?b) (not (above ?a ?b)) (not (empty ?b))
@@ -229,7 +234,7 @@
   ; 11 Dropping [something] next to [something]
   (:action drop-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
@@ -237,7 +242,7 @@
   ; 12 Dropping [something] onto [something]
   (:action drop-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (above ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
@@ -246,7 +251,7 @@
   ; (the third slot names the thing that does not fit again: nothing is said of it)
   (:action fail-put-into
     :parameters (?a - sth ?b - sth ?c - sth)
-    :precondition (and (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
       (in ?a hand) (not (fits ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (not (in ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
@@ -259,7 +264,7 @@
   ; 15 Hitting [something] with [something]
   (:action hit-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (in ?b hand) (not (touching ?a ?b)) (not (touching ?a hand)) (visible ?a) (visible ?b))
     :effect (and (in ?b hand) (visible ?a) (visible ?b)))
 
@@ -272,28 +277,28 @@
   ; 17 Holding [something] behind [something]
   (:action hold-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (behind ?a ?b) (not (touching ?a ?b)) (visible ?b))
     :effect (and (in ?a hand) (behind ?a ?b) (visible ?b)))
 
   ; 18 Holding [something] in front of [something]
   (:action hold-infront
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (infront ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible hand))
     :effect (and (in ?a hand) (infront ?a ?b) (visible ?a) (visible hand)))
 
   ; 19 Holding [something] next to [something]
   (:action hold-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (nextto ?a ?b) (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a hand) (nextto ?a ?b) (visible ?a) (visible ?b) (visible hand)))
 
   ; 20 Holding [something] over [something]
   (:action hold-over
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (above ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a hand) (above ?a ?b) (visible ?a) (visible ?b) (visible hand)))
 
@@ -375,7 +380,7 @@
   ; 33 Moving [part] of [something]
   (:action move-part-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (attached ?a ?b) (touching ?a hand) (visible ?a) (visible ?b) (visible hand))
     :effect (and (attached ?a ?b) (visible ?a) (visible ?b)))
 
@@ -424,7 +429,7 @@
   ; 40 Moving [something] away from [something]
   (:action move-away-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (nextto ?a ?b) (touching ?a hand) (visible ?a) (visible ?b))
     :effect (and (not (nextto ?a ?b)) (not (touching ?a ?b)) (not (attached ?a ?b))
                  (visible ?a) (visible ?b)))
@@ -438,7 +443,7 @@
   ; 42 Moving [something] closer to [something]
   (:action move-closer-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (touching ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
 
@@ -481,7 +486,7 @@
   ; 49 Plugging [something] into [something]
   (:action plug-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (attached ?a ?b)) (fits ?a ?b) (visible ?b))
     :effect (and (in ?a ?b) (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?b)))
@@ -489,7 +494,7 @@
   ; 50 Plugging [something] into [something] but pulling it right out as you remove your hand
   (:action plug-into-pull-out
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (attached ?a ?b)) (fits ?a ?b) (visible ?b))
     :effect (and (not (in ?a ?b)) (not (attached ?a ?b)) (in ?a hand) (visible ?b)))
 
@@ -545,21 +550,21 @@
   ; 59 Pouring [something] into [something]
   (:action pour-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (is-fluid ?a) (not (is-fluid ?b)) (not (closed ?b)) (visible ?b) (visible hand))
     :effect (and (in ?a ?b) (not (empty ?b)) (visible ?b)))
 
   ; 60 Pouring [something] into [something] until it overflows
   (:action pour-into-overflow
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (is-fluid ?a) (not (is-fluid ?b)) (not (closed ?b)) (visible ?b) (visible hand))
     :effect (and (in ?a ?b) (not (empty ?b)) (visible ?a) (visible ?b)))
 
   ; 61 Pouring [something] onto [something]
   (:action pour-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 62 Pouring [something] out of [something]
@@ -572,7 +577,7 @@
   ; 63 Pretending or failing to wipe [something] off of [something]
   (:action pretend-wipe-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 64 Pretending or trying and failing to twist [something]
@@ -623,21 +628,21 @@
   ; 71 Pretending to put [something] behind [something]
   (:action pretend-put-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 72 Pretending to put [something] into [something]
   (:action pretend-put-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a hand) (not (in ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 73 Pretending to put [something] next to [something]
   (:action pretend-put-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b)))
 
@@ -650,21 +655,21 @@
   ; 75 Pretending to put [something] onto [something]
   (:action pretend-put-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 76 Pretending to put [something] underneath [something]
   (:action pretend-put-underneath
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 77 Pretending to scoop [something] up with [something]
   (:action pretend-scoop-up-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (in ?b hand) (not (in ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?b hand) (not (in ?a ?b)) (visible ?a) (visible ?b)))
 
@@ -689,14 +694,14 @@
   ; 81 Pretending to take [something] from [somewhere]
   (:action pretend-take-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (touching ?a ?b) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (touching ?a ?b) (not (in ?a hand)) (visible ?a)))
 
   ; 82 Pretending to take [something] out of [something]
   (:action pretend-take-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (in ?a ?b) (not (in ?a hand)) (visible ?b) (visible hand))
     :effect (and (in ?a ?b) (not (in ?a hand)) (visible ?b)))
 
@@ -715,7 +720,7 @@
   ; 85 Pulling [something] from behind of [something]
   (:action pull-from-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b)) (behind ?a ?b) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (behind ?a ?b) (visible ?b) (visible hand))
     :effect (and (not (behind ?a ?b)) (touching ?a hand) (touching hand ?a) (visible ?a) (visible ?b)))
 
   ; 86 Pulling [something] from left to right
@@ -733,14 +738,14 @@
   ; 88 Pulling [something] onto [something]
   (:action pull-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (touching ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 89 Pulling [something] out of [something]
   (:action pull-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (in ?a ?b) (touching ?a hand) (visible ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (in ?a ?b) (touching ?a hand) (visible ?b))
     :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
   ; 90 Pulling two ends of [something] but nothing happens
@@ -778,13 +783,13 @@
   ; 95 Pushing [something] off of [something]
   (:action push-off-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand)) (visible ?a) (visible ?b))
-    :effect (and (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand)) (visible ?a) (visible ?b))
+    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
 
   ; 96 Pushing [something] onto [something]
   (:action push-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (not (on ?a ?b)) (not (in ?a hand)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
@@ -815,7 +820,7 @@
   ; 101 Pushing [something] with [something]
   (:action push-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (in ?b hand) (not (in ?a hand)) (onsurface ?a) (visible ?a) (visible ?b))
     :effect (and (in ?b hand) (touching ?a ?b) (onsurface ?a) (visible ?a) (visible ?b)))
 
@@ -829,14 +834,14 @@
   ; 104 Putting [something] behind [something]
   (:action put-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 105 Putting [something] in front of [something]
   (:action put-infront
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (infront ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
@@ -844,7 +849,7 @@
   ; 106 Putting [something] into [something]
   (:action put-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (touching ?a ?b)) (fits ?a ?b) (not (closed ?b))
       (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
@@ -853,7 +858,7 @@
   ; 107 Putting [something] next to [something]
   (:action put-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
@@ -873,7 +878,7 @@
   ; 110 Putting [something] on the edge of [something] so it is not supported and falls down
   (:action put-on-edge-fall
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
@@ -886,7 +891,7 @@
   ; 112 Putting [something] onto [something]
   (:action put-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
@@ -894,7 +899,7 @@
   ; 113 Putting [something] onto [something else that cannot support it] so it falls down
   (:action put-onto-fall
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
@@ -926,7 +931,7 @@
   ; 118 Putting [something] underneath [something]
   (:action put-underneath
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (under ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
@@ -961,7 +966,7 @@
   ; 123 Scooping [something] up with [something]
   (:action scoop-up-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (in ?b hand) (not (in ?a ?b)) (visible ?a) (visible ?b))
+    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (in ?b hand) (not (in ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a ?b) (not (empty ?b)) (in ?b hand) (visible ?b)))
 
   ; 124 Showing a photo of [something] to the camera
@@ -1039,19 +1044,19 @@
   ; 136 Spilling [something] behind [something]
   (:action spill-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (is-fluid ?a) (not (behind ?a ?b)) (visible ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (behind ?a ?b)) (visible ?b))
     :effect (and (behind ?a ?b) (visible ?b)))
 
   ; 137 Spilling [something] next to [something]
   (:action spill-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (is-fluid ?a) (not (nextto ?a ?b)) (visible ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (nextto ?a ?b)) (visible ?b))
     :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 138 Spilling [something] onto [something]
   (:action spill-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (is-fluid ?a) (not (on ?a ?b)) (visible ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (on ?a ?b)) (visible ?b))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 139 Spinning [something] so it continues spinning
@@ -1069,13 +1074,13 @@
   ; 141 Spreading [something] onto [something]
   (:action spread-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (not (on ?a ?b)) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (not (on ?a ?b)) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 142 Sprinkling [something] onto [something]
   (:action sprinkle-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?b)))
 
   ; 143 Squeezing [something]
@@ -1087,7 +1092,7 @@
   ; 145 Stuffing [something] into [something]
   (:action stuff-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (is-rigid ?a)) (not (closed ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?b)))
@@ -1101,14 +1106,14 @@
   ; 147 Taking [something] from [somewhere]
   (:action take-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b)) (touching ?a ?b) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (touching ?a ?b) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (in ?a hand) (not (touching ?a ?b)) (not (on ?a ?b)) (not (in ?a ?b))
                  (not (above ?a ?b)) (not (attached ?a ?b))))
 
   ; 148 Taking [something] out of [something]
   (:action take-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b)) (in ?a ?b) (not (in ?a hand)) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (in ?a ?b) (not (in ?a hand)) (visible ?b) (visible hand))
     :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
   ; 149 Tearing [something] into two pieces
@@ -1163,7 +1168,7 @@
   (:action tilt-fall-off
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
-    :effect (and (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a)) (touching ?a hand) (touching hand ?a)
+    :effect (and (onsurface ?b) (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a)) (touching ?a hand) (touching hand ?a)
                  (not (upright ?a)) (visible ?a)))
 
   ; 158 Tipping [something] over
@@ -1178,19 +1183,19 @@
     :parameters (?a - sth ?b - sth ?c - sth)
     :precondition (and (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
       (upright ?a) (in ?b ?a) (in ?c ?a) (visible ?a) (visible hand))
-    :effect (and (not (upright ?a)) (not (in ?b ?a)) (not (in ?c ?a))
+    :effect (and (onsurface ?b) (onsurface ?c) (not (upright ?a)) (not (in ?b ?a)) (not (in ?c ?a))
                  (not (touching ?b ?a)) (not (touching ?c ?a)) (visible ?a)))
 
   ; 160 Touching (without moving) [part] of [something]
   (:action touch-part-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b)) (attached ?a ?b) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (attached ?a ?b) (visible ?b) (visible hand))
     :effect (and (touching ?a hand) (touching hand ?a) (attached ?a ?b) (visible ?b) (visible hand)))
 
   ; 161 Trying but failing to attach [something] to [something] because it doesn't stick
   (:action fail-attach-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (not (attached ?a ?b)) (visible ?a) (visible ?b)))
 
@@ -1204,7 +1209,7 @@
   ; 163 Trying to pour [something] into [something], but missing so it spills next to it
   (:action pour-into-miss
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
     :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 164 Turning [something] upside down
@@ -1265,6 +1270,6 @@
   ; 173 Wiping [something] off of [something]
   (:action wipe-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
     :effect (and (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
 )
