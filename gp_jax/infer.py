@@ -1,0 +1,288 @@
+"""Predictor: restore a checkpoint and predict which propositions hold in an image.
+
+The checkpoint alone is enough: the metadata written by :func:`gp_jax.train.fit` holds the
+config (hence the network), the proposition/predicate/object lists and the index arrays.
+
+```python
+from gp_jax.infer import Predictor
+pred = Predictor.restore("runs/20bn/checkpoints")
+probs = pred.predict(image, {"hand": [10, 20, 80, 120], "a": [50, 40, 200, 180]})
+# {"in(a, hand)": 0.93, "visible(a)": 0.99, ...}
+```
+
+Propositions about an object that has no box (left out of ``boxes``) are **left out** of
+``predict``'s dict; :meth:`Predictor.predict_batch` returns ``NaN`` for them. Images of
+one shape are compiled once; each new image size compiles again.
+
+Command line: ``python -m gp_jax.infer --checkpoint DIR --image F --boxes JSON`` prints a
+table sorted by probability; JSON is a file (or an inline object) mapping object names
+to ``[x1, y1, x2, y2]`` pixels.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+
+from gp_jax import checkpoint as ckpt_lib
+from gp_jax import train
+
+__all__ = ["Predictor", "load_boxes", "load_image", "main"]
+
+
+@functools.partial(jax.jit, static_argnames="static")
+def _forward(variables, images, boxes, present, *, static):
+    """uint8 [B, H, W, 3], [B, O, 4], [B, O] -> probabilities [B, N], NaN where invalid.
+
+    Module-level with hashable static parts, so predictors of equal models share the code.
+    """
+    from gp_jax import model as model_lib
+
+    net, table, pc, pp = static
+    pc, pp = np.asarray(pc, np.int32), np.asarray(pp, np.int32)
+    x = model_lib.normalize_images(images)
+    logits, valid = net.apply(variables, x, boxes, present, jnp.asarray(table), train=False)
+    probs = jax.nn.sigmoid(logits[:, pc, pp].astype(jnp.float32))
+    return jnp.where(valid[:, pc], probs, jnp.nan)
+
+
+class Predictor:
+    """A restored predicate classifier.
+
+    Attributes:
+      layout: the domain's :class:`gp_jax.train.Layout` (propositions, objects, ...).
+      metadata: the checkpoint's metadata dict.
+      variables: the model variables (params, batch_stats).
+    """
+
+    def __init__(
+        self,
+        net: Any,
+        variables: Mapping[str, Any],
+        layout: train.Layout,
+        metadata: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.net = net
+        self.variables = dict(variables)
+        self.layout = layout
+        self.metadata = dict(metadata or {})
+        self._static = (
+            net,
+            tuple(tuple(int(v) for v in row) for row in layout.table),
+            tuple(int(v) for v in layout.prop_combination),
+            tuple(int(v) for v in layout.prop_predicate),
+        )
+        self._object_index = {o: i for i, o in enumerate(layout.objects)}
+
+    @classmethod
+    def restore(cls, ckpt_dir: str | os.PathLike[str], step: int | None = None) -> Predictor:
+        """Rebuilds the model from the checkpoint's metadata and loads its variables.
+
+        Args:
+          ckpt_dir: the checkpoint folder (``WORKDIR/checkpoints``) or a fit workdir.
+          step: a checkpoint step (epoch); default the latest.
+
+        Raises:
+          CheckpointError: no checkpoint there; ValueError: metadata without a layout/config.
+        """
+        ckpt_dir = os.fspath(ckpt_dir)
+        if not os.path.isdir(ckpt_dir):
+            raise ckpt_lib.CheckpointError(f"checkpoint folder {ckpt_dir} does not exist")
+        nested = os.path.join(ckpt_dir, "checkpoints")
+        if os.path.isdir(nested):
+            ckpt_dir = nested
+        with ckpt_lib.Checkpointer(ckpt_dir, max_to_keep=None, create=False) as ckpt:
+            step = step if step is not None else ckpt.latest_step()
+            if step is None:
+                raise ckpt_lib.CheckpointError(f"no checkpoint in {ckpt.directory}")
+            meta = ckpt.restore_metadata(step)
+            where = f"{ckpt.directory}/{step}/metadata"
+            if "config" not in meta:
+                raise ValueError(f"{where}: no 'config' entry (not written by gp_jax.train.fit?)")
+            config = ml_collections.ConfigDict(meta["config"])
+            layout = train.Layout.from_json(meta, where=where)
+            net = train.build_net(config, layout)
+            o = len(layout.objects)
+            shapes = {  # any image size: parameter shapes do not depend on it
+                "images": np.zeros((1, 2, 32, 32, 3), np.uint8),
+                "boxes": np.zeros((1, 2, o, 4), np.float32),
+                "present": np.ones((1, 2, o), bool),
+            }
+            template = train.abstract_train_state(
+                config, layout, shapes, int(meta.get("steps_per_epoch", 1)), net
+            )
+            state, _ = ckpt.restore(template, step)
+        return cls(net, state.variables, layout, meta)
+
+    def _boxes_array(self, boxes: Mapping[str, Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
+        o = len(self.layout.objects)
+        arr = np.zeros((o, 4), np.float32)
+        present = np.zeros((o,), bool)
+        for name, box in boxes.items():
+            if name not in self._object_index:
+                raise ValueError(
+                    f"boxes: unknown object {name!r}; the model knows {list(self.layout.objects)}"
+                )
+            b = np.asarray(box, np.float64)
+            if b.shape != (4,) or not np.all(np.isfinite(b)):
+                raise ValueError(
+                    f"boxes[{name!r}]: expected 4 finite numbers x1 y1 x2 y2, got {box}"
+                )
+            arr[self._object_index[name]] = b
+            present[self._object_index[name]] = True
+        return arr, present
+
+    def predict_batch(
+        self,
+        images: np.ndarray,
+        boxes: Sequence[Mapping[str, Sequence[float]]] | np.ndarray,
+        present: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Probabilities of every proposition for many images at once.
+
+        Args:
+          images: ``[B, H, W, 3]`` uint8 RGB.
+          boxes: B dicts ``{object: [x1, y1, x2, y2]}``, or ``[B, O, 4]`` float pixels in
+            ``layout.objects`` order (then ``present [B, O]`` bool, default all present).
+
+        Returns:
+          ``[B, N]`` float32 probabilities; NaN for propositions naming an absent object.
+        """
+        images = np.asarray(images)
+        if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+            raise ValueError(
+                f"images: expected uint8 [B, H, W, 3], got {images.dtype} {images.shape}"
+            )
+        if isinstance(boxes, np.ndarray):
+            box_arr = np.asarray(boxes, np.float32)
+            o = len(self.layout.objects)
+            if box_arr.shape != (images.shape[0], o, 4):
+                raise ValueError(
+                    f"boxes: expected [{images.shape[0]}, {o}, 4], got {box_arr.shape}"
+                )
+            pres = (
+                np.ones(box_arr.shape[:2], bool) if present is None else np.asarray(present, bool)
+            )
+        else:
+            if len(boxes) != images.shape[0]:
+                raise ValueError(f"boxes: {len(boxes)} dicts for {images.shape[0]} images")
+            pairs = [self._boxes_array(b) for b in boxes]
+            box_arr = np.stack([p[0] for p in pairs])
+            pres = np.stack([p[1] for p in pairs])
+        return np.asarray(_forward(self.variables, images, box_arr, pres, static=self._static))
+
+    def predict(self, image: np.ndarray, boxes: Mapping[str, Sequence[float]]) -> dict[str, float]:
+        """``{proposition: probability}`` for one uint8 ``[H, W, 3]`` image.
+
+        Objects missing from ``boxes`` are absent; propositions about them are left out.
+        """
+        image = np.asarray(image)
+        if image.ndim != 3:
+            raise ValueError(f"image: expected uint8 [H, W, 3], got shape {image.shape}")
+        probs = self.predict_batch(image[None], [boxes])[0]
+        return {
+            prop: float(p)
+            for prop, p in zip(self.layout.propositions, probs, strict=True)
+            if not np.isnan(p)
+        }
+
+
+def load_image(path: str | os.PathLike[str]) -> np.ndarray:
+    """uint8 ``[H, W, 3]`` RGB of an image file; ValueError naming the file otherwise."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            return np.asarray(im.convert("RGB"), np.uint8)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: image file not found") from None
+    except (UnidentifiedImageError, OSError) as e:
+        raise ValueError(f"{path}: not a readable image ({e})") from None
+
+
+def load_boxes(spec: str) -> dict[str, list[float]]:
+    """Boxes from a JSON file path (or an inline JSON object): ``{object: [x1, y1, x2, y2]}``."""
+    if os.path.exists(spec):
+        where = spec
+        try:
+            with open(spec, encoding="utf-8") as f:
+                text = f.read()
+        except OSError as e:
+            raise ValueError(f"{spec}: cannot read boxes file ({e})") from None
+    elif spec.lstrip().startswith("{"):
+        where, text = "--boxes", spec
+    else:
+        raise ValueError(f"{spec}: boxes file not found (expected a JSON file or an inline object)")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{where}:{e.lineno}:{e.colno}: invalid JSON: {e.msg}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a JSON object {{object: [x1, y1, x2, y2]}}")
+    out = {}
+    for name, box in data.items():
+        if not (
+            isinstance(box, list)
+            and len(box) == 4
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in box)
+        ):
+            raise ValueError(
+                f"{where}: box of {name!r} must be [x1, y1, x2, y2] numbers, got {box}"
+            )
+        out[str(name)] = [float(v) for v in box]
+    return out
+
+
+def format_predictions(probs: Mapping[str, float]) -> str:
+    """A Markdown table of ``{proposition: probability}``, most probable first."""
+    rows = sorted(probs.items(), key=lambda kv: (-kv[1], kv[0]))
+    width = max([len("proposition"), *(len(k) for k in probs)])
+    lines = [
+        f"| {'proposition':<{width}} | probability | holds |",
+        f"| {'-' * width} | ---: | :---: |",
+    ]
+    lines += [f"| {k:<{width}} | {v:.4f} | {'yes' if v > 0.5 else 'no'} |" for k, v in rows]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m gp_jax.infer --checkpoint DIR --image F --boxes JSON``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m gp_jax.infer",
+        description="Predict which propositions hold in an image, from a gp_jax checkpoint.",
+    )
+    parser.add_argument("--checkpoint", required=True, help="checkpoint folder (or fit workdir)")
+    parser.add_argument("--step", type=int, default=None, help="checkpoint step (default latest)")
+    parser.add_argument("--image", required=True, help="image file (JPEG, PNG, ...)")
+    parser.add_argument(
+        "--boxes", required=True, help='JSON file or inline object {"obj": [x1, y1, x2, y2]}'
+    )
+    args = parser.parse_args(argv)
+    try:
+        image = load_image(args.image)
+        boxes = load_boxes(args.boxes)
+        predictor = Predictor.restore(args.checkpoint, args.step)
+        probs = predictor.predict(image, boxes)
+    except (ValueError, ckpt_lib.CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if not predictor.metadata.get("backbone_weights_loaded", True):
+        print(
+            "note: this checkpoint was trained without pretrained backbone weights", file=sys.stderr
+        )
+    print(format_predictions(probs))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""Tests of gp_jax.checkpoint: the orbax Composite of TrainState and JSON metadata."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import optax
+import pytest
+from test_train_support import make_batch, tiny_config, tiny_layout
+
+from gp_jax import checkpoint, train
+
+
+@pytest.fixture(scope="module")
+def state():
+    batch = make_batch(np.random.default_rng(0))
+    config = tiny_config()
+    s = train.create_train_state(config, jax.random.PRNGKey(3), tiny_layout(), batch, 2)
+    s, _ = train.make_steps(config, tiny_layout(), 2).train_step(s, batch)  # nonzero Adam state
+    return jax.device_get(s)
+
+
+def test_restore_with_template_gives_back_the_same_pytree(state, tmp_path):
+    with checkpoint.Checkpointer(tmp_path) as ckpt:
+        ckpt.save(1, state, {"note": "x", "list": [1, 2]})
+        template = train.abstract_train_state(
+            tiny_config(), tiny_layout(), make_batch(np.random.default_rng(1)), 2
+        )
+        restored, meta = ckpt.restore(template)
+    assert meta == {"note": "x", "list": [1, 2]}
+    assert isinstance(restored, train.TrainState)
+    assert jax.tree.structure(restored) == jax.tree.structure(state)
+    # optax's NamedTuple states come back as themselves, not as plain lists.
+    adam = [
+        s
+        for s in jax.tree.leaves(
+            restored.opt_state, is_leaf=lambda x: isinstance(x, optax.ScaleByAdamState)
+        )
+        if isinstance(s, optax.ScaleByAdamState)
+    ]
+    assert adam and int(adam[0].count) == 1
+    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_latest_step_pruning_and_errors(state, tmp_path):
+    with checkpoint.Checkpointer(tmp_path / "c", max_to_keep=2) as ckpt:
+        assert ckpt.latest_step() is None
+        with pytest.raises(checkpoint.CheckpointError, match="no checkpoint in"):
+            ckpt.restore(state)
+        small = {"w": np.arange(3.0)}
+        for step in (1, 2, 3):
+            ckpt.save(step, small, {"epoch": step})
+        assert ckpt.all_steps() == [2, 3]
+        assert ckpt.latest_step() == 3
+        assert ckpt.restore_metadata(2) == {"epoch": 2}
+        with pytest.raises(checkpoint.CheckpointError, match=r"step 1 .*available: \[2, 3\]"):
+            ckpt.restore(small, step=1)
+        restored, _ = ckpt.restore(small)
+        np.testing.assert_array_equal(restored["w"], np.arange(3.0))
+    assert checkpoint.read_metadata(tmp_path / "c") == {"epoch": 3}
+    with pytest.raises(checkpoint.CheckpointError, match="does not exist"):
+        checkpoint.read_metadata(tmp_path / "missing")

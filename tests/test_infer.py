@@ -1,0 +1,124 @@
+"""Tests of gp_jax.infer: Predictor.restore from the checkpoint alone, predict, the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import numpy as np
+import pytest
+from PIL import Image
+from test_train_support import H, W, make_batch, tiny_config, tiny_layout
+
+from gp_jax import checkpoint, infer, model, train
+
+BOXES = {"hand": [1.0, 2.0, 20.0, 25.0], "a": [8.0, 4.0, 30.0, 31.0]}  # "b" is absent
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A checkpoint written the way fit writes it, after one training step."""
+    workdir = tmp_path_factory.mktemp("infer")
+    config, layout = tiny_config(), tiny_layout()
+    batch = make_batch(np.random.default_rng(0))
+    state = train.create_train_state(config, jax.random.PRNGKey(5), layout, batch, 2)
+    state, _ = train.make_steps(config, layout, 2).train_step(state, batch)
+    state = jax.device_get(state)
+    meta = train.checkpoint_metadata(config, layout, steps_per_epoch=2, extra={"epoch": 1})
+    with checkpoint.Checkpointer(workdir / "checkpoints") as ckpt:
+        ckpt.save(1, state, meta)
+    image = np.random.default_rng(1).integers(0, 256, (H, W, 3), dtype=np.uint8)
+    return workdir, state, image
+
+
+def _reference(state, image, boxes):
+    """Probabilities straight from the model (no checkpoint), objects in layout order."""
+    layout = tiny_layout()
+    net = train.build_net(tiny_config(), layout)
+    arr = np.zeros((1, len(layout.objects), 4), np.float32)
+    present = np.zeros((1, len(layout.objects)), bool)
+    for name, box in boxes.items():
+        arr[0, layout.objects.index(name)] = box
+        present[0, layout.objects.index(name)] = True
+    logits, valid = jax.jit(net.apply)(
+        state.variables, model.normalize_images(image[None]), arr, present, layout.table
+    )
+    probs = jax.nn.sigmoid(np.asarray(logits)[0, layout.prop_combination, layout.prop_predicate])
+    return np.asarray(probs), np.asarray(valid)[0, layout.prop_combination]
+
+
+def test_restored_predictor_reproduces_the_trained_model(trained):
+    workdir, state, image = trained
+    predictor = infer.Predictor.restore(workdir)  # a fit workdir works as well as its checkpoints/
+    assert predictor.layout.to_json() == tiny_layout().to_json()
+    probs = predictor.predict(image, BOXES)
+    want, valid = _reference(state, image, BOXES)
+    layout = tiny_layout()
+    expected_keys = {p for p, v in zip(layout.propositions, valid, strict=True) if v}
+    assert set(probs) == expected_keys
+    assert not any("b" in p.replace("(", " ").replace(",", " ").split() for p in probs)
+    for n, prop in enumerate(layout.propositions):
+        if prop in probs:
+            assert probs[prop] == pytest.approx(float(want[n]), abs=1e-6)
+
+
+def test_predict_batch_agrees_with_predict_and_marks_absent_objects_nan(trained):
+    workdir, _, image = trained
+    predictor = infer.Predictor.restore(workdir / "checkpoints", step=1)
+    images = np.stack([image, image[::-1]])
+    batch = predictor.predict_batch(images, [BOXES, {"b": [0, 0, 10, 10]}])
+    assert batch.shape == (2, len(tiny_layout().propositions))
+    single = predictor.predict(image, BOXES)
+    for n, prop in enumerate(predictor.layout.propositions):
+        if prop in single:
+            assert batch[0, n] == pytest.approx(single[prop], abs=1e-6)
+        else:
+            assert np.isnan(batch[0, n])
+    assert not np.isnan(batch[1, predictor.layout.propositions.index("visible(b)")])
+    assert np.isnan(batch[1, predictor.layout.propositions.index("visible(a)")])
+    with pytest.raises(ValueError, match="unknown object 'cup'"):
+        predictor.predict(image, {"cup": [0, 0, 1, 1]})
+    with pytest.raises(ValueError, match="uint8"):
+        predictor.predict_batch(images.astype(np.float32), [BOXES, BOXES])
+
+
+def test_cli_prints_a_sorted_table(trained, tmp_path, capsys):
+    workdir, _, image = trained
+    image_path, boxes_path = tmp_path / "frame.png", tmp_path / "boxes.json"
+    Image.fromarray(image).save(image_path)
+    boxes_path.write_text(json.dumps(BOXES))
+    rc = infer.main(
+        ["--checkpoint", str(workdir / "checkpoints"), "--image", str(image_path),
+         "--boxes", str(boxes_path)]
+    )  # fmt: skip
+    out = capsys.readouterr()
+    assert rc == 0
+    rows = [line for line in out.out.splitlines()[2:] if line.startswith("|")]
+    values = [float(r.split("|")[2]) for r in rows]
+    assert values == sorted(values, reverse=True) and len(values) > 0
+    assert "without pretrained backbone weights" in out.err
+
+
+def test_cli_errors_name_the_bad_input(trained, tmp_path, capsys):
+    workdir, _, image = trained
+    image_path = tmp_path / "frame.png"
+    Image.fromarray(image).save(image_path)
+    bad_json = tmp_path / "bad.json"
+    bad_json.write_text('{"hand": [1, 2, 3]')
+    not_image = tmp_path / "notes.txt"
+    not_image.write_text("hello")
+    cases = [
+        (["--checkpoint", str(tmp_path / "nope"), "--image", str(image_path), "--boxes", "{}"],
+         "nope"),
+        (["--checkpoint", str(workdir), "--image", str(not_image), "--boxes", "{}"],
+         "notes.txt: not a readable image"),
+        (["--checkpoint", str(workdir), "--image", str(image_path), "--boxes", str(bad_json)],
+         "bad.json:1:"),
+        (["--checkpoint", str(workdir), "--image", str(image_path), "--boxes",
+          '{"hand": [1, 2]}'], "box of 'hand'"),
+        (["--checkpoint", str(tmp_path), "--image", str(image_path), "--boxes", "{}"],
+         "no checkpoint"),
+    ]  # fmt: skip
+    for argv, message in cases:
+        assert infer.main(argv) == 2
+        assert message in capsys.readouterr().err
