@@ -7,8 +7,13 @@ a, b, c) with `visible` volatile; `templates` maps SSv2 records to ground calls.
 from __future__ import annotations
 
 from importlib import resources
+from pathlib import Path
 
 from gp_jax.pddl import Pddl
+
+#: The packaged PDDL files (for tools that want paths; `load_pddl` reads them as resources).
+DOMAIN_PATH: Path = Path(__file__).with_name("domain.pddl")
+PROBLEM_PATH: Path = Path(__file__).with_name("problem.pddl")
 
 #: Predicates whose truth may change without an action saying so.
 VOLATILE: tuple[str, ...] = ("visible",)
