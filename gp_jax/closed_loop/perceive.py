@@ -1,0 +1,124 @@
+"""Perceivers: the symbolic state an agent believes, from the true state of a simulator.
+
+A perceiver maps the simulator's true state ``bool [N]`` (in `Pddl.propositions`
+order) to predicted probabilities ``float [N]``:
+
+* :class:`TruePerceiver` is perfect (probabilities 0 and 1): the upper bound.
+* :class:`PredictorPerceiver` renders the true state (image + one box per object)
+  and runs a trained :class:`gp_jax.infer.Predictor` on the image.
+
+The planner (`gp_jax.pddl.planner.plan_from_prediction`) thresholds the
+probabilities; NaN means "not predicted" and counts as false there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from gp_jax.pddl import Pddl
+
+# renderer(true_propositions, objects) -> (image uint8 [H, W, 3], boxes float32 [O, 4]),
+# boxes x1 y1 x2 y2 in pixels, one per name of `objects`, in that order.
+Renderer = Callable[[Sequence[str], Sequence[str]], tuple[np.ndarray, np.ndarray]]
+
+
+@runtime_checkable
+class Perceiver(Protocol):
+    """``perceive(true_state bool [N]) -> probabilities float [N]``; ``name`` labels reports."""
+
+    name: str
+
+    def perceive(self, state: np.ndarray) -> np.ndarray: ...
+
+
+def true_propositions(pddl: Pddl, state: np.ndarray) -> list[str]:
+    """Names of the propositions that hold in a complete state bool [N]."""
+    return [pddl.propositions[i] for i in np.flatnonzero(state)]
+
+
+class TruePerceiver:
+    """The perfect perceiver: probability 1 for true propositions, 0 for false ones."""
+
+    name = "perfect"
+
+    def __init__(self, pddl: Pddl) -> None:
+        self.pddl = pddl
+
+    def perceive(self, state: np.ndarray) -> np.ndarray:
+        s = np.asarray(state, dtype=bool)
+        if s.shape != (self.pddl.num_propositions,):
+            raise ValueError(
+                f"TruePerceiver: expected a state of shape ({self.pddl.num_propositions},), "
+                f"got {s.shape}"
+            )
+        return s.astype(np.float64)
+
+
+class PredictorPerceiver:
+    """Renders the true state and predicts its propositions with a trained classifier.
+
+    Args:
+      predictor: a :class:`gp_jax.infer.Predictor` (anything with ``layout.propositions``,
+        ``layout.objects`` and ``predict_batch(images [B, H, W, 3] uint8, boxes [B, O, 4])
+        -> [B, N'] probabilities``).
+      pddl: the simulator's domain; its propositions fix the output order.
+      renderer: draws a state (see `Renderer`), e.g. the Gridworld renderer.
+      fill_static: static propositions (the map: which door joins which rooms, which
+        key matches which lock; `Pddl.static`) are taken from the problem's ``:init``
+        instead of the image, as a robot knows its map. False uses the prediction.
+
+    Propositions the predictor cannot predict (not in its layout, or NaN because an
+    object has no box) are NaN in the output (the planner reads NaN as false), unless
+    ``fill_static`` fills them.
+
+    Attributes:
+      last_image, last_boxes: the most recent rendering (for figures).
+    """
+
+    name = "predictor"
+
+    def __init__(
+        self, predictor: Any, pddl: Pddl, renderer: Renderer, fill_static: bool = True
+    ) -> None:
+        self.predictor = predictor
+        self.pddl = pddl
+        self.renderer = renderer
+        self.fill_static = fill_static
+        layout = predictor.layout
+        self.objects: tuple[str, ...] = tuple(layout.objects)
+        missing = [o for o in self.objects if o not in pddl.objects]
+        if missing:
+            raise ValueError(
+                f"PredictorPerceiver: the predictor's objects {missing} are not objects of "
+                f"the domain '{pddl.domain_name}' ({list(pddl.objects)}): wrong checkpoint?"
+            )
+        where = {p: i for i, p in enumerate(layout.propositions)}
+        # [N] index into the predictor's propositions, -1 = not predicted.
+        self._source = np.array([where.get(p, -1) for p in pddl.propositions], dtype=np.int64)
+        if not (self._source >= 0).any():
+            raise ValueError(
+                "PredictorPerceiver: the predictor predicts none of the domain's propositions"
+            )
+        self.unpredicted = tuple(
+            p for p, i in zip(pddl.propositions, self._source, strict=True) if i < 0
+        )
+        self._static = np.asarray(pddl.static, dtype=bool)
+        self._init = np.asarray(pddl.initial_state, dtype=np.float64)
+        self.last_image: np.ndarray | None = None
+        self.last_boxes: np.ndarray | None = None
+
+    def perceive(self, state: np.ndarray) -> np.ndarray:
+        s = np.asarray(state, dtype=bool)
+        image, boxes = self.renderer(true_propositions(self.pddl, s), self.objects)
+        self.last_image, self.last_boxes = image, boxes
+        probs = np.asarray(
+            self.predictor.predict_batch(image[None], np.asarray(boxes, np.float32)[None])[0],
+            dtype=np.float64,
+        )
+        out = np.where(self._source >= 0, probs[np.maximum(self._source, 0)], np.nan)
+        if self.fill_static:
+            out = np.where(self._static, self._init, out)
+        return out
