@@ -161,7 +161,8 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 2 Bending [something] so that it deforms
@@ -212,14 +213,16 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
+    :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?b)))
 
   ; 9 Dropping [something] in front of [something]
   (:action drop-infront
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (infront ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 10 Dropping [something] into [something]
@@ -236,7 +239,8 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 12 Dropping [something] onto [something]
@@ -306,14 +310,16 @@
   (:action lay-on-side
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?a)))
 
   ; 22 Letting [something] roll along a flat surface
   (:action let-roll-along
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 23 Letting [something] roll down a slanted surface
   (:action let-roll-down
@@ -325,18 +331,21 @@
   (:action let-roll-up
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))))
 
   ; 25 Lifting a surface with [something] on it but not enough for it to slide down
   (:action lift-surface-no-slide
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
+                       (visible hand))
     :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 26 Lifting a surface with [something] on it until it starts sliding down
   (:action lift-surface-slide
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
+                       (visible hand))
     :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 27 Lifting [something] up completely without letting it drop down
@@ -349,14 +358,16 @@
   (:action lift-up-drop
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 29 Lifting [something] with [something] on it
   (:action lift-with-on
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (on ?b ?a) (not (touching ?b hand)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (in ?a hand) (on ?b ?a) (not (onsurface ?a)) (not (touching ?b hand)) (not (touching hand ?b))
+    :effect (and (in ?a hand) (on ?b ?a) (not (onsurface ?a)) (not (touching ?b hand))
+                 (not (touching hand ?b))
                  (visible ?a) (visible ?b)))
 
   ; 30 Lifting up one end of [something] without letting it drop down
@@ -369,7 +380,8 @@
   (:action lift-end-drop
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 32 Moving away from [something] with your camera
   (:action move-camera-away
@@ -388,7 +400,8 @@
   (:action move-across-fall
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (visible ?a) (visible hand))
-    :effect (and (not (onsurface ?a)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
+    :effect (and (not (onsurface ?a)) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))))
 
   ; 35 Moving [something] across a surface without it falling down
   (:action move-across
@@ -438,7 +451,8 @@
   (:action move-away-from-camera
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (not (far ?a)) (not (far hand)) (visible ?a))
-    :effect (and (touching ?a hand) (touching hand ?a) (not (close ?a)) (not (close hand)) (visible ?a)))
+    :effect (and (touching ?a hand) (touching hand ?a) (not (close ?a)) (not (close hand))
+                 (visible ?a)))
 
   ; 42 Moving [something] closer to [something]
   (:action move-closer-to
@@ -488,7 +502,8 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (attached ?a ?b)) (fits ?a ?b) (visible ?b))
-    :effect (and (in ?a ?b) (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (in ?a ?b) (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?b)))
 
   ; 50 Plugging [something] into [something] but pulling it right out as you remove your hand
@@ -501,7 +516,8 @@
   ; 51 Poking a hole into [some substance]
   (:action poke-hole-substance
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (not (is-rigid ?a)) (not (has-hole ?a)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (not (is-rigid ?a)) (not (has-hole ?a)) (visible ?a)
+                       (visible hand))
     :effect (and (has-hole ?a) (visible ?a)))
 
   ; 52 Poking a hole into [something soft]
@@ -538,7 +554,8 @@
   ; 57 Poking [something] so that it falls over
   (:action poke-fall-over
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (upright ?a) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (upright ?a) (onsurface ?a) (not (in ?a hand)) (visible ?a)
+                       (visible hand))
     :effect (and (not (upright ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 58 Poking [something] so that it spins around
@@ -577,7 +594,8 @@
   ; 63 Pretending or failing to wipe [something] off of [something]
   (:action pretend-wipe-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a)
+                       (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 64 Pretending or trying and failing to twist [something]
@@ -630,7 +648,8 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b)))
+    :effect (and (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a)
+                 (visible ?b)))
 
   ; 72 Pretending to put [something] into [something]
   (:action pretend-put-into
@@ -720,20 +739,24 @@
   ; 85 Pulling [something] from behind of [something]
   (:action pull-from-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (behind ?a ?b) (visible ?b) (visible hand))
-    :effect (and (not (behind ?a ?b)) (touching ?a hand) (touching hand ?a) (visible ?a) (visible ?b)))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (behind ?a ?b) (visible ?b)
+                       (visible hand))
+    :effect (and (not (behind ?a ?b)) (touching ?a hand) (touching hand ?a) (visible ?a)
+                 (visible ?b)))
 
   ; 86 Pulling [something] from left to right
   (:action pull-left-to-right
     :parameters (?a - sth)
     :precondition (and (left ?a) (touching ?a hand) (visible ?a))
-    :effect (and (right ?a) (not (left ?a)) (touching ?a hand) (touching hand ?a) (right hand) (visible ?a)))
+    :effect (and (right ?a) (not (left ?a)) (touching ?a hand) (touching hand ?a) (right hand)
+                 (visible ?a)))
 
   ; 87 Pulling [something] from right to left
   (:action pull-right-to-left
     :parameters (?a - sth)
     :precondition (and (right ?a) (touching ?a hand) (visible ?a))
-    :effect (and (left ?a) (not (right ?a)) (touching ?a hand) (touching hand ?a) (left hand) (visible ?a)))
+    :effect (and (left ?a) (not (right ?a)) (touching ?a hand) (touching hand ?a) (left hand)
+                 (visible ?a)))
 
   ; 88 Pulling [something] onto [something]
   (:action pull-onto
@@ -759,7 +782,8 @@
   ; 91 Pulling two ends of [something] so that it gets stretched
   (:action pull-ends-stretch
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (stretched ?a)) (not (broken ?a)) (visible ?a) (visible hand))
+    :precondition (and (in ?a hand) (not (stretched ?a)) (not (broken ?a)) (visible ?a)
+                       (visible hand))
     :effect (and (stretched ?a) (in ?a hand) (visible ?a) (visible hand)))
 
   ; 92 Pulling two ends of [something] so that it separates into two pieces
@@ -771,20 +795,22 @@
   ; 93 Pushing [something] from left to right
   (:action push-left-to-right
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (left ?a) (left hand) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (right ?a) (not (left ?a)) (not (left hand)) (visible ?a)))
+    :precondition (and (not (far ?a)) (left ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (right ?a) (not (left ?a)) (visible ?a)))
 
   ; 94 Pushing [something] from right to left
   (:action push-right-to-left
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (right ?a) (right hand) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (left ?a) (not (right ?a)) (not (right hand)) (visible ?a)))
+    :precondition (and (not (far ?a)) (right ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (left ?a) (not (right ?a)) (visible ?a)))
 
   ; 95 Pushing [something] off of [something]
   (:action push-off-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand))
+                       (visible ?a) (visible ?b))
+    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b))
+                 (visible ?b)))
 
   ; 96 Pushing [something] onto [something]
   (:action push-onto
@@ -829,21 +855,24 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b)) (not (onsurface ?a)) (not (onsurface ?b)) (visible hand))
     :effect (and (onsurface ?a) (onsurface ?b) (not (in ?a hand)) (not (in ?b hand))
-                 (not (touching ?a hand)) (not (touching hand ?a)) (not (touching ?b hand)) (not (touching hand ?b)) (visible ?a) (visible ?b)))
+                 (not (touching ?a hand)) (not (touching hand ?a)) (not (touching ?b hand))
+                 (not (touching hand ?b)) (visible ?a) (visible ?b)))
 
   ; 104 Putting [something] behind [something]
   (:action put-behind
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
+    :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?b)))
 
   ; 105 Putting [something] in front of [something]
   (:action put-infront
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (infront ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 106 Putting [something] into [something]
@@ -852,7 +881,8 @@
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (touching ?a ?b)) (fits ?a ?b) (not (closed ?b))
       (visible ?a) (visible ?b) (visible hand))
-    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?b)))
 
   ; 107 Putting [something] next to [something]
@@ -860,33 +890,38 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 108 Putting [something] on a flat surface without letting it roll
   (:action put-on-flat-surface
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 109 Putting [something] on a surface
   (:action put-on-surface
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 110 Putting [something] on the edge of [something] so it is not supported and falls down
   (:action put-on-edge-fall
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
+    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?b)))
 
   ; 111 Putting [something] onto a slanted surface but it doesn't glide down
   (:action put-onto-slanted-no-glide
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 112 Putting [something] onto [something]
   (:action put-onto
@@ -901,31 +936,36 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
+    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?b)))
 
   ; 114 Putting [something similar to other things that are already on the table]
   (:action put-similar
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 115 Putting [something] that can't roll onto a slanted surface, so it slides down
   (:action put-onto-slanted-slide
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))))
 
   ; 116 Putting [something] that can't roll onto a slanted surface, so it stays where it is
   (:action put-onto-slanted-stay
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 117 Putting [something that cannot actually stand upright] upright on the table, so it falls on its side
   (:action put-upright-fall
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?a)))
 
   ; 118 Putting [something] underneath [something]
@@ -933,13 +973,15 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (under ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
+    :effect (and (onsurface ?a) (under ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?b)))
 
   ; 119 Putting [something] upright on the table
   (:action put-upright
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (upright ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (onsurface ?a) (upright ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?a)))
 
   ; 120 Putting [something], [something] and [something] on the table
@@ -954,7 +996,8 @@
   ; 121 Removing [something], revealing [something] behind
   (:action remove-revealing
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b) (not (visible ?b)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b) (not (visible ?b))
+                       (visible ?a) (visible hand))
     :effect (and (not (infront ?a ?b)) (visible ?b)))
 
   ; 122 Rolling [something] on a flat surface
@@ -966,7 +1009,8 @@
   ; 123 Scooping [something] up with [something]
   (:action scoop-up-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (in ?b hand) (not (in ?a ?b)) (visible ?a) (visible ?b))
+    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (in ?b hand) (not (in ?a ?b))
+                       (visible ?a) (visible ?b))
     :effect (and (in ?a ?b) (not (empty ?b)) (in ?b hand) (visible ?b)))
 
   ; 124 Showing a photo of [something] to the camera
@@ -1033,24 +1077,28 @@
   (:action fall-like-feather
     :parameters (?a - sth)
     :precondition (and (not (is-rigid ?a)) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 135 [Something] falling like a rock
   (:action fall-like-rock
     :parameters (?a - sth)
     :precondition (and (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))))
 
   ; 136 Spilling [something] behind [something]
   (:action spill-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (behind ?a ?b)) (visible ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (behind ?a ?b))
+                       (visible ?b))
     :effect (and (behind ?a ?b) (visible ?b)))
 
   ; 137 Spilling [something] next to [something]
   (:action spill-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (nextto ?a ?b)) (visible ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (nextto ?a ?b))
+                       (visible ?b))
     :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 138 Spilling [something] onto [something]
@@ -1063,13 +1111,15 @@
   (:action spin-continue
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 140 Spinning [something] that quickly stops spinning
   (:action spin-stop
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 141 Spreading [something] onto [something]
   (:action spread-onto
@@ -1094,7 +1144,8 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (is-rigid ?a)) (not (closed ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))
                  (visible ?b)))
 
   ; 146 Taking [one of many similar things on the table]
@@ -1106,14 +1157,16 @@
   ; 147 Taking [something] from [somewhere]
   (:action take-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (touching ?a ?b) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (touching ?a ?b)
+                       (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (in ?a hand) (not (touching ?a ?b)) (not (on ?a ?b)) (not (in ?a ?b))
                  (not (above ?a ?b)) (not (attached ?a ?b))))
 
   ; 148 Taking [something] out of [something]
   (:action take-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (in ?a ?b) (not (in ?a hand)) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (in ?a ?b) (not (in ?a hand))
+                       (visible ?b) (visible hand))
     :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
   ; 149 Tearing [something] into two pieces
@@ -1137,7 +1190,8 @@
   ; 152 Throwing [something] against [something]
   (:action throw-against
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :precondition (and (not (= ?a ?b)) (in ?a hand) (not (touching ?a ?b)) (visible ?a)
+                       (visible ?b))
     :effect (and (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 153 Throwing [something] in the air and catching it
@@ -1150,25 +1204,29 @@
   (:action throw-let-fall
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a))))
 
   ; 155 Throwing [something] onto a surface
   (:action throw-onto-surface
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+                 (not (touching hand ?a)) (visible ?a)))
 
   ; 156 Tilting [something] with [something] on it slightly so it doesn't fall down
   (:action tilt-no-fall
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
-    :effect (and (on ?b ?a) (touching ?a hand) (touching hand ?a) (not (upright ?a)) (visible ?a) (visible ?b)))
+    :effect (and (on ?b ?a) (touching ?a hand) (touching hand ?a) (not (upright ?a)) (visible ?a)
+                 (visible ?b)))
 
   ; 157 Tilting [something] with [something] on it until it falls off
   (:action tilt-fall-off
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?b) (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a)) (touching ?a hand) (touching hand ?a)
+    :effect (and (onsurface ?b) (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a))
+                 (touching ?a hand) (touching hand ?a)
                  (not (upright ?a)) (visible ?a)))
 
   ; 158 Tipping [something] over
@@ -1189,8 +1247,10 @@
   ; 160 Touching (without moving) [part] of [something]
   (:action touch-part-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (attached ?a ?b) (visible ?b) (visible hand))
-    :effect (and (touching ?a hand) (touching hand ?a) (attached ?a ?b) (visible ?b) (visible hand)))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (attached ?a ?b) (visible ?b)
+                       (visible hand))
+    :effect (and (touching ?a hand) (touching hand ?a) (attached ?a ?b) (visible ?b)
+                 (visible hand)))
 
   ; 161 Trying but failing to attach [something] to [something] because it doesn't stick
   (:action fail-attach-to
@@ -1246,7 +1306,8 @@
   ; 169 Twisting (wringing) [something] wet until water comes out
   (:action wring
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (is-rigid ?a)) (not (twisted ?a)) (visible ?a) (visible hand))
+    :precondition (and (in ?a hand) (not (is-rigid ?a)) (not (twisted ?a)) (visible ?a)
+                       (visible hand))
     :effect (and (twisted ?a) (in ?a hand) (visible ?a) (visible hand)))
 
   ; 170 Twisting [something]
@@ -1270,6 +1331,7 @@
   ; 173 Wiping [something] off of [something]
   (:action wipe-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a)
+                       (visible ?b) (visible hand))
     :effect (and (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
 )
