@@ -195,7 +195,7 @@
   ; 6 Covering [something] with [something]
   (:action cover-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (= ?a ?b))
       (in ?b hand) (not (touching ?a ?b)) (not (touching ?a hand)) (visible ?a) (visible hand))
     :effect (and (on ?b ?a) (not (in ?b hand)) (not (touching ?b hand)) (not (touching hand ?b))
                  (not (visible ?a)) (visible ?b)))
@@ -268,7 +268,7 @@
   ; 15 Hitting [something] with [something]
   (:action hit-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (in ?b hand) (not (touching ?a ?b)) (not (touching ?a hand)) (visible ?a) (visible ?b))
     :effect (and (in ?b hand) (visible ?a) (visible ?b)))
 
@@ -317,34 +317,34 @@
   ; 22 Letting [something] roll along a flat surface
   (:action let-roll-along
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 23 Letting [something] roll down a slanted surface
   (:action let-roll-down
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 24 Letting [something] roll up a slanted surface, so it rolls back down
   (:action let-roll-up
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))))
 
   ; 25 Lifting a surface with [something] on it but not enough for it to slide down
   (:action lift-surface-no-slide
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
                        (visible hand))
     :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 26 Lifting a surface with [something] on it until it starts sliding down
   (:action lift-surface-slide
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
                        (visible hand))
     :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
@@ -357,14 +357,14 @@
   ; 28 Lifting [something] up completely, then letting it drop down
   (:action lift-up-drop
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 29 Lifting [something] with [something] on it
   (:action lift-with-on
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b))
       (on ?b ?a) (not (touching ?b hand)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a hand) (on ?b ?a) (not (onsurface ?a)) (not (touching ?b hand))
                  (not (touching hand ?b))
@@ -373,13 +373,13 @@
   ; 30 Lifting up one end of [something] without letting it drop down
   (:action lift-end
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
     :effect (and (touching ?a hand) (touching hand ?a) (visible ?a) (visible hand)))
 
   ; 31 Lifting up one end of [something], then letting it drop down
   (:action lift-end-drop
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
@@ -399,20 +399,20 @@
   ; 34 Moving [something] across a surface until it falls down
   (:action move-across-fall
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (touching ?a hand) (visible ?a) (visible hand))
     :effect (and (not (onsurface ?a)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))))
 
   ; 35 Moving [something] across a surface without it falling down
   (:action move-across
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (onsurface ?a) (touching ?a hand) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 36 Moving [something] and [something] away from each other
   (:action move-apart
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
       (nextto ?a ?b) (touching ?a hand) (touching ?b hand) (visible ?a) (visible ?b))
     :effect (and (not (nextto ?a ?b)) (not (touching ?a ?b)) (not (attached ?a ?b))
                  (visible ?a) (visible ?b)))
@@ -420,7 +420,7 @@
   ; 37 Moving [something] and [something] closer to each other
   (:action move-together
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
       (not (nextto ?a ?b)) (not (touching ?a ?b)) (touching ?a hand) (touching ?b hand)
       (visible ?a) (visible ?b))
     :effect (and (nextto ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible ?b)))
@@ -428,21 +428,21 @@
   ; 38 Moving [something] and [something] so they collide with each other
   (:action move-collide
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
       (not (touching ?a ?b)) (touching ?a hand) (touching ?b hand) (visible ?a) (visible ?b))
     :effect (and (touching ?a ?b) (visible ?a) (visible ?b)))
 
   ; 39 Moving [something] and [something] so they pass each other
   (:action move-pass
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
       (not (touching ?a ?b)) (touching ?a hand) (touching ?b hand) (visible ?a) (visible ?b))
     :effect (and (not (touching ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 40 Moving [something] away from [something]
   (:action move-away-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (nextto ?a ?b) (touching ?a hand) (visible ?a) (visible ?b))
     :effect (and (not (nextto ?a ?b)) (not (touching ?a ?b)) (not (attached ?a ?b))
                  (visible ?a) (visible ?b)))
@@ -450,14 +450,14 @@
   ; 41 Moving [something] away from the camera
   (:action move-away-from-camera
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (not (far ?a)) (not (far hand)) (visible ?a))
+    :precondition (and (not (is-fluid ?a)) (touching ?a hand) (not (far ?a)) (not (far hand)) (visible ?a))
     :effect (and (touching ?a hand) (touching hand ?a) (not (close ?a)) (not (close hand))
                  (visible ?a)))
 
   ; 42 Moving [something] closer to [something]
   (:action move-closer-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (touching ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
 
@@ -470,7 +470,7 @@
   ; 44 Moving [something] towards the camera
   (:action move-towards-camera
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (not (close ?a)) (not (close hand)) (visible ?a))
+    :precondition (and (not (is-fluid ?a)) (touching ?a hand) (not (close ?a)) (not (close hand)) (visible ?a))
     :effect (and (touching ?a hand) (touching hand ?a) (close ?a) (close hand) (visible ?a)))
 
   ; 45 Moving [something] up
@@ -542,26 +542,26 @@
   ; 55 Poking [something] so it slightly moves
   (:action poke-move
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 56 Poking [something] so lightly that it doesn't or almost doesn't move
   (:action poke-lightly
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (not (in ?a hand)) (visible ?a)))
 
   ; 57 Poking [something] so that it falls over
   (:action poke-fall-over
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (upright ?a) (onsurface ?a) (not (in ?a hand)) (visible ?a)
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (upright ?a) (onsurface ?a) (not (in ?a hand)) (visible ?a)
                        (visible hand))
     :effect (and (not (upright ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 58 Poking [something] so that it spins around
   (:action poke-spin
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-rigid ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 59 Pouring [something] into [something]
@@ -739,7 +739,7 @@
   ; 85 Pulling [something] from behind of [something]
   (:action pull-from-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (behind ?a ?b) (visible ?b)
+    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (behind ?a ?b) (visible ?b)
                        (visible hand))
     :effect (and (not (behind ?a ?b)) (touching ?a hand) (touching hand ?a) (visible ?a)
                  (visible ?b)))
@@ -747,21 +747,21 @@
   ; 86 Pulling [something] from left to right
   (:action pull-left-to-right
     :parameters (?a - sth)
-    :precondition (and (left ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (not (is-fluid ?a)) (left ?a) (touching ?a hand) (visible ?a))
     :effect (and (right ?a) (not (left ?a)) (touching ?a hand) (touching hand ?a) (right hand)
                  (visible ?a)))
 
   ; 87 Pulling [something] from right to left
   (:action pull-right-to-left
     :parameters (?a - sth)
-    :precondition (and (right ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (not (is-fluid ?a)) (right ?a) (touching ?a hand) (visible ?a))
     :effect (and (left ?a) (not (right ?a)) (touching ?a hand) (touching hand ?a) (left hand)
                  (visible ?a)))
 
   ; 88 Pulling [something] onto [something]
   (:action pull-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (touching ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
@@ -795,19 +795,19 @@
   ; 93 Pushing [something] from left to right
   (:action push-left-to-right
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (left ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (left ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (right ?a) (not (left ?a)) (visible ?a)))
 
   ; 94 Pushing [something] from right to left
   (:action push-right-to-left
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (right ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (right ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (left ?a) (not (right ?a)) (visible ?a)))
 
   ; 95 Pushing [something] off of [something]
   (:action push-off-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand))
                        (visible ?a) (visible ?b))
     :effect (and (onsurface ?a) (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b))
                  (visible ?b)))
@@ -815,45 +815,45 @@
   ; 96 Pushing [something] onto [something]
   (:action push-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (not (on ?a ?b)) (not (in ?a hand)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 97 Pushing [something] so it spins
   (:action push-spin
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-rigid ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 98 Pushing [something] so that it almost falls off but doesn't
   (:action push-almost-fall-off
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 99 Pushing [something] so that it falls off the table
   (:action push-fall-off-table
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (not (onsurface ?a)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 100 Pushing [something] so that it slightly moves
   (:action push-slightly
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 101 Pushing [something] with [something]
   (:action push-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (in ?b hand) (not (in ?a hand)) (onsurface ?a) (visible ?a) (visible ?b))
     :effect (and (in ?b hand) (touching ?a ?b) (onsurface ?a) (visible ?a) (visible ?b)))
 
   ; 103 Putting [something] and [something] on the table
   (:action put-two-on-table
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (not (onsurface ?a)) (not (onsurface ?b)) (visible hand))
+    :precondition (and (is-holdable ?a) (is-holdable ?b) (not (= ?a ?b)) (not (onsurface ?a)) (not (onsurface ?b)) (visible hand))
     :effect (and (onsurface ?a) (onsurface ?b) (not (in ?a hand)) (not (in ?b hand))
                  (not (touching ?a hand)) (not (touching hand ?a)) (not (touching ?b hand))
                  (not (touching hand ?b)) (visible ?a) (visible ?b)))
@@ -987,7 +987,7 @@
   ; 120 Putting [something], [something] and [something] on the table
   (:action put-three-on-table
     :parameters (?a - sth ?b - sth ?c - sth)
-    :precondition (and (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
+    :precondition (and (is-holdable ?c) (is-holdable ?a) (is-holdable ?b) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
       (not (onsurface ?a)) (not (onsurface ?b)) (not (onsurface ?c)) (visible hand))
     :effect (and (onsurface ?a) (onsurface ?b) (onsurface ?c)
                  (not (in ?a hand)) (not (in ?b hand)) (not (in ?c hand))
@@ -996,14 +996,14 @@
   ; 121 Removing [something], revealing [something] behind
   (:action remove-revealing
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b) (not (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b) (not (visible ?b))
                        (visible ?a) (visible hand))
     :effect (and (not (infront ?a ?b)) (visible ?b)))
 
   ; 122 Rolling [something] on a flat surface
   (:action roll-on-flat-surface
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 123 Scooping [something] up with [something]
@@ -1058,32 +1058,32 @@
   ; 131 [Something] being deflected from [something]
   (:action deflect-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (touching ?a ?b)) (visible ?b)))
 
   ; 132 [Something] colliding with [something] and both are being deflected
   (:action collide-deflect
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (touching ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 133 [Something] colliding with [something] and both come to a halt
   (:action collide-halt
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (touching ?a ?b) (visible ?a) (visible ?b)))
 
   ; 134 [Something] falling like a feather or paper
   (:action fall-like-feather
     :parameters (?a - sth)
-    :precondition (and (not (is-rigid ?a)) (not (onsurface ?a)) (visible ?a))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (is-rigid ?a)) (not (onsurface ?a)) (visible ?a))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 135 [Something] falling like a rock
   (:action fall-like-rock
     :parameters (?a - sth)
-    :precondition (and (not (onsurface ?a)) (visible ?a))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (onsurface ?a)) (visible ?a))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))))
 
@@ -1110,14 +1110,14 @@
   ; 139 Spinning [something] so it continues spinning
   (:action spin-continue
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (is-rigid ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 140 Spinning [something] that quickly stops spinning
   (:action spin-stop
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (is-rigid ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
@@ -1217,14 +1217,14 @@
   ; 156 Tilting [something] with [something] on it slightly so it doesn't fall down
   (:action tilt-no-fall
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
     :effect (and (on ?b ?a) (touching ?a hand) (touching hand ?a) (not (upright ?a)) (visible ?a)
                  (visible ?b)))
 
   ; 157 Tilting [something] with [something] on it until it falls off
   (:action tilt-fall-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
     :effect (and (onsurface ?b) (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a))
                  (touching ?a hand) (touching hand ?a)
                  (not (upright ?a)) (visible ?a)))
@@ -1319,7 +1319,7 @@
   ; 171 Uncovering [something]
   (:action uncover
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (not (visible ?a)) (visible hand))
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (visible ?a)) (visible hand))
     :effect (and (visible ?a)))
 
   ; 172 Unfolding [something]
