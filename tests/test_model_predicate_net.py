@@ -200,3 +200,15 @@ def test_normalize_images_uses_imagenet_statistics():
     want = (x / 255.0 - np.array(model.IMAGENET_MEAN)) / np.array(model.IMAGENET_STD)
     assert got.dtype == np.float32
     np.testing.assert_allclose(got, want, rtol=1e-6)
+
+
+def test_config_survives_a_json_round_trip():
+    """Checkpoint metadata stores the config as JSON; the model must rebuild from it alone."""
+    import json
+
+    import ml_collections
+
+    for preset in model.predicate_net.PRESETS:
+        cfg = model.model_config(preset)
+        back = ml_collections.ConfigDict(json.loads(cfg.to_json()))
+        assert model.build_model(back, P) == model.build_model(cfg, P)
