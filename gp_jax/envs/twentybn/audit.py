@@ -197,6 +197,21 @@ def _count_explanation(a: Audit) -> list[str]:
     return lines
 
 
+def _predicate_usage(a: Audit) -> dict[str, tuple[int, int, int, int]]:
+    """Per predicate: number of actions labelling it (pre true, pre false, post true, post false)."""
+    usage = {p: [0, 0, 0, 0] for p in a.predicates}
+    for r in a.actions:
+        for offset, lits in ((0, r.pre), (2, r.post)):
+            seen: set[tuple[str, int]] = set()
+            for lit in lits:
+                negative = lit.startswith("not ")
+                name = (lit[4:] if negative else lit).split("(")[0]
+                seen.add((name, offset + int(negative)))
+            for name, k in seen:
+                usage[name][k] += 1
+    return {p: (c[0], c[1], c[2], c[3]) for p, c in usage.items()}
+
+
 def render_markdown(a: Audit) -> str:
     """The generated document `docs/twentybn-labels.md`."""
     lines = [
@@ -241,6 +256,16 @@ def render_markdown(a: Audit) -> str:
         lines.append(
             f"| {r.template_id} | {template} | `{r.call}` | {len(r.pre)} | {len(r.post)} |"
         )
+    lines += ["", "## Labels per predicate", ""]
+    lines += [
+        "How many of the modelled actions label each predicate (any arguments) true or false,",
+        "before and after; a predicate no action labels cannot be learned.",
+        "",
+        "| predicate | pre true | pre false | post true | post false |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for p, counts in _predicate_usage(a).items():
+        lines.append(f"| {p} | " + " | ".join(str(c) for c in counts) + " |")
     lines += ["", "## Labelled literals", ""]
     for r in a.actions:
         lines += [
