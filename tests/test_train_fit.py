@@ -15,6 +15,7 @@ from gp_jax import checkpoint, train
 
 STEPS = 2  # batches per epoch
 EPOCHS = 2
+TOL = 0.0 if jax.default_backend() == "cpu" else 1e-6
 
 
 def _fit(workdir, num_epochs, seen=None, **kwargs):
@@ -98,14 +99,16 @@ def test_resuming_after_an_epoch_ends_where_the_uninterrupted_run_ends(uninterru
     leaves_b = jax.tree.leaves(state_b)
     assert len(leaves_a) == len(leaves_b)
     for (path, a), b in zip(leaves_a, leaves_b, strict=True):
+        # Bitwise on CPU: the same seeds, rng and optimizer state give the same float
+        # operations (GPU scatter-adds may reorder sums, hence the tolerance there).
         np.testing.assert_allclose(
-            np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6, err_msg=str(path)
+            np.asarray(a), np.asarray(b), rtol=TOL, atol=TOL, err_msg=str(path)
         )
     # The log reads like one run: the same steps, losses within float tolerance.
     ra, rb = _records(workdir_a), _records(tmp_path)
     assert [(r["kind"], r["step"]) for r in ra] == [(r["kind"], r["step"]) for r in rb]
     for x, y in zip(ra, rb, strict=True):
-        assert x["loss"] == pytest.approx(y["loss"], rel=1e-5)
+        assert x["loss"] == pytest.approx(y["loss"], rel=TOL, abs=TOL)
 
 
 def test_fit_stops_on_a_non_finite_loss_naming_the_step(tmp_path):
