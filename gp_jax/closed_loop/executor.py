@@ -148,7 +148,7 @@ class Episode:
 
     @property
     def faults(self) -> int:
-        return sum(r.action is not None and r.fault for r in self.records)
+        return sum(r.action is not None and r.applicable and r.fault for r in self.records)
 
     @property
     def inapplicable(self) -> int:

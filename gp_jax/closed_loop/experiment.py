@@ -1,0 +1,200 @@
+"""The Gridworld closed-loop experiment: closed vs open loop, predicted vs perfect perception.
+
+`run_experiment(config, workdir)` samples the episode starts, runs every episode in
+closed and open loop with each perceiver (the checkpoint's `PredictorPerceiver` when
+a checkpoint is given, and always the perfect `TruePerceiver` as the upper bound),
+and writes ``report.md``, ``episode.png`` and ``episodes.jsonl`` (one line of figures
+per episode) into ``workdir``. ``python -m experiments.closed_loop`` is its shell.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from typing import Any
+
+from gp_jax.closed_loop.executor import (
+    MODES,
+    Executor,
+    LoopConfig,
+    run_episodes,
+    sample_episodes,
+    summarize,
+)
+from gp_jax.closed_loop.gridworld import GridworldWorld
+from gp_jax.closed_loop.perceive import Perceiver, PredictorPerceiver, TruePerceiver
+from gp_jax.closed_loop.report import choose_episode, episode_strip, format_report
+from gp_jax.pddl import Pddl
+from gp_jax.pddl.planner import Planner
+
+DEFAULT_IMAGE_SIZE = 128  # the Gridworld records' (gp_jax.envs.gridworld.dataset.IMAGE_SIZE)
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    """Settings of one closed-loop experiment.
+
+    checkpoint: a Gridworld checkpoint folder (or fit workdir); None = perfect only.
+    goals: goal formulas drawn per episode; empty = the problem's ``:goal``.
+    image_size: rendered image side; None = the checkpoint's ``image_size`` metadata or 128.
+    fill_static: `PredictorPerceiver.fill_static`.
+    """
+
+    episodes: int = 100
+    fail: float = 0.2
+    disturb: float = 0.05
+    seed: int = 0
+    max_steps: int = 60
+    goals: tuple[str, ...] = ()
+    checkpoint: str | None = None
+    strategy: str = "bfs"
+    threshold: float = 0.5
+    image_size: int | None = None
+    fill_static: bool = True
+
+
+class ExperimentError(ValueError):
+    """A checkpoint that is missing or not a Gridworld classifier."""
+
+
+def load_predictor_perceiver(
+    checkpoint: str, pddl: Pddl, image_size: int | None = None
+) -> tuple[PredictorPerceiver, GridworldWorld]:
+    """Restores a checkpoint and wraps it with a world rendering at its image size.
+
+    Raises ExperimentError naming the checkpoint and the reason when it is missing,
+    unreadable or not a Gridworld classifier.
+    """
+    from gp_jax import checkpoint as ckpt_lib
+    from gp_jax.infer import Predictor
+
+    if not os.path.isdir(checkpoint):
+        raise ExperimentError(f"--checkpoint {checkpoint}: no such folder")
+    try:
+        predictor = Predictor.restore(checkpoint)
+    except (ckpt_lib.CheckpointError, ValueError, KeyError) as e:
+        raise ExperimentError(
+            f"--checkpoint {checkpoint}: not a usable gp_jax checkpoint ({e})"
+        ) from None
+    size = image_size or int(predictor.metadata.get("image_size") or DEFAULT_IMAGE_SIZE)
+    world = GridworldWorld(pddl, size)
+    try:
+        perceiver = PredictorPerceiver(predictor, pddl, world.render)
+    except ValueError as e:
+        raise ExperimentError(f"--checkpoint {checkpoint}: {e}") from None
+    missing = [p for p in perceiver.unpredicted if not pddl.static[pddl.index(p)]]
+    if missing:
+        raise ExperimentError(
+            f"--checkpoint {checkpoint}: the classifier does not predict the Gridworld "
+            f"propositions {missing[:5]}{' ...' if len(missing) > 5 else ''}: not a "
+            "Gridworld checkpoint?"
+        )
+    return perceiver, world
+
+
+def run_experiment(
+    config: ExperimentConfig, workdir: str | os.PathLike[str], progress: bool = False
+) -> dict[str, Any]:
+    """Runs the experiment and writes its report; returns summaries and file paths."""
+    from gp_jax.envs.gridworld import load_pddl
+
+    workdir = os.fspath(workdir)
+    pddl = load_pddl()
+    planner = Planner(pddl)
+    perceivers: list[Perceiver] = []
+    notes: list[str] = []
+    world = GridworldWorld(pddl, config.image_size or DEFAULT_IMAGE_SIZE)
+    if config.checkpoint is not None:
+        predicted, world = load_predictor_perceiver(config.checkpoint, pddl, config.image_size)
+        predicted.fill_static = config.fill_static
+        perceivers.append(predicted)
+    else:
+        notes.append(
+            "No checkpoint given: only the perfect (true-state) perceiver was run; "
+            "pass --checkpoint DIR for the trained classifier."
+        )
+    perceivers.append(TruePerceiver(pddl))
+    loop = LoopConfig(
+        fail=config.fail,
+        disturb=config.disturb,
+        max_steps=config.max_steps,
+        threshold=config.threshold,
+        strategy=config.strategy,
+    )
+    executor = Executor(planner, loop, disturber=world)
+    specs, skipped = sample_episodes(
+        planner, world.sample_state, config.episodes, config.seed, config.goals or None
+    )
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(specs) * len(perceivers) * len(MODES), desc="episodes")
+    results = run_episodes(
+        executor, specs, perceivers, config.seed, progress=(bar.update if bar else None)
+    )
+    if bar is not None:
+        bar.close()
+
+    os.makedirs(workdir, exist_ok=True)
+    shown = choose_episode(results[("closed", perceivers[0].name)])
+    figure = episode_strip(
+        shown, planner, world.render, os.path.join(workdir, "episode.png"), config.threshold
+    )
+    settings = {
+        "episodes": len(specs),
+        "action failure probability p": config.fail,
+        "disturbance probability q per step": config.disturb,
+        "seed": config.seed,
+        "step budget": config.max_steps,
+        "goals": ", ".join(sorted({s.goal for s in specs})),
+        "starts": "uniform over the consistent Gridworld states "
+        f"(skipped {skipped.trivial} whose goal already held, {skipped.unreachable} "
+        "with the goal unreachable)",
+        "mean shortest plan from the true start": f"{sum(s.optimal for s in specs) / len(specs):.2f}",
+        "planner": f"{config.strategy}, threshold {config.threshold}",
+        "checkpoint": config.checkpoint or "none",
+        "static propositions": (
+            "from the problem's :init (the known map)"
+            if config.fill_static and config.checkpoint
+            else ("perceived" if config.checkpoint else "exact (perfect perceiver)")
+        ),
+        "episode.png": f"episode {shown.index}, {shown.mode} loop, {shown.perceiver} perceiver",
+    }
+    report = format_report(results, settings, notes, figure=os.path.basename(figure))
+    report_path = os.path.join(workdir, "report.md")
+    with open(report_path, "w", encoding="utf-8") as f:
+        f.write(report)
+    episodes_path = os.path.join(workdir, "episodes.jsonl")
+    with open(episodes_path, "w", encoding="utf-8") as f:
+        for eps in results.values():
+            for ep in eps:
+                f.write(json.dumps(_episode_json(ep)) + "\n")
+    return {
+        "report": report_path,
+        "figure": figure,
+        "episodes": episodes_path,
+        "summaries": {f"{m}/{p}": dict(summarize(eps)) for (m, p), eps in results.items()},
+        "skipped": dataclasses.asdict(skipped),
+    }
+
+
+def _episode_json(ep) -> dict[str, Any]:
+    return {
+        "index": ep.index,
+        "mode": ep.mode,
+        "perceiver": ep.perceiver,
+        "goal": ep.goal,
+        "success": ep.success,
+        "reason": ep.reason,
+        "steps": ep.steps,
+        "replans": ep.replans,
+        "failed": ep.failed,
+        "faults": ep.faults,
+        "inapplicable": ep.inapplicable,
+        "disturbances": ep.disturbances,
+        "perception_errors": ep.perception_errors,
+        "actions": [r.action for r in ep.records if r.action is not None],
+        "failed_actions": [r.action for r in ep.records if r.failed],
+    }
