@@ -207,3 +207,12 @@ def test_generated_document_is_up_to_date(pddl):
     assert DOC.read_text(encoding="utf-8") == expected, (
         "docs/twentybn-labels.md is stale: run python -m gp_jax.envs.twentybn.audit"
     )
+
+
+def test_audit_command_writes_the_document(tmp_path, capsys):
+    out = tmp_path / "labels.md"
+    assert audit.main(["--out", str(out)]) == 0
+    text = out.read_text(encoding="utf-8")
+    assert "| propositions | 151 | 151 |" in text
+    assert "### 106 Putting [something] into [something]" in text
+    assert "172 actions" in capsys.readouterr().out
