@@ -223,6 +223,9 @@ def test_records_agree_with_json_labels_and_literals(sample, built):
     assert meta["objects"] == ["hand", "a", "b", "c"]
     assert meta["predicates"] == ["visible", "touching", "in"]
     assert meta["domain_hash"] == dom.pddl.hash
+    for split, ids in report["written"].items():
+        calls = [call_for(listing[v]) for v in ids]
+        assert meta["action_counts"][split] == {c: calls.count(c) for c in set(calls)}
     checked = 0
     for split in ("train", "val", "test"):
         src = records.open_split(out, split)

@@ -226,3 +226,14 @@ def test_worker_processes_give_the_same_epoch(dataset):
     for a, b in zip(with_workers, in_process, strict=True):
         for k in a:
             np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_empty_split_reads_as_empty(tmp_path):
+    rng = np.random.default_rng(5)
+    feats = records.features(N, O)
+    records.write_split(tmp_path, "train", [_example(0, rng)], feats)
+    records.write_split(tmp_path, "test", [], feats)
+    assert records.finalize(tmp_path, feats, {}) == {"test": 0, "train": 1}
+    assert len(records.open_split(tmp_path, "test")) == 0
+    with pytest.raises(records.RecordError, match="no split 'val'"):
+        records.open_split(tmp_path, "val")

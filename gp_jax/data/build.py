@@ -382,6 +382,8 @@ def build(
                     + ", ".join(f"{k} was {a!r}, now {b!r}" for k, (a, b) in diff.items())
                 )
     out.mkdir(parents=True, exist_ok=True)
+    for stale in (out / records.PARTS_DIR).glob("*.tmp"):  # left by an interrupted write
+        stale.unlink()
     _write_json(cfg_path, fp)
     n, o = len(domain.pddl.propositions), len(domain.pddl.objects)
     feats = records.features(num_propositions=n, num_objects=o)
@@ -453,6 +455,8 @@ def build(
         "jpeg_quality": config.jpeg_quality,
         "val_fraction": config.val_fraction,
         "split_seed": config.split_seed,
+        # split -> action call -> written examples: class counts without reading records
+        "action_counts": _action_counts(plan, written),
     }
     if any(written.values()):
         counts_by_split = records.finalize(out, feats, metadata)
@@ -499,6 +503,19 @@ def build(
     }
     _write_json(out / REPORT_FILE, report)
     return report
+
+
+def _action_counts(plan: _Plan, written: Mapping[str, list[str]]) -> dict[str, dict[str, int]]:
+    out: dict[str, dict[str, int]] = {}
+    for s, cs in plan.chunks.items():
+        done = set(written[s])
+        counts: dict[str, int] = {}
+        for c in cs:
+            for t in c:
+                if t.id in done:
+                    counts[t.call] = counts.get(t.call, 0) + 1
+        out[s] = dict(sorted(counts.items()))
+    return out
 
 
 def _run(
