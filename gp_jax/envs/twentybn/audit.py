@@ -168,7 +168,13 @@ _NOTES = """\
   (a thrown thing is not on the table, not far).
 * **Workaround.** Every effect on `touching(?x, hand)` also names
   `touching(hand, ?x)`: the engine marks a proposition static when no effect
-  names it, even if an axiom ramification changes it (coord/pddl-bugs.md).
+  names it, even if an axiom ramification changes it (coord/pddl-bugs.md); for
+  the same reason `far(hand)` (changed only through `close(hand) -> not far(hand)`)
+  counts among the static propositions.
+* **Soundness over count.** Axioms and preconditions say only what holds in
+  (nearly) every video of a template; an outcome the template leaves open (where
+  the pushing hand ends, whether a container is empty afterwards) is not
+  labelled. That is why the average is well below the paper's figure.
 """
 
 
