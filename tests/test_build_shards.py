@@ -362,3 +362,27 @@ def test_pipeline_batches_built_records(built):
     n = len(toy_domain().pddl.propositions)
     assert batch["labels"].shape == (4, 2, 2, n)
     assert batch["boxes"][..., 0::2].max() <= 432
+
+
+def test_records_the_table_rejects_are_skipped_with_the_reason(sample, tmp_path):
+    def strict(record: dict) -> str | None:
+        if record["template"].startswith("Pushing"):
+            raise ValueError("pushing is not allowed here")
+        return call_for(record)
+
+    dom = toy_domain()
+    dom.call_for = strict
+    report = bd.build(
+        sample / "labels", sample / "videos", [sample / "boxes"], tmp_path / "o", dom,
+        bd.BuildConfig(frames_per_phase=1, limit=2), progress=False,
+    )  # fmt: skip
+    videos = _manifest(sample)["videos"]
+    pushing = {
+        v for v, m in videos.items() if m["template"].startswith("Pushing") and m["split"] != "test"
+    }
+    assert pushing and set(report["skipped"]["bad_record"]) == pushing
+    assert all("not allowed" in report["details"][v] for v in pushing)
+    ids = [v for s in report["written"].values() for v in s]
+    ids += [v for s in report["skipped"].values() for v in s]
+    assert sorted(ids) == sorted(videos) and len(ids) == len(set(ids))
+    assert len(report["skipped"]["over_limit"]) > 0

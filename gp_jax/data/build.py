@@ -11,6 +11,7 @@ place of `build_report.json`: `written[split]` or `skipped[reason]`. Reasons:
     test_split_unlabelled   official test split (no labels, no boxes)
     unknown_template        template not in the labels file
     excluded_template       the domain's template table does not model it
+    bad_record              the template table rejects the record (ValueError, e.g. slots)
     no_boxes                no Something-Else boxes
     not_in_labels           boxes for a video no label file lists
     missing_file            no <id>.webm
@@ -53,6 +54,7 @@ REASONS = (
     "test_split_unlabelled",
     "unknown_template",
     "excluded_template",
+    "bad_record",
     "no_boxes",
     "not_in_labels",
     "missing_file",
@@ -256,10 +258,10 @@ def plan_build(
                 continue
             try:
                 call = domain.call_for(e.record())
-            except Exception as err:  # a table error: say which video triggers it
-                raise BuildError(
-                    f"call_for failed on video {e.id} ({e.template!r}): {err}"
-                ) from err
+            except ValueError as err:  # the table rejects this record: skip it, say why
+                skipped["bad_record"].append(e.id)
+                details[e.id] = f"{e.template!r}: {err}"
+                continue
             if call is None:
                 skipped["excluded_template"].append(e.id)
                 continue
