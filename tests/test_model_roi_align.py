@@ -12,6 +12,12 @@ from jax.test_util import check_grads
 
 from gp_jax.model.roi_align import default_max_samples, roi_align
 
+# Jitted once per static configuration (op-by-op execution is slow to dispatch).
+jit_roi_align = jax.jit(
+    roi_align,
+    static_argnames=("output_size", "spatial_scale", "sampling_ratio", "aligned", "max_samples"),
+)
+
 
 def _bilinear(feat: np.ndarray, y: np.float32, x: np.float32) -> np.ndarray:
     """torchvision's bilinear_interpolate for one point, all channels (float32 arithmetic)."""
@@ -143,11 +149,13 @@ def test_roi_align_caps_adaptive_samples_at_the_bound(features):
     box = np.array([[-50.0, -50.0, 50.0, 50.0]], np.float32)
     scale = H / IMG_H
     exact = reference_roi_align(features, box, (2, 2), scale, -1, False)
-    capped = np.asarray(roi_align(features, box, 2, scale, -1, False, max_samples=3))
+    capped = np.asarray(jit_roi_align(features, box, 2, scale, -1, False, max_samples=3))
     with_fixed = reference_roi_align(features, box, (2, 2), scale, 3, False)
     np.testing.assert_allclose(capped, with_fixed, atol=1e-5)
     np.testing.assert_allclose(
-        np.asarray(roi_align(features, box, 2, scale, -1, False, max_samples=13)), exact, atol=1e-5
+        np.asarray(jit_roi_align(features, box, 2, scale, -1, False, max_samples=13)),
+        exact,
+        atol=1e-5,
     )
 
 
@@ -155,7 +163,7 @@ def test_roi_align_vmaps_over_a_batch_of_feature_maps(features):
     batch = np.stack([features, 2.0 * features[::-1]])
     boxes = np.stack([BOXES[:4], BOXES[4:8]])
     scale = H / IMG_H
-    got = jax.vmap(lambda f, b: roi_align(f, b, 7, scale))(batch, boxes)
+    got = jax.jit(jax.vmap(lambda f, b: roi_align(f, b, 7, scale)))(batch, boxes)
     for i in range(2):
         want = reference_roi_align(batch[i], boxes[i], (7, 7), scale, -1, False)
         np.testing.assert_allclose(np.asarray(got[i]), want, atol=1e-5)
