@@ -308,3 +308,22 @@ def test_pddl_pickles_for_worker_processes_with_identical_labels():
     for call in pddl.action_calls():
         np.testing.assert_array_equal(copy.partial_states(call), pddl.partial_states(call))
     assert copy.hash == pddl.hash
+
+
+def test_ramified_propositions_are_not_static():
+    domain = """(define (domain t) (:requirements :strips :typing :negative-preconditions :domain-axioms)
+      (:types sth - object) (:constants hand - object)
+      (:predicates (touching ?x - object ?y - object) (torn ?x - sth) (is-tearable ?x - sth))
+      (:axiom :vars (?x - object ?y - object) :context (touching ?x ?y) :implies (touching ?y ?x))
+      (:axiom :vars (?x - sth) :context (torn ?x) :implies (is-tearable ?x))
+      (:action grab :parameters (?a - sth) :precondition (not (touching ?a hand))
+        :effect (and (touching ?a hand) (torn ?a))))"""
+    pddl = Pddl.from_text(domain, "(define (problem t1) (:domain t) (:objects a - sth) (:init))")
+    static = {p for p, s in zip(pddl.propositions, pddl.static, strict=True) if s}
+    # touching(hand, a) changes through the symmetry axiom; is-tearable is a static predicate.
+    assert static == {"is-tearable(a)"}
+    labels = pddl.labels("grab(a)")
+    assert {"touching(hand, a)", "is-tearable(a)", "torn(a)"} <= set(
+        pddl.format_literals(labels.post)
+    )
+    assert {"not touching(hand, a)", "is-tearable(a)"} <= set(pddl.format_literals(labels.pre))

@@ -347,13 +347,17 @@ class Pddl:
 
     @functools.cached_property
     def static(self) -> np.ndarray:
-        """bool [N]: propositions that no effect of any ground action can change.
+        """bool [N]: propositions that no action can change, directly or through the axioms.
 
-        Computed per proposition from the ground effects of every typed call, so
-        `in(chest, room_b)` is static when no action can move a chest even though
-        `in` is not a static predicate. Volatile predicates are never static.
+        Per proposition: `in(chest, room_b)` is static when no action can move a
+        chest, though `in` is not a static predicate. A proposition changes when
+        a ground effect of a typed call names it, or when it shares a ground
+        axiom clause with one that changes (a ramification), unless its
+        predicate is static (no effect names it at all: `is-tearable` in
+        `torn -> is-tearable` constrains the action instead of changing).
+        Volatile predicates are never static.
         """
-        changed = np.zeros(self.num_propositions, dtype=bool)
+        changed = self._volatile_mask.copy()
         for action in self.actions.values():
             if action.effect is None:
                 continue
@@ -361,7 +365,19 @@ class Pddl:
             for b in self.grounder.bindings(params, {}):
                 for _, lit in self.grounder.effects(action.effect, b):
                     changed[logic.prop_of(lit)] = True
-        return ~changed & ~self._volatile_mask
+        fixed = np.array(
+            [p in self.static_predicates for p in self._prop_predicate_names], dtype=bool
+        )
+        clauses = [[logic.prop_of(m) for m in c.literals] for c in self.closure.clauses]
+        grew = True
+        while grew:
+            grew = False
+            for props in clauses:
+                if any(changed[n] for n in props):
+                    for n in props:
+                        if not changed[n] and not fixed[n]:
+                            changed[n] = grew = True
+        return ~changed
 
     @property
     def num_propositions(self) -> int:
