@@ -39,6 +39,7 @@ class ExperimentConfig:
     goals: goal formulas drawn per episode; empty = the problem's ``:goal``.
     image_size: rendered image side; None = the checkpoint's ``image_size`` metadata or 128.
     fill_static: `PredictorPerceiver.fill_static`.
+    max_nodes, time_limit: the planner's bounds per search.
     """
 
     episodes: int = 100
@@ -52,6 +53,8 @@ class ExperimentConfig:
     threshold: float = 0.5
     image_size: int | None = None
     fill_static: bool = True
+    max_nodes: int = 50_000
+    time_limit: float = 5.0
 
 
 class ExperimentError(ValueError):
@@ -121,6 +124,8 @@ def run_experiment(
         max_steps=config.max_steps,
         threshold=config.threshold,
         strategy=config.strategy,
+        max_nodes=config.max_nodes,
+        time_limit=config.time_limit,
     )
     executor = Executor(planner, loop, disturber=world)
     specs, skipped = sample_episodes(

@@ -1,0 +1,203 @@
+"""Closed loop: it recovers from failures the open loop cannot, faults and disturbances are
+consistent and seeded, the report and the figure are written."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from gp_jax.closed_loop import (
+    Executor,
+    GridworldWorld,
+    LoopConfig,
+    TruePerceiver,
+    run_episodes,
+    sample_episodes,
+    summarize,
+)
+from gp_jax.closed_loop.experiment import ExperimentConfig, run_experiment
+from gp_jax.envs.gridworld import load_pddl
+from gp_jax.pddl.planner import Planner
+
+
+@pytest.fixture(scope="module")
+def pddl():
+    return load_pddl()
+
+
+@pytest.fixture(scope="module")
+def world(pddl):
+    return GridworldWorld(pddl, image_size=64)
+
+
+@pytest.fixture(scope="module")
+def planner(pddl):
+    return Planner(pddl)
+
+
+@pytest.fixture(scope="module")
+def specs(planner, world):
+    return sample_episodes(planner, world.sample_state, n=40, seed=0)
+
+
+def actions_and_outcomes(episode):
+    return [(r.action, r.applicable, r.fault, r.disturbance) for r in episode.records]
+
+
+def test_every_disturbance_keeps_the_gridworld_consistent(pddl, world):
+    kinds = set()
+    for state in world.states:
+        for name, new in world.disturbances(state):
+            kinds.add(name.split("(")[0])
+            assert (new != state).any(), name
+            assert world.is_consistent(new), name
+            assert pddl.satisfies_axioms(new), (name, pddl.violated_axiom(new))
+    assert kinds == {"drop", "close", "wander"}
+
+
+def test_sampled_starts_are_reachable_non_trivial_and_skips_are_counted(planner, specs):
+    episodes, skipped = specs
+    assert len(episodes) == 40 and skipped.trivial > 0 and skipped.unreachable > 0
+    for spec in episodes:
+        result = planner.search(spec.start, spec.goal)
+        assert result.plan is not None and len(result.plan) == spec.optimal > 0
+
+
+def test_true_perceiver_gives_the_state_as_probabilities(pddl, world):
+    state = world.states[123]
+    probs = TruePerceiver(pddl).perceive(state)
+    assert probs.dtype == np.float64
+    np.testing.assert_array_equal(probs, state.astype(float))
+
+
+def test_closed_loop_recovers_from_failures_where_the_open_loop_does_not(pddl, planner, specs):
+    executor = Executor(planner, LoopConfig(fail=0.3, max_steps=60))
+    results = run_episodes(executor, specs[0], [TruePerceiver(pddl)], seed=0)
+    closed, opened = results[("closed", "perfect")], results[("open", "perfect")]
+    assert all(ep.success for ep in closed)
+    assert not all(ep.success for ep in opened)
+    # The closed loop saw failures and re-planned around them; each step took one action.
+    assert sum(ep.faults for ep in closed) > 0 and sum(ep.replans for ep in closed) > 0
+    assert all(ep.inapplicable == 0 for ep in closed)  # perfect perception: always applicable
+    for ep in closed:
+        assert ep.steps == len(ep.records) and ep.steps >= next(
+            s.optimal for s in specs[0] if s.index == ep.index
+        )
+    s = summarize(closed)
+    assert s["success_rate"] == 1.0 and s["perception_errors_per_step"] == 0.0
+
+
+def test_open_loop_without_faults_executes_the_shortest_plan(pddl, planner, specs):
+    executor = Executor(planner, LoopConfig(fail=0.0))
+    for spec in specs[0][:10]:
+        ep = executor.run(spec, TruePerceiver(pddl), "open", seed=0)
+        assert ep.success and ep.steps == spec.optimal and ep.failed == 0
+
+
+def test_a_failing_action_leaves_the_state_unchanged(pddl, planner, specs):
+    executor = Executor(planner, LoopConfig(fail=1.0, max_steps=5))
+    spec = specs[0][0]
+    ep = executor.run(spec, TruePerceiver(pddl), "closed", seed=0)
+    assert not ep.success and ep.reason == "step budget exhausted"
+    assert ep.steps == 5 and ep.faults == 5 and ep.failed == 5
+    np.testing.assert_array_equal(ep.final, spec.start)
+    assert all(r.action == ep.records[0].action for r in ep.records)  # it retried
+
+
+class StalePerceiver:
+    """Always reports the state it saw first: a perceiver that does not track the world."""
+
+    name = "stale"
+
+    def __init__(self, first: np.ndarray):
+        self.first = np.asarray(first, dtype=float)
+
+    def perceive(self, state: np.ndarray) -> np.ndarray:
+        return self.first
+
+
+def test_an_inapplicable_action_does_nothing_and_counts_as_a_failure(pddl, planner, specs):
+    spec = next(s for s in specs[0] if s.optimal >= 2)
+    executor = Executor(planner, LoopConfig(fail=0.0, max_steps=4))
+    ep = executor.run(spec, StalePerceiver(spec.start), "closed", seed=0)
+    # The first action works; believing nothing changed, the agent repeats it.
+    first = ep.records[0]
+    assert first.applicable and not first.failed
+    assert all(r.action == first.action for r in ep.records)
+    assert ep.inapplicable == ep.failed == 3 and not ep.success
+    # The perception errors are exactly the propositions the first action changed.
+    changed = int((pddl.apply(spec.start, first.action) != spec.start).sum())
+    assert ep.perception_errors == [0, changed, changed, changed]
+
+
+def test_disturbances_happen_and_the_closed_loop_still_succeeds(pddl, planner, world, specs):
+    executor = Executor(planner, LoopConfig(fail=0.2, disturb=0.3, max_steps=80), world)
+    results = run_episodes(
+        executor, specs[0][:20], [TruePerceiver(pddl)], seed=1, modes=("closed",)
+    )
+    eps = results[("closed", "perfect")]
+    assert sum(ep.disturbances for ep in eps) > 0
+    assert all(ep.success for ep in eps)
+    for ep in eps:  # every true state along the way is consistent
+        assert all(world.is_consistent(r.state) for r in ep.records)
+        assert world.is_consistent(ep.final)
+
+
+def test_same_seed_same_episodes_and_another_seed_differs(pddl, planner, world):
+    executor = Executor(planner, LoopConfig(fail=0.3, disturb=0.2), world)
+
+    def run(seed):
+        specs, _ = sample_episodes(planner, world.sample_state, n=10, seed=seed)
+        res = run_episodes(executor, specs, [TruePerceiver(pddl)], seed=seed)
+        return specs, {k: [actions_and_outcomes(e) for e in v] for k, v in res.items()}
+
+    specs_a, a = run(3)
+    specs_b, b = run(3)
+    specs_c, c = run(4)
+    assert all(
+        (x.start == y.start).all() and x.goal == y.goal
+        for x, y in zip(specs_a, specs_b, strict=True)
+    )
+    assert a == b and a != c
+
+
+def test_closed_and_open_loop_share_the_fault_draws(pddl, planner, specs):
+    # With perfect perception and no failures before it, the k-th action of both loops
+    # sees the same fault draw: their first actions fail or succeed together.
+    executor = Executor(planner, LoopConfig(fail=0.5))
+    for spec in specs[0][:15]:
+        c = executor.run(spec, TruePerceiver(pddl), "closed", seed=7)
+        o = executor.run(spec, TruePerceiver(pddl), "open", seed=7)
+        assert c.records[0].action == o.records[0].action
+        assert c.records[0].fault == o.records[0].fault
+
+
+def test_bad_loop_settings_are_rejected(planner):
+    with pytest.raises(ValueError, match="fail"):
+        LoopConfig(fail=1.5)
+    with pytest.raises(ValueError, match="disturber"):
+        Executor(planner, LoopConfig(disturb=0.1))
+    with pytest.raises(ValueError, match="unknown mode"):
+        Executor(planner, LoopConfig()).run(None, None, "sideways", 0)  # type: ignore[arg-type]
+
+
+def test_experiment_writes_the_report_and_a_valid_png(tmp_path):
+    config = ExperimentConfig(episodes=12, fail=0.3, disturb=0.05, seed=0)
+    out = run_experiment(config, tmp_path)
+    report = (tmp_path / "report.md").read_text()
+    assert "| closed | perfect | 12 |" in report and "| open | perfect | 12 |" in report
+    assert "only the perfect (true-state) perceiver" in report
+    assert out["summaries"]["closed/perfect"]["success_rate"] == 1.0
+    with Image.open(tmp_path / "episode.png") as im:
+        im.verify()
+        assert im.format == "PNG"
+    lines = (tmp_path / "episodes.jsonl").read_text().splitlines()
+    assert len(lines) == 24
+    # Same config, same figures (timings aside).
+    again = run_experiment(dataclasses.replace(config), tmp_path / "again")
+    for key, summary in out["summaries"].items():
+        untimed = {k: v for k, v in summary.items() if not k.startswith("seconds")}
+        assert untimed == {k: again["summaries"][key][k] for k in untimed}
