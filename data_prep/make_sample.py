@@ -35,16 +35,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=None, help="fix the width (default 427 or 320)")
     ap.add_argument("--texture", type=float, default=14.0, help="background texture amplitude")
     args = ap.parse_args(argv)
-    manifest = make_sample(
-        args.out,
-        videos=args.videos,
-        defects=args.defects,
-        seed=args.seed,
-        naming=args.naming,
-        seconds=args.seconds,
-        texture=args.texture,
-        width=args.width,
-    )
+    try:
+        manifest = make_sample(
+            args.out,
+            videos=args.videos,
+            defects=args.defects,
+            seed=args.seed,
+            naming=args.naming,
+            seconds=args.seconds,
+            texture=args.texture,
+            width=args.width,
+        )
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     splits = collections.Counter(v["split"] for v in manifest["videos"].values())
     print(
         f"wrote {len(manifest['videos'])} videos to {args.out}: "

@@ -386,3 +386,17 @@ def test_records_the_table_rejects_are_skipped_with_the_reason(sample, tmp_path)
     ids += [v for s in report["skipped"].values() for v in s]
     assert sorted(ids) == sorted(videos) and len(ids) == len(set(ids))
     assert len(report["skipped"]["over_limit"]) > 0
+
+
+def test_a_video_listed_twice_is_accounted_for_once(sample, tmp_path):
+    dup = tmp_path / "dup"
+    shutil.copytree(sample, dup)
+    train = dup / "labels" / "something-something-v2-train.json"
+    val = dup / "labels" / "something-something-v2-validation.json"
+    entries = json.loads(train.read_text())
+    val.write_text(json.dumps(json.loads(val.read_text()) + entries[:1]))
+    report = _build(dup, tmp_path / "o", bd.BuildConfig(frames_per_phase=1, limit=1))
+    ids = [v for s in report["written"].values() for v in s]
+    ids += [v for s in report["skipped"].values() for v in s]
+    assert len(ids) == len(set(ids)) == len(_manifest(sample)["videos"])
+    assert report["counts"]["duplicate_listings"] == 1

@@ -240,3 +240,8 @@ def test_cli_writes_a_sample(tmp_path, capsys):
     assert cli.main(["--out", str(tmp_path), "--videos", "3", "--seconds", "0.5"]) == 0
     assert "wrote 3 videos" in capsys.readouterr().out
     assert len(list((tmp_path / "videos").glob("*.webm"))) == 3
+
+
+def test_cli_refuses_too_few_videos_for_the_defects(tmp_path, capsys):
+    assert cli.main(["--out", str(tmp_path), "--videos", "5", "--defects"]) == 2
+    assert "videos must be >= 10" in capsys.readouterr().err

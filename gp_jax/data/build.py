@@ -223,6 +223,7 @@ class _Plan:
     skipped: dict[str, list[str]]
     details: dict[str, str]
     chunks: dict[str, list[list[_Task]]]  # split -> chunk -> tasks
+    duplicate_listings: int = 0  # entries naming a video listed before (first one counts)
 
 
 def _sorted_ids(ids: Iterable[str]) -> list[str]:
@@ -242,11 +243,13 @@ def plan_build(
     skipped: dict[str, list[str]] = {r: [] for r in REASONS}
     details: dict[str, str] = {}
     listed: set[str] = set()
+    duplicates = 0
     cands: dict[str, tuple[ssv2.VideoEntry, str, int]] = {}  # id -> (entry, call, class id)
     for split in ("train", "validation", "test"):
         for e in labels.entries.get(split, []):
             if e.id in listed:
-                continue  # listed twice: the first listing counts
+                duplicates += 1  # listed twice: the first listing counts
+                continue
             listed.add(e.id)
             if split == "test":
                 skipped["test_split_unlabelled"].append(e.id)
@@ -323,7 +326,7 @@ def plan_build(
         chunks[s] = [tasks[j : j + n] for j in range(0, len(tasks), n)]
     for r in skipped:
         skipped[r] = _sorted_ids(skipped[r])
-    return _Plan(skipped, details, chunks)
+    return _Plan(skipped, details, chunks, duplicates)
 
 
 def _summary_path(out: Path, split: str, index: int) -> Path:
@@ -489,6 +492,7 @@ def build(
         "processed_this_run": num_pending,
         "bytes": bytes_written,
         "bytes_per_written_video": bytes_written / total_written if total_written else 0.0,
+        "duplicate_listings": plan.duplicate_listings,
         "action_calls": len({t.call for cs in plan.chunks.values() for c in cs for t in c}),
     }
     report = {
