@@ -45,13 +45,13 @@
       (forall (?m - movable)
         (when (not (in ?m hand)) (not (reachable ?m))))))
 
-  ; Walk up to a thing on the floor of the agent's room, the chest or the door.
+  ; Walk up to a thing on the floor of the agent's room ?r, the chest or the door.
   (:action goto
-    :parameters (?x - (either movable lockable))
+    :parameters (?x - (either movable lockable) ?r - location)
     :precondition (and
       (not (reachable ?x))
-      (exists (?r - location)
-        (and (in agent ?r) (in ?x ?r))))
+      (in agent ?r)
+      (in ?x ?r))
     :effect (and
       (reachable ?x)
       ; Everything else the agent was at is left behind, except what it holds.
@@ -216,4 +216,25 @@
     :vars (?x - (either movable lockable) ?y - (either movable lockable)
            ?r - location ?q - location)
     :context (and (reachable ?x) (in ?x ?r) (in ?y ?q) (not (= ?x ?y)))
-    :implies (not (reachable ?y))))
+    :implies (not (reachable ?y)))
+
+  ; A key fits one lock, and a lock takes one key.
+  (:axiom
+    :vars (?k - movable ?l - lockable ?m - lockable)
+    :context (and (matches ?k ?l) (not (= ?l ?m)))
+    :implies (not (matches ?k ?m)))
+  (:axiom
+    :vars (?k - movable ?j - movable ?l - lockable)
+    :context (and (matches ?k ?l) (not (= ?k ?j)))
+    :implies (not (matches ?j ?l)))
+
+  ; A door that connects two rooms sits in the wall between them, in both, and
+  ; is never carried or put away.
+  (:axiom
+    :vars (?d - portal ?r - location ?q - location)
+    :context (connects ?d ?r ?q)
+    :implies (and (connects ?d ?q ?r) (in ?d ?r) (in ?d ?q)))
+  (:axiom
+    :vars (?d - portal ?r - location ?q - location ?c - (either container gripper))
+    :context (connects ?d ?r ?q)
+    :implies (not (in ?d ?c))))
