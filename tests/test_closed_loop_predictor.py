@@ -1,0 +1,112 @@
+"""PredictorPerceiver on a tiny random-weight Gridworld checkpoint: proposition order, static
+fill, the experiment with a checkpoint, and clear errors for a bad checkpoint."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from gp_jax import checkpoint as ckpt_lib
+from gp_jax import configs, train
+from gp_jax.closed_loop import GridworldWorld, PredictorPerceiver
+from gp_jax.closed_loop.experiment import (
+    ExperimentConfig,
+    ExperimentError,
+    run_experiment,
+)
+from gp_jax.closed_loop.perceive import true_propositions
+from gp_jax.envs.gridworld import load_pddl
+from gp_jax.infer import Predictor
+from gp_jax.pddl.combos import Combinations
+
+IMAGE_SIZE = 64
+
+
+@pytest.fixture(scope="module")
+def pddl():
+    return load_pddl()
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory, pddl):
+    """A tiny Gridworld checkpoint with random weights (shapes from eval_shape, no compile)."""
+    layout = train.Layout.from_combinations(Combinations.from_pddl(pddl), pddl)
+    config = configs.get_config("tiny")
+    o = len(layout.objects)
+    shapes = {
+        "images": np.zeros((1, 2, 32, 32, 3), np.uint8),
+        "boxes": np.zeros((1, 2, o, 4), np.float32),
+        "present": np.ones((1, 2, o), bool),
+    }
+    abstract = train.abstract_train_state(config, layout, shapes, 1)
+    rng = np.random.default_rng(0)
+
+    def fill(path, leaf):
+        name = jax.tree_util.keystr(path)
+        if "var" in name or "scale" in name:
+            return np.ones(leaf.shape, leaf.dtype)
+        if np.issubdtype(leaf.dtype, np.floating):
+            return (0.05 * rng.standard_normal(leaf.shape)).astype(leaf.dtype)
+        return np.zeros(leaf.shape, leaf.dtype)
+
+    state = jax.tree_util.tree_map_with_path(fill, abstract)
+    meta = train.checkpoint_metadata(
+        config, layout, steps_per_epoch=1, extra={"image_size": IMAGE_SIZE}
+    )
+    folder = tmp_path_factory.mktemp("gridworld_ckpt") / "checkpoints"
+    with ckpt_lib.Checkpointer(folder) as ckpt:
+        ckpt.save(1, state, meta)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def predictor(checkpoint):
+    return Predictor.restore(checkpoint)
+
+
+def test_perceived_probabilities_follow_the_domain_order_and_fill_statics(pddl, predictor):
+    world = GridworldWorld(pddl, IMAGE_SIZE)
+    state = world.states[777]
+    perceiver = PredictorPerceiver(predictor, pddl, world.render, fill_static=False)
+    probs = perceiver.perceive(state)
+    assert probs.shape == (pddl.num_propositions,) and perceiver.unpredicted == ()
+    image, boxes = world.render(true_propositions(pddl, state), pddl.objects)
+    by_name = predictor.predict(image, dict(zip(pddl.objects, boxes.tolist(), strict=True)))
+    expected = np.array([by_name[p] for p in pddl.propositions])
+    np.testing.assert_allclose(probs, expected, rtol=1e-5, atol=1e-6)
+    assert ((probs >= 0) & (probs <= 1)).all()
+
+    perceiver.fill_static = True
+    filled = perceiver.perceive(state)
+    static = np.asarray(pddl.static)
+    np.testing.assert_array_equal(filled[static], pddl.initial_state[static].astype(float))
+    np.testing.assert_allclose(filled[~static], probs[~static])
+
+
+def test_experiment_with_a_checkpoint_reports_both_perceivers(tmp_path, checkpoint):
+    config = ExperimentConfig(
+        episodes=2, fail=0.2, disturb=0.0, max_steps=2, checkpoint=str(checkpoint), max_nodes=500
+    )
+    out = run_experiment(config, tmp_path)
+    report = (tmp_path / "report.md").read_text()
+    for row in (
+        "| closed | predictor | 2 |",
+        "| open | predictor | 2 |",
+        "| closed | perfect | 2 |",
+    ):
+        assert row in report
+    assert "known map" in report
+    assert (tmp_path / "episode.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert out["summaries"]["closed/perfect"]["perception_errors_per_step"] == 0.0
+
+
+def test_a_missing_or_invalid_checkpoint_gives_a_clear_error(tmp_path, capsys):
+    from experiments.closed_loop import main
+
+    with pytest.raises(ExperimentError, match="no such folder"):
+        run_experiment(ExperimentConfig(episodes=1, checkpoint=str(tmp_path / "nope")), tmp_path)
+    (tmp_path / "empty").mkdir()
+    assert main(["--checkpoint", str(tmp_path / "empty"), "--workdir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "error: --checkpoint" in err and "empty" in err
