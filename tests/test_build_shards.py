@@ -400,3 +400,37 @@ def test_a_video_listed_twice_is_accounted_for_once(sample, tmp_path):
     ids += [v for s in report["skipped"].values() for v in s]
     assert len(ids) == len(set(ids)) == len(_manifest(sample)["videos"])
     assert report["counts"]["duplicate_listings"] == 1
+
+
+def test_boxes_past_the_end_of_the_video_are_dropped(sample, tmp_path, monkeypatch):
+    extra = tmp_path / "extra"
+    shutil.copytree(sample, extra)
+    manifest = _manifest(sample)
+    n = manifest["num_frames"]
+    part = extra / "boxes" / "bounding_box_smthsmth_part1.json"
+    data = json.loads(part.read_text())
+    vids = [v for v in data if not manifest["videos"][v]["defects"]]
+    for vid in vids:  # annotations for 4 frames the videos do not have
+        last = data[vid][-1]
+        data[vid] += [{**last, "name": f"{vid}/{j + 1:04d}.jpg"} for j in range(n, n + 4)]
+    part.write_text(json.dumps(data))
+    decodes: dict[str, int] = {}
+    real = bd.read_frames
+
+    def counting(path, indices):
+        decodes[Path(path).stem] = decodes.get(Path(path).stem, 0) + 1
+        return real(path, indices)
+
+    monkeypatch.setattr(bd, "read_frames", counting)
+    report = _build(extra, tmp_path / "o", bd.BuildConfig(frames_per_phase=2))
+    again = [v for v in vids if decodes.get(v) == 2]  # chose a frame past the end at first
+    assert again
+    written = {v: s for s, ids in report["written"].items() for v in ids}
+    for vid in again:
+        assert vid in written
+        ex = next(e for e in records.open_split(tmp_path / "o", written[vid]) if e["id"] == vid)
+        decoded, count = real(extra / "videos" / f"{vid}.webm", range(n + 4))
+        assert count == n  # the video really ends before the extra annotations
+        for jpeg in ex["pre_frames"] + ex["post_frames"]:  # every keyframe is a real frame
+            got = images.decode_jpeg(jpeg).astype(float)
+            assert min(np.abs(got - decoded[t]).mean() for t in range(n)) < 4.0

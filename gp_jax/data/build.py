@@ -189,6 +189,11 @@ def process_video(task: _Task) -> _Result:
             sel = _select(task, vb)
             if sel is None:
                 break
+        if sel is not None and not set(vb.frames[np.concatenate(sel)].tolist()) <= set(frames):
+            res.reason = "corrupt_video"
+            res.detail = f"{task.path}: frames with boxes could not be decoded twice in a row"
+            res.total_s = time.perf_counter() - t0
+            return res
     if sel is None:
         res.reason = "no_usable_keyframes"
         res.detail = "no pre and post frame consistent with the box literals"
