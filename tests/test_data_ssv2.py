@@ -1,0 +1,140 @@
+"""Readers of SSv2 label files and Something-Else boxes: formats and errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gp_jax.data import ssv2
+
+OBJECTS = ("hand", "a", "b", "c")
+
+
+def _write(path: Path, data) -> Path:
+    path.write_text(json.dumps(data))
+    return path
+
+
+def _labels(d: Path, scheme: int) -> None:
+    names = ssv2.LABEL_SCHEMES[scheme]
+    _write(d / names["labels"], {"Putting something into something": "106"})
+    _write(
+        d / names["train"],
+        [
+            {
+                "id": "5",
+                "label": "putting pen into cup",
+                "template": "Putting [something] into [something]",
+                "placeholders": ["pen", "cup"],
+            }
+        ],  # fmt: skip
+    )
+    _write(d / names["test"], [{"id": "9"}])
+
+
+@pytest.mark.parametrize("scheme", [0, 1])
+def test_both_label_naming_schemes(tmp_path, scheme):
+    _labels(tmp_path, scheme)
+    labels = ssv2.read_labels(tmp_path)
+    assert labels.class_id("Putting [something] into [something]") == 106
+    (entry,) = labels.entries["train"]
+    assert entry.placeholders == ("pen", "cup") and entry.split == "train"
+    assert labels.entries["test"][0].template is None
+    assert "validation" not in labels.entries  # optional file
+
+
+def test_slot_with_more_words_counts_once():
+    t = "Tipping [something] with [something in it] over, so [something in it] falls out"
+    assert ssv2.num_slots(t) == 3
+    assert ssv2.template_key(t) == (
+        "Tipping something with something in it over, so something in it falls out"
+    )
+
+
+def test_placeholder_count_must_match_slots(tmp_path):
+    _labels(tmp_path, 1)
+    _write(
+        tmp_path / "train.json",
+        [
+            {
+                "id": "5",
+                "label": "x",
+                "template": "Putting [something] into [something]",
+                "placeholders": ["pen"],
+            }
+        ],  # fmt: skip
+    )
+    with pytest.raises(
+        ssv2.Ssv2FormatError, match=r"train\.json: entry 0 \(id 5\): 1 placeholders for 2"
+    ):
+        ssv2.read_labels(tmp_path)
+
+
+def test_malformed_labels_json_names_file_and_position(tmp_path):
+    _labels(tmp_path, 1)
+    (tmp_path / "labels.json").write_text('{\n "a": "1",\n "b" "2"\n}')
+    with pytest.raises(ssv2.Ssv2FormatError, match=r"labels\.json:3:6 \(char 18\): malformed JSON"):
+        ssv2.read_labels(tmp_path)
+
+
+def test_missing_label_files_say_what_was_expected(tmp_path):
+    with pytest.raises(ssv2.Ssv2FormatError, match="labels.json or something-something-v2"):
+        ssv2.resolve_labels_dir(tmp_path)
+
+
+def _frame(vid: str, n: int, boxes: list[tuple[str, tuple]]) -> dict:
+    return {
+        "name": f"{vid}/{n:04d}.jpg",
+        "labels": [
+            {
+                "box2d": dict(zip(("x1", "y1", "x2", "y2"), b, strict=True)),
+                "standard_category": c,
+                "category": "x",
+                "gt_annotation": "object",
+            }
+            for c, b in boxes
+        ],  # fmt: skip
+        "gt_placeholders": ["pen"],
+        "nr_instances": len(boxes),
+    }
+
+
+def test_boxes_map_categories_merge_two_hands_and_keep_edges(tmp_path):
+    part = _write(
+        tmp_path / "bounding_box_smthsmth_part1.json",
+        {
+            "5": [
+                _frame(
+                    "5",
+                    2,
+                    [
+                        ("hand", (0, 0, 10, 10)),
+                        ("hand", (20, 5, 30, 12)),
+                        ("0000", (-5, 3, 500, 9)),
+                    ],
+                ),
+                _frame("5", 1, [("0001", (1, 2, 3, 4))]),
+            ]
+        },  # fmt: skip
+    )
+    seen: set[str] = set()
+    vb = ssv2.read_boxes([tmp_path], OBJECTS, seen=seen)["5"]
+    assert seen == {"5"} and ssv2.box_files([tmp_path]) == [part]
+    assert vb.frames.tolist() == [0, 1]  # sorted, 0-based
+    np.testing.assert_array_equal(vb.present, [[0, 0, 1, 0], [1, 1, 0, 0]])
+    np.testing.assert_array_equal(vb.boxes[1, 0], [0, 0, 30, 12])  # union of the two hands
+    np.testing.assert_array_equal(vb.boxes[1, 1], [-5, 3, 500, 9])  # not clipped here
+
+
+def test_box_records_without_names_are_reported_with_video(tmp_path):
+    _write(tmp_path / "bounding_box_smthsmth_part2.json", {"7": [{"labels": []}]})
+    with pytest.raises(ssv2.Ssv2FormatError, match=r"part2\.json: video 7: frame record 0"):
+        ssv2.read_boxes([tmp_path], OBJECTS)
+    _write(
+        tmp_path / "bounding_box_smthsmth_part2.json", {"7": [{"name": "7/x.jpg", "labels": []}]}
+    )
+    with pytest.raises(ssv2.Ssv2FormatError, match="expected '<id>/NNNN.jpg'"):
+        ssv2.read_boxes([tmp_path], OBJECTS)
