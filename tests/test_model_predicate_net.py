@@ -212,3 +212,13 @@ def test_config_survives_a_json_round_trip():
         cfg = model.model_config(preset)
         back = ml_collections.ConfigDict(json.loads(cfg.to_json()))
         assert model.build_model(back, P) == model.build_model(cfg, P)
+
+
+def test_bad_inputs_are_named(tiny):
+    _, net, variables, (images, boxes, present, combos), _ = tiny
+    with pytest.raises(ValueError, match=r"combos\[1, 0\] = 4 is not an object index in 0\.\.3"):
+        net.apply(variables, images, boxes, present, jnp.asarray([[0, -1], [4, -1]], jnp.int32))
+    with pytest.raises(ValueError, match=r"boxes \[B, O, 4\] and present \[B, O\]"):
+        net.apply(variables, images, boxes[:, :, :3], present, combos)
+    with pytest.raises(ValueError, match=r"images must be \[B, H, W, 3\]"):
+        net.apply(variables, images[..., :1], boxes, present, combos)

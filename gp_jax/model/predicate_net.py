@@ -370,6 +370,15 @@ class PredicateNet(nn.Module):
         if combos.ndim != 2:
             raise ValueError(f"PredicateNet: combos must be [C, M] int32, got {combos.shape}")
         c, m = combos.shape
+        num_objects = boxes.shape[1]
+        if not isinstance(combos, jax.core.Tracer):
+            bad = np.argwhere((np.asarray(combos) < -1) | (np.asarray(combos) >= num_objects))
+            if len(bad):
+                i, j = bad[0]
+                raise ValueError(
+                    f"PredicateNet: combos[{i}, {j}] = {int(combos[i, j])} is not an object index "
+                    f"in 0..{num_objects - 1} (or -1 for an unused slot)"
+                )
 
         arg_boxes, arg_mask, union, valid = combination_boxes(boxes, present, combos)
         out = self.roi_size
@@ -385,7 +394,6 @@ class PredicateNet(nn.Module):
             feats = self.features(images, train)  # [B, Hf, Wf, Cf], once per image
             rois = jnp.concatenate([union, boxes], axis=1)  # [B, C + O, 4]
             pooled = jax.vmap(pool)(feats, rois)  # [B, C + O, out, out, Cf]
-            num_objects = boxes.shape[1]
             select = jax.nn.one_hot(jnp.maximum(combos, 0), num_objects) * slot[..., None]
             x = CombinationInput(pooled[:, :c], cover, pooled[:, c:], select, self.box_channels)
             if not self.factorized_head_input:
