@@ -77,8 +77,8 @@ def test_perceived_probabilities_follow_the_domain_order_and_fill_statics(pddl, 
     np.testing.assert_allclose(probs, expected, rtol=1e-5, atol=1e-6)
     assert ((probs >= 0) & (probs <= 1)).all()
 
-    perceiver.fill_static = True
-    filled = perceiver.perceive(state)
+    # The reduced network (only the 26 combinations of non-static propositions) is exact.
+    filled = PredictorPerceiver(predictor, pddl, world.render).perceive(state)
     static = np.asarray(pddl.static)
     np.testing.assert_array_equal(filled[static], pddl.initial_state[static].astype(float))
     np.testing.assert_allclose(filled[~static], probs[~static])

@@ -62,7 +62,7 @@ class ExperimentError(ValueError):
 
 
 def load_predictor_perceiver(
-    checkpoint: str, pddl: Pddl, image_size: int | None = None
+    checkpoint: str, pddl: Pddl, image_size: int | None = None, fill_static: bool = True
 ) -> tuple[PredictorPerceiver, GridworldWorld]:
     """Restores a checkpoint and wraps it with a world rendering at its image size.
 
@@ -83,7 +83,7 @@ def load_predictor_perceiver(
     size = image_size or int(predictor.metadata.get("image_size") or DEFAULT_IMAGE_SIZE)
     world = GridworldWorld(pddl, size)
     try:
-        perceiver = PredictorPerceiver(predictor, pddl, world.render)
+        perceiver = PredictorPerceiver(predictor, pddl, world.render, fill_static)
     except ValueError as e:
         raise ExperimentError(f"--checkpoint {checkpoint}: {e}") from None
     missing = [p for p in perceiver.unpredicted if not pddl.static[pddl.index(p)]]
@@ -109,8 +109,9 @@ def run_experiment(
     notes: list[str] = []
     world = GridworldWorld(pddl, config.image_size or DEFAULT_IMAGE_SIZE)
     if config.checkpoint is not None:
-        predicted, world = load_predictor_perceiver(config.checkpoint, pddl, config.image_size)
-        predicted.fill_static = config.fill_static
+        predicted, world = load_predictor_perceiver(
+            config.checkpoint, pddl, config.image_size, config.fill_static
+        )
         perceivers.append(predicted)
     else:
         notes.append(

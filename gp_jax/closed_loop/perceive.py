@@ -61,14 +61,18 @@ class PredictorPerceiver:
     """Renders the true state and predicts its propositions with a trained classifier.
 
     Args:
-      predictor: a :class:`gp_jax.infer.Predictor` (anything with ``layout.propositions``,
-        ``layout.objects`` and ``predict_batch(images [B, H, W, 3] uint8, boxes [B, O, 4])
-        -> [B, N'] probabilities``).
+      predictor: a :class:`gp_jax.infer.Predictor` (anything with ``layout`` and
+        ``predict_batch(images [B, H, W, 3] uint8, boxes [B, O, 4]) -> [B, N']``).
       pddl: the simulator's domain; its propositions fix the output order.
       renderer: draws a state (see `Renderer`), e.g. the Gridworld renderer.
       fill_static: static propositions (the map: which door joins which rooms, which
         key matches which lock; `Pddl.static`) are taken from the problem's ``:init``
         instead of the image, as a robot knows its map. False uses the prediction.
+      reduced: run the network only on the argument combinations of the propositions
+        read from the image (with ``fill_static``, Gridworld needs 26 of its 585
+        combinations: the arity-3 ``connects`` is static). Exact: each combination's
+        logits depend on its own boxes only. Needs a predictor with ``net`` and
+        ``variables`` (`gp_jax.infer.Predictor`); others fall back to ``predict_batch``.
 
     Propositions the predictor cannot predict (not in its layout, or NaN because an
     object has no box) are NaN in the output (the planner reads NaN as false), unless
@@ -81,12 +85,17 @@ class PredictorPerceiver:
     name = "predictor"
 
     def __init__(
-        self, predictor: Any, pddl: Pddl, renderer: Renderer, fill_static: bool = True
+        self,
+        predictor: Any,
+        pddl: Pddl,
+        renderer: Renderer,
+        fill_static: bool = True,
+        reduced: bool = True,
     ) -> None:
         self.predictor = predictor
         self.pddl = pddl
         self.renderer = renderer
-        self.fill_static = fill_static
+        self.fill_static = bool(fill_static)
         layout = predictor.layout
         self.objects: tuple[str, ...] = tuple(layout.objects)
         missing = [o for o in self.objects if o not in pddl.objects]
@@ -97,16 +106,21 @@ class PredictorPerceiver:
             )
         where = {p: i for i, p in enumerate(layout.propositions)}
         # [N] index into the predictor's propositions, -1 = not predicted.
-        self._source = np.array([where.get(p, -1) for p in pddl.propositions], dtype=np.int64)
-        if not (self._source >= 0).any():
+        source = np.array([where.get(p, -1) for p in pddl.propositions], dtype=np.int64)
+        if not (source >= 0).any():
             raise ValueError(
                 "PredictorPerceiver: the predictor predicts none of the domain's propositions"
             )
-        self.unpredicted = tuple(
-            p for p, i in zip(pddl.propositions, self._source, strict=True) if i < 0
-        )
+        self.unpredicted = tuple(p for p, i in zip(pddl.propositions, source, strict=True) if i < 0)
         self._static = np.asarray(pddl.static, dtype=bool)
         self._init = np.asarray(pddl.initial_state, dtype=np.float64)
+        # The domain propositions read from the image and where they come from.
+        read = (source >= 0) & ~(self._static if self.fill_static else False)
+        self._targets = np.flatnonzero(read)  # [R] domain indices
+        self._sources = source[self._targets]  # [R] predictor indices
+        self._forward = None
+        if reduced and hasattr(predictor, "net") and hasattr(predictor, "variables"):
+            self._forward = _reduced_forward(predictor, self._sources)
         self.last_image: np.ndarray | None = None
         self.last_boxes: np.ndarray | None = None
 
@@ -114,11 +128,42 @@ class PredictorPerceiver:
         s = np.asarray(state, dtype=bool)
         image, boxes = self.renderer(true_propositions(self.pddl, s), self.objects)
         self.last_image, self.last_boxes = image, boxes
-        probs = np.asarray(
-            self.predictor.predict_batch(image[None], np.asarray(boxes, np.float32)[None])[0],
-            dtype=np.float64,
-        )
-        out = np.where(self._source >= 0, probs[np.maximum(self._source, 0)], np.nan)
+        boxes = np.asarray(boxes, np.float32)[None]
+        if self._forward is not None:
+            probs = np.asarray(self._forward(image[None], boxes)[0], dtype=np.float64)  # [R]
+        else:
+            full = self.predictor.predict_batch(image[None], boxes)[0]
+            probs = np.asarray(full, dtype=np.float64)[self._sources]
+        out = np.full(self.pddl.num_propositions, np.nan)
+        out[self._targets] = probs
         if self.fill_static:
             out = np.where(self._static, self._init, out)
         return out
+
+
+def _reduced_forward(predictor: Any, sources: np.ndarray):
+    """A jitted ``(images [1, H, W, 3] uint8, boxes [1, O, 4]) -> probabilities [1, R]`` of
+    the predictor's propositions ``sources`` [R], over only their argument combinations."""
+    import jax
+    import jax.numpy as jnp
+
+    from gp_jax import model as model_lib
+
+    layout = predictor.layout
+    combos = np.asarray(layout.prop_combination)[sources]
+    used, position = np.unique(combos, return_inverse=True)
+    table = jnp.asarray(np.asarray(layout.table)[used])  # [C', M]
+    pc = np.asarray(position, dtype=np.int32)  # [R] index into the C' combinations
+    pp = np.asarray(layout.prop_predicate)[sources]
+    net, variables = predictor.net, predictor.variables
+    o = len(layout.objects)
+
+    @jax.jit
+    def forward(images, boxes):
+        x = model_lib.normalize_images(images)
+        present = jnp.ones((images.shape[0], o), bool)
+        logits, valid = net.apply(variables, x, boxes, present, table, train=False)
+        probs = jax.nn.sigmoid(logits[:, pc, pp].astype(jnp.float32))
+        return jnp.where(valid[:, pc], probs, jnp.nan)
+
+    return forward
