@@ -13,9 +13,10 @@ script does not depend on gp_jax.loss) of:
 * ``paper``: the original code's data flow: the backbone re-run for every (image, combination)
   row (``paper_dataflow=True``).
 
-Reports examples/s (median of ``--repeats`` timed runs after one warm-up), FLOPs per step from
+Reports examples/s (median of ``--repeats`` timed runs after one warm-up; runs are interleaved
+round by round so that load from other processes hits every variant alike), FLOPs per step from
 XLA's cost analysis of the compiled step, achieved FLOP/s, and the FLOP/s of a jitted float32
-matmul measured in the same run. Timings on a shared machine are noisy.
+matmul timed in the same rounds. Timings on a shared machine are noisy.
 """
 
 from __future__ import annotations
@@ -94,26 +95,6 @@ def flops_of(compiled: Any) -> float:
     return float(cost.get("flops", float("nan")))
 
 
-def time_runs(fn: Callable[[], Any], repeats: int) -> list[float]:
-    jax.block_until_ready(fn())  # warm-up
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - start)
-    return times
-
-
-def matmul_rate(n: int, repeats: int) -> float:
-    """FLOP/s of a jitted float32 [n, n] @ [n, n] (median of ``repeats``)."""
-    key = jax.random.key(0)
-    a = jax.random.normal(key, (n, n), jnp.float32)
-    b = jax.random.normal(jax.random.fold_in(key, 1), (n, n), jnp.float32)
-    mm = jax.jit(jnp.matmul).lower(a, b).compile()
-    t = statistics.median(time_runs(lambda: mm(a, b), repeats))
-    return 2.0 * n**3 / t
-
-
 def main(argv: Sequence[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--batch", type=int, default=2)
@@ -160,36 +141,50 @@ def main(argv: Sequence[str] | None = None) -> dict:
         f"init {time.perf_counter() - start:.1f} s, {model.count_params(variables['params'])} params"
     )
 
-    rate_before = matmul_rate(args.matmul, max(args.repeats, 3))
-    results: dict[str, dict[str, float]] = {}
+    # Compile and warm up everything first, then time in rounds (each round runs every variant
+    # and the matmul once) so that load from other processes hits all of them alike.
+    batch = (variables["params"], variables["batch_stats"], images, boxes, present, combos)
+    runs: dict[str, Callable[[], Any]] = {}
+    flops: dict[str, float] = {}
     for name in chosen:
         step = make_step(model.build_model(cfg, num_predicates, **variants[name]))
-        batch = (variables["params"], variables["batch_stats"], images, boxes, present, combos)
         start = time.perf_counter()
         compiled = step.lower(*batch).compile()
-        compile_s = time.perf_counter() - start
-        times = time_runs(lambda c=compiled, b=batch: c(*b), args.repeats)
-        t = statistics.median(times)
-        flops = flops_of(compiled)
+        flops[name] = flops_of(compiled)
+        runs[name] = lambda c=compiled: c(*batch)
+        jax.block_until_ready(runs[name]())
+        print(f"{name:>10}: compiled and warmed up in {time.perf_counter() - start:.0f} s")
+    n = args.matmul
+    key = jax.random.key(0)
+    a = jax.random.normal(key, (n, n), jnp.float32)
+    b = jax.random.normal(jax.random.fold_in(key, 1), (n, n), jnp.float32)
+    matmul = jax.jit(jnp.matmul).lower(a, b).compile()
+    runs["matmul"] = lambda: matmul(a, b)
+    jax.block_until_ready(runs["matmul"]())
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(args.repeats):
+        for name, fn in runs.items():
+            for _ in range(3 if name == "matmul" else 1):
+                start = time.perf_counter()
+                jax.block_until_ready(fn())
+                times[name].append(time.perf_counter() - start)
+    rate = 2.0 * n**3 / statistics.median(times["matmul"])
+    print(f"float32 matmul {n}^3: {rate / 1e9:.1f} GFLOP/s (median of {len(times['matmul'])})")
+    results: dict[str, dict[str, Any]] = {}
+    for name in chosen:
+        t = statistics.median(times[name])
         results[name] = {
             "seconds": t,
-            "times": times,
+            "times": times[name],
             "examples_per_s": args.batch / t,
-            "flops": flops,
-            "flops_per_s": flops / t,
-            "compile_s": compile_s,
+            "flops": flops[name],
+            "flops_per_s": flops[name] / t,
         }
         print(
-            f"{name:>10}: {t:7.3f} s/step (runs {', '.join(f'{x:.2f}' for x in times)}), "
-            f"{args.batch / t:6.3f} examples/s, {flops / 1e9:8.1f} GFLOP/step, "
-            f"{flops / t / 1e9:6.1f} GFLOP/s (compile {compile_s:.0f} s)"
+            f"{name:>10}: {t:7.3f} s/step (runs {', '.join(f'{x:.2f}' for x in times[name])}), "
+            f"{args.batch / t:6.3f} examples/s, {flops[name] / 1e9:8.1f} GFLOP/step, "
+            f"{flops[name] / t / 1e9:6.1f} GFLOP/s"
         )
-    rate_after = matmul_rate(args.matmul, max(args.repeats, 3))
-    rate = max(rate_before, rate_after)
-    print(
-        f"float32 matmul {args.matmul}^3: {rate_before / 1e9:.1f} GFLOP/s before, "
-        f"{rate_after / 1e9:.1f} after (reference: the better, {rate / 1e9:.1f})"
-    )
     for name, r in results.items():
         print(f"{name:>10}: achieved {r['flops_per_s'] / rate:6.1%} of the matmul rate")
     if "ours" in results:
@@ -200,7 +195,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
                 print(f"ours vs {other}: {speed:.2f}x examples/s, {fl:.2f}x fewer FLOPs per step")
     summary = {
         "config": vars(args),
-        "matmul_flops_per_s": {"before": rate_before, "after": rate_after},
+        "matmul_flops_per_s": rate,
         "results": results,
     }
     if args.json:
