@@ -49,6 +49,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="perceive static propositions too (default: take them from the problem's :init)",
     )
+    parser.add_argument(
+        "--project",
+        action="store_true",
+        help="also run the classifier snapped to the most likely consistent Gridworld state",
+    )
     parser.add_argument("--workdir", default="runs/closed_loop")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
@@ -66,6 +71,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         threshold=args.threshold,
         image_size=args.image_size,
         fill_static=not args.perceive_static,
+        project=args.project,
     )
     try:
         out = run_experiment(config, args.workdir, progress=not args.no_progress)

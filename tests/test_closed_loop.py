@@ -13,6 +13,7 @@ from gp_jax.closed_loop import (
     Executor,
     GridworldWorld,
     LoopConfig,
+    ProjectedPerceiver,
     TruePerceiver,
     run_episodes,
     sample_episodes,
@@ -71,6 +72,33 @@ def test_true_perceiver_gives_the_state_as_probabilities(pddl, world):
     probs = TruePerceiver(pddl).perceive(state)
     assert probs.dtype == np.float64
     np.testing.assert_array_equal(probs, state.astype(float))
+
+
+def test_projection_snaps_a_prediction_to_the_most_likely_consistent_state(pddl, world):
+    state = world.states[2024]
+    perfect = ProjectedPerceiver(TruePerceiver(pddl), world.states)
+    np.testing.assert_array_equal(perfect.perceive(state), state.astype(float))
+
+    class Unsure:
+        name = "unsure"
+
+        def perceive(self, s):
+            probs = np.where(s, 0.9, 0.1)
+            # A second thing in the hand and a held thing also on the floor: breaks axioms.
+            probs[pddl.index("in(door_key, hand)")] = 0.6
+            probs[pddl.index("in(trophy, room_a)")] = 0.55
+            probs[pddl.index("locked(door)")] = np.nan  # not predicted: ignored
+            return probs
+
+    held = next(s for s in world.states if s[pddl.index("in(trophy, hand)")])
+    believed = Unsure().perceive(held) >= 0.5
+    assert not pddl.satisfies_axioms(believed)
+    projected = ProjectedPerceiver(Unsure(), world.states).perceive(held)
+    assert world.is_consistent(projected.astype(bool))
+    changeable = ~np.asarray(pddl.static) & (
+        np.arange(pddl.num_propositions) != pddl.index("locked(door)")
+    )
+    np.testing.assert_array_equal(projected.astype(bool)[changeable], held[changeable])
 
 
 def test_closed_loop_recovers_from_failures_where_the_open_loop_does_not(pddl, planner, specs):

@@ -86,7 +86,13 @@ def test_perceived_probabilities_follow_the_domain_order_and_fill_statics(pddl, 
 
 def test_experiment_with_a_checkpoint_reports_both_perceivers(tmp_path, checkpoint):
     config = ExperimentConfig(
-        episodes=2, fail=0.2, disturb=0.0, max_steps=2, checkpoint=str(checkpoint), max_nodes=500
+        episodes=2,
+        fail=0.2,
+        disturb=0.0,
+        max_steps=2,
+        checkpoint=str(checkpoint),
+        max_nodes=500,
+        project=True,
     )
     out = run_experiment(config, tmp_path)
     report = (tmp_path / "report.md").read_text()

@@ -3,8 +3,9 @@
 Perceive the symbolic state, plan, act, perceive again; re-plan when an action failed
 or the world was disturbed. Parts:
 
-* `perceive`: `TruePerceiver` (perfect) and `PredictorPerceiver` (renders the true
-  state and runs a trained `gp_jax.infer.Predictor`).
+* `perceive`: `TruePerceiver` (perfect), `PredictorPerceiver` (renders the true
+  state and runs a trained `gp_jax.infer.Predictor`) and `ProjectedPerceiver`
+  (snaps a prediction to the most likely consistent state).
 * `executor`: `Executor` runs closed- and open-loop episodes in the simulator
   (`Pddl.is_applicable` / `Pddl.apply` on the true state) with seeded action
   failures and disturbances; `sample_episodes`, `run_episodes`, `summarize`.
@@ -38,7 +39,12 @@ from gp_jax.closed_loop.executor import (
     summarize,
 )
 from gp_jax.closed_loop.gridworld import GridworldWorld
-from gp_jax.closed_loop.perceive import Perceiver, PredictorPerceiver, TruePerceiver
+from gp_jax.closed_loop.perceive import (
+    Perceiver,
+    PredictorPerceiver,
+    ProjectedPerceiver,
+    TruePerceiver,
+)
 
 __all__ = [
     "MODES",
@@ -49,6 +55,7 @@ __all__ = [
     "LoopConfig",
     "Perceiver",
     "PredictorPerceiver",
+    "ProjectedPerceiver",
     "Skipped",
     "StepRecord",
     "TruePerceiver",

@@ -23,7 +23,12 @@ from gp_jax.closed_loop.executor import (
     summarize,
 )
 from gp_jax.closed_loop.gridworld import GridworldWorld
-from gp_jax.closed_loop.perceive import Perceiver, PredictorPerceiver, TruePerceiver
+from gp_jax.closed_loop.perceive import (
+    Perceiver,
+    PredictorPerceiver,
+    ProjectedPerceiver,
+    TruePerceiver,
+)
 from gp_jax.closed_loop.report import choose_episode, episode_strip, format_report
 from gp_jax.pddl import Pddl
 from gp_jax.pddl.planner import Planner
@@ -40,6 +45,8 @@ class ExperimentConfig:
     image_size: rendered image side; None = the checkpoint's ``image_size`` metadata or 128.
     fill_static: `PredictorPerceiver.fill_static`.
     max_nodes, time_limit: the planner's bounds per search.
+    project: also run the classifier snapped to the most likely consistent state
+      (`ProjectedPerceiver`, rows "predictor+projection").
     """
 
     episodes: int = 100
@@ -55,6 +62,7 @@ class ExperimentConfig:
     fill_static: bool = True
     max_nodes: int = 50_000
     time_limit: float = 5.0
+    project: bool = False
 
 
 class ExperimentError(ValueError):
@@ -113,6 +121,8 @@ def run_experiment(
             config.checkpoint, pddl, config.image_size, config.fill_static
         )
         perceivers.append(predicted)
+        if config.project:
+            perceivers.append(ProjectedPerceiver(predicted, world.states))
     else:
         notes.append(
             "No checkpoint given: only the perfect (true-state) perceiver was run; "

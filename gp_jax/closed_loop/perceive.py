@@ -167,3 +167,31 @@ def _reduced_forward(predictor: Any, sources: np.ndarray):
         return jnp.where(valid[:, pc], probs, jnp.nan)
 
     return forward
+
+
+class ProjectedPerceiver:
+    """Snaps another perceiver's prediction to the most likely consistent state.
+
+    The world's consistent states (bool [S, N], e.g. `GridworldWorld.states`) are few;
+    the one maximising the likelihood of the predicted probabilities (independent
+    Bernoulli per proposition, clipped to [eps, 1 - eps]; NaN propositions ignored) is
+    returned as probabilities 0 / 1. A prediction that breaks an axiom (two things in
+    hand, an open locked door) thus still yields a state the planner can trust.
+    """
+
+    def __init__(self, inner: Perceiver, states: np.ndarray, eps: float = 1e-3) -> None:
+        self.inner = inner
+        self.name = f"{inner.name}+projection"
+        self.states = np.asarray(states, dtype=bool)
+        if self.states.ndim != 2 or not len(self.states):
+            raise ValueError(f"ProjectedPerceiver: expected states [S, N], got {self.states.shape}")
+        self._s = self.states.astype(np.float64)
+        self.eps = float(eps)
+
+    def perceive(self, state: np.ndarray) -> np.ndarray:
+        p = np.asarray(self.inner.perceive(state), dtype=np.float64)
+        known = ~np.isnan(p)
+        q = np.clip(np.where(known, p, 0.5), self.eps, 1.0 - self.eps)
+        gain = np.where(known, np.log(q) - np.log1p(-q), 0.0)  # [N] log-odds
+        best = int(np.argmax(self._s @ gain))  # same argmax as the full log-likelihood
+        return self.states[best].astype(np.float64)
