@@ -28,9 +28,8 @@ def pddl():
     return load_pddl()
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory, pddl):
-    """A tiny Gridworld checkpoint with random weights (shapes from eval_shape, no compile)."""
+def make_checkpoint(folder, pddl, extra):
+    """A tiny checkpoint of pddl with random weights (shapes from eval_shape, no compile)."""
     layout = train.Layout.from_combinations(Combinations.from_pddl(pddl), pddl)
     config = configs.get_config("tiny")
     o = len(layout.objects)
@@ -51,13 +50,16 @@ def checkpoint(tmp_path_factory, pddl):
         return np.zeros(leaf.shape, leaf.dtype)
 
     state = jax.tree_util.tree_map_with_path(fill, abstract)
-    meta = train.checkpoint_metadata(
-        config, layout, steps_per_epoch=1, extra={"image_size": IMAGE_SIZE}
-    )
-    folder = tmp_path_factory.mktemp("gridworld_ckpt") / "checkpoints"
+    meta = train.checkpoint_metadata(config, layout, steps_per_epoch=1, extra=extra)
     with ckpt_lib.Checkpointer(folder) as ckpt:
         ckpt.save(1, state, meta)
     return folder
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory, pddl):
+    folder = tmp_path_factory.mktemp("gridworld_ckpt") / "checkpoints"
+    return make_checkpoint(folder, pddl, {"image_size": IMAGE_SIZE, "env": "gridworld"})
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +109,7 @@ def test_experiment_with_a_checkpoint_reports_both_perceivers(tmp_path, checkpoi
     assert out["summaries"]["closed/perfect"]["perception_errors_per_step"] == 0.0
 
 
-def test_a_missing_or_invalid_checkpoint_gives_a_clear_error(tmp_path, capsys):
+def test_a_missing_or_invalid_checkpoint_gives_a_clear_error(tmp_path, capsys, pddl):
     from experiments.closed_loop import main
 
     with pytest.raises(ExperimentError, match="no such folder"):
@@ -116,3 +118,6 @@ def test_a_missing_or_invalid_checkpoint_gives_a_clear_error(tmp_path, capsys):
     assert main(["--checkpoint", str(tmp_path / "empty"), "--workdir", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "error: --checkpoint" in err and "empty" in err
+    other = make_checkpoint(tmp_path / "other", pddl, {"env": "twentybn"})
+    with pytest.raises(ExperimentError, match="'twentybn' environment, not Gridworld"):
+        run_experiment(ExperimentConfig(episodes=1, checkpoint=str(other)), tmp_path)

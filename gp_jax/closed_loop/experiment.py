@@ -88,6 +88,11 @@ def load_predictor_perceiver(
         raise ExperimentError(
             f"--checkpoint {checkpoint}: not a usable gp_jax checkpoint ({e})"
         ) from None
+    env = predictor.metadata.get("env")
+    if env not in (None, "gridworld"):
+        raise ExperimentError(
+            f"--checkpoint {checkpoint}: a classifier of the '{env}' environment, not Gridworld"
+        )
     size = image_size or int(predictor.metadata.get("image_size") or DEFAULT_IMAGE_SIZE)
     world = GridworldWorld(pddl, size)
     try:
