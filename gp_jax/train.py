@@ -370,13 +370,15 @@ def create_train_state(
     variables = dict(variables)
     params = variables["params"]
     tx = make_optimizer(config, steps_per_epoch, params)
-    return TrainState(
+    state = TrainState(
         step=jnp.zeros((), jnp.int32),
         params=params,
         batch_stats=variables.get("batch_stats", {}),
         opt_state=tx.init(params),
         rng=state_rng,
     )
+    # Committed like a restored state, so fresh and resumed runs share the compiled steps.
+    return jax.device_put(state, jax.local_devices()[0])
 
 
 def abstract_train_state(
@@ -482,9 +484,7 @@ def _forward(spec: StepSpec, variables, batch: Batch, rng, train: bool):
 
 
 def _batch_mask(batch: Batch) -> jax.Array:
-    if "mask" in batch:
-        return jnp.asarray(batch["mask"], jnp.float32)
-    return jnp.ones((batch["images"].shape[0],), jnp.float32)
+    return jnp.asarray(batch["mask"], jnp.float32)
 
 
 def _weights(spec: StepSpec):
@@ -596,10 +596,30 @@ def make_steps(
         mask_invalid=bool(config.mask_invalid),
         eval_target=str(config.eval_target),
     )
-    return Steps(
-        train_step=functools.partial(_train_step, spec=spec),
-        eval_step=functools.partial(_eval_step, spec=spec),
-    )
+    eval_keys = _TRAIN_KEYS + (("state",) if spec.eval_target == "state" else ())
+
+    def train_step(state: TrainState, batch: Batch) -> tuple[TrainState, dict[str, Any]]:
+        return _train_step(state, _select(batch, _TRAIN_KEYS), spec=spec)
+
+    def eval_step(state: TrainState, batch: Batch) -> dict[str, Any]:
+        return _eval_step(state, _select(batch, eval_keys), spec=spec)
+
+    return Steps(train_step=train_step, eval_step=eval_step)
+
+
+_TRAIN_KEYS = ("images", "boxes", "present", "labels", "mask")
+
+
+def _select(batch: Batch, keys: tuple[str, ...]) -> dict[str, Any]:
+    """The entries a step uses (so extra entries neither recompile nor travel to the device)."""
+    missing = [k for k in keys if k not in batch and k != "mask"]
+    if missing:
+        why = " (config.eval_target='state' needs full states)" if "state" in missing else ""
+        raise KeyError(f"batch lacks {missing}{why}; it has {sorted(batch)}")
+    out = {k: batch[k] for k in keys if k in batch}
+    if "mask" not in out:
+        out["mask"] = np.ones((np.shape(batch["images"])[0],), np.float32)
+    return out
 
 
 # ---------------------------------------------------------------------------------------
@@ -807,6 +827,9 @@ def fit(
 
             weights_lib.warn_missing_weights(config.model)
         state = create_train_state(config, rng, layout, example, steps_per_epoch, net, variables)
+    # Restored arrays come back committed to a device, as create_train_state's; jit keys its
+    # cache on that, so a resumed run reuses the compiled steps.
+    state = jax.device_put(state, jax.local_devices()[0])
     steps = make_steps(config, layout, steps_per_epoch, loss_weights, net)
 
     full_metadata = checkpoint_metadata(

@@ -10,7 +10,7 @@ from test_train_support import make_batch, tiny_config, tiny_layout
 
 from gp_jax import loss, metrics, model, train
 
-STEPS_PER_EPOCH = 3
+STEPS_PER_EPOCH = 2  # as in the other training test files: shared compiled steps
 
 
 @pytest.fixture(scope="module")
@@ -202,3 +202,22 @@ def test_typed_keys_are_accepted(setup):
     config, layout, batch, _ = setup
     state = train.create_train_state(config, jax.random.key(0), layout, batch, STEPS_PER_EPOCH)
     assert state.rng.dtype == jnp.uint32
+
+
+def test_label_modes_are_just_different_labels(setup):
+    """Oracle (labels from full states) and Half DNF (one image's labels dropped) need no mode."""
+    _, layout, batch, steps = setup
+    valid = np.ones(batch["state"].shape, bool)
+    args = layout.table[layout.prop_combination]
+    for m in range(args.shape[1]):
+        used = args[:, m] >= 0
+        valid &= ~used | batch["present"][:, :, np.maximum(args[:, m], 0)]
+    oracle = dict(batch, labels=np.stack([batch["state"], ~batch["state"]], axis=2))
+    half = dict(batch, labels=batch["labels"].copy())
+    half["labels"][:, 1] = False  # only the pre image is labelled
+    state = _fresh_state(setup)
+    state, m_oracle = steps.train_step(state, oracle)
+    state, m_half = steps.train_step(state, half)
+    assert sum(int(np.sum(v)) for v in m_oracle["counts"].values()) == int(valid.sum())
+    labelled_pre = (half["labels"].any(axis=2) & valid)[:, 0]
+    assert sum(int(np.sum(v)) for v in m_half["counts"].values()) == int(labelled_pre.sum())

@@ -136,3 +136,54 @@ def test_fit_refuses_a_workdir_of_another_domain(uninterrupted):
     )
     with pytest.raises(ValueError, match="another domain"):
         train.fit(tiny_config(num_epochs=3), workdir, make_source(1), {}, other, steps_per_epoch=1)
+
+
+def test_fit_trains_on_the_data_pipelines_batches(tmp_path):
+    """fit with gp_jax.data.pipeline batches from in-memory records (JPEG frames)."""
+    import io
+
+    from PIL import Image
+    from test_train_support import H, W, tiny_pddl
+
+    from gp_jax.data import pipeline
+
+    rng = np.random.default_rng(0)
+    p = tiny_pddl()
+    calls = p.action_calls()
+
+    def jpeg():
+        buf = io.BytesIO()
+        Image.fromarray(rng.integers(0, 256, (H, W, 3), dtype=np.uint8)).save(buf, "JPEG")
+        return buf.getvalue()
+
+    examples = []
+    for i in range(3):  # 3 examples, batch 2: the last batch is padded
+        boxes = np.tile(np.array([2.0, 3.0, 20.0, 24.0], np.float32), (1, 3, 1))
+        examples.append(
+            {
+                "id": str(i),
+                "action": calls[i],
+                "pre_frames": [jpeg()],
+                "post_frames": [jpeg()],
+                "pre_boxes": boxes,
+                "post_boxes": boxes,
+                "pre_present": np.ones((1, 3), bool),
+                "post_present": np.array([[True, True, False]]),
+                "labels": p.partial_states(calls[i]),
+            }
+        )
+    cfg = pipeline.PipelineConfig(batch_size=2, height=H, width=W)
+    eval_cfg = pipeline.PipelineConfig(batch_size=2, height=H, width=W, shuffle=False)
+    steps_per_epoch = pipeline.num_batches(len(examples), cfg.batch_size)
+    with pytest.warns(UserWarning, match="NO PRETRAINED"):
+        state = train.fit(
+            tiny_config(num_epochs=1),
+            tmp_path,
+            lambda seed: pipeline.epoch_batches(examples, seed, cfg),
+            {"val": lambda seed: pipeline.epoch_batches(examples, 0, eval_cfg)},
+            tiny_layout(),
+            steps_per_epoch=steps_per_epoch,
+        )
+    assert int(state.step) == steps_per_epoch == 2
+    val = [r for r in _records(tmp_path) if r.get("split") == "val"]
+    assert val[0]["num_examples"] == 3  # the padded row is not counted
