@@ -17,7 +17,12 @@ Batches (``gp_jax.data.pipeline``)::
     mask    float32 [B]               1 real example, 0 padding
 
 Label modes need no change here: the caller builds ``labels`` (full states turned into
-pos/neg labels for an Oracle, one image's rows cleared for Half DNF, ...).
+pos/neg labels for an Oracle, one image's rows cleared for Half DNF, ...). Entries a step
+does not use (``state`` unless ``config.eval_target == "state"``, ids, ...) are dropped
+before the jitted call; a missing ``mask`` means all rows are real.
+
+With ``config.mask_invalid`` (default) propositions of an invalid combination (an argument
+without a box in that image) count neither in the loss nor in the metrics.
 
 Usage::
 
@@ -32,6 +37,19 @@ Usage::
 Step metrics are device values: ``loss`` (mean over real examples), ``loss_sum``,
 ``num_examples``, ``grad_norm``, ``learning_rate`` (train only) and ``counts``
 (:data:`gp_jax.metrics.Counts`, summed over the batch).
+
+``fit`` writes, under its workdir: ``checkpoints/<epoch>`` (:mod:`gp_jax.checkpoint`),
+``metrics.jsonl`` (one JSON object a line: ``{"kind": "train_step", "epoch", "step",
+"loss", "grad_norm", "learning_rate"}`` every ``config.log_every_steps`` steps and
+``{"kind": "epoch", "split", "epoch", "step", "loss", "num_examples", "overall_f1",
+"overall_accuracy", "average_f1", "metrics": gp_jax.metrics.summarize(...)}`` per split
+and epoch, "train" being the running counts of the epoch's steps) and ``tensorboard/``
+(tensorboardX events of the same scalars). On resume, log records past the restored
+step are dropped, so the log reads as one run.
+
+Compiled code is shared: steps are module-level ``jax.jit`` functions whose static part
+is a hashable :class:`StepSpec`, so equal configs (e.g. an interrupted and a resumed
+run, or several experiments in one process) compile once per batch shape.
 """
 
 from __future__ import annotations
@@ -41,6 +59,7 @@ import functools
 import json
 import math
 import os
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any, NamedTuple
 
@@ -59,7 +78,10 @@ __all__ = [
     "Batch",
     "BatchSource",
     "Layout",
+    "METADATA_FORMAT",
     "NonFiniteLossError",
+    "OptimizerSpec",
+    "StepSpec",
     "Steps",
     "TrainState",
     "abstract_train_state",
@@ -67,7 +89,9 @@ __all__ = [
     "checkpoint_metadata",
     "create_train_state",
     "epoch_seed",
+    "evaluate",
     "fit",
+    "learning_rate_schedule",
     "make_optimizer",
     "make_steps",
     "resolve_loss_weights",
@@ -750,6 +774,7 @@ def fit(
     metadata: Mapping[str, Any] | None = None,
     net: nn.Module | None = None,
     variables: Mapping[str, Any] | None = None,
+    example_batch: Batch | None = None,
 ) -> TrainState:
     """Trains ``config.num_epochs`` epochs with per-epoch evaluation and checkpoints.
 
@@ -761,7 +786,8 @@ def fit(
       config: training config (:func:`gp_jax.configs.get_config`).
       workdir: output folder: ``checkpoints/``, ``metrics.jsonl``, ``tensorboard/``.
       train_source: ``train_source(epoch_seed) -> iterable of batches`` for one epoch.
-      eval_sources: ``{split: source}``, each called with ``config.seed`` every epoch.
+      eval_sources: ``{split: source}``, each called with ``config.seed`` every epoch
+        ("train" is taken: it names the running metrics of the epoch's training steps).
       layout: the domain's :class:`Layout`.
       steps_per_epoch: number of batches ``train_source`` yields per epoch (schedule).
       label_counts: ``[2, P]`` training label counts (:func:`gp_jax.loss.label_counts`),
@@ -769,6 +795,8 @@ def fit(
       metadata: extra JSON metadata for the checkpoints (e.g. ``domain_hash``).
       net, variables: a model and initial variables instead of :func:`build_net` and
         random init; without variables, ``config.backbone_weights`` is imported if set.
+      example_batch: a batch of the training shapes (only shapes are used); default: the
+        first batch of ``train_source(epoch_seed(config.seed, 0))``.
 
     Returns:
       The final TrainState.
@@ -785,12 +813,19 @@ def fit(
     os.makedirs(workdir, exist_ok=True)
     loss_weights = resolve_loss_weights(config, label_counts)
     net = build_net(config, layout) if net is None else net
-    first_iter = iter(train_source(epoch_seed(config.seed, 0)))
-    try:
-        example = next(first_iter)
-    except StopIteration:
-        raise ValueError("fit: the training source yielded no batches") from None
-    del first_iter
+    if "train" in eval_sources:
+        raise ValueError(
+            "fit: eval_sources may not be named 'train' (the running training metrics are); "
+            "use e.g. 'train_eval'"
+        )
+    example = example_batch
+    if example is None:
+        first_iter = iter(train_source(epoch_seed(config.seed, 0)))
+        try:
+            example = next(first_iter)
+        except StopIteration:
+            raise ValueError("fit: the training source yielded no batches") from None
+        del first_iter
 
     manager = ckpt_lib.Checkpointer(
         os.path.join(workdir, "checkpoints"), max_to_keep=config.checkpoint_max_to_keep
@@ -849,7 +884,7 @@ def fit(
         for epoch in range(start_epoch, int(config.num_epochs)):
             sums = None
             pending: list[tuple[int, Any]] = []
-            step = int(state.step)
+            step = epoch_start_step = int(state.step)
             bar = tqdm(
                 train_source(epoch_seed(config.seed, epoch)),
                 total=steps_per_epoch,
@@ -876,6 +911,13 @@ def fit(
             if sums is None:
                 raise ValueError(
                     f"fit: the training source yielded no batches in epoch {epoch + 1}"
+                )
+            taken = step - int(epoch_start_step)
+            if taken != steps_per_epoch:
+                warnings.warn(
+                    f"fit: epoch {epoch + 1} had {taken} batches, steps_per_epoch is "
+                    f"{steps_per_epoch}: the learning-rate schedule assumes the latter",
+                    stacklevel=2,
                 )
             records = {"train": _summary_record(sums, layout.predicates)}
             for name, source in eval_sources.items():

@@ -187,3 +187,15 @@ def test_fit_trains_on_the_data_pipelines_batches(tmp_path):
     assert int(state.step) == steps_per_epoch == 2
     val = [r for r in _records(tmp_path) if r.get("split") == "val"]
     assert val[0]["num_examples"] == 3  # the padded row is not counted
+
+
+def test_fit_rejects_an_eval_split_named_train(tmp_path):
+    with pytest.raises(ValueError, match="'train'"):
+        train.fit(
+            tiny_config(num_epochs=1),
+            tmp_path,
+            make_source(1),
+            {"train": make_source(1)},
+            tiny_layout(),
+            steps_per_epoch=1,
+        )
