@@ -107,7 +107,7 @@ def main() -> None:
         rows.append((f"checkpoint {args.checkpoint}", time_perceiver(pexec, specs, perceiver, 0)))
     if args.random_model:
         predictor = random_predictor(pddl, args.random_model, args.seed)
-        perceiver = PredictorPerceiver(predictor, pddl, world.render)
+        perceiver = PredictorPerceiver(predictor, pddl, world.render, static=world.fixed)
         rows.append(
             (f"random {args.random_model} model", time_perceiver(executor, specs, perceiver, 0))
         )

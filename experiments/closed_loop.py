@@ -41,6 +41,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--goal", action="append", default=None, help="goal formula (repeatable); default :goal"
     )
+    parser.add_argument(
+        "--start",
+        choices=("random", "init"),
+        default="random",
+        help="episode starts: random consistent states, or the problem's :init",
+    )
     parser.add_argument("--strategy", choices=("bfs", "astar", "greedy"), default="bfs")
     parser.add_argument("--threshold", type=float, default=0.5)
     parser.add_argument("--image-size", type=int, default=None)
@@ -72,6 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         image_size=args.image_size,
         fill_static=not args.perceive_static,
         project=args.project,
+        start=args.start,
     )
     try:
         out = run_experiment(config, args.workdir, progress=not args.no_progress)

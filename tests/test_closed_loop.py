@@ -59,6 +59,14 @@ def test_every_disturbance_keeps_the_gridworld_consistent(pddl, world):
     assert kinds == {"drop", "close", "wander"}
 
 
+def test_the_fixed_propositions_are_the_map_of_the_problem(pddl, world):
+    names = {pddl.propositions[i] for i in np.flatnonzero(world.fixed)}
+    assert {"connects(door, room_a, room_b)", "matches(chest_key, chest)"} <= names
+    assert {"in(chest, room_b)", "in(door, room_a)", "in(agent, hand)"} <= names
+    assert not names & {"in(trophy, chest)", "closed(door)", "reachable(door)"}
+    np.testing.assert_array_equal(world.states[:, world.fixed][0], pddl.initial_state[world.fixed])
+
+
 def test_sampled_starts_are_reachable_non_trivial_and_skips_are_counted(planner, specs):
     episodes, skipped = specs
     assert len(episodes) == 40 and skipped.trivial > 0 and skipped.unreachable > 0

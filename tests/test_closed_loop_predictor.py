@@ -79,9 +79,11 @@ def test_perceived_probabilities_follow_the_domain_order_and_fill_statics(pddl, 
     np.testing.assert_allclose(probs, expected, rtol=1e-5, atol=1e-6)
     assert ((probs >= 0) & (probs <= 1)).all()
 
-    # The reduced network (only the 26 combinations of non-static propositions) is exact.
-    filled = PredictorPerceiver(predictor, pddl, world.render).perceive(state)
-    static = np.asarray(pddl.static)
+    # The reduced network (only the 26 combinations of the propositions read) is exact.
+    filled_perceiver = PredictorPerceiver(predictor, pddl, world.render, static=world.fixed)
+    filled = filled_perceiver.perceive(state)
+    assert filled_perceiver._forward is not None  # the reduced path ran
+    static = world.fixed
     np.testing.assert_array_equal(filled[static], pddl.initial_state[static].astype(float))
     np.testing.assert_allclose(filled[~static], probs[~static])
 

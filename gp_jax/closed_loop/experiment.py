@@ -14,6 +14,8 @@ import json
 import os
 from typing import Any
 
+import numpy as np
+
 from gp_jax.closed_loop.executor import (
     MODES,
     Executor,
@@ -45,6 +47,7 @@ class ExperimentConfig:
     image_size: rendered image side; None = the checkpoint's ``image_size`` metadata or 128.
     fill_static: `PredictorPerceiver.fill_static`.
     max_nodes, time_limit: the planner's bounds per search.
+    start: "random" (uniform over the consistent states) or "init" (the problem's :init).
     project: also run the classifier snapped to the most likely consistent state
       (`ProjectedPerceiver`, rows "predictor+projection").
     """
@@ -63,6 +66,7 @@ class ExperimentConfig:
     max_nodes: int = 50_000
     time_limit: float = 5.0
     project: bool = False
+    start: str = "random"
 
 
 class ExperimentError(ValueError):
@@ -96,10 +100,12 @@ def load_predictor_perceiver(
     size = image_size or int(predictor.metadata.get("image_size") or DEFAULT_IMAGE_SIZE)
     world = GridworldWorld(pddl, size)
     try:
-        perceiver = PredictorPerceiver(predictor, pddl, world.render, fill_static)
+        perceiver = PredictorPerceiver(
+            predictor, pddl, world.render, fill_static, static=world.fixed
+        )
     except ValueError as e:
         raise ExperimentError(f"--checkpoint {checkpoint}: {e}") from None
-    missing = [p for p in perceiver.unpredicted if not pddl.static[pddl.index(p)]]
+    missing = [p for p in perceiver.unpredicted if not world.fixed[pddl.index(p)]]
     if missing:
         raise ExperimentError(
             f"--checkpoint {checkpoint}: the classifier does not predict the Gridworld "
@@ -144,8 +150,11 @@ def run_experiment(
         time_limit=config.time_limit,
     )
     executor = Executor(planner, loop, disturber=world)
+    if config.start not in ("random", "init"):
+        raise ValueError(f"start: expected 'random' or 'init', got {config.start!r}")
+    sample_state = world.sample_state if config.start == "random" else _initial(pddl)
     specs, skipped = sample_episodes(
-        planner, world.sample_state, config.episodes, config.seed, config.goals or None
+        planner, sample_state, config.episodes, config.seed, config.goals or None
     )
     bar = None
     if progress:
@@ -161,7 +170,12 @@ def run_experiment(
     os.makedirs(workdir, exist_ok=True)
     shown = choose_episode(results[("closed", perceivers[0].name)])
     figure = episode_strip(
-        shown, planner, world.render, os.path.join(workdir, "episode.png"), config.threshold
+        shown,
+        planner,
+        world.render,
+        os.path.join(workdir, "episode.png"),
+        config.threshold,
+        hidden=world.fixed,
     )
     settings = {
         "episodes": len(specs),
@@ -170,8 +184,12 @@ def run_experiment(
         "seed": config.seed,
         "step budget": config.max_steps,
         "goals": ", ".join(sorted({s.goal for s in specs})),
-        "starts": "uniform over the consistent Gridworld states "
-        f"(skipped {skipped.trivial} whose goal already held, {skipped.unreachable} "
+        "starts": (
+            "uniform over the consistent Gridworld states"
+            if config.start == "random"
+            else "the problem's :init"
+        )
+        + f" (skipped {skipped.trivial} whose goal already held, {skipped.unreachable} "
         "with the goal unreachable)",
         "mean shortest plan from the true start": f"{sum(s.optimal for s in specs) / len(specs):.2f}",
         "planner": f"{config.strategy}, threshold {config.threshold}",
@@ -199,6 +217,15 @@ def run_experiment(
         "summaries": {f"{m}/{p}": dict(summarize(eps)) for (m, p), eps in results.items()},
         "skipped": dataclasses.asdict(skipped),
     }
+
+
+def _initial(pddl: Pddl):
+    init = pddl.initial_state
+
+    def sample(rng: np.random.Generator) -> np.ndarray:
+        return init.copy()
+
+    return sample
 
 
 def _episode_json(ep) -> dict[str, Any]:

@@ -37,6 +37,8 @@ class GridworldWorld:
         self.image_size = int(image_size)
         self.states = consistent_states(pddl)  # bool [S, N]
         self._consistent = {s.tobytes() for s in self.states}
+        # The map: propositions with one value in every consistent state (bool [N]).
+        self.fixed = self.states.all(axis=0) | ~self.states.any(axis=0)
 
         def of(t: str) -> list[str]:
             return [o for o in pddl.objects if pddl.is_of_type(o, t)]

@@ -66,11 +66,14 @@ class PredictorPerceiver:
       pddl: the simulator's domain; its propositions fix the output order.
       renderer: draws a state (see `Renderer`), e.g. the Gridworld renderer.
       fill_static: static propositions (the map: which door joins which rooms, which
-        key matches which lock; `Pddl.static`) are taken from the problem's ``:init``
-        instead of the image, as a robot knows its map. False uses the prediction.
+        key matches which lock) are taken from the problem's ``:init`` instead of the
+        image, as a robot knows its map. False uses the prediction.
+      static: bool [N], which propositions count as static; default `Pddl.static`
+        (conservative: it leaves out propositions that share an axiom with a changing
+        one, such as Gridworld's ``in(door, room_a)``; `GridworldWorld.fixed` is exact).
       reduced: run the network only on the argument combinations of the propositions
-        read from the image (with ``fill_static``, Gridworld needs 26 of its 585
-        combinations: the arity-3 ``connects`` is static). Exact: each combination's
+        read from the image (with ``fill_static`` and `GridworldWorld.fixed`, Gridworld
+        needs 26 of its 585 combinations: the arity-3 ``connects`` is static). Exact: each combination's
         logits depend on its own boxes only. Needs a predictor with ``net`` and
         ``variables`` (`gp_jax.infer.Predictor`); others fall back to ``predict_batch``.
 
@@ -91,6 +94,7 @@ class PredictorPerceiver:
         renderer: Renderer,
         fill_static: bool = True,
         reduced: bool = True,
+        static: np.ndarray | None = None,
     ) -> None:
         self.predictor = predictor
         self.pddl = pddl
@@ -112,7 +116,12 @@ class PredictorPerceiver:
                 "PredictorPerceiver: the predictor predicts none of the domain's propositions"
             )
         self.unpredicted = tuple(p for p, i in zip(pddl.propositions, source, strict=True) if i < 0)
-        self._static = np.asarray(pddl.static, dtype=bool)
+        self._static = np.asarray(pddl.static if static is None else static, dtype=bool)
+        if self._static.shape != (pddl.num_propositions,):
+            raise ValueError(
+                f"PredictorPerceiver: static must be bool [{pddl.num_propositions}], "
+                f"got shape {self._static.shape}"
+            )
         self._init = np.asarray(pddl.initial_state, dtype=np.float64)
         # The domain propositions read from the image and where they come from.
         read = (source >= 0) & ~(self._static if self.fill_static else False)

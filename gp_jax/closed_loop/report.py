@@ -105,12 +105,12 @@ def format_report(
     return "\n".join(out)
 
 
-def _literal_names(pddl: Pddl, literals) -> list[tuple[int, str]]:
-    """(literal, text) sorted by proposition, static propositions left out."""
+def _literal_names(pddl: Pddl, literals, hidden: np.ndarray | None) -> list[tuple[int, str]]:
+    """(literal, text) sorted by proposition, ``hidden`` propositions (bool [N]) left out."""
     out = []
     for lit in sorted(literals, key=prop_of):
         n = prop_of(lit)
-        if pddl.static[n]:
+        if hidden is not None and hidden[n]:
             continue
         name = pddl.propositions[n]
         out.append((lit, name if lit >= 0 else f"not {name}"))
@@ -127,8 +127,11 @@ def goal_literals(planner: Planner, goal: str) -> list[int]:
     return [i for i in range(n) if pos >> i & 1] + [~i for i in range(n) if neg >> i & 1]
 
 
-def relevant_literals(planner: Planner, record: StepRecord, goal: str) -> list[tuple[int, str]]:
-    """Precondition literals of the step's action, then the goal's (no statics, no repeats)."""
+def relevant_literals(
+    planner: Planner, record: StepRecord, goal: str, hidden: np.ndarray | None = None
+) -> list[tuple[int, str]]:
+    """Precondition literals of the step's action, then the goal's, no repeats; ``hidden``
+    (bool [N], default `Pddl.static`) propositions, e.g. the known map, left out."""
     pddl = planner.pddl
     lits: list[int] = []
     if record.action is not None:
@@ -136,7 +139,8 @@ def relevant_literals(planner: Planner, record: StepRecord, goal: str) -> list[t
     lits += [g for g in goal_literals(planner, goal) if g not in lits]
     seen: set[int] = set()
     out = []
-    for lit, text in _literal_names(pddl, lits):
+    hidden = pddl.static if hidden is None else hidden
+    for lit, text in _literal_names(pddl, lits, hidden):
         if lit not in seen:
             seen.add(lit)
             out.append((lit, text))
@@ -162,8 +166,12 @@ def episode_strip(
     threshold: float = 0.5,
     max_frames: int = 10,
     max_lines: int = 9,
+    hidden: np.ndarray | None = None,
 ) -> str:
-    """Writes a PNG strip of an episode's frames with the predicted relevant literals."""
+    """Writes a PNG strip of an episode's frames with the predicted relevant literals.
+
+    hidden: bool [N] propositions not listed (default `Pddl.static`).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -196,7 +204,7 @@ def episode_strip(
         probs = rec.probs if rec.probs is not None else last_probs
         last_probs = probs
         y = -0.04
-        for lit, text in relevant_literals(planner, rec, episode.goal)[:max_lines]:
+        for lit, text in relevant_literals(planner, rec, episode.goal, hidden)[:max_lines]:
             n = prop_of(lit)
             if probs is None:
                 continue
