@@ -191,7 +191,9 @@ def run_experiment(
         )
         + f" (skipped {skipped.trivial} whose goal already held, {skipped.unreachable} "
         "with the goal unreachable)",
-        "mean shortest plan from the true start": f"{sum(s.optimal for s in specs) / len(specs):.2f}",
+        "mean shortest plan from the true start": (
+            f"{sum(s.optimal for s in specs) / len(specs):.2f}"
+        ),
         "planner": f"{config.strategy}, threshold {config.threshold}",
         "checkpoint": config.checkpoint or "none",
         "static propositions": (

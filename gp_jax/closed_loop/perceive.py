@@ -73,8 +73,8 @@ class PredictorPerceiver:
         one, such as Gridworld's ``in(door, room_a)``; `GridworldWorld.fixed` is exact).
       reduced: run the network only on the argument combinations of the propositions
         read from the image (with ``fill_static`` and `GridworldWorld.fixed`, Gridworld
-        needs 26 of its 585 combinations: the arity-3 ``connects`` is static). Exact: each combination's
-        logits depend on its own boxes only. Needs a predictor with ``net`` and
+        needs 19 of its 585 combinations: the arity-3 ``connects`` is static). Exact:
+        each combination's logits depend on its own boxes only. Needs a predictor with ``net`` and
         ``variables`` (`gp_jax.infer.Predictor`); others fall back to ``predict_batch``.
 
     Propositions the predictor cannot predict (not in its layout, or NaN because an
