@@ -74,6 +74,10 @@ def test_a_combination_depends_only_on_its_own_objects(tiny):
     uses_3 = np.array([3 in c for c in COMBOS])
     np.testing.assert_allclose(logits2[:, ~uses_3], logits[:, ~uses_3], atol=1e-6)
     assert not np.allclose(logits2[1, uses_3], logits[1, uses_3], atol=1e-4)
+    # Whatever an absent object's box holds (NaN here) changes nothing.
+    garbage = boxes.at[0, 3].set(jnp.nan)
+    logits3, _ = apply(variables, images, garbage, present, combos)
+    np.testing.assert_array_equal(np.asarray(logits3), np.asarray(logits))
     # Swapping the arguments of a binary combination changes its logits (slots are ordered).
     np.testing.assert_raises(
         AssertionError, np.testing.assert_allclose, logits[1, 4], logits[1, 5], 1e-4

@@ -380,6 +380,8 @@ class PredicateNet(nn.Module):
                     f"in 0..{num_objects - 1} (or -1 for an unused slot)"
                 )
 
+        # Boxes of absent objects may hold anything (NaN too): they must not reach any sum.
+        boxes = jnp.where(present[..., None], boxes, 0.0)
         arg_boxes, arg_mask, union, valid = combination_boxes(boxes, present, combos)
         out = self.roi_size
 
