@@ -1,0 +1,20 @@
+"""20BN DNF CE (plain DNF cross entropy), the paper's Table I.
+
+```
+python -m experiments.20bn_ce --data-dir DATA --workdir runs/20bn_ce \
+    --config.backbone_weights=resnet50.safetensors
+python -m experiments.20bn_ce --data-dir DATA --workdir runs/20bn_ce --mode=predict
+python -m experiments.20bn_ce --data-dir DATA --quick      # tiny smoke run, 2 epochs
+```
+
+Every config value can be overridden with ``--config.KEY=VALUE``; see ``experiments/twentybn.py``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from experiments.twentybn import main
+
+if __name__ == "__main__":
+    sys.exit(main("ce", sys.argv[1:]))

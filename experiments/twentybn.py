@@ -1,0 +1,871 @@
+"""The 20BN experiments (paper Sec. V-B, Table I): DNF CE and DNF WCE on Something-Something v2.
+
+Shared logic of ``python -m experiments.20bn_wce`` and ``python -m experiments.20bn_ce``::
+
+    python -m experiments.20bn_wce --data-dir DATA --workdir runs/20bn_wce \\
+        --config.backbone_weights=resnet50.safetensors [--config.KEY=VALUE ...]
+    python -m experiments.20bn_wce --data-dir DATA --workdir runs/20bn_wce --mode=predict
+
+``--mode=train`` (default) trains with :func:`gp_jax.train.fit` (resuming from the latest
+checkpoint in ``WORKDIR/checkpoints``, evaluating on val after every epoch), then evaluates
+the test split and writes ``report.md`` (Table I), ``per_predicate_f1.png``, ``curves.png``
+and ``results.json`` into the workdir. ``--mode=report`` only redoes the test evaluation and
+the report from the latest checkpoint; ``--mode=predict`` writes Fig. 1-style PNGs of chosen
+test videos under ``WORKDIR/predict/``.
+
+Data: the records of ``python -m data_prep.build_shards`` (splits train, val, test). Without
+them the command stops and says how to build them (:class:`MissingRecordsError`).
+
+Several devices: when more than one device is visible (and ``config.sharding`` is "auto"),
+each batch is split over a 1-D ``jax.sharding.Mesh`` (axis "batch"), parameters and optimizer
+state replicated. ``gp_jax.train.fit`` commits its state to one device, so this module runs
+the same loop (same seeds, checkpoints and ``metrics.jsonl`` records) itself in that case
+(:func:`fit_sharded`).
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import ml_collections
+import numpy as np
+
+from gp_jax import configs, train
+from gp_jax import loss as loss_lib
+from gp_jax import metrics as metrics_lib
+from gp_jax import report as report_lib
+from gp_jax.data import pipeline, records
+from gp_jax.pddl.combos import Combinations
+
+LOSSES = ("ce", "wce")
+TITLES = {"ce": "DNF CE", "wce": "DNF WCE"}
+MODES = ("train", "report", "predict")
+SPLITS = ("train", "val", "test")
+RESULTS_FILE = "results.json"
+REPORT_FILE = "report.md"
+COUNTS_FILE = "label_counts.json"
+
+
+class MissingRecordsError(FileNotFoundError):
+    """No usable records at ``--data-dir``; the message says how to build them."""
+
+
+# ---------------------------------------------------------------------------------------
+# Config
+
+
+def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
+    """The paper's 20BN configuration for ``loss`` ("ce" = DNF CE, "wce" = DNF WCE).
+
+    Model ``paper``: ResNet-50 conv1..layer3 (stride 16), frozen, ImageNet weights from
+    ``backbone_weights`` (a local torchvision export, see ``gp_jax.model.weights``), 2048-wide
+    head. AdamW 1e-4 (weight decay 0.01), step decay x0.5 every 4 epochs, clip norm 1, 20
+    epochs; batch 32 (WCE) or 16 (CE). WCE: class-balanced weights with beta from the
+    geometric mean of the training label counts (``cb_beta = -1``).
+
+    Fields beyond :func:`gp_jax.configs.get_config`:
+      loss: "ce" or "wce" (sets ``loss_weighting``).
+      data.height, data.width: padded frame size (SSv2: 240 high, <= 494 wide);
+        data.target_height: resize frames to this height first (0: keep);
+        data.num_workers: grain decoding processes; data.eval_batch_size (0: batch_size).
+      sharding: "auto" (split batches over all devices when there are several) or "none".
+      predict.videos: comma-separated test video ids for ``--mode=predict`` ("" = spread
+        ``predict.count`` over the test split); predict.split; predict.step (-1: latest).
+    """
+    if loss not in LOSSES:
+        raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
+    config = configs.get_config("paper")
+    config.loss = loss
+    config.loss_weighting = "class_balanced" if loss == "wce" else "none"
+    config.batch_size = 32 if loss == "wce" else 16
+    config.num_epochs = 20
+    config.log_every_steps = 50
+    config.data = ml_collections.ConfigDict(
+        {"height": 240, "width": 496, "target_height": 0, "num_workers": 0, "eval_batch_size": 0}
+    )
+    config.sharding = "auto"
+    config.predict = ml_collections.ConfigDict(
+        {"videos": "", "count": 4, "split": "test", "step": -1}
+    )
+    return config
+
+
+def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+    """The ``--quick`` smoke-run version: the ``tiny`` model on 64 x 128 frames, 2 epochs.
+
+    The tiny backbone is random (no weights file) and frozen, so only the head learns; the
+    numbers of such a run say that the pipeline works, not how well the method does.
+    """
+    from gp_jax import model as model_lib
+
+    config = ml_collections.ConfigDict(config.to_dict())
+    config.model_name = "tiny"
+    config.model = model_lib.model_config("tiny")
+    config.data.height = 64
+    config.data.width = 128
+    config.data.target_height = 64
+    config.num_epochs = 2
+    config.batch_size = 8
+    config.learning_rate = 1e-3  # the head learns from scratch
+    config.lr_decay_epochs = 1
+    config.log_every_steps = 2
+    config.checkpoint_max_to_keep = 2
+    return config
+
+
+def _parse_value(item: str, old: Any, text: str) -> Any:
+    if isinstance(old, bool):
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"--config.{item}: expected true or false, got {text!r}")
+        return text.lower() in ("true", "1")
+    try:
+        if isinstance(old, int):
+            return int(text)
+        if isinstance(old, float):
+            return float(text)
+    except ValueError:
+        raise ValueError(f"--config.{item}: expected {type(old).__name__}, got {text!r}") from None
+    if isinstance(old, str):
+        return text
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        raise ValueError(
+            f"--config.{item}: expected a Python literal (e.g. (1, 1, 1)), got {text!r}"
+        ) from None
+
+
+def apply_overrides(config: ml_collections.ConfigDict, items: Sequence[str]) -> None:
+    """Applies ``KEY=VALUE`` overrides (``KEY`` dotted, e.g. ``model.head_width``) in place.
+
+    Values are typed like the field they replace; ``model_name=PRESET`` first replaces
+    ``config.model`` by that preset, so later ``model.*`` overrides apply to it.
+    """
+    from gp_jax import model as model_lib
+
+    pairs = []
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--config.{item}: expected --config.KEY=VALUE")
+        pairs.append(tuple(item.split("=", 1)))
+    # the preset first: it replaces the whole model sub-config
+    pairs.sort(key=lambda kv: kv[0] != "model_name")
+    for key, text in pairs:
+        node = config
+        parts = key.split(".")
+        for i, p in enumerate(parts[:-1]):
+            if p not in node or not isinstance(node[p], ml_collections.ConfigDict):
+                where = ".".join(parts[: i + 1])
+                raise ValueError(f"--config.{key}: no config group {where!r}")
+            node = node[p]
+        name = parts[-1]
+        if name not in node:
+            raise ValueError(
+                f"--config.{key}: no field {name!r}; fields here: {', '.join(sorted(node))}"
+            )
+        if key == "model_name":
+            config.model = model_lib.model_config(text)  # ValueError names the presets
+            config.model_name = text
+            continue
+        old = node[name]
+        if isinstance(old, ml_collections.ConfigDict):
+            raise ValueError(f"--config.{key}: is a group; set one of its fields")
+        node[name] = _parse_value(key, old, text)
+
+
+# ---------------------------------------------------------------------------------------
+# Data
+
+
+def missing_records_message(data_dir: str | os.PathLike, why: str) -> str:
+    """What to do when ``data_dir`` has no records: build them, or try the sample."""
+    d = os.fspath(data_dir)
+    return (
+        f"no 20BN records at {d}: {why}.\n"
+        "Build them from Something-Something v2 and the Something-Else boxes:\n"
+        f"    python -m data_prep.build_shards --ssv2 SSV2_DIR --boxes BOXES_DIR --out {d}\n"
+        "or try the pipeline on a small generated sample first:\n"
+        "    python -m data_prep.make_sample --out runs/sample\n"
+        "    python -m data_prep.build_shards --ssv2 runs/sample --boxes runs/sample/boxes "
+        f"--out {d}\n"
+        "then pass that folder as --data-dir (see BUILD.md)."
+    )
+
+
+def check_records(data_dir: str | os.PathLike, pddl: Any) -> dict[str, Any]:
+    """The metadata of ``data_dir`` after checking it holds usable 20BN records.
+
+    Raises:
+      MissingRecordsError: no finalized records, or an empty train or test split.
+      ValueError: records of another domain.
+    """
+    path = Path(data_dir)
+    if not path.is_dir():
+        raise MissingRecordsError(missing_records_message(path, "the folder does not exist"))
+    try:
+        meta = records.read_metadata(path)
+    except records.RecordError:
+        what = "no metadata.json (not a finalized build_shards output)"
+        if (path / "build_report.json").is_file():
+            what = "build_shards wrote no examples (see build_report.json there)"
+        raise MissingRecordsError(missing_records_message(path, what)) from None
+    sizes = meta.get("split_sizes", {})
+    for split in ("train", "test"):
+        if not sizes.get(split):
+            raise MissingRecordsError(
+                missing_records_message(path, f"its {split!r} split is empty (splits: {sizes})")
+            )
+    if list(meta.get("propositions", [])) != list(pddl.propositions):
+        raise ValueError(
+            f"{path / records.METADATA_FILE}: the records were built with another 20BN domain "
+            f"(domain_hash {meta.get('domain_hash')}, {len(meta.get('propositions', []))} "
+            f"propositions; this code has {len(pddl.propositions)}). Rebuild them with "
+            "python -m data_prep.build_shards."
+        )
+    return meta
+
+
+def layout_of(pddl: Any) -> train.Layout:
+    """The 20BN layout: every argument combination (16 for hand, a, b, c)."""
+    return train.Layout.from_combinations(Combinations.from_pddl(pddl), pddl)
+
+
+def pipeline_config(
+    config: ml_collections.ConfigDict, batch_size: int, seed: int, shuffle: bool
+) -> pipeline.PipelineConfig:
+    """The grain pipeline settings of ``config.data`` for one batch size."""
+    d = config.data
+    return pipeline.PipelineConfig(
+        batch_size=int(batch_size),
+        height=int(d.height),
+        width=int(d.width),
+        target_height=int(d.target_height) or None,
+        seed=int(seed),
+        shuffle=shuffle,
+        num_workers=int(d.num_workers),
+        with_state=False,
+    )
+
+
+def batch_source(
+    config: ml_collections.ConfigDict, source: Sequence, batch_size: int, shuffle: bool
+) -> train.BatchSource:
+    """A :data:`gp_jax.train.BatchSource`: ``seed -> the batches of one epoch``."""
+
+    def make(seed: int) -> Iterator[dict]:
+        return pipeline.epoch_batches(source, 0, pipeline_config(config, batch_size, seed, shuffle))
+
+    return make
+
+
+def eval_batch_size(config: ml_collections.ConfigDict) -> int:
+    return int(config.data.eval_batch_size) or int(config.batch_size)
+
+
+def train_label_counts(
+    source: Sequence, layout: train.Layout, cache: Path | None, domain_hash: str | None
+) -> np.ndarray:
+    """``[2, P]`` label counts of the training split (cached in ``cache`` for resumed runs)."""
+    if cache is not None and cache.is_file():
+        saved = json.loads(cache.read_text())
+        if saved.get("domain_hash") == domain_hash and saved.get("num_examples") == len(source):
+            return np.asarray(saved["counts"], np.int64)
+    counts = np.zeros((2, layout.num_predicates), np.int64)
+    for ex in source:
+        counts += loss_lib.label_counts(ex["labels"], layout.prop_predicate, layout.num_predicates)
+    if cache is not None:
+        cache.write_text(
+            json.dumps(
+                {"domain_hash": domain_hash, "num_examples": len(source), "counts": counts.tolist()}
+            )
+        )
+    return counts
+
+
+# ---------------------------------------------------------------------------------------
+# Several devices
+
+
+def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
+    """A 1-D mesh ("batch") over the local devices, or None for one device / sharding off."""
+    if config.sharding not in ("auto", "none"):
+        raise ValueError(f"config.sharding: expected 'auto' or 'none', got {config.sharding!r}")
+    devices = jax.local_devices()
+    if config.sharding == "none" or len(devices) < 2:
+        return None
+    for name, size in (("batch_size", config.batch_size), ("eval", eval_batch_size(config))):
+        if int(size) % len(devices):
+            raise ValueError(
+                f"config.{'data.eval_batch_size' if name == 'eval' else name}={size} does not "
+                f"split over {len(devices)} devices; use a multiple of {len(devices)} or "
+                "--config.sharding=none"
+            )
+    return jax.sharding.Mesh(np.asarray(devices), ("batch",))
+
+
+def shard_batches(mesh: jax.sharding.Mesh, batches: Iterable[Mapping]) -> Iterator[dict]:
+    """Puts each batch on the mesh, split along its first (batch) axis."""
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    for batch in batches:
+        yield jax.device_put(dict(batch), sharding)
+
+
+def _summary(sums: Mapping[str, Any], predicates: Sequence[str]) -> dict[str, Any]:
+    sums = jax.device_get(sums)
+    num = float(sums["num_examples"])
+    table = metrics_lib.summarize(sums["counts"], list(predicates))
+    return {
+        "loss": float(sums["loss_sum"]) / max(num, 1.0),
+        "num_examples": int(num),
+        "overall_f1": table["Overall"]["f1"],
+        "overall_accuracy": table["Overall"]["accuracy"],
+        "average_f1": table["Average"]["f1"],
+        "metrics": table,
+    }
+
+
+def _add(acc: Any, m: Mapping[str, Any]) -> Any:
+    new = {k: m[k] for k in ("loss_sum", "num_examples", "counts")}
+    return new if acc is None else jax.tree.map(lambda a, b: a + b, acc, new)
+
+
+def _truncate_log(path: Path, resume_step: int | None) -> None:
+    if not path.exists():
+        return
+    if resume_step is None:
+        path.unlink()
+        return
+    kept = [r for r in report_lib.read_metrics_log(path) if r.get("step", 0) <= resume_step]
+    path.write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
+
+
+def fit_sharded(
+    config: ml_collections.ConfigDict,
+    workdir: str | os.PathLike,
+    train_source: train.BatchSource,
+    eval_sources: Mapping[str, train.BatchSource],
+    layout: train.Layout,
+    *,
+    steps_per_epoch: int,
+    mesh: jax.sharding.Mesh,
+    label_counts: np.ndarray | None = None,
+    metadata: Mapping[str, Any] | None = None,
+) -> train.TrainState:
+    """:func:`gp_jax.train.fit` with batches split over ``mesh`` and the state replicated.
+
+    Same seeds, steps, checkpoints (``workdir/checkpoints``, one per epoch), resume and
+    ``metrics.jsonl`` records as ``fit``, so reports read either. (TensorBoard events are
+    written by ``fit`` only.)
+    """
+    from tqdm.auto import tqdm
+
+    from gp_jax import checkpoint as ckpt_lib
+
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    loss_weights = train.resolve_loss_weights(config, label_counts)
+    net = train.build_net(config, layout)
+    example = next(iter(train_source(train.epoch_seed(config.seed, 0))), None)
+    if example is None:
+        raise ValueError("fit_sharded: the training source yielded no batches")
+    replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+    manager = ckpt_lib.Checkpointer(
+        workdir / "checkpoints", max_to_keep=config.checkpoint_max_to_keep
+    )
+    weights_path = str(config.get("backbone_weights", "") or "")
+    latest = manager.latest_step()
+    start_epoch, resume_step, loaded = 0, None, bool(weights_path)
+    if latest is not None:
+        template = train.abstract_train_state(config, layout, example, steps_per_epoch, net)
+        state, saved = manager.restore(template, latest)
+        if saved.get("propositions") != list(layout.propositions):
+            manager.close()
+            raise ValueError(f"{manager.directory} holds checkpoints of another domain")
+        loaded = bool(saved.get("backbone_weights_loaded", loaded))
+        start_epoch, resume_step = latest, int(state.step)
+    else:
+        rng = jax.random.PRNGKey(config.seed)
+        variables = None
+        if weights_path:
+            from gp_jax import model as model_lib
+
+            init = train.create_train_state(config, rng, layout, example, steps_per_epoch, net)
+            variables = model_lib.weights.load_torchvision(
+                weights_path, init.variables, config.model
+            )
+        else:
+            from gp_jax.model import weights as weights_lib
+
+            weights_lib.warn_missing_weights(config.model)
+        state = train.create_train_state(
+            config, rng, layout, example, steps_per_epoch, net, variables
+        )
+    state = jax.device_put(state, replicated)
+    steps = train.make_steps(config, layout, steps_per_epoch, loss_weights, net)
+    full_metadata = train.checkpoint_metadata(
+        config,
+        layout,
+        steps_per_epoch=steps_per_epoch,
+        loss_weights=loss_weights,
+        backbone_weights_loaded=loaded,
+        extra={**dict(metadata or {}), "num_devices": int(mesh.size)},
+    )
+    log_path = workdir / "metrics.jsonl"
+    _truncate_log(log_path, resume_step)
+
+    def log(record: Mapping[str, Any]) -> None:
+        with open(log_path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(record, sort_keys=True) + "\n")
+
+    log_every = max(1, int(config.log_every_steps))
+    try:
+        for epoch in range(start_epoch, int(config.num_epochs)):
+            sums, step = None, int(state.step)
+            batches = shard_batches(mesh, train_source(train.epoch_seed(config.seed, epoch)))
+            bar = tqdm(batches, total=steps_per_epoch, desc=f"epoch {epoch + 1}/"
+                       f"{config.num_epochs}", disable=not config.progress, leave=False)  # fmt: skip
+            for batch in bar:
+                state, m = steps.train_step(state, batch)
+                step += 1
+                sums = _add(sums, m)
+                if step % log_every == 0:
+                    last = jax.device_get({k: m[k] for k in ("loss", "grad_norm", "learning_rate")})
+                    if not all(math.isfinite(float(v)) for v in last.values()):
+                        raise train.NonFiniteLossError(
+                            f"training diverged at step {step} (epoch {epoch + 1}): {last}"
+                        )
+                    log({"kind": "train_step", "epoch": epoch + 1, "step": step,
+                         **{k: float(v) for k, v in last.items()}})  # fmt: skip
+            if sums is None:
+                raise ValueError(f"fit_sharded: no training batches in epoch {epoch + 1}")
+            recs = {"train": _summary(sums, layout.predicates)}
+            if not math.isfinite(recs["train"]["loss"]):
+                raise train.NonFiniteLossError(f"non-finite training loss in epoch {epoch + 1}")
+            for name, source in eval_sources.items():
+                recs[name] = train.evaluate(
+                    steps, state, shard_batches(mesh, source(config.seed)), layout.predicates
+                )
+            for name, rec in recs.items():
+                log({"kind": "epoch", "split": name, "epoch": epoch + 1, "step": step, **rec})
+            manager.save(epoch + 1, state, {**full_metadata, "epoch": epoch + 1})
+    finally:
+        manager.close()
+    return state
+
+
+# ---------------------------------------------------------------------------------------
+# Training, evaluation, report
+
+
+class Experiment:
+    """The data, domain and config of one 20BN run (shared by the three modes)."""
+
+    def __init__(
+        self, config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str
+    ) -> None:
+        from gp_jax.envs import twentybn
+
+        self.config = config
+        self.data_dir = Path(data_dir)
+        self.workdir = Path(workdir)
+        self.pddl = twentybn.load_pddl()
+        self.meta = check_records(self.data_dir, self.pddl)
+        self.layout = layout_of(self.pddl)
+        self.sizes = dict(self.meta["split_sizes"])
+
+    def split(self, name: str) -> Sequence:
+        return records.open_split(self.data_dir, name)
+
+    @property
+    def steps_per_epoch(self) -> int:
+        return pipeline.num_batches(self.sizes["train"], int(self.config.batch_size))
+
+    def ckpt_metadata(self) -> dict[str, Any]:
+        return {
+            "domain_hash": self.meta.get("domain_hash"),
+            "env": "twentybn",
+            "loss": str(self.config.loss),
+            "data": {k: self.config.data[k] for k in ("height", "width", "target_height")},
+        }
+
+
+def _check_weights(config: ml_collections.ConfigDict) -> None:
+    path = str(config.get("backbone_weights", "") or "")
+    if path and not os.path.isfile(path):
+        raise FileNotFoundError(
+            f"--config.backbone_weights={path}: file not found. Export torchvision's ImageNet "
+            "weights once on a machine with torch: python -m gp_jax.model.weights export "
+            "--arch resnet50 --out resnet50.safetensors"
+        )
+
+
+def train_and_evaluate(
+    config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str | os.PathLike
+) -> dict[str, Any]:
+    """Trains (resuming), evaluates on val every epoch, then test; writes the report."""
+    _check_weights(config)
+    exp = Experiment(config, data_dir, os.fspath(workdir))
+    exp.workdir.mkdir(parents=True, exist_ok=True)
+    train_src = exp.split("train")
+    counts = None
+    if config.loss_weighting == "class_balanced":
+        counts = train_label_counts(
+            train_src, exp.layout, exp.workdir / COUNTS_FILE, exp.meta.get("domain_hash")
+        )
+    evals = {}
+    if exp.sizes.get("val"):
+        evals["val"] = batch_source(config, exp.split("val"), eval_batch_size(config), False)
+    else:
+        print(f"note: {exp.data_dir} has no val examples; no per-epoch validation", file=sys.stderr)
+    mesh = make_mesh(config)
+    source = batch_source(config, train_src, int(config.batch_size), True)
+    kwargs = dict(
+        steps_per_epoch=exp.steps_per_epoch, label_counts=counts, metadata=exp.ckpt_metadata()
+    )
+    t0 = time.perf_counter()
+    start_step = _latest_step_count(exp.workdir, exp.steps_per_epoch)
+    if mesh is None:
+        state = train.fit(config, exp.workdir, source, evals, exp.layout, **kwargs)
+    else:
+        state = fit_sharded(config, exp.workdir, source, evals, exp.layout, mesh=mesh, **kwargs)
+    seconds = time.perf_counter() - t0
+    trained = int(state.step) - start_step
+    timing = {
+        "train_seconds": seconds,
+        "train_steps": trained,
+        "devices": 1 if mesh is None else int(mesh.size),
+        "examples_per_second": trained * int(config.batch_size) / seconds if trained else None,
+    }
+    return evaluate_and_report(exp, state, counts, mesh, timing)
+
+
+def _latest_step_count(workdir: Path, steps_per_epoch: int) -> int:
+    """Optimizer steps already taken by the newest checkpoint (0 without one)."""
+    from gp_jax import checkpoint as ckpt_lib
+
+    if not (workdir / "checkpoints").is_dir():
+        return 0
+    with ckpt_lib.Checkpointer(workdir / "checkpoints", max_to_keep=None, create=False) as c:
+        return int(c.latest_step() or 0) * steps_per_epoch
+
+
+def evaluate_and_report(
+    exp: Experiment,
+    state: train.TrainState,
+    counts: np.ndarray | None,
+    mesh: jax.sharding.Mesh | None,
+    timing: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Test evaluation -> ``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png``."""
+    config = exp.config
+    weights = train.resolve_loss_weights(config, counts)
+    steps = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights)
+    batches: Iterable = batch_source(config, exp.split("test"), eval_batch_size(config), False)(
+        config.seed
+    )
+    if mesh is not None:
+        batches = shard_batches(mesh, batches)
+    t0 = time.perf_counter()
+    test = train.evaluate(steps, state, batches, exp.layout.predicates)
+    eval_seconds = time.perf_counter() - t0
+    log = report_lib.read_metrics_log(exp.workdir / "metrics.jsonl")
+    epochs = [r for r in log if r.get("kind") == "epoch"]
+    last = {r["split"]: r for r in epochs}
+    results = {
+        "loss": str(config.loss),
+        "title": TITLES[str(config.loss)],
+        "test": test,
+        "last_epoch": {
+            k: {kk: v[kk] for kk in ("epoch", "loss", "overall_f1", "average_f1")}
+            for k, v in last.items()
+        },  # fmt: skip
+        "data_dir": str(exp.data_dir),
+        "split_sizes": exp.sizes,
+        "domain_hash": exp.meta.get("domain_hash"),
+        "step": int(state.step),
+        "timing": {**dict(timing or {}), "test_eval_seconds": eval_seconds},
+        "config": json.loads(config.to_json()),
+    }
+    (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1, sort_keys=True))
+    (exp.workdir / REPORT_FILE).write_text(format_report(results), encoding="utf-8")
+    title = f"20BN {results['title']}"
+    report_lib.plot_per_predicate_f1(
+        {results["title"]: test["metrics"]}, exp.workdir / "per_predicate_f1.png", title
+    )
+    report_lib.plot_curves(log, exp.workdir / "curves.png", title)
+    return results
+
+
+def format_report(results: Mapping[str, Any]) -> str:
+    """report.md: Table I of the test split, the run's facts and its config."""
+    test = results["test"]
+    cfg = results["config"]
+    loss = results["loss"]
+    paper = report_lib.PAPER_20BN[loss]
+    sizes = results["split_sizes"]
+    timing = results.get("timing", {})
+    eps = timing.get("examples_per_second")
+    lines = [
+        f"# 20BN: {results['title']} (test split)",
+        "",
+        f"Records `{results['data_dir']}` (train {sizes.get('train')}, val {sizes.get('val')}, "
+        f"test {sizes.get('test')} videos), model `{cfg['model_name']}`, "
+        f"{cfg['num_epochs']} epochs of batch {cfg['batch_size']} ({results['step']} steps), "
+        f"seed {cfg['seed']}. Test: {test['num_examples']} videos, one pre and one post "
+        "keyframe each, counted over the labelled entries.",
+        "",
+        f"**Overall F1 {test['overall_f1']:.3f}, accuracy {test['overall_accuracy']:.3f}; "
+        f"Average F1 {test['average_f1']:.3f}** (paper, {results['title']} on the full data: "
+        f"Overall {paper['Overall']:.2f}, Average {paper['Average']:.2f}).",
+        "",
+        "Dist = fraction of the labelled entries that are positive. Random = a classifier that "
+        "says true with probability equal to the Overall Dist (expected precision = Dist, "
+        "recall = that probability). Labels = labelled entries counted. Average = mean over the "
+        "predicates with positive labels; Overall = all entries pooled.",
+        "",
+        report_lib.format_table_i(
+            test["metrics"],
+            paper_f1={
+                **paper["f1"],
+                "Overall": paper["Overall"],
+                "Average": paper["Average"],
+            },  # fmt: skip
+        ),
+        "",
+        "Plots: `per_predicate_f1.png`, `curves.png`.",
+        "",
+        "## Last epoch",
+        "",
+        "| split | epoch | loss | Overall F1 | Average F1 |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for split, r in results.get("last_epoch", {}).items():
+        lines.append(
+            f"| {split} | {r['epoch']} | {r['loss']:.4f} | {r['overall_f1']:.3f} | "
+            f"{r['average_f1']:.3f} |"
+        )
+    lines += ["", "## Timing", ""]
+    if timing.get("train_steps"):
+        lines.append(
+            f"- training: {timing['train_steps']} steps in {timing['train_seconds']:.1f} s on "
+            f"{timing['devices']} device(s), {eps:.2f} examples/s"
+        )
+    lines += [
+        f"- test evaluation: {timing.get('test_eval_seconds', 0.0):.1f} s",
+        "",
+        "## Config",
+        "",
+        "```json",
+        json.dumps(cfg, indent=1, sort_keys=True),
+        "```",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def restore_state(exp: Experiment, step: int | None = None) -> train.TrainState:
+    """The TrainState of the checkpoint at ``step`` (default latest) in ``WORKDIR/checkpoints``."""
+    from gp_jax import checkpoint as ckpt_lib
+
+    config = exp.config
+    o = len(exp.layout.objects)
+    shapes = {
+        "images": np.zeros((1, 2, 32, 32, 3), np.uint8),
+        "boxes": np.zeros((1, 2, o, 4), np.float32),
+        "present": np.ones((1, 2, o), bool),
+    }
+    template = train.abstract_train_state(config, exp.layout, shapes, exp.steps_per_epoch)
+    with ckpt_lib.Checkpointer(exp.workdir / "checkpoints", max_to_keep=None, create=False) as c:
+        state, _ = c.restore(template, step)
+    return jax.device_put(state, jax.local_devices()[0])
+
+
+def report_only(
+    config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str | os.PathLike
+) -> dict[str, Any]:
+    """``--mode=report``: the test evaluation and report of the latest checkpoint."""
+    exp = Experiment(config, data_dir, os.fspath(workdir))
+    counts = None
+    if config.loss_weighting == "class_balanced":
+        counts = train_label_counts(
+            exp.split("train"), exp.layout, exp.workdir / COUNTS_FILE, exp.meta.get("domain_hash")
+        )
+    return evaluate_and_report(exp, restore_state(exp), counts, None)
+
+
+# ---------------------------------------------------------------------------------------
+# Qualitative figures
+
+
+def literals_of(
+    labels: np.ndarray, probs: np.ndarray, propositions: Sequence[str]
+) -> list[list[report_lib.Literal]]:
+    """Per image, the labelled literals with the predicted probability that each holds.
+
+    Args:
+      labels: ``[2, 2, N]`` bool (pre | post, pos | neg, N) of the action.
+      probs: ``[2, N]`` predicted probabilities of the propositions (NaN: absent argument).
+
+    Returns:
+      For pre and post: ``(text, p, satisfied)`` with p the probability of the literal
+      (``1 - prob`` for a negative one) and satisfied = p > 0.5 (None where NaN).
+    """
+    out = []
+    for phase in range(2):
+        lits: list[report_lib.Literal] = []
+        for sign, prefix in ((0, ""), (1, "not ")):
+            for n in np.flatnonzero(labels[phase, sign]):
+                p = float(probs[phase, n])
+                if math.isnan(p):
+                    lits.append((f"{prefix}{propositions[n]}", p, None))
+                    continue
+                q = p if sign == 0 else 1.0 - p
+                lits.append((f"{prefix}{propositions[n]}", q, q > 0.5))
+        out.append(lits)
+    return out
+
+
+def _choose(source: Sequence, videos: str, count: int) -> list[int]:
+    if videos.strip():
+        want = [v.strip() for v in videos.split(",") if v.strip()]
+        index = {str(source[i]["id"]): i for i in range(len(source))}
+        missing = [v for v in want if v not in index]
+        if missing:
+            some = ", ".join(list(index)[:10])
+            raise ValueError(
+                f"--config.predict.videos: {missing} not in this split (ids include {some})"
+            )
+        return [index[v] for v in want]
+    count = max(1, min(int(count), len(source)))
+    return sorted({int(round(x)) for x in np.linspace(0, len(source) - 1, count)})
+
+
+def predict_figures(
+    config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str | os.PathLike
+) -> list[Path]:
+    """``--mode=predict``: Fig. 1-style PNGs of chosen test videos, in ``WORKDIR/predict/``.
+
+    Each figure shows the middle pre and post keyframe (resized like training frames) with
+    the object boxes, and below each the action's pre / post literals with the restored
+    model's probability that the literal holds: green when satisfied, red when not.
+    Also writes ``predict/predictions.json``.
+    """
+    from gp_jax import infer
+    from gp_jax.data import images as images_lib
+
+    exp = Experiment(config, data_dir, os.fspath(workdir))
+    ckpt = exp.workdir / "checkpoints"
+    step = None if int(config.predict.step) < 0 else int(config.predict.step)
+    predictor = infer.Predictor.restore(ckpt, step)
+    if predictor.layout.propositions != exp.layout.propositions:
+        raise ValueError(f"{ckpt}: the checkpoint's propositions differ from the 20BN domain's")
+    source = exp.split(str(config.predict.split))
+    if len(source) == 0:
+        raise ValueError(f"{exp.data_dir}: split {config.predict.split!r} is empty")
+    out = exp.workdir / "predict"
+    out.mkdir(parents=True, exist_ok=True)
+    d = config.data
+    target = int(d.target_height) or None
+    written, dump = [], {}
+    for i in _choose(source, str(config.predict.videos), int(config.predict.count)):
+        ex = source[i]
+        ims, bxs, prs = [], [], []
+        for phase in ("pre", "post"):
+            k = len(ex[f"{phase}_frames"]) // 2
+            image = images_lib.decode_jpeg(ex[f"{phase}_frames"][k])
+            present = np.asarray(ex[f"{phase}_present"][k], bool)
+            image, boxes = images_lib.resize_and_pad(
+                image, np.asarray(ex[f"{phase}_boxes"][k], np.float32),
+                int(d.height), int(d.width), target,
+            )  # fmt: skip
+            ims.append(image)
+            bxs.append(np.where(present[:, None], boxes, 0.0).astype(np.float32))
+            prs.append(present)
+        images, boxes, present = np.stack(ims), np.stack(bxs), np.stack(prs)
+        probs = predictor.predict_batch(images, boxes, present)  # [2, N]
+        lits = literals_of(np.asarray(ex["labels"], bool), probs, exp.layout.propositions)
+        vid = str(ex["id"])
+        path = out / f"{vid}.png"
+        report_lib.plot_keyframes(
+            path, images, boxes, present, exp.layout.objects, lits,
+            title=f"video {vid}: {ex['action']} (template {int(ex['action_id'])})",
+        )  # fmt: skip
+        written.append(path)
+        dump[vid] = {
+            "action": str(ex["action"]),
+            "pre": [[t, p, ok] for t, p, ok in lits[0]],
+            "post": [[t, p, ok] for t, p, ok in lits[1]],
+        }
+    (out / "predictions.json").write_text(json.dumps(dump, indent=1, sort_keys=True))
+    return written
+
+
+# ---------------------------------------------------------------------------------------
+# Command line
+
+
+def main(loss: str, argv: Sequence[str] | None = None) -> int:
+    """The command line of ``python -m experiments.20bn_{loss}``."""
+    import argparse
+
+    prog = f"python -m experiments.20bn_{loss}"
+    parser = argparse.ArgumentParser(
+        prog=prog,
+        description=f"20BN {TITLES[loss]}: train, evaluate on test, report (paper Table I).",
+        epilog="Any config value can be set with --config.KEY=VALUE, e.g. "
+        "--config.backbone_weights=resnet50.safetensors --config.num_epochs=2 "
+        "--config.model_name=tiny --config.data.num_workers=4 (see experiments/twentybn.py).",
+    )
+    parser.add_argument("--data-dir", required=True, help="records of data_prep.build_shards")
+    parser.add_argument("--workdir", default=None, help=f"default: runs/20bn_{loss}")
+    parser.add_argument("--mode", choices=MODES, default="train")
+    parser.add_argument("--quick", action="store_true", help="tiny model, small frames, 2 epochs")
+    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    args, rest = parser.parse_known_args(argv)
+    overrides = []
+    for item in rest:
+        if not item.startswith("--config."):
+            parser.error(f"unrecognized argument {item!r}")
+        overrides.append(item[len("--config.") :])
+    config = get_config(loss)
+    if args.quick:
+        config = quick(config)
+    if args.no_progress:
+        config.progress = False
+    try:
+        apply_overrides(config, overrides)
+    except ValueError as e:
+        parser.error(str(e))
+    workdir = args.workdir or f"runs/20bn_{loss}"
+    run: Callable[..., Any] = {
+        "train": train_and_evaluate,
+        "report": report_only,
+        "predict": predict_figures,
+    }[args.mode]
+    try:
+        result = run(config, args.data_dir, workdir)
+    except MissingRecordsError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    if args.mode == "predict":
+        print("\n".join(str(p) for p in result))
+    else:
+        t = result["test"]
+        print(
+            f"test: Overall F1 {t['overall_f1']:.3f}, Average F1 {t['average_f1']:.3f}, "
+            f"accuracy {t['overall_accuracy']:.3f} ({t['num_examples']} videos)"
+        )
+        print(f"report: {workdir}/{REPORT_FILE}")
+    return 0

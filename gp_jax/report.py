@@ -1,0 +1,458 @@
+"""Reports of a predicate classifier: the paper's Table I, per-predicate F1 bars, training curves
+and Fig. 1-style keyframe figures.
+
+Everything here works on host data: a *summary* is the output of
+:func:`gp_jax.metrics.summarize` (``{predicate: {"precision", "recall", "f1", "accuracy",
+"dist", "support", "count"}}`` plus ``"Overall"`` and ``"Average"``), as found in the
+``metrics`` entry of :func:`gp_jax.train.evaluate`'s record and in ``metrics.jsonl``.
+
+Table I (Migimatsu & Bohg, ICRA 2022) has, per predicate, the label distribution
+``Dist`` (fraction of the labelled test entries that are positive) and precision, recall
+and F1, then the *Average* (macro, over predicates with positive labels) and *Overall*
+(micro, all entries pooled) rows. The *random baseline* is a classifier that says "true"
+with probability q = the Overall Dist, independently of the image: on a predicate whose
+positive fraction is d its expected precision is d, its recall q and its F1
+``2 d q / (d + q)``; pooled over all entries its precision, recall and F1 all equal q (the
+paper: "a random classifier that says true 36% of the time gets 0.36").
+
+Plots are PNG files written with matplotlib's Agg backend (no display needed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "PAPER_20BN",
+    "Literal",
+    "format_comparison",
+    "format_table_i",
+    "plot_curves",
+    "plot_keyframes",
+    "plot_per_predicate_f1",
+    "predicate_names",
+    "random_baseline",
+    "read_metrics_log",
+    "summary_from_predictions",
+]
+
+RESERVED = ("Overall", "Average")
+
+# Per-predicate test F1 of the paper's Table I (DNF CE, DNF WCE), /work/shared/PAPER-NUMBERS.md.
+_PAPER_F1_PAIRS = {
+    "is-bendable": (0.93, 0.89),
+    "is-fluid": (0.13, 0.28),
+    "is-holdable": (1.00, 1.00),
+    "is-rigid": (0.90, 0.89),
+    "is-tearable": (0.87, 0.86),
+    "above": (0.68, 0.68),
+    "attached": (0.35, 0.16),
+    "behind": (0.58, 0.60),
+    "broken": (0.35, 0.53),
+    "close": (0.93, 0.91),
+    "closed": (0.70, 0.71),
+    "deformed": (0.09, 0.34),
+    "empty": (0.52, 0.56),
+    "far": (0.05, 0.16),
+    "fits": (0.99, 0.97),
+    "folded": (0.37, 0.48),
+    "has-hole": (0.60, 0.55),
+    "high": (0.43, 0.50),
+    "in": (0.89, 0.89),
+    "infront": (0.57, 0.58),
+    "left": (0.64, 0.65),
+    "low": (0.64, 0.64),
+    "nextto": (0.63, 0.64),
+    "on": (0.63, 0.62),
+    "onsurface": (0.90, 0.90),
+    "open": (0.56, 0.58),
+    "right": (0.58, 0.58),
+    "stacked": (0.75, 0.80),
+    "stretched": (0.35, 0.37),
+    "torn": (0.47, 0.57),
+    "touching": (0.90, 0.89),
+    "twisted": (0.19, 0.46),
+    "under": (0.69, 0.69),
+    "upright": (0.74, 0.71),
+    "visible": (1.00, 1.00),
+}
+
+#: The paper's 20BN test results per loss ("ce", "wce"): per-predicate F1 and the
+#: Overall / Average F1 rows.
+PAPER_20BN: dict[str, dict[str, Any]] = {
+    loss: {
+        "f1": {name: pair[i] for name, pair in _PAPER_F1_PAIRS.items()},
+        "Overall": 0.92,
+        "Average": avg,
+    }
+    for i, (loss, avg) in enumerate((("ce", 0.60), ("wce", 0.65)))
+}
+
+
+def predicate_names(summary: Mapping[str, Mapping[str, float]]) -> list[str]:
+    """The predicates of a summary, in its order, without the Overall/Average rows."""
+    return [k for k in summary if k not in RESERVED]
+
+
+def summary_from_predictions(
+    probs: np.ndarray,
+    labels: np.ndarray,
+    prop_predicate: np.ndarray,
+    predicates: Sequence[str],
+    threshold: float = 0.5,
+) -> dict[str, dict[str, float]]:
+    """A summary from per-example predicted probabilities and partial labels.
+
+    Counted like training's evaluation (:func:`gp_jax.metrics.counts_from_labels`): an entry
+    counts when it is labelled (pos or neg) and its probability is not NaN (an absent object).
+
+    Args:
+      probs: ``[E, 2, N]`` float probabilities (pre, post) of each proposition; NaN = no
+        prediction.
+      labels: ``[E, 2, 2, N]`` bool (pre | post, pos | neg, N).
+      prop_predicate: ``[N]`` int predicate index of each proposition.
+      predicates: P predicate names.
+      threshold: a proposition is predicted true when its probability is > threshold.
+    """
+    from gp_jax import metrics
+
+    probs = np.asarray(probs, np.float64)
+    labels = np.asarray(labels, bool)
+    if probs.ndim != 3 or labels.shape != (*probs.shape[:2], 2, probs.shape[2]):
+        raise ValueError(
+            f"summary_from_predictions: probs [E, 2, N] and labels [E, 2, 2, N] expected, "
+            f"got {probs.shape} and {labels.shape}"
+        )
+    known = ~np.isnan(probs)
+    scores = np.where(known, probs - threshold, -1.0)  # > 0 exactly when predicted true
+    counts = metrics.counts_from_labels(
+        scores, labels, np.asarray(prop_predicate), len(predicates), entry_mask=known
+    )
+    return metrics.summarize(counts, list(predicates))
+
+
+def random_baseline(summary: Mapping[str, Mapping[str, float]]) -> dict[str, dict[str, float]]:
+    """Expected scores of a classifier that says "true" with probability q = Overall Dist.
+
+    Returns ``{predicate: {"precision", "recall", "f1"}}`` plus ``"Overall"`` (all = q) and
+    ``"Average"`` (means over the predicates with positive labels, as the Average row).
+    """
+    q = float(summary["Overall"]["dist"])
+    out: dict[str, dict[str, float]] = {}
+    supported = []
+    for name in predicate_names(summary):
+        d = float(summary[name]["dist"])
+        f1 = 2 * d * q / (d + q) if d + q > 0 else 0.0
+        out[name] = {"precision": d, "recall": q, "f1": f1}
+        if summary[name]["support"] > 0:
+            supported.append(out[name])
+    out["Overall"] = {"precision": q, "recall": q, "f1": q}
+    out["Average"] = {
+        k: float(np.mean([r[k] for r in supported])) if supported else 0.0
+        for k in ("precision", "recall", "f1")
+    }
+    return out
+
+
+def _f(x: float | None, digits: int = 2) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{x:.{digits}f}"
+
+
+def _shown(s: Mapping[str, float]) -> dict[str, Any]:
+    """The cells of a row as shown: "-" (None) where a score is undefined.
+
+    No labelled entries: nothing is defined; no positive labels: recall and F1 are not
+    (``gp_jax.metrics`` counts them as 0, and the Average leaves such predicates out).
+    """
+    out: dict[str, Any] = dict(s)
+    if s["count"] == 0:
+        for k in ("dist", "precision", "recall", "f1"):
+            out[k] = None
+    elif s["support"] == 0:
+        out["recall"] = out["f1"] = None
+    return out
+
+
+def format_table_i(
+    summary: Mapping[str, Mapping[str, float]],
+    paper_f1: Mapping[str, float] | None = None,
+    digits: int = 2,
+) -> str:
+    """The paper's Table I for one run, as Markdown.
+
+    Columns: predicate, Dist, P, R, F1, the random baseline's F1, the number of labelled
+    entries, and (if ``paper_f1`` is given, ``{predicate | "Overall" | "Average": F1}``) the
+    paper's F1. Rows: every predicate, then Average and Overall, then the random baseline.
+    """
+    rnd = random_baseline(summary)
+    head = ["Predicate", "Dist", "P", "R", "F1", "Random F1", "Labels"]
+    if paper_f1 is not None:
+        head.append("Paper F1")
+    lines = [
+        "| " + " | ".join(head) + " |",
+        "| --- |" + " ---: |" * (len(head) - 1),
+    ]
+
+    def row(label: str, key: str) -> str:
+        s = _shown(summary[key])
+        cells = [
+            label,
+            _f(s["dist"], digits),
+            _f(s["precision"], digits),
+            _f(s["recall"], digits),
+            _f(s["f1"], digits),
+            _f(rnd[key]["f1"] if s["dist"] is not None else None, digits),
+            str(int(s["count"])),
+        ]
+        if paper_f1 is not None:
+            cells.append(_f(paper_f1.get(key), digits))
+        return "| " + " | ".join(cells) + " |"
+
+    for name in predicate_names(summary):
+        lines.append(row(name, name))
+    lines.append(row("**Average**", "Average"))
+    lines.append(row("**Overall**", "Overall"))
+    r = rnd["Overall"]
+    cells = [
+        "*Random*",
+        _f(summary["Overall"]["dist"], digits),
+        _f(r["precision"], digits),
+        _f(r["recall"], digits),
+        _f(r["f1"], digits),
+        "",
+        "",
+    ]
+    if paper_f1 is not None:
+        cells.append(_f(0.36, digits))
+    lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def format_comparison(
+    summaries: Mapping[str, Mapping[str, Mapping[str, float]]],
+    paper_f1: Mapping[str, Mapping[str, float]] | None = None,
+    digits: int = 2,
+) -> str:
+    """Table I with several runs side by side (e.g. ``{"DNF CE": s_ce, "DNF WCE": s_wce}``).
+
+    Dist and the random baseline come from the first run (runs on the same test split have
+    the same labels). ``paper_f1`` maps a run's title to the paper's ``{predicate: F1}``.
+    """
+    if not summaries:
+        raise ValueError("format_comparison: no runs")
+    titles = list(summaries)
+    first = summaries[titles[0]]
+    names = predicate_names(first)
+    for t in titles[1:]:
+        if predicate_names(summaries[t]) != names:
+            raise ValueError(
+                f"format_comparison: runs {titles[0]!r} and {t!r} have different predicates"
+            )
+    rnd = random_baseline(first)
+    paper_f1 = paper_f1 or {}
+    head = ["Predicate", "Dist"]
+    for t in titles:
+        head += [f"{t} P", f"{t} R", f"{t} F1"]
+    head.append("Random F1")
+    paper_titles = [t for t in titles if t in paper_f1]
+    head += [f"Paper {t} F1" for t in paper_titles]
+    lines = [
+        "| " + " | ".join(head) + " |",
+        "| --- |" + " ---: |" * (len(head) - 1),
+    ]
+    for label, key in [(n, n) for n in names] + [
+        ("**Average**", "Average"),
+        ("**Overall**", "Overall"),
+    ]:
+        cells = [label, _f(_shown(first[key])["dist"], digits)]
+        for t in titles:
+            s = _shown(summaries[t][key])
+            cells += [_f(s["precision"], digits), _f(s["recall"], digits), _f(s["f1"], digits)]
+        cells.append(_f(rnd[key]["f1"] if first[key]["count"] else None, digits))
+        cells += [_f(paper_f1[t].get(key), digits) for t in paper_titles]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------
+# Plots
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_per_predicate_f1(
+    summaries: Mapping[str, Mapping[str, Mapping[str, float]]],
+    path: str | os.PathLike,
+    title: str = "Test F1 per predicate",
+) -> None:
+    """A bar chart of F1 per predicate (one bar per run), the random baseline as ticks."""
+    plt = _pyplot()
+    titles = list(summaries)
+    first = summaries[titles[0]]
+    names = predicate_names(first)
+    rnd = random_baseline(first)
+    x = np.arange(len(names))
+    width = 0.8 / len(titles)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.32 * len(names) + 2), 3.8), dpi=120)
+    for i, t in enumerate(titles):
+        ys = [_shown(summaries[t][n])["f1"] for n in names]
+        ys = [np.nan if y is None else y for y in ys]  # no bar where F1 is undefined
+        ax.bar(x - 0.4 + width * (i + 0.5), ys, width, label=t)
+    rnd_y = [rnd[n]["f1"] if first[n]["support"] else np.nan for n in names]
+    ax.scatter(x, rnd_y, marker="_", s=120, c="k", label="random", zorder=3)
+    ax.set_xticks(x, names, rotation=70, ha="right", fontsize=7)
+    ax.set_ylim(0, 1.02)
+    ax.set_ylabel("F1")
+    overall = ", ".join(
+        f"{t}: Overall {summaries[t]['Overall']['f1']:.2f}, Average {summaries[t]['Average']['f1']:.2f}"
+        for t in titles
+    )
+    ax.set_title(f"{title}\n{overall}", fontsize=9)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(os.fspath(path))
+    plt.close(fig)
+
+
+def read_metrics_log(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """The JSON-lines records of ``metrics.jsonl`` (:func:`gp_jax.train.fit`); bad lines skipped."""
+    rows = []
+    if not os.path.isfile(path):
+        return rows
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue  # a line cut short by an interruption
+    return rows
+
+
+def plot_curves(
+    records: Sequence[Mapping[str, Any]], path: str | os.PathLike, title: str = ""
+) -> None:
+    """Training curves from ``metrics.jsonl`` records: loss (left), F1 (right) per epoch.
+
+    Train-step losses (``kind == "train_step"``) are drawn thin against fractional epochs;
+    per-epoch records (``kind == "epoch"``) of every split are drawn with markers.
+    """
+    plt = _pyplot()
+    steps = [r for r in records if r.get("kind") == "train_step"]
+    epochs = [r for r in records if r.get("kind") == "epoch"]
+    fig, (ax_l, ax_f) = plt.subplots(1, 2, figsize=(9, 3.6), dpi=120)
+    if steps and epochs:
+        # fractional epoch of each step, from the steps per epoch seen in the epoch records
+        last_step = {r["epoch"]: r["step"] for r in epochs if r.get("split") == "train"}
+        per_epoch = max(last_step.values()) / max(last_step) if last_step else 1.0
+        ax_l.plot(
+            [r["step"] / per_epoch for r in steps],
+            [r["loss"] for r in steps],
+            lw=0.8,
+            alpha=0.5,
+            label="train (steps)",
+        )
+    splits = list(dict.fromkeys(r["split"] for r in epochs))
+    for split in splits:
+        rs = [r for r in epochs if r["split"] == split]
+        xs = [r["epoch"] for r in rs]
+        ax_l.plot(xs, [r["loss"] for r in rs], marker="o", label=split)
+        ax_f.plot(xs, [r["overall_f1"] for r in rs], marker="o", label=f"{split} Overall")
+        ax_f.plot(xs, [r["average_f1"] for r in rs], marker="s", ls="--", label=f"{split} Average")
+    ax_l.set_xlabel("epoch")
+    ax_l.set_ylabel("loss (per example)")
+    ax_f.set_xlabel("epoch")
+    ax_f.set_ylabel("F1")
+    ax_f.set_ylim(0, 1.02)
+    for ax in (ax_l, ax_f):
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.fspath(path))
+    plt.close(fig)
+
+
+Literal = tuple[str, float, bool | None]
+"""(text, predicted probability that the literal holds, satisfied?); None = no prediction."""
+
+
+def plot_keyframes(
+    path: str | os.PathLike,
+    images: np.ndarray,
+    boxes: np.ndarray,
+    present: np.ndarray,
+    objects: Sequence[str],
+    literals: Sequence[Sequence[Literal]],
+    title: str = "",
+    phase_titles: Sequence[str] = ("pre", "post"),
+) -> None:
+    """A Fig. 1-style figure: each keyframe with its boxes, above its literals' probabilities.
+
+    Args:
+      path: the PNG to write.
+      images: ``[2, H, W, 3]`` uint8 (pre, post) keyframes.
+      boxes: ``[2, O, 4]`` x1 y1 x2 y2 pixels of ``images``.
+      present: ``[2, O]`` bool; absent objects get no box.
+      objects: O object names.
+      literals: per keyframe, the literals to list, green when satisfied, red when not, grey
+        without a prediction (an argument without a box).
+      title: the figure's title (e.g. the action and the video id).
+    """
+    plt = _pyplot()
+    from matplotlib.patches import Rectangle
+
+    images = np.asarray(images)
+    n = len(images)
+    rows = max([len(lits) for lits in literals] + [1])
+    h, w = images.shape[1:3]
+    img_height = 3.2 * h / w
+    text_height = 0.16 * rows + 0.3
+    fig = plt.figure(figsize=(4.2 * n, img_height + text_height + 0.5), dpi=110)
+    grid = fig.add_gridspec(2, n, height_ratios=[img_height, text_height])
+    palette = plt.get_cmap("tab10")
+    for i in range(n):
+        ax = fig.add_subplot(grid[0, i])
+        ax.imshow(images[i])
+        for o, name in enumerate(objects):
+            if not present[i][o]:
+                continue
+            x1, y1, x2, y2 = (float(v) for v in boxes[i][o])
+            color = palette(o % 10)
+            ax.add_patch(Rectangle((x1, y1), x2 - x1, y2 - y1, fill=False, lw=1.5, ec=color))
+            ax.text(x1, y1, name, color="white", fontsize=7, va="bottom",
+                    bbox={"facecolor": color, "pad": 1, "lw": 0})  # fmt: skip
+        ax.set_title(phase_titles[i] if i < len(phase_titles) else f"frame {i}", fontsize=9)
+        ax.axis("off")
+        tax = fig.add_subplot(grid[1, i])
+        tax.axis("off")
+        for j, (text, prob, ok) in enumerate(literals[i]):
+            color = "0.5" if ok is None else ("tab:green" if ok else "tab:red")
+            value = "  -  " if ok is None or math.isnan(prob) else f"{prob:.2f}"
+            tax.text(0.0, 1.0 - (j + 0.5) / rows, f"{value}  {text}", color=color,
+                     fontsize=7, family="monospace", va="center", transform=tax.transAxes)  # fmt: skip
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.fspath(path))
+    plt.close(fig)
