@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -153,11 +154,14 @@ def roi_align(
     wy = _axis_weights(y1, bin_h, grid_h, s_h, out_h, height)  # [K, out_h, H]
     wx = _axis_weights(x1, bin_w, grid_w, s_w, out_w, width)  # [K, out_w, W]
     feats = features.astype(dtype)
+    # Full float32 products (no TF32/bf16 passes on accelerators): RoIAlign is a small share of
+    # the model's work, and its values should not depend on the device.
+    hi = jax.lax.Precision.HIGHEST
     # Contract the longer spatial axis first (fewer multiply-adds in the second product).
     if width >= height:
-        tmp = jnp.einsum("kjx,yxc->kjyc", wx, feats)  # [K, out_w, H, Cf]
-        out = jnp.einsum("kiy,kjyc->kijc", wy, tmp)
+        tmp = jnp.einsum("kjx,yxc->kjyc", wx, feats, precision=hi)  # [K, out_w, H, Cf]
+        out = jnp.einsum("kiy,kjyc->kijc", wy, tmp, precision=hi)
     else:
-        tmp = jnp.einsum("kiy,yxc->kixc", wy, feats)  # [K, out_h, W, Cf]
-        out = jnp.einsum("kjx,kixc->kijc", wx, tmp)
+        tmp = jnp.einsum("kiy,yxc->kixc", wy, feats, precision=hi)  # [K, out_h, W, Cf]
+        out = jnp.einsum("kjx,kixc->kijc", wx, tmp, precision=hi)
     return out.astype(features.dtype)
