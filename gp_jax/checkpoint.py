@@ -59,7 +59,6 @@ class Checkpointer:
             create=create,
             # Synchronous: fit donates the state buffers to the next step right after saving.
             enable_async_checkpointing=False,
-            read_only=not create,
         )
         self._manager = ocp.CheckpointManager(
             self.directory, options=options, item_names=("state", "metadata")

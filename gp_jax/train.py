@@ -45,7 +45,8 @@ Step metrics are device values: ``loss`` (mean over real examples), ``loss_sum``
 "overall_accuracy", "average_f1", "metrics": gp_jax.metrics.summarize(...)}`` per split
 and epoch, "train" being the running counts of the epoch's steps) and ``tensorboard/``
 (tensorboardX events of the same scalars). On resume, log records past the restored
-step are dropped, so the log reads as one run.
+step are dropped, so the log reads as one run; a fresh run (no checkpoint yet) starts a
+new ``metrics.jsonl``.
 
 Compiled code is shared: steps are module-level ``jax.jit`` functions whose static part
 is a hashable :class:`StepSpec`, so equal configs (e.g. an interrupted and a resumed
