@@ -138,6 +138,16 @@ def test_load_torchvision_reads_safetensors_and_npz(tmp_path):
         )
 
 
+def test_a_file_exported_for_another_arch_is_refused(tmp_path):
+    cfg = model.model_config("tiny")  # resnet18 backbone
+    path = tmp_path / "r50.safetensors"
+    save_file({"conv1.weight": np.zeros((4, 3, 7, 7), np.float32)}, str(path), {"arch": "resnet50"})
+    with pytest.raises(
+        weights.WeightsError, match="exported for resnet50, but the model's backbone is resnet18"
+    ):
+        weights.load_torchvision(path, {"params": {}}, cfg)
+
+
 def test_importer_errors_name_key_and_shapes(tiny_resnet):
     _, variables, _ = tiny_resnet
     shapes = torchvision_resnet_shapes("resnet18", width=4)

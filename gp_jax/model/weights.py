@@ -193,8 +193,24 @@ def load_torchvision(
     """
     arch = None if cfg is None else cfg.backbone.arch
     state = load_state_dict(path)
+    exported = _file_arch(path)
+    if arch is not None and exported is not None and exported != arch:
+        raise WeightsError(
+            f"{os.fspath(path)}: exported for {exported}, but the model's backbone is {arch} "
+            "(set the model config's backbone.arch or export the matching weights)"
+        )
     source = os.fspath(path) + (f" (model backbone {arch})" if arch else "")
     return torchvision_to_flax(state, variables, (BACKBONE,), source)
+
+
+def _file_arch(path: str | os.PathLike) -> str | None:
+    """The ``arch`` that :func:`export_torchvision` records in a safetensors header, if any."""
+    if os.fspath(path).lower().endswith(".safetensors"):
+        from safetensors import safe_open
+
+        with safe_open(os.fspath(path), "np") as f:
+            return (f.metadata() or {}).get("arch")
+    return None
 
 
 def missing_weights_warning(cfg: Any = None) -> str:
