@@ -136,6 +136,13 @@ def test_eval_step_equals_the_model_applied_per_image(setup):
     # Only labelled entries of valid combinations are counted.
     labelled = batch["labels"].any(axis=2) & entry_mask
     assert sum(int(np.sum(got["counts"][k])) for k in want) == int(labelled.sum())
+    # Class-balanced weights enter the step's loss per (sign, predicate).
+    weights = np.array([[0.5, 2.0, 1.5], [3.0, 0.25, 1.0]], np.float32)
+    weighted = train.make_steps(config, layout, STEPS_PER_EPOCH, weights).eval_step(state, batch)
+    want_loss = loss.dnf_cross_entropy(
+        props, batch["labels"], weights, layout.prop_predicate, entry_mask=entry_mask
+    )
+    assert float(weighted["loss"]) == pytest.approx(float(want_loss), rel=1e-5, abs=1e-6)
 
 
 def test_padded_examples_do_not_change_eval_results(setup):
