@@ -1,13 +1,16 @@
 """Loop speed: time per perceive + plan step of the Gridworld closed loop on this machine.
 
-    python -m benchmarks.closed_loop [--checkpoint DIR] [--random-model cpu] [--episodes 20]
+    python -m benchmarks.closed_loop [--checkpoint DIR] [--random-model gridworld] [--episodes 20]
 
 Runs closed-loop episodes (p = 0.2 failures, q = 0.05 disturbances, problem goal) with
 the perfect perceiver and, when given, the classifier of a checkpoint
-(``--checkpoint``) or a random-weight model of a preset (``--random-model``: same
-compute as a trained model of that preset, for timing only). Prints the median
+(``--checkpoint``) or a random-weight model (``--random-model gridworld``: the
+model ``experiments.gridworld`` trains, or a preset ``tiny``/``cpu``/``paper``: the
+same compute as a trained model, for timing only). Prints the median
 perceive, plan and total time per step, the loop rate in Hz (target >= 10 Hz for the
-Gridworld model) and the ratio to the perfect perceiver. The first perception
+Gridworld model) and the ratio to the perfect perceiver; each classifier twice: with
+the network run on only the argument combinations read from the image (what the loop
+uses) and on all the combinations of its layout (33 for Gridworld). The first perception
 (jit compile) is a warm-up and not timed.
 """
 
@@ -32,15 +35,31 @@ from gp_jax.pddl.planner import Planner
 
 
 def random_predictor(pddl, preset: str, seed: int = 0):
-    """A `Predictor` of model preset ``preset`` with random weights (eval_shape, no init run)."""
+    """A `Predictor` with random weights (eval_shape, no init run) of a model preset
+    (``tiny``, ``cpu``, ``paper``) or ``gridworld``, the model of ``experiments.gridworld``."""
     import jax
 
     from gp_jax import configs, train
     from gp_jax.infer import Predictor
     from gp_jax.pddl.combos import Combinations
 
-    layout = train.Layout.from_combinations(Combinations.from_pddl(pddl), pddl)
-    config = configs.get_config(preset)
+    # Only the combinations some proposition uses (33 of 585), like experiments.gridworld.
+    cb = Combinations.from_pddl(pddl)
+    used, position = np.unique(cb.prop_combination, return_inverse=True)
+    layout = train.Layout(
+        propositions=pddl.propositions,
+        predicates=pddl.predicates,
+        objects=pddl.objects,
+        table=cb.table[used],
+        prop_predicate=cb.prop_predicate,
+        prop_combination=position.astype(np.int32),
+    )
+    if preset == "gridworld":  # the model experiments.gridworld trains
+        from gp_jax.envs.gridworld import experiment
+
+        config = experiment.get_config()
+    else:
+        config = configs.get_config(preset)
     net = train.build_net(config, layout)
     o = len(layout.objects)
     abstract = jax.eval_shape(
@@ -59,7 +78,12 @@ def random_predictor(pddl, preset: str, seed: int = 0):
         name = jax.tree_util.keystr(path)
         if "var" in name or "scale" in name:
             return np.ones(leaf.shape, leaf.dtype)
-        return (0.05 * rng.standard_normal(leaf.shape)).astype(leaf.dtype)
+        if "bias" in name or "mean" in name or leaf.ndim < 2:
+            return np.zeros(leaf.shape, leaf.dtype)
+        # He-scaled kernels keep activations at unit scale: tiny random weights make
+        # subnormal floats, which run many times slower on CPUs and skew the timing.
+        fan_in = int(np.prod(leaf.shape[:-1]))
+        return (np.sqrt(2.0 / fan_in) * rng.standard_normal(leaf.shape)).astype(leaf.dtype)
 
     return Predictor(net, jax.tree_util.tree_map_with_path(fill, abstract), layout)
 
@@ -86,45 +110,59 @@ def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.closed_loop")
     parser.add_argument("--checkpoint", default=None, help="a Gridworld checkpoint folder")
     parser.add_argument(
-        "--random-model", default=None, help="time a random-weight model of this preset (cpu, tiny)"
+        "--random-model",
+        default=None,
+        help="time a random-weight model: gridworld (experiments.gridworld's), tiny, cpu, paper",
     )
     parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--image-size", type=int, default=128)
+    parser.add_argument(
+        "--image-size",
+        type=int,
+        default=None,
+        help="rendered image side; default the checkpoint's, 64 (experiments.gridworld) else",
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
     pddl = load_pddl()
     planner = Planner(pddl)
-    world = GridworldWorld(pddl, args.image_size)
+    world = GridworldWorld(pddl, args.image_size or 64)
     executor = Executor(planner, LoopConfig(fail=0.2, disturb=0.05, max_steps=30), world)
     specs, _ = sample_episodes(planner, world.sample_state, args.episodes, args.seed)
     rows = [("perfect", time_perceiver(executor, specs, TruePerceiver(pddl), args.seed))]
+    models = []  # (name, predictor, world)
     if args.checkpoint:
         from gp_jax.closed_loop.experiment import load_predictor_perceiver
 
         perceiver, pworld = load_predictor_perceiver(args.checkpoint, pddl, args.image_size)
-        pexec = Executor(planner, executor.config, pworld)
-        rows.append((f"checkpoint {args.checkpoint}", time_perceiver(pexec, specs, perceiver, 0)))
+        models.append((f"checkpoint ({pworld.image_size} px)", perceiver.predictor, pworld))
     if args.random_model:
         predictor = random_predictor(pddl, args.random_model, args.seed)
-        perceiver = PredictorPerceiver(predictor, pddl, world.render, static=world.fixed)
-        rows.append(
-            (f"random {args.random_model} model", time_perceiver(executor, specs, perceiver, 0))
-        )
+        models.append((f"random {args.random_model} ({world.image_size} px)", predictor, world))
+    for name, predictor, pworld in models:
+        pexec = Executor(planner, executor.config, pworld)
+        for reduced in (True, False):
+            perceiver = PredictorPerceiver(
+                predictor, pddl, pworld.render, static=pworld.fixed, reduced=reduced
+            )
+            label = f"{name}{'' if reduced else ', all layout combinations'}"
+            rows.append((label, time_perceiver(pexec, specs, perceiver, 0)))
     base = rows[0][1]["total_ms"]
-    print(f"Gridworld closed loop, {args.episodes} episodes, images {args.image_size} px")
+    print(f"Gridworld closed loop, {args.episodes} episodes (p = 0.2, q = 0.05)")
+    if args.checkpoint:
+        print(f"checkpoint: {args.checkpoint}")
     print(
-        f"{'perceiver':<34} {'steps':>5} {'perceive ms':>11} {'plan ms':>8} {'step ms':>8} "
+        f"{'perceiver':<50} {'steps':>5} {'perceive ms':>11} {'plan ms':>8} {'step ms':>8} "
         f"{'p90 ms':>7} {'Hz':>8} {'x perfect':>9} {'success':>7}"
     )
     for name, r in rows:
         print(
-            f"{name:<34} {r['steps']:>5} {r['perceive_ms']:>11.3f} {r['plan_ms']:>8.3f} "
+            f"{name:<50} {r['steps']:>5} {r['perceive_ms']:>11.3f} {r['plan_ms']:>8.3f} "
             f"{r['total_ms']:>8.3f} {r['p90_ms']:>7.2f} {r['hz']:>8.1f} "
             f"{r['total_ms'] / base:>9.1f} {r['success']:>7.0%}"
         )
     if len(rows) > 1:
-        worst = min(r["hz"] for _, r in rows[1:])
+        worst = min(r["hz"] for name, r in rows[1:] if "all layout" not in name)
         print(f"target >= 10 Hz for the Gridworld model: {'met' if worst >= 10 else 'NOT met'}")
 
 
