@@ -112,6 +112,22 @@ def test_imported_conv1_output_equals_numpy_convolution(tiny_resnet):
             want[i, j] = np.einsum("hwc,ochw->o", patch, w)
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
 
+    # The rest of the stem as torch computes it in eval mode: bn1 on running statistics, ReLU,
+    # MaxPool2d(3, stride=2, padding=1) (padding never wins the max).
+    bn = (want - state["bn1.running_mean"]) / np.sqrt(state["bn1.running_var"] + 1e-5)
+    act = np.maximum(bn * state["bn1.weight"] + state["bn1.bias"], 0.0)
+    padded = np.pad(act, ((1, 1), (1, 1), (0, 0)), constant_values=-np.inf)
+    pooled = np.stack(
+        [
+            np.stack(
+                [padded[2 * i : 2 * i + 3, 2 * j : 2 * j + 3].max(axis=(0, 1)) for j in range(6)]
+            )
+            for i in range(5)
+        ]
+    )
+    stem = np.asarray(net.apply(loaded, x)["stem"])[0]
+    np.testing.assert_allclose(stem, pooled, rtol=1e-4, atol=1e-4)
+
 
 def test_load_torchvision_reads_safetensors_and_npz(tmp_path):
     cfg = model.model_config("tiny")
