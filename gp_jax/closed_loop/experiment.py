@@ -3,8 +3,9 @@
 `run_experiment(config, workdir)` samples the episode starts, runs every episode in
 closed and open loop with each perceiver (the checkpoint's `PredictorPerceiver` when
 a checkpoint is given, and always the perfect `TruePerceiver` as the upper bound),
-and writes ``report.md``, ``episode.png`` and ``episodes.jsonl`` (one line of figures
-per episode) into ``workdir``. ``python -m experiments.closed_loop`` is its shell.
+and writes ``report.md``, ``episode.png`` and ``episodes.jsonl`` (one line per episode:
+its figures, actions tried and failed, and per perception the wrongly predicted
+propositions) into ``workdir``. ``python -m experiments.closed_loop`` is its shell.
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ import numpy as np
 
 from gp_jax.closed_loop.executor import (
     MODES,
+    Episode,
     Executor,
     LoopConfig,
+    StepRecord,
     run_episodes,
     sample_episodes,
     summarize,
@@ -211,7 +214,7 @@ def run_experiment(
     with open(episodes_path, "w", encoding="utf-8") as f:
         for eps in results.values():
             for ep in eps:
-                f.write(json.dumps(_episode_json(ep)) + "\n")
+                f.write(json.dumps(_episode_json(ep, pddl, config.threshold)) + "\n")
     return {
         "report": report_path,
         "figure": figure,
@@ -230,7 +233,14 @@ def _initial(pddl: Pddl):
     return sample
 
 
-def _episode_json(ep) -> dict[str, Any]:
+def _episode_json(ep: Episode, pddl: Pddl, threshold: float) -> dict[str, Any]:
+    def wrong(r: StepRecord) -> dict[str, list[str]]:
+        believed = np.nan_to_num(r.probs, nan=0.0) >= threshold
+        return {
+            "false_positives": [pddl.propositions[i] for i in np.flatnonzero(believed & ~r.state)],
+            "false_negatives": [pddl.propositions[i] for i in np.flatnonzero(~believed & r.state)],
+        }
+
     return {
         "index": ep.index,
         "mode": ep.mode,
@@ -245,6 +255,7 @@ def _episode_json(ep) -> dict[str, Any]:
         "inapplicable": ep.inapplicable,
         "disturbances": ep.disturbances,
         "perception_errors": ep.perception_errors,
+        "wrong_propositions": [wrong(r) for r in ep.records if r.probs is not None],
         "actions": [r.action for r in ep.records if r.action is not None],
         "failed_actions": [r.action for r in ep.records if r.failed],
     }
