@@ -12,7 +12,10 @@ the dataset or the PDDL files:
   ``prop_predicate`` ``[N]``, ``prop_combination`` ``[N]`` (a ``train.Layout``);
 * ``domain_hash`` (given by the caller), ``backbone_weights`` (path or null) and
   ``backbone_weights_loaded`` (false = the backbone was random, a warned-about run),
-  ``loss_weights``, ``steps_per_epoch``, ``epoch``, ``format``.
+  ``loss_weights``, ``steps_per_epoch``, ``epoch``, ``format``;
+* whatever the caller adds through ``fit(metadata=...)``; :class:`gp_jax.infer.Predictor`
+  reads ``input`` = ``{"height", "width", "target_height"}`` (the pipeline's frame size)
+  to resize and pad images as in training.
 
 Restoring a TrainState needs an abstract target (``jax.ShapeDtypeStruct`` leaves of the
 same pytree): without one, orbax returns optax's NamedTuple states as plain lists.

@@ -10,6 +10,10 @@ probs = pred.predict(image, {"hand": [10, 20, 80, 120], "a": [50, 40, 200, 180]}
 # {"in(a, hand)": 0.93, "visible(a)": 0.99, ...}
 ```
 
+If the checkpoint metadata holds ``"input": {"height", "width", "target_height"}`` (the
+training pipeline's ``PipelineConfig`` sizes, passed to ``fit(metadata=...)``), images are
+resized and padded like the training frames before the network sees them.
+
 Propositions about an object that has no box (left out of ``boxes``) are **left out** of
 ``predict``'s dict; :meth:`Predictor.predict_batch` returns ``NaN`` for them. Images of
 one shape are compiled once; each new image size compiles again.
@@ -76,6 +80,14 @@ class Predictor:
         self.variables = dict(variables)
         self.layout = layout
         self.metadata = dict(metadata or {})
+        size = self.metadata.get("input")
+        if size is not None and not (
+            isinstance(size, Mapping) and {"height", "width"} <= set(size)
+        ):
+            raise ValueError(
+                f"metadata 'input': expected {{'height', 'width', 'target_height'?}}, got {size}"
+            )
+        self.input_size: Mapping[str, Any] | None = size
         self._static = (
             net,
             tuple(tuple(int(v) for v in row) for row in layout.table),
@@ -150,6 +162,10 @@ class Predictor:
     ) -> np.ndarray:
         """Probabilities of every proposition for many images at once.
 
+        With ``metadata["input"]`` (``{"height", "width", "target_height"}`` of the training
+        pipeline), images are first resized and padded as in training (boxes scaled alike),
+        so any camera size works and compiles once.
+
         Args:
           images: ``[B, H, W, 3]`` uint8 RGB.
           boxes: B dicts ``{object: [x1, y1, x2, y2]}``, or ``[B, O, 4]`` float pixels in
@@ -179,7 +195,20 @@ class Predictor:
             pairs = [self._boxes_array(b) for b in boxes]
             box_arr = np.stack([p[0] for p in pairs])
             pres = np.stack([p[1] for p in pairs])
+        if self.input_size is not None:
+            images, box_arr = self._resize_and_pad(images, box_arr)
         return np.asarray(_forward(self.variables, images, box_arr, pres, static=self._static))
+
+    def _resize_and_pad(self, images: np.ndarray, boxes: np.ndarray):
+        """The training pipeline's resize + pad of every image (``metadata["input"]``)."""
+        from gp_jax.data.images import resize_and_pad
+
+        size = self.input_size
+        out = [
+            resize_and_pad(im, bx, size["height"], size["width"], size.get("target_height"))
+            for im, bx in zip(images, boxes, strict=True)
+        ]
+        return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
 
     def predict(self, image: np.ndarray, boxes: Mapping[str, Sequence[float]]) -> dict[str, float]:
         """``{proposition: probability}`` for one uint8 ``[H, W, 3]`` image.

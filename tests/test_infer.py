@@ -122,3 +122,29 @@ def test_cli_errors_name_the_bad_input(trained, tmp_path, capsys):
     for argv, message in cases:
         assert infer.main(argv) == 2
         assert message in capsys.readouterr().err
+
+
+def test_input_size_in_metadata_resizes_like_the_training_pipeline(trained):
+    from gp_jax.data.images import resize_and_pad
+
+    workdir, _, image = trained
+    plain = infer.Predictor.restore(workdir)
+    sized = infer.Predictor(
+        plain.net,
+        plain.variables,
+        plain.layout,
+        {**plain.metadata, "input": {"height": H, "width": W, "target_height": H}},
+    )
+    big = np.repeat(np.repeat(image, 2, axis=0), 2, axis=1)  # [2H, 2W, 3]
+    big_boxes = {k: [2 * v for v in box] for k, box in BOXES.items()}
+    got = sized.predict(big, big_boxes)
+    names = list(big_boxes)
+    small, small_boxes = resize_and_pad(
+        big, np.array([big_boxes[k] for k in names], np.float32), H, W, H
+    )
+    want = plain.predict(small, dict(zip(names, small_boxes.tolist(), strict=True)))
+    assert got.keys() == want.keys()
+    for k in got:
+        assert got[k] == pytest.approx(want[k], abs=1e-6)
+    with pytest.raises(ValueError, match="metadata 'input'"):
+        infer.Predictor(plain.net, plain.variables, plain.layout, {"input": {"height": 3}})
