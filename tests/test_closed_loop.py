@@ -133,6 +133,14 @@ def test_open_loop_without_faults_executes_the_shortest_plan(pddl, planner, spec
         assert ep.success and ep.steps == spec.optimal and ep.failed == 0
 
 
+def test_without_faults_the_closed_loop_follows_its_first_plan(pddl, planner, specs):
+    results = run_episodes(
+        Executor(planner, LoopConfig()), specs[0], [TruePerceiver(pddl)], 0, modes=("closed",)
+    )
+    for ep, spec in zip(results[("closed", "perfect")], specs[0], strict=True):
+        assert ep.success and ep.replans == 0 and ep.steps == spec.optimal
+
+
 def test_a_failing_action_leaves_the_state_unchanged(pddl, planner, specs):
     executor = Executor(planner, LoopConfig(fail=1.0, max_steps=5))
     spec = specs[0][0]
@@ -218,6 +226,14 @@ def test_bad_loop_settings_are_rejected(planner):
         Executor(planner, LoopConfig(disturb=0.1))
     with pytest.raises(ValueError, match="unknown mode"):
         Executor(planner, LoopConfig()).run(None, None, "sideways", 0)  # type: ignore[arg-type]
+
+
+def test_a_bad_goal_gives_a_clear_error(tmp_path, capsys):
+    from experiments.closed_loop import main
+
+    assert main(["--goal", "(in trophy nowhere)", "--workdir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--goal '(in trophy nowhere)'" in err and "undeclared object 'nowhere'" in err
 
 
 def test_experiment_writes_the_report_and_a_valid_png(tmp_path):

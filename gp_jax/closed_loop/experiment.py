@@ -35,7 +35,7 @@ from gp_jax.closed_loop.perceive import (
     TruePerceiver,
 )
 from gp_jax.closed_loop.report import choose_episode, episode_strip, format_report
-from gp_jax.pddl import Pddl
+from gp_jax.pddl import Pddl, PddlError
 from gp_jax.pddl.planner import Planner
 
 DEFAULT_IMAGE_SIZE = 128  # the Gridworld records' (gp_jax.envs.gridworld.dataset.IMAGE_SIZE)
@@ -73,7 +73,7 @@ class ExperimentConfig:
 
 
 class ExperimentError(ValueError):
-    """A checkpoint that is missing or not a Gridworld classifier."""
+    """A checkpoint that is missing or not a Gridworld classifier, or a bad goal."""
 
 
 def load_predictor_perceiver(
@@ -153,6 +153,11 @@ def run_experiment(
         time_limit=config.time_limit,
     )
     executor = Executor(planner, loop, disturber=world)
+    for goal in config.goals:
+        try:
+            planner.goal_terms(goal)
+        except PddlError as e:
+            raise ExperimentError(f"--goal {goal!r}: {e}") from None
     if config.start not in ("random", "init"):
         raise ValueError(f"start: expected 'random' or 'init', got {config.start!r}")
     sample_state = world.sample_state if config.start == "random" else _initial(pddl)
