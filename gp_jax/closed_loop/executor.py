@@ -27,7 +27,7 @@ from typing import Protocol
 import numpy as np
 
 from gp_jax.closed_loop.perceive import Perceiver
-from gp_jax.pddl.planner import Planner, plan_from_prediction
+from gp_jax.pddl.planner import Planner, plan_from_prediction, state_to_bits
 
 MODES = ("closed", "open")
 
@@ -188,13 +188,13 @@ class Executor:
         self.pddl = planner.pddl
         self.config = config
         self.disturber = disturber
-        self._goal_terms: dict[str, tuple] = {}
+        self._goal_terms: dict[str, tuple[tuple[int, int], ...]] = {}
 
     def goal_holds(self, state: np.ndarray, goal: str) -> bool:
+        """Whether a goal formula holds in a complete state bool [N] (DNF compiled once)."""
         if goal not in self._goal_terms:
             self._goal_terms[goal] = self.planner.goal_terms(goal)
-        idx = np.flatnonzero(state)
-        bits = sum(1 << int(i) for i in idx)
+        bits = state_to_bits(state)
         return any(bits & p == p and not bits & n for p, n in self._goal_terms[goal])
 
     def _perceive_and_plan(self, perceiver: Perceiver, state: np.ndarray, goal: str):
