@@ -44,16 +44,8 @@ def test_domain_has_the_papers_objects_predicates_and_actions(pddl):
         "agent", "hand", "trophy", "chest", "chest_key", "door", "door_key", "room_a", "room_b"
     }  # fmt: skip
     assert set(pddl.predicates) == {"reachable", "closed", "locked", "in", "connects", "matches"}
-    assert set(pddl.actions) == {
-        "enter",
-        "goto",
-        "pick",
-        "place",
-        "open",
-        "close",
-        "unlock",
-        "lock",
-    }
+    paper = {"enter", "goto", "pick", "place", "open", "close", "unlock", "lock"}
+    assert set(pddl.actions) == paper | {"unlock-fail", "lock-fail"}
 
 
 def test_consistent_states_satisfy_the_axioms_and_the_layout(pddl, sampler):

@@ -144,6 +144,26 @@
       (matches ?k ?l))
     :effect (locked ?l))
 
+  ; Try a key that does not fit the lock (as in the paper's domain): nothing
+  ; changes, but the attempt shows which key does not match which lock.
+  (:action unlock-fail
+    :parameters (?l - lockable ?k - movable)
+    :precondition (and
+      (reachable ?l)
+      (locked ?l)
+      (in ?k hand)
+      (not (matches ?k ?l)))
+    :effect (and))
+  (:action lock-fail
+    :parameters (?l - lockable ?k - movable)
+    :precondition (and
+      (reachable ?l)
+      (closed ?l)
+      (not (locked ?l))
+      (in ?k hand)
+      (not (matches ?k ?l)))
+    :effect (and))
+
   ; --- State constraints -----------------------------------------------------
 
   ; The hand holds at most one thing.

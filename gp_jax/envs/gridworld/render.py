@@ -8,12 +8,13 @@ Layout (in a 16 x 16 grid of cells, one cell = ``size / 16`` pixels):
 
 * ``room_a`` is the left half, ``room_b`` the right half; a wall between them
   holds the door. Room boxes are the room floors.
-* The door: closed = solid brown leaf in the wall; open = the gap shows the
-  floor and the leaf lies along the wall; locked = a padlock in the door's lock
-  colour.
-* The chest stands in its room: closed = dark lid band across the top, open =
-  no lid band and a light inside; locked = a padlock in the chest's lock colour
-  on the lid. Its contents are always drawn inside it (in one slot per thing).
+* The door: its jambs are drawn in its lock colour; closed = solid brown leaf
+  in the wall, open = the gap shows the floor; locked = a silver bar across it
+  with a lock in its lock colour.
+* The chest stands in its room, trimmed in its lock colour: closed = wooden
+  with a dark lid band, open = a light inside; locked = a silver strap down its
+  middle with a lock in its lock colour. Its contents are always drawn inside
+  it (one slot per thing).
 * Things on a floor have one slot per thing and room; a held thing is drawn at
   the agent's hand (the ``hand`` box sits at the agent's right side).
 * The agent stands at the one floor thing, chest or door that is reachable and
@@ -52,6 +53,7 @@ HAND = (20, 90, 30)
 GOLD = (230, 180, 20)
 LOCK_COLOUR = {"door": (210, 40, 40), "chest": (40, 90, 220)}
 NO_LOCK = (150, 150, 150)  # a key that matches nothing
+LOCK_BAR = (225, 225, 232)
 
 Box = tuple[float, float, float, float]  # x1, y1, x2, y2 in cells
 
@@ -190,16 +192,12 @@ def _px(box: Box, s: float) -> tuple[float, float, float, float]:
     return (box[0] * s, box[1] * s, box[2] * s, box[3] * s)
 
 
-def _padlock(d: ImageDraw.ImageDraw, cx: float, cy: float, s: float, colour) -> None:
-    r = 0.45 * s
-    d.arc(
-        (cx - r * 0.8, cy - 1.6 * r, cx + r * 0.8, cy),
-        180,
-        360,
-        fill=(20, 20, 20),
-        width=max(1, int(s / 5)),
-    )
-    d.rectangle((cx - r, cy - 0.6 * r, cx + r, cy + r), fill=colour, outline=(20, 20, 20))
+def _lock_bar(d: ImageDraw.ImageDraw, box, colour) -> None:
+    """A silver bar with a lock in the lock's colour at its middle: "locked"."""
+    x1, y1, x2, y2 = box
+    d.rectangle(box, fill=LOCK_BAR, outline=(60, 60, 60))
+    cx, cy, r = (x1 + x2) / 2, (y1 + y2) / 2, min(x2 - x1, y2 - y1) / 2
+    d.rectangle((cx - r * 0.7, cy - r * 0.7, cx + r * 0.7, cy + r * 0.7), fill=colour)
 
 
 def _key(d: ImageDraw.ImageDraw, box, colour) -> None:
@@ -231,26 +229,32 @@ def draw(scene: Scene, size: int) -> np.ndarray:
     for r in ROOMS:
         d.rectangle(_px(scene.boxes[r], s), fill=FLOOR[r])
 
-    # Door: the gap in the wall.
+    # Door: the gap in the wall, its jambs in the door's lock colour.
     dx1, dy1, dx2, dy2 = _px(scene.boxes["door"], s)
+    lock = LOCK_COLOUR["door"]
     if scene.closed["door"]:
         d.rectangle((dx1, dy1, dx2, dy2), fill=WOOD, outline=WOOD_DARK)
     else:
         d.rectangle((dx1, dy1, dx2, dy2), fill=FLOOR["room_a"])
         d.rectangle(((dx1 + dx2) / 2, dy1, dx2, dy2), fill=FLOOR["room_b"])
-        d.rectangle((dx1, dy1 - 0.15 * s, dx2, dy1 + 0.15 * s), fill=WOOD)  # leaf along the wall
+    d.rectangle((dx1, dy1, dx2, dy1 + 0.5 * s), fill=lock)
+    d.rectangle((dx1, dy2 - 0.5 * s, dx2, dy2), fill=lock)
     if scene.locked["door"]:
-        _padlock(d, (dx1 + dx2) / 2, (dy1 + dy2) / 2, s, LOCK_COLOUR["door"])
+        cy = (dy1 + dy2) / 2
+        _lock_bar(d, (dx1 - 0.4 * s, cy - 0.5 * s, dx2 + 0.4 * s, cy + 0.5 * s), lock)
 
-    # Chest.
+    # Chest, trimmed in its lock colour.
     cx1, cy1, cx2, cy2 = _px(scene.boxes["chest"], s)
+    lock = LOCK_COLOUR["chest"]
+    trim = max(1, round(s / 3))
     if scene.closed["chest"]:
-        d.rectangle((cx1, cy1, cx2, cy2), fill=WOOD, outline=WOOD_DARK, width=max(1, int(s / 3)))
-        d.rectangle((cx1, cy1, cx2, cy1 + 1.2 * s), fill=WOOD_DARK)
+        d.rectangle((cx1, cy1, cx2, cy2), fill=WOOD, outline=lock, width=trim)
+        d.rectangle((cx1 + trim, cy1 + trim, cx2 - trim, cy1 + 1.2 * s), fill=WOOD_DARK)
     else:
-        d.rectangle((cx1, cy1, cx2, cy2), fill=CHEST_INSIDE, outline=WOOD, width=max(1, int(s / 4)))
+        d.rectangle((cx1, cy1, cx2, cy2), fill=CHEST_INSIDE, outline=lock, width=trim)
     if scene.locked["chest"]:
-        _padlock(d, (cx1 + cx2) / 2, cy1 + 0.75 * s, s, LOCK_COLOUR["chest"])
+        cx = (cx1 + cx2) / 2
+        _lock_bar(d, (cx - 0.5 * s, cy1, cx + 0.5 * s, cy2), lock)
 
     # Agent and hand.
     ax1, ay1, ax2, ay2 = _px(scene.boxes["agent"], s)
