@@ -114,7 +114,10 @@ def test_labels_say_something_about_every_action(pddl, sampler):
     for call in sampler.feasible_calls:
         lab = pddl.partial_states(call)
         assert lab[0].any() and lab[1].any(), call
-        assert (lab[0] != lab[1]).any(), f"{call}: pre and post labels are the same"
+        if "-fail" not in call:  # a failed attempt changes nothing
+            assert (lab[0] != lab[1]).any(), f"{call}: pre and post labels are the same"
+        else:
+            np.testing.assert_array_equal(lab[0], lab[1])
 
 
 def test_infeasible_calls_are_rejected_and_counted(pddl):
