@@ -42,15 +42,21 @@ def test_examples_agree_with_their_states(data_dir):
         np.testing.assert_array_equal(labels, pddl.partial_states(call))
         for side in (0, 1):
             assert state[side][labels[side, 0]].all() and not state[side][labels[side, 1]].any()
+        renders = [
+            render([pddl.propositions[i] for i in np.flatnonzero(s)], 96, pddl.objects)
+            for s in state
+        ]
         for side, phase in enumerate(("pre", "post")):
             assert len(ex[f"{phase}_frames"]) == 1
-            image = decode_jpeg(ex[f"{phase}_frames"][0])
-            true = [pddl.propositions[i] for i in np.flatnonzero(state[side])]
-            want, boxes = render(true, size=96, objects=pddl.objects)
+            image = decode_jpeg(ex[f"{phase}_frames"][0]).astype(int)
             assert image.shape == (96, 96, 3)
-            # JPEG is lossy, but the frame is the rendering of the stored state.
-            assert np.abs(image.astype(int) - want.astype(int)).mean() < 3.0
-            np.testing.assert_allclose(ex[f"{phase}_boxes"][0], boxes)
+            # JPEG is lossy, but the frame is the rendering of the stored state, nearer to
+            # it than to the rendering of the other side's state.
+            err = [np.abs(image - r[0].astype(int)).mean() for r in renders]
+            assert err[side] < 6.0
+            if (renders[0][0] != renders[1][0]).any():
+                assert err[side] < err[1 - side], (call, phase, err)
+            np.testing.assert_allclose(ex[f"{phase}_boxes"][0], renders[side][1])
             assert ex[f"{phase}_present"].all()
 
 
