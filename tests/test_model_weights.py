@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.util
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -209,6 +211,17 @@ def test_without_torch_pth_and_export_explain_what_to_do(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "needs torch and torchvision" in err and "pip install torch torchvision" in err
     assert not out.exists()
+    # The documented command itself: exit status 2, the message, no traceback or warning.
+    proc = subprocess.run(
+        [sys.executable, "-m", "gp_jax.model.weights", "export", "--arch", "resnet18"]
+        + ["--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("error: exporting torchvision weights needs torch"), proc.stderr
+    assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr
 
 
 def test_missing_weights_warning_is_loud_and_says_how_to_fix():

@@ -9,7 +9,9 @@ logits, valid = net.apply(variables, images, boxes, present, combos)   # [B, C, 
 ```
 """
 
-from gp_jax.model import weights
+import importlib
+from typing import Any
+
 from gp_jax.model.predicate_net import (
     IMAGENET_MEAN,
     IMAGENET_STD,
@@ -43,3 +45,10 @@ __all__ = [
     "trainable_mask",
     "weights",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    # `weights` is imported on first use, so that `python -m gp_jax.model.weights` runs it once.
+    if name == "weights":
+        return importlib.import_module("gp_jax.model.weights")
+    raise AttributeError(f"module 'gp_jax.model' has no attribute {name!r}")
