@@ -252,4 +252,4 @@ def test_experiment_writes_the_report_and_a_valid_png(tmp_path):
     again = run_experiment(dataclasses.replace(config), tmp_path / "again")
     for key, summary in out["summaries"].items():
         untimed = {k: v for k, v in summary.items() if not k.startswith("seconds")}
-        assert untimed == {k: again["summaries"][key][k] for k in untimed}
+        np.testing.assert_equal(untimed, {k: again["summaries"][key][k] for k in untimed})

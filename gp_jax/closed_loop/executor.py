@@ -434,11 +434,25 @@ def run_episodes(
 
 
 def summarize(episodes: Sequence[Episode]) -> Mapping[str, float]:
-    """Means over episodes (steps etc.) and over perceiving steps (errors, seconds)."""
+    """Means over episodes (steps etc.) and over perceiving steps (errors, seconds).
+
+    uncertain_actions: share of the actions planned right after a perception whose
+    precondition had a literal predicted inside the uncertain band;
+    inapplicable_if_uncertain / _if_certain: how often those / the others were inapplicable.
+    """
     n = max(1, len(episodes))
     errors = [e for ep in episodes for e in ep.perception_errors]
     perceived = [r for ep in episodes for r in ep.records if r.errors >= 0]
     succ = [ep for ep in episodes if ep.success]
+    # Planned actions (the open loop plans only its first) with and without a precondition
+    # literal predicted inside the uncertain band: how often each was inapplicable.
+    planned = [r for r in perceived if r.action is not None]
+    unsure = [r for r in planned if r.uncertain]
+    sure = [r for r in planned if not r.uncertain]
+
+    def inapplicable_rate(rs: list[StepRecord]) -> float:
+        return float(np.mean([not r.applicable for r in rs])) if rs else float("nan")
+
     return {
         "episodes": len(episodes),
         "success_rate": len(succ) / n,
@@ -453,6 +467,9 @@ def summarize(episodes: Sequence[Episode]) -> Mapping[str, float]:
         "steps_with_perception_error": (
             float(np.mean([e > 0 for e in errors])) if errors else float("nan")
         ),
+        "uncertain_actions": len(unsure) / len(planned) if planned else float("nan"),
+        "inapplicable_if_uncertain": inapplicable_rate(unsure),
+        "inapplicable_if_certain": inapplicable_rate(sure),
         "seconds_per_perceive_plan": (
             float(np.median([r.seconds_perceive + r.seconds_plan for r in perceived]))
             if perceived

@@ -23,7 +23,7 @@ from gp_jax.pddl import Pddl
 from gp_jax.pddl.logic import prop_of
 from gp_jax.pddl.planner import Planner
 
-COLUMNS = (
+OUTCOMES = (
     ("success_rate", "success", "{:.0%}"),
     ("mean_steps", "steps", "{:.2f}"),
     ("mean_steps_success", "steps (successes)", "{:.2f}"),
@@ -32,8 +32,13 @@ COLUMNS = (
     ("mean_faults", "injected faults", "{:.2f}"),
     ("mean_inapplicable", "inapplicable", "{:.2f}"),
     ("mean_disturbances", "disturbances", "{:.2f}"),
+)
+PERCEPTION = (
     ("perception_errors_per_step", "wrong props / perceive", "{:.2f}"),
     ("steps_with_perception_error", "perceives with an error", "{:.0%}"),
+    ("uncertain_actions", "actions with uncertain pre", "{:.0%}"),
+    ("inapplicable_if_uncertain", "inapplicable if uncertain", "{:.0%}"),
+    ("inapplicable_if_certain", "inapplicable if certain", "{:.0%}"),
     ("seconds_per_perceive_plan", "perceive+plan ms (median)", "{:.2f}"),
 )
 
@@ -46,9 +51,9 @@ def _cell(key: str, fmt: str, value: float) -> str:
     return fmt.format(value)
 
 
-def results_table(results: Mapping[tuple[str, str], Sequence[Episode]]) -> str:
-    """One row per (loop, perceiver): means over its episodes."""
-    head = ["loop", "perceiver", "episodes", *(title for _, title, _ in COLUMNS)]
+def results_table(results: Mapping[tuple[str, str], Sequence[Episode]], columns=OUTCOMES) -> str:
+    """One row per (loop, perceiver): means over its episodes of ``columns``."""
+    head = ["loop", "perceiver", "episodes", *(title for _, title, _ in columns)]
     lines = [
         "| " + " | ".join(head) + " |",
         "| " + " | ".join(["---"] * 2 + ["---:"] * (len(head) - 2)) + " |",
@@ -56,7 +61,7 @@ def results_table(results: Mapping[tuple[str, str], Sequence[Episode]]) -> str:
     for (mode, perceiver), eps in results.items():
         s = summarize(eps)
         cells = [mode, perceiver, str(len(eps))]
-        cells += [_cell(k, f, s[k]) for k, _, f in COLUMNS]
+        cells += [_cell(k, f, s[k]) for k, _, f in columns]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -82,6 +87,7 @@ def format_report(
     out += [f"- {k}: {v}" for k, v in settings.items()]
     out += [""] + [f"> {n}" for n in notes] + ([""] if notes else [])
     out += ["## Results", "", results_table(results), "", reasons_table(results), ""]
+    out += ["## Perception and speed", "", results_table(results, PERCEPTION), ""]
     out += [
         "## Definitions",
         "",
@@ -96,6 +102,10 @@ def format_report(
         "hold in the true state).",
         "- *wrong props / perceive*: propositions whose thresholded prediction differs "
         "from the true state, per perception (the open loop perceives once per episode).",
+        "- *actions with uncertain pre*: actions planned right after a perception whose "
+        "precondition had a literal predicted inside the uncertain band (0.2, 0.8); "
+        "*inapplicable if uncertain / certain*: how often those and the other ones were "
+        "inapplicable in the true state.",
         "- *perceive+plan ms*: median wall time of one perception plus one plan on this "
         "machine (for the open loop: its single one).",
         "",
