@@ -99,7 +99,7 @@ class PredictorPerceiver:
         self.predictor = predictor
         self.pddl = pddl
         self.renderer = renderer
-        self.fill_static = bool(fill_static)
+        self._fill_static = bool(fill_static)
         layout = predictor.layout
         self.objects: tuple[str, ...] = tuple(layout.objects)
         missing = [o for o in self.objects if o not in pddl.objects]
@@ -124,7 +124,7 @@ class PredictorPerceiver:
             )
         self._init = np.asarray(pddl.initial_state, dtype=np.float64)
         # The domain propositions read from the image and where they come from.
-        read = (source >= 0) & ~(self._static if self.fill_static else False)
+        read = (source >= 0) & ~(self._static if self._fill_static else False)
         self._targets = np.flatnonzero(read)  # [R] domain indices
         self._sources = source[self._targets]  # [R] predictor indices
         self._forward = None
@@ -145,9 +145,14 @@ class PredictorPerceiver:
             probs = np.asarray(full, dtype=np.float64)[self._sources]
         out = np.full(self.pddl.num_propositions, np.nan)
         out[self._targets] = probs
-        if self.fill_static:
+        if self._fill_static:
             out = np.where(self._static, self._init, out)
         return out
+
+    @property
+    def fill_static(self) -> bool:
+        """Whether static propositions come from ``:init`` (fixed at construction)."""
+        return self._fill_static
 
 
 def _reduced_forward(predictor: Any, sources: np.ndarray):
