@@ -190,7 +190,8 @@ class ProjectedPerceiver:
     the one maximising the likelihood of the predicted probabilities (independent
     Bernoulli per proposition, clipped to [eps, 1 - eps]; NaN propositions ignored) is
     returned as probabilities 0 / 1. A prediction that breaks an axiom (two things in
-    hand, an open locked door) thus still yields a state the planner can trust.
+    hand, an open locked door) thus still yields a state the planner can trust. The
+    output is 0 / 1, so `plan_from_prediction` reports no uncertain literals for it.
     """
 
     def __init__(self, inner: Perceiver, states: np.ndarray, eps: float = 1e-3) -> None:
