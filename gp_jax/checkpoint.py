@@ -28,6 +28,7 @@ import os
 from typing import Any
 
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 
 __all__ = ["CheckpointError", "Checkpointer", "read_metadata"]
@@ -38,8 +39,26 @@ class CheckpointError(FileNotFoundError):
 
 
 def _abstract(tree: Any) -> Any:
-    """``jax.ShapeDtypeStruct`` for every array leaf of ``tree`` (keeps shardings)."""
-    return jax.tree.map(ocp.utils.to_shape_dtype_struct, tree)
+    """``jax.ShapeDtypeStruct`` for every array leaf of ``tree``.
+
+    Shardings of the template are kept; leaves without one (``jax.eval_shape`` output,
+    NumPy arrays) go to this process's first device. Restores therefore never depend on
+    the device layout the checkpoint was saved from (e.g. a multi-device run restored on
+    one CPU).
+    """
+    default = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+
+    def one(x: Any) -> Any:
+        if not (hasattr(x, "shape") and hasattr(x, "dtype")):
+            return x
+        sharding = (
+            getattr(x, "sharding", None)
+            if isinstance(x, jax.Array | jax.ShapeDtypeStruct)
+            else None
+        )
+        return jax.ShapeDtypeStruct(np.shape(x), x.dtype, sharding=sharding or default)
+
+    return jax.tree.map(one, tree)
 
 
 class Checkpointer:

@@ -61,3 +61,38 @@ def test_latest_step_pruning_and_errors(state, tmp_path):
     assert checkpoint.read_metadata(tmp_path / "c") == {"epoch": 3}
     with pytest.raises(checkpoint.CheckpointError, match="does not exist"):
         checkpoint.read_metadata(tmp_path / "missing")
+
+
+_SAVE_ON_TWO_DEVICES = """
+import sys
+import jax
+import numpy as np
+from gp_jax import checkpoint
+assert jax.device_count() == 2, jax.devices()
+mesh = jax.sharding.Mesh(np.array(jax.devices()), ("batch",))
+sharded = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+tree = {"w": jax.device_put(np.arange(8.0), sharded), "n": jax.numpy.int32(3)}
+with checkpoint.Checkpointer(sys.argv[1]) as ckpt:
+    ckpt.save(1, tree, {"devices": 2})
+"""
+
+
+def test_a_checkpoint_saved_on_two_devices_restores_on_one(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env["JAX_PLATFORMS"] = "cpu"
+    subprocess.run(
+        [sys.executable, "-c", _SAVE_ON_TWO_DEVICES, str(tmp_path / "c")],
+        check=True,
+        env=env,
+        cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+    )
+    template = {"w": jax.ShapeDtypeStruct((8,), np.float64), "n": np.int32(0)}
+    with checkpoint.Checkpointer(tmp_path / "c", create=False) as ckpt:
+        restored, meta = ckpt.restore(template)
+    assert meta == {"devices": 2}
+    np.testing.assert_array_equal(np.asarray(restored["w"]), np.arange(8.0))
+    assert int(restored["n"]) == 3
