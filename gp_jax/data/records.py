@@ -425,8 +425,14 @@ class SplitSource(Sequence):
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        state["_source"] = None  # reopened lazily in each process
+        state["_source"] = None  # reopened in each process
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        # Open now, in the unpickling thread: tfds's lazy imports, first touched from
+        # several of grain's prefetch threads at once, can deadlock on an import lock.
+        self._src()
 
     def __len__(self) -> int:
         return self._len
