@@ -456,7 +456,9 @@ def fit_sharded(
                 )
             for name, rec in recs.items():
                 log({"kind": "epoch", "split": name, "epoch": epoch + 1, "step": step, **rec})
-            manager.save(epoch + 1, state, {**full_metadata, "epoch": epoch + 1})
+            # a host copy: checkpoints carry no device layout, so they restore anywhere
+            # (one CPU for --mode=predict, another device count to resume)
+            manager.save(epoch + 1, jax.device_get(state), {**full_metadata, "epoch": epoch + 1})
     finally:
         manager.close()
     return state
@@ -595,7 +597,8 @@ def evaluate_and_report(
         "timing": {**dict(timing or {}), "test_eval_seconds": eval_seconds},
         "config": json.loads(config.to_json()),
     }
-    (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1, sort_keys=True))
+    # not sort_keys: the metrics keep the predicate order of Table I
+    (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
     (exp.workdir / REPORT_FILE).write_text(format_report(results), encoding="utf-8")
     title = f"20BN {results['title']}"
     report_lib.plot_per_predicate_f1(
@@ -699,7 +702,12 @@ def report_only(
         counts = train_label_counts(
             exp.split("train"), exp.layout, exp.workdir / COUNTS_FILE, exp.meta.get("domain_hash")
         )
-    return evaluate_and_report(exp, restore_state(exp), counts, None)
+    timing = None
+    if (exp.workdir / RESULTS_FILE).is_file():  # keep the training run's figures
+        timing = json.loads((exp.workdir / RESULTS_FILE).read_text()).get("timing")
+        if timing:
+            timing.pop("test_eval_seconds", None)
+    return evaluate_and_report(exp, restore_state(exp), counts, None, timing)
 
 
 # ---------------------------------------------------------------------------------------
