@@ -301,6 +301,19 @@ def _epoch_records(workdir: Path) -> list[dict[str, Any]]:
     return [r for r in rows if r.get("kind") == "epoch"]
 
 
+def _latest_epoch(workdir: Path) -> int:
+    from gp_jax import checkpoint as ckpt_lib
+
+    directory = workdir / "checkpoints"
+    if not directory.is_dir():
+        return 0
+    manager = ckpt_lib.Checkpointer(directory)
+    try:
+        return int(manager.latest_step() or 0)
+    finally:
+        manager.close()
+
+
 def train_model(
     config: ml_collections.ConfigDict,
     mode: str,
@@ -309,35 +322,67 @@ def train_model(
     extra_examples: Sequence[dict],
     test_examples: Sequence[dict],
     layout: train.Layout,
+    changeable: np.ndarray,
     metadata: Mapping[str, Any],
 ) -> dict[str, Any]:
-    """Trains one model (resuming if interrupted) and evaluates it on the full test split."""
+    """Trains one model epoch by epoch (resuming if interrupted), evaluating the first
+    ``curve_examples`` test actions after each epoch and the whole test split at the end.
+
+    Scores are against the full states, over the ``changeable`` propositions (bool [N]) and
+    over all N.
+    """
     c = _model_config(config, mode)
     view = LabelledView(train_examples, mode, extra_examples)
     steps_per_epoch = pipeline.num_batches(len(view), c.batch_size)
     counts = None
     if c.loss_weighting == "class_balanced":
         counts = loss_lib.label_counts(view.labels(), layout.prop_predicate, layout.num_predicates)
-    curve = test_examples[: int(c.curve_examples)]
-    t0 = time.perf_counter()
-    state = train.fit(
-        c,
-        workdir,
-        _source(c, view, c.batch_size, shuffle=True),
-        {"test_curve": _source(c, curve, c.eval_batch_size, shuffle=False)},
-        layout,
-        steps_per_epoch=steps_per_epoch,
-        label_counts=counts,
-        metadata=dict(metadata),
-    )
-    train_seconds = time.perf_counter() - t0
+    curve_examples = test_examples[: int(c.curve_examples)]
+    workdir.mkdir(parents=True, exist_ok=True)
+    curve_path = workdir / "curve.json"
+    curve: dict[str, dict] = {}
+    if curve_path.is_file():
+        with open(curve_path, encoding="utf-8") as f:
+            curve = json.load(f)
+    num_epochs = int(c.num_epochs)
+    train_seconds = 0.0
+    state = None
+    start = _latest_epoch(workdir)
+    for epoch in range(start + 1, num_epochs + 1):
+        ce = ml_collections.ConfigDict(c.to_dict())
+        ce.num_epochs = epoch  # fit resumes from epoch - 1 and trains one more
+        t0 = time.perf_counter()
+        state = train.fit(
+            ce,
+            workdir,
+            _source(ce, view, ce.batch_size, shuffle=True),
+            {},
+            layout,
+            steps_per_epoch=steps_per_epoch,
+            label_counts=counts,
+            metadata=dict(metadata),
+        )
+        train_seconds += time.perf_counter() - t0
+        conf = proposition_confusion(
+            c, layout, state, _source(c, curve_examples, c.eval_batch_size, False)(c.seed)
+        )
+        curve[str(epoch)] = {
+            "f1": summarize_confusion(conf, layout, changeable)["overall_f1"],
+            "f1_all": summarize_confusion(conf, layout)["overall_f1"],
+        }
+        with open(curve_path, "w", encoding="utf-8") as f:
+            json.dump(curve, f, indent=1)
+    if state is None:  # already trained: restore the last epoch
+        state = train.fit(
+            c, workdir, _source(c, view, c.batch_size, True), {}, layout,
+            steps_per_epoch=steps_per_epoch, label_counts=counts, metadata=dict(metadata),
+        )  # fmt: skip
     t0 = time.perf_counter()
     confusion = proposition_confusion(
         c, layout, state, _source(c, test_examples, c.eval_batch_size, shuffle=False)(c.seed)
     )
-    test = summarize_confusion(confusion, layout)
     eval_seconds = time.perf_counter() - t0
-    epochs = _epoch_records(workdir)
+    train_records = [r for r in _epoch_records(workdir) if r["split"] == "train"]
     errors = {
         name: {"fp": int(confusion["fp"][n]), "fn": int(confusion["fn"][n])}
         for n, name in enumerate(layout.propositions)
@@ -345,13 +390,12 @@ def train_model(
     }
     result = {
         "model": mode,
-        "test": test,
+        "test": summarize_confusion(confusion, layout, changeable),
+        "test_all": summarize_confusion(confusion, layout),
         "test_errors": errors,
-        "train": [r for r in epochs if r["split"] == "train"][-1],
+        "train": train_records[-1] if train_records else None,
         "curve": [
-            {"epoch": r["epoch"], "f1": r["overall_f1"]}
-            for r in epochs
-            if r["split"] == "test_curve"
+            {"epoch": int(e), **v} for e, v in sorted(curve.items(), key=lambda x: int(x[0]))
         ],
         "train_seconds": train_seconds,
         "eval_seconds": eval_seconds,
@@ -425,20 +469,23 @@ def proposition_confusion(
 
 
 def summarize_confusion(
-    confusion: Mapping[str, np.ndarray], layout: train.Layout
+    confusion: Mapping[str, np.ndarray], layout: train.Layout, counted: np.ndarray | None = None
 ) -> dict[str, Any]:
-    """Per-proposition counts -> the record `gp_jax.train.evaluate` gives (per predicate)."""
-    p = layout.num_predicates
+    """Per-proposition counts -> scores per predicate, Overall and Average, as
+    `gp_jax.train.evaluate` reports them; only the ``counted`` propositions (bool [N],
+    default all) count, and predicates with none of them are left out."""
+    counted = np.ones(layout.num_propositions, bool) if counted is None else np.asarray(counted)
+    keep = sorted({int(layout.prop_predicate[n]) for n in np.flatnonzero(counted)})
+    index = {p: i for i, p in enumerate(keep)}
     counts = {}
     for k, v in confusion.items():
-        per = np.zeros(p, np.int64)
-        np.add.at(per, layout.prop_predicate, v)
+        per = np.zeros(len(keep), np.int64)
+        for n in np.flatnonzero(counted):
+            per[index[int(layout.prop_predicate[n])]] += v[n]
         counts[k] = per
-    table = metrics_lib.summarize(counts, layout.predicates)
+    table = metrics_lib.summarize(counts, [layout.predicates[p] for p in keep])
     return {
-        "num_examples": int(
-            sum(int(v.sum()) for v in confusion.values()) // (2 * layout.num_propositions)
-        ),
+        "num_propositions": int(counted.sum()),
         "overall_f1": table["Overall"]["f1"],
         "overall_accuracy": table["Overall"]["accuracy"],
         "average_f1": table["Average"]["f1"],
@@ -461,6 +508,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[s
     if meta["propositions"] != list(pddl.propositions):
         raise ValueError(f"{data_dir}: made with another Gridworld domain; remove it")
     layout = layout_of(pddl)
+    changeable = np.asarray(meta["changeable"], bool)  # what actions can change: perceived
     train_examples = load_split(data_dir, "train")
     extra_examples = load_split(data_dir, "train_extra")
     test_examples = load_split(data_dir, "test")
@@ -479,6 +527,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[s
             extra_examples,
             test_examples,
             layout,
+            changeable,
             ckpt_meta,
         )
     summary = {
@@ -489,6 +538,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[s
             "sampler": meta.get("sampler"),
             "generation_seconds": _generation_seconds(data_dir),
             "num_propositions": pddl.num_propositions,
+            "num_changeable": int(changeable.sum()),
             "num_combinations": layout.num_combinations,
         },
         "config": json.loads(config.to_json()),
@@ -527,7 +577,7 @@ def plot_curves(results: Mapping[str, dict], path: Path) -> None:
         ys = [p["f1"] for p in r["curve"]]
         ax.plot(xs, ys, marker="o", label=TITLES[mode])
     ax.set_xlabel("epoch")
-    ax.set_ylabel("test F1 (full state)")
+    ax.set_ylabel("test F1 (full state, changeable propositions)")
     ax.set_title("Gridworld: full vs partial labels")
     ax.grid(alpha=0.3)
     ax.legend()
@@ -547,16 +597,23 @@ def format_report(summary: Mapping[str, Any]) -> str:
         f"Trained on {data['split_sizes']['train']} actions (Half DNF: "
         f"{2 * data['split_sizes']['train']} actions, one image each), tested on "
         f"{data['split_sizes']['test']} actions against the full ground-truth state "
-        f"({data['num_propositions']} propositions per image, pre and post). "
-        f"{cfg['num_epochs']} epochs, seed {cfg['seed']}, {cfg['data']['image_size']} px frames. "
-        f"Wall time {summary['wall_seconds'] / 60:.1f} min.",
+        f"of both images. {cfg['num_epochs']} epochs, seed {cfg['seed']}, "
+        f"{cfg['data']['image_size']} px frames. Wall time {summary['wall_seconds'] / 60:.1f} min "
+        "(data generation included).",
         "",
         *format_table(summary).splitlines(),
         "",
-        "Train F1 is measured during the last epoch against the labels each model trains on "
-        "(full states for Oracle, partial labels for the others).",
+        f"*Test F1* counts the {data['num_changeable']} propositions that some action can "
+        "change (where the agent, the things and the hand are, reachable, closed, locked); "
+        f"*F1 all* counts all {data['num_propositions']}, including the static layout "
+        "(`matches`, `connects`, where the door and the chest stand), which no action "
+        "changes: a planner reads those from the problem's `:init`, and partial labels "
+        "mention them only in the few actions that need them (a key's colour is seen next "
+        "to its lock only when it is tried there). *Train F1* is measured during the last "
+        "epoch against the labels each model trains on (full states for Oracle, partial "
+        "labels for the others).",
         "",
-        "## Test F1 per predicate",
+        "## Test F1 per predicate (changeable propositions)",
         "",
         "| predicate | " + " | ".join(TITLES[m] for m in results) + " |",
         "| --- |" + " ---: |" * len(results),
@@ -572,12 +629,13 @@ def format_report(summary: Mapping[str, Any]) -> str:
         "| epoch | " + " | ".join(TITLES[m] for m in results) + " |",
         "| ---: |" + " ---: |" * len(results),
     ]
-    epochs = max(len(r["curve"]) for r in results.values())
-    for e in range(epochs):
-        cells = [
-            f"{r['curve'][e]['f1']:.4f}" if e < len(r["curve"]) else "-" for r in results.values()
-        ]
-        lines.append(f"| {e + 1} | " + " | ".join(cells) + " |")
+    epochs = sorted({p["epoch"] for r in results.values() for p in r["curve"]})
+    for e in epochs:
+        cells = []
+        for r in results.values():
+            point = [p for p in r["curve"] if p["epoch"] == e]
+            cells.append(f"{point[0]['f1']:.4f}" if point else "-")
+        lines.append(f"| {e} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "## Test errors per proposition (false positives / false negatives, images)",
@@ -624,16 +682,17 @@ def format_report(summary: Mapping[str, Any]) -> str:
 def format_table(summary: Mapping[str, Any]) -> str:
     """The headline table: test and train F1 per model (printed by the command line)."""
     lines = [
-        "| model | test F1 | test avg F1 | test accuracy | train F1 | paper test F1 "
-        "| train min | eval min |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| model | test F1 | test avg F1 | test accuracy | test F1 all | train F1 "
+        "| paper test F1 | train min | eval min |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for mode, r in summary["models"].items():
         t = r["test"]
         paper = PAPER_TEST_F1.get(mode)
+        train_f1 = "-" if r["train"] is None else f"{r['train']['overall_f1']:.4f}"
         lines.append(
             f"| {TITLES[mode]} | {t['overall_f1']:.4f} | {t['average_f1']:.4f} | "
-            f"{t['overall_accuracy']:.4f} | {r['train']['overall_f1']:.4f} | "
+            f"{t['overall_accuracy']:.4f} | {r['test_all']['overall_f1']:.4f} | {train_f1} | "
             f"{'-' if paper is None else f'{paper:.2f}'} | {r['train_seconds'] / 60:.1f} | "
             f"{r['eval_seconds'] / 60:.1f} |"
         )
