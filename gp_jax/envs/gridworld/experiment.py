@@ -345,7 +345,6 @@ def train_model(
         with open(curve_path, encoding="utf-8") as f:
             curve = json.load(f)
     num_epochs = int(c.num_epochs)
-    train_seconds = 0.0
     state = None
     start = _latest_epoch(workdir)
     for epoch in range(start + 1, num_epochs + 1):
@@ -362,11 +361,11 @@ def train_model(
             label_counts=counts,
             metadata=dict(metadata),
         )
-        train_seconds += time.perf_counter() - t0
         conf = proposition_confusion(
             c, layout, state, _source(c, curve_examples, c.eval_batch_size, False)(c.seed)
         )
         curve[str(epoch)] = {
+            "train_seconds": time.perf_counter() - t0,
             "f1": summarize_confusion(conf, layout, changeable)["overall_f1"],
             "f1_all": summarize_confusion(conf, layout)["overall_f1"],
         }
@@ -397,7 +396,8 @@ def train_model(
         "curve": [
             {"epoch": int(e), **v} for e, v in sorted(curve.items(), key=lambda x: int(x[0]))
         ],
-        "train_seconds": train_seconds,
+        # Training (and per-epoch curve) time of every epoch, over all runs that trained it.
+        "train_seconds": sum(v.get("train_seconds", 0.0) for v in curve.values()),
         "eval_seconds": eval_seconds,
         "train_actions": len(view) * (2 if mode == "half_dnf" else 1),
         "train_images": 2 * len(view),
