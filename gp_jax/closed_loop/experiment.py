@@ -34,7 +34,12 @@ from gp_jax.closed_loop.perceive import (
     ProjectedPerceiver,
     TruePerceiver,
 )
-from gp_jax.closed_loop.report import choose_episode, episode_strip, format_report
+from gp_jax.closed_loop.report import (
+    choose_episode,
+    episode_strip,
+    errors_table,
+    format_report,
+)
 from gp_jax.pddl import Pddl, PddlError
 from gp_jax.pddl.planner import Planner
 
@@ -211,7 +216,13 @@ def run_experiment(
         ),
         "episode.png": f"episode {shown.index}, {shown.mode} loop, {shown.perceiver} perceiver",
     }
-    report = format_report(results, settings, notes, figure=os.path.basename(figure))
+    report = format_report(
+        results,
+        settings,
+        notes,
+        figure=os.path.basename(figure),
+        errors=errors_table(results, pddl, config.threshold),
+    )
     report_path = os.path.join(workdir, "report.md")
     with open(report_path, "w", encoding="utf-8") as f:
         f.write(report)

@@ -76,18 +76,54 @@ def reasons_table(results: Mapping[tuple[str, str], Sequence[Episode]]) -> str:
     return "\n".join(lines)
 
 
+def frequent_errors(
+    episodes: Sequence[Episode], pddl: Pddl, threshold: float = 0.5, k: int = 5
+) -> list[tuple[str, int]]:
+    """The k most frequent perception errors over all perceptions of the episodes, as
+    ("in(trophy, room_b) predicted true", count)."""
+    counts: Counter[str] = Counter()
+    for ep in episodes:
+        for r in ep.records:
+            if r.probs is None:
+                continue
+            believed = np.nan_to_num(r.probs, nan=0.0) >= threshold
+            for n in np.flatnonzero(believed != r.state):
+                said = "true" if believed[n] else "false"
+                counts[f"{pddl.propositions[n]} predicted {said}"] += 1
+    return counts.most_common(k)
+
+
+def errors_table(
+    results: Mapping[tuple[str, str], Sequence[Episode]], pddl: Pddl, threshold: float = 0.5
+) -> str:
+    """The most frequent perception errors of each perceiver (closed loop), or "" if none."""
+    lines = ["| perceiver | most frequent perception errors (count over perceptions) |"]
+    lines.append("| --- | --- |")
+    for (mode, perceiver), eps in results.items():
+        if mode != "closed":
+            continue
+        top = frequent_errors(eps, pddl, threshold)
+        if top:
+            lines.append(f"| {perceiver} | " + "; ".join(f"{e}: {n}" for e, n in top) + " |")
+    return "\n".join(lines) if len(lines) > 2 else ""
+
+
 def format_report(
     results: Mapping[tuple[str, str], Sequence[Episode]],
     settings: Mapping[str, Any],
     notes: Sequence[str] = (),
     figure: str | None = None,
+    errors: str = "",
 ) -> str:
-    """The Markdown report: settings, the results table, how episodes ended, definitions."""
+    """The Markdown report: settings, the results tables, how episodes ended, the most
+    frequent perception errors (``errors``, from `errors_table`), definitions."""
     out = ["# Closed-loop task planning on predicted states", ""]
     out += [f"- {k}: {v}" for k, v in settings.items()]
     out += [""] + [f"> {n}" for n in notes] + ([""] if notes else [])
     out += ["## Results", "", results_table(results), "", reasons_table(results), ""]
     out += ["## Perception and speed", "", results_table(results, PERCEPTION), ""]
+    if errors:
+        out += [errors, ""]
     out += [
         "## Definitions",
         "",
