@@ -20,6 +20,7 @@ from gp_jax.closed_loop import (
     summarize,
 )
 from gp_jax.closed_loop.experiment import ExperimentConfig, run_experiment
+from gp_jax.closed_loop.report import frequent_errors
 from gp_jax.envs.gridworld import load_pddl
 from gp_jax.pddl.planner import Planner
 
@@ -173,8 +174,14 @@ def test_an_inapplicable_action_does_nothing_and_counts_as_a_failure(pddl, plann
     assert all(r.action == first.action for r in ep.records)
     assert ep.inapplicable == ep.failed == 3 and not ep.success
     # The perception errors are exactly the propositions the first action changed.
-    changed = int((pddl.apply(spec.start, first.action) != spec.start).sum())
+    after = pddl.apply(spec.start, first.action)
+    changed = int((after != spec.start).sum())
     assert ep.perception_errors == [0, changed, changed, changed]
+    expected = {
+        f"{pddl.propositions[n]} predicted {'false' if after[n] else 'true'}": 3
+        for n in np.flatnonzero(after != spec.start)
+    }
+    assert dict(frequent_errors([ep], pddl, k=100)) == expected
 
 
 def test_disturbances_happen_and_the_closed_loop_still_succeeds(pddl, planner, world, specs):
