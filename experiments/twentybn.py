@@ -711,6 +711,110 @@ def report_only(
 
 
 # ---------------------------------------------------------------------------------------
+# Throughput
+
+
+def _peak_rss_bytes() -> int:
+    import resource
+
+    # ru_maxrss is in kilobytes on Linux
+    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
+
+
+def benchmark(
+    config: ml_collections.ConfigDict,
+    data_dir: str | os.PathLike,
+    steps: int = 5,
+    warmup: int = 1,
+) -> dict[str, Any]:
+    """Times the configured training on real batches of ``data_dir``'s train split.
+
+    Batches are prepared first (host pipeline time measured on its own), then ``warmup``
+    steps (compile) and ``steps`` timed steps of the jitted train step, split over all
+    devices when several are visible. Nothing is written to disk.
+
+    Returns:
+      examples/s overall and per device, seconds per step, host pipeline examples/s (one
+      process, ``data.num_workers`` = 0), compile seconds, peak host RSS and (where the
+      backend reports it) peak device memory.
+    """
+    exp = Experiment(config, data_dir, os.devnull)
+    _check_weights(config)
+    mesh = make_mesh(config)
+    b = int(config.batch_size)
+    total = warmup + steps
+    t0 = time.perf_counter()
+    batches: list[dict] = []
+    epoch = 0
+    while len(batches) < total:
+        seed = train.epoch_seed(config.seed, epoch)
+        for batch in batch_source(config, exp.split("train"), b, True)(seed):
+            batches.append(batch)
+            if len(batches) == total:
+                break
+        epoch += 1
+    host_seconds = time.perf_counter() - t0
+    counts = None
+    if config.loss_weighting == "class_balanced":
+        counts = train_label_counts(exp.split("train"), exp.layout, None, None)
+    weights = train.resolve_loss_weights(config, counts)
+    net = train.build_net(config, exp.layout)
+    state = train.create_train_state(
+        config, jax.random.PRNGKey(config.seed), exp.layout, batches[0], exp.steps_per_epoch, net
+    )
+    path = str(config.get("backbone_weights", "") or "")
+    if path:
+        from gp_jax import model as model_lib
+
+        variables = model_lib.weights.load_torchvision(path, state.variables, config.model)
+        state = train.create_train_state(
+            config, jax.random.PRNGKey(config.seed), exp.layout, batches[0],
+            exp.steps_per_epoch, net, variables,
+        )  # fmt: skip
+    devices = jax.local_devices() if mesh is None else list(mesh.devices.flat)
+    if mesh is None:
+        state = jax.device_put(state, devices[0])
+        placed = [jax.device_put(x, devices[0]) for x in batches]
+    else:
+        state = jax.device_put(
+            state, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+        )
+        placed = list(shard_batches(mesh, batches))
+    step_fns = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights, net)
+    t0 = time.perf_counter()
+    for batch in placed[:warmup]:
+        state, m = step_fns.train_step(state, batch)
+    jax.block_until_ready(m["loss"])
+    compile_seconds = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for batch in placed[warmup:]:
+        state, m = step_fns.train_step(state, batch)
+    jax.block_until_ready(m["loss"])
+    seconds = time.perf_counter() - t0
+    device_peak = None
+    stats = devices[0].memory_stats() if hasattr(devices[0], "memory_stats") else None
+    if stats:
+        device_peak = int(stats.get("peak_bytes_in_use", 0)) or None
+    n = len(devices)
+    return {
+        "model": str(config.model_name),
+        "batch_size": b,
+        "image": [int(config.data.height), int(config.data.width)],
+        "devices": n,
+        "device_kind": devices[0].device_kind,
+        "timed_steps": steps,
+        "seconds_per_step": seconds / steps,
+        "examples_per_second": steps * b / seconds,
+        "examples_per_second_per_device": steps * b / seconds / n,
+        "host_pipeline_examples_per_second": total * b / host_seconds,
+        "first_steps_seconds": compile_seconds,
+        "peak_host_rss_bytes": _peak_rss_bytes(),
+        "peak_device_bytes": device_peak,
+        "final_loss": float(m["loss"]),
+    }
+
+
+# ---------------------------------------------------------------------------------------
 # Qualitative figures
 
 
