@@ -1,0 +1,128 @@
+"""The Gridworld experiment end to end at tiny scale: data, four models, report, resume."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from gp_jax import train
+from gp_jax.envs.gridworld import experiment, load_pddl
+
+
+def tiny_config():
+    config = experiment.get_config()
+    m = config.model
+    m.backbone.width = 4
+    m.box_channels = 2
+    m.head_width = 8
+    config.data.train = 16
+    config.data.test = 12
+    config.data.image_size = 32
+    config.num_epochs = 1
+    config.batch_size = 8
+    config.eval_batch_size = 8
+    config.curve_examples = 8
+    config.log_every_steps = 1
+    config.progress = False
+    return config
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    workdir = tmp_path_factory.mktemp("gridworld_run")
+    return workdir, experiment.run(tiny_config(), workdir)
+
+
+def test_run_writes_report_plot_and_scores_for_every_model(finished):
+    workdir, summary = finished
+    assert set(summary["models"]) == set(experiment.MODELS)
+    report = (workdir / "report.md").read_text()
+    for title in ("Oracle", "DNF CE", "Half DNF", "DNF WCE"):
+        assert f"| {title} |" in report
+    assert (workdir / "f1.png").stat().st_size > 1000
+    for r in summary["models"].values():
+        assert 0.0 <= r["test"]["overall_f1"] <= 1.0
+        assert [p["epoch"] for p in r["curve"]] == [1]
+        assert r["test"]["num_propositions"] == summary["data"]["num_changeable"]
+        # Every image of the 12 test actions counts, pre and post, every proposition.
+        counts = r["test_all"]["metrics"]["Overall"]["count"]
+        assert counts == 12 * 2 * summary["data"]["num_propositions"]
+    assert summary["models"]["half_dnf"]["train_actions"] == 32
+    assert summary["data"]["split_sizes"] == {"train": 16, "train_extra": 16, "test": 12}
+    saved = json.loads((workdir / "results.json").read_text())
+    assert saved["models"]["oracle"]["test"] == summary["models"]["oracle"]["test"]
+
+
+def test_a_second_run_resumes_instead_of_retraining(finished):
+    workdir, summary = finished
+    again = experiment.run(tiny_config(), workdir)
+    for mode in experiment.MODELS:
+        assert again["models"][mode]["test"] == summary["models"][mode]["test"]
+        assert again["models"][mode]["curve"] == summary["models"][mode]["curve"]
+
+
+def test_label_views(finished):
+    workdir, _ = finished
+    config = tiny_config()
+    data_dir = experiment.data_dir_for(config, workdir)
+    train_ex = experiment.load_split(data_dir, "train")
+    extra = experiment.load_split(data_dir, "train_extra")
+    oracle = experiment.LabelledView(train_ex, "oracle")
+    lab = oracle[3]["labels"]
+    np.testing.assert_array_equal(lab[:, 0], train_ex[3]["state"])
+    np.testing.assert_array_equal(lab[:, 1], ~train_ex[3]["state"])
+    dnf = experiment.LabelledView(train_ex, "dnf_ce")
+    np.testing.assert_array_equal(dnf[3]["labels"], train_ex[3]["labels"])
+    half = experiment.LabelledView(train_ex, "half_dnf", extra)
+    h = half[5]
+    assert h["pre_frames"] == train_ex[5]["pre_frames"]
+    assert h["post_frames"] == extra[5]["post_frames"]
+    np.testing.assert_array_equal(h["labels"][0], train_ex[5]["labels"][0])
+    np.testing.assert_array_equal(h["labels"][1], extra[5]["labels"][1])
+    np.testing.assert_array_equal(h["state"][1], extra[5]["state"][1])
+    with pytest.raises(ValueError, match="train_extra"):
+        experiment.LabelledView(train_ex, "half_dnf", None)
+
+
+def test_proposition_counts_agree_with_the_training_eval_step(finished):
+    workdir, _ = finished
+    config = tiny_config()
+    layout = experiment.layout_of(load_pddl())
+    test = experiment.load_split(experiment.data_dir_for(config, workdir), "test")
+    batches = list(experiment._source(config, test, 8, shuffle=False)(0))
+    state = train.create_train_state(config, jax.random.PRNGKey(1), layout, batches[0], 4)
+    steps = train.make_steps(config, layout, 4)
+    want = train.evaluate(steps, state, batches, layout.predicates)
+    conf = experiment.proposition_confusion(config, layout, state, iter(batches))
+    got = experiment.summarize_confusion(conf, layout)
+    assert got["metrics"]["Overall"] == pytest.approx(want["metrics"]["Overall"])
+    for p in layout.predicates:
+        assert got["metrics"][p] == pytest.approx(want["metrics"][p])
+
+
+def test_layout_keeps_only_the_combinations_propositions_use():
+    pddl = load_pddl()
+    layout = experiment.layout_of(pddl)
+    assert layout.num_combinations < 100  # of 585 ordered tuples of up to 3 of 9 objects
+    for n, prop in enumerate(pddl.propositions):
+        name, args = pddl.proposition_parts(n)
+        row = layout.table[layout.prop_combination[n]]
+        assert [pddl.objects[i] for i in row if i >= 0] == list(args), prop
+        assert layout.predicates[layout.prop_predicate[n]] == name
+
+
+def test_config_overrides_are_typed():
+    config = experiment.get_config()
+    experiment.apply_overrides(
+        config, ["num_epochs=3", "data.train=50", "learning_rate=0.01", "progress=false"]
+    )
+    assert config.num_epochs == 3 and config.data.train == 50
+    assert config.learning_rate == 0.01 and config.progress is False
+    with pytest.raises(ValueError, match="no field"):
+        experiment.apply_overrides(config, ["data.nope=1"])
+    full = experiment.get_config()
+    quick = experiment.quick(full)
+    assert quick.data.train < full.data.train and quick.num_epochs < full.num_epochs
