@@ -47,6 +47,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         default="random",
         help="episode starts: random consistent states, or the problem's :init",
     )
+    parser.add_argument(
+        "--retries",
+        type=int,
+        default=None,
+        help="closed loop: give an action up after this many futile tries in a row "
+        "(default: never)",
+    )
     parser.add_argument("--strategy", choices=("bfs", "astar", "greedy"), default="bfs")
     parser.add_argument("--threshold", type=float, default=0.5)
     parser.add_argument("--image-size", type=int, default=None)
@@ -79,6 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         fill_static=not args.perceive_static,
         project=args.project,
         start=args.start,
+        max_retries=args.retries,
     )
     try:
         out = run_experiment(config, args.workdir, progress=not args.no_progress)

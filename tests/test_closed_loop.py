@@ -10,6 +10,7 @@ import pytest
 from PIL import Image
 
 from gp_jax.closed_loop import (
+    EpisodeSpec,
     Executor,
     GridworldWorld,
     LoopConfig,
@@ -182,6 +183,37 @@ def test_an_inapplicable_action_does_nothing_and_counts_as_a_failure(pddl, plann
         for n in np.flatnonzero(after != spec.start)
     }
     assert dict(frequent_errors([ep], pddl, k=100)) == expected
+
+
+class TrophyOnTheFloorToo:
+    """Perfect, except that a trophy in the chest is also seen on the chest's floor (the
+    mistake a briefly trained Gridworld classifier makes)."""
+
+    name = "trophy-on-floor"
+
+    def __init__(self, pddl):
+        self.pddl = pddl
+
+    def perceive(self, state):
+        probs = state.astype(float)
+        if state[self.pddl.index("in(trophy, chest)")]:
+            probs[self.pddl.index("in(trophy, room_b)")] = 0.9
+        return probs
+
+
+def test_giving_up_a_futile_action_gets_around_a_persistent_perception_error(pddl, planner):
+    start = EpisodeSpec(0, pddl.initial_state, pddl.goal, 16)
+    perceiver = TrophyOnTheFloorToo(pddl)
+    stuck = Executor(planner, LoopConfig(fail=0.2)).run(start, perceiver, "closed", 0)
+    # Without giving up, the agent repeats one futile (inapplicable) action to the end.
+    assert not stuck.success and stuck.reason == "step budget exhausted"
+    last = [r.action for r in stuck.records[-20:]]
+    assert len(set(last)) == 1 and not any(r.applicable for r in stuck.records[-20:])
+    ex = Executor(planner, LoopConfig(fail=0.2, max_retries=3))
+    ep = ex.run(start, perceiver, "closed", 0)
+    assert ep.success and ep.records[-1].action == "pick(trophy, chest)"
+    assert last[0] in ep.records[-1].banned
+    assert [r.action for r in ep.records].count(last[0]) == 3
 
 
 def test_disturbances_happen_and_the_closed_loop_still_succeeds(pddl, planner, world, specs):

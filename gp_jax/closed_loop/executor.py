@@ -49,6 +49,12 @@ class LoopConfig:
     max_steps: actions an episode may try.
     threshold, band: of `plan_from_prediction` (probability >= threshold = true).
     strategy, max_nodes, time_limit: of `Planner.search`.
+    max_retries: closed loop only; None = retry forever. Otherwise, once an action has
+      been tried this many times in a row from one believed (thresholded) state and the
+      agent still believes that state, it gives the action up for the rest of the
+      episode and plans without it (an action a wrong perception keeps choosing, e.g.
+      walking to the trophy "on the floor" while it lies in the chest); when no plan is
+      left without the given-up actions, it forgets them all.
     """
 
     fail: float = 0.0
@@ -59,6 +65,7 @@ class LoopConfig:
     strategy: str = "bfs"
     max_nodes: int = 50_000
     time_limit: float = 5.0
+    max_retries: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("fail", "disturb"):
@@ -67,6 +74,8 @@ class LoopConfig:
                 raise ValueError(f"LoopConfig.{name}: expected a probability in [0, 1], got {v}")
         if self.max_steps < 1:
             raise ValueError(f"LoopConfig.max_steps: expected >= 1, got {self.max_steps}")
+        if self.max_retries is not None and self.max_retries < 1:
+            raise ValueError(f"LoopConfig.max_retries: expected >= 1, got {self.max_retries}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +107,7 @@ class StepRecord:
     disturbance: the disturbance after the step (None: none).
     uncertain: precondition literals of the action predicted inside the uncertain band.
     seconds_perceive, seconds_plan: time spent (0 when not done in this step).
+    banned: the actions given up on so far (`LoopConfig.max_retries`).
     """
 
     t: int
@@ -113,6 +123,7 @@ class StepRecord:
     uncertain: tuple[tuple[str, float], ...]
     seconds_perceive: float
     seconds_plan: float
+    banned: tuple[str, ...] = ()
 
     @property
     def failed(self) -> bool:
@@ -189,6 +200,7 @@ class Executor:
         self.config = config
         self.disturber = disturber
         self._goal_terms: dict[str, tuple[tuple[int, int], ...]] = {}
+        self._planners: dict[frozenset[str], Planner] = {}
 
     def goal_holds(self, state: np.ndarray, goal: str) -> bool:
         """Whether a goal formula holds in a complete state bool [N] (DNF compiled once)."""
@@ -197,13 +209,29 @@ class Executor:
         bits = state_to_bits(state)
         return any(bits & p == p and not bits & n for p, n in self._goal_terms[goal])
 
-    def _perceive_and_plan(self, perceiver: Perceiver, state: np.ndarray, goal: str):
-        c = self.config
+    def _planner_without(self, banned: frozenset[str]) -> Planner:
+        """The planner over every call but ``banned`` (compiled once per banned set)."""
+        if not banned:
+            return self.planner
+        if banned not in self._planners:
+            calls = [c.call for c in self.planner.calls if c.call not in banned]
+            self._planners[banned] = Planner(self.pddl, calls)
+        return self._planners[banned]
+
+    def _perceive(self, perceiver: Perceiver, state: np.ndarray):
+        """(probabilities [N], believed-state key, seconds)."""
         t0 = time.perf_counter()
         probs = np.asarray(perceiver.perceive(state), dtype=np.float64)
-        t1 = time.perf_counter()
+        seconds = time.perf_counter() - t0
+        key = (np.nan_to_num(probs, nan=0.0) >= self.config.threshold).tobytes()
+        return probs, key, seconds
+
+    def _plan(self, probs: np.ndarray, goal: str, banned: frozenset[str] = frozenset()):
+        """(PredictedPlan, seconds) from the probabilities, without the ``banned`` calls."""
+        c = self.config
+        t0 = time.perf_counter()
         pp = plan_from_prediction(
-            self.planner,
+            self._planner_without(banned),
             probs,
             goal,
             threshold=c.threshold,
@@ -212,9 +240,7 @@ class Executor:
             max_nodes=c.max_nodes,
             time_limit=c.time_limit,
         )
-        t2 = time.perf_counter()
-        errors = int((pp.state != state).sum())
-        return probs, pp, errors, t1 - t0, t2 - t1
+        return pp, time.perf_counter() - t0
 
     def _act(
         self, state: np.ndarray, action: str, fault_rng: np.random.Generator
@@ -249,10 +275,29 @@ class Executor:
         records: list[StepRecord] = []
         previous: tuple[str, ...] | None = None
         stop = "step budget exhausted"
+        retries = self.config.max_retries
+        # How often in a row an action was tried from one believed state without any
+        # perceived change, and the actions given up on (with max_retries).
+        streak: dict[tuple[bytes, str], int] = {}
+        banned: frozenset[str] = frozenset()
+        last: tuple[bytes, str] | None = None
         for t in range(self.config.max_steps):
             if self.goal_holds(state, spec.goal):
                 break
-            probs, pp, errors, t_perc, t_plan = self._perceive_and_plan(perceiver, state, spec.goal)
+            probs, key, t_perc = self._perceive(perceiver, state)
+            if last is None or last[0] != key:
+                streak.clear()  # counts run "in a row" within one believed state
+            elif retries is not None:
+                streak[last] = streak.get(last, 0) + 1
+                if streak[last] >= retries:
+                    banned |= {last[1]}
+            pp, t_plan = self._plan(probs, spec.goal, banned)
+            if banned and pp.result.plan is None:
+                # Given up on too much (faults can look like futility): start afresh.
+                banned = frozenset()
+                pp, t_more = self._plan(probs, spec.goal)
+                t_plan += t_more
+            errors = int((pp.state != state).sum())
             plan = tuple(pp.result.plan or ())
             if not plan:
                 # The agent stops: no plan, or it believes the goal already holds.
@@ -281,15 +326,19 @@ class Executor:
                     uncertain=tuple(pp.uncertain),
                     seconds_perceive=t_perc,
                     seconds_plan=t_plan,
+                    banned=tuple(sorted(banned)),
                 )
             )
             previous = plan
+            last = (key, plan[0])
         return self._episode(spec, perceiver, "closed", state, stop, records)
 
     def _open(self, spec, perceiver, fault_rng, disturb_rng) -> Episode:
         state = np.asarray(spec.start, dtype=bool).copy()
         records: list[StepRecord] = []
-        probs, pp, errors, t_perc, t_plan = self._perceive_and_plan(perceiver, state, spec.goal)
+        probs, _, t_perc = self._perceive(perceiver, state)
+        pp, t_plan = self._plan(probs, spec.goal)
+        errors = int((pp.state != state).sum())
         plan = tuple(pp.result.plan or ())
         if pp.result.plan is None:
             stop = f"no plan: {pp.result.reason}"

@@ -55,6 +55,7 @@ class ExperimentConfig:
     image_size: rendered image side; None = the checkpoint's ``image_size`` metadata or 128.
     fill_static: `PredictorPerceiver.fill_static`.
     max_nodes, time_limit: the planner's bounds per search.
+    max_retries: `LoopConfig.max_retries` (None: retry forever).
     start: "random" (uniform over the consistent states) or "init" (the problem's :init).
     project: also run the classifier snapped to the most likely consistent state
       (`ProjectedPerceiver`, rows "predictor+projection").
@@ -75,6 +76,7 @@ class ExperimentConfig:
     time_limit: float = 5.0
     project: bool = False
     start: str = "random"
+    max_retries: int | None = None
 
 
 class ExperimentError(ValueError):
@@ -156,6 +158,7 @@ def run_experiment(
         strategy=config.strategy,
         max_nodes=config.max_nodes,
         time_limit=config.time_limit,
+        max_retries=config.max_retries,
     )
     executor = Executor(planner, loop, disturber=world)
     for goal in config.goals:
@@ -208,6 +211,11 @@ def run_experiment(
             f"{sum(s.optimal for s in specs) / len(specs):.2f}"
         ),
         "planner": f"{config.strategy}, threshold {config.threshold}",
+        "give up an action after": (
+            f"{config.max_retries} futile tries in a row (closed loop)"
+            if config.max_retries
+            else "never (retries forever)"
+        ),
         "checkpoint": config.checkpoint or "none",
         "static propositions": (
             "from the problem's :init (the known map)"
