@@ -79,7 +79,7 @@ def test_perceived_probabilities_follow_the_domain_order_and_fill_statics(pddl, 
     np.testing.assert_allclose(probs, expected, rtol=1e-5, atol=1e-6)
     assert ((probs >= 0) & (probs <= 1)).all()
 
-    # The reduced network (only the 26 combinations of the propositions read) is exact.
+    # The reduced network (only the 19 combinations of the propositions read) is exact.
     filled_perceiver = PredictorPerceiver(predictor, pddl, world.render, static=world.fixed)
     filled = filled_perceiver.perceive(state)
     assert filled_perceiver._forward is not None  # the reduced path ran
