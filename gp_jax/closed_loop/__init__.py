@@ -11,6 +11,7 @@ or the world was disturbed. Parts:
   failures and disturbances; `sample_episodes`, `run_episodes`, `summarize`.
 * `gridworld`: `GridworldWorld`: consistent start states, disturbances, renderer.
 * `report`: the Markdown report and the episode strip figure.
+* `experiment`: the Gridworld experiment behind ``python -m experiments.closed_loop``.
 
 ```python
 from gp_jax.envs.gridworld import load_pddl
