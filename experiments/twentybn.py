@@ -866,7 +866,8 @@ def predict_figures(
 ) -> list[Path]:
     """``--mode=predict``: Fig. 1-style PNGs of chosen test videos, in ``WORKDIR/predict/``.
 
-    Each figure shows the middle pre and post keyframe (resized like training frames) with
+    Each figure shows the middle pre and post keyframe (resized as in training, by the
+    checkpoint's ``data`` settings) with
     the object boxes, and below each the action's pre / post literals with the restored
     model's probability that the literal holds: green when satisfied, red when not.
     Also writes ``predict/predictions.json``.
@@ -885,8 +886,9 @@ def predict_figures(
         raise ValueError(f"{exp.data_dir}: split {config.predict.split!r} is empty")
     out = exp.workdir / "predict"
     out.mkdir(parents=True, exist_ok=True)
-    d = config.data
-    target = int(d.target_height) or None
+    # frames resized as in training: the checkpoint's data settings win over the config's
+    d = {**config.data.to_dict(), **dict(predictor.metadata.get("data") or {})}
+    target = int(d["target_height"]) or None
     written, dump = [], {}
     for i in _choose(source, str(config.predict.videos), int(config.predict.count)):
         ex = source[i]
@@ -897,7 +899,7 @@ def predict_figures(
             present = np.asarray(ex[f"{phase}_present"][k], bool)
             image, boxes = images_lib.resize_and_pad(
                 image, np.asarray(ex[f"{phase}_boxes"][k], np.float32),
-                int(d.height), int(d.width), target,
+                int(d["height"]), int(d["width"]), target,
             )  # fmt: skip
             ims.append(image)
             bxs.append(np.where(present[:, None], boxes, 0.0).astype(np.float32))
