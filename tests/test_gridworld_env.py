@@ -45,7 +45,9 @@ def test_domain_has_the_papers_objects_predicates_and_actions(pddl):
     }  # fmt: skip
     assert set(pddl.predicates) == {"reachable", "closed", "locked", "in", "connects", "matches"}
     paper = {"enter", "goto", "pick", "place", "open", "close", "unlock", "lock"}
-    assert set(pddl.actions) == paper | {"unlock-fail", "lock-fail"}
+    assert set(pddl.actions) == paper | {
+        f"{a}-fail" for a in ("enter", "pick", "open", "close", "unlock", "lock")
+    }
 
 
 def test_consistent_states_satisfy_the_axioms_and_the_layout(pddl, sampler):

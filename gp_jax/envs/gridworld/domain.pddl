@@ -144,8 +144,45 @@
       (matches ?k ?l))
     :effect (locked ?l))
 
-  ; Try a key that does not fit the lock (as in the paper's domain): nothing
-  ; changes, but the attempt shows which key does not match which lock.
+  ; --- Failed attempts (as in the paper's domain) ----------------------------
+  ; Nothing changes, but each attempt shows a state the successful action never
+  ; does: a closed door walked into from anywhere in the room, a thing out of
+  ; reach where it lies, a lock tried with the wrong key.
+
+  (:action enter-fail
+    :parameters (?r - location ?d - portal)
+    :precondition (and
+      (not (in agent ?r))
+      (closed ?d)
+      (exists (?from - location)
+        (and (in agent ?from) (connects ?d ?from ?r))))
+    :effect (and))
+
+  (:action pick-fail
+    :parameters (?m - movable ?p - (either location container))
+    :precondition (and
+      (not (reachable ?m))
+      (in ?m ?p)
+      (forall (?o - movable) (not (in ?o hand))))
+    :effect (and))
+
+  (:action open-fail
+    :parameters (?l - lockable)
+    :precondition (and
+      (not (reachable ?l))
+      (closed ?l)
+      (not (locked ?l))
+      (forall (?o - movable) (not (in ?o hand))))
+    :effect (and))
+
+  (:action close-fail
+    :parameters (?l - lockable)
+    :precondition (and
+      (not (reachable ?l))
+      (not (closed ?l))
+      (forall (?o - movable) (not (in ?o hand))))
+    :effect (and))
+
   (:action unlock-fail
     :parameters (?l - lockable ?k - movable)
     :precondition (and
