@@ -211,6 +211,14 @@ def test_command_line_rejects_unknown_flags(data_dir, capsys):
         tb.main("ce", ["--data-dir", str(data_dir), "--epochs=3"])
 
 
+def test_missing_backbone_weights_file_is_named(data_dir, tmp_path, capsys):
+    missing = tmp_path / "resnet50.safetensors"
+    rc = _run("ce", data_dir, tmp_path / "w", f"--config.backbone_weights={missing}")
+    err = capsys.readouterr().err
+    assert rc == 1 and f"{missing}: file not found" in err
+    assert "python -m gp_jax.model.weights export" in err
+
+
 def test_entry_points_exist():
     for name, loss in (("experiments.20bn_wce", "wce"), ("experiments.20bn_ce", "ce")):
         mod = importlib.import_module(name)
@@ -249,12 +257,26 @@ def test_predict_rejects_unknown_video_ids(smoke, data_dir, capsys):
 
 
 def test_resume_after_interruption_continues_as_if_never_stopped(
-    smoke, one_epoch, data_dir, tmp_path
+    smoke, data_dir, tmp_path, monkeypatch
 ):
-    import shutil
+    """Interrupted in the middle of epoch 2 (Ctrl-C while a batch is read), then restarted."""
+    from gp_jax import train
+
+    real = tb.pipeline.epoch_batches
+    second_epoch = train.epoch_seed(0, 1)
+
+    def interrupted(source, epoch, cfg):
+        for i, batch in enumerate(real(source, epoch, cfg)):
+            if cfg.shuffle and cfg.seed == second_epoch and i == 1:
+                raise KeyboardInterrupt
+            yield batch
 
     work = tmp_path / "resumed"
-    shutil.copytree(one_epoch, work)
+    monkeypatch.setattr(tb.pipeline, "epoch_batches", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        _run("wce", data_dir, work, "--config.num_epochs=2")
+    monkeypatch.setattr(tb.pipeline, "epoch_batches", real)
+    assert [r["epoch"] for r in _epoch_rows(work)] == [1, 1]  # train and val of epoch 1
     assert _run("wce", data_dir, work, "--config.num_epochs=2") == 0
     a, b = _restore_params(smoke), _restore_params(work)
     import jax
