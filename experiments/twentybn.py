@@ -18,9 +18,7 @@ them the command stops and says how to build them (:class:`MissingRecordsError`)
 
 Several devices: when more than one device is visible (and ``config.sharding`` is "auto"),
 each batch is split over a 1-D ``jax.sharding.Mesh`` (axis "batch"), parameters and optimizer
-state replicated. ``gp_jax.train.fit`` commits its state to one device, so this module runs
-the same loop (same seeds, checkpoints and ``metrics.jsonl`` records) itself in that case
-(:func:`fit_sharded`).
+state replicated (``gp_jax.train.fit(..., mesh=...)``).
 """
 
 from __future__ import annotations
@@ -41,7 +39,6 @@ import numpy as np
 
 from gp_jax import configs, train
 from gp_jax import loss as loss_lib
-from gp_jax import metrics as metrics_lib
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
 from gp_jax.pddl.combos import Combinations
@@ -312,158 +309,6 @@ def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
     return jax.sharding.Mesh(np.asarray(devices), ("batch",))
 
 
-def shard_batches(mesh: jax.sharding.Mesh, batches: Iterable[Mapping]) -> Iterator[dict]:
-    """Puts each batch on the mesh, split along its first (batch) axis."""
-    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
-    for batch in batches:
-        yield jax.device_put(dict(batch), sharding)
-
-
-def _summary(sums: Mapping[str, Any], predicates: Sequence[str]) -> dict[str, Any]:
-    sums = jax.device_get(sums)
-    num = float(sums["num_examples"])
-    table = metrics_lib.summarize(sums["counts"], list(predicates))
-    return {
-        "loss": float(sums["loss_sum"]) / max(num, 1.0),
-        "num_examples": int(num),
-        "overall_f1": table["Overall"]["f1"],
-        "overall_accuracy": table["Overall"]["accuracy"],
-        "average_f1": table["Average"]["f1"],
-        "metrics": table,
-    }
-
-
-def _add(acc: Any, m: Mapping[str, Any]) -> Any:
-    new = {k: m[k] for k in ("loss_sum", "num_examples", "counts")}
-    return new if acc is None else jax.tree.map(lambda a, b: a + b, acc, new)
-
-
-def _truncate_log(path: Path, resume_step: int | None) -> None:
-    if not path.exists():
-        return
-    if resume_step is None:
-        path.unlink()
-        return
-    kept = [r for r in report_lib.read_metrics_log(path) if r.get("step", 0) <= resume_step]
-    path.write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
-
-
-def fit_sharded(
-    config: ml_collections.ConfigDict,
-    workdir: str | os.PathLike,
-    train_source: train.BatchSource,
-    eval_sources: Mapping[str, train.BatchSource],
-    layout: train.Layout,
-    *,
-    steps_per_epoch: int,
-    mesh: jax.sharding.Mesh,
-    label_counts: np.ndarray | None = None,
-    metadata: Mapping[str, Any] | None = None,
-) -> train.TrainState:
-    """:func:`gp_jax.train.fit` with batches split over ``mesh`` and the state replicated.
-
-    Same seeds, steps, checkpoints (``workdir/checkpoints``, one per epoch), resume and
-    ``metrics.jsonl`` records as ``fit``, so reports read either. (TensorBoard events are
-    written by ``fit`` only.)
-    """
-    from tqdm.auto import tqdm
-
-    from gp_jax import checkpoint as ckpt_lib
-
-    workdir = Path(workdir)
-    workdir.mkdir(parents=True, exist_ok=True)
-    loss_weights = train.resolve_loss_weights(config, label_counts)
-    net = train.build_net(config, layout)
-    example = next(iter(train_source(train.epoch_seed(config.seed, 0))), None)
-    if example is None:
-        raise ValueError("fit_sharded: the training source yielded no batches")
-    replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
-    manager = ckpt_lib.Checkpointer(
-        workdir / "checkpoints", max_to_keep=config.checkpoint_max_to_keep
-    )
-    weights_path = str(config.get("backbone_weights", "") or "")
-    latest = manager.latest_step()
-    start_epoch, resume_step, loaded = 0, None, bool(weights_path)
-    if latest is not None:
-        template = train.abstract_train_state(config, layout, example, steps_per_epoch, net)
-        state, saved = manager.restore(template, latest)
-        if saved.get("propositions") != list(layout.propositions):
-            manager.close()
-            raise ValueError(f"{manager.directory} holds checkpoints of another domain")
-        loaded = bool(saved.get("backbone_weights_loaded", loaded))
-        start_epoch, resume_step = latest, int(state.step)
-    else:
-        rng = jax.random.PRNGKey(config.seed)
-        variables = None
-        if weights_path:
-            from gp_jax import model as model_lib
-
-            init = train.create_train_state(config, rng, layout, example, steps_per_epoch, net)
-            variables = model_lib.weights.load_torchvision(
-                weights_path, init.variables, config.model
-            )
-        else:
-            from gp_jax.model import weights as weights_lib
-
-            weights_lib.warn_missing_weights(config.model)
-        state = train.create_train_state(
-            config, rng, layout, example, steps_per_epoch, net, variables
-        )
-    state = jax.device_put(state, replicated)
-    steps = train.make_steps(config, layout, steps_per_epoch, loss_weights, net)
-    full_metadata = train.checkpoint_metadata(
-        config,
-        layout,
-        steps_per_epoch=steps_per_epoch,
-        loss_weights=loss_weights,
-        backbone_weights_loaded=loaded,
-        extra={**dict(metadata or {}), "num_devices": int(mesh.size)},
-    )
-    log_path = workdir / "metrics.jsonl"
-    _truncate_log(log_path, resume_step)
-
-    def log(record: Mapping[str, Any]) -> None:
-        with open(log_path, "a", encoding="utf-8") as f:
-            f.write(json.dumps(record, sort_keys=True) + "\n")
-
-    log_every = max(1, int(config.log_every_steps))
-    try:
-        for epoch in range(start_epoch, int(config.num_epochs)):
-            sums, step = None, int(state.step)
-            batches = shard_batches(mesh, train_source(train.epoch_seed(config.seed, epoch)))
-            bar = tqdm(batches, total=steps_per_epoch, desc=f"epoch {epoch + 1}/"
-                       f"{config.num_epochs}", disable=not config.progress, leave=False)  # fmt: skip
-            for batch in bar:
-                state, m = steps.train_step(state, batch)
-                step += 1
-                sums = _add(sums, m)
-                if step % log_every == 0:
-                    last = jax.device_get({k: m[k] for k in ("loss", "grad_norm", "learning_rate")})
-                    if not all(math.isfinite(float(v)) for v in last.values()):
-                        raise train.NonFiniteLossError(
-                            f"training diverged at step {step} (epoch {epoch + 1}): {last}"
-                        )
-                    log({"kind": "train_step", "epoch": epoch + 1, "step": step,
-                         **{k: float(v) for k, v in last.items()}})  # fmt: skip
-            if sums is None:
-                raise ValueError(f"fit_sharded: no training batches in epoch {epoch + 1}")
-            recs = {"train": _summary(sums, layout.predicates)}
-            if not math.isfinite(recs["train"]["loss"]):
-                raise train.NonFiniteLossError(f"non-finite training loss in epoch {epoch + 1}")
-            for name, source in eval_sources.items():
-                recs[name] = train.evaluate(
-                    steps, state, shard_batches(mesh, source(config.seed)), layout.predicates
-                )
-            for name, rec in recs.items():
-                log({"kind": "epoch", "split": name, "epoch": epoch + 1, "step": step, **rec})
-            # a host copy: checkpoints carry no device layout, so they restore anywhere
-            # (one CPU for --mode=predict, another device count to resume)
-            manager.save(epoch + 1, jax.device_get(state), {**full_metadata, "epoch": epoch + 1})
-    finally:
-        manager.close()
-    return state
-
-
 # ---------------------------------------------------------------------------------------
 # Training, evaluation, report
 
@@ -535,10 +380,7 @@ def train_and_evaluate(
     )
     t0 = time.perf_counter()
     start_step = _latest_step_count(exp.workdir, exp.steps_per_epoch)
-    if mesh is None:
-        state = train.fit(config, exp.workdir, source, evals, exp.layout, **kwargs)
-    else:
-        state = fit_sharded(config, exp.workdir, source, evals, exp.layout, mesh=mesh, **kwargs)
+    state = train.fit(config, exp.workdir, source, evals, exp.layout, mesh=mesh, **kwargs)
     seconds = time.perf_counter() - t0
     trained = int(state.step) - start_step
     timing = {
@@ -575,7 +417,7 @@ def evaluate_and_report(
         config.seed
     )
     if mesh is not None:
-        batches = shard_batches(mesh, batches)
+        batches = train.shard_batches(mesh, batches)
     t0 = time.perf_counter()
     test = train.evaluate(steps, state, batches, exp.layout.predicates)
     eval_seconds = time.perf_counter() - t0
@@ -779,7 +621,7 @@ def benchmark(
         state = jax.device_put(
             state, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
         )
-        placed = list(shard_batches(mesh, batches))
+        placed = list(train.shard_batches(mesh, batches))
     step_fns = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights, net)
     t0 = time.perf_counter()
     for batch in placed[:warmup]:

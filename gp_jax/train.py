@@ -61,7 +61,7 @@ import json
 import math
 import os
 import warnings
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Any, NamedTuple
 
 import flax.linen as nn
@@ -651,6 +651,17 @@ def _select(batch: Batch, keys: tuple[str, ...]) -> dict[str, Any]:
 # Fit loop
 
 
+def shard_batches(mesh: jax.sharding.Mesh, batches: Iterable[Mapping]) -> Iterator[dict]:
+    """Puts each batch on ``mesh``, split along its first (batch) axis."""
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    for batch in batches:
+        yield jax.device_put(dict(batch), sharding)
+
+
+def _sharded_source(mesh: jax.sharding.Mesh, source: BatchSource) -> BatchSource:
+    return lambda seed: shard_batches(mesh, source(seed))
+
+
 def epoch_seed(seed: int, epoch: int) -> int:
     """The shuffling seed of epoch ``epoch`` (0-based) of a run seeded ``seed``."""
     return int(np.random.SeedSequence([int(seed), int(epoch)]).generate_state(1)[0])
@@ -776,6 +787,7 @@ def fit(
     net: nn.Module | None = None,
     variables: Mapping[str, Any] | None = None,
     example_batch: Batch | None = None,
+    mesh: jax.sharding.Mesh | None = None,
 ) -> TrainState:
     """Trains ``config.num_epochs`` epochs with per-epoch evaluation and checkpoints.
 
@@ -798,6 +810,8 @@ def fit(
         random init; without variables, ``config.backbone_weights`` is imported if set.
       example_batch: a batch of the training shapes (only shapes are used); default: the
         first batch of ``train_source(epoch_seed(config.seed, 0))``.
+      mesh: a 1-D ``jax.sharding.Mesh`` (axis "batch") to split every batch over its
+        devices, the state replicated (data parallelism); None runs on one device.
 
     Returns:
       The final TrainState.
@@ -865,7 +879,15 @@ def fit(
         state = create_train_state(config, rng, layout, example, steps_per_epoch, net, variables)
     # Restored arrays come back committed to a device, as create_train_state's; jit keys its
     # cache on that, so a resumed run reuses the compiled steps.
-    state = jax.device_put(state, jax.local_devices()[0])
+    if mesh is None:
+        state = jax.device_put(state, jax.local_devices()[0])
+    else:
+        state = jax.device_put(
+            state, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+        )
+        train_source = _sharded_source(mesh, train_source)
+        eval_sources = {k: _sharded_source(mesh, v) for k, v in eval_sources.items()}
+        metadata = {**dict(metadata or {}), "num_devices": int(mesh.size)}
     steps = make_steps(config, layout, steps_per_epoch, loss_weights, net)
 
     full_metadata = checkpoint_metadata(
