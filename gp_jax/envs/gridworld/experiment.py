@@ -63,7 +63,7 @@ def get_config() -> ml_collections.ConfigDict:
     m.box_channels = 8
     m.head_width = 32
     m.head_blocks = 1
-    config.num_epochs = 6
+    config.num_epochs = 5  # test F1 levels off after 2-3 epochs (measured at 10,000 actions)
     config.batch_size = 32
     config.learning_rate = 1e-3  # from scratch (the paper's 1e-4 fine-tunes ImageNet weights)
     config.lr_decay_epochs = 2
