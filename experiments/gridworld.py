@@ -27,7 +27,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "(e.g. --config.num_epochs=8, --config.data.train=2000).",
     )
     parser.add_argument("--workdir", default=None, help="default: runs/gridworld[-quick]")
-    parser.add_argument("--quick", action="store_true", help="small data, 2 epochs")
+    parser.add_argument("--quick", action="store_true", help="1,000 actions, 3 epochs")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
     args, rest = parser.parse_known_args(argv)
     overrides = []

@@ -80,12 +80,11 @@ def get_config() -> ml_collections.ConfigDict:
 
 
 def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
-    """The ``--quick`` smoke-test version (about two minutes on two cores)."""
+    """The ``--quick`` smoke-test version: 1,000 actions, 3 epochs (1.6 min on two idle cores)."""
     config = ml_collections.ConfigDict(config.to_dict())
-    config.data.train = 512
+    config.data.train = 1000
     config.data.test = 256
-    config.num_epochs = 2
-    config.lr_decay_epochs = 1
+    config.num_epochs = 3
     config.curve_examples = 256
     config.log_every_steps = 8
     return config
