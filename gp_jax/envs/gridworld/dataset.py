@@ -31,7 +31,7 @@ from gp_jax.envs.gridworld.sampler import Sample, StateSampler
 from gp_jax.pddl import Pddl
 
 SPLITS = ("train", "train_extra", "test")
-IMAGE_SIZE = 128
+IMAGE_SIZE = 64  # the experiment's frame size (gp_jax.envs.gridworld.experiment)
 JPEG_QUALITY = 95
 
 
