@@ -19,6 +19,7 @@ import json
 import sys
 
 from experiments import twentybn
+from gp_jax import configs
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         ap.error(f"unrecognized arguments {bad}")
     try:
-        twentybn.apply_overrides(config, [r[len("--config.") :] for r in rest])
+        configs.apply_overrides(config, configs.split_overrides(rest))
         out = twentybn.benchmark(config, args.data_dir, args.steps, args.warmup)
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)

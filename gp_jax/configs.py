@@ -26,6 +26,10 @@ Fields:
 
 from __future__ import annotations
 
+import ast
+from collections.abc import Sequence
+from typing import Any
+
 import ml_collections
 
 
@@ -53,3 +57,73 @@ def get_config(model_name: str = "tiny") -> ml_collections.ConfigDict:
     config.checkpoint_max_to_keep = 3
     config.progress = True
     return config
+
+
+def _parse_value(item: str, old: Any, text: str) -> Any:
+    if isinstance(old, bool):
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"--config.{item}: expected true or false, got {text!r}")
+        return text.lower() in ("true", "1")
+    try:
+        if isinstance(old, int):
+            return int(text)
+        if isinstance(old, float):
+            return float(text)
+    except ValueError:
+        raise ValueError(f"--config.{item}: expected {type(old).__name__}, got {text!r}") from None
+    if isinstance(old, str):
+        return text
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        raise ValueError(
+            f"--config.{item}: expected a Python literal (e.g. (1, 1, 1)), got {text!r}"
+        ) from None
+
+
+def apply_overrides(config: ml_collections.ConfigDict, items: Sequence[str]) -> None:
+    """Applies ``KEY=VALUE`` overrides (``KEY`` dotted, e.g. ``model.head_width``) in place.
+
+    Values are typed like the field they replace; ``model_name=PRESET`` first replaces
+    ``config.model`` by that preset, so later ``model.*`` overrides apply to it.
+    """
+    from gp_jax import model as model_lib
+
+    pairs: list[tuple[str, str]] = []
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--config.{item}: expected --config.KEY=VALUE")
+        pairs.append(tuple(item.split("=", 1)))
+    # the preset first: it replaces the whole model sub-config
+    pairs.sort(key=lambda kv: kv[0] != "model_name")
+    for key, text in pairs:
+        node = config
+        parts = key.split(".")
+        for i, p in enumerate(parts[:-1]):
+            if p not in node or not isinstance(node[p], ml_collections.ConfigDict):
+                where = ".".join(parts[: i + 1])
+                raise ValueError(f"--config.{key}: no config group {where!r}")
+            node = node[p]
+        name = parts[-1]
+        if name not in node:
+            raise ValueError(
+                f"--config.{key}: no field {name!r}; fields here: {', '.join(sorted(node))}"
+            )
+        if key == "model_name":
+            config.model = model_lib.model_config(text)  # ValueError names the presets
+            config.model_name = text
+            continue
+        old = node[name]
+        if isinstance(old, ml_collections.ConfigDict):
+            raise ValueError(f"--config.{key}: is a group; set one of its fields")
+        node[name] = _parse_value(key, old, text)
+
+
+def split_overrides(args: Sequence[str]) -> list[str]:
+    """``["--config.a.b=1", ...]`` -> ``["a.b=1", ...]``; anything else is a ValueError."""
+    out = []
+    for item in args:
+        if not item.startswith("--config."):
+            raise ValueError(f"unrecognized argument {item!r} (config values: --config.KEY=VALUE)")
+        out.append(item[len("--config.") :])
+    return out

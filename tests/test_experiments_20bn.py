@@ -15,6 +15,7 @@ import pytest
 
 from experiments import compare_20bn
 from experiments import twentybn as tb
+from gp_jax import configs
 from gp_jax.data import build as bd
 from gp_jax.data import ssv2
 from gp_jax.data import ssv2_sample as smp
@@ -172,7 +173,7 @@ def test_paper_defaults():
 
 def test_config_overrides_are_typed_and_checked():
     c = tb.get_config("wce")
-    tb.apply_overrides(
+    configs.apply_overrides(
         c,
         [
             "model.head_width=64",  # applied after the preset below, whatever the order
@@ -200,7 +201,7 @@ def test_config_overrides_are_typed_and_checked():
         ("num_epochs", "expected --config.KEY=VALUE"),
     ]:
         with pytest.raises(ValueError, match=why):
-            tb.apply_overrides(tb.get_config("ce"), [bad])
+            configs.apply_overrides(tb.get_config("ce"), [bad])
 
 
 def test_command_line_rejects_unknown_flags(data_dir, capsys):
