@@ -3,7 +3,10 @@
 An agent in two rooms joined by a lockable door, a lockable chest in one room,
 a key for each lock and a trophy. `domain.pddl` and `problem.pddl` beside this
 file define it; `sampler` draws consistent (pre, post) state pairs of random
-ground actions; `render` draws a state as an image with one box per object.
+ground actions; `render` draws a state as an image with one box per object;
+`dataset` writes them as gp_jax records (``python -m data_prep.gridworld``);
+`experiment` trains and tests Oracle, DNF CE, Half DNF and DNF WCE
+(``python -m experiments.gridworld``).
 """
 
 from __future__ import annotations

@@ -1,7 +1,13 @@
 ; Gridworld: an agent in two rooms joined by a lockable door, a lockable chest,
 ; two keys and a trophy (after Migimatsu & Bohg, ICRA 2022, Sec. V-A).
 ;
-; Written for gp_jax; see gp_jax/envs/gridworld/__init__.py for the semantics.
+;
+; Actions: enter, goto, pick, place, open, close, unlock, lock, and, as in the
+; paper's own domain, failed attempts that change nothing (enter-fail,
+; pick-fail, open-fail, close-fail, unlock-fail, lock-fail). The failed
+; attempts matter for learning from partial labels: without them every label of
+; closed(door) or in(x, room) comes from a scene where the agent stands at the
+; door or the thing, and a classifier learns that coincidence.
 ;
 ; reachable(x) means the agent can touch x: x is held, or x is the one place the
 ; agent stands at (a thing on the floor of the agent's room, the chest, or the
