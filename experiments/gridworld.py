@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
+from gp_jax import configs
 from gp_jax.envs.gridworld import experiment
 
 
@@ -30,11 +31,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="1,000 actions, 3 epochs")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
     args, rest = parser.parse_known_args(argv)
-    overrides = []
-    for item in rest:
-        if not item.startswith("--config."):
-            parser.error(f"unrecognized argument {item!r}")
-        overrides.append(item[len("--config.") :])
+    try:
+        overrides = configs.split_overrides(rest)
+    except ValueError as e:
+        parser.error(str(e))
     config = experiment.get_config()
     if args.quick:
         config = experiment.quick(config)

@@ -19,7 +19,6 @@ evaluates the full test split, and writes ``report.md`` and ``f1.png``.
 
 from __future__ import annotations
 
-import ast
 import functools
 import json
 import os
@@ -91,32 +90,8 @@ def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
 
 
 def apply_overrides(config: ml_collections.ConfigDict, items: Sequence[str]) -> None:
-    """Applies ``key.sub=value`` overrides in place, typed like the existing field."""
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"config override {item!r}: expected key=value")
-        key, text = item.split("=", 1)
-        node = config
-        parts = key.split(".")
-        for p in parts[:-1]:
-            if p not in node:
-                raise ValueError(f"config override {item!r}: no field {p!r}")
-            node = node[p]
-        name = parts[-1]
-        if name not in node:
-            raise ValueError(f"config override {item!r}: no field {name!r} in {sorted(node)}")
-        old = node[name]
-        if isinstance(old, bool):
-            if text.lower() not in ("true", "false", "1", "0"):
-                raise ValueError(f"config override {item!r}: expected true or false")
-            value: Any = text.lower() in ("true", "1")
-        elif isinstance(old, (int, float)) and not isinstance(old, bool):
-            value = type(old)(float(text) if isinstance(old, float) else int(text))
-        elif isinstance(old, str):
-            value = text
-        else:
-            value = ast.literal_eval(text)
-        node[name] = value
+    """``KEY=VALUE`` overrides, typed like the fields (`gp_jax.configs.apply_overrides`)."""
+    configs.apply_overrides(config, items)
 
 
 # ---------------------------------------------------------------------------------------
