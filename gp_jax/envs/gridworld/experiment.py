@@ -544,12 +544,14 @@ def plot_curves(results: Mapping[str, dict], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=120)
     for mode, r in results.items():
         xs = [p["epoch"] for p in r["curve"]]
         ys = [p["f1"] for p in r["curve"]]
         ax.plot(xs, ys, marker="o", label=TITLES[mode])
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("epoch")
     ax.set_ylabel("test F1 (full state, changeable propositions)")
     ax.set_title("Gridworld: full vs partial labels")
