@@ -9,6 +9,8 @@ Fields:
   model_name / model: ``model.model_config(model_name)``.
   backbone_weights: path of a torchvision ResNet export (``.safetensors``/``.npz``/``.pth``);
     empty = random init (warned about loudly and recorded in the checkpoint metadata).
+  expect_pretrained: warn when no backbone weights are given; False for experiments that
+    train from scratch by design (Gridworld). The checkpoint metadata records it either way.
   num_epochs, batch_size: 20 epochs as in the paper's code; batch_size is informative
     (batches come from the caller's source, whose shapes decide).
   learning_rate, weight_decay: AdamW (torch defaults of the original code: 1e-4, 0.01).
@@ -42,6 +44,7 @@ def get_config(model_name: str = "tiny") -> ml_collections.ConfigDict:
     config.model_name = model_name
     config.model = model.model_config(model_name)
     config.backbone_weights = ""
+    config.expect_pretrained = True
     config.num_epochs = 20
     config.batch_size = 8
     config.learning_rate = 1e-4

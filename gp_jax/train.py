@@ -872,7 +872,7 @@ def fit(
             variables = model_lib.weights.load_torchvision(
                 weights_path, init.variables, config.model
             )
-        elif variables is None:
+        elif variables is None and config.get("expect_pretrained", True):
             from gp_jax.model import weights as weights_lib
 
             weights_lib.warn_missing_weights(config.model)

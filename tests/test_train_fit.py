@@ -18,8 +18,8 @@ EPOCHS = 2
 TOL = 0.0 if jax.default_backend() == "cpu" else 1e-6
 
 
-def _fit(workdir, num_epochs, seen=None, **kwargs):
-    config = tiny_config(num_epochs=num_epochs)
+def _fit(workdir, num_epochs, seen=None, config_overrides=None, **kwargs):
+    config = tiny_config(num_epochs=num_epochs, **(config_overrides or {}))
     return train.fit(
         config,
         workdir,
@@ -87,6 +87,15 @@ def test_fit_saves_one_checkpoint_per_epoch_with_metadata(uninterrupted):
     assert meta["backbone_weights_loaded"] is False and meta["backbone_weights"] is None
     assert meta["config"]["model"]["preset"] == "tiny"
     assert meta["epoch"] == 2 and meta["steps_per_epoch"] == STEPS
+
+
+def test_training_from_scratch_by_design_is_quiet_but_recorded(tmp_path, recwarn):
+    _fit(tmp_path, 1, config_overrides={"expect_pretrained": False})
+    assert not [w for w in recwarn if "NO PRETRAINED" in str(w.message)]
+    ckpt = checkpoint.Checkpointer(os.path.join(tmp_path, "checkpoints"), create=False)
+    meta = ckpt.restore_metadata()
+    ckpt.close()
+    assert meta["backbone_weights_loaded"] is False
 
 
 def test_resuming_after_an_epoch_ends_where_the_uninterrupted_run_ends(uninterrupted, tmp_path):

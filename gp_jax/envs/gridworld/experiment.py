@@ -54,6 +54,7 @@ def get_config() -> ml_collections.ConfigDict:
     one 32-wide bottleneck block in the head.
     """
     config = configs.get_config("cpu")
+    config.expect_pretrained = False  # by design: the renderings are not natural images
     m = config.model
     m.backbone.width = 16
     m.backbone.blocks = (1, 1)
