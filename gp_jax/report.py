@@ -44,7 +44,7 @@ __all__ = [
 
 RESERVED = ("Overall", "Average")
 
-# Per-predicate test F1 of the paper's Table I (DNF CE, DNF WCE), /work/shared/PAPER-NUMBERS.md.
+# Per-predicate test F1 of the paper's Table I (DNF CE, DNF WCE), from the paper.
 _PAPER_F1_PAIRS = {
     "is-bendable": (0.93, 0.89),
     "is-fluid": (0.13, 0.28),

@@ -166,11 +166,10 @@ _NOTES = """\
   thing is taken out of it) the domain leaves the source of the derived literal
   out of the axioms (no `in -> not empty` axiom) or accepts the common case
   (a thrown thing is not on the table, not far).
-* **Workaround.** Every effect on `touching(?x, hand)` also names
-  `touching(hand, ?x)`: the engine marks a proposition static when no effect
-  names it, even if an axiom ramification changes it (coord/pddl-bugs.md); for
-  the same reason `far(hand)` (changed only through `close(hand) -> not far(hand)`)
-  counts among the static propositions.
+* **Symmetric effects.** Every effect on `touching(?x, hand)` also names
+  `touching(hand, ?x)`. The symmetry axiom would derive it anyway (the engine
+  counts a proposition changed through an axiom ramification as non-static);
+  naming both keeps each effect readable on its own.
 * **Soundness over count.** Axioms and preconditions say only what holds in
   (nearly) every video of a template; an outcome the template leaves open (where
   the pushing hand ends, whether a container is empty afterwards) is not
