@@ -446,12 +446,7 @@ def format_report(results: Mapping[str, Any]) -> str:
     lines += [
         f"- test evaluation: {timing.get('test_eval_seconds', 0.0):.1f} s",
         "",
-        "## Config",
-        "",
-        "```json",
-        json.dumps(cfg, indent=1, sort_keys=True),
-        "```",
-        "",
+        *report_lib.config_section(cfg),
     ]
     return "\n".join(lines)
 

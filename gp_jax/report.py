@@ -286,6 +286,11 @@ def format_comparison(
 # Plots
 
 
+def config_section(config: Mapping[str, Any]) -> list[str]:
+    """The "## Config" section of a Markdown report: the run's config as JSON."""
+    return ["## Config", "", "```json", json.dumps(config, indent=1, sort_keys=True), "```", ""]
+
+
 def _pyplot():
     import matplotlib
 

@@ -98,13 +98,3 @@ class Combinations:
         """[..., 2, C, 2, P] -> [..., 2, 2, N], the inverse of `labels_to_grid`."""
         by_sign = np.moveaxis(np.asarray(grid), -3, -2)  # [..., 2, 2, C, P]
         return by_sign[..., self.prop_combination, self.prop_predicate]
-
-    def metadata(self) -> dict[str, Any]:
-        """JSON-ready description (stored in checkpoints and record metadata)."""
-        return {
-            "objects": list(self.objects),
-            "predicates": list(self.predicates),
-            "table": self.table.tolist(),
-            "prop_predicate": self.prop_predicate.tolist(),
-            "prop_combination": self.prop_combination.tolist(),
-        }

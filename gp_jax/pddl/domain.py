@@ -545,11 +545,15 @@ class Pddl:
         clause = self.closure.satisfied_by(self._check_state(state))
         return None if clause is None else clause.origin
 
+    def formula(self, text: str, file: str = "<formula>") -> sx.Formula:
+        """A ground PDDL formula such as `(in trophy hand)`, parsed and checked against the domain."""
+        f = sx.parse_formula(text, file)
+        self._check_formula(f, {})
+        return f
+
     def holds(self, state: Sequence[bool], formula: str) -> bool:
         """Truth of a ground PDDL formula, e.g. `(in trophy hand)`, in a complete state."""
-        f = sx.parse_formula(formula, "<formula>")
-        self._check_formula(f, {})
-        return logic.evaluate(f, {}, self.grounder, self._check_state(state))
+        return logic.evaluate(self.formula(formula), {}, self.grounder, self._check_state(state))
 
 
 def _effect_literals(e: sx.Effect | None) -> Iterable[sx.Literal]:

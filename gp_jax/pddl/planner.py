@@ -18,7 +18,6 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from gp_jax.pddl import logic
-from gp_jax.pddl import syntax as sx
 from gp_jax.pddl.domain import Pddl
 
 Term = tuple[int, int]  # (bits that must be true, bits that must be false)
@@ -106,9 +105,7 @@ class Planner:
             raise ValueError(
                 f"problem '{self.pddl.problem_name}' has no :goal; pass a goal formula"
             )
-        formula = sx.parse_formula(text, "<goal>")
-        self.pddl._check_formula(formula, {})  # noqa: SLF001 - same package, shared checker
-        return _terms(self.pddl.grounder.dnf(formula, {}))
+        return _terms(self.pddl.grounder.dnf(self.pddl.formula(text, "<goal>"), {}))
 
     def successors(self, state: int) -> list[tuple[str, int]]:
         return [(c.call, c.apply(state)) for c in self.calls if _holds(c.precondition, state)]

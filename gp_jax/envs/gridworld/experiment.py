@@ -35,6 +35,7 @@ import numpy as np
 from gp_jax import configs, train
 from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
+from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.gridworld import dataset, load_pddl
 from gp_jax.pddl import Pddl
@@ -646,12 +647,7 @@ def format_report(summary: Mapping[str, Any]) -> str:
         f"- sampler: {json.dumps(data['sampler'])}",
         f"- network: {data['num_combinations']} argument combinations per image",
         "",
-        "## Config",
-        "",
-        "```json",
-        json.dumps(cfg, indent=1, sort_keys=True),
-        "```",
-        "",
+        *report_lib.config_section(cfg),
     ]
     return "\n".join(lines)
 
