@@ -36,7 +36,7 @@ import json
 import multiprocessing
 import os
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -536,25 +536,23 @@ def _run(
     from tqdm import tqdm
 
     bar = tqdm(total=total, unit="video", desc="videos", disable=not progress, smoothing=0.1)
+
+    def by_chunk(results: Iterator[_Result]) -> Iterator[list[_Result]]:
+        for _, _, chunk in pending:
+            out = []
+            for _ in chunk:
+                out.append(next(results))
+                bar.update(1)
+            yield out
+
+    flat = (t for _, _, chunk in pending for t in chunk)
     try:
         if workers <= 1:
-            for _, _, chunk in pending:
-                out = []
-                for t in chunk:
-                    out.append(process_video(t))
-                    bar.update(1)
-                yield out
+            yield from by_chunk(map(process_video, flat))
             return
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(workers) as pool:
-            flat = (t for _, _, chunk in pending for t in chunk)
-            results = pool.imap(process_video, flat, chunksize=4)
-            for _, _, chunk in pending:
-                out = []
-                for _ in chunk:
-                    out.append(next(results))
-                    bar.update(1)
-                yield out
+            yield from by_chunk(pool.imap(process_video, flat, chunksize=4))
     finally:
         bar.close()
 
