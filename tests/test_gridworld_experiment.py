@@ -40,15 +40,15 @@ def test_run_writes_report_plot_and_scores_for_every_model(finished):
     workdir, summary = finished
     assert set(summary["models"]) == set(experiment.MODELS)
     report = (workdir / "report.md").read_text()
-    for title in ("Oracle", "DNF CE", "Half DNF", "DNF WCE"):
+    for title in experiment.TITLES.values():
         assert f"| {title} |" in report
     assert (workdir / "f1.png").stat().st_size > 1000
     for r in summary["models"].values():
         assert 0.0 <= r["test"]["overall_f1"] <= 1.0
         assert [p["epoch"] for p in r["curve"]] == [1]
-        assert r["test"]["num_propositions"] == summary["data"]["num_changeable"]
+        assert r["test_changeable"]["num_propositions"] == summary["data"]["num_changeable"]
         # Every image of the 12 test actions counts, pre and post, every proposition.
-        counts = r["test_all"]["metrics"]["Overall"]["count"]
+        counts = r["test"]["metrics"]["Overall"]["count"]
         assert counts == 12 * 2 * summary["data"]["num_propositions"]
     assert summary["models"]["half_dnf"]["train_actions"] == 32
     assert summary["data"]["split_sizes"] == {"train": 16, "train_extra": 16, "test": 12}
@@ -74,15 +74,39 @@ def test_label_views(finished):
     lab = oracle[3]["labels"]
     np.testing.assert_array_equal(lab[:, 0], train_ex[3]["state"])
     np.testing.assert_array_equal(lab[:, 1], ~train_ex[3]["state"])
-    dnf = experiment.LabelledView(train_ex, "dnf_ce")
-    np.testing.assert_array_equal(dnf[3]["labels"], train_ex[3]["labels"])
+    unshared = experiment.LabelledView(train_ex, "dnf_ce_unshared")
+    np.testing.assert_array_equal(unshared[3]["labels"], train_ex[3]["labels"])
     half = experiment.LabelledView(train_ex, "half_dnf", extra)
     h = half[5]
     assert h["pre_frames"] == train_ex[5]["pre_frames"]
     assert h["post_frames"] == extra[5]["post_frames"]
-    np.testing.assert_array_equal(h["labels"][0], train_ex[5]["labels"][0])
-    np.testing.assert_array_equal(h["labels"][1], extra[5]["labels"][1])
     np.testing.assert_array_equal(h["state"][1], extra[5]["state"][1])
+    own = np.stack([train_ex[5]["labels"][0], extra[5]["labels"][1]])
+    assert (h["labels"] >= own).all()
+    # Shared labels add to each example's own and agree with its full state.
+    pddl = load_pddl()
+    for mode in experiment.SHARED:
+        view = experiment.LabelledView(train_ex, mode, extra)
+        for i in range(len(view)):
+            ex = view[i]
+            if mode != "half_dnf":
+                assert (ex["labels"] >= train_ex[i]["labels"]).all()
+            state = np.asarray(ex["state"], bool)
+            assert not (ex["labels"][:, 0] & ~state).any(), (mode, i)
+            assert not (ex["labels"][:, 1] & state).any(), (mode, i)
+        # A static proposition some example's own action labels is known in every image.
+        own = np.stack([unshared[i]["labels"] for i in range(len(view))])
+        if mode == "half_dnf":
+            own = np.stack(
+                [
+                    np.stack([a["labels"][0], b["labels"][1]])
+                    for a, b in zip(train_ex, extra, strict=True)
+                ]
+            )
+        labelled = own.any(axis=(0, 1, 2)) & pddl.static
+        assert labelled.any()
+        shared = np.stack([view[i]["labels"] for i in range(len(view))])
+        assert shared.any(axis=2)[:, :, labelled].all(), mode
     with pytest.raises(ValueError, match="train_extra"):
         experiment.LabelledView(train_ex, "half_dnf", None)
 

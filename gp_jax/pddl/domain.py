@@ -13,7 +13,7 @@ import functools
 import hashlib
 import itertools
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Hashable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -506,6 +506,22 @@ class Pddl:
                 else:
                     out[i, 1, ~lit] = True
         return out
+
+    def share_static(
+        self,
+        labels: np.ndarray,
+        groups: Sequence[Hashable] | None = None,
+        example_ids: Sequence[str] | None = None,
+    ) -> np.ndarray:
+        """Labels of many examples with static literals shared within each problem.
+
+        ``labels``: bool [E, 2, 2, N] (`partial_states` per example); ``groups``: the
+        problem of each example (None: one problem). Returns bool [E, 2, 2, N]; see
+        `gp_jax.pddl.labels.share_static`.
+        """
+        return lb.share_static(
+            labels, self.static, self.closure, self.propositions, groups, example_ids
+        )
 
     def _check_state(self, state: Sequence[bool]) -> np.ndarray:
         s = np.asarray(state, dtype=bool)

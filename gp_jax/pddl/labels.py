@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-from collections.abc import Iterable, Sequence
+from collections.abc import Hashable, Iterable, Sequence
+
+import numpy as np
 
 from gp_jax.pddl import logic
 from gp_jax.pddl.logic import Conjunction, Dnf
@@ -258,3 +260,95 @@ def _post_case(
             f"literals ({_describe(carried, names)}) violate {c.clause.origin}; "
             "state what the action does to these propositions in its effect"
         ) from None
+
+
+class SharingError(ValueError):
+    """Examples said to show one problem disagree on a static proposition or the axioms."""
+
+
+def _literals_of(label: np.ndarray) -> list[int]:
+    """bool [2 (pos|neg), N] -> literals."""
+    return [*np.flatnonzero(label[0]).tolist(), *(~np.flatnonzero(label[1])).tolist()]
+
+
+def share_static(
+    labels: np.ndarray,
+    static: np.ndarray,
+    closure: AxiomClosure,
+    names: Sequence[str],
+    groups: Sequence[Hashable] | None = None,
+    example_ids: Sequence[str] | None = None,
+) -> np.ndarray:
+    """Static literals known in one example, known in every example of its problem.
+
+    The frame rule of `compute` carries a static literal from pre to post; across the
+    scenes of one problem (the same objects, whose static layout no action changes) the
+    same argument carries it from every example to every other. Each image's labels are
+    then closed under the axioms, which can add non-static literals that follow from the
+    layout (a door that connects two rooms stands in both).
+
+    Args:
+      labels: bool [E, 2 (pre|post), 2 (pos|neg), N], each example's own labels.
+      static: bool [N], `Pddl.static`.
+      closure: the domain's axiom closure.
+      names: the N proposition names (for errors).
+      groups: [E] problem of each example (examples of a group share their static
+        layout); None: all examples show one problem.
+      example_ids: [E] names of the examples for errors (default: their index).
+
+    Returns:
+      bool [E, 2, 2, N]: the shared labels, a superset of `labels`.
+
+    Raises:
+      SharingError: a static proposition is labelled true in one example and false in
+        another of the same group, or the shared literals contradict an example's labels
+        under the axioms; the message names the examples, the proposition or the axiom.
+    """
+    labels = np.asarray(labels, dtype=bool)
+    if labels.ndim != 4 or labels.shape[1:3] != (2, 2) or labels.shape[3] != len(static):
+        raise ValueError(f"labels must be bool [E, 2, 2, {len(static)}], got {labels.shape}")
+    num = labels.shape[0]
+    ids = [str(i) for i in range(num)] if example_ids is None else [str(i) for i in example_ids]
+    keys = [None] * num if groups is None else list(groups)
+    if len(keys) != num or len(ids) != num:
+        raise ValueError(f"groups and example_ids must have one entry per example ({num})")
+    static = np.asarray(static, dtype=bool)
+    members: dict[Hashable, list[int]] = {}
+    for e, g in enumerate(keys):
+        members.setdefault(g, []).append(e)
+    out = labels.copy()
+    for group, idx in members.items():
+        known = labels[idx] & static  # [e, 2, 2, N]
+        true, false = known[:, :, 0].any(axis=(0, 1)), known[:, :, 1].any(axis=(0, 1))
+        clash = np.flatnonzero(true & false)
+        if clash.size:
+            n = int(clash[0])
+            e_pos = idx[int(np.flatnonzero(known[:, :, 0, n].any(axis=1))[0])]
+            e_neg = idx[int(np.flatnonzero(known[:, :, 1, n].any(axis=1))[0])]
+            where = "" if group is None else f" of problem {group!r}"
+            raise SharingError(
+                f"static proposition {names[n]} is labelled true in example {ids[e_pos]} and "
+                f"false in example {ids[e_neg]}{where}: they cannot show one problem (a "
+                "static proposition has one value in every scene); check the examples' "
+                "actions or group them by problem"
+            )
+        shared = np.stack([true, false])  # [2, N]
+        closed: dict[bytes, np.ndarray] = {}  # the labels of an image depend on its action only
+        for e in idx:
+            for phase in range(2):
+                image = labels[e, phase] | shared
+                key = image.tobytes()
+                if key not in closed:
+                    try:
+                        lits = closure.close(_literals_of(image))
+                    except Conflict as c:
+                        raise SharingError(
+                            f"example {ids[e]} ({('pre', 'post')[phase]} image): its labels and "
+                            f"the static layout of its problem violate the axiom {c.clause.origin}"
+                        ) from None
+                    full = np.zeros_like(image)
+                    for lit in lits:
+                        full[0 if lit >= 0 else 1, logic.prop_of(lit)] = True
+                    closed[key] = full
+                out[e, phase] = closed[key]
+    return out

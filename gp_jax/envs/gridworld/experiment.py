@@ -10,7 +10,16 @@ test actions against the full ground-truth state (every proposition counts):
   actions for the same number of images. A batch row pairs the pre image of
   ``train[i]`` with the post image of ``train_extra[i]``, so the cost per
   epoch equals DNF CE's;
-* ``dnf_wce``: partial labels, class-balanced cross entropy (Cui et al.).
+* ``dnf_wce``: partial labels, class-balanced cross entropy (Cui et al.);
+* ``dnf_ce_unshared``: DNF CE with each example labelled by its own action alone,
+  as in the paper.
+
+The three DNF models share static literals across their training examples
+(`Pddl.share_static`): every scene shows the same problem, whose layout
+(which key matches which lock, what the door connects) no action changes, so
+``matches(door_key, door)``, labelled where the key unlocks the door, is known in
+every scene. This uses the action labels only, never the full states or the
+problem's ``:init``; ``dnf_ce_unshared`` measures what it buys.
 
 `run(config, workdir)` generates the data when it is missing, trains each model
 with `gp_jax.train.fit` (checkpoints, metrics.jsonl, TensorBoard, resume),
@@ -41,9 +50,17 @@ from gp_jax.envs.gridworld import dataset, load_pddl
 from gp_jax.pddl import Pddl
 from gp_jax.pddl.combos import Combinations
 
-MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce")
-TITLES = {"oracle": "Oracle", "dnf_ce": "DNF CE", "half_dnf": "Half DNF", "dnf_wce": "DNF WCE"}
-PAPER_TEST_F1 = {"oracle": 1.00, "dnf_ce": 0.96, "half_dnf": 0.94}
+MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")
+TITLES = {
+    "oracle": "Oracle",
+    "dnf_ce": "DNF CE",
+    "half_dnf": "Half DNF",
+    "dnf_wce": "DNF WCE",
+    "dnf_ce_unshared": "DNF CE unshared",
+}
+SHARED = ("dnf_ce", "half_dnf", "dnf_wce")  # the models whose static literals are shared
+# The paper's labels are never shared: its DNF CE figure applies to both of ours.
+PAPER_TEST_F1 = {"oracle": 1.00, "dnf_ce": 0.96, "half_dnf": 0.94, "dnf_ce_unshared": 0.96}
 
 
 def get_config() -> ml_collections.ConfigDict:
@@ -164,21 +181,34 @@ class LabelledView(Sequence):
       examples: the ``train`` split's examples.
       mode: one of MODELS.
       extra: the ``train_extra`` split's examples (``half_dnf`` only).
+      pddl: the domain whose static propositions the SHARED modes share (default: the
+        Gridworld's).
     """
 
     def __init__(
-        self, examples: Sequence[dict], mode: str, extra: Sequence[dict] | None = None
+        self,
+        examples: Sequence[dict],
+        mode: str,
+        extra: Sequence[dict] | None = None,
+        pddl: Pddl | None = None,
     ) -> None:
         if mode not in MODELS:
             raise ValueError(f"unknown model {mode!r}; expected one of {MODELS}")
         if mode == "half_dnf" and (extra is None or len(extra) < len(examples)):
             raise ValueError("half_dnf needs a train_extra split as long as train")
         self.examples, self.mode, self.extra = examples, mode, extra
+        self._shared = None  # bool [E, 2, 2, N]
+        if mode in SHARED and len(examples):
+            own = np.stack([self._pair(i)["labels"] for i in range(len(self))])
+            ids = [str(ex["id"]) for ex in self.examples]
+            if mode == "half_dnf":
+                ids = [f"{a} (pre) / {b['id']} (post)" for a, b in zip(ids, extra, strict=False)]
+            self._shared = (pddl or load_pddl()).share_static(own, example_ids=ids)
 
     def __len__(self) -> int:
         return len(self.examples)
 
-    def __getitem__(self, i):  # type: ignore[override]
+    def _pair(self, i: int) -> dict:
         ex = dict(self.examples[i])
         if self.mode == "oracle":
             state = np.asarray(ex["state"], bool)
@@ -189,6 +219,12 @@ class LabelledView(Sequence):
                 ex[f"post_{k}"] = post[f"post_{k}"]
             ex["labels"] = np.stack([ex["labels"][0], post["labels"][1]])
             ex["state"] = np.stack([ex["state"][0], post["state"][1]])
+        return ex
+
+    def __getitem__(self, i):  # type: ignore[override]
+        ex = self._pair(i)
+        if self._shared is not None:
+            ex["labels"] = self._shared[i]
         return ex
 
     def labels(self) -> np.ndarray:
@@ -304,8 +340,8 @@ def train_model(
     """Trains one model epoch by epoch (resuming if interrupted), evaluating the first
     ``curve_examples`` test actions after each epoch and the whole test split at the end.
 
-    Scores are against the full states, over the ``changeable`` propositions (bool [N]) and
-    over all N.
+    Scores are against the full states, over all N propositions and over the ``changeable``
+    ones (bool [N]).
     """
     c = _model_config(config, mode)
     view = LabelledView(train_examples, mode, extra_examples)
@@ -342,8 +378,8 @@ def train_model(
         )
         curve[str(epoch)] = {
             "train_seconds": time.perf_counter() - t0,
-            "f1": summarize_confusion(conf, layout, changeable)["overall_f1"],
-            "f1_all": summarize_confusion(conf, layout)["overall_f1"],
+            "f1": summarize_confusion(conf, layout)["overall_f1"],
+            "f1_changeable": summarize_confusion(conf, layout, changeable)["overall_f1"],
         }
         with open(curve_path, "w", encoding="utf-8") as f:
             json.dump(curve, f, indent=1)
@@ -365,8 +401,8 @@ def train_model(
     }
     result = {
         "model": mode,
-        "test": summarize_confusion(confusion, layout, changeable),
-        "test_all": summarize_confusion(confusion, layout),
+        "test": summarize_confusion(confusion, layout),
+        "test_changeable": summarize_confusion(confusion, layout, changeable),
         "test_errors": errors,
         "train": train_records[-1] if train_records else None,
         "curve": [
@@ -555,7 +591,7 @@ def plot_curves(results: Mapping[str, dict], path: Path) -> None:
         ax.plot(xs, ys, marker="o", label=TITLES[mode])
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("epoch")
-    ax.set_ylabel("test F1 (full state, changeable propositions)")
+    ax.set_ylabel("test F1 (full state, all propositions)")
     ax.set_title("Gridworld: full vs partial labels")
     ax.grid(alpha=0.3)
     ax.legend()
@@ -581,17 +617,18 @@ def format_report(summary: Mapping[str, Any]) -> str:
         "",
         *format_table(summary).splitlines(),
         "",
-        f"*Test F1* counts the {data['num_changeable']} propositions that some action can "
-        "change (where the agent, the things and the hand are, reachable, closed, locked); "
-        f"*F1 all* counts all {data['num_propositions']}, including the static layout "
-        "(`matches`, `connects`, where the door and the chest stand), which no action "
-        "changes: a planner reads those from the problem's `:init`, and partial labels "
-        "mention them only in the few actions that need them (a key's colour is seen next "
-        "to its lock only when it is tried there). *Train F1* is measured during the last "
-        "epoch against the labels each model trains on (full states for Oracle, partial "
-        "labels for the others).",
+        f"*Test F1* counts all {data['num_propositions']} propositions of both images of "
+        f"every test action; *changeable* counts only the {data['num_changeable']} that some "
+        "action can change (where the agent, the things and the hand are, reachable, closed, "
+        "locked), leaving out the static layout (`matches`, `connects`, where the door and "
+        "the chest stand). DNF CE, Half DNF and DNF WCE share static literals across their "
+        "training examples (all scenes show one problem, whose layout no action changes); "
+        "DNF CE unshared labels each example by its own action alone, as the paper does, "
+        "and so sees a key's match only where the key is tried at a lock. *Train F1* is "
+        "measured during the last epoch against the labels each model trains on (full "
+        "states for Oracle, partial labels for the others).",
         "",
-        "## Test F1 per predicate (changeable propositions)",
+        "## Test F1 per predicate (all propositions)",
         "",
         "| predicate | " + " | ".join(TITLES[m] for m in results) + " |",
         "| --- |" + " ---: |" * len(results),
@@ -655,7 +692,7 @@ def format_report(summary: Mapping[str, Any]) -> str:
 def format_table(summary: Mapping[str, Any]) -> str:
     """The headline table: test and train F1 per model (printed by the command line)."""
     lines = [
-        "| model | test F1 | test avg F1 | test accuracy | test F1 all | train F1 "
+        "| model | test F1 | test avg F1 | test accuracy | test F1 changeable | train F1 "
         "| paper test F1 | train min | eval min |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
@@ -665,7 +702,7 @@ def format_table(summary: Mapping[str, Any]) -> str:
         train_f1 = "-" if r["train"] is None else f"{r['train']['overall_f1']:.4f}"
         lines.append(
             f"| {TITLES[mode]} | {t['overall_f1']:.4f} | {t['average_f1']:.4f} | "
-            f"{t['overall_accuracy']:.4f} | {r['test_all']['overall_f1']:.4f} | {train_f1} | "
+            f"{t['overall_accuracy']:.4f} | {r['test_changeable']['overall_f1']:.4f} | {train_f1} | "
             f"{'-' if paper is None else f'{paper:.2f}'} | {r['train_seconds'] / 60:.1f} | "
             f"{r['eval_seconds'] / 60:.1f} |"
         )
