@@ -104,7 +104,48 @@ SHOP_PROBLEM = """
 (define (problem one) (:domain shop) (:objects apple - fruit box - item) (:init (clean knife)))
 """
 
+LOCKS_DOMAIN = """
+; static predicates (matches, jammed) that actions reveal; an axiom from static to changeable
+(define (domain locks)
+  (:requirements :strips :typing :negative-preconditions :equality :domain-axioms
+                 :conditional-effects :quantified-preconditions)
+  (:types key lock)
+  (:predicates (matches ?k - key ?l - lock) (jammed ?l - lock) (locked ?l - lock)
+               (held ?k - key))
+  (:action grab
+    :parameters (?k - key)
+    :precondition (not (held ?k))
+    :effect (and (held ?k) (forall (?j - key) (when (not (= ?j ?k)) (not (held ?j))))))
+  (:action unlock
+    :parameters (?l - lock ?k - key)
+    :precondition (and (locked ?l) (held ?k) (matches ?k ?l))
+    :effect (not (locked ?l)))
+  (:action unlock-fail
+    :parameters (?l - lock ?k - key)
+    :precondition (and (locked ?l) (held ?k) (not (matches ?k ?l)))
+    :effect (and))
+  (:action lock
+    :parameters (?l - lock ?k - key)
+    :precondition (and (not (locked ?l)) (not (jammed ?l)) (held ?k) (matches ?k ?l))
+    :effect (locked ?l))
+  (:action lock-fail
+    :parameters (?l - lock)
+    :precondition (and (not (locked ?l)) (jammed ?l))
+    :effect (and))
+  (:axiom :vars (?k - key ?l ?m - lock)
+          :context (and (matches ?k ?l) (not (= ?l ?m))) :implies (not (matches ?k ?m)))
+  (:axiom :vars (?k ?j - key ?l - lock)
+          :context (and (matches ?k ?l) (not (= ?k ?j))) :implies (not (matches ?j ?l)))
+  (:axiom :vars (?l - lock) :context (jammed ?l) :implies (not (locked ?l)))
+  (:axiom :vars (?j ?k - key) :context (and (held ?j) (not (= ?j ?k))) :implies (not (held ?k))))
+"""
+
+LOCKS_PROBLEM = """
+(define (problem two) (:domain locks) (:objects k1 k2 - key l1 l2 - lock) (:init))
+"""
+
 KITCHEN = (KITCHEN_DOMAIN, KITCHEN_PROBLEM)
+LOCKS = (LOCKS_DOMAIN, LOCKS_PROBLEM)
 
 ALL = {
     "switches": (SWITCHES_DOMAIN, SWITCHES_PROBLEM),

@@ -327,3 +327,97 @@ def test_ramified_propositions_are_not_static():
         pddl.format_literals(labels.post)
     )
     assert {"not touching(hand, a)", "is-tearable(a)"} <= set(pddl.format_literals(labels.pre))
+
+
+# -- static literals shared across the examples of one problem ------------------------
+
+
+@pytest.fixture(scope="module")
+def locks():
+    pddl = Pddl.from_text(*pddl_domains.LOCKS)
+    states = all_states(pddl.num_propositions)
+    return pddl, states[[pddl.satisfies_axioms(s) for s in states]]
+
+
+def test_shared_static_labels_are_sound_against_brute_force_over_layouts(locks):
+    """Draw sets of examples; a layout (the static propositions' values) is compatible when
+    every example's action is applicable in some state with it. In every state of every
+    compatible layout in which an example's action applies, its shared labels must hold
+    (pre labels before, post labels after)."""
+    pddl, states = locks
+    calls = pddl.action_calls()
+    layouts, layout_of = np.unique(states[:, pddl.static], axis=0, return_inverse=True)
+    applicable = {c: np.array([pddl.is_applicable(s, c) for s in states]) for c in calls}
+    rng = np.random.default_rng(0)
+    checked = gained = refused = 0
+    for _ in range(150):
+        picked = list(rng.choice(calls, size=int(rng.integers(1, 6))))
+        own = np.stack([pddl.partial_states(c) for c in picked])
+        compatible = [
+            j
+            for j in range(len(layouts))
+            if all(applicable[c][layout_of == j].any() for c in picked)
+        ]
+        if not compatible:
+            # The true layout would have to satisfy all of them: sharing may reject the set.
+            try:
+                pddl.share_static(own)
+            except lb.SharingError:
+                refused += 1
+            continue
+        shared = pddl.share_static(own)  # must not raise: the examples fit one problem
+        assert (shared >= own).all()
+        gained += int((shared != own).any())
+        for e, call in enumerate(picked):
+            for s in states[applicable[call] & np.isin(layout_of, compatible)]:
+                post = pddl.apply(s, call)
+                for phase, image in ((0, s), (1, post)):
+                    assert not (shared[e, phase, 0] & ~image).any(), (picked, e, phase)
+                    assert not (shared[e, phase, 1] & image).any(), (picked, e, phase)
+                checked += 1
+    assert checked > 1000 and gained > 20 and refused > 5, (checked, gained, refused)
+
+
+def test_sharing_closes_under_the_axioms_and_reports_conflicts(locks):
+    pddl, _ = locks
+    idx = pddl.index
+
+    def labels(*calls):
+        return np.stack([pddl.partial_states(c) for c in calls])
+
+    # jammed(l1), seen where locking fails, holds in the other scene too, and with it
+    # (axiom: jammed -> not locked) not locked(l1), which grab(k2) says nothing about.
+    own = labels("lock-fail(l1)", "grab(k2)")
+    assert not own[1, :, :, idx("jammed(l1)")].any()
+    shared = pddl.share_static(own)
+    for phase in range(2):
+        assert shared[1, phase, 0, idx("jammed(l1)")]
+        assert shared[1, phase, 1, idx("locked(l1)")]
+        assert not shared[1, phase, :, idx("jammed(l2)")].any()  # nobody saw l2
+    # A key that both opens and fails to open l1: not one problem.
+    with pytest.raises(lb.SharingError, match=r"matches\(k1, l1\).*example a.*example b"):
+        pddl.share_static(labels("unlock(l1, k1)", "unlock-fail(l1, k1)"), example_ids="ab")
+    # Grouped by problem, each example keeps its own layout.
+    both = labels("unlock(l1, k1)", "unlock-fail(l1, k1)")
+    np.testing.assert_array_equal(pddl.share_static(both, groups=[0, 1]), both)
+    with pytest.raises(ValueError, match="one entry per example"):
+        pddl.share_static(both, groups=[0])
+
+
+def test_sharing_reports_examples_whose_labels_and_layout_violate_an_axiom():
+    # p is static. The two axioms say p and q exclude each other, but unit propagation
+    # from q alone derives nothing (each clause keeps two open literals), so set's own
+    # labels pass; with p shared into them, the closure conflicts.
+    pddl = Pddl.from_text(
+        """(define (domain d) (:requirements :strips :domain-axioms)
+             (:predicates (p) (q) (r))
+             (:action see-p :parameters () :precondition (p) :effect (and))
+             (:action set :parameters () :precondition (q) :effect (not (q)))
+             (:action reset :parameters () :precondition (not (q)) :effect (and (q) (r)))
+             (:axiom :vars () :context (and (p) (q)) :implies (r))
+             (:axiom :vars () :context (and (p) (q)) :implies (not (r))))""",
+        "(define (problem one) (:domain d) (:objects) (:init))",
+    )
+    own = np.stack([pddl.partial_states(c) for c in ("see-p", "set")])
+    with pytest.raises(lb.SharingError, match=r"example set-1 \(pre image\).*axiom"):
+        pddl.share_static(own, example_ids=["see-0", "set-1"])
