@@ -1,4 +1,5 @@
-"""Gridworld: Oracle vs DNF CE vs Half DNF vs DNF WCE, tested against full states.
+"""Gridworld: Oracle vs DNF CE vs Half DNF vs DNF WCE (and DNF CE with the paper's
+unshared labels), tested against full states.
 
 ```
 python -m experiments.gridworld                      # the full run (generates its data)
@@ -23,7 +24,7 @@ from gp_jax.envs.gridworld import experiment
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.gridworld",
-        description="Train and test the four Gridworld models (full vs partial labels).",
+        description="Train and test the Gridworld models (full vs partial labels).",
         epilog="Any config value can be set with --config.KEY=VALUE "
         "(e.g. --config.num_epochs=8, --config.data.train=2000).",
     )

@@ -1,4 +1,4 @@
-"""The Gridworld experiment end to end at tiny scale: data, four models, report, resume."""
+"""The Gridworld experiment end to end at tiny scale: data, every model, report, resume."""
 
 from __future__ import annotations
 
@@ -51,6 +51,9 @@ def test_run_writes_report_plot_and_scores_for_every_model(finished):
         counts = r["test"]["metrics"]["Overall"]["count"]
         assert counts == 12 * 2 * summary["data"]["num_propositions"]
     assert summary["models"]["half_dnf"]["train_actions"] == 32
+    shared, own = (summary["models"][m]["labels_per_image"] for m in ("dnf_ce", "dnf_ce_unshared"))
+    assert shared > own > 0
+    assert summary["models"]["oracle"]["labels_per_image"] == summary["data"]["num_propositions"]
     assert summary["data"]["split_sizes"] == {"train": 16, "train_extra": 16, "test": 12}
     saved = json.loads((workdir / "results.json").read_text())
     assert saved["models"]["oracle"]["test"] == summary["models"]["oracle"]["test"]

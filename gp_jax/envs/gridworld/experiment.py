@@ -66,7 +66,7 @@ PAPER_TEST_F1 = {"oracle": 1.00, "dnf_ce": 0.96, "half_dnf": 0.94, "dnf_ce_unsha
 def get_config() -> ml_collections.ConfigDict:
     """The default (full) experiment: 10,000 training and 10,000 test actions, seed 0.
 
-    The model is the ``cpu`` preset of `gp_jax.model`, cut down further so that the four
+    The model is the ``cpu`` preset of `gp_jax.model`, cut down further so that the five
     models train in well under an hour on two CPU cores: a 16-wide ResNet-18 to layer 2
     (stride 8, one block per stage) on 64 x 64 frames, trained from scratch, RoIAlign 4 x 4,
     one 32-wide bottleneck block in the head.
@@ -346,9 +346,10 @@ def train_model(
     c = _model_config(config, mode)
     view = LabelledView(train_examples, mode, extra_examples)
     steps_per_epoch = pipeline.num_batches(len(view), c.batch_size)
+    train_labels = view.labels()  # [E, 2, 2, N]
     counts = None
     if c.loss_weighting == "class_balanced":
-        counts = loss_lib.label_counts(view.labels(), layout.prop_predicate, layout.num_predicates)
+        counts = loss_lib.label_counts(train_labels, layout.prop_predicate, layout.num_predicates)
     curve_examples = test_examples[: int(c.curve_examples)]
     workdir.mkdir(parents=True, exist_ok=True)
     curve_path = workdir / "curve.json"
@@ -413,6 +414,7 @@ def train_model(
         "eval_seconds": eval_seconds,
         "train_actions": len(view) * (2 if mode == "half_dnf" else 1),
         "train_images": 2 * len(view),
+        "labels_per_image": float(train_labels.any(axis=2).sum() / max(1, 2 * len(view))),
     }
     with open(workdir / "result.json", "w", encoding="utf-8") as f:
         json.dump(result, f, indent=1, sort_keys=True)
@@ -612,8 +614,9 @@ def format_report(summary: Mapping[str, Any]) -> str:
         f"{2 * data['split_sizes']['train']} actions, one image each), tested on "
         f"{data['split_sizes']['test']} actions against the full ground-truth state "
         f"of both images. {cfg['num_epochs']} epochs, seed {cfg['seed']}, "
-        f"{cfg['data']['image_size']} px frames. Wall time {summary['wall_seconds'] / 60:.1f} min "
-        "(data generation included).",
+        f"{cfg['data']['image_size']} px frames. Wall time of this invocation "
+        f"{summary['wall_seconds'] / 60:.1f} min (data generation included; a resumed run "
+        "counts only what it redid: the *train min* columns add up every epoch's training).",
         "",
         *format_table(summary).splitlines(),
         "",
@@ -626,7 +629,8 @@ def format_report(summary: Mapping[str, Any]) -> str:
         "DNF CE unshared labels each example by its own action alone, as the paper does, "
         "and so sees a key's match only where the key is tried at a lock. *Train F1* is "
         "measured during the last epoch against the labels each model trains on (full "
-        "states for Oracle, partial labels for the others).",
+        "states for Oracle, partial labels for the others); *labels / image* is how many "
+        "propositions those labels decide per training image.",
         "",
         "## Test F1 per predicate (all propositions)",
         "",
@@ -693,17 +697,18 @@ def format_table(summary: Mapping[str, Any]) -> str:
     """The headline table: test and train F1 per model (printed by the command line)."""
     lines = [
         "| model | test F1 | test avg F1 | test accuracy | test F1 changeable | train F1 "
-        "| paper test F1 | train min | eval min |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| labels / image | paper test F1 | train min | eval min |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for mode, r in summary["models"].items():
         t = r["test"]
         paper = PAPER_TEST_F1.get(mode)
         train_f1 = "-" if r["train"] is None else f"{r['train']['overall_f1']:.4f}"
+        paper_f1 = "-" if paper is None else f"{paper:.2f}"
         lines.append(
             f"| {TITLES[mode]} | {t['overall_f1']:.4f} | {t['average_f1']:.4f} | "
-            f"{t['overall_accuracy']:.4f} | {r['test_changeable']['overall_f1']:.4f} | {train_f1} | "
-            f"{'-' if paper is None else f'{paper:.2f}'} | {r['train_seconds'] / 60:.1f} | "
-            f"{r['eval_seconds'] / 60:.1f} |"
+            f"{t['overall_accuracy']:.4f} | {r['test_changeable']['overall_f1']:.4f} | "
+            f"{train_f1} | {r['labels_per_image']:.1f} | {paper_f1} | "
+            f"{r['train_seconds'] / 60:.1f} | {r['eval_seconds'] / 60:.1f} |"
         )
     return "\n".join(lines)
