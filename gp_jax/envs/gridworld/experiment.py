@@ -98,7 +98,7 @@ def get_config() -> ml_collections.ConfigDict:
 
 
 def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
-    """The ``--quick`` smoke-test version: 1,000 actions, 3 epochs (1.6 min on two idle cores)."""
+    """The ``--quick`` smoke-test version: 1,000 actions, 3 epochs (1.8 min on two idle cores)."""
     config = ml_collections.ConfigDict(config.to_dict())
     config.data.train = 1000
     config.data.test = 256
