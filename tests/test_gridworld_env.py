@@ -112,6 +112,21 @@ def test_labels_are_sound_on_every_consistent_state(pddl, sampler, successors):
         _check_labels(lab[1, 0], lab[1, 1], post)
 
 
+def test_shared_static_labels_are_sound_on_every_consistent_state(pddl, sampler, successors):
+    """Every consistent state has the problem's layout, so labels shared across one example
+    of every feasible call must still hold in every state the call applies in (and after)."""
+    calls = list(successors)
+    own = np.stack([pddl.partial_states(c) for c in calls])
+    shared = pddl.share_static(own, example_ids=calls)
+    for e, call in enumerate(calls):
+        idx, post = successors[call]
+        _check_labels(shared[e, 0, 0], shared[e, 0, 1], sampler.states[idx])
+        _check_labels(shared[e, 1, 0], shared[e, 1, 1], post)
+    # Together the actions reveal the whole static layout, now known in every image.
+    assert shared.any(axis=2)[:, :, pddl.static].all()
+    assert shared.sum() > own.sum()
+
+
 def test_labels_say_something_about_every_action(pddl, sampler):
     for call in sampler.feasible_calls:
         lab = pddl.partial_states(call)
