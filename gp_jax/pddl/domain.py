@@ -419,10 +419,7 @@ class Pddl:
         return None if self._problem.goal is None else _formula_text(self._problem.goal)
 
     def format_literals(self, literals: Iterable[int]) -> list[str]:
-        return [
-            self.propositions[lit] if lit >= 0 else f"not {self.propositions[~lit]}"
-            for lit in sorted(literals, key=logic.prop_of)
-        ]
+        return lb.literal_names(literals, self.propositions)
 
     def _action_and_binding(self, call: str) -> tuple[Action, dict[str, str]]:
         name, args = parse_call(call)
@@ -498,14 +495,9 @@ class Pddl:
 
     def partial_states(self, call: str) -> np.ndarray:
         """Label matrix of a call: bool [2, 2, N] = (pre | post, pos | neg, proposition)."""
-        out = np.zeros((2, 2, self.num_propositions), dtype=bool)
-        for i, lits in enumerate((self.labels(call).pre, self.labels(call).post)):
-            for lit in lits:
-                if lit >= 0:
-                    out[i, 0, lit] = True
-                else:
-                    out[i, 1, ~lit] = True
-        return out
+        labels = self.labels(call)
+        n = self.num_propositions
+        return np.stack([lb.literal_matrix(labels.pre, n), lb.literal_matrix(labels.post, n)])
 
     def share_static(
         self,

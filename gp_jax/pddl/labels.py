@@ -135,10 +135,23 @@ class Labels:
     pre_terms: tuple[Conjunction, ...]  # closed pre conjunctions (the satisfiable cases)
 
 
-def _describe(lits: Iterable[int], names: Sequence[str]) -> str:
-    return ", ".join(
+def literal_names(lits: Iterable[int], names: Sequence[str]) -> list[str]:
+    """Literals as text (``p`` or ``not p``), in proposition order."""
+    return [
         names[lit] if lit >= 0 else f"not {names[~lit]}" for lit in sorted(lits, key=logic.prop_of)
-    )
+    ]
+
+
+def _describe(lits: Iterable[int], names: Sequence[str]) -> str:
+    return ", ".join(literal_names(lits, names))
+
+
+def literal_matrix(lits: Iterable[int], num_propositions: int) -> np.ndarray:
+    """Literals -> bool [2 (pos|neg), N]."""
+    out = np.zeros((2, num_propositions), dtype=bool)
+    for lit in lits:
+        out[0 if lit >= 0 else 1, logic.prop_of(lit)] = True
+    return out
 
 
 def pre_terms(
@@ -267,7 +280,7 @@ class SharingError(ValueError):
 
 
 def _literals_of(label: np.ndarray) -> list[int]:
-    """bool [2 (pos|neg), N] -> literals."""
+    """bool [2 (pos|neg), N] -> literals (the inverse of `literal_matrix`)."""
     return [*np.flatnonzero(label[0]).tolist(), *(~np.flatnonzero(label[1])).tolist()]
 
 
@@ -346,9 +359,6 @@ def share_static(
                             f"example {ids[e]} ({('pre', 'post')[phase]} image): its labels and "
                             f"the static layout of its problem violate the axiom {c.clause.origin}"
                         ) from None
-                    full = np.zeros_like(image)
-                    for lit in lits:
-                        full[0 if lit >= 0 else 1, logic.prop_of(lit)] = True
-                    closed[key] = full
+                    closed[key] = literal_matrix(lits, image.shape[1])
                 out[e, phase] = closed[key]
     return out

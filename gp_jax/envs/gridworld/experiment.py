@@ -229,6 +229,8 @@ class LabelledView(Sequence):
 
     def labels(self) -> np.ndarray:
         """All training labels: bool [E, 2, 2, N]."""
+        if self._shared is not None:
+            return self._shared
         return np.stack([self[i]["labels"] for i in range(len(self))])
 
 
