@@ -12,9 +12,11 @@ import dataclasses
 import functools
 import hashlib
 import itertools
+import json
 import re
 from collections.abc import Hashable, Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +47,11 @@ class Pddl:
 
     Build with `Pddl.load(domain_path, problem_path)` or `Pddl.from_text(...)`.
     `volatile` names predicates whose truth can change without an action saying
-    so (e.g. `visible`): the frame rule does not carry them.
+    so (e.g. `visible`); `derived` names predicates whose truth follows from
+    others through the axioms (e.g. `empty`). The frame rule carries neither.
+    `frame` picks the frame rule of the post labels (`FRAMES`, DESIGN.md §2):
+    `stated` (default, sound when effects do not name everything an action
+    changes) or `closure` (for domains whose effects are complete).
     """
 
     def __init__(
@@ -54,6 +60,8 @@ class Pddl:
         problem: sx.ProblemDef,
         volatile: Iterable[str] = (),
         texts: tuple[str, str] = ("", ""),
+        derived: Iterable[str] = (),
+        frame: str = lb.FRAMES[0],
     ):
         self._domain = domain
         self._problem = problem
@@ -73,25 +81,33 @@ class Pddl:
         )
         self._resolve_axioms(domain.axioms)
 
-        volatile = tuple(volatile)
-        for v in volatile:
-            if v not in self._arity:
-                raise PddlError(
-                    f"volatile predicate '{v}' is not declared in domain '{domain.name}'"
-                )
-        self.volatile: tuple[str, ...] = volatile
+        if frame not in lb.FRAMES:
+            raise ValueError(
+                f"unknown frame rule {frame!r}: expected one of {', '.join(lb.FRAMES)}"
+            )
+        self.frame: str = frame
+        self.volatile: tuple[str, ...] = self._predicate_names(volatile, "volatile")
+        self.derived: tuple[str, ...] = self._predicate_names(derived, "derived")
         self._volatile_mask = np.array(
-            [p in volatile for p in self._prop_predicate_names], dtype=bool
+            [p in self.volatile for p in self._prop_predicate_names], dtype=bool
+        )
+        self._never_carried = self._volatile_mask | np.array(
+            [p in self.derived for p in self._prop_predicate_names], dtype=bool
         )
         changed = {lit.atom.predicate for a in domain.actions for lit in _effect_literals(a.effect)}
-        # A volatile predicate changes without actions, so it is never static.
+        # A volatile predicate changes without actions, and a derived one with the
+        # predicates it follows from, so neither is static.
         self.static_predicates: tuple[str, ...] = tuple(
-            p for p in self.predicates if p not in changed and p not in volatile
+            p
+            for p in self.predicates
+            if p not in changed and p not in self.volatile and p not in self.derived
         )
         self._init = self._resolve_init(problem.init)
         if problem.goal is not None:
             self._check_formula(problem.goal, {})
-        self.hash = hashlib.sha256("\0".join(texts).encode()).hexdigest()
+        # The labels depend on the rule as much as on the text.
+        rule = json.dumps(self.label_rule, sort_keys=True)
+        self.hash = hashlib.sha256("\0".join((*texts, rule)).encode()).hexdigest()
         self._labels: dict[str, lb.Labels] = {}
         self._ground: dict[str, lb.GroundAction] = {}
 
@@ -105,14 +121,21 @@ class Pddl:
         volatile: Iterable[str] = (),
         domain_file: str = "<domain>",
         problem_file: str = "<problem>",
+        derived: Iterable[str] = (),
+        frame: str = lb.FRAMES[0],
     ) -> Pddl:
         domain = sx.parse_domain(domain_text, domain_file)
         problem = sx.parse_problem(problem_text, problem_file)
-        return cls(domain, problem, volatile, (domain_text, problem_text))
+        return cls(domain, problem, volatile, (domain_text, problem_text), derived, frame)
 
     @classmethod
     def load(
-        cls, domain_path: str | Path, problem_path: str | Path, volatile: Iterable[str] = ()
+        cls,
+        domain_path: str | Path,
+        problem_path: str | Path,
+        volatile: Iterable[str] = (),
+        derived: Iterable[str] = (),
+        frame: str = lb.FRAMES[0],
     ) -> Pddl:
         texts = []
         for path in (domain_path, problem_path):
@@ -120,7 +143,25 @@ class Pddl:
                 texts.append(Path(path).read_text(encoding="utf-8"))
             except (OSError, UnicodeDecodeError) as e:
                 raise PddlError(f"cannot read the PDDL file: {e}", str(path), 0, 0) from None
-        return cls.from_text(texts[0], texts[1], volatile, str(domain_path), str(problem_path))
+        return cls.from_text(
+            texts[0],
+            texts[1],
+            volatile,
+            str(domain_path),
+            str(problem_path),
+            derived=derived,
+            frame=frame,
+        )
+
+    def _predicate_names(self, names: Iterable[str], kind: str) -> tuple[str, ...]:
+        names = tuple(dict.fromkeys(names))
+        for v in names:
+            if v not in self._arity:
+                raise PddlError(
+                    f"{kind} predicate '{v}' is not declared in domain '{self.domain_name}': "
+                    f"expected one of {', '.join(self.predicates)}"
+                )
+        return names
 
     def _resolve_types(self, types: Sequence[sx.Param]) -> None:
         self._parent: dict[str, str | None] = {ROOT_TYPE: None}
@@ -280,6 +321,9 @@ class Pddl:
         elif isinstance(e, sx.When):
             self._check_formula(e.condition, scope)
             self._check_effect(e.body, scope)
+        elif isinstance(e, sx.OneOf):
+            for a in e.args:
+                self._check_effect(a, scope)
 
     def _build_propositions(self) -> None:
         props: list[str] = []
@@ -380,6 +424,11 @@ class Pddl:
         return ~changed
 
     @property
+    def label_rule(self) -> dict[str, Any]:
+        """What the labels depend on beside the PDDL text (recorded with records and models)."""
+        return {"frame": self.frame, "volatile": list(self.volatile), "derived": list(self.derived)}
+
+    @property
     def num_propositions(self) -> int:
         return len(self.propositions)
 
@@ -463,8 +512,8 @@ class Pddl:
                 if action.precondition is None
                 else self.grounder.dnf(action.precondition, b)
             )
-            eff = [] if action.effect is None else self.grounder.effects(action.effect, b)
-            self._ground[key] = lb.GroundAction(key, pre, eff)
+            outcomes = [[]] if action.effect is None else self.grounder.outcomes(action.effect, b)
+            self._ground[key] = lb.GroundAction(key, pre, tuple(outcomes))
         return self._ground[key]
 
     def action_calls(self) -> list[str]:
@@ -486,7 +535,12 @@ class Pddl:
             ground = self.ground(key)
             try:
                 self._labels[key] = lb.compute(
-                    ground, self.closure, self.propositions, self.static, self._volatile_mask
+                    ground,
+                    self.closure,
+                    self.propositions,
+                    self.static,
+                    self._never_carried,
+                    self.frame,
                 )
             except PddlError as e:
                 # Point at the action's definition in the domain file.
@@ -533,6 +587,8 @@ class Pddl:
         """Successor of a complete state bool [N]: conditions read before, deletes before adds.
 
         The precondition is not checked (use `is_applicable`); axioms are not applied.
+        An action with a `oneof` effect has no single successor: `apply` raises
+        `PddlError` and `successors` lists them all.
         """
         s = self._check_state(state)
         action, b = self._action_and_binding(call)
@@ -544,6 +600,26 @@ class Pddl:
         out[list(deletes)] = False
         out[list(adds)] = True
         return out
+
+    def successors(self, state: Sequence[bool], call: str) -> np.ndarray:
+        """Every possible successor of a complete state, one per `oneof` outcome: bool [S, N].
+
+        As `apply` (conditions read before, deletes before adds, no axioms), for
+        non-deterministic actions too; duplicates are removed.
+        """
+        s = self._check_state(state)
+        out: list[np.ndarray] = []
+        for outcome in self.ground(call).outcomes:
+            adds, deletes = set(), set()
+            for cond, lit in outcome:
+                if any(all(s[m] if m >= 0 else not s[~m] for m in t) for t in cond):
+                    (adds if lit >= 0 else deletes).add(logic.prop_of(lit))
+            nxt = s.copy()
+            nxt[list(deletes)] = False
+            nxt[list(adds)] = True
+            if not any(np.array_equal(nxt, o) for o in out):
+                out.append(nxt)
+        return np.stack(out)
 
     def satisfies_axioms(self, state: Sequence[bool]) -> bool:
         return self.violated_axiom(state) is None
@@ -574,6 +650,9 @@ def _effect_literals(e: sx.Effect | None) -> Iterable[sx.Literal]:
             yield from _effect_literals(a)
     elif isinstance(e, sx.EffectForall | sx.When):
         yield from _effect_literals(e.body)
+    elif isinstance(e, sx.OneOf):
+        for a in e.args:
+            yield from _effect_literals(a)
 
 
 def _formula_text(f: sx.Formula) -> str:

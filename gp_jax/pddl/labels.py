@@ -3,10 +3,22 @@
 Pre label: DNF of the grounded precondition, each conjunction closed under the
 axioms (a conflict drops it), intersected. Post label: for each pre
 conjunction, `when` conditions are read in the pre state (unknown ones split
-the conjunction into cases), deletes are applied before adds, the effect
-literals are closed under the axioms (ramifications), the frame rule carries
-the pre literals that the effects leave undecided and that do not conflict,
-and the cases are intersected.
+the conjunction into cases, and each `oneof` outcome is a case too), deletes
+are applied before adds, the effect literals are closed under the axioms
+(ramifications), the frame rule carries literals from before the action that
+the effects leave undecided and that do not conflict, and the cases are
+intersected.
+
+Two frame rules (`FRAMES`):
+
+* ``stated`` (default) carries only what the case states (its precondition
+  conjunction and the `when` conditions it was split on) and static literals.
+  It is sound where effects need not name everything an action changes (an
+  open world): a literal the axioms derived before the action, from a premise
+  the action may destroy, holds after it only if the closure derives it again.
+* ``closure`` carries every literal of the closed pre conjunction. It is
+  exact for domains whose effects are complete with respect to the axioms
+  (Gridworld) and unsound elsewhere.
 
 The axiom closure is unit propagation over the clauses of the ground axioms:
 it fires an axiom whenever its context is known true and also draws the
@@ -24,8 +36,11 @@ from collections.abc import Hashable, Iterable, Sequence
 import numpy as np
 
 from gp_jax.pddl import logic
-from gp_jax.pddl.logic import Conjunction, Dnf
+from gp_jax.pddl.logic import Conjunction, Dnf, Outcome
 from gp_jax.pddl.syntax import PddlError
+
+#: The frame rules of the post label; the first is the default.
+FRAMES = ("stated", "closure")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,7 +140,21 @@ class GroundAction:
 
     call: str
     precondition: Dnf
-    effects: list[tuple[Dnf, int]]  # (condition DNF, effect literal)
+    outcomes: tuple[Outcome, ...]  # one per `oneof` alternative; one when deterministic
+
+    @property
+    def deterministic(self) -> bool:
+        return len(self.outcomes) == 1
+
+    @property
+    def effects(self) -> Outcome:
+        """(condition DNF, effect literal) pairs of a deterministic action."""
+        if not self.deterministic:
+            raise PddlError(
+                f"{self.call} has {len(self.outcomes)} non-deterministic outcomes ('oneof'): "
+                "it has no single effect; use its outcomes"
+            )
+        return self.outcomes[0]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -173,12 +202,28 @@ def compute(
     closure: AxiomClosure,
     names: Sequence[str],
     static: Sequence[bool],
-    volatile: Sequence[bool],
+    never_carried: Sequence[bool],
+    frame: str = FRAMES[0],
 ) -> Labels:
-    """Pre and post labels of one ground action as literal sets."""
+    """Pre and post labels of one ground action as literal sets.
+
+    Args:
+      never_carried: bool [N], propositions of volatile or derived predicates.
+      frame: the frame rule, one of `FRAMES`.
+    """
+    if frame not in FRAMES:
+        raise ValueError(f"unknown frame rule {frame!r}: expected one of {', '.join(FRAMES)}")
     if not action.precondition:
         raise PddlError(f"the precondition of {action.call} is unsatisfiable")
-    terms, dropped = pre_terms(action, closure)
+    stated: list[Conjunction] = []  # the DNF conjunction each closed term comes from
+    terms: list[Conjunction] = []
+    dropped: list[Clause] = []
+    for term in action.precondition:
+        try:
+            terms.append(closure.close(term))
+            stated.append(term)
+        except Conflict as c:
+            dropped.append(c.clause)
     if not terms:
         raise PddlError(
             f"every conjunction of the precondition of {action.call} violates the axioms: "
@@ -186,32 +231,39 @@ def compute(
         )
     pre = frozenset.intersection(*terms)
 
-    groups: dict[frozenset[Conjunction], list[int]] = {}
-    for cond, lit in action.effects:
-        groups.setdefault(frozenset(cond), []).append(lit)
-    conditional = [(list(cond), lits) for cond, lits in groups.items() if cond != {frozenset()}]
-    unconditional = groups.get(frozenset({frozenset()}), [])
-    negations = [logic.dnf_not(cond) for cond, _ in conditional]
+    outcomes: list[dict[frozenset[Conjunction], list[int]]] = []
+    for outcome in action.outcomes:
+        groups: dict[frozenset[Conjunction], list[int]] = {}
+        for cond, lit in outcome:
+            groups.setdefault(frozenset(cond), []).append(lit)
+        outcomes.append(groups)
+    always = frozenset({frozenset()})
+    conditions = list(dict.fromkeys(c for g in outcomes for c in g if c != always))
+    splits = [(list(c), list(c) + logic.dnf_not(list(c))) for c in conditions]
 
     posts: list[Conjunction] = []
-    for term in terms:
-        cases = [term]
-        for (cond, _), neg in zip(conditional, negations, strict=True):
-            split: list[Conjunction] = []
-            for q in cases:
+    for term, said in zip(terms, stated, strict=True):
+        cases = [(term, said)]
+        for cond, alternatives in splits:
+            split: list[tuple[Conjunction, Conjunction]] = []
+            for q, s in cases:
                 if _known(cond, q) is not None:
-                    split.append(q)
+                    split.append((q, s))
                     continue
-                for extra in cond + neg:
+                for extra in alternatives:
                     with contextlib.suppress(Conflict):
-                        split.append(closure.close(extra - q, base=q))
+                        split.append((closure.close(extra - q, base=q), s | extra))
             cases = split
-        for q in cases:
-            effects = list(unconditional)
-            for cond, lits in conditional:
-                if _known(cond, q):
-                    effects.extend(lits)
-            posts.append(_post_case(action.call, q, effects, closure, names, volatile))
+        for q, s in cases:
+            carry = q if frame == "closure" else s | {lit for lit in q if static[logic.prop_of(lit)]}
+            for groups in outcomes:
+                effects = [
+                    lit
+                    for cond, lits in groups.items()
+                    if cond == always or _known(list(cond), q)
+                    for lit in lits
+                ]
+                posts.append(_post_case(action.call, carry, effects, closure, names, never_carried))
     if not posts:
         raise PddlError(f"{action.call} has no post state consistent with the axioms")
     post = frozenset.intersection(*posts)
@@ -239,12 +291,13 @@ def _known(cond: Dnf, q: Conjunction) -> bool | None:
 
 def _post_case(
     call: str,
-    q: Conjunction,
+    candidates: Iterable[int],
     effects: list[int],
     closure: AxiomClosure,
     names: Sequence[str],
-    volatile: Sequence[bool],
+    never_carried: Sequence[bool],
 ) -> Conjunction:
+    """Closure of the effects plus the candidates the frame rule may carry."""
     # Deletes before adds: a proposition both deleted and added ends up true.
     added = {lit for lit in effects if lit >= 0}
     deleted = {~lit for lit in effects if lit < 0}
@@ -256,9 +309,8 @@ def _post_case(
             f"the effects of {call} ({_describe(raw, names)}) violate {c.clause.origin}"
         ) from None
     carried: list[int] = []
-    for lit in q:
-        prop = logic.prop_of(lit)
-        if volatile[prop] or lit in e or ~lit in e:
+    for lit in candidates:
+        if never_carried[logic.prop_of(lit)] or lit in e or ~lit in e:
             continue
         try:
             closure.close([lit], base=e)

@@ -21,6 +21,12 @@ Dnf = list[Conjunction]
 TRUE: Dnf = [frozenset()]
 FALSE: Dnf = []
 
+#: One outcome of a ground effect: (condition DNF, effect literal) pairs.
+Outcome = list[tuple[Dnf, int]]
+
+#: More outcomes than this in one ground action is refused: the labels enumerate them.
+MAX_OUTCOMES = 4096
+
 
 def prop_of(lit: int) -> int:
     return lit if lit >= 0 else ~lit
@@ -139,30 +145,61 @@ class Grounder:
             return dnf_and(parts) if conjunctive else dnf_or(parts)
         raise TypeError(f"not a formula: {f!r}")
 
-    def effects(
+    def outcomes(
         self, e: sx.Effect, binding: Mapping[str, str], condition: Dnf = TRUE
-    ) -> list[tuple[Dnf, int]]:
-        """Ground effect literals with the DNF of the condition under which each applies.
+    ) -> list[Outcome]:
+        """The possible outcomes of an effect: one for a deterministic effect.
 
-        Effects on atoms that are not propositions are dropped (they can never hold).
+        An outcome lists the ground effect literals with the DNF of the condition
+        under which each applies. A `oneof` gives one outcome per alternative, and
+        several `oneof`s (or one under a `forall`) combine as their product. Effects
+        on atoms that are not propositions are dropped (they can never hold).
         """
         if isinstance(e, sx.Literal):
             value = self.atom(e.atom, binding)
             if isinstance(value, bool):
-                return []
-            return [(condition, value if e.positive else ~value)]
+                return [[]]
+            return [[(condition, value if e.positive else ~value)]]
         if isinstance(e, sx.EffectAnd):
-            return [x for a in e.args for x in self.effects(a, binding, condition)]
+            return self._product([self.outcomes(a, binding, condition) for a in e.args], e.pos)
         if isinstance(e, sx.EffectForall):
-            return [
-                x
-                for b in self.bindings(e.params, binding)
-                for x in self.effects(e.body, b, condition)
-            ]
+            parts = [self.outcomes(e.body, b, condition) for b in self.bindings(e.params, binding)]
+            return self._product(parts, e.pos)
         if isinstance(e, sx.When):
             cond = dnf_and([condition, self.dnf(e.condition, binding)])
-            return self.effects(e.body, binding, cond) if cond else []
+            return self.outcomes(e.body, binding, cond) if cond else [[]]
+        if isinstance(e, sx.OneOf):
+            out: list[Outcome] = []
+            for a in e.args:
+                for o in self.outcomes(a, binding, condition):
+                    if o not in out:
+                        out.append(o)
+            return out
         raise TypeError(f"not an effect: {e!r}")
+
+    @staticmethod
+    def _product(parts: Sequence[list[Outcome]], pos: sx.Pos) -> list[Outcome]:
+        count = 1
+        for p in parts:
+            count *= len(p)
+        if count > MAX_OUTCOMES:
+            raise pos.error(
+                f"this effect has {count} non-deterministic outcomes (more than {MAX_OUTCOMES}): "
+                "split the action or use fewer 'oneof's"
+            )
+        return [[x for o in combo for x in o] for combo in itertools.product(*parts)]
+
+    def effects(
+        self, e: sx.Effect, binding: Mapping[str, str], condition: Dnf = TRUE
+    ) -> list[tuple[Dnf, int]]:
+        """Every ground effect literal that some outcome of the effect may have."""
+        outcomes = self.outcomes(e, binding, condition)
+        if len(outcomes) == 1:
+            return outcomes[0]
+        out: list[tuple[Dnf, int]] = []
+        for o in outcomes:
+            out.extend(x for x in o if x not in out)
+        return out
 
 
 def literals_of(f: sx.Formula) -> list[sx.Formula]:
@@ -224,5 +261,10 @@ def effect_changes(
     elif isinstance(e, sx.When):
         if evaluate(e.condition, binding, grounder, state):
             effect_changes(e.body, binding, grounder, state, adds, deletes)
+    elif isinstance(e, sx.OneOf):
+        raise e.pos.error(
+            "a 'oneof' effect has no single successor: a classical planner or `apply` cannot "
+            "choose its outcome; use `Pddl.successors` for every possible successor"
+        )
     else:
         raise TypeError(f"not an effect: {e!r}")

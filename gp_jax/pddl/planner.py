@@ -19,6 +19,7 @@ import numpy as np
 
 from gp_jax.pddl import logic
 from gp_jax.pddl.domain import Pddl
+from gp_jax.pddl.syntax import PddlError
 
 Term = tuple[int, int]  # (bits that must be true, bits that must be false)
 
@@ -79,13 +80,24 @@ def bits_to_state(bits: int, n: int) -> np.ndarray:
 
 
 class Planner:
-    """Compiles the ground actions of a `Pddl` once; `search` runs many queries on them."""
+    """Compiles the ground actions of a `Pddl` once; `search` runs many queries on them.
+
+    The search is classical: an action with a `oneof` effect (several possible
+    outcomes) is refused with `PddlError`, since a plan through it is not
+    guaranteed to reach the goal.
+    """
 
     def __init__(self, pddl: Pddl, calls: Sequence[str] | None = None):
         self.pddl = pddl
         self.calls: list[_CompiledCall] = []
         for call in pddl.action_calls() if calls is None else calls:
             ground = pddl.ground(call)
+            if not ground.deterministic:
+                raise PddlError(
+                    f"the planner cannot use {call}: its 'oneof' effect has "
+                    f"{len(ground.outcomes)} possible outcomes and this planner is classical; "
+                    "pass `calls` without it, or make the action deterministic"
+                )
             groups: dict[tuple[Term, ...], list[int]] = {}
             for cond, lit in ground.effects:
                 groups.setdefault(_terms(cond), []).append(lit)

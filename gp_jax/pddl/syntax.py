@@ -40,6 +40,7 @@ REQUIREMENTS = frozenset(
         ":conditional-effects",
         ":domain-axioms",
         ":derived-predicates",
+        ":non-deterministic",
         ":adl",
     }
 )
@@ -259,7 +260,15 @@ class When:
     pos: Pos
 
 
-Effect = Literal | EffectAnd | EffectForall | When
+@dataclasses.dataclass(frozen=True)
+class OneOf:
+    """FOND PDDL's non-deterministic effect: exactly one of the alternatives happens."""
+
+    args: tuple[Effect, ...]
+    pos: Pos
+
+
+Effect = Literal | EffectAnd | EffectForall | When | OneOf
 
 
 @dataclasses.dataclass(frozen=True)
@@ -420,14 +429,22 @@ def formula(x: SExpr) -> Formula:
 
 def effect(x: SExpr) -> Effect:
     lst = _expect_list(x, "an effect '(...)'")
-    head = _head(lst, "an effect: a predicate or and/not/forall/when")
+    head = _head(lst, "an effect: a predicate or and/not/forall/when/oneof")
     args = lst.items[1:]
     if head == "and":
         return EffectAnd(tuple(effect(a) for a in args), lst.pos)
     if head == "not":
         _arity(lst, 1, "'(not (PREDICATE ...))'")
         inner = _expect_list(args[0], "an atom '(predicate ...)' after 'not'")
-        if _head(inner, "a predicate name") in ("and", "or", "not", "forall", "exists", "when"):
+        if _head(inner, "a predicate name") in (
+            "and",
+            "or",
+            "not",
+            "forall",
+            "exists",
+            "when",
+            "oneof",
+        ):
             raise inner.pos.error("expected an atom after 'not' in an effect")
         return Literal(_atom(inner), False, lst.pos)
     if head == "forall":
@@ -437,8 +454,14 @@ def effect(x: SExpr) -> Effect:
     if head == "when":
         _arity(lst, 2, "'(when CONDITION EFFECT)'")
         return When(formula(args[0]), effect(args[1]), lst.pos)
+    if head == "oneof":
+        if len(args) < 2:
+            raise lst.pos.error("expected '(oneof EFFECT EFFECT ...)' with two or more effects")
+        return OneOf(tuple(effect(a) for a in args), lst.pos)
     if head in ("or", "exists", "imply", "="):
-        raise lst.pos.error(f"'{head}' is not allowed in an effect: expected and/not/forall/when")
+        raise lst.pos.error(
+            f"'{head}' is not allowed in an effect: expected and/not/forall/when/oneof"
+        )
     return Literal(_atom(lst), True, lst.pos)
 
 

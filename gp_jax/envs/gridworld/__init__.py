@@ -20,9 +20,15 @@ DOMAIN_PATH = HERE / "domain.pddl"
 PROBLEM_PATH = HERE / "problem.pddl"
 
 
+#: Gridworld's effects state everything an action changes, closed under its axioms
+#: (the brute-force test over every consistent state checks it), so the exact frame
+#: rule is sound here.
+FRAME = "closure"
+
+
 def load_pddl() -> Pddl:
-    """The Gridworld domain and problem, parsed and grounded."""
-    return Pddl.load(DOMAIN_PATH, PROBLEM_PATH)
+    """The Gridworld domain and problem, parsed and grounded, with the `closure` frame rule."""
+    return Pddl.load(DOMAIN_PATH, PROBLEM_PATH, frame=FRAME)
 
 
-__all__ = ["DOMAIN_PATH", "PROBLEM_PATH", "load_pddl"]
+__all__ = ["DOMAIN_PATH", "FRAME", "PROBLEM_PATH", "load_pddl"]
