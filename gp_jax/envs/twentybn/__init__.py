@@ -1,7 +1,7 @@
 """The 20BN (Something-Something v2) environment: PDDL domain and template table.
 
 `load_pddl()` reads the packaged `domain.pddl` and `problem.pddl` (objects hand,
-a, b, c) with `visible` volatile; `templates` maps SSv2 records to ground calls.
+a, b, c) with `visible` volatile and `empty`, `under`, `infront` derived; `templates` maps SSv2 records to ground calls.
 """
 
 from __future__ import annotations
@@ -18,6 +18,11 @@ PROBLEM_PATH: Path = Path(__file__).with_name("problem.pddl")
 #: Predicates whose truth may change without an action saying so.
 VOLATILE: tuple[str, ...] = ("visible",)
 
+#: Predicates whose truth follows from others through the axioms: `empty` from `in`,
+#: `under` and `infront` as the converses of `above` and `behind`. The frame rule
+#: never carries them; the closure after the action derives them again where it can.
+DERIVED: tuple[str, ...] = ("empty", "under", "infront")
+
 
 def domain_text() -> str:
     """The packaged 20BN domain as PDDL text."""
@@ -30,11 +35,17 @@ def problem_text() -> str:
 
 
 def load_pddl() -> Pddl:
-    """The 20BN domain and problem, parsed, with `visible` volatile."""
+    """The 20BN domain and problem, parsed, with `visible` volatile and the `stated` frame rule.
+
+    `stated` because the domain is an open world: effects do not name everything an
+    action changes (other things in a container, where a moved thing ends up).
+    """
     return Pddl.from_text(
         domain_text(),
         problem_text(),
         volatile=VOLATILE,
+        derived=DERIVED,
+        frame="stated",
         domain_file="gp_jax/envs/twentybn/domain.pddl",
         problem_file="gp_jax/envs/twentybn/problem.pddl",
     )

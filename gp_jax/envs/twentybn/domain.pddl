@@ -68,10 +68,10 @@
   ; what is in something touches it; what is held touches the hand
   (:axiom :vars (?x - sth ?y - object)
     :context (in ?x ?y) :implies (touching ?x ?y))
-  ; only holdable things are held; a held thing is lifted in the hand, not
-  ; resting on the table, on or in another thing
+  ; only holdable things are held; a held thing is not on or in another thing.
+  ; It may still rest on the table (grasped there, before it is lifted).
   (:axiom :vars (?x - sth)
-    :context (in ?x hand) :implies (and (is-holdable ?x) (not (onsurface ?x))))
+    :context (in ?x hand) :implies (is-holdable ?x))
   (:axiom :vars (?x - sth ?y - sth)
     :context (in ?x hand) :implies (and (not (in ?x ?y)) (not (on ?x ?y))))
   ; a hand that touches something in the video is seen
@@ -80,20 +80,31 @@
   ; the hand reaches nothing far from the camera
   (:axiom :vars (?x - sth)
     :context (touching ?x hand) :implies (not (far ?x)))
-  ; containment: one way, only what fits, not also on it
+  ; containment: one way, only what fits, not also on it; a container with
+  ; something in it is not empty (empty is derived: never carried by the frame rule)
   (:axiom :vars (?x - sth ?y - sth)
     :context (in ?x ?y)
-    :implies (and (not (in ?y ?x)) (fits ?x ?y) (not (on ?x ?y))))
+    :implies (and (not (in ?y ?x)) (fits ?x ?y) (not (on ?x ?y)) (not (empty ?y))))
   (:axiom :vars (?x - sth ?y - sth)
     :context (fits ?x ?y) :implies (not (fits ?y ?x)))
-  ; what is in or on another thing does not rest on the table itself
+  ; what is in another thing does not rest on the table itself. (Not so for on:
+  ; the thing a is on is often the table, the floor or the bed.)
   (:axiom :vars (?x - sth ?y - sth)
     :context (in ?x ?y) :implies (not (onsurface ?x)))
-  (:axiom :vars (?x - sth ?y - sth)
-    :context (on ?x ?y) :implies (not (onsurface ?x)))
   ; on: above and touching
   (:axiom :vars (?x - sth ?y - sth)
     :context (on ?x ?y) :implies (and (above ?x ?y) (touching ?x ?y) (not (in ?y ?x))))
+  ; The spatial relations name the one way two things stand, as the templates'
+  ; words do: in, on (and above), behind / in front, next to exclude each other.
+  (:axiom :vars (?x - sth ?y - sth)
+    :context (in ?x ?y)
+    :implies (and (not (above ?x ?y)) (not (above ?y ?x)) (not (behind ?x ?y))
+                  (not (behind ?y ?x)) (not (nextto ?x ?y))))
+  (:axiom :vars (?x - sth ?y - sth)
+    :context (above ?x ?y)
+    :implies (and (not (behind ?x ?y)) (not (behind ?y ?x)) (not (nextto ?x ?y))))
+  (:axiom :vars (?x - sth ?y - sth)
+    :context (behind ?x ?y) :implies (not (nextto ?x ?y)))
   ; above and under are inverse, and one way
   (:axiom :vars (?x - sth ?y - sth)
     :context (above ?x ?y) :implies (and (under ?y ?x) (not (above ?y ?x))))
@@ -128,14 +139,15 @@
   (:axiom :vars (?x - sth)
     :context (deformed ?x) :implies (is-bendable ?x))
   (:axiom :vars (?x - sth)
-    :context (twisted ?x) :implies (is-bendable ?x))
-  (:axiom :vars (?x - sth)
     :context (stretched ?x) :implies (not (is-rigid ?x)))
-  ; what the hand can bend or tear does not keep its shape
-  (:axiom :vars (?x - sth)
-    :context (is-bendable ?x) :implies (not (is-rigid ?x)))
+  ; what the hand can tear does not keep its shape. (Not so for bending: pencils
+  ; and sticks bend a little, then snap; nor does twisting tell: caps and lids.)
   (:axiom :vars (?x - sth)
     :context (is-tearable ?x) :implies (not (is-rigid ?x)))
+  ; a rigid thing keeps its shape: it is not folded, stretched, torn or twisted
+  (:axiom :vars (?x - sth)
+    :context (is-rigid ?x)
+    :implies (and (not (folded ?x)) (not (stretched ?x)) (not (torn ?x)) (not (twisted ?x))))
   ; a fluid has no shape of its own: none of the shape properties and states
   (:axiom :vars (?x - sth)
     :context (is-fluid ?x)
