@@ -19,7 +19,7 @@
 (define (domain twentybn)
   (:requirements :strips :typing :equality :negative-preconditions
                  :disjunctive-preconditions :quantified-preconditions
-                 :conditional-effects :domain-axioms)
+                 :conditional-effects :domain-axioms :non-deterministic)
   (:types sth - object)
   (:constants hand - object)
   (:predicates
@@ -209,8 +209,11 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (= ?a ?b))
       (in ?b hand) (not (touching ?a ?b)) (not (touching ?a hand)) (visible ?a) (visible hand))
-    :effect (and (on ?b ?a) (not (in ?b hand)) (not (touching ?b hand)) (not (touching hand ?b))
-                 (not (visible ?a)) (visible ?b)))
+    ; a cup or box over a small thing need not touch it, a cloth does; lids and
+    ; partial covers leave a in view
+    :effect (and (above ?b ?a) (oneof (touching ?a ?b) (not (touching ?a ?b)))
+                 (not (in ?b hand)) (not (touching ?b hand)) (not (touching hand ?b))
+                 (visible ?b)))
 
   ; 7 Digging [something] out of [something]
   (:action dig-out-of
@@ -601,7 +604,8 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (= ?a ?b))
       (is-fluid ?a) (in ?a ?b) (in ?b hand) (visible ?b))
-    :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?b hand) (visible ?a) (visible ?b)))
+    ; partial pours leave some of a in b
+    :effect (and (oneof (in ?a ?b) (not (in ?a ?b))) (in ?b hand) (visible ?a) (visible ?b)))
 
   ; 63 Pretending or failing to wipe [something] off of [something]
   (:action pretend-wipe-off
@@ -925,7 +929,8 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
+    ; where a lands (the table, the floor) is not said
+    :effect (and (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?b)))
 
   ; 111 Putting [something] onto a slanted surface but it doesn't glide down
@@ -1171,8 +1176,9 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (touching ?a ?b)
                        (not (in ?a hand)) (visible ?a) (visible hand))
+    ; right after taking, a is often held up over b
     :effect (and (in ?a hand) (not (touching ?a ?b)) (not (on ?a ?b)) (not (in ?a ?b))
-                 (not (above ?a ?b)) (not (attached ?a ?b))))
+                 (not (attached ?a ?b))))
 
   ; 148 Taking [something] out of [something]
   (:action take-out-of
@@ -1269,7 +1275,8 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (not (attached ?a ?b)) (visible ?a) (visible ?b)))
+    ; to show that it does not stick people often let go: a may fall out of view
+    :effect (and (not (attached ?a ?b)) (oneof (in ?a hand) (not (in ?a hand))) (visible ?b)))
 
   ; 162 Trying to bend [something unbendable] so nothing happens
   (:action fail-bend
@@ -1326,12 +1333,14 @@
   (:action twist
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (not (twisted ?a)) (visible ?a) (visible hand))
-    :effect (and (twisted ?a) (visible ?a)))
+    ; caps, lids and knobs turn without taking a twisted shape; cloth and wire do
+    :effect (and (oneof (twisted ?a) (not (twisted ?a))) (visible ?a)))
 
   ; 171 Uncovering [something]
   (:action uncover
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (visible ?a)) (visible hand))
+    ; a lid lifted off a pot or a partial cover leaves a in view before
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (visible hand))
     :effect (and (visible ?a)))
 
   ; 172 Unfolding [something]
