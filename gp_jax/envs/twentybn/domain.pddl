@@ -74,12 +74,22 @@
     :context (in ?x hand) :implies (is-holdable ?x))
   (:axiom :vars (?x - sth ?y - sth)
     :context (in ?x hand) :implies (and (not (in ?x ?y)) (not (on ?x ?y))))
+  ; the hand in view is the filmer's (or a helper's at the table): within arm's
+  ; reach of the camera, never far from it
+  (:axiom :vars () :context (visible hand) :implies (not (far hand)))
   ; a hand that touches something in the video is seen
   (:axiom :vars (?x - sth)
     :context (touching ?x hand) :implies (visible hand))
-  ; the hand reaches nothing far from the camera
+  ; the hand reaches nothing far from the camera, and is itself near what it touches
   (:axiom :vars (?x - sth)
-    :context (touching ?x hand) :implies (not (far ?x)))
+    :context (touching ?x hand) :implies (and (not (far ?x)) (not (far hand))))
+  ; what is in, on or touches a thing is as far from the camera as that thing
+  (:axiom :vars (?x - sth ?y - sth)
+    :context (and (in ?x ?y) (not (far ?y))) :implies (not (far ?x)))
+  (:axiom :vars (?x - sth ?y - sth)
+    :context (and (on ?x ?y) (not (far ?y))) :implies (not (far ?x)))
+  (:axiom :vars (?x - sth ?y - sth)
+    :context (and (touching ?x ?y) (not (far ?y))) :implies (not (far ?x)))
   ; containment: one way, only what fits, not also on it; a container with
   ; something in it is not empty (empty is derived: never carried by the frame rule)
   (:axiom :vars (?x - sth ?y - sth)
@@ -98,7 +108,7 @@
   ; words do: in, on (and above), behind / in front, next to exclude each other.
   (:axiom :vars (?x - sth ?y - sth)
     :context (in ?x ?y)
-    :implies (and (not (above ?x ?y)) (not (above ?y ?x)) (not (behind ?x ?y))
+    :implies (and (not (above ?x ?y)) (not (behind ?x ?y))
                   (not (behind ?y ?x)) (not (nextto ?x ?y))))
   (:axiom :vars (?x - sth ?y - sth)
     :context (above ?x ?y)
@@ -165,16 +175,15 @@
   ; 0 Approaching [something] with your camera
   (:action approach-with-camera
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (close ?a)) (not (touching ?a hand)) (not (visible hand)))
-    :effect (and (close ?a) (visible ?a) (not (visible hand))))
+    :precondition (and (visible ?a) (not (close ?a)) (not (touching ?a hand)))
+    :effect (and (close ?a) (visible ?a)))
 
   ; 1 Attaching [something] to [something]
   (:action attach-to
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
-                 (not (touching hand ?a))
+    :effect (and (attached ?a ?b) (oneof (in ?a hand) (not (in ?a hand)))
                  (visible ?a) (visible ?b)))
 
   ; 2 Bending [something] so that it deforms
@@ -196,7 +205,7 @@
     :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (not (is-rigid ?b)) (not (in ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
-                 (not (visible ?a)) (visible ?b)))
+                 (visible ?b)))
 
   ; 5 Closing [something]
   (:action close
@@ -226,44 +235,44 @@
   ; 8 Dropping [something] behind [something]
   (:action drop-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
-      (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+      (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :effect (and (not (far ?a)) (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?b)))
 
   ; 9 Dropping [something] in front of [something]
   (:action drop-infront
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
-      (in ?a hand) (not (infront ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+      (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :effect (and (not (far ?a)) (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 10 Dropping [something] into [something]
   (:action drop-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (above ?a ?b) (not (in ?a ?b)) (not (touching ?a ?b)) (fits ?a ?b)
       (not (closed ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a ?b) (not (above ?a ?b)) (not (empty ?b))
+    :effect (and (not (attached ?a ?b)) (not (far ?a)) (in ?a ?b) (not (above ?a ?b)) (not (empty ?b))
                  (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
   ; 11 Dropping [something] next to [something]
   (:action drop-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
-      (in ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+      (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :effect (and (not (far ?a)) (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 12 Dropping [something] onto [something]
   (:action drop-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (above ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (not (attached ?a ?b)) (not (far ?a)) (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 13 Failing to put [something] into [something] because [something] does not fit
@@ -284,7 +293,7 @@
   (:action hit-with
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
-      (in ?b hand) (not (touching ?a ?b)) (not (touching ?a hand)) (visible ?a) (visible ?b))
+      (in ?b hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?b hand) (visible ?a) (visible ?b)))
 
   ; 16 Holding [something]
@@ -324,8 +333,8 @@
   ; 21 Laying [something] on the table on its side, not upright
   (:action lay-on-side
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
                  (visible ?a)))
 
@@ -334,7 +343,7 @@
     :parameters (?a - sth)
     :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
-                 (not (touching hand ?a)) (visible ?a)))
+                 (not (touching hand ?a))))
 
   ; 23 Letting [something] roll down a slanted surface
   (:action let-roll-down
@@ -367,7 +376,7 @@
   (:action lift-up
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (onsurface ?a) (not (high ?a)) (visible ?a) (visible hand))
-    :effect (and (in ?a hand) (not (onsurface ?a)) (high ?a) (visible ?a) (visible hand)))
+    :effect (and (in ?a hand) (not (onsurface ?a)) (oneof (high ?a) (not (high ?a))) (visible ?a) (visible hand)))
 
   ; 28 Lifting [something] up completely, then letting it drop down
   (:action lift-up-drop
@@ -401,8 +410,8 @@
   ; 32 Moving away from [something] with your camera
   (:action move-camera-away
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (far ?a)) (not (touching ?a hand)) (not (visible hand)))
-    :effect (and (far ?a) (visible ?a) (not (visible hand))))
+    :precondition (and (visible ?a) (not (far ?a)) (not (touching ?a hand)))
+    :effect (and (oneof (far ?a) (not (far ?a))) (visible ?a)))
 
   ; 33 Moving [part] of [something]
   (:action move-part-of
@@ -428,24 +437,24 @@
   (:action move-apart
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
-      (nextto ?a ?b) (touching ?a hand) (touching ?b hand) (visible ?a) (visible ?b))
-    :effect (and (not (nextto ?a ?b)) (not (touching ?a ?b)) (not (attached ?a ?b))
+      (nextto ?a ?b) (or (touching ?a hand) (touching ?b hand)) (visible ?a) (visible ?b))
+    :effect (and (oneof (nextto ?a ?b) (not (nextto ?a ?b))) (not (touching ?a ?b)) (not (attached ?a ?b))
                  (visible ?a) (visible ?b)))
 
   ; 37 Moving [something] and [something] closer to each other
   (:action move-together
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
-      (not (nextto ?a ?b)) (not (touching ?a ?b)) (touching ?a hand) (touching ?b hand)
+      (not (touching ?a ?b)) (or (touching ?a hand) (touching ?b hand))
       (visible ?a) (visible ?b))
-    :effect (and (nextto ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible ?b)))
+    :effect (and (nextto ?a ?b) (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible ?a) (visible ?b)))
 
   ; 38 Moving [something] and [something] so they collide with each other
   (:action move-collide
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
-      (not (touching ?a ?b)) (touching ?a hand) (touching ?b hand) (visible ?a) (visible ?b))
-    :effect (and (touching ?a ?b) (visible ?a) (visible ?b)))
+      (not (touching ?a ?b)) (or (touching ?a hand) (touching ?b hand)) (visible ?a) (visible ?b))
+    :effect (and (not (attached ?a ?b)) (not (in ?a ?b)) (not (in ?b ?a)) (not (on ?a ?b)) (not (on ?b ?a)) (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible ?a) (visible ?b)))
 
   ; 39 Moving [something] and [something] so they pass each other
   (:action move-pass
@@ -459,28 +468,28 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (nextto ?a ?b) (touching ?a hand) (visible ?a) (visible ?b))
-    :effect (and (not (nextto ?a ?b)) (not (touching ?a ?b)) (not (attached ?a ?b))
+    :effect (and (oneof (nextto ?a ?b) (not (nextto ?a ?b))) (not (touching ?a ?b)) (not (attached ?a ?b))
                  (visible ?a) (visible ?b)))
 
   ; 41 Moving [something] away from the camera
   (:action move-away-from-camera
     :parameters (?a - sth)
     :precondition (and (not (is-fluid ?a)) (touching ?a hand) (not (far ?a)) (not (far hand)) (visible ?a))
-    :effect (and (touching ?a hand) (touching hand ?a) (not (close ?a)) (not (close hand))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (not (close ?a)) (not (close hand))
                  (visible ?a)))
 
   ; 42 Moving [something] closer to [something]
   (:action move-closer-to
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
-      (touching ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
+      (touching ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :effect (and (nextto ?a ?b) (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible ?a) (visible ?b)))
 
   ; 43 Moving [something] down
   (:action move-down
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (low ?a)) (not (low hand)) (visible ?a))
-    :effect (and (in ?a hand) (low ?a) (low hand) (visible ?a)))
+    :effect (and (oneof (in ?a hand) (not (in ?a hand))) (oneof (low ?a) (not (low ?a))) (oneof (low hand) (not (low hand))) (visible ?a)))
 
   ; 44 Moving [something] towards the camera
   (:action move-towards-camera
@@ -492,7 +501,7 @@
   (:action move-up
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (high ?a)) (not (high hand)) (visible ?a))
-    :effect (and (in ?a hand) (high ?a) (high hand) (visible ?a)))
+    :effect (and (in ?a hand) (oneof (high ?a) (not (high ?a))) (oneof (high hand) (not (high hand))) (visible ?a)))
 
   ; 46 Opening [something]
   (:action open
@@ -545,38 +554,38 @@
   ; 53 Poking a stack of [something] so the stack collapses
   (:action poke-stack-collapse
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
     :effect (and (not (stacked ?a)) (visible ?a)))
 
   ; 54 Poking a stack of [something] without the stack collapsing
   (:action poke-stack
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
     :effect (and (stacked ?a) (visible ?a)))
 
   ; 55 Poking [something] so it slightly moves
   (:action poke-move
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 56 Poking [something] so lightly that it doesn't or almost doesn't move
   (:action poke-lightly
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (not (in ?a hand)) (visible ?a)))
 
   ; 57 Poking [something] so that it falls over
   (:action poke-fall-over
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (upright ?a) (onsurface ?a) (not (in ?a hand)) (visible ?a)
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (upright ?a) (onsurface ?a) (not (in ?a hand)) (visible ?a)
                        (visible hand))
     :effect (and (not (upright ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 58 Poking [something] so that it spins around
   (:action poke-spin
     :parameters (?a - sth)
-    :precondition (and (is-rigid ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 59 Pouring [something] into [something]
@@ -617,7 +626,7 @@
   ; 64 Pretending or trying and failing to twist [something]
   (:action pretend-twist
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (not (twisted ?a)) (visible ?a) (visible hand))
+    :precondition (and (not (twisted ?a)) (visible ?a) (visible hand))
     :effect (and (not (twisted ?a)) (visible ?a)))
 
   ; 65 Pretending to be tearing [something that is not tearable]
@@ -670,7 +679,7 @@
   ; 72 Pretending to put [something] into [something]
   (:action pretend-put-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a hand) (not (in ?a ?b)) (visible ?a) (visible ?b)))
 
@@ -684,20 +693,20 @@
   ; 74 Pretending to put [something] on a surface
   (:action pretend-put-on-surface
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (in ?a hand) (not (onsurface ?a)) (visible ?a)))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (in ?a hand) (visible ?a)))
 
   ; 75 Pretending to put [something] onto [something]
   (:action pretend-put-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 76 Pretending to put [something] underneath [something]
   (:action pretend-put-underneath
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b)))
 
@@ -749,8 +758,8 @@
   ; 84 Pretending to turn [something] upside down
   (:action pretend-turn-upside-down
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
-    :effect (and (upright ?a) (visible ?a)))
+    :precondition (and (not (far ?a)) (visible ?a) (visible hand))
+    :effect (and (visible ?a)))
 
   ; 85 Pulling [something] from behind of [something]
   (:action pull-from-behind
@@ -806,57 +815,57 @@
   (:action pull-ends-separate
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (broken ?a)) (visible ?a) (visible hand))
-    :effect (and (broken ?a) (in ?a hand) (visible ?a) (visible hand)))
+    :effect (and (oneof (broken ?a) (not (broken ?a))) (in ?a hand) (visible ?a) (visible hand)))
 
   ; 93 Pushing [something] from left to right
   (:action push-left-to-right
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (left ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (left ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (right ?a) (not (left ?a)) (visible ?a)))
 
   ; 94 Pushing [something] from right to left
   (:action push-right-to-left
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (right ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (right ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (left ?a) (not (right ?a)) (visible ?a)))
 
   ; 95 Pushing [something] off of [something]
   (:action push-off-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand))
                        (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b))
+    :effect (and (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b))
                  (visible ?b)))
 
   ; 96 Pushing [something] onto [something]
   (:action push-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (not (on ?a ?b)) (not (in ?a hand)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 97 Pushing [something] so it spins
   (:action push-spin
     :parameters (?a - sth)
-    :precondition (and (is-rigid ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 98 Pushing [something] so that it almost falls off but doesn't
   (:action push-almost-fall-off
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 99 Pushing [something] so that it falls off the table
   (:action push-fall-off-table
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (not (onsurface ?a)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 100 Pushing [something] so that it slightly moves
   (:action push-slightly
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 101 Pushing [something] with [something]
@@ -864,12 +873,12 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (in ?b hand) (not (in ?a hand)) (onsurface ?a) (visible ?a) (visible ?b))
-    :effect (and (in ?b hand) (touching ?a ?b) (onsurface ?a) (visible ?a) (visible ?b)))
+    :effect (and (in ?b hand) (oneof (touching ?a ?b) (not (touching ?a ?b))) (onsurface ?a) (visible ?a) (visible ?b)))
 
   ; 103 Putting [something] and [something] on the table
   (:action put-two-on-table
     :parameters (?a - sth ?b - sth)
-    :precondition (and (is-holdable ?a) (is-holdable ?b) (not (= ?a ?b)) (not (onsurface ?a)) (not (onsurface ?b)) (visible hand))
+    :precondition (and (is-holdable ?a) (is-holdable ?b) (not (= ?a ?b)) (visible hand))
     :effect (and (onsurface ?a) (onsurface ?b) (not (in ?a hand)) (not (in ?b hand))
                  (not (touching ?a hand)) (not (touching hand ?a)) (not (touching ?b hand))
                  (not (touching hand ?b)) (visible ?a) (visible ?b)))
@@ -877,17 +886,17 @@
   ; 104 Putting [something] behind [something]
   (:action put-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (not (far ?a)) (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?b)))
 
   ; 105 Putting [something] in front of [something]
   (:action put-infront
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (infront ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (not (far ?a)) (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
@@ -897,31 +906,31 @@
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (touching ?a ?b)) (fits ?a ?b) (not (closed ?b))
       (visible ?a) (visible ?b) (visible hand))
-    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (not (attached ?a ?b)) (not (far ?a)) (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
                  (visible ?b)))
 
   ; 107 Putting [something] next to [something]
   (:action put-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (not (far ?a)) (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 108 Putting [something] on a flat surface without letting it roll
   (:action put-on-flat-surface
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 109 Putting [something] on a surface
   (:action put-on-surface
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 110 Putting [something] on the edge of [something] so it is not supported and falls down
@@ -936,8 +945,8 @@
   ; 111 Putting [something] onto a slanted surface but it doesn't glide down
   (:action put-onto-slanted-no-glide
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 112 Putting [something] onto [something]
@@ -945,7 +954,7 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
+    :effect (and (not (attached ?a ?b)) (not (far ?a)) (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
 
   ; 113 Putting [something] onto [something else that cannot support it] so it falls down
@@ -959,53 +968,54 @@
   ; 114 Putting [something similar to other things that are already on the table]
   (:action put-similar
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 115 Putting [something] that can't roll onto a slanted surface, so it slides down
   (:action put-onto-slanted-slide
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))))
 
   ; 116 Putting [something] that can't roll onto a slanted surface, so it stays where it is
   (:action put-onto-slanted-stay
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 117 Putting [something that cannot actually stand upright] upright on the table, so it falls on its side
   (:action put-upright-fall
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (upright ?a)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
                  (visible ?a)))
 
   ; 118 Putting [something] underneath [something]
   (:action put-underneath
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (under ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
+    ; b often comes to rest on a (a coaster under a cup, paper under a book)
+    :effect (and (not (far ?a)) (onsurface ?a) (under ?a ?b) (oneof (on ?b ?a) (not (on ?b ?a)))
+                 (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?b)))
 
   ; 119 Putting [something] upright on the table
   (:action put-upright
     :parameters (?a - sth)
-    :precondition (and (in ?a hand) (not (onsurface ?a)) (visible ?a))
-    :effect (and (onsurface ?a) (upright ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (in ?a hand) (visible ?a))
+    :effect (and (not (far ?a)) (onsurface ?a) (upright ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
                  (visible ?a)))
 
   ; 120 Putting [something], [something] and [something] on the table
   (:action put-three-on-table
     :parameters (?a - sth ?b - sth ?c - sth)
-    :precondition (and (is-holdable ?c) (is-holdable ?a) (is-holdable ?b) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
-      (not (onsurface ?a)) (not (onsurface ?b)) (not (onsurface ?c)) (visible hand))
+    :precondition (and (is-holdable ?c) (is-holdable ?a) (is-holdable ?b) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c)) (visible hand))
     :effect (and (onsurface ?a) (onsurface ?b) (onsurface ?c)
                  (not (in ?a hand)) (not (in ?b hand)) (not (in ?c hand))
                  (visible ?a) (visible ?b) (visible ?c)))
@@ -1013,14 +1023,14 @@
   ; 121 Removing [something], revealing [something] behind
   (:action remove-revealing
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b) (not (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b)
                        (visible ?a) (visible hand))
     :effect (and (not (infront ?a ?b)) (visible ?b)))
 
   ; 122 Rolling [something] on a flat surface
   (:action roll-on-flat-surface
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (visible ?a)))
 
   ; 123 Scooping [something] up with [something]
@@ -1075,20 +1085,20 @@
   ; 131 [Something] being deflected from [something]
   (:action deflect-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :precondition (and (is-holdable ?a) (is-holdable ?b) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (touching ?a ?b)) (visible ?b)))
 
   ; 132 [Something] colliding with [something] and both are being deflected
   (:action collide-deflect
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (not (touching ?a ?b)) (visible ?a) (visible ?b)))
+    :precondition (and (is-holdable ?a) (is-holdable ?b) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :effect (and (not (touching ?a ?b))))
 
   ; 133 [Something] colliding with [something] and both come to a halt
   (:action collide-halt
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (touching ?a ?b) (visible ?a) (visible ?b)))
+    :precondition (and (is-holdable ?a) (is-holdable ?b) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    :effect (and (not (attached ?a ?b)) (not (in ?a ?b)) (not (in ?b ?a)) (not (on ?a ?b)) (not (on ?b ?a)) (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible ?a) (visible ?b)))
 
   ; 134 [Something] falling like a feather or paper
   (:action fall-like-feather
@@ -1107,14 +1117,14 @@
   ; 136 Spilling [something] behind [something]
   (:action spill-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (behind ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
                        (visible ?b))
     :effect (and (behind ?a ?b) (visible ?b)))
 
   ; 137 Spilling [something] next to [something]
   (:action spill-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (nextto ?a ?b))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
                        (visible ?b))
     :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
 
@@ -1127,21 +1137,21 @@
   ; 139 Spinning [something] so it continues spinning
   (:action spin-continue
     :parameters (?a - sth)
-    :precondition (and (is-rigid ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (is-holdable ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 140 Spinning [something] that quickly stops spinning
   (:action spin-stop
     :parameters (?a - sth)
-    :precondition (and (is-rigid ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (is-holdable ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 141 Spreading [something] onto [something]
   (:action spread-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (not (on ?a ?b)) (visible ?b) (visible hand))
+    :precondition (and (not (far ?b)) (not (= ?a ?b)) (visible ?b) (visible hand))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 142 Sprinkling [something] onto [something]
@@ -1236,7 +1246,7 @@
   (:action tilt-no-fall
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
-    :effect (and (on ?b ?a) (touching ?a hand) (touching hand ?a) (not (upright ?a)) (visible ?a)
+    :effect (and (on ?b ?a) (touching ?a hand) (touching hand ?a) (oneof (upright ?a) (not (upright ?a))) (visible ?a)
                  (visible ?b)))
 
   ; 157 Tilting [something] with [something] on it until it falls off
@@ -1250,7 +1260,7 @@
   ; 158 Tipping [something] over
   (:action tip-over
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
     :effect (and (not (upright ?a)) (visible ?a)))
 
   ; 159 Tipping [something] with [something in it] over, so [something in it] falls out
@@ -1259,8 +1269,7 @@
     :parameters (?a - sth ?b - sth ?c - sth)
     :precondition (and (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
       (upright ?a) (in ?b ?a) (in ?c ?a) (visible ?a) (visible hand))
-    :effect (and (onsurface ?b) (onsurface ?c) (not (upright ?a)) (not (in ?b ?a)) (not (in ?c ?a))
-                 (not (touching ?b ?a)) (not (touching ?c ?a)) (visible ?a)))
+    :effect (and (onsurface ?b) (onsurface ?c) (not (upright ?a)) (not (in ?b ?a)) (not (in ?c ?a)) (visible ?a)))
 
   ; 160 Touching (without moving) [part] of [something]
   (:action touch-part-of
@@ -1294,33 +1303,33 @@
   ; 164 Turning [something] upside down
   (:action turn-upside-down
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
+    :precondition (and (not (far ?a)) (visible ?a) (visible hand))
     :effect (and (not (upright ?a)) (visible ?a)))
 
   ; 165 Turning the camera downwards while filming [something]
   ; (the camera tilts down: what it films moves up in the frame)
   (:action turn-camera-down
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (high ?a)) (not (touching ?a hand)) (not (visible hand)))
-    :effect (and (not (low ?a)) (visible ?a) (not (visible hand))))
+    :precondition (and (visible ?a) (not (high ?a)) (not (touching ?a hand)))
+    :effect (and (not (low ?a)) (visible ?a)))
 
   ; 166 Turning the camera left while filming [something]
   (:action turn-camera-left
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (right ?a)) (not (touching ?a hand)) (not (visible hand)))
-    :effect (and (not (left ?a)) (visible ?a) (not (visible hand))))
+    :precondition (and (visible ?a) (not (right ?a)) (not (touching ?a hand)))
+    :effect (and (not (left ?a)) (visible ?a)))
 
   ; 167 Turning the camera right while filming [something]
   (:action turn-camera-right
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (left ?a)) (not (touching ?a hand)) (not (visible hand)))
-    :effect (and (not (right ?a)) (visible ?a) (not (visible hand))))
+    :precondition (and (visible ?a) (not (left ?a)) (not (touching ?a hand)))
+    :effect (and (not (right ?a)) (visible ?a)))
 
   ; 168 Turning the camera upwards while filming [something]
   (:action turn-camera-up
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (low ?a)) (not (touching ?a hand)) (not (visible hand)))
-    :effect (and (not (high ?a)) (visible ?a) (not (visible hand))))
+    :precondition (and (visible ?a) (not (low ?a)) (not (touching ?a hand)))
+    :effect (and (not (high ?a)) (visible ?a)))
 
   ; 169 Twisting (wringing) [something] wet until water comes out
   (:action wring
