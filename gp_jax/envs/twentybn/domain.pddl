@@ -181,7 +181,7 @@
   ; 1 Attaching [something] to [something]
   (:action attach-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (attached ?a ?b) (oneof (in ?a hand) (not (in ?a hand)))
                  (visible ?a) (visible ?b)))
@@ -524,7 +524,7 @@
   ; 49 Plugging [something] into [something]
   (:action plug-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (attached ?a ?b)) (fits ?a ?b) (visible ?b))
     :effect (and (in ?a ?b) (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
@@ -533,7 +533,7 @@
   ; 50 Plugging [something] into [something] but pulling it right out as you remove your hand
   (:action plug-into-pull-out
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (attached ?a ?b)) (fits ?a ?b) (visible ?b))
     :effect (and (not (in ?a ?b)) (not (attached ?a ?b)) (in ?a hand) (visible ?b)))
 
@@ -871,7 +871,7 @@
   ; 101 Pushing [something] with [something]
   (:action push-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (is-fluid ?a)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (in ?b hand) (not (in ?a hand)) (onsurface ?a) (visible ?a) (visible ?b))
     :effect (and (in ?b hand) (oneof (touching ?a ?b) (not (touching ?a ?b))) (onsurface ?a) (visible ?a) (visible ?b)))
 
@@ -1169,7 +1169,7 @@
   ; 145 Stuffing [something] into [something]
   (:action stuff-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (is-rigid ?a)) (not (closed ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
@@ -1282,10 +1282,10 @@
   ; 161 Trying but failing to attach [something] to [something] because it doesn't stick
   (:action fail-attach-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     ; to show that it does not stick people often let go: a may fall out of view
-    :effect (and (not (attached ?a ?b)) (oneof (in ?a hand) (not (in ?a hand))) (visible ?b)))
+    :effect (and (not (attached ?a ?b)) (oneof (touching ?a ?b) (not (touching ?a ?b))) (oneof (in ?a hand) (not (in ?a hand))) (visible ?b)))
 
   ; 162 Trying to bend [something unbendable] so nothing happens
   (:action fail-bend
