@@ -103,7 +103,7 @@
     :context (in ?x ?y) :implies (not (onsurface ?x)))
   ; on: above and touching
   (:axiom :vars (?x - sth ?y - sth)
-    :context (on ?x ?y) :implies (and (above ?x ?y) (touching ?x ?y) (not (in ?y ?x))))
+    :context (on ?x ?y) :implies (and (above ?x ?y) (touching ?x ?y)))
   ; The spatial relations name the one way two things stand, as the templates'
   ; words do: in, on (and above), behind / in front, next to exclude each other.
   (:axiom :vars (?x - sth ?y - sth)
@@ -1164,7 +1164,7 @@
   (:action squeeze
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (is-rigid ?a)) (visible hand))
-    :effect (and (deformed ?a) (in ?a hand) (visible hand)))
+    :effect (and (oneof (deformed ?a) (not (deformed ?a))) (in ?a hand) (visible hand)))
 
   ; 145 Stuffing [something] into [something]
   (:action stuff-into
