@@ -4,7 +4,9 @@
 `docs/twentybn-labels.md`: per template its action, the number of labelled
 propositions in the pre and the post image and the labelled literals; overall the
 proposition count (and where it comes from), the action count and the average
-number of labelled propositions per image and per action. It fails (exit status
+number of labelled propositions per image and per action. Averages are given over
+each template's own objects (`hand` and its slots: what training sees, since the
+objects a template does not have are absent from its videos) and over all objects. It fails (exit status
 1) when an action labels nothing in its pre or post image, when a precondition
 conjunction conflicts with the axioms, or when the label engine reports an
 under-specified effect.
@@ -22,6 +24,7 @@ from pathlib import Path
 from gp_jax.envs import twentybn
 from gp_jax.envs.twentybn import templates
 from gp_jax.pddl import Pddl
+from gp_jax.pddl.domain import parse_call
 
 DEFAULT_OUT = Path("docs") / "twentybn-labels.md"
 
@@ -30,6 +33,9 @@ PAPER_PROPOSITIONS = 151
 PAPER_ACTIONS = 172
 PAPER_PER_IMAGE = 37.0
 PAPER_PUBLIC_PRE, PAPER_PUBLIC_POST = 17.0, 18.4
+# The original authors' public domain through our labeller, over each template's own
+# objects (measured once; the file is not shipped).
+ORIGINAL_OWN_PRE, ORIGINAL_OWN_POST = 17.6, 18.7
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,6 +50,8 @@ class ActionAudit:
     pre_dynamic: int  # labelled literals before that are not static
     post_dynamic: int
     dropped_pre_terms: int  # precondition conjunctions that conflict with the axioms
+    own_pre: tuple[str, ...] = ()  # the labelled literals over hand and the call's slots
+    own_post: tuple[str, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +83,28 @@ class Audit:
     def mean_per_action(self) -> float:
         return self.mean_pre + self.mean_post
 
+    @property
+    def mean_own_pre(self) -> float:
+        return sum(len(a.own_pre) for a in self.actions) / len(self.actions)
+
+    @property
+    def mean_own_post(self) -> float:
+        return sum(len(a.own_post) for a in self.actions) / len(self.actions)
+
+    @property
+    def mean_own_per_action(self) -> float:
+        return self.mean_own_pre + self.mean_own_post
+
+    def own_per_predicate(self) -> dict[str, tuple[float, float]]:
+        """Per predicate: own-object literals per action, (pre, post)."""
+        out = {p: [0, 0] for p in self.predicates}
+        for a in self.actions:
+            for k, lits in enumerate((a.own_pre, a.own_post)):
+                for lit in lits:
+                    out[_predicate_of(lit)][k] += 1
+        n = len(self.actions)
+        return {p: (c[0] / n, c[1] / n) for p, c in out.items()}
+
     def problems(self) -> list[str]:
         """What breaks the domain's rules (empty when it is sound to use)."""
         out = []
@@ -89,6 +119,18 @@ class Audit:
                     "conflict with the axioms"
                 )
         return out
+
+
+def _predicate_of(literal: str) -> str:
+    """'not in(a, hand)' -> 'in'."""
+    return literal.removeprefix("not ").split("(")[0]
+
+
+def _own(pddl: Pddl, call: str, lits: frozenset[int]) -> tuple[str, ...]:
+    """The literals whose objects are all the hand or the call's own arguments."""
+    own = {"hand", *parse_call(call)[1]}
+    keep = [lit for lit in lits if set(pddl.proposition_parts(lit if lit >= 0 else ~lit)[1]) <= own]
+    return tuple(pddl.format_literals(keep))
 
 
 def _signature(pddl: Pddl, predicate: str) -> str:
@@ -118,6 +160,8 @@ def audit(pddl: Pddl | None = None) -> Audit:
                 pre_dynamic=dynamic(labels.pre),
                 post_dynamic=dynamic(labels.post),
                 dropped_pre_terms=len(pddl.ground(call).precondition) - len(labels.pre_terms),
+                own_pre=_own(pddl, call, labels.pre),
+                own_post=_own(pddl, call, labels.post),
             )
         )
     counts: dict[str, int] = dict.fromkeys(pddl.predicates, 0)
@@ -157,23 +201,96 @@ _NOTES = """\
 * **Pretending and failing** actions have the real action's preconditions and
   effects that restate what did not change (`pretend-put-into(a, b)`: `not in(a,
   b)` after).
-* **Frame rule and derived literals.** The frame rule carries every pre literal
-  that the effect leaves undecided, including those the axioms derived, so the
-  effects state what the action changes among them (a released thing no longer
-  touches the hand; a thing pushed off another is no longer above it or touching
-  it; a dropped thing lands on the table). Where the outcome cannot be known
-  from the template (where a thrown thing lands, whether a box is empty after one
-  thing is taken out of it) the domain leaves the source of the derived literal
-  out of the axioms (no `in -> not empty` axiom) or accepts the common case
-  (a thrown thing is not on the table, not far).
+* **Frame rule: `stated`.** The domain is an open world: effects do not name
+  everything an action changes (other things in a container, where a moved thing
+  ends up). Into the post image the rule carries only what the case states (the
+  precondition's literals and the `when` conditions it was split on) and static
+  literals; a literal the axioms derived before the action holds after it only
+  where the axioms derive it again. `empty`, `under` and `infront` are derived
+  (the converses and the container's emptiness follow from `in`, `above`,
+  `behind`); `visible` is volatile. Neither kind is ever carried.
+* **Effects that may or may not happen** are `oneof` (FOND PDDL): each
+  alternative is a case, so what differs between them ends unknown. Used where
+  real videos go both ways: a partial pour (`in(a, b)`), a cover that may touch
+  (`touching(a, b)`), a thing that may still be held after attaching or failing
+  to attach, a twisted cap or a twisted towel, a squeezed sponge springing back,
+  lifted or lowered things that end mid-frame, things that may bounce apart
+  after a collision, b coming to rest on a after putting a underneath it.
 * **Symmetric effects.** Every effect on `touching(?x, hand)` also names
-  `touching(hand, ?x)`. The symmetry axiom would derive it anyway (the engine
-  counts a proposition changed through an axiom ramification as non-static);
-  naming both keeps each effect readable on its own.
-* **Soundness over count.** Axioms and preconditions say only what holds in
-  (nearly) every video of a template; an outcome the template leaves open (where
-  the pushing hand ends, whether a container is empty afterwards) is not
-  labelled. That is why the average is well below the paper's figure.
+  `touching(hand, ?x)`. The symmetry axiom would derive it anyway; naming both
+  keeps each effect readable on its own.
+
+## Why each class of literal holds
+
+The judged table of the labels at an earlier version (25 literals judged wrong,
+198 doubtful) drove these rules. Each class is mended once, in the rule that
+caused it.
+
+* **Spatial relations exclude each other** (`in`, `on` and `above`, `behind` /
+  `infront`, `nextto`). The templates' words name one way two things stand: a
+  thing in a container is not over it, behind it or beside it; a thing resting on
+  another or held over it is not behind, in front of or beside it; a thing behind
+  another is not beside it. Containment says nothing of what lies over the
+  content (sand, a blanket over a buried thing), so `in(x, y)` does not exclude
+  `above(y, x)` or `on(y, x)`.
+* **`in(x, y) -> not empty(y)`**: what is in a container makes it not empty.
+  Since `empty` is derived, taking one thing out never labels the container
+  empty or not: other things may still be in it.
+* **Not `on(x, y) -> not onsurface(x)`**: the thing something is on is often the
+  table, the floor or the bed (wiping crumbs off the table, spilling onto the
+  floor, dropping onto the couch). Where a thing lands after a fall (the table,
+  the floor) is not labelled either: `onsurface` means resting on the table or
+  surface the video is about, and a fall may leave it.
+* **`in(x, hand)` means grasped.** A held thing is not in or on another thing,
+  but may still rest on the table (grasped there, before it is lifted), so no
+  `in(x, hand) -> not onsurface(x)`. Put and pretend-put templates keep `in(a,
+  hand)` before: the keyframes before the action are chosen where the hand's box
+  overlaps the thing's (`touching(a, hand)` is box-decidable), so a pre image
+  shows the hand on the thing, and a put that starts from the table starts with
+  the hand grasping it there. Their `not onsurface(a)` before is gone.
+* **Static properties are not inferred from verbs.** No `is-bendable -> not
+  is-rigid` (pencils and sticks bend a little, then snap: "bending until it
+  breaks" keeps `is-bendable`, which now says only that the hand bends it), no
+  `twisted -> is-bendable` (caps, lids, knobs are twisted). Spinning, poking and
+  rolling need no rigid thing (paper cups and bottles spin). `is-rigid` still
+  excludes folded, stretched, torn and twisted shapes, and `is-tearable` still
+  excludes `is-rigid`. Not added, as real videos contradict them: `fits -> not
+  is-fluid` (pouring into a glass), `is-tearable -> not deformed` (paper is torn
+  and crumpled).
+* **Distance.** The hand reaches nothing far from the camera and is itself near
+  what it touches; the hand in view is the filmer's (or a helper's at the table),
+  within arm's reach, so `visible(hand) -> not far(hand)`. A thing in, on or
+  touching another is as far from the camera as that thing (`far` is a coarse
+  word: across the room). Things put or dropped are set down within reach (`not
+  far(a)` after); thrown, rolled and camera-moved things are not so labelled.
+* **What the stated rule no longer carries and the action makes true** is in the
+  effects: `not attached(a, b)` after drops and puts into or onto b, and after
+  collisions (with `not in`, `not on` both ways); `not far(a)` after drops and
+  puts.
+* **Preconditions say only what every video shows.** Drops and spills have no
+  relation of a to b before (a is often held over the spot just before release);
+  the reference thing b of a drop or a put behind, in front of or next to b is
+  not held; a thing about to be attached, plugged, stuffed, put underneath or
+  pushed with a tool starts apart from b. Camera-motion templates say nothing of
+  the hand (it is in view in some). Moving two things apart or together needs a
+  hand on one of them, not both; the thing hit may be held by the other hand;
+  pretending to twist is often mimed beside the thing; phones and books lying
+  flat are turned upside down too (no `upright` before).
+
+Literals judged doubtful that remain, and why they hold:
+
+* `deformed(a)` after "Bending [something] so that it deforms": the template
+  says it deforms, and the annotators chose it over its sibling "bending until
+  it breaks"; an elastic thing that springs back is the exception the wording
+  rules out.
+* `is-bendable(a)` in "Bending [something] until it breaks": it bends under the
+  hand before it snaps; `is-bendable` no longer implies `not is-rigid`.
+* `has-hole(a)` after "Poking a hole into [something soft]": the template says a
+  hole is made.
+* `not is-tearable(a)` in "Pretending to be tearing [something that is not
+  tearable]": the slot's own words.
+* `in(a, hand)` before the put and pretend-put templates: see "`in(x, hand)`
+  means grasped" above.
 """
 
 
@@ -239,6 +356,17 @@ def render_markdown(a: Audit) -> str:
         f"| labelled propositions per image | {a.mean_per_image:.1f} | "
         f"about {PAPER_PER_IMAGE:.0f} (paper, with axioms) |",
         f"| labelled propositions per action (pre + post) | {a.mean_per_action:.1f} | |",
+        f"| over the template's own objects: per pre image | {a.mean_own_pre:.2f} | "
+        f"{ORIGINAL_OWN_PRE} (public PDDL) |",
+        f"| over the template's own objects: per post image | {a.mean_own_post:.2f} | "
+        f"{ORIGINAL_OWN_POST} (public PDDL) |",
+        f"| over the template's own objects: per action | {a.mean_own_per_action:.2f} | "
+        f"{ORIGINAL_OWN_PRE + ORIGINAL_OWN_POST:.1f} (public PDDL) |",
+        "",
+        "The public PDDL figures are the original authors' domain run through this labeller "
+        "with its own (exact) frame rule; some of its labels are unsound (see the notes). "
+        "Training sees the own-object figures: objects a template does not have are absent "
+        "from its videos.",
         "",
         f"Ground axiom clauses: {a.num_axiom_clauses}. Every modelled action labels at least "
         "one non-static literal before and after, and no precondition conflicts with the "
@@ -271,6 +399,15 @@ def render_markdown(a: Audit) -> str:
     ]
     for p, counts in _predicate_usage(a).items():
         lines.append(f"| {p} | " + " | ".join(str(c) for c in counts) + " |")
+    lines += ["", "## Own-object labels per predicate", ""]
+    lines += [
+        "Literals per action over each template's own objects (`hand` and its slots).",
+        "",
+        "| predicate | pre | post |",
+        "| --- | ---: | ---: |",
+    ]
+    for p, (pre, post) in a.own_per_predicate().items():
+        lines.append(f"| {p} | {pre:.2f} | {post:.2f} |")
     lines += ["", "## Labelled literals", ""]
     for r in a.actions:
         lines += [
@@ -292,6 +429,8 @@ def summary(a: Audit, seconds: float | None = None) -> str:
         f"over {', '.join(a.objects)}, {len(a.actions)} actions, {len(a.excluded)} templates excluded",
         f"labelled per pre image {a.mean_pre:.2f}, per post image {a.mean_post:.2f}, "
         f"per image {a.mean_per_image:.2f}, per action {a.mean_per_action:.2f}",
+        f"over each template's own objects: pre {a.mean_own_pre:.2f} + post "
+        f"{a.mean_own_post:.2f} = {a.mean_own_per_action:.2f} per action",
     ]
     if seconds is not None:
         lines.append(f"parse + labels of all {len(a.actions)} actions: {seconds:.3f} s")
