@@ -3,10 +3,12 @@
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gp_jax.envs import twentybn
 from gp_jax.envs.twentybn import audit, templates
+from gp_jax.pddl import PddlError
 
 PAPER_PREDICATES = [
     "is-bendable",
@@ -156,7 +158,11 @@ def test_opening_and_closing(pddl):
 def test_touching_is_symmetric_and_in_implies_touching(pddl):
     pre, post = _labels(pddl, "move-collide(a, b)")
     assert {"not touching(a, b)", "not touching(b, a)", "not in(a, b)", "not in(b, a)"} <= pre
-    assert {"touching(a, b)", "touching(b, a)"} <= post
+    # they may bounce apart: touching is unknown after, neither is in or on the other
+    assert not {"touching(a, b)", "not touching(a, b)"} & post
+    assert {"not in(a, b)", "not in(b, a)", "not on(a, b)", "not on(b, a)"} <= post
+    _, post = _labels(pddl, "attach-to(a, b)")
+    assert {"attached(a, b)", "attached(b, a)", "touching(a, b)", "touching(b, a)"} <= post
     pre, _ = _labels(pddl, "show-inside(a, b)")
     assert {"in(a, b)", "touching(a, b)", "touching(b, a)", "not in(b, a)", "fits(a, b)"} <= pre
 
@@ -179,8 +185,10 @@ def test_opposites_and_static_implications(pddl):
 
 def test_camera_motion_is_about_visibility_and_place_in_the_frame(pddl):
     pre, post = _labels(pddl, "approach-with-camera(a)")
-    assert {"visible(a)", "not close(a)", "not visible(hand)"} <= pre
+    assert {"visible(a)", "not close(a)"} <= pre
     assert {"close(a)", "not far(a)", "visible(a)"} <= post
+    # a hand is in view in some camera-motion videos
+    assert not {"visible(hand)", "not visible(hand)"} & (pre | post)
     pre, post = _labels(pddl, "turn-camera-left(a)")
     assert "not right(a)" in pre and "not left(a)" in post
 
@@ -216,3 +224,76 @@ def test_audit_command_writes_the_document(tmp_path, capsys):
     assert "| propositions | 151 | 151 |" in text
     assert "### 106 Putting [something] into [something]" in text
     assert "172 actions" in capsys.readouterr().out
+
+
+# The literals judged wrong in real videos (template id, phase, literal); none may be labelled.
+JUDGED_WRONG = [
+    (3, "pre", "not is-rigid(a)"),
+    (3, "post", "not is-rigid(a)"),
+    (6, "post", "not visible(a)"),
+    (12, "post", "not onsurface(a)"),
+    (62, "post", "not in(a, b)"),
+    (62, "post", "not touching(a, b)"),
+    (63, "pre", "not onsurface(a)"),
+    (63, "post", "not onsurface(a)"),
+    (85, "post", "not infront(a, b)"),
+    (85, "post", "not behind(b, a)"),
+    (110, "post", "onsurface(a)"),
+    (118, "post", "not on(b, a)"),
+    (138, "post", "not onsurface(a)"),
+    (147, "post", "not above(a, b)"),
+    (147, "post", "not under(b, a)"),
+    (161, "post", "in(a, hand)"),
+    (161, "post", "touching(a, hand)"),
+    (170, "pre", "is-bendable(a)"),
+    (170, "post", "not is-rigid(a)"),
+    (171, "pre", "not visible(a)"),
+    (173, "pre", "not onsurface(a)"),
+]
+
+
+@pytest.mark.parametrize("tid, phase, literal", JUDGED_WRONG)
+def test_literals_judged_wrong_in_real_videos_are_not_labelled(pddl, tid, phase, literal):
+    pre, post = _labels(pddl, templates.call_of(tid))
+    assert literal not in (pre if phase == "pre" else post)
+
+
+def test_domain_uses_the_stated_frame_rule_with_derived_converses(pddl):
+    assert pddl.frame == "stated"
+    assert set(pddl.derived) == {"empty", "under", "infront"}
+    assert not any(
+        pddl.proposition_parts(n)[0] in pddl.derived for n in np.flatnonzero(pddl.static)
+    )
+
+
+def test_taking_one_thing_out_says_nothing_of_the_container_being_empty(pddl):
+    pre, post = _labels(pddl, "take-out-of(a, b)")
+    assert {"in(a, b)", "not empty(b)"} <= pre
+    assert "in(a, hand)" in post
+    assert not {"empty(b)", "not empty(b)"} & post
+    # where a is held after it left b is free: no relation to b is carried
+    assert not {"not above(a, b)", "not behind(a, b)", "not nextto(a, b)"} & post
+
+
+def test_spatial_relations_exclude_each_other(pddl):
+    _, post = _labels(pddl, "put-behind(a, b)")
+    assert {"behind(a, b)", "infront(b, a)", "not above(a, b)", "not nextto(a, b)"} <= post
+    assert {"not in(a, b)", "not on(a, b)", "not behind(b, a)"} <= post
+
+
+def test_oneof_leaves_a_partial_pour_unknown(pddl):
+    pre, post = _labels(pddl, "pour-out-of(a, b)")
+    assert "in(a, b)" in pre
+    assert not {"in(a, b)", "not in(a, b)"} & post
+    with pytest.raises(PddlError, match="oneof"):
+        pddl.apply(np.zeros(pddl.num_propositions, bool), "pour-out-of(a, b)")
+
+
+def test_labels_over_own_objects_are_counted_per_action(pddl):
+    result = audit.audit(pddl)
+    # over the template's own objects the count is smaller than over all objects
+    assert 0 < result.mean_own_per_action < result.mean_per_action
+    own = result.own_per_predicate()
+    assert abs(sum(p + q for p, q in own.values()) - result.mean_own_per_action) < 1e-9
+    move = next(a for a in result.actions if a.call == "move-together(a, b)")
+    assert all("c" not in lit.split("(", 1)[1] for lit in move.own_pre + move.own_post)

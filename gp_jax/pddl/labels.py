@@ -255,7 +255,9 @@ def compute(
                         split.append((closure.close(extra - q, base=q), s | extra))
             cases = split
         for q, s in cases:
-            carry = q if frame == "closure" else s | {lit for lit in q if static[logic.prop_of(lit)]}
+            carry = (
+                q if frame == "closure" else s | {lit for lit in q if static[logic.prop_of(lit)]}
+            )
             for groups in outcomes:
                 effects = [
                     lit
