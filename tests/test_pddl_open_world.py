@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 from typing import Any
 
 import numpy as np
@@ -19,9 +20,7 @@ import open_world_sims as sims
 import pddl_domains
 import pytest
 
-from gp_jax.pddl import Pddl, logic, parse_call
-
-Triples = list[tuple[int, np.ndarray]]  # (real state row, rows of its real successors)
+from gp_jax.pddl import Pddl, format_call, logic, parse_call
 
 
 @dataclasses.dataclass
@@ -32,14 +31,21 @@ class Explored:
     pddl: Pddl
     states: list[Any]
     proj: np.ndarray  # bool [R, N]: the projection of every real state
-    transitions: dict[str, Triples]  # per action call, the real states it applies to
+    # Per call (all typed calls), int [T, 2]: (real state, real successor) rows, for every real
+    # state whose projection satisfies the precondition.
+    transitions: dict[str, np.ndarray]
     impossible: list[tuple[str, Any]]  # (call, state): precondition holds, action cannot be done
     escaped: list[tuple[str, Any, Any]]  # (call, state, successor) outside the world's states
 
 
-def make_pddl(world: sims.World, frame: str = "stated", derived: tuple[str, ...] | None = None):
+def make_pddl(
+    world: sims.World | type[sims.World],
+    frame: str = "stated",
+    derived: tuple[str, ...] | None = None,
+    domain: str | None = None,
+) -> Pddl:
     return Pddl.from_text(
-        world.domain,
+        world.domain if domain is None else domain,
         world.problem,
         volatile=world.volatile,
         derived=world.derived if derived is None else derived,
@@ -47,31 +53,37 @@ def make_pddl(world: sims.World, frame: str = "stated", derived: tuple[str, ...]
     )
 
 
-@functools.cache
-def explore(world_type: type[sims.World]) -> Explored:
-    world = world_type()
-    pddl = make_pddl(world)
-    states = world.states()
-    row = {s: r for r, s in enumerate(states)}
+def project(world: sims.World, pddl: Pddl, states: list[Any]) -> np.ndarray:
+    """bool [R, N]: the complete PDDL state of every real state."""
     proj = np.zeros((len(states), pddl.num_propositions), dtype=bool)
     for r, s in enumerate(states):
         proj[r, [pddl.index(p) for p in world.true_propositions(s)]] = True
+    return proj
+
+
+@functools.cache
+def explore(world_type: type[sims.World], domain: str | None = None) -> Explored:
+    world = world_type()
+    pddl = make_pddl(world, domain=domain)
+    states = world.states()
+    row = {s: r for r, s in enumerate(states)}
+    proj = project(world, pddl, states)
     # Preconditions are read on the projection: evaluate each distinct one once.
     unique, inverse = np.unique(proj, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
-    transitions: dict[str, Triples] = {}
+    transitions: dict[str, np.ndarray] = {}
     impossible, escaped = [], []
     for call in all_calls(pddl):
         applies = np.array([pddl.is_applicable(u, call) for u in unique])[inverse]
         name, args = parse_call(call)
-        triples = []
+        pairs = []
         for r in np.flatnonzero(applies):
             succ = world.successors(states[r], name, args)
             if not succ:
                 impossible.append((call, states[r]))
             escaped += [(call, states[r], t) for t in succ if t not in row]
-            triples.append((int(r), np.array(sorted(row[t] for t in succ if t in row))))
-        transitions[call] = triples
+            pairs += sorted((int(r), row[t]) for t in succ if t in row)
+        transitions[call] = np.array(pairs, dtype=int).reshape(-1, 2)
     return Explored(world, pddl, states, proj, transitions, impossible, escaped)
 
 
@@ -83,28 +95,13 @@ def all_calls(pddl: Pddl) -> list[str]:
             [o for o in pddl.objects if any(pddl.is_of_type(o, t) for t in types)]
             for _, types in action.parameters
         ]
-        calls += [
-            f"{action.name}({', '.join(args)})" if args else action.name
-            for args in _product(domains)
-        ]
+        calls += [format_call(action.name, args) for args in itertools.product(*domains)]
     return calls
-
-
-def _product(domains: list[list[str]]) -> list[tuple[str, ...]]:
-    out: list[tuple[str, ...]] = [()]
-    for d in domains:
-        out = [(*t, o) for t in out for o in d]
-    return out
 
 
 @pytest.fixture(scope="module", params=sims.WORLDS, ids=lambda w: w.name)
 def explored(request) -> Explored:
     return explore(request.param)
-
-
-def holds(label: np.ndarray, states: np.ndarray) -> np.ndarray:
-    """bool [S]: whether each complete state bool [S, N] satisfies a label bool [2, N]."""
-    return ~((label[0] & ~states) | (label[1] & states)).any(axis=1)
 
 
 def literal(pddl: Pddl, text: str) -> tuple[int, int]:
@@ -117,16 +114,14 @@ def _true_in(state: np.ndarray, lit: int) -> bool:
     return bool(state[lit]) if lit >= 0 else not state[~lit]
 
 
-def _cond_holds(cond: list, state: np.ndarray) -> bool:
-    return any(all(_true_in(state, m) for m in term) for term in cond)
-
-
-def outcome_holds(outcome: list, pre: np.ndarray, post: np.ndarray) -> bool:
-    """Whether a ground outcome's effects (conditions read in `pre`, deletes before adds) hold."""
-    fired = [lit for cond, lit in outcome if _cond_holds(cond, pre)]
+def fired_effects(outcome: list, pre: np.ndarray) -> tuple[list[int], list[int]]:
+    """(propositions set, propositions cleared) by an outcome: conditions read in `pre`,
+    deletes before adds."""
+    fired = [
+        lit for cond, lit in outcome if any(all(_true_in(pre, m) for m in term) for term in cond)
+    ]
     adds = {lit for lit in fired if lit >= 0}
-    deletes = {~lit for lit in fired if lit < 0} - adds
-    return all(post[a] for a in adds) and not any(post[d] for d in deletes)
+    return sorted(adds), sorted({~lit for lit in fired if lit < 0} - adds)
 
 
 # -- the domains are true of their worlds ---------------------------------------------------
@@ -134,30 +129,36 @@ def outcome_holds(outcome: list, pre: np.ndarray, post: np.ndarray) -> bool:
 
 def test_domain_is_a_true_description_of_every_simulated_world(explored):
     pddl, proj, states = explored.pddl, explored.proj, explored.states
-    for r in np.flatnonzero([not pddl.satisfies_axioms(u) for u in proj]):
-        pytest.fail(f"{states[r]} projects to a state violating {pddl.violated_axiom(proj[r])}")
+    unique, first = np.unique(proj, axis=0, return_index=True)
+    for u, r in zip(unique, first, strict=True):
+        assert pddl.satisfies_axioms(u), f"{states[r]} violates {pddl.violated_axiom(u)}"
     assert not explored.impossible, (
         f"precondition holds, action impossible: {explored.impossible[:3]}"
     )
     assert not explored.escaped, f"successors outside the world's states: {explored.escaped[:3]}"
     static = pddl.static
     triples = 0
-    for call, transitions in explored.transitions.items():
+    for call, pairs in explored.transitions.items():
         outcomes = pddl.ground(call).outcomes
-        for r, succ in transitions:
-            for t in succ:
-                assert any(outcome_holds(o, proj[r], proj[t]) for o in outcomes), (
-                    f"{call}: the effects fail from {states[r]} to {states[t]}"
-                )
-                assert (proj[r, static] == proj[t, static]).all(), (
-                    f"{call} changes a static proposition from {states[r]} to {states[t]}"
-                )
-                triples += 1
+        for r in np.unique(pairs[:, 0]):
+            after = proj[pairs[pairs[:, 0] == r, 1]]  # [S, N]
+            ok = np.zeros(len(after), dtype=bool)
+            for outcome in outcomes:  # some `oneof` outcome holds in each successor
+                adds, deletes = fired_effects(outcome, proj[r])
+                ok |= after[:, adds].all(axis=1) & ~after[:, deletes].any(axis=1)
+            bad = np.flatnonzero(~ok)
+            assert not bad.size, f"{call}: the effects fail from {states[r]} in {after[bad[0]]}"
+            changed = np.flatnonzero((after[:, static] != proj[r, static]).any(axis=0))
+            assert not changed.size, (
+                f"{call} changes the static {pddl.propositions[np.flatnonzero(static)[changed[0]]]} "
+                f"from {states[r]}"
+            )
+        triples += len(pairs)
         # A call the library drops as unsatisfiable with the axioms applies to no real state.
         if call not in pddl.action_calls():
-            assert not transitions, f"{call} applies to {states[transitions[0][0]]}"
+            assert not len(pairs), f"{call} applies to {states[pairs[0, 0]]}"
     # Every satisfiable call is exercised by the world: the brute force below is not vacuous.
-    assert all(explored.transitions[c] for c in pddl.action_calls())
+    assert all(len(explored.transitions[c]) for c in pddl.action_calls())
     assert triples > 1000, triples
 
 
@@ -168,7 +169,7 @@ def check_labels(explored: Explored, pddl: Pddl) -> tuple[dict[str, dict[str, tu
     """Labels of every call against every real transition.
 
     Returns ({call: {literal: (real state, real successor)}} for every label literal that a
-    real state or successor contradicts (pre literals have successor None), the number of
+    real state (`pre ...`, successor None) or a real successor contradicts, the number of
     (real state, call, successor) triples checked).
     """
     proj, states = explored.proj, explored.states
@@ -176,18 +177,19 @@ def check_labels(explored: Explored, pddl: Pddl) -> tuple[dict[str, dict[str, tu
     triples = 0
     for call in pddl.action_calls():
         label = pddl.partial_states(call)
-        found = wrong.setdefault(call, {})
-        for r, succ in explored.transitions[call]:
-            triples += len(succ)
-            for phase, rows in ((0, np.array([r])), (1, succ)):
-                bad_pos = label[phase, 0] & ~proj[rows]  # [S, N]
-                bad_neg = label[phase, 1] & proj[rows]
-                for k, n in np.argwhere(bad_pos | bad_neg):
-                    text = pddl.propositions[n] if bad_pos[k, n] else f"not {pddl.propositions[n]}"
-                    witness = states[rows[k]] if phase else None
-                    found.setdefault(text if phase else f"pre {text}", (states[r], witness))
-        if not found:
-            del wrong[call]
+        pairs = explored.transitions[call]
+        triples += len(pairs)
+        found: dict[str, tuple] = {}
+        for phase in (0, 1):
+            seen = proj[pairs[:, phase]]  # [T, N]
+            bad = np.stack([label[phase, 0] & ~seen, label[phase, 1] & seen], axis=1)
+            for sign, n in zip(*np.nonzero(bad.any(axis=0)), strict=True):
+                k = int(np.flatnonzero(bad[:, sign, n])[0])  # the first witness
+                text = ("", "not ")[sign] + pddl.propositions[n]
+                r, t = pairs[k]
+                found[("pre ", "")[phase] + text] = (states[r], states[t] if phase else None)
+        if found:
+            wrong[call] = found
     return wrong, triples
 
 
@@ -251,3 +253,125 @@ def test_closure_labels_literals_that_a_real_successor_contradicts(explored):
     # Closure is wrong after the action only: its pre labels are the same as stated's.
     for wrong in by_derived.values():
         assert not any(k.startswith("pre ") for w in wrong.values() for k in w), wrong
+
+
+# -- the stated labels are not empty --------------------------------------------------------
+
+# (world, call, literal): stated post literals that are neither effects nor ramifications of
+# them: a stated literal the action leaves alone, or a static one the axioms draw.
+PERSISTING = {
+    "hidden_container": [
+        ("take-out(a, b)", "open(b)"),  # stated
+        ("take-out(a, b)", "fits(a, b)"),  # static, from in(a, b) by an axiom
+        ("put-in(a, b)", "fits(a, b)"),  # stated and static
+        ("dump(b)", "open(b)"),  # stated
+    ],
+    "free_positions": [
+        ("unstack(a, b)", "not on(c, a)"),  # stated: a was clear
+        ("put-beside(a, b)", "not on(b, c)"),  # stated: b stands on the table
+    ],
+    "attach_push": [
+        ("detach(a, b)", "held(a)"),
+        ("push-off(a, b)", "not attached(a, c)"),
+        ("collide(a, b)", "held(a)"),
+    ],
+}
+
+
+def test_stated_labels_keep_the_effects_and_the_stated_literals_that_persist(explored):
+    pddl, proj = explored.pddl, explored.proj
+    never_carried = set(pddl.volatile) | set(pddl.derived)
+    checked = 0
+    for call in pddl.action_calls():
+        label = pddl.partial_states(call)
+        ground = pddl.ground(call)
+        pairs = explored.transitions[call]
+        # The effects every outcome has (these domains have no `when`), deletes before adds.
+        sets = [fired_effects(o, proj[pairs[0, 0]]) for o in ground.outcomes]
+        adds = set.intersection(*(set(a) for a, _ in sets))
+        deletes = set.intersection(*(set(d) for _, d in sets))
+        assert all(label[1, 0, n] for n in adds), (call, "missing an add effect")
+        assert all(label[1, 1, n] for n in deletes), (call, "missing a delete effect")
+        named = {logic.prop_of(lit) for o in ground.outcomes for _, lit in o}
+        # A stated literal that no effect names and that the world keeps is labelled after.
+        terms = ground.precondition
+        for lit in terms[0] if len(terms) == 1 else ():
+            n = logic.prop_of(lit)
+            if n in named or pddl.proposition_parts(n)[0] in never_carried:
+                continue
+            sign = int(lit < 0)
+            if (proj[pairs[:, 1], n] != bool(sign)).all():
+                assert label[1, sign, n], f"{call}: {pddl.format_literals([lit])} not carried"
+                checked += 1
+        # What is known of a static proposition before is known after.
+        static = pddl.static
+        np.testing.assert_array_equal(label[0][:, static], label[1][:, static], err_msg=call)
+    assert checked >= 5, checked
+    for call, text in PERSISTING[explored.world.name]:
+        sign, n = literal(pddl, text)
+        assert pddl.partial_states(call)[1, sign, n], f"{text} should stay labelled after {call}"
+
+
+# -- a oneof effect -------------------------------------------------------------------------
+
+
+def test_oneof_leaves_the_nondeterministic_proposition_unlabelled_and_stays_sound():
+    explored = explore(sims.AttachPush)
+    pddl, proj = explored.pddl, explored.proj
+    held = pddl.index("held(a)")
+    wrong, _ = check_labels(explored, pddl)
+    calls = [c for c in pddl.action_calls() if c.startswith("try-attach(a,")]
+    assert len(calls) == 2
+    for call in calls:
+        y = parse_call(call)[1][1]
+        assert len(pddl.ground(call).outcomes) == 2
+        label = pddl.partial_states(call)
+        assert label[0, 0, held] and not label[1, :, held].any(), call
+        # What both outcomes share stays labelled.
+        for text in (f"attached(a, {y})", f"attached({y}, a)", f"touching(a, {y})"):
+            assert label[1, 0, pddl.index(text)], (call, text)
+        # The world does both from one real state, as the library's successors do.
+        pairs = explored.transitions[call]
+        r = pairs[0, 0]
+        assert set(proj[pairs[pairs[:, 0] == r, 1], held]) == {False, True}
+        assert set(pddl.successors(proj[r], call)[:, held]) == {False, True}
+        assert call not in wrong, wrong.get(call)
+
+
+# -- without axioms the two rules agree ------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["switches", "shop"])
+def test_stated_and_closure_give_identical_labels_without_axioms(name):
+    stated = Pddl.from_text(*pddl_domains.ALL[name], frame="stated")
+    closure = Pddl.from_text(*pddl_domains.ALL[name], frame="closure")
+    assert not stated.closure.clauses
+    carried = 0
+    for call in stated.action_calls():
+        label = stated.partial_states(call)
+        np.testing.assert_array_equal(label, closure.partial_states(call), err_msg=call)
+        named = {logic.prop_of(lit) for o in stated.ground(call).outcomes for _, lit in o}
+        carried += int(label[1][:, sorted(set(range(stated.num_propositions)) - named)].any())
+    # The frame rule is exercised: some post labels hold literals that no effect names.
+    assert carried >= 3, carried
+
+
+# -- why the world check compares static propositions ---------------------------------------
+
+
+def test_a_moving_relation_named_in_no_effect_is_static_and_carried_unsoundly():
+    # Without drop's `not above`, no effect names `above`: it is a static predicate, and
+    # the stated rule carries a static literal. The world moves it (a picked thing may be
+    # held over the box), so the world check must reject the domain, and does.
+    domain = sims.BINS_DOMAIN.replace("(forall (?b - box) (not (above ?x ?b)))", "")
+    assert domain != sims.BINS_DOMAIN
+    explored = explore(sims.HiddenContainer, domain)
+    pddl, proj = explored.pddl, explored.proj
+    assert "above" in pddl.static_predicates
+    n = pddl.index("above(a, b)")
+    pairs = explored.transitions["pick(a)"]
+    assert (proj[pairs[:, 0], n] != proj[pairs[:, 1], n]).any()
+    with pytest.raises(AssertionError, match=r"changes the static above\(a, b\)"):
+        test_domain_is_a_true_description_of_every_simulated_world(explored)
+    wrong, _ = check_labels(explored, pddl)
+    assert "not above(a, b)" in wrong["take-out(a, b)"]
