@@ -64,7 +64,9 @@ BINS_DOMAIN = """
     :parameters (?x - thing)
     :precondition (in ?x hand)
     :effect (and (not (in ?x hand)) (not (touching ?x hand)) (empty hand)
-                 (forall (?b - box) (not (above ?x ?b)))))
+                 (forall (?b - box) (and (not (above ?x ?b))
+                                         (when (and (above ?x ?b) (not (open ?b)))
+                                               (touching ?x ?b))))))
   (:action put-in
     :parameters (?x - thing ?b - box)
     :precondition (and (in ?x hand) (open ?b) (fits ?x ?b))
@@ -117,7 +119,8 @@ class HiddenContainer(World):
 
     The hand holds at most one thing and never an unnamed one (it would be seen). A thing
     that leaves the box or the hand has a free position: held over the box or not,
-    leaning against it or not; dropped over the open box it may fall in. Taking a thing
+    leaning against it or not; dropped over the box it lands on it, or may fall in when
+    the box is open and the thing fits. Taking a thing
     out may pull an unnamed one out with it; dumping the box empties it.
     """
 
@@ -203,10 +206,11 @@ class HiddenContainer(World):
         if action == "drop":
             if s.loc[i] != "hand":
                 return set()
-            out = {self._moved(s, i, "table", t, False) for t in free}
-            if s.above[i] and s.open and s.fits[i]:
-                out.add(self._moved(s, i, "box", True, False))  # it falls in
-            return out
+            if not s.above[i]:
+                return {self._moved(s, i, "table", t, False) for t in free}
+            if s.open and s.fits[i]:  # it falls in, or bounces off the rim
+                return {self._moved(s, i, w, w == "box", False) for w in ("box", "table")}
+            return {self._moved(s, i, "table", True, False)}  # on the lid or the rim
         if action == "put-in":
             if s.loc[i] != "hand" or not s.open or not s.fits[i]:
                 return set()

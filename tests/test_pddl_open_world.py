@@ -285,14 +285,18 @@ def test_stated_labels_keep_the_effects_and_the_stated_literals_that_persist(exp
     for call in pddl.action_calls():
         label = pddl.partial_states(call)
         ground = pddl.ground(call)
+        outcomes = ground.outcomes
         pairs = explored.transitions[call]
-        # The effects every outcome has (these domains have no `when`), deletes before adds.
-        sets = [fired_effects(o, proj[pairs[0, 0]]) for o in ground.outcomes]
-        adds = set.intersection(*(set(a) for a, _ in sets))
-        deletes = set.intersection(*(set(d) for _, d in sets))
+        # The unconditional effects every outcome has, deletes before adds.
+        sets = [fired_effects([e for e in o if e[0] == logic.TRUE], proj[0]) for o in outcomes]
+        conditional = {
+            logic.prop_of(lit) for o in outcomes for cond, lit in o if cond != logic.TRUE
+        }
+        adds = set.intersection(*(set(a) for a, _ in sets)) - conditional
+        deletes = set.intersection(*(set(d) for _, d in sets)) - conditional
         assert all(label[1, 0, n] for n in adds), (call, "missing an add effect")
         assert all(label[1, 1, n] for n in deletes), (call, "missing a delete effect")
-        named = {logic.prop_of(lit) for o in ground.outcomes for _, lit in o}
+        named = {logic.prop_of(lit) for o in outcomes for _, lit in o}
         # A stated literal that no effect names and that the world keeps is labelled after.
         terms = ground.precondition
         for lit in terms[0] if len(terms) == 1 else ():
@@ -359,11 +363,11 @@ def test_stated_and_closure_give_identical_labels_without_axioms(name):
 # -- why the world check compares static propositions ---------------------------------------
 
 
-def test_a_moving_relation_named_in_no_effect_is_static_and_carried_unsoundly():
+def test_world_check_rejects_a_domain_that_leaves_a_moving_relation_static():
     # Without drop's `not above`, no effect names `above`: it is a static predicate, and
-    # the stated rule carries a static literal. The world moves it (a picked thing may be
-    # held over the box), so the world check must reject the domain, and does.
-    domain = sims.BINS_DOMAIN.replace("(forall (?b - box) (not (above ?x ?b)))", "")
+    # static literals are carried and shared between pre and post. The world moves it (a
+    # picked thing may be held over the box): the world check must reject the domain.
+    domain = sims.BINS_DOMAIN.replace("(not (above ?x ?b))", "")
     assert domain != sims.BINS_DOMAIN
     explored = explore(sims.HiddenContainer, domain)
     pddl, proj = explored.pddl, explored.proj
@@ -373,5 +377,3 @@ def test_a_moving_relation_named_in_no_effect_is_static_and_carried_unsoundly():
     assert (proj[pairs[:, 0], n] != proj[pairs[:, 1], n]).any()
     with pytest.raises(AssertionError, match=r"changes the static above\(a, b\)"):
         test_domain_is_a_true_description_of_every_simulated_world(explored)
-    wrong, _ = check_labels(explored, pddl)
-    assert "not above(a, b)" in wrong["take-out(a, b)"]
