@@ -211,7 +211,7 @@
   (:action close
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (open ?a) (visible ?a) (visible hand))
-    :effect (and (closed ?a) (not (open ?a)) (visible ?a)))
+    :effect (and (visible hand) (closed ?a) (not (open ?a)) (visible ?a)))
 
   ; 6 Covering [something] with [something]
   (:action cover-with
@@ -286,8 +286,8 @@
   ; 14 Folding [something]
   (:action fold
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (not (folded ?a)) (visible ?a) (visible hand))
-    :effect (and (folded ?a) (visible ?a)))
+    :precondition (and (touching ?a hand) (not (far ?a)) (not (folded ?a)) (visible ?a) (visible hand))
+    :effect (and (visible hand) (folded ?a) (visible ?a)))
 
   ; 15 Hitting [something] with [something]
   (:action hit-with
@@ -363,32 +363,32 @@
     :parameters (?a - sth)
     :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
                        (visible hand))
-    :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (visible hand) (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 26 Lifting a surface with [something] on it until it starts sliding down
   (:action lift-surface-slide
     :parameters (?a - sth)
     :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
                        (visible hand))
-    :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (visible hand) (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 27 Lifting [something] up completely without letting it drop down
   (:action lift-up
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (onsurface ?a) (not (high ?a)) (visible ?a) (visible hand))
+    :precondition (and (in ?a hand) (not (far ?a)) (onsurface ?a) (not (high ?a)) (visible ?a) (visible hand))
     :effect (and (in ?a hand) (not (onsurface ?a)) (oneof (high ?a) (not (high ?a))) (visible ?a) (visible hand)))
 
   ; 28 Lifting [something] up completely, then letting it drop down
   (:action lift-up-drop
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :precondition (and (in ?a hand) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 29 Lifting [something] with [something] on it
   (:action lift-with-on
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b))
+    :precondition (and (in ?a hand) (not (is-fluid ?b)) (not (= ?a ?b))
       (on ?b ?a) (not (touching ?b hand)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a hand) (on ?b ?a) (not (onsurface ?a)) (not (touching ?b hand))
                  (not (touching hand ?b))
@@ -397,13 +397,13 @@
   ; 30 Lifting up one end of [something] without letting it drop down
   (:action lift-end
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :precondition (and (in ?a hand) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
     :effect (and (touching ?a hand) (touching hand ?a) (visible ?a) (visible hand)))
 
   ; 31 Lifting up one end of [something], then letting it drop down
   (:action lift-end-drop
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :precondition (and (in ?a hand) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
@@ -507,7 +507,7 @@
   (:action open
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (closed ?a) (visible ?a) (visible hand))
-    :effect (and (open ?a) (not (closed ?a)) (visible ?a)))
+    :effect (and (visible hand) (open ?a) (not (closed ?a)) (visible ?a)))
 
   ; 47 Picking [something] up
   (:action pick-up
@@ -519,7 +519,7 @@
   (:action pile-up
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (not (stacked ?a)) (visible ?a) (visible hand))
-    :effect (and (stacked ?a) (visible ?a)))
+    :effect (and (visible hand) (stacked ?a) (visible ?a)))
 
   ; 49 Plugging [something] into [something]
   (:action plug-into
@@ -593,20 +593,20 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (is-fluid ?a) (not (is-fluid ?b)) (not (closed ?b)) (visible ?b) (visible hand))
-    :effect (and (in ?a ?b) (not (empty ?b)) (visible ?b)))
+    :effect (and (visible hand) (in ?a ?b) (not (empty ?b)) (visible ?b)))
 
   ; 60 Pouring [something] into [something] until it overflows
   (:action pour-into-overflow
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (is-fluid ?a) (not (is-fluid ?b)) (not (closed ?b)) (visible ?b) (visible hand))
-    :effect (and (in ?a ?b) (not (empty ?b)) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (in ?a ?b) (not (empty ?b)) (visible ?a) (visible ?b)))
 
   ; 61 Pouring [something] onto [something]
   (:action pour-onto
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
-    :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 62 Pouring [something] out of [something]
   (:action pour-out-of
@@ -621,13 +621,13 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a)
                        (visible ?b) (visible hand))
-    :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 64 Pretending or trying and failing to twist [something]
   (:action pretend-twist
     :parameters (?a - sth)
     :precondition (and (not (twisted ?a)) (visible ?a) (visible hand))
-    :effect (and (not (twisted ?a)) (visible ?a)))
+    :effect (and (visible hand) (not (twisted ?a)) (visible ?a)))
 
   ; 65 Pretending to be tearing [something that is not tearable]
   (:action pretend-tear
@@ -639,19 +639,19 @@
   (:action pretend-close
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (open ?a) (visible ?a) (visible hand))
-    :effect (and (open ?a) (visible ?a)))
+    :effect (and (visible hand) (open ?a) (visible ?a)))
 
   ; 67 Pretending to open [something] without actually opening it
   (:action pretend-open
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (closed ?a) (visible ?a) (visible hand))
-    :effect (and (closed ?a) (visible ?a)))
+    :effect (and (visible hand) (closed ?a) (visible ?a)))
 
   ; 68 Pretending to pick [something] up
   (:action pretend-pick-up
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (visible ?a)))
+    :effect (and (visible hand) (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 69 Pretending to poke [something]
   (:action pretend-poke
@@ -721,13 +721,13 @@
   (:action pretend-spread-air-onto
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (not (touching ?a hand)) (visible ?a) (visible hand))
-    :effect (and (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (visible hand) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 79 Pretending to sprinkle air onto [something]
   (:action pretend-sprinkle-air-onto
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (not (touching ?a hand)) (visible ?a) (visible hand))
-    :effect (and (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (visible hand) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 80 Pretending to squeeze [something]
   (:action pretend-squeeze
@@ -740,14 +740,14 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (touching ?a ?b) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (touching ?a ?b) (not (in ?a hand)) (visible ?a)))
+    :effect (and (visible hand) (touching ?a ?b) (not (in ?a hand)) (visible ?a)))
 
   ; 82 Pretending to take [something] out of [something]
   (:action pretend-take-out-of
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (in ?a ?b) (not (in ?a hand)) (visible ?b) (visible hand))
-    :effect (and (in ?a ?b) (not (in ?a hand)) (visible ?b)))
+    :effect (and (visible hand) (in ?a ?b) (not (in ?a hand)) (visible ?b)))
 
   ; 83 Pretending to throw [something]
   (:action pretend-throw
@@ -759,7 +759,7 @@
   (:action pretend-turn-upside-down
     :parameters (?a - sth)
     :precondition (and (not (far ?a)) (visible ?a) (visible hand))
-    :effect (and (visible ?a)))
+    :effect (and (visible hand) (visible ?a)))
 
   ; 85 Pulling [something] from behind of [something]
   (:action pull-from-behind
@@ -820,53 +820,53 @@
   ; 93 Pushing [something] from left to right
   (:action push-left-to-right
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (left ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (right ?a) (not (left ?a)) (visible ?a)))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (left ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (right ?a) (not (left ?a)) (visible ?a)))
 
   ; 94 Pushing [something] from right to left
   (:action push-right-to-left
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (right ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (left ?a) (not (right ?a)) (visible ?a)))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (right ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (left ?a) (not (right ?a)) (visible ?a)))
 
   ; 95 Pushing [something] off of [something]
   (:action push-off-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand))
                        (visible ?a) (visible ?b))
-    :effect (and (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b))
                  (visible ?b)))
 
   ; 96 Pushing [something] onto [something]
   (:action push-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (not (on ?a ?b)) (not (in ?a hand)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 97 Pushing [something] so it spins
   (:action push-spin
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 98 Pushing [something] so that it almost falls off but doesn't
   (:action push-almost-fall-off
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (visible ?a)))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (onsurface ?a) (visible ?a)))
 
   ; 99 Pushing [something] so that it falls off the table
   (:action push-fall-off-table
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (not (onsurface ?a)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 100 Pushing [something] so that it slightly moves
   (:action push-slightly
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (visible ?a)))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (onsurface ?a) (visible ?a)))
 
   ; 101 Pushing [something] with [something]
   (:action push-with
@@ -1025,13 +1025,13 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b)
                        (visible ?a) (visible hand))
-    :effect (and (not (infront ?a ?b)) (visible ?b)))
+    :effect (and (visible hand) (not (infront ?a ?b)) (visible ?b)))
 
   ; 122 Rolling [something] on a flat surface
   (:action roll-on-flat-surface
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (visible ?a)))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (onsurface ?a) (visible ?a)))
 
   ; 123 Scooping [something] up with [something]
   (:action scoop-up-with
@@ -1152,13 +1152,13 @@
   (:action spread-onto
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b)) (visible ?b) (visible hand))
-    :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 142 Sprinkling [something] onto [something]
   (:action sprinkle-onto
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
-    :effect (and (on ?a ?b) (visible ?b)))
+    :effect (and (visible hand) (on ?a ?b) (visible ?b)))
 
   ; 143 Squeezing [something]
   (:action squeeze
@@ -1171,7 +1171,7 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (is-rigid ?a)) (not (closed ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (visible hand) (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
                  (visible ?b)))
 
@@ -1260,8 +1260,8 @@
   ; 158 Tipping [something] over
   (:action tip-over
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
-    :effect (and (not (upright ?a)) (visible ?a)))
+    :precondition (and (touching ?a hand) (is-holdable ?a) (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (not (upright ?a)) (visible ?a)))
 
   ; 159 Tipping [something] with [something in it] over, so [something in it] falls out
   ; (the second and third slot usually name the same contents: both fall out)
@@ -1298,13 +1298,13 @@
   (:action pour-into-miss
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
-    :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 164 Turning [something] upside down
   (:action turn-upside-down
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (visible ?a) (visible hand))
-    :effect (and (not (upright ?a)) (visible ?a)))
+    :precondition (and (touching ?a hand) (not (far ?a)) (visible ?a) (visible hand))
+    :effect (and (visible hand) (not (upright ?a)) (visible ?a)))
 
   ; 165 Turning the camera downwards while filming [something]
   ; (the camera tilts down: what it films moves up in the frame)
@@ -1355,13 +1355,13 @@
   ; 172 Unfolding [something]
   (:action unfold
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (folded ?a) (visible ?a) (visible hand))
-    :effect (and (not (folded ?a)) (visible ?a)))
+    :precondition (and (touching ?a hand) (not (far ?a)) (folded ?a) (visible ?a) (visible hand))
+    :effect (and (visible hand) (not (folded ?a)) (visible ?a)))
 
   ; 173 Wiping [something] off of [something]
   (:action wipe-off
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a)
                        (visible ?b) (visible hand))
-    :effect (and (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
+    :effect (and (visible hand) (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
 )
