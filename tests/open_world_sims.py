@@ -81,7 +81,8 @@ BINS_DOMAIN = """
     :effect (empty ?b))
   (:action close
     :parameters (?b - box)
-    :precondition (open ?b)
+    :precondition (and (open ?b)
+                       (or (empty hand) (forall (?x - thing) (not (above ?x ?b)))))
     :effect (not (open ?b)))
   (:action open
     :parameters (?b - box)
@@ -191,8 +192,8 @@ class HiddenContainer(World):
                 return set()
             if action == "open":
                 return {dataclasses.replace(s, open=True)}
-            if action == "close":
-                return {dataclasses.replace(s, open=False)}
+            if action == "close":  # the lid would hit a thing held over the box
+                return set() if any(s.above) else {dataclasses.replace(s, open=False)}
             # Everything in the box falls out, unnamed things too, anywhere near the box.
             out = {dataclasses.replace(s, hidden=0)}
             for i in (i for i in range(len(self.things)) if s.loc[i] == "box"):

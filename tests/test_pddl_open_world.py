@@ -367,8 +367,8 @@ def test_world_check_rejects_a_domain_that_leaves_a_moving_relation_static():
     # Without drop's `not above`, no effect names `above`: it is a static predicate, and
     # static literals are carried and shared between pre and post. The world moves it (a
     # picked thing may be held over the box): the world check must reject the domain.
-    domain = sims.BINS_DOMAIN.replace("(not (above ?x ?b))", "")
-    assert domain != sims.BINS_DOMAIN
+    assert sims.BINS_DOMAIN.count("(and (not (above ?x ?b))") == 1
+    domain = sims.BINS_DOMAIN.replace("(and (not (above ?x ?b))", "(and")
     explored = explore(sims.HiddenContainer, domain)
     pddl, proj = explored.pddl, explored.proj
     assert "above" in pddl.static_predicates
