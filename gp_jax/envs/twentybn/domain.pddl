@@ -279,9 +279,9 @@
   ; (the third slot names the thing that does not fit again: nothing is said of it)
   (:action fail-put-into
     :parameters (?a - sth ?b - sth ?c - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
       (in ?a hand) (not (fits ?a ?b)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (not (in ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
+    :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (not (in ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
   ; 14 Folding [something]
   (:action fold
@@ -388,7 +388,7 @@
   ; 29 Lifting [something] with [something] on it
   (:action lift-with-on
     :parameters (?a - sth ?b - sth)
-    :precondition (and (in ?a hand) (not (is-fluid ?b)) (not (= ?a ?b))
+    :precondition (and (onsurface ?a) (in ?a hand) (not (is-fluid ?b)) (not (= ?a ?b))
       (on ?b ?a) (not (touching ?b hand)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a hand) (on ?b ?a) (not (onsurface ?a)) (not (touching ?b hand))
                  (not (touching hand ?b))
@@ -423,7 +423,7 @@
   ; 34 Moving [something] across a surface until it falls down
   (:action move-across-fall
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (touching ?a hand) (visible ?a) (visible hand))
+    :precondition (and (onsurface ?a) (not (is-fluid ?a)) (touching ?a hand) (visible ?a) (visible hand))
     :effect (and (not (onsurface ?a)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))))
 
@@ -605,7 +605,7 @@
   ; 61 Pouring [something] onto [something]
   (:action pour-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
     :effect (and (visible hand) (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 62 Pouring [something] out of [something]
@@ -1117,21 +1117,21 @@
   ; 136 Spilling [something] behind [something]
   (:action spill-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
                        (visible ?b))
-    :effect (and (behind ?a ?b) (visible ?b)))
+    :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (behind ?a ?b) (visible ?b)))
 
   ; 137 Spilling [something] next to [something]
   (:action spill-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
                        (visible ?b))
-    :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
+    :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 138 Spilling [something] onto [something]
   (:action spill-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (on ?a ?b)) (visible ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (on ?a ?b)) (visible ?b))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 139 Spinning [something] so it continues spinning
@@ -1245,14 +1245,14 @@
   ; 156 Tilting [something] with [something] on it slightly so it doesn't fall down
   (:action tilt-no-fall
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
+    :precondition (and (in ?a hand) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
     :effect (and (on ?b ?a) (touching ?a hand) (touching hand ?a) (oneof (upright ?a) (not (upright ?a))) (visible ?a)
                  (visible ?b)))
 
   ; 157 Tilting [something] with [something] on it until it falls off
   (:action tilt-fall-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
+    :precondition (and (in ?a hand) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
     :effect (and (onsurface ?b) (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a))
                  (touching ?a hand) (touching hand ?a)
                  (not (upright ?a)) (visible ?a)))
@@ -1341,7 +1341,7 @@
   ; 170 Twisting [something]
   (:action twist
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (not (twisted ?a)) (visible ?a) (visible hand))
+    :precondition (and (in ?a hand) (touching ?a hand) (not (twisted ?a)) (visible ?a) (visible hand))
     ; caps, lids and knobs turn without taking a twisted shape; cloth and wire do
     :effect (and (oneof (twisted ?a) (not (twisted ?a))) (visible ?a)))
 
