@@ -73,7 +73,7 @@ BINS_DOMAIN = """
     :effect (and (in ?x ?b) (not (in ?x hand)) (not (touching ?x hand)) (empty hand)))
   (:action take-out
     :parameters (?x - thing ?b - box)
-    :precondition (and (in ?x ?b) (open ?b) (empty hand))
+    :precondition (and (in ?x ?b) (not (empty ?b)) (open ?b) (empty hand))
     :effect (and (not (in ?x ?b)) (in ?x hand) (not (touching ?x ?b))))
   (:action dump
     :parameters (?b - box)

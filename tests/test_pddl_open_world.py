@@ -255,6 +255,19 @@ def test_closure_labels_literals_that_a_real_successor_contradicts(explored):
         assert not any(k.startswith("pre ") for w in wrong.values() for k in w), wrong
 
 
+def test_stated_rule_needs_derived_predicates_declared():
+    # take-out states `not empty(b)`; whether b is empty after depends on things the
+    # problem does not name. Declared derived, it is not carried (the test above); not
+    # declared, the stated rule carries it and a real successor has empty(b).
+    explored = explore(sims.HiddenContainer)
+    wrong, _ = check_labels(explored, make_pddl(explored.world, "stated", derived=()))
+    assert set(wrong) == {"take-out(a, b)", "take-out(c, b)"}, wrong
+    for call in wrong:
+        assert set(wrong[call]) == {"not empty(b)"}, wrong[call]
+        successor = wrong[call]["not empty(b)"][1]
+        assert successor.hidden == 0 and "box" not in successor.loc
+
+
 # -- the stated labels are not empty --------------------------------------------------------
 
 # (world, call, literal): stated post literals that are neither effects nor ramifications of
