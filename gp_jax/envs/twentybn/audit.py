@@ -263,6 +263,17 @@ caused it.
   touching another is as far from the camera as that thing (`far` is a coarse
   word: across the room). Things put or dropped are set down within reach (`not
   far(a)` after); thrown, rolled and camera-moved things are not so labelled.
+* **The hand is where the thing it touches is**: the same part of the frame
+  (`high`, `low`, `left`, `right`) and as near the camera (`close`, `far`).
+* **The hand at work.** A push, a roll, a tip, a turn or a fold starts with the
+  hand on the thing (the pre keyframes are the frames where the hand's box meets
+  the thing's), a lift, a tilt or a twist with the hand grasping it; afterwards a
+  pushed, rolled or tipped thing may have been let go (`oneof`). Where the hand
+  is still at work at the end (opening, folding, pouring, wiping, pretending) it
+  is in view after.
+* **A fluid has no shape** for a thing to stand behind, in front of or next to,
+  or to rest on: the reference thing of those templates is not a fluid. Before a
+  spill or a pour onto b the fluid is still in its container, apart from b.
 * **What the stated rule no longer carries and the action makes true** is in the
   effects: `not attached(a, b)` after drops and puts into or onto b, and after
   collisions (with `not in`, `not on` both ways); `not far(a)` after drops and

@@ -83,6 +83,19 @@
   ; the hand reaches nothing far from the camera, and is itself near what it touches
   (:axiom :vars (?x - sth)
     :context (touching ?x hand) :implies (and (not (far ?x)) (not (far hand))))
+  ; the hand is where the thing it touches is: the same part of the frame, as near
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (high ?x)) :implies (high hand))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (high hand)) :implies (high ?x))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (low ?x)) :implies (low hand))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (low hand)) :implies (low ?x))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (left ?x)) :implies (left hand))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (left hand)) :implies (left ?x))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (right ?x)) :implies (right hand))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (right hand)) :implies (right ?x))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (close ?x)) :implies (close hand))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (close hand)) :implies (close ?x))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (far ?x)) :implies (far hand))
+  (:axiom :vars (?x - sth) :context (and (touching ?x hand) (far hand)) :implies (far ?x))
   ; what is in, on or touches a thing is as far from the camera as that thing
   (:axiom :vars (?x - sth ?y - sth)
     :context (and (in ?x ?y) (not (far ?y))) :implies (not (far ?x)))
@@ -235,7 +248,7 @@
   ; 8 Dropping [something] behind [something]
   (:action drop-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (far ?a)) (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?b)))
@@ -243,7 +256,7 @@
   ; 9 Dropping [something] in front of [something]
   (:action drop-infront
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (far ?a)) (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
@@ -261,7 +274,7 @@
   ; 11 Dropping [something] next to [something]
   (:action drop-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (far ?a)) (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
@@ -270,7 +283,7 @@
   ; 12 Dropping [something] onto [something]
   (:action drop-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (above ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (attached ?a ?b)) (not (far ?a)) (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
@@ -305,21 +318,21 @@
   ; 17 Holding [something] behind [something]
   (:action hold-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (behind ?a ?b) (not (touching ?a ?b)) (visible ?b))
     :effect (and (in ?a hand) (behind ?a ?b) (visible ?b)))
 
   ; 18 Holding [something] in front of [something]
   (:action hold-infront
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (infront ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible hand))
     :effect (and (in ?a hand) (infront ?a ?b) (visible ?a) (visible hand)))
 
   ; 19 Holding [something] next to [something]
   (:action hold-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (nextto ?a ?b) (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a hand) (nextto ?a ?b) (visible ?a) (visible ?b) (visible hand)))
 
@@ -466,7 +479,7 @@
   ; 40 Moving [something] away from [something]
   (:action move-away-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (nextto ?a ?b) (touching ?a hand) (visible ?a) (visible ?b))
     :effect (and (oneof (nextto ?a ?b) (not (nextto ?a ?b))) (not (touching ?a ?b)) (not (attached ?a ?b))
                  (visible ?a) (visible ?b)))
@@ -481,7 +494,7 @@
   ; 42 Moving [something] closer to [something]
   (:action move-closer-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (touching ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (nextto ?a ?b) (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible ?a) (visible ?b)))
 
@@ -489,7 +502,7 @@
   (:action move-down
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (low ?a)) (not (low hand)) (visible ?a))
-    :effect (and (oneof (in ?a hand) (not (in ?a hand))) (oneof (low ?a) (not (low ?a))) (oneof (low hand) (not (low hand))) (visible ?a)))
+    :effect (and (oneof (in ?a hand) (not (in ?a hand))) (oneof (low ?a) (not (low ?a))) (visible ?a)))
 
   ; 44 Moving [something] towards the camera
   (:action move-towards-camera
@@ -501,7 +514,7 @@
   (:action move-up
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (high ?a)) (not (high hand)) (visible ?a))
-    :effect (and (in ?a hand) (oneof (high ?a) (not (high ?a))) (oneof (high hand) (not (high hand))) (visible ?a)))
+    :effect (and (in ?a hand) (oneof (high ?a) (not (high ?a))) (visible ?a)))
 
   ; 46 Opening [something]
   (:action open
@@ -840,7 +853,7 @@
   ; 96 Pushing [something] onto [something]
   (:action push-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (not (on ?a ?b)) (not (in ?a hand)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (on ?a ?b) (visible ?a) (visible ?b)))
 
@@ -886,7 +899,7 @@
   ; 104 Putting [something] behind [something]
   (:action put-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (far ?a)) (onsurface ?a) (behind ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?b)))
@@ -894,7 +907,7 @@
   ; 105 Putting [something] in front of [something]
   (:action put-infront
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (infront ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (far ?a)) (onsurface ?a) (infront ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
@@ -913,7 +926,7 @@
   ; 107 Putting [something] next to [something]
   (:action put-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (nextto ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (far ?a)) (onsurface ?a) (nextto ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
@@ -952,7 +965,7 @@
   ; 112 Putting [something] onto [something]
   (:action put-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (attached ?a ?b)) (not (far ?a)) (on ?a ?b) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))
                  (visible ?a) (visible ?b)))
@@ -997,7 +1010,7 @@
   ; 118 Putting [something] underneath [something]
   (:action put-underneath
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b))
     ; b often comes to rest on a (a coaster under a cup, paper under a book)
     :effect (and (not (far ?a)) (onsurface ?a) (under ?a ?b) (oneof (on ?b ?a) (not (on ?b ?a)))
@@ -1049,19 +1062,19 @@
   ; 125 Showing [something] behind [something]
   (:action show-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (behind ?a ?b) (visible ?a) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b)) (behind ?a ?b) (visible ?a) (visible ?b))
     :effect (and (behind ?a ?b) (visible ?a) (visible ?b)))
 
   ; 126 Showing [something] next to [something]
   (:action show-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (nextto ?a ?b) (visible ?a) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b)) (nextto ?a ?b) (visible ?a) (visible ?b))
     :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 127 Showing [something] on top of [something]
   (:action show-on-top-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 128 Showing [something] to the camera
