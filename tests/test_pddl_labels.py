@@ -421,3 +421,83 @@ def test_sharing_reports_examples_whose_labels_and_layout_violate_an_axiom():
     own = np.stack([pddl.partial_states(c) for c in ("see-p", "set")])
     with pytest.raises(lb.SharingError, match=r"example set-1 \(pre image\).*axiom"):
         pddl.share_static(own, example_ids=["see-0", "set-1"])
+
+
+CONVERSE_DOMAIN = """
+(define (domain converse) (:requirements :strips :negative-preconditions :domain-axioms)
+  (:predicates (above ?x ?y) (under ?x ?y) (held ?x))
+  (:action stack :parameters (?x ?y) :precondition (held ?x)
+    :effect (and (not (held ?x)) (above ?x ?y)))
+  (:axiom :vars (?x ?y) :context (above ?x ?y) :implies (under ?y ?x))
+  (:axiom :vars (?x ?y) :context (under ?y ?x) :implies (above ?x ?y)))
+"""
+CONVERSE_PROBLEM = "(define (problem p) (:domain converse) (:objects a b))"
+
+
+def test_a_converse_named_in_no_effect_must_be_declared_derived():
+    # Static, `under` would be copied from post to pre: under(b, a) before stack(a, b).
+    with pytest.raises(PddlError, match=r"'under'.*derived=\('under',\)"):
+        Pddl.from_text(CONVERSE_DOMAIN, CONVERSE_PROBLEM)
+    pddl = Pddl.from_text(CONVERSE_DOMAIN, CONVERSE_PROBLEM, derived=("under",))
+    states = all_states(pddl.num_propositions)
+    states = states[[pddl.satisfies_axioms(s) for s in states]]
+    expected, _ = brute_force(pddl, "stack(a, b)", states)
+    got = pddl.partial_states("stack(a, b)")
+    # `apply` leaves derived atoms as they were; compare the others with brute force
+    kept = np.array([pddl.proposition_parts(n)[0] != "under" for n in range(pddl.num_propositions)])
+    assert not (got & ~expected)[..., kept].any()
+    assert "under(b, a)" in pddl.format_literals(pddl.labels("stack(a, b)").post)
+    assert "under(b, a)" not in pddl.format_literals(pddl.labels("stack(a, b)").pre)
+
+
+def test_frame_rule_and_predicate_lists_are_checked():
+    with pytest.raises(ValueError, match="frame rule 'open'.*stated, closure"):
+        Pddl.from_text(*pddl_domains.KITCHEN, frame="open")
+    with pytest.raises(PddlError, match="derived predicate 'emptyish' is not declared"):
+        Pddl.from_text(*pddl_domains.KITCHEN, derived=("emptyish",))
+    a = Pddl.from_text(*pddl_domains.KITCHEN)
+    b = Pddl.from_text(*pddl_domains.KITCHEN, frame="closure")
+    assert a.frame == "stated" and b.label_rule["frame"] == "closure"
+    assert a.hash != b.hash  # the labels depend on the rule, so records must tell them apart
+
+
+ONEOF_DOMAIN = """
+(define (domain coin) (:requirements :strips :negative-preconditions :non-deterministic
+                                     :conditional-effects)
+  (:predicates (heads ?c) (held ?c) (flipped ?c))
+  (:action flip :parameters (?c) :precondition (held ?c)
+    :effect (and (flipped ?c) (oneof (heads ?c) (not (heads ?c)))
+                 (oneof (held ?c) (and (not (held ?c)) (when (heads ?c) (flipped ?c)))))))
+"""
+ONEOF_PROBLEM = "(define (problem p) (:domain coin) (:objects c d))"
+
+
+def test_oneof_post_labels_equal_brute_force_over_every_outcome():
+    pddl = Pddl.from_text(ONEOF_DOMAIN, ONEOF_PROBLEM)
+    states = all_states(pddl.num_propositions)
+    for call in typed_calls(pddl):
+        pre = np.array([s for s in states if pddl.is_applicable(s, call)])
+        post = np.concatenate([pddl.successors(s, call) for s in pre])
+        expected = np.stack(
+            [np.stack([pre.all(0), (~pre).all(0)]), np.stack([post.all(0), (~post).all(0)])]
+        )
+        np.testing.assert_array_equal(pddl.partial_states(call), expected, err_msg=call)
+    post = pddl.format_literals(pddl.labels("flip(c)").post)
+    assert "flipped(c)" in post and not {"heads(c)", "not heads(c)", "held(c)"} & set(post)
+    assert len(pddl.successors(np.eye(pddl.num_propositions, dtype=bool)[1], "flip(c)")) == 4
+
+
+def test_apply_and_the_planner_refuse_a_oneof_effect_clearly():
+    from gp_jax.pddl.planner import Planner
+
+    pddl = Pddl.from_text(ONEOF_DOMAIN, ONEOF_PROBLEM)
+    with pytest.raises(PddlError, match="oneof.*successors"):
+        pddl.apply(np.zeros(pddl.num_propositions, bool), "flip(c)")
+    with pytest.raises(PddlError, match="planner cannot use flip"):
+        Planner(pddl)
+
+
+def test_oneof_needs_two_alternatives():
+    bad = ONEOF_DOMAIN.replace("(oneof (heads ?c) (not (heads ?c)))", "(oneof (heads ?c))")
+    with pytest.raises(PddlError, match=r"<domain>:6:31: .*two or more"):
+        Pddl.from_text(bad, ONEOF_PROBLEM)

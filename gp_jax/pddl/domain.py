@@ -102,6 +102,7 @@ class Pddl:
             for p in self.predicates
             if p not in changed and p not in self.volatile and p not in self.derived
         )
+        self._check_defined_statics()
         self._init = self._resolve_init(problem.init)
         if problem.goal is not None:
             self._check_formula(problem.goal, {})
@@ -152,6 +153,34 @@ class Pddl:
             derived=derived,
             frame=frame,
         )
+
+    def _check_defined_statics(self) -> None:
+        """Refuse a static predicate that the axioms make equivalent to a changing literal.
+
+        A predicate no effect names counts as static (`is-tearable` in `torn ->
+        is-tearable` constrains the actions), and static literals are copied between
+        pre and post. A converse such as `under(b, a) <-> above(a, b)` changes with
+        `above`, so copying it would label the pre image with the post's relation.
+        """
+        static = set(self.static_predicates)
+        binary = {frozenset(c.literals): c for c in self.closure.clauses if len(c.literals) == 2}
+        for pair, clause in binary.items():
+            a, b = tuple(pair)
+            flipped = frozenset((~a, ~b))
+            if flipped not in binary:
+                continue
+            for lit, other in ((a, b), (b, a)):
+                mine = self._prop_predicate_names[logic.prop_of(lit)]
+                theirs = self._prop_predicate_names[logic.prop_of(other)]
+                if mine in static and theirs not in static and theirs not in self.volatile:
+                    raise self._domain.pos.error(
+                        f"predicate '{mine}' is named in no effect, so it would be static, but "
+                        f"the axioms make {self.propositions[logic.prop_of(lit)]} equivalent to "
+                        f"{'' if (lit >= 0) != (other >= 0) else 'not '}"
+                        f"{self.propositions[logic.prop_of(other)]}, which actions change "
+                        f"({clause.origin}; {binary[flipped].origin}): declare '{mine}' derived "
+                        f"(derived=('{mine}',)) or name it in an effect"
+                    )
 
     def _predicate_names(self, names: Iterable[str], kind: str) -> tuple[str, ...]:
         names = tuple(dict.fromkeys(names))
