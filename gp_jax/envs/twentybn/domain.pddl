@@ -223,8 +223,8 @@
   ; 5 Closing [something]
   (:action close
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (open ?a) (visible ?a) (visible hand))
-    :effect (and (visible hand) (closed ?a) (not (open ?a)) (visible ?a)))
+    :precondition (and (touching ?a hand) (not (far ?a)) (open ?a) (visible ?a) (visible hand))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (visible hand) (closed ?a) (not (open ?a)) (visible ?a)))
 
   ; 6 Covering [something] with [something]
   (:action cover-with
@@ -519,8 +519,8 @@
   ; 46 Opening [something]
   (:action open
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (closed ?a) (visible ?a) (visible hand))
-    :effect (and (visible hand) (open ?a) (not (closed ?a)) (visible ?a)))
+    :precondition (and (touching ?a hand) (not (far ?a)) (closed ?a) (visible ?a) (visible hand))
+    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (visible hand) (open ?a) (not (closed ?a)) (visible ?a)))
 
   ; 47 Picking [something] up
   (:action pick-up
@@ -553,7 +553,7 @@
   ; 51 Poking a hole into [some substance]
   (:action poke-hole-substance
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (not (is-rigid ?a)) (not (has-hole ?a)) (visible ?a)
+    :precondition (and (not (in ?a hand)) (not (far ?a)) (not (is-rigid ?a)) (not (has-hole ?a)) (visible ?a)
                        (visible hand))
     :effect (and (has-hole ?a) (visible ?a)))
 
@@ -567,13 +567,13 @@
   ; 53 Poking a stack of [something] so the stack collapses
   (:action poke-stack-collapse
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
+    :precondition (and (onsurface ?a) (not (in ?a hand)) (is-holdable ?a) (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
     :effect (and (not (stacked ?a)) (visible ?a)))
 
   ; 54 Poking a stack of [something] without the stack collapsing
   (:action poke-stack
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
+    :precondition (and (onsurface ?a) (not (in ?a hand)) (is-holdable ?a) (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
     :effect (and (stacked ?a) (visible ?a)))
 
   ; 55 Poking [something] so it slightly moves
@@ -585,7 +585,7 @@
   ; 56 Poking [something] so lightly that it doesn't or almost doesn't move
   (:action poke-lightly
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (not (in ?a hand)) (visible ?a) (visible hand))
+    :precondition (and (onsurface ?a) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (not (in ?a hand)) (visible ?a)))
 
   ; 57 Poking [something] so that it falls over
@@ -1080,13 +1080,13 @@
   ; 128 Showing [something] to the camera
   (:action show-to-camera
     :parameters (?a - sth)
-    :precondition (and (visible ?a))
+    :precondition (and (not (far ?a)) (visible ?a))
     :effect (and (visible ?a)))
 
   ; 129 Showing that [something] is empty
   (:action show-empty
     :parameters (?a - sth)
-    :precondition (and (empty ?a) (not (closed ?a)) (visible ?a))
+    :precondition (and (not (far ?a)) (empty ?a) (not (closed ?a)) (visible ?a))
     :effect (and (empty ?a) (not (closed ?a)) (visible ?a)))
 
   ; 130 Showing that [something] is inside [something]
@@ -1362,7 +1362,7 @@
   (:action uncover
     :parameters (?a - sth)
     ; a lid lifted off a pot or a partial cover leaves a in view before
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (visible hand))
+    :precondition (and (not (in ?a hand)) (not (is-fluid ?a)) (not (far ?a)) (visible hand))
     :effect (and (visible ?a)))
 
   ; 172 Unfolding [something]
