@@ -223,6 +223,8 @@ def test_records_agree_with_json_labels_and_literals(sample, built):
     assert meta["objects"] == ["hand", "a", "b", "c"]
     assert meta["predicates"] == ["visible", "touching", "in"]
     assert meta["domain_hash"] == dom.pddl.hash
+    assert meta["label_rule"] == report["label_rule"] == dom.pddl.label_rule
+    assert meta["label_rule"]["frame"] in ("stated", "closure")
     for split, ids in report["written"].items():
         calls = [call_for(listing[v]) for v in ids]
         assert meta["action_counts"][split] == {c: calls.count(c) for c in set(calls)}

@@ -457,6 +457,8 @@ def build(
         "source": "ssv2+something-else",
         "domain": domain.name,
         "domain_hash": domain.hash,
+        # frame rule, volatile and derived predicates: the labels depend on them
+        "label_rule": getattr(p, "label_rule", None),
         "propositions": list(p.propositions),
         "objects": list(p.objects),
         "predicates": list(p.predicates),
@@ -501,6 +503,8 @@ def build(
         "action_calls": len({t.call for cs in plan.chunks.values() for c in cs for t in c}),
     }
     report = {
+        "domain_hash": domain.hash,
+        "label_rule": metadata["label_rule"],
         "written": written,
         "skipped": skipped,
         "counts": counts,
