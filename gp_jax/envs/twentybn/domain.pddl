@@ -973,9 +973,9 @@
   ; 113 Putting [something] onto [something else that cannot support it] so it falls down
   (:action put-onto-fall
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?b)))
 
   ; 114 Putting [something similar to other things that are already on the table]
@@ -1049,7 +1049,7 @@
   ; 123 Scooping [something] up with [something]
   (:action scoop-up-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (in ?b hand) (not (in ?a ?b))
+    :precondition (and (not (touching ?a ?b)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (in ?b hand) (not (in ?a ?b))
                        (visible ?a) (visible ?b))
     :effect (and (in ?a ?b) (not (empty ?b)) (in ?b hand) (visible ?b)))
 
@@ -1310,8 +1310,8 @@
   ; 163 Trying to pour [something] into [something], but missing so it spills next to it
   (:action pour-into-miss
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
-    :effect (and (visible hand) (nextto ?a ?b) (visible ?a) (visible ?b)))
+    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
+    :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible hand) (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 164 Turning [something] upside down
   (:action turn-upside-down
