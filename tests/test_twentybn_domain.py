@@ -293,6 +293,8 @@ def test_labels_over_own_objects_are_counted_per_action(pddl):
     result = audit.audit(pddl)
     # over the template's own objects the count is smaller than over all objects
     assert 0 < result.mean_own_per_action < result.mean_per_action
+    # the open-world domain labels at least 30 literals per action over its own objects
+    assert result.mean_own_per_action >= 30.0
     own = result.own_per_predicate()
     assert abs(sum(p + q for p, q in own.values()) - result.mean_own_per_action) < 1e-9
     move = next(a for a in result.actions if a.call == "move-together(a, b)")

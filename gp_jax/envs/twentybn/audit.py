@@ -272,8 +272,19 @@ caused it.
   is still at work at the end (opening, folding, pouring, wiping, pretending) it
   is in view after.
 * **A fluid has no shape** for a thing to stand behind, in front of or next to,
-  or to rest on: the reference thing of those templates is not a fluid. Before a
-  spill or a pour onto b the fluid is still in its container, apart from b.
+  to rest on, to be held over, thrown against, spilled, wiped or taken off, or
+  to hold things in: the reference thing of those templates, and a container, a
+  socket or a scoop, is not a fluid. Before a spill or a pour onto b the fluid is
+  still in its container, apart from b.
+* **Hand-sized things.** What SSv2 workers push, poke, roll, spin, tip, move,
+  pull, fold or turn over by hand on a table top can be held (`is-holdable`);
+  doors and drawers appear in opening and closing, which say nothing of it.
+* **Near the camera.** Things shown to the camera, moved together by hand, or
+  poured and spilled by hand are near it; what falls off the table's edge or
+  off b, spins on the table, or is put on the table stays near.
+* **On the table.** What is pushed, pulled or slid across the table rests on
+  it before (and after, unless pushed onto b); so do poked stacks and things
+  poked lightly.
 * **What the stated rule no longer carries and the action makes true** is in the
   effects: `not attached(a, b)` after drops and puts into or onto b, and after
   collisions (with `not in`, `not on` both ways); `not far(a)` after drops and

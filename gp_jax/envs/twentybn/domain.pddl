@@ -194,7 +194,7 @@
   ; 1 Attaching [something] to [something]
   (:action attach-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (attached ?a ?b) (oneof (in ?a hand) (not (in ?a hand)))
                  (visible ?a) (visible ?b)))
@@ -265,7 +265,7 @@
   ; 10 Dropping [something] into [something]
   (:action drop-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (in ?b hand)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (above ?a ?b) (not (in ?a ?b)) (not (touching ?a ?b)) (fits ?a ?b)
       (not (closed ?b)) (visible ?a) (visible ?b))
     :effect (and (not (attached ?a ?b)) (not (far ?a)) (in ?a ?b) (not (above ?a ?b)) (not (empty ?b))
@@ -292,14 +292,14 @@
   ; (the third slot names the thing that does not fit again: nothing is said of it)
   (:action fail-put-into
     :parameters (?a - sth ?b - sth ?c - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
+    :precondition (and (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
       (in ?a hand) (not (fits ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (not (in ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
   ; 14 Folding [something]
   (:action fold
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (not (far ?a)) (not (folded ?a)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (touching ?a hand) (not (far ?a)) (not (folded ?a)) (visible ?a) (visible hand))
     :effect (and (visible hand) (folded ?a) (visible ?a)))
 
   ; 15 Hitting [something] with [something]
@@ -339,7 +339,7 @@
   ; 20 Holding [something] over [something]
   (:action hold-over
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (above ?a ?b) (not (touching ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     :effect (and (in ?a hand) (above ?a ?b) (visible ?a) (visible ?b) (visible hand)))
 
@@ -436,20 +436,20 @@
   ; 34 Moving [something] across a surface until it falls down
   (:action move-across-fall
     :parameters (?a - sth)
-    :precondition (and (onsurface ?a) (not (is-fluid ?a)) (touching ?a hand) (visible ?a) (visible hand))
-    :effect (and (not (onsurface ?a)) (not (in ?a hand)) (not (touching ?a hand))
+    :precondition (and (is-holdable ?a) (onsurface ?a) (not (is-fluid ?a)) (touching ?a hand) (visible ?a) (visible hand))
+    :effect (and (not (far ?a)) (not (onsurface ?a)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))))
 
   ; 35 Moving [something] across a surface without it falling down
   (:action move-across
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (onsurface ?a) (touching ?a hand) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (visible ?a)))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (onsurface ?a) (touching ?a hand) (visible ?a) (visible hand))
+    :effect (and (visible hand) (onsurface ?a) (visible ?a)))
 
   ; 36 Moving [something] and [something] away from each other
   (:action move-apart
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (is-holdable ?a) (is-holdable ?b) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
       (nextto ?a ?b) (or (touching ?a hand) (touching ?b hand)) (visible ?a) (visible ?b))
     :effect (and (oneof (nextto ?a ?b) (not (nextto ?a ?b))) (not (touching ?a ?b)) (not (attached ?a ?b))
                  (visible ?a) (visible ?b)))
@@ -457,7 +457,7 @@
   ; 37 Moving [something] and [something] closer to each other
   (:action move-together
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (is-holdable ?a) (is-holdable ?b) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
       (not (touching ?a ?b)) (or (touching ?a hand) (touching ?b hand))
       (visible ?a) (visible ?b))
     :effect (and (nextto ?a ?b) (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible ?a) (visible ?b)))
@@ -465,21 +465,21 @@
   ; 38 Moving [something] and [something] so they collide with each other
   (:action move-collide
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (is-holdable ?a) (is-holdable ?b) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
       (not (touching ?a ?b)) (or (touching ?a hand) (touching ?b hand)) (visible ?a) (visible ?b))
     :effect (and (not (attached ?a ?b)) (not (in ?a ?b)) (not (in ?b ?a)) (not (on ?a ?b)) (not (on ?b ?a)) (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible ?a) (visible ?b)))
 
   ; 39 Moving [something] and [something] so they pass each other
   (:action move-pass
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
-      (not (touching ?a ?b)) (touching ?a hand) (touching ?b hand) (visible ?a) (visible ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (is-holdable ?a) (is-holdable ?b) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b))
+      (not (touching ?a ?b)) (or (touching ?a hand) (touching ?b hand)) (visible ?a) (visible ?b))
     :effect (and (not (touching ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 40 Moving [something] away from [something]
   (:action move-away-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (nextto ?a ?b) (touching ?a hand) (visible ?a) (visible ?b))
     :effect (and (oneof (nextto ?a ?b) (not (nextto ?a ?b))) (not (touching ?a ?b)) (not (attached ?a ?b))
                  (visible ?a) (visible ?b)))
@@ -487,14 +487,14 @@
   ; 41 Moving [something] away from the camera
   (:action move-away-from-camera
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (touching ?a hand) (not (far ?a)) (not (far hand)) (visible ?a))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (touching ?a hand) (not (far ?a)) (not (far hand)) (visible ?a))
     :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (not (close ?a)) (not (close hand))
                  (visible ?a)))
 
   ; 42 Moving [something] closer to [something]
   (:action move-closer-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (touching ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (nextto ?a ?b) (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible ?a) (visible ?b)))
 
@@ -502,12 +502,12 @@
   (:action move-down
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (not (low ?a)) (not (low hand)) (visible ?a))
-    :effect (and (oneof (in ?a hand) (not (in ?a hand))) (oneof (low ?a) (not (low ?a))) (visible ?a)))
+    :effect (and (not (far ?a)) (oneof (in ?a hand) (not (in ?a hand))) (oneof (low ?a) (not (low ?a))) (visible ?a)))
 
   ; 44 Moving [something] towards the camera
   (:action move-towards-camera
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (touching ?a hand) (not (close ?a)) (not (close hand)) (visible ?a))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (touching ?a hand) (not (close ?a)) (not (close hand)) (visible ?a))
     :effect (and (touching ?a hand) (touching hand ?a) (close ?a) (close hand) (visible ?a)))
 
   ; 45 Moving [something] up
@@ -537,7 +537,7 @@
   ; 49 Plugging [something] into [something]
   (:action plug-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (attached ?a ?b)) (fits ?a ?b) (visible ?b))
     :effect (and (in ?a ?b) (attached ?a ?b) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
@@ -546,7 +546,7 @@
   ; 50 Plugging [something] into [something] but pulling it right out as you remove your hand
   (:action plug-into-pull-out
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (attached ?a ?b)) (fits ?a ?b) (visible ?b))
     :effect (and (not (in ?a ?b)) (not (attached ?a ?b)) (in ?a hand) (visible ?b)))
 
@@ -574,19 +574,19 @@
   (:action poke-stack
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (not (in ?a hand)) (is-holdable ?a) (not (far ?a)) (stacked ?a) (visible ?a) (visible hand))
-    :effect (and (stacked ?a) (visible ?a)))
+    :effect (and (visible hand) (stacked ?a) (visible ?a)))
 
   ; 55 Poking [something] so it slightly moves
   (:action poke-move
     :parameters (?a - sth)
     :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (visible ?a)))
+    :effect (and (visible hand) (onsurface ?a) (not (in ?a hand)) (visible ?a)))
 
   ; 56 Poking [something] so lightly that it doesn't or almost doesn't move
   (:action poke-lightly
     :parameters (?a - sth)
     :precondition (and (onsurface ?a) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (not (in ?a hand)) (visible ?a)))
+    :effect (and (visible hand) (not (in ?a hand)) (visible ?a)))
 
   ; 57 Poking [something] so that it falls over
   (:action poke-fall-over
@@ -604,35 +604,35 @@
   ; 59 Pouring [something] into [something]
   (:action pour-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (is-fluid ?a) (not (is-fluid ?b)) (not (closed ?b)) (visible ?b) (visible hand))
     :effect (and (visible hand) (in ?a ?b) (not (empty ?b)) (visible ?b)))
 
   ; 60 Pouring [something] into [something] until it overflows
   (:action pour-into-overflow
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (is-fluid ?a) (not (is-fluid ?b)) (not (closed ?b)) (visible ?b) (visible hand))
     :effect (and (visible hand) (in ?a ?b) (not (empty ?b)) (visible ?a) (visible ?b)))
 
   ; 61 Pouring [something] onto [something]
   (:action pour-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
+    :precondition (and (not (is-fluid ?b)) (not (far ?a)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
     :effect (and (visible hand) (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 62 Pouring [something] out of [something]
   (:action pour-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b))
       (is-fluid ?a) (in ?a ?b) (in ?b hand) (visible ?b))
     ; partial pours leave some of a in b
-    :effect (and (oneof (in ?a ?b) (not (in ?a ?b))) (in ?b hand) (visible ?a) (visible ?b)))
+    :effect (and (not (far ?a)) (oneof (in ?a ?b) (not (in ?a ?b))) (in ?b hand) (visible ?a) (visible ?b)))
 
   ; 63 Pretending or failing to wipe [something] off of [something]
   (:action pretend-wipe-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a)
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a)
                        (visible ?b) (visible hand))
     :effect (and (visible hand) (on ?a ?b) (visible ?a) (visible ?b)))
 
@@ -686,7 +686,7 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a)
+    :effect (and (visible hand) (in ?a hand) (not (behind ?a ?b)) (not (touching ?a ?b)) (visible ?a)
                  (visible ?b)))
 
   ; 72 Pretending to put [something] into [something]
@@ -694,39 +694,39 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a hand) (not (in ?a ?b)) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (in ?a hand) (not (in ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 73 Pretending to put [something] next to [something]
   (:action pretend-put-nextto
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (in ?a hand) (not (touching ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 74 Pretending to put [something] on a surface
   (:action pretend-put-on-surface
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (visible ?a))
-    :effect (and (in ?a hand) (visible ?a)))
+    :effect (and (visible hand) (in ?a hand) (visible ?a)))
 
   ; 75 Pretending to put [something] onto [something]
   (:action pretend-put-onto
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 76 Pretending to put [something] underneath [something]
   (:action pretend-put-underneath
     :parameters (?a - sth ?b - sth)
     :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (in ?a hand) (not (under ?a ?b)) (visible ?a) (visible ?b)))
 
   ; 77 Pretending to scoop [something] up with [something]
   (:action pretend-scoop-up-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (in ?b hand) (not (in ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (in ?b hand) (not (in ?a ?b)) (visible ?a) (visible ?b)))
 
@@ -751,14 +751,14 @@
   ; 81 Pretending to take [something] from [somewhere]
   (:action pretend-take-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (touching ?a ?b) (not (in ?a hand)) (visible ?a) (visible hand))
     :effect (and (visible hand) (touching ?a ?b) (not (in ?a hand)) (visible ?a)))
 
   ; 82 Pretending to take [something] out of [something]
   (:action pretend-take-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (in ?a ?b) (not (in ?a hand)) (visible ?b) (visible hand))
     :effect (and (visible hand) (in ?a ?b) (not (in ?a hand)) (visible ?b)))
 
@@ -777,7 +777,7 @@
   ; 85 Pulling [something] from behind of [something]
   (:action pull-from-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (behind ?a ?b) (visible ?b)
+    :precondition (and (not (is-fluid ?b)) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (behind ?a ?b) (visible ?b)
                        (visible hand))
     :effect (and (not (behind ?a ?b)) (touching ?a hand) (touching hand ?a) (visible ?a)
                  (visible ?b)))
@@ -785,28 +785,28 @@
   ; 86 Pulling [something] from left to right
   (:action pull-left-to-right
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (left ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (onsurface ?a) (is-holdable ?a) (not (is-fluid ?a)) (left ?a) (touching ?a hand) (visible ?a))
     :effect (and (right ?a) (not (left ?a)) (touching ?a hand) (touching hand ?a) (right hand)
                  (visible ?a)))
 
   ; 87 Pulling [something] from right to left
   (:action pull-right-to-left
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (right ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (onsurface ?a) (is-holdable ?a) (not (is-fluid ?a)) (right ?a) (touching ?a hand) (visible ?a))
     :effect (and (left ?a) (not (right ?a)) (touching ?a hand) (touching hand ?a) (left hand)
                  (visible ?a)))
 
   ; 88 Pulling [something] onto [something]
   (:action pull-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (touching ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 89 Pulling [something] out of [something]
   (:action pull-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (in ?a ?b) (touching ?a hand) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b)) (in ?a ?b) (touching ?a hand) (visible ?b))
     :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
   ; 90 Pulling two ends of [something] but nothing happens
@@ -833,19 +833,19 @@
   ; 93 Pushing [something] from left to right
   (:action push-left-to-right
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (left ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (right ?a) (not (left ?a)) (visible ?a)))
+    :precondition (and (onsurface ?a) (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (left ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (visible hand) (oneof (touching ?a hand) (not (touching ?a hand))) (right ?a) (not (left ?a)) (visible ?a)))
 
   ; 94 Pushing [something] from right to left
   (:action push-right-to-left
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (right ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (left ?a) (not (right ?a)) (visible ?a)))
+    :precondition (and (onsurface ?a) (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (right ?a) (not (in ?a hand)) (visible ?a) (visible hand))
+    :effect (and (visible hand) (oneof (touching ?a hand) (not (touching ?a hand))) (left ?a) (not (right ?a)) (visible ?a)))
 
   ; 95 Pushing [something] off of [something]
   (:action push-off-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand))
+    :precondition (and (not (is-fluid ?b)) (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (not (in ?a hand))
                        (visible ?a) (visible ?b))
     :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b))
                  (visible ?b)))
@@ -853,9 +853,9 @@
   ; 96 Pushing [something] onto [something]
   (:action push-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
+    :precondition (and (onsurface ?a) (not (is-fluid ?b)) (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b))
       (not (on ?a ?b)) (not (in ?a hand)) (visible ?a) (visible ?b) (visible hand))
-    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (on ?a ?b) (visible ?a) (visible ?b)))
+    :effect (and (visible hand) (not (onsurface ?a)) (oneof (touching ?a hand) (not (touching ?a hand))) (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 97 Pushing [something] so it spins
   (:action push-spin
@@ -867,7 +867,7 @@
   (:action push-almost-fall-off
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (onsurface ?a) (visible ?a)))
+    :effect (and (visible hand) (oneof (touching ?a hand) (not (touching ?a hand))) (onsurface ?a) (visible ?a)))
 
   ; 99 Pushing [something] so that it falls off the table
   (:action push-fall-off-table
@@ -879,12 +879,12 @@
   (:action push-slightly
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (onsurface ?a) (visible ?a)))
+    :effect (and (visible hand) (oneof (touching ?a hand) (not (touching ?a hand))) (onsurface ?a) (visible ?a)))
 
   ; 101 Pushing [something] with [something]
   (:action push-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (is-fluid ?a)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (is-holdable ?a) (not (touching ?a ?b)) (not (is-fluid ?a)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
       (in ?b hand) (not (in ?a hand)) (onsurface ?a) (visible ?a) (visible ?b))
     :effect (and (in ?b hand) (oneof (touching ?a ?b) (not (touching ?a ?b))) (onsurface ?a) (visible ?a) (visible ?b)))
 
@@ -892,7 +892,7 @@
   (:action put-two-on-table
     :parameters (?a - sth ?b - sth)
     :precondition (and (is-holdable ?a) (is-holdable ?b) (not (= ?a ?b)) (visible hand))
-    :effect (and (onsurface ?a) (onsurface ?b) (not (in ?a hand)) (not (in ?b hand))
+    :effect (and (not (far ?a)) (not (far ?b)) (onsurface ?a) (onsurface ?b) (not (in ?a hand)) (not (in ?b hand))
                  (not (touching ?a hand)) (not (touching hand ?a)) (not (touching ?b hand))
                  (not (touching hand ?b)) (visible ?a) (visible ?b)))
 
@@ -916,7 +916,7 @@
   ; 106 Putting [something] into [something]
   (:action put-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (touching ?a ?b)) (fits ?a ?b) (not (closed ?b))
       (visible ?a) (visible ?b) (visible hand))
     :effect (and (not (attached ?a ?b)) (not (far ?a)) (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
@@ -949,10 +949,10 @@
   ; 110 Putting [something] on the edge of [something] so it is not supported and falls down
   (:action put-on-edge-fall
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     ; where a lands (the table, the floor) is not said
-    :effect (and (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (not (far ?a)) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?b)))
 
   ; 111 Putting [something] onto a slanted surface but it doesn't glide down
@@ -973,9 +973,9 @@
   ; 113 Putting [something] onto [something else that cannot support it] so it falls down
   (:action put-onto-fall
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (on ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (not (far ?a)) (oneof (touching ?a ?b) (not (touching ?a ?b))) (onsurface ?a) (not (on ?a ?b)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?b)))
 
   ; 114 Putting [something similar to other things that are already on the table]
@@ -1029,14 +1029,14 @@
   (:action put-three-on-table
     :parameters (?a - sth ?b - sth ?c - sth)
     :precondition (and (is-holdable ?c) (is-holdable ?a) (is-holdable ?b) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c)) (visible hand))
-    :effect (and (onsurface ?a) (onsurface ?b) (onsurface ?c)
+    :effect (and (not (far ?a)) (not (far ?b)) (not (far ?c)) (onsurface ?a) (onsurface ?b) (onsurface ?c)
                  (not (in ?a hand)) (not (in ?b hand)) (not (in ?c hand))
                  (visible ?a) (visible ?b) (visible ?c)))
 
   ; 121 Removing [something], revealing [something] behind
   (:action remove-revealing
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b)
+    :precondition (and (is-holdable ?a) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (far ?a)) (not (= ?a ?b)) (infront ?a ?b)
                        (visible ?a) (visible hand))
     :effect (and (visible hand) (not (infront ?a ?b)) (visible ?b)))
 
@@ -1044,12 +1044,12 @@
   (:action roll-on-flat-surface
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (visible ?a) (visible hand))
-    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (onsurface ?a) (visible ?a)))
+    :effect (and (visible hand) (oneof (touching ?a hand) (not (touching ?a hand))) (onsurface ?a) (visible ?a)))
 
   ; 123 Scooping [something] up with [something]
   (:action scoop-up-with
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (in ?b hand) (not (in ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (in ?b hand) (not (in ?a ?b))
                        (visible ?a) (visible ?b))
     :effect (and (in ?a ?b) (not (empty ?b)) (in ?b hand) (visible ?b)))
 
@@ -1062,19 +1062,19 @@
   ; 125 Showing [something] behind [something]
   (:action show-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b)) (behind ?a ?b) (visible ?a) (visible ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (is-fluid ?b)) (not (= ?a ?b)) (behind ?a ?b) (visible ?a) (visible ?b))
     :effect (and (behind ?a ?b) (visible ?a) (visible ?b)))
 
   ; 126 Showing [something] next to [something]
   (:action show-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b)) (nextto ?a ?b) (visible ?a) (visible ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (is-fluid ?b)) (not (= ?a ?b)) (nextto ?a ?b) (visible ?a) (visible ?b))
     :effect (and (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 127 Showing [something] on top of [something]
   (:action show-on-top-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (is-fluid ?b)) (not (= ?a ?b)) (on ?a ?b) (visible ?a) (visible ?b))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 128 Showing [something] to the camera
@@ -1092,7 +1092,7 @@
   ; 130 Showing that [something] is inside [something]
   (:action show-inside
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (in ?a ?b) (visible ?a) (visible ?b))
+    :precondition (and (not (far ?b)) (not (far ?a)) (not (is-fluid ?b)) (not (= ?a ?b)) (in ?a ?b) (visible ?a) (visible ?b))
     :effect (and (in ?a ?b) (visible ?a) (visible ?b)))
 
   ; 131 [Something] being deflected from [something]
@@ -1130,47 +1130,47 @@
   ; 136 Spilling [something] behind [something]
   (:action spill-behind
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
+    :precondition (and (not (is-fluid ?b)) (not (far ?a)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
                        (visible ?b))
     :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (behind ?a ?b) (visible ?b)))
 
   ; 137 Spilling [something] next to [something]
   (:action spill-nextto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
+    :precondition (and (not (is-fluid ?b)) (not (far ?a)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a)
                        (visible ?b))
     :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 138 Spilling [something] onto [something]
   (:action spill-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (on ?a ?b)) (visible ?b))
+    :precondition (and (not (is-fluid ?b)) (not (far ?a)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (not (on ?a ?b)) (visible ?b))
     :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 139 Spinning [something] so it continues spinning
   (:action spin-continue
     :parameters (?a - sth)
     :precondition (and (is-holdable ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 140 Spinning [something] that quickly stops spinning
   (:action spin-stop
     :parameters (?a - sth)
     :precondition (and (is-holdable ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 141 Spreading [something] onto [something]
   (:action spread-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (visible ?b) (visible hand))
+    :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (visible ?b) (visible hand))
     :effect (and (visible hand) (on ?a ?b) (visible ?a) (visible ?b)))
 
   ; 142 Sprinkling [something] onto [something]
   (:action sprinkle-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
+    :precondition (and (not (is-fluid ?b)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
     :effect (and (visible hand) (on ?a ?b) (visible ?b)))
 
   ; 143 Squeezing [something]
@@ -1182,7 +1182,7 @@
   ; 145 Stuffing [something] into [something]
   (:action stuff-into
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (in ?a ?b)) (not (is-rigid ?a)) (not (closed ?b)) (visible ?a) (visible ?b))
     :effect (and (visible hand) (in ?a ?b) (not (empty ?b)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))
@@ -1197,7 +1197,7 @@
   ; 147 Taking [something] from [somewhere]
   (:action take-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (touching ?a ?b)
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (touching ?a ?b)
                        (not (in ?a hand)) (visible ?a) (visible hand))
     ; right after taking, a is often held up over b
     :effect (and (in ?a hand) (not (touching ?a ?b)) (not (on ?a ?b)) (not (in ?a ?b))
@@ -1206,7 +1206,7 @@
   ; 148 Taking [something] out of [something]
   (:action take-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (in ?a ?b) (not (in ?a hand))
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (in ?a ?b) (not (in ?a hand))
                        (visible ?b) (visible hand))
     :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
@@ -1231,7 +1231,7 @@
   ; 152 Throwing [something] against [something]
   (:action throw-against
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (= ?a ?b)) (in ?a hand) (not (touching ?a ?b)) (visible ?a)
+    :precondition (and (not (is-fluid ?b)) (not (= ?a ?b)) (in ?a hand) (not (touching ?a ?b)) (visible ?a)
                        (visible ?b))
     :effect (and (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?b)))
 
@@ -1274,13 +1274,13 @@
   (:action tip-over
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (is-holdable ?a) (not (far ?a)) (upright ?a) (visible ?a) (visible hand))
-    :effect (and (oneof (touching ?a hand) (not (touching ?a hand))) (not (upright ?a)) (visible ?a)))
+    :effect (and (visible hand) (oneof (touching ?a hand) (not (touching ?a hand))) (not (upright ?a)) (visible ?a)))
 
   ; 159 Tipping [something] with [something in it] over, so [something in it] falls out
   ; (the second and third slot usually name the same contents: both fall out)
   (:action tip-over-falls-out
     :parameters (?a - sth ?b - sth ?c - sth)
-    :precondition (and (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
+    :precondition (and (is-holdable ?a) (not (= ?a ?b)) (not (= ?a ?c)) (not (= ?b ?c))
       (upright ?a) (in ?b ?a) (in ?c ?a) (visible ?a) (visible hand))
     :effect (and (onsurface ?b) (onsurface ?c) (not (upright ?a)) (not (in ?b ?a)) (not (in ?c ?a)) (visible ?a)))
 
@@ -1295,10 +1295,10 @@
   ; 161 Trying but failing to attach [something] to [something] because it doesn't stick
   (:action fail-attach-to
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
+    :precondition (and (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b))
       (in ?a hand) (not (attached ?a ?b)) (visible ?a) (visible ?b) (visible hand))
     ; to show that it does not stick people often let go: a may fall out of view
-    :effect (and (not (attached ?a ?b)) (oneof (touching ?a ?b) (not (touching ?a ?b))) (oneof (in ?a hand) (not (in ?a hand))) (visible ?b)))
+    :effect (and (not (far ?a)) (not (attached ?a ?b)) (oneof (touching ?a ?b) (not (touching ?a ?b))) (oneof (in ?a hand) (not (in ?a hand))) (visible ?b)))
 
   ; 162 Trying to bend [something unbendable] so nothing happens
   (:action fail-bend
@@ -1310,13 +1310,13 @@
   ; 163 Trying to pour [something] into [something], but missing so it spills next to it
   (:action pour-into-miss
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
+    :precondition (and (not (far ?a)) (not (is-fluid ?b)) (not (touching ?a ?b)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
     :effect (and (oneof (touching ?a ?b) (not (touching ?a ?b))) (visible hand) (nextto ?a ?b) (visible ?a) (visible ?b)))
 
   ; 164 Turning [something] upside down
   (:action turn-upside-down
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (not (far ?a)) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (touching ?a hand) (not (far ?a)) (visible ?a) (visible hand))
     :effect (and (visible hand) (not (upright ?a)) (visible ?a)))
 
   ; 165 Turning the camera downwards while filming [something]
@@ -1368,13 +1368,13 @@
   ; 172 Unfolding [something]
   (:action unfold
     :parameters (?a - sth)
-    :precondition (and (touching ?a hand) (not (far ?a)) (folded ?a) (visible ?a) (visible hand))
+    :precondition (and (is-holdable ?a) (touching ?a hand) (not (far ?a)) (folded ?a) (visible ?a) (visible hand))
     :effect (and (visible hand) (not (folded ?a)) (visible ?a)))
 
   ; 173 Wiping [something] off of [something]
   (:action wipe-off
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a)
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (far ?a)) (not (= ?a ?b)) (on ?a ?b) (visible ?a)
                        (visible ?b) (visible hand))
     :effect (and (visible hand) (not (on ?a ?b)) (not (above ?a ?b)) (not (touching ?a ?b)) (visible ?b)))
 )
