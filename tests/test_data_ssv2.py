@@ -138,3 +138,71 @@ def test_box_records_without_names_are_reported_with_video(tmp_path):
     )
     with pytest.raises(ssv2.Ssv2FormatError, match="expected '<id>/NNNN.jpg'"):
         ssv2.read_boxes([tmp_path], OBJECTS)
+
+
+def _stream(path: Path, chunk: int) -> list:
+    with open(path, encoding="utf-8") as f:
+        return list(ssv2._JsonObjectStream(path, f, chunk=chunk).members())
+
+
+def _box_json(rng: np.random.Generator, videos: int) -> dict:
+    out = {}
+    for v in rng.choice(10_000, videos, replace=False):
+        vid = str(v)
+        frames = []
+        for n in range(1, int(rng.integers(1, 6))):
+            cats = rng.choice(["hand", "0000", "0001", "0002", "9"], int(rng.integers(0, 4)))
+            boxes = [(str(c), tuple(np.round(rng.uniform(-20, 500, 4), 2))) for c in cats]
+            frames.append(_frame(vid, n, boxes))
+        out[vid] = frames
+    return out
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 64, 1 << 20])
+@pytest.mark.parametrize("indent", [None, 1])
+def test_streamed_members_equal_json_loads_for_any_window(tmp_path, chunk, indent):
+    data = _box_json(np.random.default_rng(chunk), 12)
+    data['é"x'] = [1e300, -0.5, True, None, "a\nb\u00e9", {"k": []}]  # escapes, numbers
+    path = tmp_path / "bounding_box_smthsmth_part1.json"
+    path.write_text(json.dumps(data, indent=indent, ensure_ascii=False), encoding="utf-8")
+    assert _stream(path, chunk) == list(data.items())
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_streamed_syntax_error_has_the_position_json_gives(tmp_path, seed):
+    rng = np.random.default_rng(seed)
+    text = json.dumps(_box_json(rng, 6), indent=int(rng.integers(0, 3)) or None)
+    pos = int(rng.integers(1, len(text)))
+    bad = text[:pos] + str(rng.choice(["x", "}", ",", "]", '"', "::", "\n"])) + text[pos:]
+    bad = bad[: len(bad) - int(rng.integers(0, 2))]  # sometimes cut off, too
+    path = tmp_path / "bounding_box_smthsmth_part3.json"
+    path.write_text(bad)
+    try:
+        json.loads(bad)
+    except json.JSONDecodeError as e:
+        where = f"{path}:{e.lineno}:{e.colno} (char {e.pos}): malformed JSON: {e.msg}"
+    else:
+        pytest.skip("the change left valid JSON")
+    for chunk in (3, 50, 1 << 20):
+        with pytest.raises(ssv2.Ssv2FormatError) as info:
+            _stream(path, chunk)
+        assert str(info.value) == where
+
+
+def test_a_video_in_two_parts_is_merged_and_a_top_level_list_is_refused(tmp_path):
+    _write(
+        tmp_path / "bounding_box_smthsmth_part1.json",
+        {"5": [_frame("5", 1, [("hand", (0, 0, 1, 1))]), _frame("5", 3, [])]},
+    )
+    _write(
+        tmp_path / "bounding_box_smthsmth_part2.json",
+        {"5": [_frame("5", 2, [("0000", (1, 1, 2, 2))]), _frame("5", 3, [("0001", (0, 0, 4, 4))])]},
+    )
+    vb = ssv2.read_boxes([tmp_path], OBJECTS)["5"]
+    assert vb.frames.tolist() == [0, 1, 2]
+    np.testing.assert_array_equal(vb.present, [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0]])
+    parts = [i for i, _, _ in ssv2.iter_boxes([tmp_path], OBJECTS)]
+    assert parts == [0, 1]
+    _write(tmp_path / "bounding_box_smthsmth_part3.json", [{"5": []}])
+    with pytest.raises(ssv2.Ssv2FormatError, match=r"part3\.json:1:1 \(char 0\).*expected '\{'"):
+        ssv2.read_boxes([tmp_path], OBJECTS)

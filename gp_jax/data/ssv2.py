@@ -15,7 +15,7 @@ import dataclasses
 import json
 import os
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Container, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +40,10 @@ BOX_FILE_GLOB = "bounding_box_smthsmth_part*.json"
 # Something-Else standard categories -> PDDL object names of the 20BN problem.
 DEFAULT_CATEGORIES = {"hand": "hand", "0000": "a", "0001": "b", "0002": "c"}
 _SLOT = re.compile(r"\[[^\[\]]*\]")
+_FRAME_NAME = re.compile(r"(?:.*/)?(\d+)\.jpg")
+_F32_MAX = float(np.finfo(np.float32).max)  # larger boxes would not be finite in the records
+_WS = re.compile(r"[ \t\n\r]*")
+_MARGIN = 64  # characters the JSON scanner may need past a token to decide it
 
 
 class Ssv2FormatError(ValueError):
@@ -229,18 +233,22 @@ def parse_video_boxes(
     Several boxes of one category in a frame (two hands) are merged into their union box:
     the object `hand` stands for both hands, and a box disjoint from the union is disjoint
     from each hand (so `not touching` stays sound). Categories that name no object of
-    `objects` are ignored.
+    `objects` are ignored. Two records of one frame are merged: the later one's boxes
+    where it has them, the earlier one's elsewhere.
     """
     col = {name: i for i, name in enumerate(objects)}
+    obj_col = {cat: col[o] for cat, o in categories.items() if o in col}
+    o = len(objects)
     where = f"{path}: video {video_id}"
     if not isinstance(records, list):
         raise Ssv2FormatError(f"{where}: expected a list of frame records")
-    by_frame: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    # frame index -> per object [x1, y1, x2, y2] or None; plain floats until the end (fast)
+    by_frame: dict[int, list[list[float] | None]] = {}
     for j, rec in enumerate(records):
         if not isinstance(rec, Mapping) or "name" not in rec or "labels" not in rec:
             raise Ssv2FormatError(f"{where}: frame record {j} lacks 'name' or 'labels'")
         name = str(rec["name"])
-        m = re.fullmatch(r"(?:.*/)?(\d+)\.jpg", name)
+        m = _FRAME_NAME.fullmatch(name)
         if not m:
             raise Ssv2FormatError(
                 f"{where}: frame record {j} has name {name!r}, expected '<id>/NNNN.jpg'"
@@ -248,8 +256,7 @@ def parse_video_boxes(
         t = int(m[1]) - 1
         if t < 0:
             raise Ssv2FormatError(f"{where}: frame {name!r} numbered 0; numbers start at 1")
-        boxes = np.zeros((len(objects), 4), np.float32)
-        present = np.zeros(len(objects), bool)
+        row: list[list[float] | None] = [None] * o
         labels = rec["labels"]
         if not isinstance(labels, list):
             raise Ssv2FormatError(f"{where}: frame {name!r}: 'labels' is not a list")
@@ -257,37 +264,38 @@ def parse_video_boxes(
             try:
                 cat = str(box["standard_category"])
                 b2 = box["box2d"]
-                xyxy = np.array([b2["x1"], b2["y1"], b2["x2"], b2["y2"]], np.float32)
+                x1, y1, x2, y2 = (float(b2[k]) for k in ("x1", "y1", "x2", "y2"))
             except (KeyError, TypeError, ValueError) as e:
                 raise Ssv2FormatError(
                     f"{where}: frame {name!r}: box without standard_category and "
                     f"box2d x1 y1 x2 y2 ({e!r})"
                 ) from e
-            obj = categories.get(cat)
-            if obj is None or obj not in col:
+            i = obj_col.get(cat)
+            if i is None:
                 continue
-            if not np.isfinite(xyxy).all():
-                raise Ssv2FormatError(f"{where}: frame {name!r}: non-finite box {xyxy.tolist()}")
-            x1, y1, x2, y2 = xyxy
-            xyxy = np.array([min(x1, x2), min(y1, y2), max(x1, x2), max(y1, y2)], np.float32)
-            i = col[obj]
-            if present[i]:  # a second box of the same thing (two hands): the union
-                xyxy = np.concatenate(
-                    [np.minimum(boxes[i, :2], xyxy[:2]), np.maximum(boxes[i, 2:], xyxy[2:])]
-                )
-            boxes[i], present[i] = xyxy, True
-        if t in by_frame:  # duplicate frame record: merge, keeping known boxes
-            ob, op = by_frame[t]
-            boxes = np.where(present[:, None], boxes, ob)
-            present = present | op
-        by_frame[t] = (boxes, present)
+            if not all(-_F32_MAX <= v <= _F32_MAX for v in (x1, y1, x2, y2)):
+                raise Ssv2FormatError(f"{where}: frame {name!r}: non-finite box {[x1, y1, x2, y2]}")
+            xyxy = [min(x1, x2), min(y1, y2), max(x1, x2), max(y1, y2)]
+            prev = row[i]
+            if prev is not None:  # a second box of the same thing (two hands): the union
+                xyxy = [
+                    min(prev[0], xyxy[0]), min(prev[1], xyxy[1]),
+                    max(prev[2], xyxy[2]), max(prev[3], xyxy[3]),
+                ]  # fmt: skip
+            row[i] = xyxy
+        old = by_frame.get(t)
+        if old is not None:  # duplicate frame record: merge, keeping known boxes
+            row = [b if b is not None else ob for b, ob in zip(row, old, strict=True)]
+        by_frame[t] = row
     ts = sorted(by_frame)
-    o = len(objects)
-    return VideoBoxes(
-        frames=np.asarray(ts, np.int32),
-        boxes=np.stack([by_frame[t][0] for t in ts]) if ts else np.zeros((0, o, 4), np.float32),
-        present=np.stack([by_frame[t][1] for t in ts]) if ts else np.zeros((0, o), bool),
-    )
+    boxes = np.zeros((len(ts), o, 4), np.float32)
+    present = np.zeros((len(ts), o), bool)
+    for f, t in enumerate(ts):
+        for i, b in enumerate(by_frame[t]):
+            if b is not None:
+                boxes[f, i] = b
+                present[f, i] = True
+    return VideoBoxes(frames=np.asarray(ts, np.int32), boxes=boxes, present=present)
 
 
 def box_files(paths: Iterable[str | os.PathLike]) -> list[Path]:
@@ -306,42 +314,173 @@ def box_files(paths: Iterable[str | os.PathLike]) -> list[Path]:
     return out
 
 
-def read_boxes(
+class _JsonObjectStream:
+    """Reads one JSON object `{key: value, ...}` from a text file one member at a time.
+
+    Only the member being parsed and a read-ahead window of `chunk` characters are held in
+    memory. Each value is decoded by the C scanner of `json` (`raw_decode`), so values and
+    syntax errors are exactly those of `json.loads`, and errors carry the same
+    `file:line:col (char N)` position in the whole file.
+    """
+
+    def __init__(self, path: Path, f: Any, chunk: int = 1 << 22):
+        self.path, self.f, self.chunk = path, f, chunk
+        self.buf = ""
+        self.i = 0  # position in buf
+        self.base = 0  # characters of the file before buf
+        self.lines = 0  # newlines before buf
+        self.col0 = 0  # characters after the last newline before buf
+        self.eof = False
+        self.decoder = json.JSONDecoder()
+
+    def _fill(self, need: int) -> None:
+        """Makes buf hold at least `need` characters after i (or everything left)."""
+        if self.i:  # drop what is consumed, keeping line and column bookkeeping
+            done = self.buf[: self.i]
+            n = done.count("\n")
+            self.lines += n
+            self.col0 = len(done) - done.rfind("\n") - 1 if n else self.col0 + len(done)
+            self.base += self.i
+            self.buf, self.i = self.buf[self.i :], 0
+        parts = [self.buf]
+        have = len(self.buf)
+        while have < need and not self.eof:
+            s = self.f.read(max(self.chunk, need - have))
+            if not s:
+                self.eof = True
+            parts.append(s)
+            have += len(s)
+        self.buf = "".join(parts)
+
+    def error(self, pos: int, msg: str) -> Ssv2FormatError:
+        """`file:line:col (char N): malformed JSON: msg` for position `pos` of buf."""
+        n = self.buf.count("\n", 0, pos)
+        line = self.lines + n + 1
+        col = pos - self.buf.rfind("\n", 0, pos) if n else self.col0 + pos + 1
+        return Ssv2FormatError(
+            f"{self.path}:{line}:{col} (char {self.base + pos}): malformed JSON: {msg}"
+        )
+
+    def _skip_ws(self) -> str:
+        """The next non-blank character ('' at the end of the file); i points at it."""
+        while True:
+            m = _WS.match(self.buf, self.i)
+            self.i = m.end()
+            if self.i < len(self.buf) or self.eof:
+                return self.buf[self.i : self.i + 1]
+            self._fill(1)
+
+    def _value(self) -> Any:
+        """Decodes the JSON value at i, reading more of the file while it may be cut off."""
+        need = self.chunk
+        while True:
+            if len(self.buf) - self.i < need and not self.eof:
+                self._fill(need)
+            try:
+                value, end = self.decoder.raw_decode(self.buf, self.i)
+            except json.JSONDecodeError as e:
+                # an error near the end of the window (or an unterminated string) may only
+                # mean the value goes on past it: read more; elsewhere it is the file's
+                if self.eof or (
+                    e.pos < len(self.buf) - _MARGIN and not e.msg.startswith("Unterminated")
+                ):
+                    raise self.error(e.pos, e.msg) from None
+                need = 2 * max(need, len(self.buf) - self.i)
+                continue
+            if end >= len(self.buf) - _MARGIN and not self.eof:  # a number may go on
+                need = 2 * max(need, len(self.buf) - self.i)
+                self._fill(need)
+                value, end = self.decoder.raw_decode(self.buf, self.i)
+            self.i = end
+            return value
+
+    def members(self) -> Iterator[tuple[str, Any]]:
+        """Yields (key, value) of the top-level object in file order."""
+        self._fill(self.chunk)
+        c = self._skip_ws()
+        if c != "{":
+            raise self.error(self.i, "expected '{' (an object video id -> frame records)")
+        self.i += 1
+        c = self._skip_ws()
+        if c == "}":
+            self.i += 1
+        else:
+            while True:
+                if c != '"':
+                    raise self.error(self.i, "Expecting property name enclosed in double quotes")
+                key = self._value()
+                if self._skip_ws() != ":":
+                    raise self.error(self.i, "Expecting ':' delimiter")
+                self.i += 1
+                self._skip_ws()
+                yield key, self._value()
+                c = self._skip_ws()
+                if c == "}":
+                    self.i += 1
+                    break
+                if c != ",":
+                    raise self.error(self.i, "Expecting ',' delimiter")
+                self.i += 1
+                c = self._skip_ws()
+        if self._skip_ws():
+            raise self.error(self.i, "Extra data")
+
+
+def iter_boxes(
     paths: Iterable[str | os.PathLike],
     objects: Sequence[str],
     categories: Mapping[str, str] = DEFAULT_CATEGORIES,
-    keep: set[str] | None = None,
+    keep: Container[str] | None = None,
     seen: set[str] | None = None,
-) -> dict[str, VideoBoxes]:
-    """Reads Something-Else box files into video id -> `VideoBoxes`.
+) -> Iterator[tuple[int, str, VideoBoxes]]:
+    """Streams Something-Else box files: (file index, video id, `VideoBoxes`) in file order.
+
+    One video's JSON is in memory at a time (plus a read-ahead window of a few MB), so the
+    memory a part file costs is that of the compact arrays kept, not of its parsed JSON.
+    A video listed twice (in two files, or twice in one) is yielded once per listing.
 
     Args:
       paths: box files or folders holding them.
       objects: object names in record order (boxes per frame follow it).
-      keep: only convert these video ids (others are skipped after parsing the JSON).
+      keep: only convert these video ids (the others are checked for JSON syntax only).
       seen: if given, every video id found in the files is added to it.
     """
+    for index, path in enumerate(box_files(paths)):
+        try:
+            f = open(path, encoding="utf-8")  # noqa: SIM115 (closed by the `with` below)
+        except OSError as e:
+            raise Ssv2FormatError(f"{path}: cannot read: {e.strerror}") from e
+        with f:
+            try:
+                for vid, recs in _JsonObjectStream(path, f).members():
+                    if seen is not None:
+                        seen.add(vid)
+                    if keep is not None and vid not in keep:
+                        continue
+                    yield index, vid, parse_video_boxes(path, vid, recs, objects, categories)
+            except UnicodeDecodeError as e:
+                raise Ssv2FormatError(f"{path}: not UTF-8 text: {e}") from e
+
+
+def read_boxes(
+    paths: Iterable[str | os.PathLike],
+    objects: Sequence[str],
+    categories: Mapping[str, str] = DEFAULT_CATEGORIES,
+    keep: Container[str] | None = None,
+    seen: set[str] | None = None,
+) -> dict[str, VideoBoxes]:
+    """Reads Something-Else box files into video id -> `VideoBoxes` (streaming, see
+    `iter_boxes`); a video in two parts gets the frames of both (the first file's record
+    where both have a frame).
+    """
     out: dict[str, VideoBoxes] = {}
-    for path in box_files(paths):
-        data = load_json(path)
-        if not isinstance(data, Mapping):
-            raise Ssv2FormatError(f"{path}: expected an object video id -> frame records")
-        for vid, recs in data.items():
-            vid = str(vid)
-            if seen is not None:
-                seen.add(vid)
-            if keep is not None and vid not in keep:
-                continue
-            vb = parse_video_boxes(path, vid, recs, objects, categories)
-            if vid in out:  # a video in two parts: concatenate frames
-                prev = out[vid]
-                vb = _merge(prev, vb)
-            out[vid] = vb
-        del data
+    for _, vid, vb in iter_boxes(paths, objects, categories, keep, seen):
+        out[vid] = merge_boxes(out[vid], vb) if vid in out else vb
     return out
 
 
-def _merge(a: VideoBoxes, b: VideoBoxes) -> VideoBoxes:
+def merge_boxes(a: VideoBoxes, b: VideoBoxes) -> VideoBoxes:
+    """The frames of both; where both have a frame, `a`'s."""
     frames = np.concatenate([a.frames, b.frames])
     order = np.argsort(frames, kind="stable")
     frames = frames[order]
