@@ -138,7 +138,7 @@ class _Task:
     objects: tuple[str, ...]
     labels: np.ndarray  # bool [2, 2, N]
     lits: tuple[kf.BoxLiterals, kf.BoxLiterals]
-    boxes: ssv2.VideoBoxes
+    boxes: ssv2.VideoBoxes | None  # None until joined (distributed build)
     k: int
     quality: int
 
@@ -241,8 +241,13 @@ def plan_build(
     videos_dir: Path,
     domain: Domain,
     config: BuildConfig,
+    with_boxes: bool = True,
 ) -> _Plan:
-    """Classifies every video, assigns splits and chunks; labels computed once per call."""
+    """Classifies every video, assigns splits and chunks; labels computed once per call.
+
+    `with_boxes=False`: the boxes are read (streaming) only to tell which videos have any;
+    the tasks carry none.
+    """
     p = domain.pddl
     objects = tuple(p.objects)
     skipped: dict[str, list[str]] = {r: [] for r in REASONS}
@@ -275,11 +280,20 @@ def plan_build(
                 continue
             cands[e.id] = (e, call, cid)
     seen: set[str] = set()
-    boxes = ssv2.read_boxes(box_paths, objects, domain.categories, keep=set(cands), seen=seen)
+    boxes: dict[str, ssv2.VideoBoxes] = {}
+    if with_boxes:
+        boxes = ssv2.read_boxes(box_paths, objects, domain.categories, keep=cands, seen=seen)
+        boxed = {v for v, vb in boxes.items() if vb.frames.size}
+    else:  # a video has frames once merged iff one of its listings has
+        boxed = {
+            v
+            for _, v, vb in ssv2.iter_boxes(box_paths, objects, domain.categories, cands, seen)
+            if vb.frames.size
+        }
     skipped["not_in_labels"] = _sorted_ids(seen - listed)
     ready: dict[str, list[str]] = {"train": [], "validation": []}
     for vid, (e, _call, _cid) in cands.items():
-        if vid not in boxes or boxes[vid].frames.size == 0:
+        if vid not in boxed:
             skipped["no_boxes"].append(vid)
         elif not (videos_dir / f"{vid}.webm").is_file():
             skipped["missing_file"].append(vid)
@@ -323,7 +337,7 @@ def plan_build(
             tasks.append(
                 _Task(
                     vid, s, i // config.videos_per_shard, str(videos_dir / f"{vid}.webm"), call,
-                    cid, objects, lab, lits, boxes[vid], config.frames_per_phase,
+                    cid, objects, lab, lits, boxes.get(vid), config.frames_per_phase,
                     config.jpeg_quality,
                 )
             )  # fmt: skip
@@ -360,22 +374,51 @@ def _fingerprint(plan: _Plan, domain: Domain, config: BuildConfig) -> dict[str, 
     }
 
 
-def build(
+@dataclasses.dataclass
+class _Started:
+    """A build after planning: what is done already and what remains (see `start_build`)."""
+
+    out: Path
+    plan: _Plan
+    feats: Any  # the tfds FeaturesDict of the records
+    written: dict[str, list[str]]
+    skipped: dict[str, list[str]]
+    details: dict[str, str]
+    pending: list[tuple[str, int, list[_Task]]]  # (split, chunk index, tasks) to process
+    t_start: float
+
+    @property
+    def num_pending(self) -> int:
+        return sum(len(c) for _, _, c in self.pending)
+
+    def add_chunk(self, split: str, summary: Mapping[str, Any]) -> None:
+        """Counts a finished chunk's summary (written ids, skips, details)."""
+        self.written[split].extend(summary["written"])
+        for r, ids in summary["skipped"].items():
+            self.skipped[r].extend(ids)
+        self.details.update(summary.get("details", {}))
+
+
+def start_build(
     labels_dir: str | os.PathLike,
     videos_dir: str | os.PathLike,
     box_paths: Sequence[str | os.PathLike],
     out: str | os.PathLike,
     domain: Domain,
-    config: BuildConfig = BuildConfig(),
-    resume: bool = False,
-    progress: bool = True,
-) -> dict[str, Any]:
-    """Runs the build and returns the report (also written to `out/build_report.json`)."""
+    config: BuildConfig,
+    resume: bool,
+    with_boxes: bool = True,
+) -> _Started:
+    """Plans the build, checks a resumed one matches, and lists the chunks still to do.
+
+    `with_boxes=False` leaves the boxes out of the tasks (`_Task.boxes` is None): a
+    distributed build joins them to the tasks itself.
+    """
     t_start = time.perf_counter()
     out = Path(out)
     videos_dir = Path(videos_dir)
     labels = ssv2.read_labels(labels_dir)
-    plan = plan_build(labels, box_paths, videos_dir, domain, config)
+    plan = plan_build(labels, box_paths, videos_dir, domain, config, with_boxes=with_boxes)
     fp = _fingerprint(plan, domain, config)
     cfg_path = out / CONFIG_FILE
     if cfg_path.exists() or (out / records.PARTS_DIR).exists():
@@ -396,58 +439,92 @@ def build(
         stale.unlink()
     _write_json(cfg_path, fp)
     n, o = len(domain.pddl.propositions), len(domain.pddl.objects)
-    feats = records.features(num_propositions=n, num_objects=o)
-
-    written: dict[str, list[str]] = {s: [] for s in SPLITS}
-    skipped = {r: list(v) for r, v in plan.skipped.items()}
-    details = dict(plan.details)
-    pending: list[tuple[str, int, list[_Task]]] = []
+    started = _Started(
+        out, plan, records.features(num_propositions=n, num_objects=o),
+        {s: [] for s in SPLITS}, {r: list(v) for r, v in plan.skipped.items()},
+        dict(plan.details), [], t_start,
+    )  # fmt: skip
     for s, cs in plan.chunks.items():
         for i, chunk in enumerate(cs):
             summary = _summary_path(out, s, i)
             if summary.is_file() and records.part_path(out, s, i).is_file():
-                done = json.loads(summary.read_text())
-                written[s].extend(done["written"])
-                for r, ids in done["skipped"].items():
-                    skipped[r].extend(ids)
-                details.update(done.get("details", {}))
+                started.add_chunk(s, json.loads(summary.read_text()))
             else:
-                pending.append((s, i, chunk))
+                started.pending.append((s, i, chunk))
         # shards beyond this plan's chunks (none unless the inputs changed): remove
         for idx, path in records.list_parts(out).get(s, []):
             if idx >= len(cs):
                 path.unlink()
                 _summary_path(out, s, idx).unlink(missing_ok=True)
+    return started
+
+
+def write_chunk(
+    out: Path, split: str, index: int, results: Sequence[_Result], feats: Any
+) -> dict[str, Any]:
+    """Writes one chunk's shard, then its summary (the mark that the chunk is done).
+
+    `results` are in chunk order. Returns the summary: written ids, skipped ids per reason,
+    details, and the seconds spent (decode, encode, per video, writing).
+    """
+    exs, chunk_skips, chunk_details = [], {}, {}
     timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
-    num_pending = sum(len(c) for _, _, c in pending)
+    for r in results:
+        timing["decode_s"] += r.decode_s
+        timing["encode_s"] += r.encode_s
+        timing["video_s"] += r.total_s
+        if r.example is not None:
+            exs.append(r.example)
+        else:
+            chunk_skips.setdefault(r.reason, []).append(r.id)
+            if r.detail:
+                chunk_details[r.id] = r.detail
+    tw = time.perf_counter()
+    records.write_shard(out, split, index, exs, feats)
+    summary = {"written": [e["id"] for e in exs], "skipped": chunk_skips, "details": chunk_details}
+    _write_json(_summary_path(out, split, index), summary)
+    timing["write_s"] = time.perf_counter() - tw
+    return {**summary, "timing": timing}
+
+
+def build(
+    labels_dir: str | os.PathLike,
+    videos_dir: str | os.PathLike,
+    box_paths: Sequence[str | os.PathLike],
+    out: str | os.PathLike,
+    domain: Domain,
+    config: BuildConfig = BuildConfig(),
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Runs the build and returns the report (also written to `out/build_report.json`)."""
+    st = start_build(labels_dir, videos_dir, box_paths, out, domain, config, resume)
+    timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
+    num_pending = st.num_pending
     t_process = time.perf_counter()
     for res_chunk, (s, i, _chunk) in zip(
-        _run(pending, config.workers, num_pending, progress), pending, strict=True
+        _run(st.pending, config.workers, num_pending, progress), st.pending, strict=True
     ):
-        exs, chunk_skips, chunk_details = [], {}, {}
-        for r in res_chunk:
-            timing["decode_s"] += r.decode_s
-            timing["encode_s"] += r.encode_s
-            timing["video_s"] += r.total_s
-            if r.example is not None:
-                exs.append(r.example)
-            else:
-                chunk_skips.setdefault(r.reason, []).append(r.id)
-                if r.detail:
-                    chunk_details[r.id] = r.detail
-        tw = time.perf_counter()
-        records.write_shard(out, s, i, exs, feats)
-        ids = [e["id"] for e in exs]
-        _write_json(
-            _summary_path(out, s, i),
-            {"written": ids, "skipped": chunk_skips, "details": chunk_details},
-        )
-        timing["write_s"] += time.perf_counter() - tw
-        written[s].extend(ids)
-        for r, v in chunk_skips.items():
-            skipped[r].extend(v)
-        details.update(chunk_details)
+        summary = write_chunk(st.out, s, i, res_chunk, st.feats)
+        for k, v in summary["timing"].items():
+            timing[k] += v
+        st.add_chunk(s, summary)
     process_s = time.perf_counter() - t_process
+    return finish_build(st, domain, config, timing, process_s, num_pending)
+
+
+def finish_build(
+    st: _Started,
+    domain: Domain,
+    config: BuildConfig,
+    timing: Mapping[str, float],
+    process_s: float,
+    num_pending: int,
+    workers: int | str | None = None,
+) -> dict[str, Any]:
+    """Writes the metadata (once, after every chunk is done) and the report."""
+    out, plan, feats = st.out, st.plan, st.feats
+    written, skipped, details, t_start = st.written, st.skipped, st.details, st.t_start
     # a split without candidates still gets an (empty) shard, so every split is readable
     for s in SPLITS:
         if not plan.chunks[s] and not records.part_path(out, s, 0).exists():
@@ -509,7 +586,7 @@ def build(
             **{k: round(v, 4) for k, v in timing.items()},
             "process_s": round(process_s, 4),
             "total_s": round(time.perf_counter() - t_start, 4),
-            "workers": config.workers,
+            "workers": config.workers if workers is None else workers,
         },
     }
     _write_json(out / REPORT_FILE, report)
