@@ -434,3 +434,47 @@ def test_boxes_past_the_end_of_the_video_are_dropped(sample, tmp_path, monkeypat
         for jpeg in ex["pre_frames"] + ex["post_frames"]:  # every keyframe is a real frame
             got = images.decode_jpeg(jpeg).astype(float)
             assert min(np.abs(got - decoded[t]).mean() for t in range(n)) < 4.0
+
+
+def _beam_build(sample: Path, out: Path, **kw) -> dict:
+    pytest.importorskip(
+        "apache_beam", reason="Apache Beam is not installed: pip install -e '.[beam]'"
+    )
+    from gp_jax.data import beam_build
+
+    return beam_build.build_beam(
+        sample / "labels", sample / "videos", [sample / "boxes"], out, toy_domain(), CONFIG,
+        progress=False, runner="direct",
+        pipeline_args=["--direct_running_mode=multi_processing", "--direct_num_workers=2"], **kw,
+    )  # fmt: skip
+
+
+def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
+    out_local, report_local = built
+    out = tmp_path / "beam"
+    report = _beam_build(sample, out)
+    assert report["timing"]["workers"] == "beam:direct"
+    for key in ("written", "skipped", "details", "counts"):
+        assert report[key] == report_local[key], key
+    ids = [v for s in report["written"].values() for v in s]
+    ids += [v for s in report["skipped"].values() for v in s]
+    assert len(ids) == len(set(ids)) and set(ids) == set(_manifest(sample)["videos"])
+    assert json.loads((out / bd.REPORT_FILE).read_text())["skipped"] == report_local["skipped"]
+    assert records.read_metadata(out) == records.read_metadata(out_local)
+    for split in ("train", "val", "test"):
+        a = list(records.open_split(out, split))
+        b = list(records.open_split(out_local, split))
+        assert len(a) == len(b) == len(report_local["written"][split])
+        for ea, eb in zip(a, b, strict=True):
+            assert sorted(ea) == sorted(eb)
+            for k in ea:
+                if isinstance(ea[k], np.ndarray):
+                    np.testing.assert_array_equal(ea[k], eb[k], err_msg=f"{ea['id']} {k}")
+                else:
+                    assert ea[k] == eb[k], (ea["id"], k)
+    # a rerun on the same output writes only the chunks that are missing
+    victim = next(p for _, p in records.list_parts(out)["train"])
+    victim.unlink()
+    again = _beam_build(sample, out, resume=True)
+    assert again["counts"]["processed_this_run"] == CONFIG.videos_per_shard
+    assert again["written"] == report_local["written"] and victim.is_file()

@@ -481,10 +481,15 @@ def write_chunk(
                 chunk_details[r.id] = r.detail
     tw = time.perf_counter()
     records.write_shard(out, split, index, exs, feats)
-    summary = {"written": [e["id"] for e in exs], "skipped": chunk_skips, "details": chunk_details}
-    _write_json(_summary_path(out, split, index), summary)
     timing["write_s"] = time.perf_counter() - tw
-    return {**summary, "timing": timing}
+    summary = {
+        "written": [e["id"] for e in exs],
+        "skipped": chunk_skips,
+        "details": chunk_details,
+        "timing": timing,
+    }
+    _write_json(_summary_path(out, split, index), summary)
+    return summary
 
 
 def build(

@@ -1,0 +1,229 @@
+"""The 20BN build as an Apache Beam pipeline: the same records and report as `build.build`.
+
+    pip install -e '.[beam]'
+
+Steps (the planning and the metadata are the local build's own code):
+
+1. The driver plans as the local build does (`build.start_build`): label files, action
+   calls, splits, chunks of `videos_per_shard` videos, and which chunks are done already. It
+   streams the box files once to learn which videos have boxes, but keeps none of them.
+2. The pipeline: the pending tasks, keyed by video id, are joined (`CoGroupByKey`) with the
+   boxes that workers stream out of the part files (one part per worker, only the videos of
+   the tasks kept). Each joined video is decoded, keyframed and encoded by
+   `build.process_video`; the results are grouped by chunk and each chunk's shard and
+   summary are written by a worker (`build.write_chunk`, atomic: temporary name, renamed).
+3. The driver reads the chunk summaries back and finalises the metadata once
+   (`build.finish_build`): readable by `tfds.builder_from_directory` without TensorFlow.
+
+Failed work is redone in two ways. The runner retries a failed bundle (writing a shard is
+atomic and gives the same bytes, so a retried write is harmless). A failed job rerun with
+`--resume` on the same output plans again and runs only the chunks whose shard or summary is
+missing.
+
+The output folder and the videos must be paths every worker can open (a local disk for the
+DirectRunner, a shared mount on a cluster): shards are written with array_record's file
+writer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import threading
+import time
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from gp_jax.data import build as bd
+from gp_jax.data import ssv2
+
+try:
+    import apache_beam as beam
+    from apache_beam.metrics import Metrics
+except ImportError as e:  # the local build needs no Beam; this module does
+    raise ImportError(
+        f"the Beam build needs Apache Beam: pip install -e '.[beam]' ({e}); "
+        "without --runner the build runs locally"
+    ) from e
+
+RUNNERS = {
+    "direct": "DirectRunner",
+    "dataflow": "DataflowRunner",
+    "flink": "FlinkRunner",
+    "spark": "SparkRunner",
+}
+_METRICS = "gp_jax.build"
+
+
+class _ReadPart(beam.DoFn):
+    """One part file -> (video id, (part index, VideoBoxes)) for the kept ids, streamed."""
+
+    def __init__(self, objects: Sequence[str], categories: Mapping[str, str]):
+        self.objects, self.categories = tuple(objects), dict(categories)
+
+    def process(
+        self, part: tuple[int, str], keep: Iterable[str]
+    ) -> Iterator[tuple[str, tuple[int, ssv2.VideoBoxes]]]:
+        index, path = part
+        keep = set(keep)
+        for _, vid, vb in ssv2.iter_boxes([path], self.objects, self.categories, keep):
+            yield vid, (index, vb)
+
+
+class _ProcessVideo(beam.DoFn):
+    """(video id, {task, boxes}) -> ((split, chunk), (position, _Result)): one video's work."""
+
+    def __init__(self, per_call: Mapping[str, tuple[Any, Any]]):
+        self.per_call = dict(per_call)  # action call -> (labels [2, 2, N], box literals)
+
+    def process(
+        self, element: tuple[str, Mapping[str, Iterable]]
+    ) -> Iterator[tuple[tuple[str, int], tuple[int, Any]]]:
+        _vid, joined = element
+        parts = sorted(joined["boxes"], key=lambda x: x[0])  # file order, as read_boxes
+        for pos, task in joined["task"]:
+            boxes = None
+            for _, vb in parts:  # a video in two parts: merged as the local build does
+                boxes = vb if boxes is None else ssv2.merge_boxes(boxes, vb)
+            if boxes is None:  # the box files changed since planning
+                res = bd._Result(task.id, task.split, task.shard, None, "no_boxes")
+            else:
+                labels, lits = self.per_call[task.call]
+                full = dataclasses.replace(task, labels=labels, lits=lits, boxes=boxes)
+                res = bd.process_video(full)
+            Metrics.counter(_METRICS, "videos").inc()
+            if res.reason:
+                Metrics.counter(_METRICS, f"skipped_{res.reason}").inc()
+            yield (task.split, task.shard), (pos, res)
+
+
+class _WriteShard(beam.DoFn):
+    """((split, chunk), [(position, _Result)]) -> the chunk's shard and summary, written."""
+
+    def __init__(self, out: str, num_propositions: int, num_objects: int):
+        self.out, self.n, self.o = out, num_propositions, num_objects
+
+    def setup(self) -> None:
+        from gp_jax.data import records  # tfds: imported on the worker, once
+
+        self.feats = records.features(num_propositions=self.n, num_objects=self.o)
+
+    def process(self, element: tuple[tuple[str, int], Iterable]) -> Iterator[tuple[str, int, int]]:
+        (split, index), items = element
+        results = [r for _, r in sorted(items, key=lambda x: x[0])]  # chunk order
+        summary = bd.write_chunk(Path(self.out), split, index, results, self.feats)
+        Metrics.counter(_METRICS, "shards").inc()
+        yield split, index, len(summary["written"])
+
+
+def pipeline_options(
+    runner: str, pipeline_args: Sequence[str], workers: int
+) -> Any:  # apache_beam.options.pipeline_options.PipelineOptions
+    """Beam options from the runner name and the runner's own flags.
+
+    For the DirectRunner without `--direct_running_mode`, `workers` processes
+    (multi_processing mode): the local build's `--workers` carries over.
+    """
+    from apache_beam.options.pipeline_options import PipelineOptions
+
+    if runner not in RUNNERS:
+        raise bd.BuildError(f"--runner must be one of {', '.join(RUNNERS)}, got {runner!r}")
+    args = list(pipeline_args)
+    if runner == "direct" and not any(a.startswith("--direct_running_mode") for a in args):
+        args += ["--direct_running_mode=multi_processing", f"--direct_num_workers={workers}"]
+    return PipelineOptions(args, runner=RUNNERS[runner])
+
+
+def _watch(
+    out: Path, pending: list[tuple[str, int, list]], progress: bool, stop: threading.Event
+) -> None:
+    """Progress from the chunk summaries workers write: videos/s and time left (tqdm)."""
+    from tqdm import tqdm
+
+    left = {(s, i): len(c) for s, i, c in pending}
+    total = sum(left.values())
+    with tqdm(total=total, unit="video", desc="videos (beam)", disable=not progress) as bar:
+        while left and not stop.is_set():
+            for key in [k for k in left if bd._summary_path(out, *k).is_file()]:
+                bar.update(left.pop(key))
+            stop.wait(1.0)
+        for key in [k for k in left if bd._summary_path(out, *k).is_file()]:
+            bar.update(left.pop(key))
+
+
+def build_beam(
+    labels_dir: str | os.PathLike,
+    videos_dir: str | os.PathLike,
+    box_paths: Sequence[str | os.PathLike],
+    out: str | os.PathLike,
+    domain: bd.Domain,
+    config: bd.BuildConfig | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    runner: str = "direct",
+    pipeline_args: Sequence[str] = (),
+) -> dict[str, Any]:
+    """Runs the build on Beam and returns the report (as `build.build`'s, also written to
+    `out/build_report.json`); `timing.workers` names the runner.
+    """
+    config = config or bd.BuildConfig()
+    options = pipeline_options(runner, pipeline_args, config.workers)
+    st = bd.start_build(
+        labels_dir, videos_dir, box_paths, out, domain, config, resume, with_boxes=False
+    )
+    per_call = {t.call: (t.labels, t.lits) for _, _, c in st.pending for t in c}
+    # tasks travel without their per-call labels (a table in the DoFn) and boxes (joined)
+    tasks = [
+        (t.id, (pos, dataclasses.replace(t, labels=None, lits=None)))
+        for _, _, chunk in st.pending
+        for pos, t in enumerate(chunk)
+    ]
+    parts = list(enumerate(str(p) for p in ssv2.box_files(box_paths)))
+    n, o = len(domain.pddl.propositions), len(domain.pddl.objects)
+    num_pending = st.num_pending
+    t_process = time.perf_counter()
+    if tasks:
+        stop = threading.Event()
+        watcher = threading.Thread(
+            target=_watch, args=(st.out, st.pending, progress, stop), daemon=True
+        )
+        watcher.start()
+        try:
+            with beam.Pipeline(options=options) as p:
+                keyed = p | "Tasks" >> beam.Create(tasks, reshuffle=True)
+                ids = keyed | "Ids" >> beam.Keys()
+                boxes = (
+                    p
+                    | "Parts" >> beam.Create(parts)
+                    | "SpreadParts" >> beam.Reshuffle()
+                    | "ReadParts"
+                    >> beam.ParDo(
+                        _ReadPart(domain.pddl.objects, domain.categories),
+                        keep=beam.pvalue.AsList(ids),
+                    )
+                )
+                _ = (
+                    {"task": keyed, "boxes": boxes}
+                    | "Join" >> beam.CoGroupByKey()
+                    | "Process" >> beam.ParDo(_ProcessVideo(per_call))
+                    | "ByChunk" >> beam.GroupByKey()
+                    | "Write" >> beam.ParDo(_WriteShard(str(st.out), n, o))
+                )
+        finally:
+            stop.set()
+            watcher.join()
+    process_s = time.perf_counter() - t_process
+    timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
+    for s, i, _chunk in st.pending:
+        path = bd._summary_path(st.out, s, i)
+        if not path.is_file():
+            raise bd.BuildError(f"{path}: the pipeline finished without writing this chunk")
+        summary = json.loads(path.read_text())
+        for k, v in summary.get("timing", {}).items():
+            timing[k] += v
+        st.add_chunk(s, summary)
+    return bd.finish_build(
+        st, domain, config, timing, process_s, num_pending, workers=f"beam:{runner}"
+    )
