@@ -3,11 +3,18 @@
     python -m data_prep.build_shards --ssv2 DIR --boxes PATH... --out DIR
         [--frames-per-phase K] [--workers N] [--resume] [--limit N]
         [--labels DIR] [--videos DIR] [--videos-per-shard N] [--jpeg-quality Q]
+        [--runner direct|dataflow|flink|spark [BEAM PIPELINE OPTIONS...]]
 
 `--ssv2` holds the label files (directly or under labels/) and the videos (directly, or
 under videos/ or 20bn-something-something-v2/); `--labels` and `--videos` override.
 `--boxes` takes bounding_box_smthsmth_part*.json files or folders holding them.
 The domain is gp_jax.envs.twentybn. See gp_jax/data/build.py for the steps and the report.
+
+Without `--runner` the build runs here in `--workers` processes (no Beam needed). With
+`--runner` it runs as an Apache Beam pipeline (`pip install -e '.[beam]'`,
+gp_jax/data/beam_build.py); every option this command does not know goes to Beam
+(`--direct_num_workers=8`, `--project=...`, `--flink_master=...`). Records and report are
+the same either way.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         prog="python -m data_prep.build_shards",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
+        allow_abbrev=False,  # an unknown option goes to Beam whole, never as an abbreviation
     )
     ap.add_argument("--ssv2", required=True, help="SSv2 root folder")
     ap.add_argument("--boxes", nargs="+", required=True, help="Something-Else box files/folders")
@@ -44,7 +52,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--val-fraction", type=float, default=bd.BuildConfig.val_fraction)
     ap.add_argument("--split-seed", type=int, default=bd.BuildConfig.split_seed)
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return ap.parse_args(argv)
+    ap.add_argument(
+        "--runner",
+        choices=("direct", "dataflow", "flink", "spark"),
+        default=None,
+        help="run as an Apache Beam pipeline on this runner (default: the local build)",
+    )
+    args, rest = ap.parse_known_args(argv)
+    if rest and args.runner is None:
+        ap.error(f"unrecognized arguments: {' '.join(rest)} (Beam options need --runner)")
+    args.pipeline_args = rest
+    return args
 
 
 def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
@@ -64,11 +82,22 @@ def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
     try:
         labels_dir = args.labels or ssv2.resolve_labels_dir(args.ssv2)
         videos_dir = args.videos or ssv2.resolve_videos_dir(args.ssv2)
-        report = bd.build(
-            labels_dir, videos_dir, args.boxes, args.out,
-            domain=domain or bd.twentybn_domain(), config=config,
-            resume=args.resume, progress=not args.no_progress,
-        )  # fmt: skip
+        domain = domain or bd.twentybn_domain()
+        if args.runner is None:
+            report = bd.build(
+                labels_dir, videos_dir, args.boxes, args.out, domain=domain, config=config,
+                resume=args.resume, progress=not args.no_progress,
+            )  # fmt: skip
+        else:
+            try:
+                from gp_jax.data import beam_build
+            except ImportError as e:  # Beam not installed: say how to get it
+                raise bd.BuildError(str(e)) from e
+            report = beam_build.build_beam(
+                labels_dir, videos_dir, args.boxes, args.out, domain=domain, config=config,
+                resume=args.resume, progress=not args.no_progress, runner=args.runner,
+                pipeline_args=args.pipeline_args,
+            )  # fmt: skip
     except (ssv2.Ssv2FormatError, bd.BuildError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -6,7 +6,12 @@ The 20BN domain is not needed: the build takes any Pddl plus a template -> call 
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -298,6 +303,49 @@ def test_resume_after_interruption_gives_the_same_dataset(sample, built, tmp_pat
     assert again["written"] == report_full["written"]
     with pytest.raises(bd.BuildError, match="frames_per_phase"):
         _build(sample, out, bd.BuildConfig(frames_per_phase=2, videos_per_shard=3), resume=True)
+
+
+_CLI_WITH_TOY_DOMAIN = (
+    "import sys; sys.path[:0] = sys.argv[1:3]; import test_build_shards as t; "
+    "from data_prep import build_shards; "
+    "sys.exit(build_shards.main(sys.argv[3:], domain=t.toy_domain()))"
+)
+
+
+def test_sigkill_then_resume_gives_the_same_dataset(sample, built, tmp_path):
+    out_full, report_full = built
+    out = tmp_path / "killed"
+    here = Path(__file__).resolve().parent
+    args = ["--ssv2", str(sample), "--boxes", str(sample / "boxes"), "--out", str(out),
+            "--frames-per-phase", str(CONFIG.frames_per_phase),
+            "--videos-per-shard", str(CONFIG.videos_per_shard), "--no-progress"]  # fmt: skip
+    cmd = [sys.executable, "-c", _CLI_WITH_TOY_DOMAIN, str(here), str(here.parent), *args]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    parts = out / records.PARTS_DIR
+    while not list(parts.glob("*.json")) and proc.poll() is None:  # the first chunk is done
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    _, err = proc.communicate()
+    assert proc.returncode == -signal.SIGKILL, err.decode()[-2000:]
+    done_before = len(list(parts.glob("*.json")))
+    assert done_before > 0 and not (out / "dataset_info.json").exists()
+    assert build_shards.main([*args, "--resume"], domain=toy_domain()) == 0
+    assert len(list(parts.glob("*.json"))) > done_before  # the kill came mid-build
+    report = json.loads((out / bd.REPORT_FILE).read_text())
+    assert report["written"] == report_full["written"]
+    assert report["skipped"] == report_full["skipped"]
+    assert report["details"] == report_full["details"]
+    assert 0 < report["counts"]["processed_this_run"] < report_full["counts"]["processed_this_run"]
+    for split in ("train", "val", "test"):
+        a = list(records.open_split(out, split))
+        b = list(records.open_split(out_full, split))
+        assert [e["id"] for e in a] == [e["id"] for e in b]
+        for ea, eb in zip(a, b, strict=True):
+            assert ea["pre_frames"] == eb["pre_frames"] and ea["post_frames"] == eb["post_frames"]
+            np.testing.assert_array_equal(ea["pre_boxes"], eb["pre_boxes"])
+            np.testing.assert_array_equal(ea["labels"], eb["labels"])
 
 
 def test_workers_give_the_same_dataset(sample, built, tmp_path):
