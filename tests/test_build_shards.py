@@ -523,6 +523,15 @@ def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
     # a rerun on the same output writes only the chunks that are missing
     victim = next(p for _, p in records.list_parts(out)["train"])
     victim.unlink()
-    again = _beam_build(sample, out, resume=True)
+    rc = build_shards.main(
+        ["--ssv2", str(sample), "--boxes", str(sample / "boxes"), "--out", str(out), "--resume",
+         "--frames-per-phase", str(CONFIG.frames_per_phase), "--no-progress",
+         "--videos-per-shard", str(CONFIG.videos_per_shard), "--runner", "direct",
+         "--direct_running_mode=multi_processing", "--direct_num_workers=2"],
+        domain=toy_domain(),
+    )  # fmt: skip
+    assert rc == 0 and victim.is_file()
+    again = json.loads((out / bd.REPORT_FILE).read_text())
     assert again["counts"]["processed_this_run"] == CONFIG.videos_per_shard
-    assert again["written"] == report_local["written"] and victim.is_file()
+    assert again["written"] == report_local["written"]
+    assert again["skipped"] == report_local["skipped"]

@@ -242,8 +242,9 @@ def parse_video_boxes(
     where = f"{path}: video {video_id}"
     if not isinstance(records, list):
         raise Ssv2FormatError(f"{where}: expected a list of frame records")
-    # frame index -> per object [x1, y1, x2, y2] or None; plain floats until the end (fast)
-    by_frame: dict[int, list[list[float] | None]] = {}
+    # frame index -> per object (x1, y1, x2, y2) or None; plain floats until the end (fast)
+    by_frame: dict[int, list[tuple[float, float, float, float] | None]] = {}
+    lim = _F32_MAX
     for j, rec in enumerate(records):
         if not isinstance(rec, Mapping) or "name" not in rec or "labels" not in rec:
             raise Ssv2FormatError(f"{where}: frame record {j} lacks 'name' or 'labels'")
@@ -256,45 +257,45 @@ def parse_video_boxes(
         t = int(m[1]) - 1
         if t < 0:
             raise Ssv2FormatError(f"{where}: frame {name!r} numbered 0; numbers start at 1")
-        row: list[list[float] | None] = [None] * o
+        row: list[tuple[float, float, float, float] | None] = [None] * o
         labels = rec["labels"]
         if not isinstance(labels, list):
             raise Ssv2FormatError(f"{where}: frame {name!r}: 'labels' is not a list")
         for box in labels:
             try:
-                cat = str(box["standard_category"])
+                cat = box["standard_category"]
                 b2 = box["box2d"]
-                x1, y1, x2, y2 = (float(b2[k]) for k in ("x1", "y1", "x2", "y2"))
+                x1, y1 = float(b2["x1"]), float(b2["y1"])
+                x2, y2 = float(b2["x2"]), float(b2["y2"])
             except (KeyError, TypeError, ValueError) as e:
                 raise Ssv2FormatError(
                     f"{where}: frame {name!r}: box without standard_category and "
                     f"box2d x1 y1 x2 y2 ({e!r})"
                 ) from e
-            i = obj_col.get(cat)
+            i = obj_col.get(cat if type(cat) is str else str(cat))
             if i is None:
                 continue
-            if not all(-_F32_MAX <= v <= _F32_MAX for v in (x1, y1, x2, y2)):
+            if not (-lim <= x1 <= lim and -lim <= y1 <= lim and -lim <= x2 <= lim
+                    and -lim <= y2 <= lim):  # fmt: skip
                 raise Ssv2FormatError(f"{where}: frame {name!r}: non-finite box {[x1, y1, x2, y2]}")
-            xyxy = [min(x1, x2), min(y1, y2), max(x1, x2), max(y1, y2)]
+            if x1 > x2:
+                x1, x2 = x2, x1
+            if y1 > y2:
+                y1, y2 = y2, y1
             prev = row[i]
             if prev is not None:  # a second box of the same thing (two hands): the union
-                xyxy = [
-                    min(prev[0], xyxy[0]), min(prev[1], xyxy[1]),
-                    max(prev[2], xyxy[2]), max(prev[3], xyxy[3]),
-                ]  # fmt: skip
-            row[i] = xyxy
+                x1, y1 = min(prev[0], x1), min(prev[1], y1)
+                x2, y2 = max(prev[2], x2), max(prev[3], y2)
+            row[i] = (x1, y1, x2, y2)
         old = by_frame.get(t)
         if old is not None:  # duplicate frame record: merge, keeping known boxes
             row = [b if b is not None else ob for b, ob in zip(row, old, strict=True)]
         by_frame[t] = row
     ts = sorted(by_frame)
-    boxes = np.zeros((len(ts), o, 4), np.float32)
-    present = np.zeros((len(ts), o), bool)
-    for f, t in enumerate(ts):
-        for i, b in enumerate(by_frame[t]):
-            if b is not None:
-                boxes[f, i] = b
-                present[f, i] = True
+    rows = [by_frame[t] for t in ts]
+    zero = (0.0, 0.0, 0.0, 0.0)
+    boxes = np.array([[b or zero for b in r] for r in rows], np.float32).reshape(len(ts), o, 4)
+    present = np.array([[b is not None for b in r] for r in rows], bool).reshape(len(ts), o)
     return VideoBoxes(frames=np.asarray(ts, np.int32), boxes=boxes, present=present)
 
 
