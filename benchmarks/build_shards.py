@@ -1,19 +1,22 @@
 """Speed and size of `data_prep.build_shards` on a generated sample of realistic size.
 
-    python -m benchmarks.build_shards [--videos 64] [--workers 1 2] [--frames-per-phase 4]
+    python -m benchmarks.build_shards [--videos 64] [--workers 1 2] [--frames-per-phase 4] [--beam]
 
 Videos are 240x427, 4 s at 12 fps (VP9 WebM, textured background), with the 20BN domain.
 Prints, per worker count: videos/s and videos/s per worker, the share of the per-video time
 spent decoding video and encoding JPEG, the build's own overhead (everything that is neither
 decoding nor JPEG encoding, over the whole build) and bytes per written video, projected to
 the paper's 132,853 videos beside the 773 GB of the original prepared data. A decode-only pass
-over the same videos (every frame, nothing else) is timed alongside as the floor.
+over the same videos (every frame, nothing else) is timed alongside as the floor. Peak memory:
+the resident set of the main process and of the largest worker process, so far (Linux).
+`--beam` adds, per worker count, the same build on Beam's DirectRunner (multi-process).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -38,6 +41,13 @@ def decode_all(videos: list[Path]) -> float:
     return time.perf_counter() - t
 
 
+def peak_rss() -> tuple[int, int]:
+    """Peak resident bytes of this process and of its largest child process so far."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: kB
+    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    return own, child
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--videos", type=int, default=64)
@@ -46,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--texture", type=float, default=14.0)
     ap.add_argument("--dir", default=None, help="work folder (default: a temporary one)")
+    ap.add_argument("--beam", action="store_true", help="also build on Beam's DirectRunner")
     args = ap.parse_args(argv)
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -64,19 +75,31 @@ def main(argv: list[str] | None = None) -> int:
         print(f"videos: {mb:.1f} kB each; decode-only pass: {len(vids) / floor:.1f} videos/s")
         domain = bd.twentybn_domain()
         rows = []
-        for w in args.workers:
-            out = work / f"out-w{w}"
+        runs = [(w, False) for w in args.workers] + [(w, True) for w in args.workers if args.beam]
+        for w, beam in runs:
+            out = work / f"out-w{w}{'-beam' if beam else ''}"
             cfg = bd.BuildConfig(frames_per_phase=args.frames_per_phase, workers=w)
-            rep = bd.build(
-                sample / "labels", sample / "videos", [sample / "boxes"], out, domain, cfg,
-                progress=False,
-            )  # fmt: skip
+            if beam:
+                from gp_jax.data import beam_build
+
+                rep = beam_build.build_beam(
+                    sample / "labels", sample / "videos", [sample / "boxes"], out, domain, cfg,
+                    progress=False, runner="direct",
+                )  # fmt: skip
+            else:
+                rep = bd.build(
+                    sample / "labels", sample / "videos", [sample / "boxes"], out, domain, cfg,
+                    progress=False,
+                )  # fmt: skip
+            own, child = peak_rss()
             c, tm = rep["counts"], rep["timing"]
             n = c["processed_this_run"]
             busy = tm["video_s"]  # summed over workers
             rows.append(
                 {
-                    "workers": w,
+                    "workers": f"{w} (beam direct)" if beam else w,
+                    "peak_rss_main": own,
+                    "peak_rss_worker": child,
                     "videos": n,
                     "written": c["written"],
                     "videos_per_s": n / tm["process_s"],
@@ -95,14 +118,16 @@ def main(argv: list[str] | None = None) -> int:
             )
         print()
         print("| workers | videos/s | videos/s per worker | decode share | JPEG share | "
-              "overhead | loop overhead | fixed s | bytes/video | total s |")  # fmt: skip
-        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+              "overhead | loop overhead | fixed s | bytes/video | total s | peak RSS main / "
+              "worker |")  # fmt: skip
+        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for r in rows:
             print(
                 f"| {r['workers']} | {r['videos_per_s']:.1f} | {r['per_worker']:.1f} | "
                 f"{r['decode_share']:.0%} | {r['jpeg_share']:.0%} | {r['overhead']:.0%} | "
                 f"{r['loop_overhead']:.0%} | {r['fixed_s']:.2f} | "
-                f"{r['bytes_per_video'] / 1e3:.1f} kB | {r['total_s']:.1f} |"
+                f"{r['bytes_per_video'] / 1e3:.1f} kB | {r['total_s']:.1f} | "
+                f"{r['peak_rss_main'] / 1e9:.2f} / {r['peak_rss_worker'] / 1e9:.2f} GB |"
             )
         bpv = rows[0]["bytes_per_video"]
         full = bpv * PAPER_VIDEOS

@@ -535,3 +535,22 @@ def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
     assert again["counts"]["processed_this_run"] == CONFIG.videos_per_shard
     assert again["written"] == report_local["written"]
     assert again["skipped"] == report_local["skipped"]
+
+
+def test_beam_options_keep_the_runners_own_flags():
+    pytest.importorskip(
+        "apache_beam", reason="Apache Beam is not installed: pip install -e '.[beam]'"
+    )
+    from apache_beam.options.pipeline_options import DirectOptions, StandardOptions
+
+    from gp_jax.data import beam_build
+
+    given = beam_build.pipeline_options("direct", ["--direct_num_workers=3"], workers=5)
+    assert given.view_as(DirectOptions).direct_num_workers == 3
+    assert given.view_as(DirectOptions).direct_running_mode == "multi_processing"
+    default = beam_build.pipeline_options("direct", [], workers=5)
+    assert default.view_as(DirectOptions).direct_num_workers == 5
+    flink = beam_build.pipeline_options("flink", ["--flink_master=host:8081"], workers=5)
+    assert flink.view_as(StandardOptions).runner == "FlinkRunner"
+    with pytest.raises(bd.BuildError, match="--runner must be one of"):
+        beam_build.pipeline_options("local", [], workers=1)

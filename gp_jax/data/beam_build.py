@@ -123,16 +123,20 @@ def pipeline_options(
 ) -> Any:  # apache_beam.options.pipeline_options.PipelineOptions
     """Beam options from the runner name and the runner's own flags.
 
-    For the DirectRunner without `--direct_running_mode`, `workers` processes
-    (multi_processing mode): the local build's `--workers` carries over.
+    The DirectRunner runs in multi_processing mode with `workers` processes unless
+    `--direct_running_mode` or `--direct_num_workers` say otherwise: the local build's
+    `--workers` carries over.
     """
     from apache_beam.options.pipeline_options import PipelineOptions
 
     if runner not in RUNNERS:
         raise bd.BuildError(f"--runner must be one of {', '.join(RUNNERS)}, got {runner!r}")
     args = list(pipeline_args)
-    if runner == "direct" and not any(a.startswith("--direct_running_mode") for a in args):
-        args += ["--direct_running_mode=multi_processing", f"--direct_num_workers={workers}"]
+    if runner == "direct":
+        if not any(a.startswith("--direct_running_mode") for a in args):
+            args.append("--direct_running_mode=multi_processing")
+        if not any(a.startswith("--direct_num_workers") for a in args):
+            args.append(f"--direct_num_workers={workers}")
     return PipelineOptions(args, runner=RUNNERS[runner])
 
 
