@@ -502,6 +502,7 @@ def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
     out = tmp_path / "beam"
     report = _beam_build(sample, out)
     assert report["timing"]["workers"] == "beam:direct"
+    assert not (out / "beam_tasks").exists()  # the driver's task files are gone
     for key in ("written", "skipped", "details", "counts"):
         assert report[key] == report_local[key], key
     ids = [v for s in report["written"].values() for v in s]

@@ -7,7 +7,8 @@ Steps (the planning and the metadata are the local build's own code):
 1. The driver plans as the local build does (`build.start_build`): label files, action
    calls, splits, chunks of `videos_per_shard` videos, and which chunks are done already. It
    streams the box files once to learn which videos have boxes, but keeps none of them.
-2. The pipeline: the pending tasks, keyed by video id, are joined (`CoGroupByKey`) with the
+2. The pipeline: the pending tasks (read by workers from one file per chunk that the driver
+   writes under `<out>/beam_tasks/`), keyed by video id, are joined (`CoGroupByKey`) with the
    boxes that workers stream out of the part files (one part per worker, only the videos of
    the tasks kept). Each joined video is decoded, keyframed and encoded by
    `build.process_video`; the results are grouped by chunk and each chunk's shard and
@@ -30,6 +31,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import pickle
+import shutil
 import threading
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -55,6 +58,25 @@ RUNNERS = {
     "spark": "SparkRunner",
 }
 _METRICS = "gp_jax.build"
+TASKS_DIR = "beam_tasks"  # under the output folder while a Beam build runs
+
+
+def _write_tasks(task_dir: Path, split: str, index: int, chunk: Sequence[bd._Task]) -> str:
+    """Pickles a chunk's tasks, without their per-call labels and boxes; returns the path."""
+    task_dir.mkdir(parents=True, exist_ok=True)
+    path = task_dir / f"{split}-{index:05d}.pkl"
+    slim = [dataclasses.replace(t, labels=None, lits=None, boxes=None) for t in chunk]
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(pickle.dumps(slim, protocol=pickle.HIGHEST_PROTOCOL))
+    os.replace(tmp, path)
+    return str(path)
+
+
+def _read_tasks(path: str) -> Iterator[tuple[str, tuple[int, bd._Task]]]:
+    """A chunk's task file -> (video id, (position in the chunk, task))."""
+    with open(path, "rb") as f:
+        for pos, task in enumerate(pickle.load(f)):
+            yield task.id, (pos, task)
 
 
 class _ReadPart(beam.DoFn):
@@ -178,17 +200,17 @@ def build_beam(
         labels_dir, videos_dir, box_paths, out, domain, config, resume, with_boxes=False
     )
     per_call = {t.call: (t.labels, t.lits) for _, _, c in st.pending for t in c}
-    # tasks travel without their per-call labels (a table in the DoFn) and boxes (joined)
-    tasks = [
-        (t.id, (pos, dataclasses.replace(t, labels=None, lits=None)))
-        for _, _, chunk in st.pending
-        for pos, t in enumerate(chunk)
-    ]
+    # the tasks of each chunk go to a file beside the shards, so that the pipeline itself
+    # carries only chunk names (a graph of 130,000 tasks is too big for a job submission)
+    task_dir = st.out / TASKS_DIR
+    chunks = []
+    for s, i, chunk in st.pending:
+        chunks.append(_write_tasks(task_dir, s, i, chunk))
     parts = list(enumerate(str(p) for p in ssv2.box_files(box_paths)))
     n, o = len(domain.pddl.propositions), len(domain.pddl.objects)
     num_pending = st.num_pending
     t_process = time.perf_counter()
-    if tasks:
+    if chunks:
         stop = threading.Event()
         watcher = threading.Thread(
             target=_watch, args=(st.out, st.pending, progress, stop), daemon=True
@@ -196,7 +218,11 @@ def build_beam(
         watcher.start()
         try:
             with beam.Pipeline(options=options) as p:
-                keyed = p | "Tasks" >> beam.Create(tasks, reshuffle=True)
+                keyed = (
+                    p
+                    | "Chunks" >> beam.Create(chunks, reshuffle=True)
+                    | "Tasks" >> beam.FlatMap(_read_tasks)
+                )
                 ids = keyed | "Ids" >> beam.Keys()
                 boxes = (
                     p
@@ -219,6 +245,7 @@ def build_beam(
             stop.set()
             watcher.join()
     process_s = time.perf_counter() - t_process
+    shutil.rmtree(task_dir, ignore_errors=True)
     timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
     for s, i, _chunk in st.pending:
         path = bd._summary_path(st.out, s, i)
