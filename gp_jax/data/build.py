@@ -3,7 +3,9 @@
 Flow: label files -> one entry per listed video -> ground action call through the
 domain's template table -> boxes -> keyframes chosen from box-decidable literals
 (`gp_jax.data.keyframes`) -> decode only the frames needed (PyAV) -> JPEG -> ArrayRecord
-shards (`gp_jax.data.records`), one shard per fixed chunk of candidate videos.
+shards (`gp_jax.data.records`), one shard per fixed chunk of candidate videos. Here the
+videos are processed in `workers` local processes; `gp_jax.data.beam_build` runs the same
+per-video work (`process_video`, `write_chunk`) as an Apache Beam pipeline.
 
 Every listed video (and every boxed video that no label file lists) ends in exactly one
 place of `build_report.json`: `written[split]` or `skipped[reason]`. Reasons:
