@@ -172,17 +172,17 @@ def test_streamed_members_equal_json_loads_for_any_window(tmp_path, chunk, inden
 def test_a_streamed_syntax_error_has_the_position_json_gives(tmp_path, seed):
     rng = np.random.default_rng(seed)
     text = json.dumps(_box_json(rng, 6), indent=int(rng.integers(0, 3)) or None)
-    pos = int(rng.integers(1, len(text)))
-    bad = text[:pos] + str(rng.choice(["x", "}", ",", "]", '"', "::", "\n"])) + text[pos:]
-    bad = bad[: len(bad) - int(rng.integers(0, 2))]  # sometimes cut off, too
     path = tmp_path / "bounding_box_smthsmth_part3.json"
+    where = None
+    while where is None:  # a random change that breaks the JSON (most do)
+        pos = int(rng.integers(1, len(text)))
+        bad = text[:pos] + str(rng.choice(["x", "}", ",", "]", '"', "::", "\n"])) + text[pos:]
+        bad = bad[: len(bad) - int(rng.integers(0, 2))]  # sometimes cut off, too
+        try:
+            json.loads(bad)
+        except json.JSONDecodeError as e:
+            where = f"{path}:{e.lineno}:{e.colno} (char {e.pos}): malformed JSON: {e.msg}"
     path.write_text(bad)
-    try:
-        json.loads(bad)
-    except json.JSONDecodeError as e:
-        where = f"{path}:{e.lineno}:{e.colno} (char {e.pos}): malformed JSON: {e.msg}"
-    else:
-        pytest.skip("the change left valid JSON")
     for chunk in (3, 50, 1 << 20):
         with pytest.raises(ssv2.Ssv2FormatError) as info:
             _stream(path, chunk)
