@@ -6,7 +6,12 @@ The 20BN domain is not needed: the build takes any Pddl plus a template -> call 
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -302,6 +307,49 @@ def test_resume_after_interruption_gives_the_same_dataset(sample, built, tmp_pat
         _build(sample, out, bd.BuildConfig(frames_per_phase=2, videos_per_shard=3), resume=True)
 
 
+_CLI_WITH_TOY_DOMAIN = (
+    "import sys; sys.path[:0] = sys.argv[1:3]; import test_build_shards as t; "
+    "from data_prep import build_shards; "
+    "sys.exit(build_shards.main(sys.argv[3:], domain=t.toy_domain()))"
+)
+
+
+def test_sigkill_then_resume_gives_the_same_dataset(sample, built, tmp_path):
+    out_full, report_full = built
+    out = tmp_path / "killed"
+    here = Path(__file__).resolve().parent
+    args = ["--ssv2", str(sample), "--boxes", str(sample / "boxes"), "--out", str(out),
+            "--frames-per-phase", str(CONFIG.frames_per_phase),
+            "--videos-per-shard", str(CONFIG.videos_per_shard), "--no-progress"]  # fmt: skip
+    cmd = [sys.executable, "-c", _CLI_WITH_TOY_DOMAIN, str(here), str(here.parent), *args]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    parts = out / records.PARTS_DIR
+    while not list(parts.glob("*.json")) and proc.poll() is None:  # the first chunk is done
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    _, err = proc.communicate()
+    assert proc.returncode == -signal.SIGKILL, err.decode()[-2000:]
+    done_before = len(list(parts.glob("*.json")))
+    assert done_before > 0 and not (out / "dataset_info.json").exists()
+    assert build_shards.main([*args, "--resume"], domain=toy_domain()) == 0
+    assert len(list(parts.glob("*.json"))) > done_before  # the kill came mid-build
+    report = json.loads((out / bd.REPORT_FILE).read_text())
+    assert report["written"] == report_full["written"]
+    assert report["skipped"] == report_full["skipped"]
+    assert report["details"] == report_full["details"]
+    assert 0 < report["counts"]["processed_this_run"] < report_full["counts"]["processed_this_run"]
+    for split in ("train", "val", "test"):
+        a = list(records.open_split(out, split))
+        b = list(records.open_split(out_full, split))
+        assert [e["id"] for e in a] == [e["id"] for e in b]
+        for ea, eb in zip(a, b, strict=True):
+            assert ea["pre_frames"] == eb["pre_frames"] and ea["post_frames"] == eb["post_frames"]
+            np.testing.assert_array_equal(ea["pre_boxes"], eb["pre_boxes"])
+            np.testing.assert_array_equal(ea["labels"], eb["labels"])
+
+
 def test_workers_give_the_same_dataset(sample, built, tmp_path):
     out_full, report_full = built
     cfg = bd.BuildConfig(frames_per_phase=3, videos_per_shard=3, workers=2)
@@ -436,3 +484,76 @@ def test_boxes_past_the_end_of_the_video_are_dropped(sample, tmp_path, monkeypat
         for jpeg in ex["pre_frames"] + ex["post_frames"]:  # every keyframe is a real frame
             got = images.decode_jpeg(jpeg).astype(float)
             assert min(np.abs(got - decoded[t]).mean() for t in range(n)) < 4.0
+
+
+def _beam_build(sample: Path, out: Path, **kw) -> dict:
+    pytest.importorskip(
+        "apache_beam", reason="Apache Beam is not installed: pip install -e '.[beam]'"
+    )
+    from gp_jax.data import beam_build
+
+    return beam_build.build_beam(
+        sample / "labels", sample / "videos", [sample / "boxes"], out, toy_domain(), CONFIG,
+        progress=False, runner="direct",
+        pipeline_args=["--direct_running_mode=multi_processing", "--direct_num_workers=2"], **kw,
+    )  # fmt: skip
+
+
+def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
+    out_local, report_local = built
+    out = tmp_path / "beam"
+    report = _beam_build(sample, out)
+    assert report["timing"]["workers"] == "beam:direct"
+    assert not (out / "beam_tasks").exists()  # the driver's task files are gone
+    for key in ("written", "skipped", "details", "counts"):
+        assert report[key] == report_local[key], key
+    ids = [v for s in report["written"].values() for v in s]
+    ids += [v for s in report["skipped"].values() for v in s]
+    assert len(ids) == len(set(ids)) and set(ids) == set(_manifest(sample)["videos"])
+    assert json.loads((out / bd.REPORT_FILE).read_text())["skipped"] == report_local["skipped"]
+    assert records.read_metadata(out) == records.read_metadata(out_local)
+    for split in ("train", "val", "test"):
+        a = list(records.open_split(out, split))
+        b = list(records.open_split(out_local, split))
+        assert len(a) == len(b) == len(report_local["written"][split])
+        for ea, eb in zip(a, b, strict=True):
+            assert sorted(ea) == sorted(eb)
+            for k in ea:
+                if isinstance(ea[k], np.ndarray):
+                    np.testing.assert_array_equal(ea[k], eb[k], err_msg=f"{ea['id']} {k}")
+                else:
+                    assert ea[k] == eb[k], (ea["id"], k)
+    # a rerun on the same output writes only the chunks that are missing
+    victim = next(p for _, p in records.list_parts(out)["train"])
+    victim.unlink()
+    rc = build_shards.main(
+        ["--ssv2", str(sample), "--boxes", str(sample / "boxes"), "--out", str(out), "--resume",
+         "--frames-per-phase", str(CONFIG.frames_per_phase), "--no-progress",
+         "--videos-per-shard", str(CONFIG.videos_per_shard), "--runner", "direct",
+         "--direct_running_mode=multi_processing", "--direct_num_workers=2"],
+        domain=toy_domain(),
+    )  # fmt: skip
+    assert rc == 0 and victim.is_file()
+    again = json.loads((out / bd.REPORT_FILE).read_text())
+    assert again["counts"]["processed_this_run"] == CONFIG.videos_per_shard
+    assert again["written"] == report_local["written"]
+    assert again["skipped"] == report_local["skipped"]
+
+
+def test_beam_options_keep_the_runners_own_flags():
+    pytest.importorskip(
+        "apache_beam", reason="Apache Beam is not installed: pip install -e '.[beam]'"
+    )
+    from apache_beam.options.pipeline_options import DirectOptions, StandardOptions
+
+    from gp_jax.data import beam_build
+
+    given = beam_build.pipeline_options("direct", ["--direct_num_workers=3"], workers=5)
+    assert given.view_as(DirectOptions).direct_num_workers == 3
+    assert given.view_as(DirectOptions).direct_running_mode == "multi_processing"
+    default = beam_build.pipeline_options("direct", [], workers=5)
+    assert default.view_as(DirectOptions).direct_num_workers == 5
+    flink = beam_build.pipeline_options("flink", ["--flink_master=host:8081"], workers=5)
+    assert flink.view_as(StandardOptions).runner == "FlinkRunner"
+    with pytest.raises(bd.BuildError, match="--runner must be one of"):
+        beam_build.pipeline_options("local", [], workers=1)
