@@ -20,6 +20,7 @@ from pathlib import Path
 
 from gp_jax.data import build as bd
 from gp_jax.data.ssv2_sample import make_sample
+from gp_jax.envs import twentybn
 
 PAPER_VIDEOS = 132_853
 ORIGINAL_BYTES = 773e9
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         mb = sum(p.stat().st_size for p in vids) / len(vids) / 1e3
         floor = decode_all(vids)
         print(f"videos: {mb:.1f} kB each; decode-only pass: {len(vids) / floor:.1f} videos/s")
-        domain = bd.twentybn_domain()
+        domain = twentybn.build_domain()
         rows = []
         for w in args.workers:
             out = work / f"out-w{w}"

@@ -40,26 +40,13 @@ def random_predictor(pddl, preset: str, seed: int = 0):
     import jax
 
     from gp_jax import configs, train
+    from gp_jax.envs.gridworld import experiment
     from gp_jax.infer import Predictor
-    from gp_jax.pddl.combos import Combinations
 
     # Only the combinations some proposition uses (33 of 585), like experiments.gridworld.
-    cb = Combinations.from_pddl(pddl)
-    used, position = np.unique(cb.prop_combination, return_inverse=True)
-    layout = train.Layout(
-        propositions=pddl.propositions,
-        predicates=pddl.predicates,
-        objects=pddl.objects,
-        table=cb.table[used],
-        prop_predicate=cb.prop_predicate,
-        prop_combination=position.astype(np.int32),
-    )
-    if preset == "gridworld":  # the model experiments.gridworld trains
-        from gp_jax.envs.gridworld import experiment
-
-        config = experiment.get_config()
-    else:
-        config = configs.get_config(preset)
+    layout = experiment.layout_of(pddl)
+    # "gridworld": the model experiments.gridworld trains
+    config = experiment.get_config() if preset == "gridworld" else configs.get_config(preset)
     net = train.build_net(config, layout)
     o = len(layout.objects)
     abstract = jax.eval_shape(

@@ -1,11 +1,11 @@
 """Throughput and memory of a 20BN training configuration on real batches.
 
     python -m benchmarks.experiment_20bn --data-dir DATA [--steps 5] [--warmup 1] \\
-        [--loss wce] [--config.KEY=VALUE ...]
+        [--config=configs/20bn_ce.py] [--config.KEY=VALUE ...]
 
-Uses the config of ``python -m experiments.20bn_{loss}`` (the paper's: ResNet-50 stride-16
-frozen backbone, 2048-wide head, batch 32 WCE / 16 CE) with the same ``--config.*``
-overrides, e.g. ``--config.batch_size=2`` on a CPU. Prints examples/s overall and per device,
+Uses the config of ``python -m experiments.20bn_wce`` (``configs/20bn_wce.py``, or another
+with ``--config``; the paper's: ResNet-50 stride-16 frozen backbone, 2048-wide head, batch
+32 WCE / 16 CE) with the same ``--config.*`` overrides, e.g. ``--config.batch_size=2`` on a CPU. Prints examples/s overall and per device,
 seconds per step, the host pipeline's examples/s (one process), the time of the first
 (compiling) steps, peak host RSS and peak device memory where the backend reports it, and the
 hours one epoch of ``--epoch-examples`` training videos would take at that speed.
@@ -14,44 +14,141 @@ Timings on a shared machine are noisy: say so when quoting them.
 
 from __future__ import annotations
 
-import argparse
 import json
+import os
 import sys
+import time
+from pathlib import Path
+from typing import Any
 
-from experiments import twentybn
-from gp_jax import configs
+import jax
+import ml_collections
+from absl import app, flags
+
+from gp_jax import configs, train
+from gp_jax.envs.twentybn import experiment
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.experiment_20bn")
-    ap.add_argument("--data-dir", required=True, help="records of data_prep.build_shards")
-    ap.add_argument("--loss", choices=twentybn.LOSSES, default="wce")
-    ap.add_argument("--steps", type=int, default=5, help="timed steps")
-    ap.add_argument("--warmup", type=int, default=1, help="untimed first steps (compile)")
-    ap.add_argument("--epoch-examples", type=int, default=100_000,
-                    help="training videos per epoch for the projection")  # fmt: skip
-    ap.add_argument("--json", default=None, help="also write the figures to this file")
-    args, rest = ap.parse_known_args(argv)
-    config = twentybn.get_config(args.loss)
+def _peak_rss_bytes() -> int:
+    import resource
+
+    # ru_maxrss is in kilobytes on Linux
+    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
+
+
+def benchmark(
+    config: ml_collections.ConfigDict,
+    data_dir: str | os.PathLike,
+    steps: int = 5,
+    warmup: int = 1,
+) -> dict[str, Any]:
+    """Times the configured training on real batches of ``data_dir``'s train split.
+
+    Batches are prepared first (host pipeline time measured on its own), then ``warmup``
+    steps (compile) and ``steps`` timed steps of the jitted train step, split over all
+    devices when several are visible. Nothing is written to disk.
+
+    Returns:
+      examples/s overall and per device, seconds per step, host pipeline examples/s (one
+      process, ``data.num_workers`` = 0), compile seconds, peak host RSS and (where the
+      backend reports it) peak device memory.
+    """
+    exp = experiment.Experiment(config, data_dir, os.devnull)
+    experiment.check_weights(config)
+    mesh = experiment.make_mesh(config)
+    b = int(config.batch_size)
+    total = warmup + steps
+    t0 = time.perf_counter()
+    batches: list[dict] = []
+    epoch = 0
+    source = experiment.batch_source(config, exp.split("train"), b, True)
+    while len(batches) < total:
+        for batch in source(epoch):
+            batches.append(batch)
+            if len(batches) == total:
+                break
+        epoch += 1
+    host_seconds = time.perf_counter() - t0
+    counts = None
+    if config.loss_weighting == "class_balanced":
+        counts = experiment.train_label_counts(exp.split("train"), exp.layout, None, None)
+    weights = train.resolve_loss_weights(config, counts)
+    net = train.build_net(config, exp.layout)
+    state = train.create_train_state(
+        config, jax.random.PRNGKey(config.seed), exp.layout, batches[0], exp.steps_per_epoch,
+        net, pretrained=True,
+    )  # fmt: skip
+    devices = jax.local_devices() if mesh is None else list(mesh.devices.flat)
+    if mesh is None:
+        state = jax.device_put(state, devices[0])
+        placed = [jax.device_put(x, devices[0]) for x in batches]
+    else:
+        state = jax.device_put(
+            state, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+        )
+        placed = list(train.shard_batches(mesh, batches))
+    step_fns = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights, net)
+    t0 = time.perf_counter()
+    for batch in placed[:warmup]:
+        state, m = step_fns.train_step(state, batch)
+    jax.block_until_ready(m["loss"])
+    compile_seconds = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for batch in placed[warmup:]:
+        state, m = step_fns.train_step(state, batch)
+    jax.block_until_ready(m["loss"])
+    seconds = time.perf_counter() - t0
+    device_peak = None
+    stats = devices[0].memory_stats() if hasattr(devices[0], "memory_stats") else None
+    if stats:
+        device_peak = int(stats.get("peak_bytes_in_use", 0)) or None
+    n = len(devices)
+    return {
+        "model": str(config.model_name),
+        "batch_size": b,
+        "image": [int(config.input.height), int(config.input.width)],
+        "devices": n,
+        "device_kind": devices[0].device_kind,
+        "timed_steps": steps,
+        "seconds_per_step": seconds / steps,
+        "examples_per_second": steps * b / seconds,
+        "examples_per_second_per_device": steps * b / seconds / n,
+        "host_pipeline_examples_per_second": total * b / host_seconds,
+        "first_steps_seconds": compile_seconds,
+        "peak_host_rss_bytes": _peak_rss_bytes(),
+        "peak_device_bytes": device_peak,
+        "final_loss": float(m["loss"]),
+    }
+
+
+_CONFIG = configs.define_config_flag(Path(__file__).parents[1] / "configs" / "20bn_wce.py")
+_DATA_DIR = flags.DEFINE_string("data-dir", None, "records of data_prep.build_shards")
+_STEPS = flags.DEFINE_integer("steps", 5, "timed steps")
+_WARMUP = flags.DEFINE_integer("warmup", 1, "untimed first steps (compile)")
+_EPOCH = flags.DEFINE_integer("epoch-examples", 100_000, "training videos per epoch (projection)")
+_JSON = flags.DEFINE_string("json", None, "also write the figures to this file")
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) > 1:
+        raise app.UsageError(f"unexpected arguments {argv[1:]}")
+    config = configs.check(_CONFIG.value)
     config.progress = False
-    bad = [r for r in rest if not r.startswith("--config.")]
-    if bad:
-        ap.error(f"unrecognized arguments {bad}")
     try:
-        configs.apply_overrides(config, configs.split_overrides(rest))
-        out = twentybn.benchmark(config, args.data_dir, args.steps, args.warmup)
+        out = benchmark(config, _DATA_DIR.value, _STEPS.value, _WARMUP.value)
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    out["epoch_hours_projected"] = args.epoch_examples / out["examples_per_second"] / 3600
-    out["epoch_examples"] = args.epoch_examples
+    out["epoch_hours_projected"] = _EPOCH.value / out["examples_per_second"] / 3600
+    out["epoch_examples"] = _EPOCH.value
     for k, v in out.items():
         print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
+    if _JSON.value:
+        with open(_JSON.value, "w", encoding="utf-8") as f:
             json.dump(out, f, indent=1)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    flags.mark_flag_as_required("data-dir")
+    app.run(lambda argv: sys.exit(main(argv)))

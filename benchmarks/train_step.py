@@ -39,15 +39,10 @@ from gp_jax import model
 def twentybn_combinations() -> tuple[np.ndarray, int, int]:
     """(combos [C, M] int32, P, O) of the 20BN domain, computed from its PDDL."""
     from gp_jax.envs import twentybn
-    from gp_jax.pddl import Pddl
-    from gp_jax.pddl.combos import Combinations
+    from gp_jax.pddl.combos import Layout
 
-    root = os.path.dirname(twentybn.__file__)
-    pddl = Pddl.load(
-        os.path.join(root, "domain.pddl"), os.path.join(root, "problem.pddl"), volatile=("visible",)
-    )
-    cb = Combinations.from_pddl(pddl)
-    return np.asarray(cb.table, np.int32), int(cb.num_predicates), len(pddl.objects)
+    layout = Layout.from_pddl(twentybn.load_pddl())
+    return np.asarray(layout.table, np.int32), layout.num_predicates, len(layout.objects)
 
 
 def make_inputs(batch: int, height: int, width: int, num_objects: int, seed: int = 0):

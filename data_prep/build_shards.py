@@ -7,7 +7,7 @@
 `--ssv2` holds the label files (directly or under labels/) and the videos (directly, or
 under videos/ or 20bn-something-something-v2/); `--labels` and `--videos` override.
 `--boxes` takes bounding_box_smthsmth_part*.json files or folders holding them.
-The domain is gp_jax.envs.twentybn. See gp_jax/data/build.py for the steps and the report.
+The domain (gp_jax.envs.twentybn.build_domain) is handed to the build. See gp_jax/data/build.py for the steps and the report.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import sys
 
 from gp_jax.data import build as bd
 from gp_jax.data import ssv2
+from gp_jax.envs import twentybn
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
         videos_dir = args.videos or ssv2.resolve_videos_dir(args.ssv2)
         report = bd.build(
             labels_dir, videos_dir, args.boxes, args.out,
-            domain=domain or bd.twentybn_domain(), config=config,
+            domain=domain or twentybn.build_domain(), config=config,
             resume=args.resume, progress=not args.no_progress,
         )  # fmt: skip
     except (ssv2.Ssv2FormatError, bd.BuildError) as e:

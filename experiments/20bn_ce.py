@@ -1,4 +1,4 @@
-"""20BN DNF CE (plain DNF cross entropy), the paper's Table I.
+"""20BN DNF CE (DNF cross entropy), the paper's Table I.
 
 ```
 python -m experiments.20bn_ce --data-dir DATA --workdir runs/20bn_ce \
@@ -7,14 +7,10 @@ python -m experiments.20bn_ce --data-dir DATA --workdir runs/20bn_ce --mode=pred
 python -m experiments.20bn_ce --data-dir DATA --quick      # tiny smoke run, 2 epochs
 ```
 
-Every config value can be overridden with ``--config.KEY=VALUE``; see ``experiments/twentybn.py``.
+Config: ``configs/20bn_ce.py``; every value can be overridden with ``--config.KEY=VALUE``.
 """
-
-from __future__ import annotations
-
-import sys
 
 from experiments.twentybn import main
 
 if __name__ == "__main__":
-    sys.exit(main("ce", sys.argv[1:]))
+    main("ce")

@@ -7,14 +7,10 @@ python -m experiments.20bn_wce --data-dir DATA --workdir runs/20bn_wce --mode=pr
 python -m experiments.20bn_wce --data-dir DATA --quick      # tiny smoke run, 2 epochs
 ```
 
-Every config value can be overridden with ``--config.KEY=VALUE``; see ``experiments/twentybn.py``.
+Config: ``configs/20bn_wce.py``; every value can be overridden with ``--config.KEY=VALUE``.
 """
-
-from __future__ import annotations
-
-import sys
 
 from experiments.twentybn import main
 
 if __name__ == "__main__":
-    sys.exit(main("wce", sys.argv[1:]))
+    main("wce")

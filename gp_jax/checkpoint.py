@@ -9,13 +9,14 @@ the dataset or the PDDL files:
 
 * ``config``: the training config as a dict (``config.model`` rebuilds the network);
 * ``propositions``, ``predicates``, ``objects``, ``table`` ``[C, M]``,
-  ``prop_predicate`` ``[N]``, ``prop_combination`` ``[N]`` (a ``train.Layout``);
+  ``prop_predicate`` ``[N]``, ``prop_combination`` ``[N]`` (a ``gp_jax.pddl.combos.Layout``);
 * ``domain_hash`` (given by the caller), ``backbone_weights`` (path or null) and
   ``backbone_weights_loaded`` (false = the backbone was random, a warned-about run),
   ``loss_weights``, ``steps_per_epoch``, ``epoch``, ``format``;
-* whatever the caller adds through ``fit(metadata=...)``; :class:`gp_jax.infer.Predictor`
-  reads ``input`` = ``{"height", "width", "target_height"}`` (the pipeline's frame size)
-  to resize and pad images as in training.
+* ``input`` = ``{"height", "width", "target_height"}``, the frame size of the training
+  pipeline (``config.input``), which :class:`gp_jax.infer.Predictor` resizes and pads
+  images to, as in training;
+* whatever the caller adds through ``fit(metadata=...)`` (``env``, ``domain_hash``, ...).
 
 Restoring a TrainState needs an abstract target (``jax.ShapeDtypeStruct`` leaves of the
 same pytree): without one, orbax returns optax's NamedTuple states as plain lists.
@@ -158,3 +159,18 @@ def read_metadata(directory: str | os.PathLike[str], step: int | None = None) ->
     """The metadata of the checkpoint at ``step`` (default: latest) in ``directory``."""
     with Checkpointer(directory, max_to_keep=None, create=False) as ckpt:
         return ckpt.restore_metadata(step)
+
+
+def checkpoint_dir(path: str | os.PathLike[str]) -> str:
+    """The checkpoint folder of ``path``: ``path/checkpoints`` for a fit workdir, else ``path``."""
+    path = os.fspath(path)
+    nested = os.path.join(path, "checkpoints")
+    return nested if os.path.isdir(nested) else path
+
+
+def latest_step(directory: str | os.PathLike[str]) -> int:
+    """The newest checkpoint's step (epochs completed by ``fit``) in ``directory``, 0 if none."""
+    if not os.path.isdir(directory):
+        return 0
+    with Checkpointer(directory, max_to_keep=None, create=False) as ckpt:
+        return int(ckpt.latest_step() or 0)

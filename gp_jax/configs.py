@@ -1,7 +1,9 @@
 """Base training configuration (``ml_collections.ConfigDict``), paper defaults.
 
 Experiments start from :func:`get_config` and override single values, e.g.
-``config.batch_size = 8`` or ``--config.num_epochs=2`` on their command line.
+``config.batch_size = 8``; each run has its config file under ``configs/`` (loaded with
+``ml_collections.config_flags``, :func:`define_config_flag`), whose values the command line
+overrides one by one (``--config.num_epochs=2``).
 The model sub-config comes from :func:`gp_jax.model.model_config`.
 
 Fields:
@@ -24,12 +26,14 @@ Fields:
   log_every_steps: train metrics + NaN check cadence (steps).
   checkpoint_max_to_keep: checkpoints kept (one per epoch).
   progress: show tqdm bars.
+  input: the frame size the network sees (:func:`input_config`), which every experiment
+    sets and the checkpoint metadata keeps as ``input`` for inference.
 """
 
 from __future__ import annotations
 
-import ast
-from collections.abc import Sequence
+import os
+import sys
 from typing import Any
 
 import ml_collections
@@ -62,71 +66,55 @@ def get_config(model_name: str = "tiny") -> ml_collections.ConfigDict:
     return config
 
 
-def _parse_value(item: str, old: Any, text: str) -> Any:
-    if isinstance(old, bool):
-        if text.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"--config.{item}: expected true or false, got {text!r}")
-        return text.lower() in ("true", "1")
-    try:
-        if isinstance(old, int):
-            return int(text)
-        if isinstance(old, float):
-            return float(text)
-    except ValueError:
-        raise ValueError(f"--config.{item}: expected {type(old).__name__}, got {text!r}") from None
-    if isinstance(old, str):
-        return text
-    try:
-        return ast.literal_eval(text)
-    except (ValueError, SyntaxError):
-        raise ValueError(
-            f"--config.{item}: expected a Python literal (e.g. (1, 1, 1)), got {text!r}"
-        ) from None
+def input_config(height: int, width: int, target_height: int = 0) -> ml_collections.ConfigDict:
+    """``config.input``: frames are resized to ``target_height`` (0: kept) and zero-padded
+    to ``[height, width]`` (shrunk further if still larger), boxes scaled alike."""
+    return ml_collections.ConfigDict(
+        {"height": int(height), "width": int(width), "target_height": int(target_height)}
+    )
 
 
-def apply_overrides(config: ml_collections.ConfigDict, items: Sequence[str]) -> None:
-    """Applies ``KEY=VALUE`` overrides (``KEY`` dotted, e.g. ``model.head_width``) in place.
+def variant(
+    config: ml_collections.ConfigDict,
+    arg: str,
+    quick: Any,
+) -> ml_collections.ConfigDict:
+    """A config file's ``get_config(arg)``: ``config`` for "", ``quick(config)`` for "quick"."""
+    if arg == "quick":
+        return quick(config)
+    if arg:
+        raise ValueError(f"config argument {arg!r}: expected none or 'quick' (FILE:quick)")
+    return config
 
-    Values are typed like the field they replace; ``model_name=PRESET`` first replaces
-    ``config.model`` by that preset, so later ``model.*`` overrides apply to it.
+
+def define_config_flag(path: str | os.PathLike[str]) -> Any:
+    """``--config=FILE[:ARG]`` (``ml_collections.config_flags``) with default ``path`` (a
+    ``configs/*.py`` file), every value overridable as ``--config.KEY=VALUE``; and
+    ``--quick``, shorthand for ``--config=path:quick``. Returns the flag holder (``.value``).
+
+    Call it at import time of a ``__main__`` module, before absl parses the command line.
     """
-    from gp_jax import model as model_lib
+    from absl import flags
+    from ml_collections import config_flags
 
-    pairs: list[tuple[str, str]] = []
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"--config.{item}: expected --config.KEY=VALUE")
-        pairs.append(tuple(item.split("=", 1)))
-    # the preset first: it replaces the whole model sub-config
-    pairs.sort(key=lambda kv: kv[0] != "model_name")
-    for key, text in pairs:
-        node = config
-        parts = key.split(".")
-        for i, p in enumerate(parts[:-1]):
-            if p not in node or not isinstance(node[p], ml_collections.ConfigDict):
-                where = ".".join(parts[: i + 1])
-                raise ValueError(f"--config.{key}: no config group {where!r}")
-            node = node[p]
-        name = parts[-1]
-        if name not in node:
-            raise ValueError(
-                f"--config.{key}: no field {name!r}; fields here: {', '.join(sorted(node))}"
-            )
-        if key == "model_name":
-            config.model = model_lib.model_config(text)  # ValueError names the presets
-            config.model_name = text
-            continue
-        old = node[name]
-        if isinstance(old, ml_collections.ConfigDict):
-            raise ValueError(f"--config.{key}: is a group; set one of its fields")
-        node[name] = _parse_value(key, old, text)
+    # --quick picks the config file's argument, which absl parses before any flag's value is
+    # known: read it from the command line itself.
+    quick = "--quick" in sys.argv[1:]
+    flags.DEFINE_bool("quick", False, f"shorthand for --config={os.fspath(path)}:quick")
+    return config_flags.DEFINE_config_file(
+        "config",
+        os.fspath(path) + (":quick" if quick else ""),
+        "a configs/*.py file, FILE:ARG passes ARG to its get_config; --config.KEY=VALUE "
+        "overrides one value",
+    )
 
 
-def split_overrides(args: Sequence[str]) -> list[str]:
-    """``["--config.a.b=1", ...]`` -> ``["a.b=1", ...]``; anything else is a ValueError."""
-    out = []
-    for item in args:
-        if not item.startswith("--config."):
-            raise ValueError(f"unrecognized argument {item!r} (config values: --config.KEY=VALUE)")
-        out.append(item[len("--config.") :])
-    return out
+def check(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+    """``config`` after checking what ``--config.KEY=VALUE`` cannot fix on its own."""
+    preset = config.get("model", {}).get("preset", config.get("model_name"))
+    if config.get("model_name") != preset:
+        raise ValueError(
+            f"config.model_name={config.model_name!r} but config.model is the {preset!r} "
+            "preset: a preset is chosen in the config file, not by --config.model_name"
+        )
+    return config

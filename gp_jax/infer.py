@@ -10,9 +10,10 @@ probs = pred.predict(image, {"hand": [10, 20, 80, 120], "a": [50, 40, 200, 180]}
 # {"in(a, hand)": 0.93, "visible(a)": 0.99, ...}
 ```
 
-If the checkpoint metadata holds ``"input": {"height", "width", "target_height"}`` (the
-training pipeline's ``PipelineConfig`` sizes, passed to ``fit(metadata=...)``), images are
-resized and padded like the training frames before the network sees them.
+Images of any size are resized and padded exactly as the training pipeline did
+(`gp_jax.data.images.prepare_frame`), boxes included, to the frame size the checkpoint's
+metadata holds (``"input": {"height", "width", "target_height"}``, from ``config.input``;
+checkpoints written before that hold 20BN's ``"data"`` or Gridworld's ``"image_size"``).
 
 Propositions about an object that has no box (left out of ``boxes``) are **left out** of
 ``predict``'s dict; :meth:`Predictor.predict_batch` returns ``NaN`` for them. Images of
@@ -39,61 +40,73 @@ import ml_collections
 import numpy as np
 
 from gp_jax import checkpoint as ckpt_lib
+from gp_jax import model as model_lib
 from gp_jax import train
+from gp_jax.data.images import prepare_frame
+from gp_jax.pddl.combos import Layout
 
-__all__ = ["Predictor", "load_boxes", "load_image", "main"]
+__all__ = ["Predictor", "input_size", "load_boxes", "load_image", "main"]
 
 
-@functools.partial(jax.jit, static_argnames="static")
-def _forward(variables, images, boxes, present, *, static):
+@functools.partial(jax.jit, static_argnames=("net", "layout"))
+def _forward(variables, images, boxes, present, *, net, layout):
     """uint8 [B, H, W, 3], [B, O, 4], [B, O] -> probabilities [B, N], NaN where invalid.
 
     Module-level with hashable static parts, so predictors of equal models share the code.
     """
-    from gp_jax import model as model_lib
+    logits, valid, _ = model_lib.proposition_logits(net, variables, images, boxes, present, layout)
+    return jnp.where(valid, jax.nn.sigmoid(logits), jnp.nan)
 
-    net, table, pc, pp = static
-    pc, pp = np.asarray(pc, np.int32), np.asarray(pp, np.int32)
-    x = model_lib.normalize_images(images)
-    logits, valid = net.apply(variables, x, boxes, present, jnp.asarray(table), train=False)
-    probs = jax.nn.sigmoid(logits[:, pc, pp].astype(jnp.float32))
-    return jnp.where(valid[:, pc], probs, jnp.nan)
+
+def input_size(metadata: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The training frames' size ``{"height", "width", "target_height"}`` of a checkpoint's
+    metadata, None when it names none (images are then used as they come).
+
+    Reads ``input`` (written by :func:`gp_jax.train.checkpoint_metadata` from
+    ``config.input``) and, for checkpoints written before it, 20BN's ``data`` and
+    Gridworld's ``image_size`` (square frames, no target height).
+    """
+    size = metadata.get("input")
+    if size is None and isinstance(metadata.get("data"), Mapping):
+        size = metadata["data"]
+    if size is None and metadata.get("image_size") is not None:
+        side = int(metadata["image_size"])
+        size = {"height": side, "width": side, "target_height": None}
+    if size is None:
+        return None
+    if not (isinstance(size, Mapping) and {"height", "width"} <= set(size)):
+        raise ValueError(
+            f"metadata 'input': expected {{'height', 'width', 'target_height'?}}, got {size}"
+        )
+    return {
+        "height": int(size["height"]),
+        "width": int(size["width"]),
+        "target_height": int(size.get("target_height") or 0) or None,
+    }
 
 
 class Predictor:
     """A restored predicate classifier.
 
     Attributes:
-      layout: the domain's :class:`gp_jax.train.Layout` (propositions, objects, ...).
+      layout: the domain's :class:`gp_jax.pddl.combos.Layout` (propositions, objects, ...).
       metadata: the checkpoint's metadata dict.
       variables: the model variables (params, batch_stats).
+      input_size: the training frames' size (:func:`input_size`), None = images as given.
     """
 
     def __init__(
         self,
         net: Any,
         variables: Mapping[str, Any],
-        layout: train.Layout,
+        layout: Layout,
         metadata: Mapping[str, Any] | None = None,
     ) -> None:
         self.net = net
         self.variables = dict(variables)
         self.layout = layout
         self.metadata = dict(metadata or {})
-        size = self.metadata.get("input")
-        if size is not None and not (
-            isinstance(size, Mapping) and {"height", "width"} <= set(size)
-        ):
-            raise ValueError(
-                f"metadata 'input': expected {{'height', 'width', 'target_height'?}}, got {size}"
-            )
-        self.input_size: Mapping[str, Any] | None = size
-        self._static = (
-            net,
-            tuple(tuple(int(v) for v in row) for row in layout.table),
-            tuple(int(v) for v in layout.prop_combination),
-            tuple(int(v) for v in layout.prop_predicate),
-        )
+        self.input_size = input_size(self.metadata)
         self._object_index = {o: i for i, o in enumerate(layout.objects)}
 
     @classmethod
@@ -110,10 +123,9 @@ class Predictor:
         ckpt_dir = os.fspath(ckpt_dir)
         if not os.path.isdir(ckpt_dir):
             raise ckpt_lib.CheckpointError(f"checkpoint folder {ckpt_dir} does not exist")
-        nested = os.path.join(ckpt_dir, "checkpoints")
-        if os.path.isdir(nested):
-            ckpt_dir = nested
-        with ckpt_lib.Checkpointer(ckpt_dir, max_to_keep=None, create=False) as ckpt:
+        with ckpt_lib.Checkpointer(
+            ckpt_lib.checkpoint_dir(ckpt_dir), max_to_keep=None, create=False
+        ) as ckpt:
             step = step if step is not None else ckpt.latest_step()
             if step is None:
                 raise ckpt_lib.CheckpointError(f"no checkpoint in {ckpt.directory}")
@@ -122,16 +134,10 @@ class Predictor:
             if "config" not in meta:
                 raise ValueError(f"{where}: no 'config' entry (not written by gp_jax.train.fit?)")
             config = ml_collections.ConfigDict(meta["config"])
-            layout = train.Layout.from_json(meta, where=where)
+            layout = Layout.from_json(meta, where=where)
             net = train.build_net(config, layout)
-            o = len(layout.objects)
-            shapes = {  # any image size: parameter shapes do not depend on it
-                "images": np.zeros((1, 2, 32, 32, 3), np.uint8),
-                "boxes": np.zeros((1, 2, o, 4), np.float32),
-                "present": np.ones((1, 2, o), bool),
-            }
-            template = train.abstract_train_state(
-                config, layout, shapes, int(meta.get("steps_per_epoch", 1)), net
+            template = train.restore_template(
+                config, layout, int(meta.get("steps_per_epoch", 1)), net
             )
             state, _ = ckpt.restore(template, step)
         return cls(net, state.variables, layout, meta)
@@ -159,20 +165,23 @@ class Predictor:
         images: np.ndarray,
         boxes: Sequence[Mapping[str, Sequence[float]]] | np.ndarray,
         present: np.ndarray | None = None,
+        layout: Layout | None = None,
     ) -> np.ndarray:
         """Probabilities of every proposition for many images at once.
 
-        With ``metadata["input"]`` (``{"height", "width", "target_height"}`` of the training
-        pipeline), images are first resized and padded as in training (boxes scaled alike),
-        so any camera size works and compiles once.
+        Images are first resized and padded as in training (boxes scaled alike, zero where
+        absent; :attr:`input_size`), so any camera size works and compiles once.
 
         Args:
           images: ``[B, H, W, 3]`` uint8 RGB.
           boxes: B dicts ``{object: [x1, y1, x2, y2]}``, or ``[B, O, 4]`` float pixels in
             ``layout.objects`` order (then ``present [B, O]`` bool, default all present).
+          layout: only these propositions, over only their combinations (a
+            ``self.layout.select(...)``: less work, the same probabilities); default all.
 
         Returns:
-          ``[B, N]`` float32 probabilities; NaN for propositions naming an absent object.
+          ``[B, N]`` float32 probabilities (N of ``layout``); NaN for propositions naming an
+          absent object.
         """
         images = np.asarray(images)
         if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
@@ -195,18 +204,24 @@ class Predictor:
             pairs = [self._boxes_array(b) for b in boxes]
             box_arr = np.stack([p[0] for p in pairs])
             pres = np.stack([p[1] for p in pairs])
-        if self.input_size is not None:
-            images, box_arr = self._resize_and_pad(images, box_arr)
-        return np.asarray(_forward(self.variables, images, box_arr, pres, static=self._static))
+        images, box_arr = self.prepare(images, box_arr, pres)
+        layout = self.layout if layout is None else layout
+        return np.asarray(
+            _forward(self.variables, images, box_arr, pres, net=self.net, layout=layout)
+        )
 
-    def _resize_and_pad(self, images: np.ndarray, boxes: np.ndarray):
-        """The training pipeline's resize + pad of every image (``metadata["input"]``)."""
-        from gp_jax.data.images import resize_and_pad
-
+    def prepare(
+        self, images: np.ndarray, boxes: np.ndarray, present: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The training pipeline's view of raw frames: uint8 [B, H, W, 3], boxes [B, O, 4]
+        in pixels of ``images``, present [B, O] -> the frames and boxes resized and padded
+        to :attr:`input_size` (unchanged without one)."""
+        if self.input_size is None:
+            return images, boxes
         size = self.input_size
         out = [
-            resize_and_pad(im, bx, size["height"], size["width"], size.get("target_height"))
-            for im, bx in zip(images, boxes, strict=True)
+            prepare_frame(im, bx, pr, size["height"], size["width"], size["target_height"])
+            for im, bx, pr in zip(images, boxes, present, strict=True)
         ]
         return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
 

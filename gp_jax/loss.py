@@ -5,7 +5,7 @@ Axis names: B batch, N propositions, P predicates. Label matrices are
 in neither the pos nor the neg row of an image is unknown and contributes nothing.
 
 Weights are ``[2, P]``: row 0 weighs positive labels, row 1 negative labels, per
-predicate; ``prop_predicate [N]`` (``Combinations.prop_predicate``) maps each
+predicate; ``prop_predicate [N]`` (``Layout.prop_predicate``) maps each
 proposition to its predicate.
 
 The loss functions are pure JAX and jit-friendly; the weight helpers run on the host

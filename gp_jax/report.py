@@ -38,7 +38,6 @@ __all__ = [
     "plot_per_predicate_f1",
     "predicate_names",
     "random_baseline",
-    "read_metrics_log",
     "summary_from_predictions",
 ]
 
@@ -333,23 +332,6 @@ def plot_per_predicate_f1(
     fig.tight_layout()
     fig.savefig(os.fspath(path))
     plt.close(fig)
-
-
-def read_metrics_log(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """The JSON-lines records of ``metrics.jsonl`` (:func:`gp_jax.train.fit`); bad lines skipped."""
-    rows = []
-    if not os.path.isfile(path):
-        return rows
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                continue  # a line cut short by an interruption
-    return rows
 
 
 def plot_curves(

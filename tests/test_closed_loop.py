@@ -267,11 +267,18 @@ def test_bad_loop_settings_are_rejected(planner):
         Executor(planner, LoopConfig()).run(None, None, "sideways", 0)  # type: ignore[arg-type]
 
 
-def test_a_bad_goal_gives_a_clear_error(tmp_path, capsys):
-    from experiments.closed_loop import main
+def test_a_bad_goal_gives_a_clear_error(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
 
-    assert main(["--goal", "(in trophy nowhere)", "--workdir", str(tmp_path)]) == 2
-    err = capsys.readouterr().err
+    out = subprocess.run(
+        [sys.executable, "-m", "experiments.closed_loop", "--goal", "(in trophy nowhere)",
+         "--workdir", str(tmp_path)],
+        cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 2
+    err = out.stderr
     assert "--goal '(in trophy nowhere)'" in err and "undeclared object 'nowhere'" in err
 
 

@@ -18,7 +18,7 @@ from gp_jax.closed_loop.experiment import (
 from gp_jax.closed_loop.perceive import true_propositions
 from gp_jax.envs.gridworld import load_pddl
 from gp_jax.infer import Predictor
-from gp_jax.pddl.combos import Combinations
+from gp_jax.pddl.combos import Layout
 
 IMAGE_SIZE = 64
 
@@ -30,15 +30,9 @@ def pddl():
 
 def make_checkpoint(folder, pddl, extra):
     """A tiny checkpoint of pddl with random weights (shapes from eval_shape, no compile)."""
-    layout = train.Layout.from_combinations(Combinations.from_pddl(pddl), pddl)
+    layout = Layout.from_pddl(pddl)
     config = configs.get_config("tiny")
-    o = len(layout.objects)
-    shapes = {
-        "images": np.zeros((1, 2, 32, 32, 3), np.uint8),
-        "boxes": np.zeros((1, 2, o, 4), np.float32),
-        "present": np.ones((1, 2, o), bool),
-    }
-    abstract = train.abstract_train_state(config, layout, shapes, 1)
+    abstract = train.restore_template(config, layout, 1)
     rng = np.random.default_rng(0)
 
     def fill(path, leaf):
@@ -82,7 +76,7 @@ def test_perceived_probabilities_follow_the_domain_order_and_fill_statics(pddl, 
     # The reduced network (only the 19 combinations of the propositions read) is exact.
     filled_perceiver = PredictorPerceiver(predictor, pddl, world.render, static=world.fixed)
     filled = filled_perceiver.perceive(state)
-    assert filled_perceiver._forward is not None  # the reduced path ran
+    assert filled_perceiver._layout.num_combinations < predictor.layout.num_combinations  # reduced
     static = world.fixed
     np.testing.assert_array_equal(filled[static], pddl.initial_state[static].astype(float))
     np.testing.assert_allclose(filled[~static], probs[~static])
@@ -111,15 +105,21 @@ def test_experiment_with_a_checkpoint_reports_both_perceivers(tmp_path, checkpoi
     assert out["summaries"]["closed/perfect"]["perception_errors_per_step"] == 0.0
 
 
-def test_a_missing_or_invalid_checkpoint_gives_a_clear_error(tmp_path, capsys, pddl):
-    from experiments.closed_loop import main
+def test_a_missing_or_invalid_checkpoint_gives_a_clear_error(tmp_path, pddl):
+    import subprocess
+    import sys
+    from pathlib import Path
 
     with pytest.raises(ExperimentError, match="no such folder"):
         run_experiment(ExperimentConfig(episodes=1, checkpoint=str(tmp_path / "nope")), tmp_path)
     (tmp_path / "empty").mkdir()
-    assert main(["--checkpoint", str(tmp_path / "empty"), "--workdir", str(tmp_path)]) == 2
-    err = capsys.readouterr().err
-    assert "error: --checkpoint" in err and "empty" in err
+    out = subprocess.run(
+        [sys.executable, "-m", "experiments.closed_loop", "--checkpoint", str(tmp_path / "empty"),
+         "--workdir", str(tmp_path)],
+        cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 2
+    assert "error: --checkpoint" in out.stderr and "empty" in out.stderr
     other = make_checkpoint(tmp_path / "other", pddl, {"env": "twentybn"})
     with pytest.raises(ExperimentError, match="'twentybn' environment, not Gridworld"):
         run_experiment(ExperimentConfig(episodes=1, checkpoint=str(other)), tmp_path)

@@ -1,9 +1,9 @@
-"""The 20BN experiment commands: missing data, config overrides, the smoke run (train ->
-report -> predict figures), resume after an interruption, and sharded == unsharded."""
+"""The 20BN experiments: missing data, the config files and their overrides, the smoke run
+(train -> report -> predict figures), resume after an interruption, sharded == unsharded
+(through the command line), and the comparison of runs."""
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import subprocess
@@ -12,13 +12,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from absl import flags
+from ml_collections import config_flags
 
-from experiments import compare_20bn
-from experiments import twentybn as tb
 from gp_jax import configs
 from gp_jax.data import build as bd
 from gp_jax.data import ssv2
 from gp_jax.data import ssv2_sample as smp
+from gp_jax.envs import twentybn
+from gp_jax.envs.twentybn import experiment as tb
+from gp_jax.envs.twentybn import report as tb_report
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -27,11 +30,31 @@ SMALL = [
     "--quick",
     "--no-progress",
     "--config.batch_size=4",
-    "--config.data.height=48",
-    "--config.data.width=48",
-    "--config.data.target_height=48",
+    "--config.input.height=48",
+    "--config.input.width=48",
+    "--config.input.target_height=48",
     "--config.log_every_steps=1",
 ]
+
+
+def parse_config(loss: str, *args: str):
+    """The config of ``python -m experiments.20bn_{loss} ARGS`` (config flags only)."""
+    values = flags.FlagValues()
+    argv = ["prog", *args]
+    path = str(REPO / "configs" / f"20bn_{loss}.py")
+    config_flags.DEFINE_config_file("config", path, flag_values=values, sys_argv=argv)
+    values(argv)
+    return configs.check(values.config)
+
+
+def small_config(loss: str, *overrides: str):
+    """SMALL's config, plus ``--config.KEY=VALUE`` overrides."""
+    config = parse_config(
+        loss, f"--config={REPO / 'configs' / f'20bn_{loss}.py'}:quick",
+        *(a for a in SMALL if a.startswith("--config.")), *overrides,
+    )  # fmt: skip
+    config.progress = False
+    return config
 
 
 def _assert_png(path: Path) -> None:
@@ -56,20 +79,11 @@ def data_dir(tmp_path_factory) -> Path:
         ssv2.resolve_videos_dir(sample),
         [sample / "boxes"],
         out,
-        domain=bd.twentybn_domain(),
+        domain=twentybn.build_domain(),
         config=bd.BuildConfig(frames_per_phase=2),
         progress=False,
     )
     return out
-
-
-_SHARDED = """
-import sys
-import jax
-assert jax.device_count() == 2, jax.devices()
-from experiments import twentybn
-sys.exit(twentybn.main("wce", sys.argv[1:]))
-"""
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -82,7 +96,7 @@ def sharded_run(data_dir, tmp_path_factory):
     env["JAX_PLATFORMS"] = "cpu"
     args = ["--data-dir", str(data_dir), "--workdir", str(work), *SMALL, "--config.num_epochs=1"]
     proc = subprocess.Popen(
-        [sys.executable, "-c", _SHARDED, *args],
+        [sys.executable, "-m", "experiments.20bn_wce", *args],
         cwd=REPO,
         env=env,
         stdout=subprocess.PIPE,
@@ -95,8 +109,8 @@ def sharded_run(data_dir, tmp_path_factory):
     proc.communicate()
 
 
-def _run(loss: str, data_dir: Path, workdir: Path, *extra: str) -> int:
-    return tb.main(loss, ["--data-dir", str(data_dir), "--workdir", str(workdir), *SMALL, *extra])
+def _run(loss: str, data_dir: Path, workdir: Path, *overrides: str, mode: str = "train") -> int:
+    return tb.run(small_config(loss, *overrides), data_dir, workdir, mode)
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +118,7 @@ def smoke(data_dir, tmp_path_factory) -> Path:
     """Two epochs in one go, then --mode=predict: the reference run."""
     work = tmp_path_factory.mktemp("wce")
     assert _run("wce", data_dir, work, "--config.num_epochs=2") == 0
-    assert _run("wce", data_dir, work, "--mode=predict", "--config.predict.count=2") == 0
+    assert _run("wce", data_dir, work, "--config.predict.count=2", mode="predict") == 0
     return work
 
 
@@ -136,7 +150,7 @@ def test_missing_records_stop_with_build_instructions(tmp_path, capsys, missing)
     if missing == "empty":
         data.mkdir()
     work = tmp_path / "work"
-    rc = tb.main("wce", ["--data-dir", str(data), "--workdir", str(work), "--quick"])
+    rc = tb.run(tb.quick(tb.get_config("wce")), data, work)
     err = capsys.readouterr().err
     assert rc == 2
     assert f"no 20BN records at {data}" in err
@@ -153,14 +167,12 @@ def test_records_of_another_domain_are_refused(data_dir, tmp_path):
     meta = json.loads((other / "metadata.json").read_text())
     meta["propositions"] = meta["propositions"][:-1]
     (other / "metadata.json").write_text(json.dumps(meta))
-    from gp_jax.envs import twentybn
-
     with pytest.raises(ValueError, match="another 20BN domain"):
         tb.check_records(other, twentybn.load_pddl())
 
 
 def test_paper_defaults():
-    wce, ce = tb.get_config("wce"), tb.get_config("ce")
+    wce, ce = parse_config("wce"), parse_config("ce")
     assert (wce.batch_size, ce.batch_size) == (32, 16)
     assert (wce.loss_weighting, ce.loss_weighting) == ("class_balanced", "none")
     for c in (wce, ce):
@@ -172,44 +184,38 @@ def test_paper_defaults():
 
 
 def test_config_overrides_are_typed_and_checked():
-    c = tb.get_config("wce")
-    configs.apply_overrides(
-        c,
-        [
-            "model.head_width=64",  # applied after the preset below, whatever the order
-            "model_name=tiny",
-            "num_epochs=3",
-            "learning_rate=3e-4",
-            "progress=false",
-            "backbone_weights=/w/resnet50.safetensors",
-            "model.backbone.blocks=(1, 1, 1)",
-            "data.target_height=120",
-        ],
+    c = parse_config(
+        "wce",
+        "--config.model.head_width=64",
+        "--config.num_epochs=3",
+        "--config.learning_rate=3e-4",
+        "--config.progress=false",
+        "--config.backbone_weights=/w/resnet50.safetensors",
+        "--config.model.backbone.blocks=(1, 1, 1)",
+        "--config.input.target_height=120",
     )
-    assert c.model.preset == "tiny" and c.model.backbone.arch == "resnet18"
     assert c.model.head_width == 64 and c.model.backbone.blocks == (1, 1, 1)
     assert c.num_epochs == 3 and isinstance(c.num_epochs, int)
     assert c.learning_rate == 3e-4 and c.progress is False
-    assert c.backbone_weights == "/w/resnet50.safetensors" and c.data.target_height == 120
-    for bad, why in [
-        ("num_epoch=3", "no field 'num_epoch'"),
-        ("num_epochs=three", "expected int"),
-        ("progress=maybe", "expected true or false"),
-        ("nodata.height=1", "no config group 'nodata'"),
-        ("model_name=huge", "unknown model preset"),
-        ("data=3", "is a group"),
-        ("num_epochs", "expected --config.KEY=VALUE"),
-    ]:
-        with pytest.raises(ValueError, match=why):
-            configs.apply_overrides(tb.get_config("ce"), [bad])
+    assert c.backbone_weights == "/w/resnet50.safetensors" and c.input.target_height == 120
+    quick = parse_config("ce", f"--config={REPO / 'configs' / '20bn_ce.py'}:quick")
+    assert quick.model.preset == "tiny" and quick.num_epochs == 2 and quick.input.height == 64
+    with pytest.raises(AttributeError, match='Did you mean "num_epochs"'):
+        parse_config("ce", "--config.num_epoch=3")
+    for bad in ("--config.num_epochs=three", "--config.progress=maybe"):
+        with pytest.raises(flags.IllegalFlagValueError):
+            parse_config("ce", bad)
+    with pytest.raises(ValueError, match="preset is chosen in the config file"):
+        parse_config("ce", "--config.model_name=tiny")
 
 
-def test_command_line_rejects_unknown_flags(data_dir, capsys):
-    with pytest.raises(SystemExit):
-        tb.main("ce", ["--data-dir", str(data_dir), "--config.num_epochs=x"])
-    assert "expected int" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        tb.main("ce", ["--data-dir", str(data_dir), "--epochs=3"])
+def test_command_line_rejects_bad_values_and_unknown_flags(data_dir):
+    for bad, why in (("--config.num_epochs=x", "num_epochs"), ("--epochs=3", "epochs")):
+        out = subprocess.run(
+            [sys.executable, "-m", "experiments.20bn_ce", "--data-dir", str(data_dir), bad],
+            cwd=REPO, capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert out.returncode != 0 and why in out.stderr, out.stderr[-2000:]
 
 
 def test_missing_backbone_weights_file_is_named(data_dir, tmp_path, capsys):
@@ -220,11 +226,11 @@ def test_missing_backbone_weights_file_is_named(data_dir, tmp_path, capsys):
     assert "python -m gp_jax.model.weights export" in err
 
 
-def test_entry_points_exist():
-    for name, loss in (("experiments.20bn_wce", "wce"), ("experiments.20bn_ce", "ce")):
-        mod = importlib.import_module(name)
-        assert mod.main is tb.main
-        assert f'main("{loss}"' in Path(mod.__file__).read_text()
+def test_entry_points_are_thin_shells_of_the_library():
+    for loss in ("wce", "ce"):
+        text = (REPO / "experiments" / f"20bn_{loss}.py").read_text()
+        assert f'main("{loss}")' in text and len(text.splitlines()) < 30
+        assert (REPO / "configs" / f"20bn_{loss}.py").is_file()
 
 
 def test_smoke_run_writes_the_report_and_figures(smoke):
@@ -253,7 +259,7 @@ def test_smoke_run_writes_the_report_and_figures(smoke):
 
 
 def test_predict_rejects_unknown_video_ids(smoke, data_dir, capsys):
-    rc = _run("wce", data_dir, smoke, "--mode=predict", "--config.predict.videos=nope")
+    rc = _run("wce", data_dir, smoke, "--config.predict.videos=nope", mode="predict")
     assert rc == 1 and "'nope'" in capsys.readouterr().err
 
 
@@ -261,14 +267,11 @@ def test_resume_after_interruption_continues_as_if_never_stopped(
     smoke, data_dir, tmp_path, monkeypatch
 ):
     """Interrupted in the middle of epoch 2 (Ctrl-C while a batch is read), then restarted."""
-    from gp_jax import train
-
     real = tb.pipeline.epoch_batches
-    second_epoch = train.epoch_seed(0, 1)
 
     def interrupted(source, epoch, cfg):
         for i, batch in enumerate(real(source, epoch, cfg)):
-            if cfg.shuffle and cfg.seed == second_epoch and i == 1:
+            if cfg.shuffle and epoch == 1 and i == 1:
                 raise KeyboardInterrupt
             yield batch
 
@@ -304,13 +307,14 @@ def test_compare_writes_the_side_by_side_table(smoke, tmp_path):
     r = json.loads((ce / "results.json").read_text())
     r.update(loss="ce", title="DNF CE")
     (ce / "results.json").write_text(json.dumps(r))
-    assert compare_20bn.main([str(ce), str(smoke), "--out", str(tmp_path / "cmp")]) == 0
-    text = (tmp_path / "cmp" / "comparison.md").read_text()
+    text = tb_report.compare([ce, smoke], tmp_path / "cmp")
+    assert text == (tmp_path / "cmp" / "comparison.md").read_text()
     assert "| Predicate | Dist | DNF CE P | DNF CE R | DNF CE F1 | DNF WCE P |" in text
     assert "Paper DNF CE F1 | Paper DNF WCE F1 |" in text
     assert "| is-holdable |" in text and text.index("is-holdable") < text.index("| visible |")
     _assert_png(tmp_path / "cmp" / "per_predicate_f1.png")
-    assert compare_20bn.main([str(tmp_path / "missing"), str(smoke)]) == 1
+    with pytest.raises(ValueError, match="missing/results.json: not found"):
+        tb_report.compare([tmp_path / "missing", smoke], tmp_path / "cmp2")
 
 
 def test_sharded_run_equals_the_single_device_run(one_epoch, sharded_run):
@@ -330,3 +334,51 @@ def test_sharded_run_equals_the_single_device_run(one_epoch, sharded_run):
     ta = json.loads((single / "results.json").read_text())["test"]
     assert results["test"]["loss"] == pytest.approx(ta["loss"], rel=1e-4)
     assert results["test"]["num_examples"] == ta["num_examples"]
+
+
+def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, data_dir, tmp_path):
+    """Item of the user promise "restore for inference": a raw SSv2-size frame given to the
+    restored predictor (and to ``python -m gp_jax.infer``) is resized and padded as the
+    training pipeline did, boxes included."""
+    from PIL import Image
+    from test_train_support import network_on
+
+    from gp_jax import infer
+    from gp_jax.data import images, pipeline, records
+
+    predictor = infer.Predictor.restore(smoke)
+    assert predictor.input_size == {"height": 48, "width": 48, "target_height": 48}
+    ex = records.open_split(data_dir, "test")[0]
+    raw = images.decode_jpeg(ex["pre_frames"][0])
+    assert raw.shape[0] > 48 and raw.shape[1] > 48  # the network never saw this size
+    view = pipeline.phase_view(
+        ex, "pre", 0, pipeline.from_config(small_config("wce"), 1, shuffle=False)
+    )
+    want = network_on(predictor, *view)
+    present = view[2]
+    boxes = {
+        o: [float(v) for v in ex["pre_boxes"][0][i]]
+        for i, o in enumerate(predictor.layout.objects)
+        if present[i]
+    }
+    got = predictor.predict(raw, boxes)
+    assert set(got) == {
+        p for p, w in zip(predictor.layout.propositions, want, strict=True) if not np.isnan(w)
+    }
+    for n, prop in enumerate(predictor.layout.propositions):
+        if prop in got:
+            assert got[prop] == pytest.approx(float(want[n]), abs=1e-5), prop
+    # The command line, on the raw frame as a file (PNG: the same pixels).
+    Image.fromarray(raw).save(tmp_path / "frame.png")
+    (tmp_path / "boxes.json").write_text(json.dumps(boxes))
+    out = subprocess.run(
+        [sys.executable, "-m", "gp_jax.infer", "--checkpoint", str(smoke), "--image",
+         str(tmp_path / "frame.png"), "--boxes", str(tmp_path / "boxes.json")],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [r.split("|") for r in out.stdout.splitlines()[2:] if r.startswith("|")]
+    printed = {r[1].strip(): float(r[2]) for r in rows}
+    assert set(printed) == set(got)
+    for prop, p in printed.items():
+        assert p == pytest.approx(got[prop], abs=5e-5)  # printed with 4 decimals

@@ -8,8 +8,9 @@ import jax
 import numpy as np
 import pytest
 
-from gp_jax import train
+from gp_jax import configs, train
 from gp_jax.envs.gridworld import experiment, load_pddl
+from gp_jax.envs.gridworld import report as report_lib
 
 
 def tiny_config():
@@ -20,7 +21,7 @@ def tiny_config():
     m.head_width = 8
     config.data.train = 16
     config.data.test = 12
-    config.data.image_size = 32
+    config.input = configs.input_config(32, 32)
     config.num_epochs = 1
     config.batch_size = 8
     config.eval_batch_size = 8
@@ -40,7 +41,7 @@ def test_run_writes_report_plot_and_scores_for_every_model(finished):
     workdir, summary = finished
     assert set(summary["models"]) == set(experiment.MODELS)
     report = (workdir / "report.md").read_text()
-    for title in experiment.TITLES.values():
+    for title in report_lib.TITLES.values():
         assert f"| {title} |" in report
     assert (workdir / "f1.png").stat().st_size > 1000
     for r in summary["models"].values():
@@ -119,7 +120,7 @@ def test_proposition_counts_agree_with_the_training_eval_step(finished):
     config = tiny_config()
     layout = experiment.layout_of(load_pddl())
     test = experiment.load_split(experiment.data_dir_for(config, workdir), "test")
-    batches = list(experiment._source(config, test, 8, shuffle=False)(0))
+    batches = list(experiment._source(config, test, 8, shuffle=False)(None))
     state = train.create_train_state(config, jax.random.PRNGKey(1), layout, batches[0], 4)
     steps = train.make_steps(config, layout, 4)
     want = train.evaluate(steps, state, batches, layout.predicates)
@@ -141,15 +142,59 @@ def test_layout_keeps_only_the_combinations_propositions_use():
         assert layout.predicates[layout.prop_predicate[n]] == name
 
 
-def test_config_overrides_are_typed():
-    config = experiment.get_config()
-    experiment.apply_overrides(
-        config, ["num_epochs=3", "data.train=50", "learning_rate=0.01", "progress=false"]
-    )
-    assert config.num_epochs == 3 and config.data.train == 50
-    assert config.learning_rate == 0.01 and config.progress is False
-    with pytest.raises(ValueError, match="no field"):
-        experiment.apply_overrides(config, ["data.nope=1"])
-    full = experiment.get_config()
-    quick = experiment.quick(full)
+def test_config_file_and_its_overrides():
+    from pathlib import Path
+
+    from absl import flags
+    from ml_collections import config_flags
+
+    path = str(Path(__file__).resolve().parents[1] / "configs" / "gridworld.py")
+
+    def parse(*args):
+        values, argv = flags.FlagValues(), ["prog", *args]
+        config_flags.DEFINE_config_file("config", path, flag_values=values, sys_argv=argv)
+        values(argv)
+        return configs.check(values.config)
+
+    config = parse("--config.num_epochs=3", "--config.data.train=50", "--config.progress=false")
+    assert config.num_epochs == 3 and config.data.train == 50 and config.progress is False
+    assert config.to_dict() == {**experiment.get_config().to_dict(), **{
+        "num_epochs": 3, "progress": False, "data": {**config.data.to_dict(), "train": 50}}}  # fmt: skip
+    with pytest.raises(AttributeError, match="nope"):
+        parse("--config.data.nope=1")
+    full, quick = experiment.get_config(), parse(f"--config={path}:quick")
     assert quick.data.train < full.data.train and quick.num_epochs < full.num_epochs
+    assert quick.to_dict() == experiment.quick(full).to_dict()
+
+
+def test_predictor_on_a_raw_rendering_sees_what_the_training_pipeline_saw(finished):
+    """A restored Gridworld checkpoint given a rendering larger than its 32 px training frames
+    resizes it (boxes included) exactly as the pipeline does."""
+    from test_train_support import network_on
+
+    from gp_jax.data import images, pipeline
+    from gp_jax.envs.gridworld.render import render
+    from gp_jax.envs.gridworld.sampler import consistent_states
+    from gp_jax.infer import Predictor
+
+    workdir, _ = finished
+    pddl = load_pddl()
+    predictor = Predictor.restore(workdir / "models" / "dnf_ce")
+    assert predictor.input_size == {"height": 32, "width": 32, "target_height": None}
+    state = consistent_states(pddl)[5]
+    raw, boxes = render(
+        [p for p, t in zip(pddl.propositions, state, strict=True) if t], 96, pddl.objects
+    )
+    jpeg = images.encode_jpeg(raw)
+    raw = images.decode_jpeg(jpeg)  # the pixels a record of it holds
+    record = {
+        "pre_frames": [jpeg],
+        "pre_boxes": [boxes],
+        "pre_present": [np.ones(len(boxes), bool)],
+    }
+    cfg = pipeline.from_config(tiny_config(), 1, shuffle=False)
+    view = pipeline.phase_view(record, "pre", 0, cfg)
+    assert view[0].shape == (32, 32, 3)
+    want = network_on(predictor, *view)
+    got = predictor.predict_batch(raw[None], boxes[None])[0]
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)

@@ -148,3 +148,64 @@ def test_input_size_in_metadata_resizes_like_the_training_pipeline(trained):
         assert got[k] == pytest.approx(want[k], abs=1e-6)
     with pytest.raises(ValueError, match="metadata 'input'"):
         infer.Predictor(plain.net, plain.variables, plain.layout, {"input": {"height": 3}})
+
+
+def test_input_size_reads_the_new_and_the_older_metadata_keys():
+    want = {"height": 64, "width": 128, "target_height": 64}
+    assert infer.input_size({"input": want}) == want
+    assert infer.input_size({"data": {**want, "num_workers": 0}}) == want  # 20BN before `input`
+    assert infer.input_size({"data": {**want, "target_height": 0}})["target_height"] is None
+    assert infer.input_size({"image_size": 64}) == {
+        "height": 64,
+        "width": 64,
+        "target_height": None,
+    }
+    assert infer.input_size({}) is None
+    with pytest.raises(ValueError, match="metadata 'input'"):
+        infer.input_size({"input": {"height": 3}})
+
+
+def test_checkpoints_with_the_older_size_keys_predict_like_new_ones(trained, tmp_path):
+    """One trained state saved with metadata "input" (config.input), "data" (20BN before) and
+    "image_size" (Gridworld before): a raw frame twice the training size predicts alike, and
+    as the network does on the pipeline's view of it."""
+    from test_train_support import network_on
+
+    from gp_jax import configs
+    from gp_jax.data import images
+
+    _, state, image = trained
+    layout = tiny_layout()
+    raw = np.asarray(Image.fromarray(image).resize((2 * W, 2 * H)))  # [2H, 2W, 3]
+    raw_boxes = {k: [2 * v for v in b] for k, b in BOXES.items()}
+    config = tiny_config()
+    config.input = configs.input_config(H, W)
+    metas = {
+        "input": train.checkpoint_metadata(config, layout, steps_per_epoch=2),
+        "data": train.checkpoint_metadata(
+            tiny_config(), layout, steps_per_epoch=2,
+            extra={"data": {"height": H, "width": W, "target_height": 0}},
+        ),
+        "image_size": train.checkpoint_metadata(
+            tiny_config(), layout, steps_per_epoch=2, extra={"image_size": H}
+        ),
+    }  # fmt: skip
+    predictions = {}
+    for key, meta in metas.items():
+        with checkpoint.Checkpointer(tmp_path / key / "checkpoints") as ckpt:
+            ckpt.save(1, state, meta)
+        predictor = infer.Predictor.restore(tmp_path / key)
+        assert predictor.input_size == {"height": H, "width": W, "target_height": None}, key
+        predictions[key] = predictor.predict(raw, raw_boxes)
+    arr = np.zeros((len(layout.objects), 4), np.float32)
+    present = np.zeros(len(layout.objects), bool)
+    for name, box in raw_boxes.items():
+        arr[layout.objects.index(name)], present[layout.objects.index(name)] = box, True
+    view, view_boxes = images.prepare_frame(raw, arr, present, H, W)
+    np.testing.assert_allclose(view_boxes[present], 0.5 * arr[present])  # halved with the frame
+    want = network_on(predictor, view, view_boxes, present)
+    for key, probs in predictions.items():
+        assert probs == predictions["input"], key
+        for n, prop in enumerate(layout.propositions):
+            if prop in probs:
+                assert probs[prop] == pytest.approx(float(want[n]), abs=1e-6), (key, prop)

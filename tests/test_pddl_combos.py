@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gp_jax.pddl import Pddl
-from gp_jax.pddl.combos import Combinations
+from gp_jax.pddl.combos import Layout
 
 DOMAIN = """(define (domain d) (:requirements :typing)
   (:types sth - object)
@@ -43,7 +43,7 @@ def test_propositions_follow_the_paper_rule_on_hand_a_b_c(pddl):
 
 
 def test_combinations_are_ordered_by_length_then_tuple(pddl):
-    cb = Combinations.from_pddl(pddl)
+    cb = Layout.from_pddl(pddl)
     assert (cb.max_arity, cb.num_combinations, cb.num_predicates) == (2, 16, 5)
     expected = [(i,) for i in range(4)] + list(itertools.permutations(range(4), 2))
     got = [tuple(int(x) for x in row if x >= 0) for row in cb.table]
@@ -52,7 +52,7 @@ def test_combinations_are_ordered_by_length_then_tuple(pddl):
 
 
 def test_each_proposition_maps_to_its_predicate_and_combination(pddl):
-    cb = Combinations.from_pddl(pddl)
+    cb = Layout.from_pddl(pddl)
     for n, prop in enumerate(pddl.propositions):
         pred = cb.predicates[cb.prop_predicate[n]]
         args = [cb.objects[i] for i in cb.table[cb.prop_combination[n]] if i >= 0]
@@ -62,7 +62,7 @@ def test_each_proposition_maps_to_its_predicate_and_combination(pddl):
 
 
 def test_label_grid_round_trip_and_gather(pddl):
-    cb = Combinations.from_pddl(pddl)
+    cb = Layout.from_pddl(pddl)
     rng = np.random.default_rng(0)
     labels = rng.random((3, 2, 2, len(pddl.propositions))) < 0.3
     grid = cb.labels_to_grid(labels)
@@ -80,4 +80,4 @@ def test_nullary_predicates_are_rejected_with_a_clear_message():
     pddl = Pddl.from_text(domain, "(define (problem p) (:domain d) (:objects a))")
     assert pddl.propositions == ("raining", "wet(a)")
     with pytest.raises(ValueError, match="without arguments \\(raining\\)"):
-        Combinations.from_pddl(pddl)
+        Layout.from_pddl(pddl)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gp_jax import report
+from gp_jax import report, train
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -181,11 +181,12 @@ def test_figures_are_valid_pngs(summary, tmp_path):
         _assert_png(tmp_path / name)
 
 
-def test_metrics_log_reader_skips_a_cut_line(tmp_path):
+def test_metrics_reader_skips_a_cut_line(tmp_path):
     path = tmp_path / "metrics.jsonl"
     path.write_text('{"kind": "epoch", "step": 1}\n{"kind": "ep')
-    assert report.read_metrics_log(path) == [{"kind": "epoch", "step": 1}]
-    assert report.read_metrics_log(tmp_path / "none.jsonl") == []
+    assert train.read_metrics(tmp_path) == [{"kind": "epoch", "step": 1}]
+    assert train.read_metrics(tmp_path, kind="train_step") == []
+    assert train.read_metrics(tmp_path / "none") == []
 
 
 def test_shape_errors_name_the_expected_shapes():

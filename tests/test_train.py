@@ -9,6 +9,7 @@ import pytest
 from test_train_support import make_batch, tiny_config, tiny_layout
 
 from gp_jax import loss, metrics, model, train
+from gp_jax.pddl.combos import Layout
 
 STEPS_PER_EPOCH = 2  # as in the other training test files: shared compiled steps
 
@@ -99,11 +100,11 @@ def test_steps_compile_once_and_equal_configs_share_the_compiled_code(setup):
     rng = np.random.default_rng(1)
     state = _fresh_state(setup)
     state, _ = steps.train_step(state, make_batch(rng))
-    size = train._train_step._cache_size()
+    size = train.steps._train_step._cache_size()
     again = train.make_steps(tiny_config(), layout, STEPS_PER_EPOCH)
     for _ in range(2):
         state, _ = again.train_step(state, make_batch(rng))
-    assert train._train_step._cache_size() == size
+    assert train.steps._train_step._cache_size() == size
 
 
 def test_eval_step_equals_the_model_applied_per_image(setup):
@@ -198,11 +199,11 @@ def test_bad_configuration_values_are_rejected(setup):
 def test_layout_rejects_inconsistent_arrays():
     good = tiny_layout().to_json()
     with pytest.raises(ValueError, match="prop_predicate"):
-        train.Layout.from_json({**good, "prop_predicate": good["prop_predicate"][:-1]})
+        Layout.from_json({**good, "prop_predicate": good["prop_predicate"][:-1]})
     with pytest.raises(ValueError, match="table"):
-        train.Layout.from_json({**good, "table": [[5, -1]] * len(good["table"])})
+        Layout.from_json({**good, "table": [[5, -1]] * len(good["table"])})
     with pytest.raises(ValueError, match="missing layout keys"):
-        train.Layout.from_json({"propositions": []}, where="ckpt/metadata")
+        Layout.from_json({"propositions": []}, where="ckpt/metadata")
 
 
 def test_typed_keys_are_accepted(setup):

@@ -12,6 +12,7 @@ import pytest
 from test_train_support import make_batch, make_source, tiny_config, tiny_layout
 
 from gp_jax import checkpoint, train
+from gp_jax.pddl.combos import Layout
 
 STEPS = 2  # batches per epoch
 EPOCHS = 2
@@ -62,12 +63,10 @@ def test_fit_logs_every_step_and_every_split_per_epoch(uninterrupted):
     assert glob.glob(os.path.join(workdir, "tensorboard", "events.out.tfevents.*"))
 
 
-def test_fit_shuffles_with_a_fresh_seed_every_epoch(uninterrupted):
+def test_fit_passes_each_epoch_to_the_source_once(uninterrupted):
     _, _, seen = uninterrupted
-    want = [train.epoch_seed(0, e) for e in range(EPOCHS)]
-    assert len(set(want)) == EPOCHS
     # The first call only peeks at the batch shapes.
-    assert seen == [want[0], *want]
+    assert seen == [0, *range(EPOCHS)]
 
 
 def test_fit_saves_one_checkpoint_per_epoch_with_metadata(uninterrupted):
@@ -140,7 +139,7 @@ def test_fit_stops_on_a_non_finite_loss_naming_the_step(tmp_path):
 def test_fit_refuses_a_workdir_of_another_domain(uninterrupted):
     workdir, _, _ = uninterrupted
     layout = tiny_layout()
-    other = train.Layout.from_json(
+    other = Layout.from_json(
         {**layout.to_json(), "propositions": [p + "x" for p in layout.propositions]}
     )
     with pytest.raises(ValueError, match="another domain"):
@@ -188,8 +187,8 @@ def test_fit_trains_on_the_data_pipelines_batches(tmp_path):
         state = train.fit(
             tiny_config(num_epochs=1),
             tmp_path,
-            lambda seed: pipeline.epoch_batches(examples, seed, cfg),
-            {"val": lambda seed: pipeline.epoch_batches(examples, 0, eval_cfg)},
+            lambda epoch: pipeline.epoch_batches(examples, epoch, cfg),
+            {"val": lambda epoch: pipeline.epoch_batches(examples, epoch, eval_cfg)},
             tiny_layout(),
             steps_per_epoch=steps_per_epoch,
         )
@@ -208,3 +207,21 @@ def test_fit_rejects_an_eval_split_named_train(tmp_path):
             tiny_layout(),
             steps_per_epoch=1,
         )
+
+
+def test_fit_runs_each_evaluator_after_every_epoch_and_logs_it(tmp_path):
+    seen = []
+
+    def probe(state):
+        seen.append(int(state.step))
+        return {"steps_seen": float(state.step), "note": "probe"}
+
+    with pytest.warns(UserWarning, match="NO PRETRAINED"):
+        _fit(tmp_path, EPOCHS, evaluators={"probe": probe})
+    assert seen == [STEPS * (e + 1) for e in range(EPOCHS)]
+    rows = [r for r in train.read_metrics(tmp_path, "epoch") if r["split"] == "probe"]
+    assert [(r["epoch"], r["steps_seen"], r["note"]) for r in rows] == [
+        (e + 1, float(STEPS * (e + 1)), "probe") for e in range(EPOCHS)
+    ]
+    with pytest.raises(ValueError, match="may not be named 'train'"):
+        _fit(tmp_path / "x", 1, evaluators={"train": probe})

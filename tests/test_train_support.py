@@ -13,8 +13,7 @@ import numpy as np
 
 from gp_jax import configs
 from gp_jax.pddl import Pddl
-from gp_jax.pddl.combos import Combinations
-from gp_jax.train import Layout
+from gp_jax.pddl.combos import Layout
 
 TINY_DOMAIN = """
 (define (domain tiny)
@@ -44,7 +43,7 @@ def tiny_pddl() -> Pddl:
 @functools.lru_cache(maxsize=1)
 def tiny_layout() -> Layout:
     p = tiny_pddl()
-    return Layout.from_combinations(Combinations.from_pddl(p), p)
+    return Layout.from_pddl(p)
 
 
 def tiny_config(**overrides) -> ml_collections.ConfigDict:
@@ -81,13 +80,14 @@ def make_batch(rng: np.random.Generator, batch_size: int = B) -> dict[str, np.nd
     }
 
 
-def make_source(num_batches: int, seen_seeds: list[int] | None = None):
-    """A BatchSource: ``source(seed)`` yields ``num_batches`` batches drawn from ``seed``."""
+def make_source(num_batches: int, seen_epochs: list[int | None] | None = None):
+    """A BatchSource: ``source(epoch)`` yields ``num_batches`` batches drawn for that epoch
+    (None: a fixed view)."""
 
-    def source(seed: int):
-        if seen_seeds is not None:
-            seen_seeds.append(seed)
-        rng = np.random.default_rng(seed)
+    def source(epoch: int | None):
+        if seen_epochs is not None:
+            seen_epochs.append(epoch)
+        rng = np.random.default_rng((7, 0 if epoch is None else epoch + 1))
         return [make_batch(rng) for _ in range(num_batches)]
 
     return source
@@ -102,3 +102,18 @@ def test_tiny_layout_follows_the_combination_order():
         args = [layout.objects[i] for i in layout.table[layout.prop_combination[n]] if i >= 0]
         assert prop == pred + "(" + ", ".join(args) + ")"
     assert Layout.from_json(layout.to_json()).to_json() == layout.to_json()
+
+
+def network_on(predictor, image: np.ndarray, boxes: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """Probabilities [N] of ``predictor``'s network run straight on one prepared frame
+    (uint8 [H, W, 3], boxes [O, 4], present [O]): no resizing; NaN where invalid."""
+    import jax
+
+    from gp_jax import model
+
+    logits, valid, _ = model.proposition_logits(
+        predictor.net, predictor.variables, image[None], boxes[None], present[None],
+        predictor.layout,
+    )  # fmt: skip
+    probs = np.asarray(jax.nn.sigmoid(logits))[0]
+    return np.where(np.asarray(valid)[0], probs, np.nan)

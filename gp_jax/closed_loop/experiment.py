@@ -52,7 +52,7 @@ class ExperimentConfig:
 
     checkpoint: a Gridworld checkpoint folder (or fit workdir); None = perfect only.
     goals: goal formulas drawn per episode; empty = the problem's ``:goal``.
-    image_size: rendered image side; None = the checkpoint's ``image_size`` metadata or 128.
+    image_size: rendered image side; None = the checkpoint's training frame size or 128.
     fill_static: `PredictorPerceiver.fill_static`.
     max_nodes, time_limit: the planner's bounds per search.
     max_retries: `LoopConfig.max_retries` (None: retry forever).
@@ -107,7 +107,8 @@ def load_predictor_perceiver(
         raise ExperimentError(
             f"--checkpoint {checkpoint}: a classifier of the '{env}' environment, not Gridworld"
         )
-    size = image_size or int(predictor.metadata.get("image_size") or DEFAULT_IMAGE_SIZE)
+    trained = (predictor.input_size or {}).get("height")  # the training frames' side
+    size = image_size or int(trained or DEFAULT_IMAGE_SIZE)
     world = GridworldWorld(pddl, size)
     try:
         perceiver = PredictorPerceiver(

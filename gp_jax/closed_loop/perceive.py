@@ -62,7 +62,8 @@ class PredictorPerceiver:
 
     Args:
       predictor: a :class:`gp_jax.infer.Predictor` (anything with ``layout`` and
-        ``predict_batch(images [B, H, W, 3] uint8, boxes [B, O, 4]) -> [B, N']``).
+        ``predict_batch(images [B, H, W, 3] uint8, boxes [B, O, 4], layout=...) -> [B, N']``);
+        it preprocesses the rendering as its training pipeline did.
       pddl: the simulator's domain; its propositions fix the output order.
       renderer: draws a state (see `Renderer`), e.g. the Gridworld renderer.
       fill_static: static propositions (the map: which door joins which rooms, which
@@ -73,9 +74,9 @@ class PredictorPerceiver:
         one, such as Gridworld's ``in(door, room_a)``; `GridworldWorld.fixed` is exact).
       reduced: run the network only on the argument combinations of the propositions
         read from the image (with ``fill_static`` and `GridworldWorld.fixed`, Gridworld
-        needs 19 of its 585 combinations: the arity-3 ``connects`` is static). Exact:
-        each combination's logits depend on its own boxes only. Needs a predictor with ``net`` and
-        ``variables`` (`gp_jax.infer.Predictor`); others fall back to ``predict_batch``.
+        needs 19 of its 585 combinations: the arity-3 ``connects`` is static), through
+        ``predict_batch(..., layout=layout.select(...))``. Exact: each combination's
+        logits depend on its own boxes only.
 
     Propositions the predictor cannot predict (not in its layout, or NaN because an
     object has no box) are NaN in the output (the planner reads NaN as false), unless
@@ -127,9 +128,7 @@ class PredictorPerceiver:
         read = (source >= 0) & ~(self._static if self._fill_static else False)
         self._targets = np.flatnonzero(read)  # [R] domain indices
         self._sources = source[self._targets]  # [R] predictor indices
-        self._forward = None
-        if reduced and hasattr(predictor, "net") and hasattr(predictor, "variables"):
-            self._forward = _reduced_forward(predictor, self._sources)
+        self._layout = layout.select(self._sources) if reduced else None
         self.last_image: np.ndarray | None = None
         self.last_boxes: np.ndarray | None = None
 
@@ -138,11 +137,11 @@ class PredictorPerceiver:
         image, boxes = self.renderer(true_propositions(self.pddl, s), self.objects)
         self.last_image, self.last_boxes = image, boxes
         boxes = np.asarray(boxes, np.float32)[None]
-        if self._forward is not None:
-            probs = np.asarray(self._forward(image[None], boxes)[0], dtype=np.float64)  # [R]
+        if self._layout is not None:
+            probs = self.predictor.predict_batch(image[None], boxes, layout=self._layout)[0]
         else:
-            full = self.predictor.predict_batch(image[None], boxes)[0]
-            probs = np.asarray(full, dtype=np.float64)[self._sources]
+            probs = self.predictor.predict_batch(image[None], boxes)[0][self._sources]  # [R]
+        probs = np.asarray(probs, dtype=np.float64)
         out = np.full(self.pddl.num_propositions, np.nan)
         out[self._targets] = probs
         if self._fill_static:
@@ -153,34 +152,6 @@ class PredictorPerceiver:
     def fill_static(self) -> bool:
         """Whether static propositions come from ``:init`` (fixed at construction)."""
         return self._fill_static
-
-
-def _reduced_forward(predictor: Any, sources: np.ndarray):
-    """A jitted ``(images [1, H, W, 3] uint8, boxes [1, O, 4]) -> probabilities [1, R]`` of
-    the predictor's propositions ``sources`` [R], over only their argument combinations."""
-    import jax
-    import jax.numpy as jnp
-
-    from gp_jax import model as model_lib
-
-    layout = predictor.layout
-    combos = np.asarray(layout.prop_combination)[sources]
-    used, position = np.unique(combos, return_inverse=True)
-    table = jnp.asarray(np.asarray(layout.table)[used])  # [C', M]
-    pc = np.asarray(position, dtype=np.int32)  # [R] index into the C' combinations
-    pp = np.asarray(layout.prop_predicate)[sources]
-    net, variables = predictor.net, predictor.variables
-    o = len(layout.objects)
-
-    @jax.jit
-    def forward(images, boxes):
-        x = model_lib.normalize_images(images)
-        present = jnp.ones((images.shape[0], o), bool)
-        logits, valid = net.apply(variables, x, boxes, present, table, train=False)
-        probs = jax.nn.sigmoid(logits[:, pc, pp].astype(jnp.float32))
-        return jnp.where(valid[:, pc], probs, jnp.nan)
-
-    return forward
 
 
 class ProjectedPerceiver:

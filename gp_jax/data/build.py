@@ -99,19 +99,6 @@ class Domain:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def twentybn_domain() -> Domain:
-    """The 20BN domain and template table of `gp_jax.envs.twentybn`."""
-    try:
-        from gp_jax.envs import twentybn
-        from gp_jax.envs.twentybn import templates
-    except ImportError as e:
-        raise BuildError(f"the 20BN domain (gp_jax.envs.twentybn) is not available: {e}") from e
-    load = getattr(twentybn, "load_pddl", None) or getattr(templates, "load_pddl", None)
-    if load is None or not hasattr(templates, "call_for"):
-        raise BuildError("gp_jax.envs.twentybn lacks load_pddl() or templates.call_for()")
-    return Domain(pddl=load(), call_for=templates.call_for, name="twentybn")
-
-
 @dataclasses.dataclass(frozen=True)
 class BuildConfig:
     """Settings of a build (all but `workers`, `limit`-free parts are checked on resume)."""

@@ -70,3 +70,25 @@ def resize_and_pad(
     out = np.zeros((height, width, 3), np.uint8)
     out[: image.shape[0], : image.shape[1]] = image
     return out, np.asarray(boxes, np.float32)
+
+
+def prepare_frame(
+    image: np.ndarray,
+    boxes: np.ndarray,
+    present: np.ndarray,
+    height: int,
+    width: int,
+    target_height: int | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A frame as the network sees it, in training and in inference alike: resized and
+    padded (`resize_and_pad`), the boxes scaled with it and zero where the object is absent.
+
+    Args:
+      image: uint8 [h, w, 3]; boxes: float32 [O, 4] pixels of `image`; present: bool [O].
+      height, width, target_height: as in `resize_and_pad`.
+    Returns:
+      uint8 [height, width, 3] and float32 [O, 4].
+    """
+    image, boxes = resize_and_pad(image, boxes, height, width, target_height)
+    present = np.asarray(present, bool)
+    return image, np.where(present[:, None], boxes, 0.0).astype(np.float32)

@@ -1,10 +1,12 @@
 """grain input pipeline: records -> static-shape batches for the jit-compiled step.
 
 Per example and epoch, one pre and one post keyframe are drawn with a generator seeded by
-(seed, epoch, example index), so an epoch is the same whatever the worker count; the order
-is shuffled per epoch with a seed derived from (seed, epoch). Frames are JPEG-decoded,
-optionally resized to a target height (boxes scaled alike) and zero-padded to a fixed
-[H, W]. The last batch is padded to the batch size with `mask` 0.
+(the epoch's key, example index), so an epoch is the same whatever the worker count; the
+order is shuffled per epoch with a seed derived from the epoch's key. The key is derived
+from (seed, epoch) here and nowhere else; epoch None is a fixed view (evaluation) keyed by
+the seed alone. Frames are JPEG-decoded, optionally resized to a target height (boxes
+scaled alike) and zero-padded to a fixed [H, W] (`gp_jax.data.images.prepare_frame`, which
+inference applies too). The last batch is padded to the batch size with `mask` 0.
 
 Batch (B batch, O objects, N propositions):
 
@@ -22,12 +24,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterator, Mapping, Sequence
+import queue
+import threading
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from gp_jax.data.images import decode_jpeg, resize_and_pad
+from gp_jax.data.images import decode_jpeg, prepare_frame
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,12 +63,38 @@ def num_batches(num_examples: int, batch_size: int) -> int:
     return math.ceil(num_examples / batch_size)
 
 
-def _phase_view(ex: Mapping[str, Any], phase: str, k: int, cfg: PipelineConfig):
-    image = decode_jpeg(ex[f"{phase}_frames"][k])
-    boxes = np.asarray(ex[f"{phase}_boxes"][k], np.float32)
+def from_config(
+    config: Any, batch_size: int, *, shuffle: bool, with_state: bool | None = None
+) -> PipelineConfig:
+    """The pipeline settings of an experiment config: ``config.input`` (frame size),
+    ``config.seed`` and ``config.data.num_workers`` (0 when the config has none)."""
+    size = config.input
+    return PipelineConfig(
+        batch_size=int(batch_size),
+        height=int(size.height),
+        width=int(size.width),
+        target_height=int(size.target_height) or None,
+        seed=int(config.seed),
+        shuffle=bool(shuffle),
+        num_workers=int(config.data.get("num_workers", 0)),
+        with_state=with_state,
+    )
+
+
+def phase_view(
+    ex: Mapping[str, Any], phase: str, k: int, cfg: PipelineConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Keyframe ``k`` of ``phase`` ("pre" | "post") of a record as the network sees it:
+    uint8 [H, W, 3], boxes float32 [O, 4] (zero where absent), present bool [O]."""
     present = np.asarray(ex[f"{phase}_present"][k], bool)
-    image, boxes = resize_and_pad(image, boxes, cfg.height, cfg.width, cfg.target_height)
-    boxes = np.where(present[:, None], boxes, 0.0).astype(np.float32)
+    image, boxes = prepare_frame(
+        decode_jpeg(ex[f"{phase}_frames"][k]),
+        np.asarray(ex[f"{phase}_boxes"][k], np.float32),
+        present,
+        cfg.height,
+        cfg.width,
+        cfg.target_height,
+    )
     return image, boxes, present
 
 
@@ -74,8 +104,8 @@ def sample_example(
     """Draws one pre and one post keyframe of a record and returns one batch row."""
     kpre = int(rng.integers(len(ex["pre_frames"])))
     kpost = int(rng.integers(len(ex["post_frames"])))
-    pre = _phase_view(ex, "pre", kpre, cfg)
-    post = _phase_view(ex, "post", kpost, cfg)
+    pre = phase_view(ex, "pre", kpre, cfg)
+    post = phase_view(ex, "post", kpost, cfg)
     row = {
         "images": np.stack([pre[0], post[0]]),
         "boxes": np.stack([pre[1], post[1]]),
@@ -91,12 +121,13 @@ def sample_example(
 class _Load:
     """index -> batch row; a picklable callable for grain workers."""
 
-    def __init__(self, source: Sequence, cfg: PipelineConfig, epoch: int, with_state: bool):
-        self.source, self.cfg, self.epoch, self.with_state = source, cfg, epoch, with_state
+    def __init__(self, source: Sequence, cfg: PipelineConfig, key: int, with_state: bool):
+        self.source, self.cfg, self.key, self.with_state = source, cfg, key, with_state
 
     def __call__(self, index: int) -> dict[str, np.ndarray]:
         index = int(index)
-        rng = np.random.default_rng((self.cfg.seed, self.epoch, index))
+        # (key, 0, index): the 0 keeps the draws of runs made before the key was derived here
+        rng = np.random.default_rng((self.key, 0, index))
         return sample_example(self.source[index], rng, self.cfg, self.with_state)
 
 
@@ -117,30 +148,40 @@ class _Collate:
         return out
 
 
-def _epoch_seed(seed: int, epoch: int) -> int:
-    return int(np.random.SeedSequence((seed, epoch, 0x5EED)).generate_state(1)[0])
+def epoch_key(seed: int, epoch: int | None) -> int:
+    """The key of one epoch's draws (order, keyframes): derived from (seed, epoch); for
+    epoch None (a fixed view, e.g. evaluation) the seed itself."""
+    if epoch is None:
+        return int(seed)
+    return int(np.random.SeedSequence([int(seed), int(epoch)]).generate_state(1)[0])
+
+
+def _shuffle_seed(key: int) -> int:
+    return int(np.random.SeedSequence((key, 0, 0x5EED)).generate_state(1)[0])
 
 
 def _source_has_state(source: Sequence) -> bool:
     return len(source) > 0 and "state" in source[0]
 
 
-def epoch_dataset(source: Sequence, epoch: int, cfg: PipelineConfig):
+def epoch_dataset(source: Sequence, epoch: int | None, cfg: PipelineConfig):
     """A grain dataset of the batches of one epoch (`num_batches(len(source), B)` of them).
 
     Args:
       source: random-access examples (`records.open_split(...)` or any sequence of dicts).
-      epoch: the epoch number; with `cfg.seed` it fixes the order and the keyframes drawn.
+      epoch: the epoch (0-based); with `cfg.seed` it fixes the order and the keyframes
+        drawn (`epoch_key`). None: a fixed view, the same every time.
     """
     import grain
 
     if len(source) == 0:
         raise ValueError("epoch_dataset: the source is empty")
     with_state = _source_has_state(source) if cfg.with_state is None else cfg.with_state
+    key = epoch_key(cfg.seed, epoch)
     ds = grain.MapDataset.range(len(source))
     if cfg.shuffle:
-        ds = ds.shuffle(seed=_epoch_seed(cfg.seed, epoch))
-    ds = ds.map(_Load(source, cfg, epoch, with_state))
+        ds = ds.shuffle(seed=_shuffle_seed(key))
+    ds = ds.map(_Load(source, cfg, key, with_state))
     ds = ds.batch(cfg.batch_size, drop_remainder=False, batch_fn=_Collate(cfg.batch_size))
     it = ds.to_iter_dataset()
     if cfg.num_workers > 0:
@@ -149,12 +190,50 @@ def epoch_dataset(source: Sequence, epoch: int, cfg: PipelineConfig):
     return it
 
 
-def epoch_batches(source: Sequence, epoch: int, cfg: PipelineConfig) -> Iterator[dict]:
+def epoch_batches(source: Sequence, epoch: int | None, cfg: PipelineConfig) -> Iterator[dict]:
     """Iterates the batches of one epoch (see `epoch_dataset`).
 
     With `num_workers > 0` the caller's script needs an `if __name__ == "__main__":` guard.
     """
     yield from epoch_dataset(source, epoch, cfg)
+
+
+def prefetch(batches: Iterable[dict], depth: int = 3) -> Iterator[dict]:
+    """Runs the host pipeline (JPEG decoding) in a thread, ``depth`` batches ahead of the
+    jitted steps; an error in the thread is raised here."""
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+    done = object()
+
+    def put(item: Any) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work() -> None:
+        try:
+            for b in batches:
+                if not put(b):
+                    return
+        except BaseException as e:  # handed to the consumer
+            put(e)
+        put(done)
+
+    threading.Thread(target=work, daemon=True).start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()  # a consumer that stops early (or fails) ends the worker too
 
 
 def _ensure_absl_flags() -> None:

@@ -6,6 +6,8 @@ cfg = model.model_config("tiny" | "cpu" | "paper")
 net = model.build_model(cfg, num_predicates=P)
 variables = net.init(rng, images, boxes, present, combos, train=False)
 logits, valid = net.apply(variables, images, boxes, present, combos)   # [B, C, P], [B, C]
+# or, from uint8 pixels to proposition logits [B, N] of a gp_jax.pddl.combos.Layout:
+logits, valid, _ = model.proposition_logits(net, variables, images, boxes, present, layout)
 ```
 """
 
@@ -23,6 +25,7 @@ from gp_jax.model.predicate_net import (
     count_params,
     model_config,
     normalize_images,
+    proposition_logits,
     trainable_mask,
 )
 from gp_jax.model.resnet import ResNet, stage_channels
@@ -40,6 +43,7 @@ __all__ = [
     "count_params",
     "model_config",
     "normalize_images",
+    "proposition_logits",
     "roi_align",
     "stage_channels",
     "trainable_mask",

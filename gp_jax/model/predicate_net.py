@@ -29,8 +29,8 @@ concatenated. The parameters are the same; only the cost differs.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import NamedTuple
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
 
 import flax.linen as nn
 import jax
@@ -112,6 +112,52 @@ def normalize_images(images: Array) -> Array:
     """uint8 [..., 3] RGB in 0..255 -> float32 [..., 3], ImageNet mean/std normalised."""
     x = jnp.asarray(images).astype(jnp.float32) / 255.0
     return (x - jnp.asarray(IMAGENET_MEAN, jnp.float32)) / jnp.asarray(IMAGENET_STD, jnp.float32)
+
+
+def proposition_logits(
+    net: nn.Module,
+    variables: Mapping[str, Any],
+    images: Array,
+    boxes: Array,
+    present: Array,
+    layout: Any,
+    *,
+    train: bool = False,
+    rng: Array | None = None,
+) -> tuple[Array, Array, Any]:
+    """The forward pass from raw pixels to proposition logits: normalise, run ``net`` on
+    ``layout``'s combinations, gather ``logits[..., pc, pp]``.
+
+    Args:
+      net: a :class:`PredicateNet`.
+      variables: ``{"params", "batch_stats"?}``.
+      images: uint8 [B, H, W, 3] RGB.
+      boxes: float32 [B, O, 4] x1 y1 x2 y2 pixels; present: bool [B, O].
+      layout: a ``gp_jax.pddl.combos.Layout`` (anything with ``table [C, M]`` and
+        ``gather``).
+      train: training mode; BatchNorm statistics of trainable layers then update.
+      rng: the dropout key (training).
+
+    Returns:
+      logits float32 [B, N], valid bool [B, N] (every argument of the proposition has a
+      box) and the batch_stats (updated in training, else those of ``variables``).
+    """
+    x = normalize_images(images)
+    args = (x, boxes, present, jnp.asarray(layout.table, jnp.int32))
+    rngs = None if rng is None else {"dropout": rng}
+    batch_stats = variables.get("batch_stats", {})
+    if train and batch_stats:
+        (logits, valid), updates = net.apply(
+            variables, *args, train=True, mutable=["batch_stats"], rngs=rngs
+        )
+        batch_stats = updates["batch_stats"]
+    else:
+        logits, valid = net.apply(variables, *args, train=train, rngs=rngs)
+    return (
+        layout.gather(logits).astype(jnp.float32),
+        valid[..., layout.prop_combination],
+        batch_stats,
+    )
 
 
 def combination_boxes(
@@ -349,7 +395,7 @@ class PredicateNet(nn.Module):
           images: [B, H, W, 3] float32, normalised (:func:`normalize_images`).
           boxes: [B, O, 4] float32 x1 y1 x2 y2 in pixels of ``images``.
           present: [B, O] bool, object has a box in this image.
-          combos: [C, M] int32 object indices (-1 = unused slot), e.g. ``Combinations.table``.
+          combos: [C, M] int32 object indices (-1 = unused slot), e.g. ``Layout.table``.
           train: batch statistics for trainable BatchNorms (mutable=["batch_stats"]).
 
         Returns:

@@ -22,8 +22,10 @@ every scene. This uses the action labels only, never the full states or the
 problem's ``:init``; ``dnf_ce_unshared`` measures what it buys.
 
 `run(config, workdir)` generates the data when it is missing, trains each model
-with `gp_jax.train.fit` (checkpoints, metrics.jsonl, TensorBoard, resume),
-evaluates the full test split, and writes ``report.md`` and ``f1.png``.
+with one `gp_jax.train.fit` call (checkpoints, metrics.jsonl, TensorBoard, resume; the
+F1 curve on the first test actions is its per-epoch evaluator), evaluates the full
+test split, and writes ``report.md`` and ``f1.png`` (`gp_jax.envs.gridworld.report`).
+The config is ``configs/gridworld.py``.
 """
 
 from __future__ import annotations
@@ -31,36 +33,27 @@ from __future__ import annotations
 import functools
 import json
 import os
-import queue
-import threading
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import jax
 import ml_collections
 import numpy as np
 
 from gp_jax import configs, train
 from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
-from gp_jax import report as report_lib
+from gp_jax import model as model_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.gridworld import dataset, load_pddl
+from gp_jax.envs.gridworld.report import format_report, plot_curves
 from gp_jax.pddl import Pddl
-from gp_jax.pddl.combos import Combinations
+from gp_jax.pddl.combos import Layout
 
 MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")
-TITLES = {
-    "oracle": "Oracle",
-    "dnf_ce": "DNF CE",
-    "half_dnf": "Half DNF",
-    "dnf_wce": "DNF WCE",
-    "dnf_ce_unshared": "DNF CE unshared",
-}
 SHARED = ("dnf_ce", "half_dnf", "dnf_wce")  # the models whose static literals are shared
-# The paper's labels are never shared: its DNF CE figure applies to both of ours.
-PAPER_TEST_F1 = {"oracle": 1.00, "dnf_ce": 0.96, "half_dnf": 0.94, "dnf_ce_unshared": 0.96}
 
 
 def get_config() -> ml_collections.ConfigDict:
@@ -89,9 +82,8 @@ def get_config() -> ml_collections.ConfigDict:
     config.log_every_steps = 50
     config.checkpoint_max_to_keep = 2
     config.models = ",".join(MODELS)
-    config.data = ml_collections.ConfigDict(
-        {"dir": "", "train": 10000, "test": 10000, "image_size": 64, "seed": 0}
-    )
+    config.input = configs.input_config(64, 64)  # square renderings of this side
+    config.data = ml_collections.ConfigDict({"dir": "", "train": 10000, "test": 10000, "seed": 0})
     config.curve_examples = 2000  # test examples evaluated after every epoch (the F1 curve)
     config.eval_batch_size = 64
     return config
@@ -108,45 +100,41 @@ def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
     return config
 
 
-def apply_overrides(config: ml_collections.ConfigDict, items: Sequence[str]) -> None:
-    """``KEY=VALUE`` overrides, typed like the fields (`gp_jax.configs.apply_overrides`)."""
-    configs.apply_overrides(config, items)
-
-
 # ---------------------------------------------------------------------------------------
 # Data
 
 
-def layout_of(pddl: Pddl) -> train.Layout:
+def layout_of(pddl: Pddl) -> Layout:
     """The domain layout with only the argument combinations some proposition uses.
 
     With the ternary ``connects`` the full table has 585 combinations of 9 objects, of which
     the 40 propositions use 33; the network computes only those.
     """
-    cb = Combinations.from_pddl(pddl)
-    used = np.unique(cb.prop_combination)
-    remap = np.full(cb.num_combinations, -1, np.int64)
-    remap[used] = np.arange(used.size)
-    return train.Layout(
-        propositions=pddl.propositions,
-        predicates=pddl.predicates,
-        objects=pddl.objects,
-        table=cb.table[used],
-        prop_predicate=cb.prop_predicate,
-        prop_combination=remap[cb.prop_combination],
-    )
+    return Layout.from_pddl(pddl).select()
+
+
+def image_size(config: ml_collections.ConfigDict) -> int:
+    """The side of the square renderings, ``config.input.height`` (= ``input.width``)."""
+    size = config.input
+    if int(size.height) != int(size.width) or int(size.target_height) not in (0, int(size.height)):
+        raise ValueError(
+            f"config.input: Gridworld frames are square renderings; got height {size.height}, "
+            f"width {size.width}, target_height {size.target_height} (set height = width)"
+        )
+    return int(size.height)
 
 
 def data_dir_for(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> Path:
     d = config.data
     if d.dir:
         return Path(d.dir)
-    return Path(workdir) / f"data-{d.train}-{d.test}-{d.image_size}px-seed{d.seed}"
+    return Path(workdir) / f"data-{d.train}-{d.test}-{image_size(config)}px-seed{d.seed}"
 
 
 def ensure_data(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[str, Any]:
     """Metadata of the experiment's data, generating the records first if they are missing."""
     d = config.data
+    size = image_size(config)
     out = data_dir_for(config, workdir)
     want = {"train": d.train, "train_extra": d.train, "test": d.test}
     try:
@@ -154,15 +142,15 @@ def ensure_data(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -
     except records.RecordError:
         meta = None
     if meta is not None:
-        if meta.get("split_sizes") != want or meta.get("image_size") != d.image_size:
+        if meta.get("split_sizes") != want or meta.get("image_size") != size:
             raise ValueError(
                 f"{out} holds other Gridworld data (splits {meta.get('split_sizes')}, "
-                f"{meta.get('image_size')} px); expected {want}, {d.image_size} px. "
+                f"{meta.get('image_size')} px); expected {want}, {size} px. "
                 "Remove it or set --config.data.dir elsewhere."
             )
         return meta
     t0 = time.perf_counter()
-    meta = dataset.build(out, want, seed=d.seed, size=d.image_size, progress=bool(config.progress))
+    meta = dataset.build(out, want, seed=d.seed, size=size, progress=bool(config.progress))
     meta["generation_seconds"] = time.perf_counter() - t0
     with open(out / "generation.json", "w", encoding="utf-8") as f:
         json.dump({"seconds": meta["generation_seconds"]}, f)
@@ -234,66 +222,12 @@ class LabelledView(Sequence):
         return np.stack([self[i]["labels"] for i in range(len(self))])
 
 
-def _pipeline_config(
-    config: ml_collections.ConfigDict, batch_size: int, seed: int, shuffle: bool
-) -> pipeline.PipelineConfig:
-    size = int(config.data.image_size)
-    return pipeline.PipelineConfig(
-        batch_size=batch_size,
-        height=size,
-        width=size,
-        seed=seed,
-        shuffle=shuffle,
-        num_workers=0,
-        with_state=True,
-    )
-
-
-def _prefetch(batches: Iterator[dict], depth: int = 3) -> Iterator[dict]:
-    """Runs the host pipeline (JPEG decoding) in a thread, ahead of the jitted steps."""
-    q: queue.Queue = queue.Queue(maxsize=depth)
-    stop = threading.Event()
-    done = object()
-
-    def put(item: Any) -> bool:
-        while not stop.is_set():
-            try:
-                q.put(item, timeout=0.1)
-                return True
-            except queue.Full:
-                continue
-        return False
-
-    def work() -> None:
-        try:
-            for b in batches:
-                if not put(b):
-                    return
-        except BaseException as e:  # handed to the consumer
-            put(e)
-        put(done)
-
-    threading.Thread(target=work, daemon=True).start()
-    try:
-        while True:
-            item = q.get()
-            if item is done:
-                return
-            if isinstance(item, BaseException):
-                raise item
-            yield item
-    finally:
-        stop.set()  # a consumer that stops early (or fails) ends the worker too
-
-
-def _source(config, examples: Sequence[dict], batch_size: int, shuffle: bool):
-    """A `train.BatchSource`: seed -> the batches of one epoch."""
-
-    def make(seed: int) -> Iterator[dict]:
-        cfg = _pipeline_config(config, batch_size, seed, shuffle)
-        return _prefetch(iter(pipeline.epoch_batches(examples, 0, cfg)))
-
-    return make
+def _source(
+    config: ml_collections.ConfigDict, examples: Sequence[dict], batch_size: int, shuffle: bool
+) -> train.BatchSource:
+    """A `train.BatchSource`: epoch -> its batches, decoded in a thread ahead of the steps."""
+    cfg = pipeline.from_config(config, batch_size, shuffle=shuffle, with_state=True)
+    return lambda epoch: pipeline.prefetch(pipeline.epoch_batches(examples, epoch, cfg))
 
 
 # ---------------------------------------------------------------------------------------
@@ -306,28 +240,6 @@ def _model_config(config: ml_collections.ConfigDict, mode: str) -> ml_collection
     return c
 
 
-def _epoch_records(workdir: Path) -> list[dict[str, Any]]:
-    path = workdir / "metrics.jsonl"
-    if not path.is_file():
-        return []
-    with open(path, encoding="utf-8") as f:
-        rows = [json.loads(line) for line in f if line.strip()]
-    return [r for r in rows if r.get("kind") == "epoch"]
-
-
-def _latest_epoch(workdir: Path) -> int:
-    from gp_jax import checkpoint as ckpt_lib
-
-    directory = workdir / "checkpoints"
-    if not directory.is_dir():
-        return 0
-    manager = ckpt_lib.Checkpointer(directory)
-    try:
-        return int(manager.latest_step() or 0)
-    finally:
-        manager.close()
-
-
 def train_model(
     config: ml_collections.ConfigDict,
     mode: str,
@@ -335,12 +247,12 @@ def train_model(
     train_examples: Sequence[dict],
     extra_examples: Sequence[dict],
     test_examples: Sequence[dict],
-    layout: train.Layout,
+    layout: Layout,
     changeable: np.ndarray,
     metadata: Mapping[str, Any],
 ) -> dict[str, Any]:
-    """Trains one model epoch by epoch (resuming if interrupted), evaluating the first
-    ``curve_examples`` test actions after each epoch and the whole test split at the end.
+    """Trains one model (resuming if interrupted), evaluating the first ``curve_examples``
+    test actions after each epoch and the whole test split at the end.
 
     Scores are against the full states, over all N propositions and over the ``changeable``
     ones (bool [N]).
@@ -352,51 +264,33 @@ def train_model(
     counts = None
     if c.loss_weighting == "class_balanced":
         counts = loss_lib.label_counts(train_labels, layout.prop_predicate, layout.num_predicates)
-    curve_examples = test_examples[: int(c.curve_examples)]
-    workdir.mkdir(parents=True, exist_ok=True)
-    curve_path = workdir / "curve.json"
-    curve: dict[str, dict] = {}
-    if curve_path.is_file():
-        with open(curve_path, encoding="utf-8") as f:
-            curve = json.load(f)
-    num_epochs = int(c.num_epochs)
-    state = None
-    start = _latest_epoch(workdir)
-    for epoch in range(start + 1, num_epochs + 1):
-        ce = ml_collections.ConfigDict(c.to_dict())
-        ce.num_epochs = epoch  # fit resumes from epoch - 1 and trains one more
-        t0 = time.perf_counter()
-        state = train.fit(
-            ce,
-            workdir,
-            _source(ce, view, ce.batch_size, shuffle=True),
-            {},
-            layout,
-            steps_per_epoch=steps_per_epoch,
-            label_counts=counts,
-            metadata=dict(metadata),
-        )
-        conf = proposition_confusion(
-            c, layout, state, _source(c, curve_examples, c.eval_batch_size, False)(c.seed)
-        )
-        curve[str(epoch)] = {
-            "train_seconds": time.perf_counter() - t0,
+    curve_source = _source(c, test_examples[: int(c.curve_examples)], c.eval_batch_size, False)
+
+    def curve(state: train.TrainState) -> dict[str, float]:
+        conf = proposition_confusion(c, layout, state, curve_source(None))
+        return {
             "f1": summarize_confusion(conf, layout)["overall_f1"],
             "f1_changeable": summarize_confusion(conf, layout, changeable)["overall_f1"],
         }
-        with open(curve_path, "w", encoding="utf-8") as f:
-            json.dump(curve, f, indent=1)
-    if state is None:  # already trained: restore the last epoch
-        state = train.fit(
-            c, workdir, _source(c, view, c.batch_size, True), {}, layout,
-            steps_per_epoch=steps_per_epoch, label_counts=counts, metadata=dict(metadata),
-        )  # fmt: skip
+
+    state = train.fit(
+        c,
+        workdir,
+        _source(c, view, c.batch_size, shuffle=True),
+        {},
+        layout,
+        steps_per_epoch=steps_per_epoch,
+        label_counts=counts,
+        metadata=dict(metadata),
+        evaluators={"curve": curve},
+    )
     t0 = time.perf_counter()
     confusion = proposition_confusion(
-        c, layout, state, _source(c, test_examples, c.eval_batch_size, shuffle=False)(c.seed)
+        c, layout, state, _source(c, test_examples, c.eval_batch_size, shuffle=False)(None)
     )
     eval_seconds = time.perf_counter() - t0
-    train_records = [r for r in _epoch_records(workdir) if r["split"] == "train"]
+    epochs = train.read_metrics(workdir, "epoch")
+    train_records = {r["epoch"]: r for r in epochs if r["split"] == "train"}
     errors = {
         name: {"fp": int(confusion["fp"][n]), "fn": int(confusion["fn"][n])}
         for n, name in enumerate(layout.propositions)
@@ -407,12 +301,19 @@ def train_model(
         "test": summarize_confusion(confusion, layout),
         "test_changeable": summarize_confusion(confusion, layout, changeable),
         "test_errors": errors,
-        "train": train_records[-1] if train_records else None,
+        "train": train_records[max(train_records)] if train_records else None,
         "curve": [
-            {"epoch": int(e), **v} for e, v in sorted(curve.items(), key=lambda x: int(x[0]))
+            {
+                "epoch": r["epoch"],
+                "f1": r["f1"],
+                "f1_changeable": r["f1_changeable"],
+                "train_seconds": train_records[r["epoch"]]["seconds"],
+            }
+            for r in epochs
+            if r["split"] == "curve"
         ],
-        # Training (and per-epoch curve) time of every epoch, over all runs that trained it.
-        "train_seconds": sum(v.get("train_seconds", 0.0) for v in curve.values()),
+        # Training time of every epoch, over all runs that trained it.
+        "train_seconds": sum(r["seconds"] for r in train_records.values()),
         "eval_seconds": eval_seconds,
         "train_actions": len(view) * (2 if mode == "half_dnf" else 1),
         "train_images": 2 * len(view),
@@ -423,57 +324,40 @@ def train_model(
     return result
 
 
-@functools.lru_cache(maxsize=8)
-def _predict_fn(net, table: tuple, prop_combination: tuple, prop_predicate: tuple):
-    """A jitted (variables, images [B, 2, H, W, 3], boxes, present) -> logits [B, 2, N]."""
-    import jax
-    import jax.numpy as jnp
-
-    from gp_jax import model as model_lib
-
-    pc = np.asarray(prop_combination, np.int32)
-    pp = np.asarray(prop_predicate, np.int32)
-    combos = np.asarray(table, np.int32)
-
-    @jax.jit
-    def predict(variables, images, boxes, present):
-        b = images.shape[0]
-        x = model_lib.normalize_images(images.reshape((2 * b, *images.shape[2:])))
-        logits, _ = net.apply(
-            variables,
-            x,
-            boxes.reshape((2 * b, *boxes.shape[2:])),
-            present.reshape((2 * b, *present.shape[2:])),
-            jnp.asarray(combos),
-            train=False,
-        )
-        return logits.reshape((b, 2, *logits.shape[1:]))[:, :, pc, pp]
-
-    return predict
+@functools.partial(jax.jit, static_argnames=("net", "layout"))
+def _pair_logits(variables, images, boxes, present, *, net, layout):
+    """images [B, 2, H, W, 3], boxes [B, 2, O, 4], present [B, 2, O] -> logits [B, 2, N]."""
+    b = images.shape[0]
+    logits, _, _ = model_lib.proposition_logits(
+        net,
+        variables,
+        images.reshape((2 * b, *images.shape[2:])),
+        boxes.reshape((2 * b, *boxes.shape[2:])),
+        present.reshape((2 * b, *present.shape[2:])),
+        layout,
+    )
+    return logits.reshape((b, 2, logits.shape[-1]))
 
 
 def proposition_confusion(
     config: ml_collections.ConfigDict,
-    layout: train.Layout,
+    layout: Layout,
     state: train.TrainState,
-    batches: Iterator[dict],
+    batches: Iterable[dict],
 ) -> dict[str, np.ndarray]:
     """Confusion counts per proposition against the full states: ``{"tp", "fp", "fn", "tn"}``
     of int64 ``[N]``, pre and post images pooled; a proposition is predicted true when its
     logit is > 0 (as in `gp_jax.metrics`)."""
     net = train.build_net(config, layout)
-    predict = _predict_fn(
-        net,
-        tuple(map(tuple, layout.table.tolist())),
-        tuple(layout.prop_combination.tolist()),
-        tuple(layout.prop_predicate.tolist()),
-    )
     n = layout.num_propositions
     out = {k: np.zeros(n, np.int64) for k in ("tp", "fp", "fn", "tn")}
     for batch in batches:
         logits = np.asarray(
-            predict(state.variables, batch["images"], batch["boxes"], batch["present"])
-        )
+            _pair_logits(
+                state.variables, batch["images"], batch["boxes"], batch["present"],
+                net=net, layout=layout,
+            )
+        )  # fmt: skip
         real = np.asarray(batch["mask"]) > 0
         pred = logits[real] > 0  # [b, 2, N]
         truth = np.asarray(batch["state"], bool)[real]
@@ -485,7 +369,7 @@ def proposition_confusion(
 
 
 def summarize_confusion(
-    confusion: Mapping[str, np.ndarray], layout: train.Layout, counted: np.ndarray | None = None
+    confusion: Mapping[str, np.ndarray], layout: Layout, counted: np.ndarray | None = None
 ) -> dict[str, Any]:
     """Per-proposition counts -> scores per predicate, Overall and Average, as
     `gp_jax.train.evaluate` reports them; only the ``counted`` propositions (bool [N],
@@ -528,11 +412,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[s
     train_examples = load_split(data_dir, "train")
     extra_examples = load_split(data_dir, "train_extra")
     test_examples = load_split(data_dir, "test")
-    ckpt_meta = {
-        "domain_hash": meta["domain_hash"],
-        "env": "gridworld",
-        "image_size": int(config.data.image_size),
-    }
+    ckpt_meta = {"domain_hash": meta["domain_hash"], "env": "gridworld"}
     results = {}
     for mode in models:
         results[mode] = train_model(
@@ -574,143 +454,3 @@ def _generation_seconds(data_dir: Path) -> float | None:
         return None
     with open(path, encoding="utf-8") as f:
         return float(json.load(f)["seconds"])
-
-
-# ---------------------------------------------------------------------------------------
-# Report
-
-
-def plot_curves(results: Mapping[str, dict], path: Path) -> None:
-    """Test F1 (curve subset) per epoch per model, like the paper's Fig. 5."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
-
-    fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=120)
-    for mode, r in results.items():
-        xs = [p["epoch"] for p in r["curve"]]
-        ys = [p["f1"] for p in r["curve"]]
-        ax.plot(xs, ys, marker="o", label=TITLES[mode])
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("test F1 (full state, all propositions)")
-    ax.set_title("Gridworld: full vs partial labels")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-def format_report(summary: Mapping[str, Any]) -> str:
-    """report.md: the headline table, per-predicate test F1, the data and the config."""
-    results = summary["models"]
-    data = summary["data"]
-    cfg = summary["config"]
-    lines = [
-        "# Gridworld: full vs partial labels",
-        "",
-        f"Trained on {data['split_sizes']['train']} actions (Half DNF: "
-        f"{2 * data['split_sizes']['train']} actions, one image each), tested on "
-        f"{data['split_sizes']['test']} actions against the full ground-truth state "
-        f"of both images. {cfg['num_epochs']} epochs, seed {cfg['seed']}, "
-        f"{cfg['data']['image_size']} px frames. Wall time of this invocation "
-        f"{summary['wall_seconds'] / 60:.1f} min (data generation included; a resumed run "
-        "counts only what it redid: the *train min* columns add up every epoch's training).",
-        "",
-        *format_table(summary).splitlines(),
-        "",
-        f"*Test F1* counts all {data['num_propositions']} propositions of both images of "
-        f"every test action; *changeable* counts only the {data['num_changeable']} that some "
-        "action can change (where the agent, the things and the hand are, reachable, closed, "
-        "locked), leaving out the static layout (`matches`, `connects`, where the door and "
-        "the chest stand). DNF CE, Half DNF and DNF WCE share static literals across their "
-        "training examples (all scenes show one problem, whose layout no action changes); "
-        "DNF CE unshared labels each example by its own action alone, as the paper does, "
-        "and so sees a key's match only where the key is tried at a lock. *Train F1* is "
-        "measured during the last epoch against the labels each model trains on (full "
-        "states for Oracle, partial labels for the others); *labels / image* is how many "
-        "propositions those labels decide per training image.",
-        "",
-        "## Test F1 per predicate (all propositions)",
-        "",
-        "| predicate | " + " | ".join(TITLES[m] for m in results) + " |",
-        "| --- |" + " ---: |" * len(results),
-    ]
-    first = next(iter(results.values()))["test"]["metrics"]
-    for name in first:
-        cells = [f"{r['test']['metrics'][name]['f1']:.4f}" for r in results.values()]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        f"## Test F1 per epoch (first {cfg['curve_examples']} test actions; see f1.png)",
-        "",
-        "| epoch | " + " | ".join(TITLES[m] for m in results) + " |",
-        "| ---: |" + " ---: |" * len(results),
-    ]
-    epochs = sorted({p["epoch"] for r in results.values() for p in r["curve"]})
-    for e in epochs:
-        cells = []
-        for r in results.values():
-            point = [p for p in r["curve"] if p["epoch"] == e]
-            cells.append(f"{point[0]['f1']:.4f}" if point else "-")
-        lines.append(f"| {e} | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "## Test errors per proposition (false positives / false negatives, images)",
-        "",
-        "| proposition | " + " | ".join(TITLES[m] for m in results) + " |",
-        "| --- |" + " ---: |" * len(results),
-    ]
-    names = sorted(
-        {n for r in results.values() for n in r["test_errors"]},
-        key=lambda n: (
-            -max(
-                r["test_errors"].get(n, {"fp": 0, "fn": 0})["fp"]
-                + r["test_errors"].get(n, {"fp": 0, "fn": 0})["fn"]
-                for r in results.values()
-            )
-        ),
-    )
-    for name in names[:15]:
-        cells = []
-        for r in results.values():
-            e = r["test_errors"].get(name, {"fp": 0, "fn": 0})
-            cells.append(f"{e['fp']} / {e['fn']}")
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    gen = data.get("generation_seconds")
-    lines += [
-        "",
-        "## Data",
-        "",
-        f"- records: `{data['dir']}`, splits {json.dumps(data['split_sizes'])}"
-        + ("" if gen is None else f", generated in {gen:.0f} s"),
-        f"- sampler: {json.dumps(data['sampler'])}",
-        f"- network: {data['num_combinations']} argument combinations per image",
-        "",
-        *report_lib.config_section(cfg),
-    ]
-    return "\n".join(lines)
-
-
-def format_table(summary: Mapping[str, Any]) -> str:
-    """The headline table: test and train F1 per model (printed by the command line)."""
-    lines = [
-        "| model | test F1 | test avg F1 | test accuracy | test F1 changeable | train F1 "
-        "| labels / image | paper test F1 | train min | eval min |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
-    ]
-    for mode, r in summary["models"].items():
-        t = r["test"]
-        paper = PAPER_TEST_F1.get(mode)
-        train_f1 = "-" if r["train"] is None else f"{r['train']['overall_f1']:.4f}"
-        paper_f1 = "-" if paper is None else f"{paper:.2f}"
-        lines.append(
-            f"| {TITLES[mode]} | {t['overall_f1']:.4f} | {t['average_f1']:.4f} | "
-            f"{t['overall_accuracy']:.4f} | {r['test_changeable']['overall_f1']:.4f} | "
-            f"{train_f1} | {r['labels_per_image']:.1f} | {paper_f1} | "
-            f"{r['train_seconds'] / 60:.1f} | {r['eval_seconds'] / 60:.1f} |"
-        )
-    return "\n".join(lines)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from gp_jax.pddl import Pddl
 
@@ -38,3 +39,12 @@ def load_pddl() -> Pddl:
         domain_file="gp_jax/envs/twentybn/domain.pddl",
         problem_file="gp_jax/envs/twentybn/problem.pddl",
     )
+
+
+def build_domain() -> Any:
+    """The 20BN domain and its template map, as `gp_jax.data.build.build` takes them
+    (``python -m data_prep.build_shards`` hands them over: the build knows no environment)."""
+    from gp_jax.data.build import Domain
+    from gp_jax.envs.twentybn import templates
+
+    return Domain(pddl=load_pddl(), call_for=templates.call_for, name="twentybn")

@@ -1,0 +1,394 @@
+"""The fit loop: epochs of jitted steps, per-epoch evaluation, checkpoints, logs, resume.
+
+``fit`` writes, under its workdir: ``checkpoints/<epoch>`` (:mod:`gp_jax.checkpoint`, with
+the metadata of :func:`checkpoint_metadata`), ``metrics.jsonl`` (one JSON object a line:
+``{"kind": "train_step", "epoch", "step", "loss", "grad_norm", "learning_rate"}`` every
+``config.log_every_steps`` steps and ``{"kind": "epoch", "split", "epoch", "step", ...}``
+per split and epoch: "train" the running counts of the epoch's steps (with ``loss``,
+``overall_f1``, ``overall_accuracy``, ``average_f1``, ``metrics`` and the epoch's training
+``seconds``), each ``eval_sources`` split likewise, and each ``evaluators`` entry with what
+it returns) and ``tensorboard/`` (tensorboardX events of the same scalars). On resume, log
+records past the restored step are dropped, so the log reads as one run; a fresh run (no
+checkpoint yet) starts a new ``metrics.jsonl``. :func:`read_metrics` reads it back.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+
+from gp_jax import metrics as metrics_lib
+from gp_jax.pddl.combos import Layout
+from gp_jax.train.steps import (
+    Batch,
+    Steps,
+    TrainState,
+    abstract_train_state,
+    build_net,
+    create_train_state,
+    make_steps,
+    resolve_loss_weights,
+)
+
+__all__ = [
+    "METADATA_FORMAT",
+    "BatchSource",
+    "Evaluator",
+    "NonFiniteLossError",
+    "checkpoint_metadata",
+    "evaluate",
+    "fit",
+    "read_metrics",
+    "shard_batches",
+]
+
+METADATA_FORMAT = "gp_jax.train/1"
+# The batches of one epoch, called with the epoch (0-based; shuffling, keyframe draws), or
+# with None for a fixed evaluation view (the same batches every epoch).
+BatchSource = Callable[[int | None], Iterable[Batch]]
+# An evaluation run after every epoch on the state: returns a record of the split it
+# measures (its float entries go to TensorBoard too).
+Evaluator = Callable[[TrainState], Mapping[str, Any]]
+METRICS_FILE = "metrics.jsonl"
+
+
+class NonFiniteLossError(FloatingPointError):
+    """Raised by :func:`fit` when a training step produced a NaN or infinite loss/gradient."""
+
+
+def shard_batches(mesh: jax.sharding.Mesh, batches: Iterable[Mapping]) -> Iterator[dict]:
+    """Puts each batch on ``mesh``, split along its first (batch) axis."""
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    for batch in batches:
+        yield jax.device_put(dict(batch), sharding)
+
+
+def _sharded_source(mesh: jax.sharding.Mesh, source: BatchSource) -> BatchSource:
+    return lambda epoch: shard_batches(mesh, source(epoch))
+
+
+def _tree_sum(acc: Any, new: Any) -> Any:
+    return new if acc is None else jax.tree.map(jnp.add, acc, new)
+
+
+def _to_host(tree: Any) -> Any:
+    return jax.tree.map(lambda x: np.asarray(x), jax.device_get(tree))
+
+
+def _summary_record(sums: Mapping[str, Any], predicates: tuple[str, ...]) -> dict[str, Any]:
+    """Host-side epoch record: mean loss, Overall/Average scores and per-predicate table."""
+    sums = _to_host(sums)
+    num = float(sums["num_examples"])
+    table = metrics_lib.summarize(sums["counts"], predicates)
+    return {
+        "loss": float(sums["loss_sum"]) / max(num, 1.0),
+        "num_examples": int(num),
+        "overall_f1": table["Overall"]["f1"],
+        "overall_accuracy": table["Overall"]["accuracy"],
+        "average_f1": table["Average"]["f1"],
+        "metrics": table,
+    }
+
+
+def evaluate(
+    steps: Steps, state: TrainState, source: Iterable[Batch], predicates: tuple[str, ...]
+) -> dict[str, Any]:
+    """Runs ``eval_step`` over ``source``; returns the :func:`_summary_record` of the split."""
+    sums = None
+    for batch in source:
+        m = steps.eval_step(state, batch)
+        sums = _tree_sum(sums, {k: m[k] for k in ("loss_sum", "num_examples", "counts")})
+    if sums is None:
+        raise ValueError("evaluate: the evaluation source yielded no batches")
+    return _summary_record(sums, predicates)
+
+
+class _MetricsLog:
+    """JSON lines in ``workdir/metrics.jsonl``; on resume, drops records past the restored step."""
+
+    def __init__(self, path: str, resume_step: int | None) -> None:
+        self.path = path
+        if resume_step is not None and os.path.exists(path):
+            kept = []
+            with open(path, encoding="utf-8") as f:
+                for line in f:
+                    try:
+                        if json.loads(line).get("step", 0) <= resume_step:
+                            kept.append(line)
+                    except json.JSONDecodeError:
+                        continue  # a line cut short by the interruption
+            with open(path, "w", encoding="utf-8") as f:
+                f.writelines(kept)
+        elif resume_step is None and os.path.exists(path):
+            os.remove(path)
+
+    def write(self, record: Mapping[str, Any]) -> None:
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(record, sort_keys=True) + "\n")
+
+
+def read_metrics(workdir: str | os.PathLike[str], kind: str | None = None) -> list[dict[str, Any]]:
+    """The records of ``workdir/metrics.jsonl`` (of one ``kind``, e.g. "epoch"); [] if none."""
+    path = os.path.join(os.fspath(workdir), METRICS_FILE)
+    rows = []
+    if os.path.isfile(path):
+        with open(path, encoding="utf-8") as f:
+            for line in f:
+                try:
+                    rows.append(json.loads(line))
+                except json.JSONDecodeError:
+                    continue  # a blank line, or one cut short by an interruption
+    return [r for r in rows if kind is None or r.get("kind") == kind]
+
+
+def _check_finite(pending: list[tuple[int, Any]], epoch: int) -> None:
+    """Raises NonFiniteLossError naming the first step whose loss or gradient is not finite."""
+    if not pending:
+        return
+    values = jax.device_get([(m["loss"], m["grad_norm"]) for _, m in pending])
+    for (step, _), (value, gnorm) in zip(pending, values, strict=True):
+        if not (math.isfinite(float(value)) and math.isfinite(float(gnorm))):
+            raise NonFiniteLossError(
+                f"training diverged at step {step} (epoch {epoch + 1}): loss={float(value)}, "
+                f"grad_norm={float(gnorm)}. Lower config.learning_rate or check the batch "
+                "(labels, boxes) of that step; the last good checkpoint is kept."
+            )
+
+
+def _json_config(config: ml_collections.ConfigDict) -> dict[str, Any]:
+    return json.loads(config.to_json())
+
+
+def checkpoint_metadata(
+    config: ml_collections.ConfigDict,
+    layout: Layout,
+    *,
+    steps_per_epoch: int,
+    loss_weights: np.ndarray | None = None,
+    backbone_weights_loaded: bool = False,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The JSON metadata saved beside each checkpoint (see :mod:`gp_jax.checkpoint`), the one
+    place it is put together: the config, the layout, ``input`` (``config.input``), ...
+
+    ``extra`` (e.g. ``{"domain_hash": ...}``) is merged in last and may override keys.
+    """
+    weights_path = str(config.get("backbone_weights", "") or "")
+    size = config.get("input", None)
+    out = {
+        "format": METADATA_FORMAT,
+        "config": _json_config(config),
+        **layout.to_json(),
+        # the training frames' size, which inference resizes and pads to (gp_jax.infer)
+        "input": None
+        if size is None
+        else {
+            "height": int(size.height),
+            "width": int(size.width),
+            "target_height": int(size.target_height) or None,
+        },
+        "backbone_weights": weights_path or None,
+        "backbone_weights_loaded": bool(backbone_weights_loaded),
+        "loss_weights": None if loss_weights is None else np.asarray(loss_weights).tolist(),
+        "steps_per_epoch": int(steps_per_epoch),
+        "domain_hash": None,
+    }
+    if extra:
+        out.update(dict(extra))
+    return out
+
+
+def fit(
+    config: ml_collections.ConfigDict,
+    workdir: str | os.PathLike[str],
+    train_source: BatchSource,
+    eval_sources: Mapping[str, BatchSource],
+    layout: Layout,
+    *,
+    steps_per_epoch: int,
+    label_counts: np.ndarray | None = None,
+    metadata: Mapping[str, Any] | None = None,
+    net: nn.Module | None = None,
+    variables: Mapping[str, Any] | None = None,
+    example_batch: Batch | None = None,
+    mesh: jax.sharding.Mesh | None = None,
+    evaluators: Mapping[str, Evaluator] | None = None,
+) -> TrainState:
+    """Trains ``config.num_epochs`` epochs with per-epoch evaluation and checkpoints.
+
+    Resumes from the latest checkpoint in ``workdir/checkpoints`` if there is one; a run
+    interrupted after epoch k and restarted continues exactly as if never stopped (same
+    seeds per epoch, same step rng, same optimizer state).
+
+    Args:
+      config: training config (:func:`gp_jax.configs.get_config`).
+      workdir: output folder: ``checkpoints/``, ``metrics.jsonl``, ``tensorboard/``.
+      train_source: ``train_source(epoch) -> iterable of batches`` of epoch ``epoch``
+        (0-based), e.g. ``pipeline.epoch_batches(examples, epoch, cfg)``.
+      eval_sources: ``{split: source}``, each called with None (a fixed view) every epoch
+        ("train" is taken: it names the running metrics of the epoch's training steps).
+      layout: the domain's :class:`Layout`.
+      steps_per_epoch: number of batches ``train_source`` yields per epoch (schedule).
+      label_counts: ``[2, P]`` training label counts (:func:`gp_jax.loss.label_counts`),
+        needed for ``config.loss_weighting = "class_balanced"``.
+      metadata: extra JSON metadata for the checkpoints (e.g. ``domain_hash``).
+      net, variables: a model and initial variables instead of :func:`build_net` and
+        random init; without variables, ``config.backbone_weights`` is imported if set.
+      example_batch: a batch of the training shapes (only shapes are used); default: the
+        first batch of ``train_source(0)``.
+      mesh: a 1-D ``jax.sharding.Mesh`` (axis "batch") to split every batch over its
+        devices, the state replicated (data parallelism); None runs on one device.
+      evaluators: ``{split: evaluator(state) -> record}`` run after every epoch (after
+        ``eval_sources``), e.g. scores against full states; the records are logged.
+
+    Returns:
+      The final TrainState.
+
+    Raises:
+      NonFiniteLossError: a step produced a non-finite loss or gradient norm.
+    """
+    import tensorboardX
+    from tqdm.auto import tqdm
+
+    from gp_jax import checkpoint as ckpt_lib
+
+    workdir = os.fspath(workdir)
+    os.makedirs(workdir, exist_ok=True)
+    loss_weights = resolve_loss_weights(config, label_counts)
+    net = build_net(config, layout) if net is None else net
+    evaluators = dict(evaluators or {})
+    if "train" in eval_sources or "train" in evaluators:
+        raise ValueError(
+            "fit: eval_sources may not be named 'train' (the running training metrics are); "
+            "use e.g. 'train_eval'"
+        )
+    example = example_batch
+    if example is None:
+        first_iter = iter(train_source(0))
+        try:
+            example = next(first_iter)
+        except StopIteration:
+            raise ValueError("fit: the training source yielded no batches") from None
+        del first_iter
+
+    manager = ckpt_lib.Checkpointer(
+        os.path.join(workdir, "checkpoints"), max_to_keep=config.checkpoint_max_to_keep
+    )
+    weights_path = str(config.get("backbone_weights", "") or "")
+    backbone_loaded = variables is not None or bool(weights_path)
+    latest = manager.latest_step()
+    start_epoch = 0
+    resume_step = None
+    if latest is not None:
+        # Resume: the abstract target gives optax's state back as its own pytree types.
+        template = abstract_train_state(config, layout, example, steps_per_epoch, net)
+        state, saved = manager.restore(template, latest)
+        if saved.get("propositions") != list(layout.propositions):
+            manager.close()
+            raise ValueError(
+                f"fit: {manager.directory} holds checkpoints of another domain (its "
+                "propositions differ from the layout's); use a new workdir"
+            )
+        backbone_loaded = bool(saved.get("backbone_weights_loaded", backbone_loaded))
+        start_epoch = latest
+        resume_step = int(state.step)
+    else:
+        state = create_train_state(
+            config, jax.random.PRNGKey(config.seed), layout, example, steps_per_epoch, net,
+            variables, pretrained=True,
+        )  # fmt: skip
+    # Restored arrays come back committed to a device, as create_train_state's; jit keys its
+    # cache on that, so a resumed run reuses the compiled steps.
+    if mesh is None:
+        state = jax.device_put(state, jax.local_devices()[0])
+    else:
+        state = jax.device_put(
+            state, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+        )
+        train_source = _sharded_source(mesh, train_source)
+        eval_sources = {k: _sharded_source(mesh, v) for k, v in eval_sources.items()}
+        metadata = {**dict(metadata or {}), "num_devices": int(mesh.size)}
+    steps = make_steps(config, layout, steps_per_epoch, loss_weights, net)
+
+    full_metadata = checkpoint_metadata(
+        config,
+        layout,
+        steps_per_epoch=steps_per_epoch,
+        loss_weights=loss_weights,
+        backbone_weights_loaded=backbone_loaded,
+        extra=metadata,
+    )
+    log = _MetricsLog(os.path.join(workdir, METRICS_FILE), resume_step)
+    writer = tensorboardX.SummaryWriter(
+        os.path.join(workdir, "tensorboard"), purge_step=resume_step
+    )
+    log_every = max(1, int(config.log_every_steps))
+    try:
+        for epoch in range(start_epoch, int(config.num_epochs)):
+            sums = None
+            pending: list[tuple[int, Any]] = []
+            step = epoch_start_step = int(state.step)
+            t0 = time.perf_counter()
+            bar = tqdm(
+                train_source(epoch),
+                total=steps_per_epoch,
+                desc=f"epoch {epoch + 1}/{config.num_epochs}",
+                disable=not config.progress,
+                leave=False,
+            )
+            for batch in bar:
+                state, m = steps.train_step(state, batch)
+                step += 1
+                pending.append((step, m))
+                sums = _tree_sum(sums, {k: m[k] for k in ("loss_sum", "num_examples", "counts")})
+                if step % log_every == 0:
+                    _check_finite(pending, epoch)
+                    last = _to_host({k: m[k] for k in ("loss", "grad_norm", "learning_rate")})
+                    record = {"kind": "train_step", "epoch": epoch + 1, "step": step}
+                    record.update({k: float(v) for k, v in last.items()})
+                    log.write(record)
+                    for k, v in last.items():
+                        writer.add_scalar(f"train/{k}", float(v), step)
+                    bar.set_postfix(loss=f"{record['loss']:.4f}")
+                    pending = []
+            _check_finite(pending, epoch)
+            if sums is None:
+                raise ValueError(
+                    f"fit: the training source yielded no batches in epoch {epoch + 1}"
+                )
+            taken = step - int(epoch_start_step)
+            if taken != steps_per_epoch:
+                warnings.warn(
+                    f"fit: epoch {epoch + 1} had {taken} batches, steps_per_epoch is "
+                    f"{steps_per_epoch}: the learning-rate schedule assumes the latter",
+                    stacklevel=2,
+                )
+            records = {"train": _summary_record(sums, layout.predicates)}
+            jax.block_until_ready(state)
+            records["train"]["seconds"] = time.perf_counter() - t0
+            for name, source in eval_sources.items():
+                records[name] = evaluate(steps, state, source(None), layout.predicates)
+            for name, evaluator in evaluators.items():
+                records[name] = dict(evaluator(state))
+            for name, rec in records.items():
+                log.write({"kind": "epoch", "split": name, "epoch": epoch + 1, "step": step, **rec})
+                for k, v in rec.items():
+                    if isinstance(v, float | int) and not isinstance(v, bool) and k != "seconds":
+                        writer.add_scalar(f"{name}/{k}", float(v), step)
+            writer.flush()
+            manager.save(epoch + 1, state, {**full_metadata, "epoch": epoch + 1})
+    finally:
+        writer.close()
+        manager.close()
+    return state

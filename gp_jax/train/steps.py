@@ -1,0 +1,429 @@
+"""Train state and the jit-compiled train / eval steps (DESIGN.md section 4).
+
+Axis names: B batch, H W image size, O objects, C combinations, M max arity, P predicates,
+N propositions.
+
+The domain enters as a :class:`gp_jax.pddl.combos.Layout` (names plus index arrays, from
+``Layout.from_pddl`` or the checkpoint metadata); training never needs a ``Pddl`` object.
+
+Batches (``gp_jax.data.pipeline``)::
+
+    images  uint8   [B, 2, H, W, 3]   (pre, post) keyframe
+    boxes   float32 [B, 2, O, 4]      x1 y1 x2 y2 in pixels
+    present bool    [B, 2, O]
+    labels  bool    [B, 2, 2, N]      (pre | post, pos | neg, N): what is trained on
+    state   bool    [B, 2, N]         full states (optional; eval_target = "state")
+    mask    float32 [B]               1 real example, 0 padding
+
+Label modes need no change here: the caller builds ``labels`` (full states turned into
+pos/neg labels for an Oracle, one image's rows cleared for Half DNF, ...). Entries a step
+does not use (``state`` unless ``config.eval_target == "state"``, ids, ...) are dropped
+before the jitted call; a missing ``mask`` means all rows are real.
+
+With ``config.mask_invalid`` (default) propositions of an invalid combination (an argument
+without a box in that image) count neither in the loss nor in the metrics.
+
+Step metrics are device values: ``loss`` (mean over real examples), ``loss_sum``,
+``num_examples``, ``grad_norm``, ``learning_rate`` (train only) and ``counts``
+(:data:`gp_jax.metrics.Counts`, summed over the batch).
+
+Compiled code is shared: steps are module-level ``jax.jit`` functions whose static part
+is a hashable :class:`StepSpec`, so equal configs (e.g. an interrupted and a resumed
+run, or several experiments in one process) compile once per batch shape.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+import optax
+from flax import struct
+
+from gp_jax import loss as loss_lib
+from gp_jax import metrics as metrics_lib
+from gp_jax.pddl.combos import Layout
+from gp_jax.train.optimizer import OptimizerSpec, make_optimizer
+
+__all__ = [
+    "Batch",
+    "StepSpec",
+    "Steps",
+    "TrainState",
+    "abstract_train_state",
+    "build_net",
+    "create_train_state",
+    "make_steps",
+    "resolve_loss_weights",
+    "restore_template",
+]
+
+Batch = Mapping[str, Any]
+
+
+class TrainState(struct.PyTreeNode):
+    """Everything that changes during training: a pytree of arrays, checkpointed whole.
+
+    The model and optimizer are not part of it: they are rebuilt from the config (a
+    :class:`StepSpec`), so equal configs share compiled steps.
+
+    Attributes:
+      step: int32 scalar, optimizer steps taken.
+      params: model parameters (``variables["params"]``).
+      batch_stats: BatchNorm statistics (``variables["batch_stats"]``, ``{}`` if none).
+        Frozen layers (the backbone) keep theirs fixed; trainable head layers update them.
+      opt_state: optax state of :func:`make_optimizer`.
+      rng: ``[2]`` uint32 key, split once per step (dropout etc.).
+    """
+
+    step: jax.Array
+    params: Any
+    batch_stats: Any
+    opt_state: Any
+    rng: jax.Array
+
+    @property
+    def variables(self) -> dict[str, Any]:
+        """``{"params", "batch_stats"}`` for ``net.apply`` (no batch_stats when empty)."""
+        if self.batch_stats:
+            return {"params": self.params, "batch_stats": self.batch_stats}
+        return {"params": self.params}
+
+
+def build_net(config: ml_collections.ConfigDict, layout: Layout) -> nn.Module:
+    """The ``PredicateNet`` of ``config.model`` with P outputs."""
+    from gp_jax import model as model_lib
+
+    return model_lib.build_model(config.model, num_predicates=layout.num_predicates)
+
+
+def _split_images(batch: Batch) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``[B, 2, ...]`` -> ``[2B, ...]`` (pre and post of an example adjacent)."""
+    images = jnp.asarray(batch["images"])
+    b = images.shape[0]
+    boxes = jnp.asarray(batch["boxes"], jnp.float32)
+    present = jnp.asarray(batch["present"], bool)
+    return (
+        images.reshape((2 * b, *images.shape[2:])),
+        boxes.reshape((2 * b, *boxes.shape[2:])),
+        present.reshape((2 * b, *present.shape[2:])),
+    )
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _init_variables(net: nn.Module, rng, images, boxes, present, table):
+    # Jitted and cached per (equal) module: eager init of a ResNet is far slower to run.
+    return net.init(rng, images, boxes, present, table, train=False)
+
+
+def create_train_state(
+    config: ml_collections.ConfigDict,
+    rng: jax.Array,
+    layout: Layout,
+    example_batch: Batch,
+    steps_per_epoch: int,
+    net: nn.Module | None = None,
+    variables: Mapping[str, Any] | None = None,
+    *,
+    pretrained: bool = False,
+) -> TrainState:
+    """Initialises the model and optimizer.
+
+    Args:
+      config: training config (:func:`gp_jax.configs.get_config`).
+      rng: a PRNG key (raw uint32 ``[2]`` or typed).
+      layout: the domain's :class:`gp_jax.pddl.combos.Layout`.
+      example_batch: a batch (or arrays of the same shapes); only shapes are used.
+      steps_per_epoch: for the learning-rate schedule.
+      net: the model; default :func:`build_net`.
+      variables: initial variables; default ``net.init``.
+      pretrained: without ``variables``, import ``config.backbone_weights`` into the
+        initialised ones (or warn when the config expects weights and names none).
+    """
+    net = build_net(config, layout) if net is None else net
+    if jax.dtypes.issubdtype(rng.dtype, jax.dtypes.prng_key):
+        rng = jax.random.key_data(rng)  # raw uint32 keys checkpoint as plain arrays
+    init_rng, state_rng = jax.random.split(rng)
+    if variables is None:
+        images, boxes, present = _split_images(example_batch)
+        variables = _init_variables(
+            net,
+            init_rng,
+            jnp.zeros((1, *images.shape[1:]), jnp.float32),
+            boxes[:1],
+            present[:1],
+            jnp.asarray(layout.table),
+        )
+        if pretrained:
+            variables = _pretrained(config, variables)
+    variables = dict(variables)
+    params = variables["params"]
+    tx = make_optimizer(config, steps_per_epoch, params)
+    state = TrainState(
+        step=jnp.zeros((), jnp.int32),
+        params=params,
+        batch_stats=variables.get("batch_stats", {}),
+        opt_state=tx.init(params),
+        rng=state_rng,
+    )
+    # Committed like a restored state, so fresh and resumed runs share the compiled steps.
+    return jax.device_put(state, jax.local_devices()[0])
+
+
+def _pretrained(config: ml_collections.ConfigDict, variables: Any) -> Any:
+    """``variables`` with ``config.backbone_weights`` imported, or a loud warning without."""
+    from gp_jax.model import weights as weights_lib
+
+    path = str(config.get("backbone_weights", "") or "")
+    if path:
+        return weights_lib.load_torchvision(path, variables, config.model)
+    if config.get("expect_pretrained", True):
+        weights_lib.warn_missing_weights(config.model)
+    return variables
+
+
+def abstract_train_state(
+    config: ml_collections.ConfigDict,
+    layout: Layout,
+    example_batch: Batch,
+    steps_per_epoch: int,
+    net: nn.Module | None = None,
+) -> TrainState:
+    """The TrainState's structure with ``jax.ShapeDtypeStruct`` leaves, computed without
+    running (or compiling) the initialisers: the target for restoring a checkpoint."""
+    shapes = {
+        k: jax.ShapeDtypeStruct(np.shape(v), np.asarray(v).dtype)
+        for k, v in example_batch.items()
+        if k in ("images", "boxes", "present")
+    }
+    return jax.eval_shape(
+        lambda rng, b: create_train_state(config, rng, layout, b, steps_per_epoch, net),
+        jax.ShapeDtypeStruct((2,), jnp.uint32),
+        shapes,
+    )
+
+
+def restore_template(
+    config: ml_collections.ConfigDict,
+    layout: Layout,
+    steps_per_epoch: int,
+    net: nn.Module | None = None,
+) -> TrainState:
+    """The abstract TrainState to restore a checkpoint into, for any image size (parameter
+    shapes do not depend on it)."""
+    o = len(layout.objects)
+    shapes = {
+        "images": np.zeros((1, 2, 32, 32, 3), np.uint8),
+        "boxes": np.zeros((1, 2, o, 4), np.float32),
+        "present": np.ones((1, 2, o), bool),
+    }
+    return abstract_train_state(config, layout, shapes, steps_per_epoch, net)
+
+
+# ---------------------------------------------------------------------------------------
+# Steps
+
+
+class Steps(NamedTuple):
+    """The two jitted step functions of one configuration."""
+
+    train_step: Callable[[TrainState, Batch], tuple[TrainState, dict[str, Any]]]
+    eval_step: Callable[[TrainState, Batch], dict[str, Any]]
+
+
+def resolve_loss_weights(
+    config: ml_collections.ConfigDict, counts: np.ndarray | None
+) -> np.ndarray | None:
+    """``[2, P]`` weights for ``config.loss_weighting`` from the training split's label counts.
+
+    ``"none"`` gives None (DNF CE); ``"class_balanced"`` gives Cui et al.'s weights with
+    ``config.cb_beta`` (< 0: beta from the geometric mean of the counts).
+    """
+    mode = config.loss_weighting
+    if mode == "none":
+        return None
+    if mode != "class_balanced":
+        raise ValueError(
+            f"config.loss_weighting: expected 'none' or 'class_balanced', got {mode!r}"
+        )
+    if counts is None:
+        raise ValueError("config.loss_weighting='class_balanced' needs the training label counts")
+    beta = config.cb_beta if config.cb_beta >= 0 else loss_lib.beta_from_counts(counts)
+    return loss_lib.class_balanced_weights(counts, beta)
+
+
+@dataclasses.dataclass(frozen=True)
+class StepSpec:
+    """Everything static about the steps, hashable: equal specs share compiled steps."""
+
+    net: nn.Module
+    optimizer: OptimizerSpec
+    layout: Layout
+    loss_weights: tuple[tuple[float, ...], ...] | None
+    mask_invalid: bool
+    eval_target: str
+
+    def __post_init__(self) -> None:
+        # jit hashes static arguments on every call: compute the hash once.
+        fields = tuple(getattr(self, f.name) for f in dataclasses.fields(self))
+        object.__setattr__(self, "_hash", hash(fields))
+
+    def __hash__(self) -> int:
+        return self._hash  # type: ignore[attr-defined]
+
+
+def _forward(spec: StepSpec, variables, batch: Batch, rng, train: bool):
+    """-> logits_props [B, 2, N], entry_mask [B, 2, N] | None, new batch_stats."""
+    from gp_jax import model as model_lib
+
+    images, boxes, present = _split_images(batch)
+    b = images.shape[0] // 2
+    props, valid, batch_stats = model_lib.proposition_logits(
+        spec.net, variables, images, boxes, present, spec.layout, train=train, rng=rng
+    )
+    props = props.reshape((b, 2, props.shape[-1]))  # [B, 2, N]
+    entry_mask = valid.reshape((b, 2, valid.shape[-1])) if spec.mask_invalid else None
+    return props, entry_mask, batch_stats
+
+
+def _batch_mask(batch: Batch) -> jax.Array:
+    return jnp.asarray(batch["mask"], jnp.float32)
+
+
+def _weights(spec: StepSpec):
+    return None if spec.loss_weights is None else np.asarray(spec.loss_weights, np.float32)
+
+
+@functools.partial(jax.jit, static_argnames="spec", donate_argnums=0)
+def _train_step(state: TrainState, batch: Batch, *, spec: StepSpec):
+    mask = _batch_mask(batch)
+    rng, step_rng = jax.random.split(state.rng)
+    tx = spec.optimizer.build(state.params)
+    pp = spec.layout.prop_predicate
+
+    def loss_fn(params):
+        variables = {**state.variables, "params": params}
+        props, entry_mask, new_stats = _forward(spec, variables, batch, step_rng, train=True)
+        value = loss_lib.dnf_cross_entropy(
+            props, batch["labels"], _weights(spec), pp, mask=mask, entry_mask=entry_mask
+        )
+        return value, (props, entry_mask, new_stats)
+
+    (value, (props, entry_mask, new_stats)), grads = jax.value_and_grad(loss_fn, has_aux=True)(
+        state.params
+    )
+    updates, opt_state = tx.update(grads, state.opt_state, state.params)
+    params = optax.apply_updates(state.params, updates)
+    num = mask.sum()
+    metrics = {
+        "loss": value,
+        "loss_sum": value * jnp.maximum(num, 1.0),
+        "num_examples": num,
+        "grad_norm": optax.tree.norm(grads),
+        "learning_rate": spec.optimizer.schedule()(state.step),
+        "counts": metrics_lib.counts_from_labels(
+            props, batch["labels"], pp, spec.layout.num_predicates, mask, entry_mask
+        ),
+    }
+    new_state = state.replace(
+        step=state.step + 1, params=params, batch_stats=new_stats, opt_state=opt_state, rng=rng
+    )
+    return new_state, metrics
+
+
+@functools.partial(jax.jit, static_argnames="spec")
+def _eval_step(state: TrainState, batch: Batch, *, spec: StepSpec):
+    mask = _batch_mask(batch)
+    pp = spec.layout.prop_predicate
+    props, entry_mask, _ = _forward(spec, state.variables, batch, state.rng, train=False)
+    num = mask.sum()
+    value = loss_lib.dnf_cross_entropy(
+        props, batch["labels"], _weights(spec), pp, mask=mask, entry_mask=entry_mask
+    )
+    if spec.eval_target == "state":
+        counts = metrics_lib.counts_from_state(
+            props, batch["state"], pp, spec.layout.num_predicates, mask, entry_mask
+        )
+    else:
+        counts = metrics_lib.counts_from_labels(
+            props, batch["labels"], pp, spec.layout.num_predicates, mask, entry_mask
+        )
+    return {
+        "loss": value,
+        "loss_sum": value * jnp.maximum(num, 1.0),
+        "num_examples": num,
+        "counts": counts,
+    }
+
+
+def make_steps(
+    config: ml_collections.ConfigDict,
+    layout: Layout,
+    steps_per_epoch: int,
+    loss_weights: np.ndarray | None = None,
+    net: nn.Module | None = None,
+) -> Steps:
+    """``train_step(state, batch) -> (state, metrics)`` and ``eval_step(state, batch) -> metrics``.
+
+    Each is one ``jax.jit`` function (the train step donates the state), compiled once per
+    batch shape; configs that agree share the compiled code. Layout arrays and loss
+    weights are compile-time constants. Pre and post images run through the model as one
+    ``[2B]`` batch; images are normalised inside the step.
+
+    Args:
+      config: training config (optimizer values, ``mask_invalid``, ``eval_target``).
+      layout: the domain's :class:`Layout`.
+      steps_per_epoch: for the learning-rate schedule.
+      loss_weights: ``[2, P]`` (pos row, neg row) or None (:func:`resolve_loss_weights`).
+      net: the model; default :func:`build_net`.
+    """
+    if config.eval_target not in ("labels", "state"):
+        raise ValueError(
+            f"config.eval_target: expected 'labels' or 'state', got {config.eval_target!r}"
+        )
+    p = layout.num_predicates
+    weights = None
+    if loss_weights is not None:
+        w = np.asarray(loss_weights, np.float32)
+        if w.shape != (2, p):
+            raise ValueError(f"loss_weights: expected shape [2, {p}], got {w.shape}")
+        weights = tuple(tuple(float(v) for v in row) for row in w)
+    spec = StepSpec(
+        net=build_net(config, layout) if net is None else net,
+        optimizer=OptimizerSpec.from_config(config, steps_per_epoch),
+        layout=layout,
+        loss_weights=weights,
+        mask_invalid=bool(config.mask_invalid),
+        eval_target=str(config.eval_target),
+    )
+    eval_keys = _TRAIN_KEYS + (("state",) if spec.eval_target == "state" else ())
+
+    def train_step(state: TrainState, batch: Batch) -> tuple[TrainState, dict[str, Any]]:
+        return _train_step(state, _select(batch, _TRAIN_KEYS), spec=spec)
+
+    def eval_step(state: TrainState, batch: Batch) -> dict[str, Any]:
+        return _eval_step(state, _select(batch, eval_keys), spec=spec)
+
+    return Steps(train_step=train_step, eval_step=eval_step)
+
+
+_TRAIN_KEYS = ("images", "boxes", "present", "labels", "mask")
+
+
+def _select(batch: Batch, keys: tuple[str, ...]) -> dict[str, Any]:
+    """The entries a step uses (so extra entries neither recompile nor travel to the device)."""
+    missing = [k for k in keys if k not in batch and k != "mask"]
+    if missing:
+        why = " (config.eval_target='state' needs full states)" if "state" in missing else ""
+        raise KeyError(f"batch lacks {missing}{why}; it has {sorted(batch)}")
+    out = {k: batch[k] for k in keys if k in batch}
+    if "mask" not in out:
+        out["mask"] = np.ones((np.shape(batch["images"])[0],), np.float32)
+    return out
