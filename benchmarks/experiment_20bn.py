@@ -23,7 +23,7 @@ from typing import Any
 
 import jax
 import ml_collections
-from absl import app, flags
+from absl import app, flags, logging
 
 from gp_jax import configs, train
 from gp_jax.envs.twentybn import experiment
@@ -132,6 +132,7 @@ _JSON = flags.DEFINE_string("json", None, "also write the figures to this file")
 def main(argv: list[str]) -> int:
     if len(argv) > 1:
         raise app.UsageError(f"unexpected arguments {argv[1:]}")
+    logging.set_verbosity(logging.WARNING)
     config = configs.check(_CONFIG.value)
     config.progress = False
     try:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from absl import app, flags
+from absl import app, flags, logging
 
 from gp_jax import configs
 from gp_jax.envs.twentybn import experiment
@@ -34,6 +34,7 @@ def main(loss: str) -> None:
     def run(argv: list[str]) -> int:
         if len(argv) > 1:
             raise app.UsageError(f"unexpected arguments {argv[1:]}")
+        logging.set_verbosity(logging.WARNING)  # absl's default INFO would print every checkpoint
         try:
             cfg = configs.check(config.value)
         except ValueError as e:

@@ -270,8 +270,8 @@ def fit(
     evaluators = dict(evaluators or {})
     if "train" in eval_sources or "train" in evaluators:
         raise ValueError(
-            "fit: eval_sources may not be named 'train' (the running training metrics are); "
-            "use e.g. 'train_eval'"
+            "fit: eval_sources and evaluators may not be named 'train' (the running training "
+            "metrics are); use e.g. 'train_eval'"
         )
     example = example_batch
     if example is None:
