@@ -23,6 +23,7 @@ from pathlib import Path
 
 from gp_jax.data import build as bd
 from gp_jax.data.ssv2_sample import make_sample
+from gp_jax.envs import twentybn
 
 PAPER_VIDEOS = 132_853
 ORIGINAL_BYTES = 773e9
@@ -73,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         mb = sum(p.stat().st_size for p in vids) / len(vids) / 1e3
         floor = decode_all(vids)
         print(f"videos: {mb:.1f} kB each; decode-only pass: {len(vids) / floor:.1f} videos/s")
-        domain = bd.twentybn_domain()
+        domain = twentybn.build_domain()
         rows = []
         runs = [(w, False) for w in args.workers] + [(w, True) for w in args.workers if args.beam]
         for w, beam in runs:

@@ -8,7 +8,8 @@
 `--ssv2` holds the label files (directly or under labels/) and the videos (directly, or
 under videos/ or 20bn-something-something-v2/); `--labels` and `--videos` override.
 `--boxes` takes bounding_box_smthsmth_part*.json files or folders holding them.
-The domain is gp_jax.envs.twentybn. See gp_jax/data/build.py for the steps and the report.
+The domain (gp_jax.envs.twentybn.build_domain) is handed to the build. See
+gp_jax/data/build.py for the steps and the report.
 
 Without `--runner` the build runs here in `--workers` processes (no Beam needed). With
 `--runner` it runs as an Apache Beam pipeline (`pip install -e '.[beam]'`,
@@ -24,6 +25,7 @@ import sys
 
 from gp_jax.data import build as bd
 from gp_jax.data import ssv2
+from gp_jax.envs import twentybn
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
     try:
         labels_dir = args.labels or ssv2.resolve_labels_dir(args.ssv2)
         videos_dir = args.videos or ssv2.resolve_videos_dir(args.ssv2)
-        domain = domain or bd.twentybn_domain()
+        domain = domain or twentybn.build_domain()
         if args.runner is None:
             report = bd.build(
                 labels_dir, videos_dir, args.boxes, args.out, domain=domain, config=config,
