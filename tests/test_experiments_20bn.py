@@ -240,6 +240,14 @@ def test_smoke_run_writes_the_report_and_figures(smoke):
         assert row in report
     results = json.loads((smoke / "results.json").read_text())
     assert results["loss"] == "wce" and results["step"] == 2 * 3  # 12 videos, batches of 4
+    from gp_jax.infer import Predictor
+
+    rule = Predictor.restore(smoke / "checkpoints").metadata["label_rule"]
+    assert rule == {
+        "frame": "stated",
+        "volatile": ["visible"],
+        "derived": ["empty", "under", "infront"],
+    }
     test = results["test"]
     assert test["num_examples"] == 4
     assert f"**Overall F1 {test['overall_f1']:.3f}" in report

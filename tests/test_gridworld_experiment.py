@@ -181,6 +181,9 @@ def test_predictor_on_a_raw_rendering_sees_what_the_training_pipeline_saw(finish
     pddl = load_pddl()
     predictor = Predictor.restore(workdir / "models" / "dnf_ce")
     assert predictor.input_size == {"height": 32, "width": 32, "target_height": None}
+    # the checkpoint says which label rule its labels came from
+    assert predictor.metadata["label_rule"] == pddl.label_rule
+    assert predictor.metadata["label_rule"]["frame"] == "closure"
     state = consistent_states(pddl)[5]
     raw, boxes = render(
         [p for p, t in zip(pddl.propositions, state, strict=True) if t], 96, pddl.objects

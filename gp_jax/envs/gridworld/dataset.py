@@ -96,6 +96,7 @@ def metadata(pddl: Pddl, sampler: StateSampler, size: int, seed: int) -> dict[st
         "changeable": sampler.changeable.tolist(),
         "actions": list(sampler.calls),
         "domain_hash": records.domain_hash(*texts),
+        "label_rule": pddl.label_rule,
         "image_size": int(size),
         "seed": int(seed),
         "p_true": sampler.p_true,

@@ -412,7 +412,11 @@ def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[s
     train_examples = load_split(data_dir, "train")
     extra_examples = load_split(data_dir, "train_extra")
     test_examples = load_split(data_dir, "test")
-    ckpt_meta = {"domain_hash": meta["domain_hash"], "env": "gridworld"}
+    ckpt_meta = {
+        "domain_hash": meta["domain_hash"],
+        "label_rule": meta.get("label_rule", pddl.label_rule),
+        "env": "gridworld",
+    }
     results = {}
     for mode in models:
         results[mode] = train_model(

@@ -255,6 +255,7 @@ class Experiment:
     def ckpt_metadata(self) -> dict[str, Any]:
         return {
             "domain_hash": self.meta.get("domain_hash"),
+            "label_rule": self.meta.get("label_rule"),
             "env": "twentybn",
             "loss": str(self.config.loss),
         }
