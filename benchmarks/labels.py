@@ -167,7 +167,7 @@ def main() -> None:
     parse_s, label_s, per_call = [], [], []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
-        pddl = Pddl.from_text(*texts, volatile=volatile)
+        pddl = Pddl.from_text(*texts, volatile=volatile, distinct_arguments=True)
         t1 = time.perf_counter()
         calls = pddl.action_calls()
         errors = 0

@@ -44,7 +44,10 @@ def twentybn_combinations() -> tuple[np.ndarray, int, int]:
 
     root = os.path.dirname(twentybn.__file__)
     pddl = Pddl.load(
-        os.path.join(root, "domain.pddl"), os.path.join(root, "problem.pddl"), volatile=("visible",)
+        os.path.join(root, "domain.pddl"),
+        os.path.join(root, "problem.pddl"),
+        volatile=("visible",),
+        distinct_arguments=True,
     )
     cb = Combinations.from_pddl(pddl)
     return np.asarray(cb.table, np.int32), int(cb.num_predicates), len(pddl.objects)

@@ -79,7 +79,11 @@ def call_for(record: dict) -> str | None:
 
 
 def toy_domain() -> bd.Domain:
-    return bd.Domain(Pddl.from_text(DOMAIN, PROBLEM, volatile=("visible",)), call_for, name="toy")
+    return bd.Domain(
+        Pddl.from_text(DOMAIN, PROBLEM, volatile=("visible",), distinct_arguments=True),
+        call_for,
+        name="toy",
+    )
 
 
 CONFIG = bd.BuildConfig(frames_per_phase=3, videos_per_shard=3)

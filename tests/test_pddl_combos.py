@@ -20,7 +20,21 @@ PROBLEM = "(define (problem p) (:domain d) (:objects a b c - sth))"
 
 @pytest.fixture(scope="module")
 def pddl() -> Pddl:
-    return Pddl.from_text(DOMAIN, PROBLEM)
+    return Pddl.from_text(DOMAIN, PROBLEM, distinct_arguments=True)
+
+
+def test_standard_semantics_keeps_repeated_object_atoms_and_the_grid_refuses_them(pddl):
+    standard = Pddl.from_text(DOMAIN, PROBLEM)
+    distinct = set(pddl.propositions)
+    repeated = [p for p in standard.propositions if p not in distinct]
+    # every typed tuple: 4 + 3 + 4*4 + 3*4 + 3*3; the extra ones are exactly the repeats
+    assert len(standard.propositions) == 4 + 3 + 16 + 12 + 9
+    assert distinct <= set(standard.propositions)
+    for prop in repeated:
+        _, args = standard.proposition_parts(standard.index(prop))
+        assert len(set(args)) < len(args), prop
+    with pytest.raises(ValueError, match="distinct_arguments=True"):
+        Combinations.from_pddl(standard)
 
 
 def test_propositions_follow_the_paper_rule_on_hand_a_b_c(pddl):

@@ -126,9 +126,9 @@ def test_error_names_file_line_column_and_expectation(body, anchor, message):
             "undeclared object 'b'",
         ),
         (
-            "(define (problem p) (:domain d) (:objects a - sth) (:init (in a a)))",
+            "(define (problem p) (:domain d) (:objects a - sth z) (:init (in a z)))",
             "(in",
-            "not a proposition",
+            "do not fit the predicate's parameter types",
         ),
         (
             "(define (problem p) (:domain d) (:objects a - sth) (:goal (opn a)))",

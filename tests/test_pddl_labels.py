@@ -45,7 +45,10 @@ def typed_calls(pddl: Pddl) -> list[str]:
 
 @pytest.fixture(scope="module", params=sorted(pddl_domains.ALL))
 def domain(request):
-    pddl = Pddl.from_text(*pddl_domains.ALL[request.param])
+    # switches has 15 propositions under standard semantics; distinct arguments keep it
+    # at 12 for the enumeration, while kitchen and shop run under standard semantics.
+    distinct = request.param == "switches"
+    pddl = Pddl.from_text(*pddl_domains.ALL[request.param], distinct_arguments=distinct)
     states = all_states(pddl.num_propositions)
     consistent = states[[pddl.satisfies_axioms(s) for s in states]]
     return request.param, pddl, consistent
@@ -318,7 +321,11 @@ def test_ramified_propositions_are_not_static():
       (:axiom :vars (?x - sth) :context (torn ?x) :implies (is-tearable ?x))
       (:action grab :parameters (?a - sth) :precondition (not (touching ?a hand))
         :effect (and (touching ?a hand) (torn ?a))))"""
-    pddl = Pddl.from_text(domain, "(define (problem t1) (:domain t) (:objects a - sth) (:init))")
+    pddl = Pddl.from_text(
+        domain,
+        "(define (problem t1) (:domain t) (:objects a - sth) (:init))",
+        distinct_arguments=True,
+    )
     static = {p for p, s in zip(pddl.propositions, pddl.static, strict=True) if s}
     # touching(hand, a) changes through the symmetry axiom; is-tearable is a static predicate.
     assert static == {"is-tearable(a)"}

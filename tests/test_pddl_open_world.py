@@ -16,10 +16,9 @@ from typing import Any
 
 import numpy as np
 import open_world_sims as sims
-import pddl_domains
 import pytest
 
-from gp_jax.pddl import Pddl, logic, parse_call
+from gp_jax.pddl import Pddl, parse_call
 
 Triples = list[tuple[int, np.ndarray]]  # (real state row, rows of its real successors)
 
@@ -44,6 +43,7 @@ def make_pddl(world: sims.World, frame: str = "stated", derived: tuple[str, ...]
         volatile=world.volatile,
         derived=world.derived if derived is None else derived,
         frame=frame,
+        distinct_arguments=True,  # the simulated worlds relate distinct things only
     )
 
 

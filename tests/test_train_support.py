@@ -38,7 +38,7 @@ B, H, W = 2, 32, 32
 
 @functools.lru_cache(maxsize=1)
 def tiny_pddl() -> Pddl:
-    return Pddl.from_text(TINY_DOMAIN, TINY_PROBLEM)
+    return Pddl.from_text(TINY_DOMAIN, TINY_PROBLEM, distinct_arguments=True)
 
 
 @functools.lru_cache(maxsize=1)

@@ -458,6 +458,7 @@ def build(
         "domain": domain.name,
         "domain_hash": domain.hash,
         "propositions": list(p.propositions),
+        "distinct_arguments": bool(getattr(p, "distinct_arguments", False)),
         "objects": list(p.objects),
         "predicates": list(p.predicates),
         "static": np.asarray(p.static, bool).tolist(),

@@ -37,6 +37,17 @@ class Combinations:
     @classmethod
     def from_pddl(cls, pddl: Pddl) -> Combinations:
         arities = {p: pddl.arity(p) for p in pddl.predicates}
+        repeated = [
+            pddl.propositions[n]
+            for n in range(pddl.num_propositions)
+            if len(set(args := pddl.proposition_parts(n)[1])) != len(args)
+        ]
+        if repeated:
+            raise ValueError(
+                f"{len(repeated)} propositions repeat an object ({', '.join(repeated[:3])}, ...): "
+                "the (combination, predicate) grid has distinct objects only; load the domain "
+                "with distinct_arguments=True"
+            )
         nullary = [p for p, a in arities.items() if a == 0]
         if nullary:
             raise ValueError(

@@ -1,9 +1,11 @@
 """`Pddl`: a domain plus a problem, resolved, grounded and ready to label.
 
 Objects are the domain's constants followed by the problem's objects.
-Propositions are every predicate over every tuple of distinct objects that
-fits its parameter types, in predicate order, then tuple order (first argument
-slowest). Ground actions (calls) are written `name(a, b)`.
+Propositions are every predicate over every tuple of objects that fits its
+parameter types, in predicate order, then tuple order (first argument
+slowest). With `distinct_arguments=True` (the vision domains) a tuple that
+repeats an object is left out and such atoms are false constants. Ground
+actions (calls) are written `name(a, b)`.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import hashlib
 import itertools
 import json
 import re
+import warnings
 from collections.abc import Hashable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -52,6 +55,10 @@ class Pddl:
     `frame` picks the frame rule of the post labels (`FRAMES`, DESIGN.md §2):
     `stated` (default, sound when effects do not name everything an action
     changes) or `closure` (for domains whose effects are complete).
+    `distinct_arguments` declares that no predicate ever holds of a repeated
+    object (`touching(a, a)`): such atoms are then false constants instead of
+    propositions, as in the paper's vision domains. The default is standard
+    PDDL, where they are propositions like any other.
     """
 
     def __init__(
@@ -62,7 +69,9 @@ class Pddl:
         texts: tuple[str, str] = ("", ""),
         derived: Iterable[str] = (),
         frame: str = lb.FRAMES[0],
+        distinct_arguments: bool = False,
     ):
+        self.distinct_arguments = bool(distinct_arguments)
         self._domain = domain
         self._problem = problem
         self.domain_name = domain.name
@@ -72,12 +81,12 @@ class Pddl:
                 f"the problem is for domain '{problem.domain.text}', expected '{domain.name}'"
             )
         self._resolve_types(domain.types)
-        self._resolve_objects(domain.constants + problem.objects)
+        self._resolve_objects(domain.constants, problem.objects)
         self._resolve_predicates(domain.predicates)
         self._resolve_actions(domain.actions)
         self._build_propositions()
         self.grounder = logic.Grounder(
-            self._prop_key_index, self._objects_of, self._is_of_type, self._parent
+            self._prop_key_index, self._objects_of, self._is_of_type, self._parents
         )
         self._resolve_axioms(domain.axioms)
 
@@ -123,10 +132,19 @@ class Pddl:
         problem_file: str = "<problem>",
         derived: Iterable[str] = (),
         frame: str = lb.FRAMES[0],
+        distinct_arguments: bool = False,
     ) -> Pddl:
         domain = sx.parse_domain(domain_text, domain_file)
         problem = sx.parse_problem(problem_text, problem_file)
-        return cls(domain, problem, volatile, (domain_text, problem_text), derived, frame)
+        return cls(
+            domain,
+            problem,
+            volatile,
+            (domain_text, problem_text),
+            derived,
+            frame,
+            distinct_arguments=distinct_arguments,
+        )
 
     @classmethod
     def load(
@@ -136,6 +154,7 @@ class Pddl:
         volatile: Iterable[str] = (),
         derived: Iterable[str] = (),
         frame: str = lb.FRAMES[0],
+        distinct_arguments: bool = False,
     ) -> Pddl:
         texts = []
         for path in (domain_path, problem_path):
@@ -151,6 +170,7 @@ class Pddl:
             str(problem_path),
             derived=derived,
             frame=frame,
+            distinct_arguments=distinct_arguments,
         )
 
     def _predicate_names(self, names: Iterable[str], kind: str) -> tuple[str, ...]:
@@ -164,47 +184,73 @@ class Pddl:
         return names
 
     def _resolve_types(self, types: Sequence[sx.Param]) -> None:
-        self._parent: dict[str, str | None] = {ROOT_TYPE: None}
+        self._parents: dict[str, tuple[str, ...]] = {ROOT_TYPE: ()}
         self._type_pos: dict[str, sx.Pos] = {}
         for t in types:
             if t.name == ROOT_TYPE:
                 continue
-            if t.name in self._type_pos:
-                raise t.pos.error(
-                    f"duplicate type '{t.name}' (first declared at line {self._type_pos[t.name].line})"
-                )
             if len(t.types) != 1:
                 raise t.pos.error(f"type '{t.name}' must have one parent type, not '(either ...)'")
-            self._parent[t.name] = t.types[0]
+            if t.name in self._type_pos:
+                # Real domains (storage) declare a type under two parents; planners
+                # take the union, so an object of the type is of both.
+                first = self._type_pos[t.name]
+                if t.types[0] not in self._parents[t.name]:
+                    warnings.warn(
+                        f"{t.pos.file}:{t.pos.line}:{t.pos.column}: type '{t.name}' is declared "
+                        f"again (first at line {first.line}), under '{t.types[0]}': it is taken to "
+                        f"have every parent it is declared under "
+                        f"({', '.join((*self._parents[t.name], t.types[0]))})",
+                        stacklevel=2,
+                    )
+                    self._parents[t.name] += (t.types[0],)
+                continue
+            self._parents[t.name] = (t.types[0],)
             self._type_pos[t.name] = t.pos
         for t in types:
-            if t.name == ROOT_TYPE:
-                continue
-            seen = {t.name}
-            parent = self._parent[t.name]
-            while parent is not None:
-                if parent not in self._parent:
+            for parent in t.types if t.name != ROOT_TYPE else ():
+                if parent not in self._parents:
                     raise t.pos.error(f"undeclared type '{parent}' (parent of '{t.name}')")
-                if parent in seen:
-                    raise t.pos.error(f"type '{t.name}' is its own ancestor")
-                seen.add(parent)
-                parent = self._parent[parent]
+        # Every type's ancestors (itself included), by a walk that rejects cycles.
+        self._ancestors: dict[str, frozenset[str]] = {}
+        for name in self._parents:
+            seen = {name}
+            stack = list(self._parents[name])
+            while stack:
+                parent = stack.pop()
+                if parent == name:
+                    raise self._type_pos[name].error(f"type '{name}' is its own ancestor")
+                if parent not in seen:
+                    seen.add(parent)
+                    stack.extend(self._parents[parent])
+            self._ancestors[name] = frozenset(seen)
 
     def _check_types(self, types: Sequence[str], pos: sx.Pos) -> None:
         for t in types:
-            if t not in self._parent:
+            if t not in self._parents:
                 raise pos.error(f"undeclared type '{t}': declare it in ':types'")
 
-    def _resolve_objects(self, objects: Sequence[sx.Param]) -> None:
+    def _resolve_objects(self, constants: Sequence[sx.Param], objects: Sequence[sx.Param]) -> None:
         self._obj_type: dict[str, str] = {}
         pos: dict[str, sx.Pos] = {}
-        for o in objects:
-            if o.name in pos:
-                raise o.pos.error(
-                    f"duplicate object '{o.name}' (first declared at {pos[o.name].file}:{pos[o.name].line})"
-                )
+        constant_names = {c.name for c in constants}
+        for i, o in enumerate((*constants, *objects)):
             if len(o.types) != 1:
                 raise o.pos.error(f"object '{o.name}' must have one type, not '(either ...)'")
+            if o.name in pos:
+                first = pos[o.name]
+                # A problem may list a domain constant among its objects again (real
+                # files do); it stays one object as long as the types agree.
+                is_constant = i >= len(constants) and o.name in constant_names
+                if not is_constant or o.types[0] != self._obj_type[o.name]:
+                    detail = (
+                        f"the domain constant '{o.name}' has type '{self._obj_type[o.name]}', "
+                        f"here '{o.types[0]}'"
+                        if is_constant
+                        else f"duplicate object '{o.name}'"
+                    )
+                    raise o.pos.error(f"{detail} (first declared at {first.file}:{first.line})")
+                continue
             self._check_types(o.types, o.pos)
             self._obj_type[o.name] = o.types[0]
             pos[o.name] = o.pos
@@ -212,12 +258,7 @@ class Pddl:
         self._objects_cache: dict[tuple[str, ...], tuple[str, ...]] = {}
 
     def _is_of_type(self, obj: str, type_name: str) -> bool:
-        t: str | None = self._obj_type[obj]
-        while t is not None:
-            if t == type_name:
-                return True
-            t = self._parent[t]
-        return False
+        return type_name in self._ancestors[self._obj_type[obj]]
 
     def _objects_of(self, types: tuple[str, ...]) -> tuple[str, ...]:
         if types not in self._objects_cache:
@@ -226,10 +267,12 @@ class Pddl:
             )
         return self._objects_cache[types]
 
-    def _check_params(self, params: Sequence[sx.Param], where: str) -> dict[str, tuple[str, ...]]:
+    def _check_params(
+        self, params: Sequence[sx.Param], where: str, unique: bool = True
+    ) -> dict[str, tuple[str, ...]]:
         scope: dict[str, tuple[str, ...]] = {}
         for p in params:
-            if p.name in scope:
+            if unique and p.name in scope:
                 raise p.pos.error(f"duplicate parameter '{p.name}' in {where}")
             self._check_types(p.types, p.pos)
             scope[p.name] = p.types
@@ -241,9 +284,11 @@ class Pddl:
         for p in predicates:
             if p.name in self._arity:
                 raise p.pos.error(f"duplicate predicate '{p.name}'")
-            if p.name in self._parent:
+            if p.name in self._parents:
                 raise p.pos.error(f"predicate '{p.name}' has the name of a type")
-            self._check_params(p.params, f"predicate '{p.name}'")
+            # Only the arity and the types matter in a declaration: real domains
+            # (logistics: `(in ?obj ?obj)`) repeat a variable name there.
+            self._check_params(p.params, f"predicate '{p.name}'", unique=False)
             self._arity[p.name] = len(p.params)
             self._pred_types[p.name] = tuple(q.types for q in p.params)
         self.predicates: tuple[str, ...] = tuple(self._arity)
@@ -276,9 +321,9 @@ class Pddl:
     ) -> None:
         if atom.predicate in self._arity:
             arity = self._arity[atom.predicate]
-        elif atom.predicate in self._parent and not effect:
+        elif atom.predicate in self._parents and not effect:
             arity = 1
-        elif atom.predicate in self._parent:
+        elif atom.predicate in self._parents:
             raise atom.pos.error(f"'{atom.predicate}' is a type: an effect cannot change it")
         else:
             raise atom.pos.error(f"undeclared predicate '{atom.predicate}'")
@@ -333,7 +378,7 @@ class Pddl:
         for p in self.predicates:
             domains = [self._objects_of(t) for t in self._pred_types[p]]
             for args in itertools.product(*domains):
-                if len(set(args)) != len(args):
+                if self.distinct_arguments and len(set(args)) != len(args):
                     continue
                 keys[(p, args)] = len(props)
                 props.append(format_call(p, args))
@@ -380,9 +425,14 @@ class Pddl:
             self._check_atom(atom, {}, effect=True)
             value = self.grounder.atom(atom, {})
             if isinstance(value, bool):
+                why = (
+                    "its objects repeat (the domain is loaded with distinct_arguments=True) or "
+                    if self.distinct_arguments
+                    else ""
+                )
                 raise atom.pos.error(
                     f"'{format_call(atom.predicate, [a.text for a in atom.args])}' is not a proposition: "
-                    "its objects repeat or do not fit the predicate's parameter types"
+                    f"{why}its objects do not fit the predicate's parameter types"
                 )
             state[value] = True
         return state
@@ -426,7 +476,16 @@ class Pddl:
     @property
     def label_rule(self) -> dict[str, Any]:
         """What the labels depend on beside the PDDL text (recorded with records and models)."""
-        return {"frame": self.frame, "volatile": list(self.volatile), "derived": list(self.derived)}
+        rule: dict[str, Any] = {
+            "frame": self.frame,
+            "volatile": list(self.volatile),
+            "derived": list(self.derived),
+        }
+        # Distinct arguments were the only semantics before standard PDDL became the
+        # default: leaving the key out there keeps the hashes of existing records.
+        if not self.distinct_arguments:
+            rule["arguments"] = "standard"
+        return rule
 
     @property
     def num_propositions(self) -> int:

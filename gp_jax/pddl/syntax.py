@@ -465,6 +465,11 @@ def effect(x: SExpr) -> Effect:
     return Literal(_atom(lst), True, lst.pos)
 
 
+def _is_empty(x: SExpr | None) -> bool:
+    """An absent value or `()`."""
+    return x is None or (isinstance(x, List) and not x.items)
+
+
 def _keyword_args(
     items: tuple[SExpr, ...], allowed: tuple[str, ...], where: str
 ) -> dict[str, SExpr]:
@@ -549,8 +554,9 @@ def parse_domain(text: str, file: str = "<string>") -> DomainDef:
                 params = _typed_list(
                     _expect_list(kw[":parameters"], "a parameter list").items, True
                 )
-            pre = formula(kw[":precondition"]) if ":precondition" in kw else None
-            eff = effect(kw[":effect"]) if ":effect" in kw else None
+            # `()` is an empty precondition or effect in real files, like `(and)`.
+            pre = formula(kw[":precondition"]) if not _is_empty(kw.get(":precondition")) else None
+            eff = effect(kw[":effect"]) if not _is_empty(kw.get(":effect")) else None
             actions.append(ActionDef(aname.text, params, pre, eff, sec.pos))
         elif head == ":axiom":
             kw = _keyword_args(body, (":vars", ":context", ":implies"), "an axiom")

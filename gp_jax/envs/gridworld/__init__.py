@@ -27,8 +27,12 @@ FRAME = "closure"
 
 
 def load_pddl() -> Pddl:
-    """The Gridworld domain and problem, parsed and grounded, with the `closure` frame rule."""
-    return Pddl.load(DOMAIN_PATH, PROBLEM_PATH, frame=FRAME)
+    """The Gridworld domain and problem, parsed and grounded, with the `closure` frame rule.
+
+    An image shows no relation of an object to itself, so atoms over a repeated
+    object are false constants (`distinct_arguments`), as in the paper.
+    """
+    return Pddl.load(DOMAIN_PATH, PROBLEM_PATH, frame=FRAME, distinct_arguments=True)
 
 
 __all__ = ["DOMAIN_PATH", "FRAME", "PROBLEM_PATH", "load_pddl"]

@@ -90,6 +90,7 @@ def metadata(pddl: Pddl, sampler: StateSampler, size: int, seed: int) -> dict[st
     return {
         "env": "gridworld",
         "propositions": list(pddl.propositions),
+        "distinct_arguments": pddl.distinct_arguments,
         "objects": list(pddl.objects),
         "predicates": list(pddl.predicates),
         "static": pddl.static.tolist(),

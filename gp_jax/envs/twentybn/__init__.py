@@ -39,6 +39,8 @@ def load_pddl() -> Pddl:
 
     `stated` because the domain is an open world: effects do not name everything an
     action changes (other things in a container, where a moved thing ends up).
+    `distinct_arguments`: no relation holds of a thing and itself, so `touching(a, a)`
+    is a false constant, not a proposition (151 propositions over hand, a, b, c).
     """
     return Pddl.from_text(
         domain_text(),
@@ -46,6 +48,7 @@ def load_pddl() -> Pddl:
         volatile=VOLATILE,
         derived=DERIVED,
         frame="stated",
+        distinct_arguments=True,
         domain_file="gp_jax/envs/twentybn/domain.pddl",
         problem_file="gp_jax/envs/twentybn/problem.pddl",
     )

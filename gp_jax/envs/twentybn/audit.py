@@ -66,6 +66,7 @@ class Audit:
     num_axiom_clauses: int
     actions: tuple[ActionAudit, ...]
     excluded: tuple[tuple[int, str], ...]
+    distinct_arguments: bool = True  # whether atoms over a repeated object are left out
 
     @property
     def mean_pre(self) -> float:
@@ -176,6 +177,7 @@ def audit(pddl: Pddl | None = None) -> Audit:
         num_axiom_clauses=len(pddl.closure.clauses),
         actions=tuple(rows),
         excluded=tuple(sorted(templates.EXCLUDED.items())),
+        distinct_arguments=pddl.distinct_arguments,
     )
 
 
@@ -315,7 +317,10 @@ def _count_explanation(a: Audit) -> list[str]:
     lines += ["", "By signature:", ""]
     for shape, (k, total) in groups.items():
         lines.append(f"* `{shape}`: {k} predicate{'s' * (k != 1)}, {total} propositions")
-    lines += ["", f"Total: **{a.num_propositions}** propositions ({a.num_static} static)."]
+    lines += [
+        "",
+        f"Total: **{a.num_propositions}** propositions {_mode(a)} ({a.num_static} static).",
+    ]
     return lines
 
 
@@ -422,11 +427,15 @@ def render_markdown(a: Audit) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
+def _mode(a: Audit) -> str:
+    return "(distinct arguments)" if a.distinct_arguments else "(standard PDDL)"
+
+
 def summary(a: Audit, seconds: float | None = None) -> str:
     """A few lines for the terminal."""
     lines = [
         f"20BN domain: {len(a.predicates)} predicates, {a.num_propositions} propositions "
-        f"over {', '.join(a.objects)}, {len(a.actions)} actions, {len(a.excluded)} templates excluded",
+        f"{_mode(a)} over {', '.join(a.objects)}, {len(a.actions)} actions, {len(a.excluded)} templates excluded",
         f"labelled per pre image {a.mean_pre:.2f}, per post image {a.mean_post:.2f}, "
         f"per image {a.mean_per_image:.2f}, per action {a.mean_per_action:.2f}",
         f"over each template's own objects: pre {a.mean_own_pre:.2f} + post "
