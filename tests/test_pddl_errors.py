@@ -47,7 +47,11 @@ def error_of(domain_text: str, problem_text: str = PROBLEM) -> PddlError:
             "'or' is not allowed in an effect",
         ),
         ("(:action go :parameters (?x -) :effect (open ?x))", "-)", "expected a type after '-'"),
-        ("(:functions (f ?x))", "(:functions", "unsupported section ':functions'"),
+        (
+            "(:durative-action go :parameters ())",
+            "(:durative-action",
+            "unsupported section ':durative-action'",
+        ),
         (
             "(:action go :parameters (x) :effect (open ?x))",
             "x)",

@@ -214,8 +214,7 @@ class Executor:
         if not banned:
             return self.planner
         if banned not in self._planners:
-            calls = [c.call for c in self.planner.calls if c.call not in banned]
-            self._planners[banned] = Planner(self.pddl, calls)
+            self._planners[banned] = self.planner.without(banned)
         return self._planners[banned]
 
     def _perceive(self, perceiver: Perceiver, state: np.ndarray):

@@ -42,6 +42,24 @@ class Action:
     pos: sx.Pos
 
 
+@dataclasses.dataclass(frozen=True)
+class DerivedRule:
+    """One `(:derived ...)` rule: `predicate(params)` holds where `body` does.
+
+    `stratum`: rules of lower strata are evaluated first; a rule's body uses
+    derived predicates of its own stratum positively only (stratified negation).
+    """
+
+    predicate: str
+    params: tuple[tuple[str, tuple[str, ...]], ...]  # (?var, types), one per argument
+    body: sx.Formula
+    pos: sx.Pos
+    stratum: int
+
+
+#: The one numeric fluent `:action-costs` allows.
+TOTAL_COST = "total-cost"
+
 _CALL = re.compile(r"^\s*([^\s(),]+)\s*(?:\(([^()]*)\))?\s*$")
 
 
@@ -83,6 +101,8 @@ class Pddl:
         self._resolve_types(domain.types)
         self._resolve_objects(domain.constants, problem.objects)
         self._resolve_predicates(domain.predicates)
+        self._resolve_functions(domain.functions, problem)
+        self._resolve_derived(domain.derived)
         self._resolve_actions(domain.actions)
         self._build_propositions()
         self.grounder = logic.Grounder(
@@ -96,7 +116,10 @@ class Pddl:
             )
         self.frame: str = frame
         self.volatile: tuple[str, ...] = self._predicate_names(volatile, "volatile")
-        self.derived: tuple[str, ...] = self._predicate_names(derived, "derived")
+        # Predicates defined by `(:derived ...)` rules are never carried either.
+        self.derived: tuple[str, ...] = self._predicate_names(
+            (*derived, *self.derived_rule_predicates), "derived"
+        )
         self._volatile_mask = np.array(
             [p in self.volatile for p in self._prop_predicate_names], dtype=bool
         )
@@ -111,7 +134,7 @@ class Pddl:
             for p in self.predicates
             if p not in changed and p not in self.volatile and p not in self.derived
         )
-        self._init = self._resolve_init(problem.init)
+        self._init = self.derive(self._resolve_init(problem.init))
         if problem.goal is not None:
             self._check_formula(problem.goal, {})
         # The labels depend on the rule as much as on the text.
@@ -293,6 +316,93 @@ class Pddl:
             self._pred_types[p.name] = tuple(q.types for q in p.params)
         self.predicates: tuple[str, ...] = tuple(self._arity)
 
+    def _resolve_functions(
+        self, functions: Sequence[sx.PredicateDef], problem: sx.ProblemDef
+    ) -> None:
+        """Numeric functions for `:action-costs`: `total-cost` and static cost tables."""
+        self._function_types: dict[str, tuple[tuple[str, ...], ...]] = {}
+        for f in functions:
+            if f.name in self._function_types or f.name in self._arity:
+                raise f.pos.error(f"duplicate function or predicate name '{f.name}'")
+            if f.name == TOTAL_COST and f.params:
+                raise f.pos.error(f"'{TOTAL_COST}' takes no arguments")
+            self._check_params(f.params, f"function '{f.name}'", unique=False)
+            self._function_types[f.name] = tuple(q.types for q in f.params)
+        self._function_values: dict[tuple[str, tuple[str, ...]], float] = {}
+        for atom, value, pos in problem.numeric_init:
+            self._check_function(atom, {})
+            if atom.predicate != TOTAL_COST:
+                self._function_values[(atom.predicate, tuple(a.text for a in atom.args))] = value
+            elif value != 0:
+                raise pos.error(f"'{TOTAL_COST}' must start at 0")
+        self.metric: str | None = None
+        if problem.metric is not None:
+            if problem.metric.predicate != TOTAL_COST or problem.metric.args:
+                raise problem.metric.pos.error(
+                    f"expected ':metric minimize ({TOTAL_COST})': other metrics are not supported"
+                )
+            self._check_function(problem.metric, {})
+            self.metric = TOTAL_COST
+
+    def _check_function(self, atom: sx.Atom, scope: Mapping[str, tuple[str, ...]]) -> None:
+        if atom.predicate not in self._function_types:
+            raise atom.pos.error(
+                f"undeclared function '{atom.predicate}': declare it in ':functions'"
+            )
+        arity = len(self._function_types[atom.predicate])
+        if len(atom.args) != arity:
+            raise atom.pos.error(
+                f"'{atom.predicate}' takes {arity} argument{'s' * (arity != 1)}, found {len(atom.args)}"
+            )
+        for t in atom.args:
+            self._check_term(t, scope)
+
+    def _resolve_derived(self, rules: Sequence[sx.DerivedDef]) -> None:
+        """Check `(:derived ...)` rules and stratify them (negation only on lower strata)."""
+        checked: list[tuple[sx.DerivedDef, tuple[tuple[str, tuple[str, ...]], ...]]] = []
+        for r in rules:
+            if r.predicate not in self._arity:
+                raise r.pos.error(f"undeclared predicate '{r.predicate}' in ':derived'")
+            declared = self._pred_types[r.predicate]
+            if len(r.params) != len(declared):
+                raise r.pos.error(
+                    f"'{r.predicate}' takes {len(declared)} arguments, the derived rule gives "
+                    f"{len(r.params)}"
+                )
+            scope = self._check_params(r.params, f"the derived rule of '{r.predicate}'")
+            self._check_formula(r.body, scope)
+            # An untyped head argument has the predicate's declared type.
+            params = tuple(
+                (p.name, p.types if p.types != (ROOT_TYPE,) else types)
+                for p, types in zip(r.params, declared, strict=True)
+            )
+            checked.append((r, params))
+        self.derived_rule_predicates: frozenset[str] = frozenset(r.predicate for r in rules)
+        # stratum(p) >= stratum(q) where p's body uses q, > where it uses q negated.
+        uses = {r.predicate: list(_atom_polarities(r.body, True)) for r, _ in checked}
+        stratum = dict.fromkeys(self.derived_rule_predicates, 0)
+        for _ in range(len(stratum) + 1):
+            grew = False
+            for r, _ in checked:
+                for q, positive in uses[r.predicate]:
+                    if q in stratum:
+                        need = stratum[q] + (0 if positive else 1)
+                        if need > stratum[r.predicate]:
+                            stratum[r.predicate] = need
+                            grew = True
+            if not grew:
+                break
+        else:
+            r = next(r for r, _ in checked if stratum[r.predicate] > len(stratum))
+            raise r.pos.error(
+                f"the derived predicate '{r.predicate}' depends on its own negation: "
+                "the rules are not stratified"
+            )
+        self.derived_rules: tuple[DerivedRule, ...] = tuple(
+            DerivedRule(r.predicate, params, r.body, r.pos, stratum[r.predicate])
+            for r, params in checked
+        )
+
     def _resolve_actions(self, actions: Sequence[sx.ActionDef]) -> None:
         self.actions: dict[str, Action] = {}
         for a in actions:
@@ -325,11 +435,21 @@ class Pddl:
             arity = 1
         elif atom.predicate in self._parents:
             raise atom.pos.error(f"'{atom.predicate}' is a type: an effect cannot change it")
+        elif atom.predicate in self._function_types:
+            raise atom.pos.error(
+                f"'{atom.predicate}' is a numeric function: only '(increase ({TOTAL_COST}) N)' "
+                "may use it"
+            )
         else:
             raise atom.pos.error(f"undeclared predicate '{atom.predicate}'")
         if len(atom.args) != arity:
             raise atom.pos.error(
                 f"'{atom.predicate}' takes {arity} argument{'s' * (arity != 1)}, found {len(atom.args)}"
+            )
+        if effect and atom.predicate in self.derived_rule_predicates:
+            raise atom.pos.error(
+                f"'{atom.predicate}' is a derived predicate: its rules decide it, no effect or "
+                "':init' may state it"
             )
         for t in atom.args:
             self._check_term(t, scope)
@@ -353,22 +473,49 @@ class Pddl:
             inner.update(self._check_params(f.params, "a quantifier"))
             self._check_formula(f.body, inner)
 
-    def _check_effect(self, e: sx.Effect, scope: Mapping[str, tuple[str, ...]]) -> None:
-        if isinstance(e, sx.Literal):
+    def _check_effect(
+        self, e: sx.Effect, scope: Mapping[str, tuple[str, ...]], top: bool = True
+    ) -> None:
+        """Check an effect; `top`: not under forall/when/oneof (where costs may stand)."""
+        if isinstance(e, sx.Increase):
+            if e.fluent.predicate != TOTAL_COST:
+                raise e.fluent.pos.error(
+                    f"numeric fluents are not supported: only '({TOTAL_COST})' may be increased"
+                )
+            if not top:
+                raise e.pos.error(
+                    f"'(increase ({TOTAL_COST}) ...)' must stand at the top of the effect, not "
+                    "under forall, when or oneof"
+                )
+            self._check_function(e.fluent, scope)
+            if isinstance(e.amount, sx.Atom):
+                self._check_function(e.amount, scope)
+                if e.amount.predicate == TOTAL_COST:
+                    raise e.amount.pos.error(f"an action cost cannot be '({TOTAL_COST})' itself")
+            else:
+                try:
+                    amount = float(e.amount.text)
+                except ValueError:
+                    amount = -1.0
+                if not amount >= 0:
+                    raise e.amount.pos.error(
+                        f"expected a non-negative number or a function term, found '{e.amount.text}'"
+                    )
+        elif isinstance(e, sx.Literal):
             self._check_atom(e.atom, scope, effect=True)
         elif isinstance(e, sx.EffectAnd):
             for a in e.args:
-                self._check_effect(a, scope)
+                self._check_effect(a, scope, top)
         elif isinstance(e, sx.EffectForall):
             inner = dict(scope)
             inner.update(self._check_params(e.params, "a forall effect"))
-            self._check_effect(e.body, inner)
+            self._check_effect(e.body, inner, False)
         elif isinstance(e, sx.When):
             self._check_formula(e.condition, scope)
-            self._check_effect(e.body, scope)
+            self._check_effect(e.body, scope, False)
         elif isinstance(e, sx.OneOf):
             for a in e.args:
-                self._check_effect(a, scope)
+                self._check_effect(a, scope, False)
 
     def _build_propositions(self) -> None:
         props: list[str] = []
@@ -451,7 +598,10 @@ class Pddl:
         `torn -> is-tearable` constrains the action instead of changing).
         Volatile predicates are never static.
         """
-        changed = self._volatile_mask.copy()
+        # Volatile predicates change without actions; `(:derived ...)` ones with their rules.
+        changed = self._volatile_mask | np.array(
+            [p in self.derived_rule_predicates for p in self._prop_predicate_names], dtype=bool
+        )
         for action in self.actions.values():
             if action.effect is None:
                 continue
@@ -493,6 +643,77 @@ class Pddl:
 
     def arity(self, predicate: str) -> int:
         return self._arity[predicate]
+
+    def objects_of(self, types: Sequence[str]) -> tuple[str, ...]:
+        """The objects of any of the given types, in object order."""
+        return self._objects_of(tuple(types))
+
+    def ground_rule(self, rule: int, args: Sequence[str]) -> tuple[int | None, logic.Dnf]:
+        """(head proposition, body DNF) of a derived rule bound to `args`.
+
+        The head is None where it is no proposition (a repeated object under
+        `distinct_arguments`): such a rule can never make anything true.
+        """
+        r = self.derived_rules[rule]
+        binding = dict(zip((var for var, _ in r.params), args, strict=True))
+        head = self._prop_key_index.get((r.predicate, tuple(args)))
+        return head, self.grounder.dnf(r.body, binding)
+
+    @functools.cached_property
+    def _ground_rules(self) -> list[list[tuple[logic.Dnf, int]]]:
+        """Every typed ground derived rule as (body DNF, head), one list per stratum."""
+        strata: dict[int, list[tuple[logic.Dnf, int]]] = {}
+        for i, r in enumerate(self.derived_rules):
+            params = [sx.Param(var, types, r.pos) for var, types in r.params]
+            for b in self.grounder.bindings(params, {}):
+                head, body = self.ground_rule(i, [b[var] for var, _ in r.params])
+                if head is not None and body:
+                    strata.setdefault(r.stratum, []).append((body, head))
+        return [strata[k] for k in sorted(strata)]
+
+    def derive(self, state: Sequence[bool]) -> np.ndarray:
+        """A complete state with its `(:derived ...)` propositions set by their rules.
+
+        Whatever the state says of derived propositions is replaced by the stratified
+        fixpoint: strata in order, each closed under its rules from all-false.
+        """
+        s = np.array(state, dtype=bool)
+        if not self.derived_rules:
+            return s
+        for n, p in enumerate(self._prop_predicate_names):
+            if p in self.derived_rule_predicates:
+                s[n] = False
+        for rules in self._ground_rules:
+            grew = True
+            while grew:
+                grew = False
+                for body, head in rules:
+                    if not s[head] and any(
+                        all(s[m] if m >= 0 else not s[~m] for m in t) for t in body
+                    ):
+                        s[head] = grew = True
+        return s
+
+    def action_cost(self, call: str) -> int | float:
+        """What a call adds to `total-cost` under `:metric minimize`; 1 without a metric."""
+        if self.metric is None:
+            return 1
+        action, b = self._action_and_binding(call)
+        return sum(self._increase(e, b) for e in _top_effects(action.effect))
+
+    def _increase(self, e: sx.Increase, binding: Mapping[str, str]) -> int | float:
+        if isinstance(e.amount, sx.Sym):
+            value = float(e.amount.text)
+        else:
+            args = tuple(binding.get(a.text, a.text) for a in e.amount.args)
+            key = (e.amount.predicate, args)
+            if key not in self._function_values:
+                raise e.amount.pos.error(
+                    f"no value for ({' '.join(key[:1] + args)}) in the problem's ':init': "
+                    f"give it as '(= ({' '.join(key[:1] + args)}) N)'"
+                )
+            value = self._function_values[key]
+        return int(value) if value == int(value) else value
 
     def parameter_types(self, predicate: str) -> tuple[tuple[str, ...], ...]:
         """The types each argument of `predicate` may take (several for `either`)."""
@@ -636,7 +857,7 @@ class Pddl:
 
     def is_applicable(self, state: Sequence[bool], call: str) -> bool:
         """Whether the call's precondition holds in a complete state bool [N]."""
-        s = self._check_state(state)
+        s = self.derive(self._check_state(state))
         action, b = self._action_and_binding(call)
         return action.precondition is None or logic.evaluate(
             action.precondition, b, self.grounder, s
@@ -645,11 +866,12 @@ class Pddl:
     def apply(self, state: Sequence[bool], call: str) -> np.ndarray:
         """Successor of a complete state bool [N]: conditions read before, deletes before adds.
 
-        The precondition is not checked (use `is_applicable`); axioms are not applied.
+        The precondition is not checked (use `is_applicable`); axioms are not applied;
+        derived propositions are set by their rules (`derive`) before and after.
         An action with a `oneof` effect has no single successor: `apply` raises
         `PddlError` and `successors` lists them all.
         """
-        s = self._check_state(state)
+        s = self.derive(self._check_state(state))
         action, b = self._action_and_binding(call)
         adds: set[int] = set()
         deletes: set[int] = set()
@@ -658,7 +880,7 @@ class Pddl:
         out = s.copy()
         out[list(deletes)] = False
         out[list(adds)] = True
-        return out
+        return self.derive(out)
 
     def successors(self, state: Sequence[bool], call: str) -> np.ndarray:
         """Every possible successor of a complete state, one per `oneof` outcome: bool [S, N].
@@ -666,7 +888,7 @@ class Pddl:
         As `apply` (conditions read before, deletes before adds, no axioms), for
         non-deterministic actions too; duplicates are removed.
         """
-        s = self._check_state(state)
+        s = self.derive(self._check_state(state))
         out: list[np.ndarray] = []
         for outcome in self.ground(call).outcomes:
             adds, deletes = set(), set()
@@ -676,6 +898,7 @@ class Pddl:
             nxt = s.copy()
             nxt[list(deletes)] = False
             nxt[list(adds)] = True
+            nxt = self.derive(nxt)
             if not any(np.array_equal(nxt, o) for o in out):
                 out.append(nxt)
         return np.stack(out)
@@ -696,7 +919,33 @@ class Pddl:
 
     def holds(self, state: Sequence[bool], formula: str) -> bool:
         """Truth of a ground PDDL formula, e.g. `(in trophy hand)`, in a complete state."""
-        return logic.evaluate(self.formula(formula), {}, self.grounder, self._check_state(state))
+        s = self.derive(self._check_state(state))
+        return logic.evaluate(self.formula(formula), {}, self.grounder, s)
+
+
+def _top_effects(e: sx.Effect | None) -> Iterable[sx.Increase]:
+    """The cost increases of an effect (only at its top level, see `_check_effect`)."""
+    if isinstance(e, sx.Increase):
+        yield e
+    elif isinstance(e, sx.EffectAnd):
+        for a in e.args:
+            yield from _top_effects(a)
+
+
+def _atom_polarities(f: sx.Formula, positive: bool) -> Iterable[tuple[str, bool]]:
+    """(predicate, occurs positively) for every atom of a formula, through not/imply."""
+    if isinstance(f, sx.Atom):
+        yield f.predicate, positive
+    elif isinstance(f, sx.Not):
+        yield from _atom_polarities(f.arg, not positive)
+    elif isinstance(f, sx.And | sx.Or):
+        for a in f.args:
+            yield from _atom_polarities(a, positive)
+    elif isinstance(f, sx.Imply):
+        yield from _atom_polarities(f.left, not positive)
+        yield from _atom_polarities(f.right, positive)
+    elif isinstance(f, sx.Quantified):
+        yield from _atom_polarities(f.body, positive)
 
 
 def _effect_literals(e: sx.Effect | None) -> Iterable[sx.Literal]:

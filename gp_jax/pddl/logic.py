@@ -168,6 +168,8 @@ class Grounder:
         if isinstance(e, sx.When):
             cond = dnf_and([condition, self.dnf(e.condition, binding)])
             return self.outcomes(e.body, binding, cond) if cond else [[]]
+        if isinstance(e, sx.Increase):
+            return [[]]  # action costs change no proposition
         if isinstance(e, sx.OneOf):
             out: list[Outcome] = []
             for a in e.args:
@@ -261,6 +263,8 @@ def effect_changes(
     elif isinstance(e, sx.When):
         if evaluate(e.condition, binding, grounder, state):
             effect_changes(e.body, binding, grounder, state, adds, deletes)
+    elif isinstance(e, sx.Increase):
+        pass  # action costs change no proposition
     elif isinstance(e, sx.OneOf):
         raise e.pos.error(
             "a 'oneof' effect has no single successor: a classical planner or `apply` cannot "

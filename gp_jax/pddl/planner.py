@@ -1,9 +1,14 @@
-"""Forward search over ground actions: breadth-first, A* and greedy best-first.
+"""Forward search over ground actions: breadth-first, uniform-cost, A* and greedy.
 
 States are Python ints used as bit sets over the N propositions, so that
-hashing and successor generation are cheap. Every ground call is compiled once
-(`Planner(pddl)`): its precondition DNF and its conditional effects become bit
-masks, and no node re-grounds anything. Plain Python + NumPy.
+hashing and successor generation are cheap. `Planner(pddl)` grounds only the
+actions reachable under the delete relaxation (`gp_jax.pddl.reach`) from the
+states it is asked about (the initial state first, then any start state of a
+search), compiles each once into bit masks, and indexes them by a positive
+precondition literal that some action can change: an expansion looks only at
+the actions keyed by a fact true in the state (and the few without such a
+literal). Derived predicates are re-evaluated after every step (their
+stratified fixpoint). Plain Python + NumPy.
 """
 
 from __future__ import annotations
@@ -13,17 +18,19 @@ import heapq
 import itertools
 import time
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
 from gp_jax.pddl import logic
-from gp_jax.pddl.domain import Pddl
+from gp_jax.pddl.domain import Pddl, normalize_call
+from gp_jax.pddl.labels import GroundAction
+from gp_jax.pddl.reach import Reachability
 from gp_jax.pddl.syntax import PddlError
 
 Term = tuple[int, int]  # (bits that must be true, bits that must be false)
 
-STRATEGIES = ("bfs", "astar", "greedy")
+STRATEGIES = ("bfs", "ucs", "astar", "greedy")
 
 
 def _terms(dnf: logic.Dnf) -> tuple[Term, ...]:
@@ -43,11 +50,19 @@ def _holds(terms: Sequence[Term], state: int) -> bool:
     return any(state & pos == pos and not state & neg for pos, neg in terms)
 
 
+def _set_bits(bits: int) -> Iterable[int]:
+    while bits:
+        low = bits & -bits
+        yield low.bit_length() - 1
+        bits ^= low
+
+
 @dataclasses.dataclass(frozen=True)
 class _CompiledCall:
     call: str
     precondition: tuple[Term, ...]
     effects: tuple[tuple[tuple[Term, ...], int, int], ...]  # (condition, add bits, delete bits)
+    cost: int
 
     def apply(self, state: int) -> int:
         adds = dels = 0
@@ -60,12 +75,17 @@ class _CompiledCall:
 
 @dataclasses.dataclass(frozen=True)
 class PlanResult:
-    """Outcome of a search: `plan` is None when no plan was found, `reason` says why."""
+    """Outcome of a search: `plan` is None when no plan was found, `reason` says why.
+
+    `cost` is the plan's total action cost (its length where the problem has no
+    `:metric`); None without a plan.
+    """
 
     plan: list[str] | None
     reason: str
     expanded: int
     seconds: float
+    cost: int | None = None
 
 
 def state_to_bits(state: Sequence[bool]) -> int:
@@ -80,35 +100,118 @@ def bits_to_state(bits: int, n: int) -> np.ndarray:
 
 
 class Planner:
-    """Compiles the ground actions of a `Pddl` once; `search` runs many queries on them.
+    """Grounds and compiles the actions of a `Pddl`; `search` runs many queries on them.
 
-    The search is classical: an action with a `oneof` effect (several possible
-    outcomes) is refused with `PddlError`, since a plan through it is not
-    guaranteed to reach the goal.
+    With `calls=None` the actions are those reachable (delete relaxation) from the
+    initial state and from every state a search starts in, minus `exclude`; with
+    `calls` exactly those calls (minus `exclude`). The search is classical: an
+    action with a `oneof` effect (several possible outcomes) is refused with
+    `PddlError`, since a plan through it is not guaranteed to reach the goal.
     """
 
-    def __init__(self, pddl: Pddl, calls: Sequence[str] | None = None):
+    def __init__(self, pddl: Pddl, calls: Sequence[str] | None = None, exclude: Iterable[str] = ()):
         self.pddl = pddl
+        self.exclude = frozenset(normalize_call(c) for c in exclude)
         self.calls: list[_CompiledCall] = []
-        for call in pddl.action_calls() if calls is None else calls:
-            ground = pddl.ground(call)
-            if not ground.deterministic:
+        self._by_key: dict[int, list[int]] = {}  # fact bit -> calls keyed by it
+        self._unkeyed: list[int] = []  # calls with a conjunction of no changeable positive fact
+        self._key_mask = 0
+        fluent = set(pddl.predicates) - set(pddl.static_predicates)
+        self._fluent = np.array(
+            [pddl.proposition_parts(n)[0] in fluent for n in range(pddl.num_propositions)], bool
+        )
+        self._derived_mask = 0
+        for n in range(pddl.num_propositions):
+            if pddl.proposition_parts(n)[0] in pddl.derived_rule_predicates:
+                self._derived_mask |= 1 << n
+        self._strata: list[list[tuple[tuple[Term, ...], int]]] = []
+        self._reach: Reachability | None = None
+        self._reached_bits = 0
+        self._covered = False  # whether the reachability ran once (the empty state too)
+        if calls is None:
+            self._reach = Reachability(pddl)
+            self.cover(state_to_bits(pddl.initial_state))
+        else:
+            for call in calls:
+                if normalize_call(call) not in self.exclude:
+                    self._compile(pddl.ground(call))
+            if pddl.derived_rules:
                 raise PddlError(
-                    f"the planner cannot use {call}: its 'oneof' effect has "
-                    f"{len(ground.outcomes)} possible outcomes and this planner is classical; "
-                    "pass `calls` without it, or make the action deterministic"
+                    "a planner over given calls cannot evaluate derived predicates: "
+                    "pass exclude= instead of calls="
                 )
-            groups: dict[tuple[Term, ...], list[int]] = {}
-            for cond, lit in ground.effects:
-                groups.setdefault(_terms(cond), []).append(lit)
-            effects = []
-            for cond, lits in groups.items():
-                add = sum({1 << lit for lit in lits if lit >= 0})
-                delete = sum({1 << ~lit for lit in lits if lit < 0})
-                effects.append((cond, add, delete))
-            self.calls.append(
-                _CompiledCall(ground.call, _terms(ground.precondition), tuple(effects))
+
+    def without(self, banned: Iterable[str]) -> Planner:
+        """The planner over the same actions but ``banned``."""
+        exclude = self.exclude | {normalize_call(c) for c in banned}
+        if self._reach is None:
+            return Planner(self.pddl, [c.call for c in self.calls], exclude)
+        return Planner(self.pddl, exclude=exclude)
+
+    def _compile(self, ground: GroundAction) -> None:
+        if not ground.deterministic:
+            raise PddlError(
+                f"the planner cannot use {ground.call}: its 'oneof' effect has "
+                f"{len(ground.outcomes)} possible outcomes and this planner is classical; "
+                "exclude it, or make the action deterministic"
             )
+        groups: dict[tuple[Term, ...], list[int]] = {}
+        for cond, lit in ground.effects:
+            groups.setdefault(_terms(cond), []).append(lit)
+        effects = []
+        for cond, lits in groups.items():
+            add = sum({1 << lit for lit in lits if lit >= 0})
+            delete = sum({1 << ~lit for lit in lits if lit < 0})
+            effects.append((cond, add, delete))
+        index = len(self.calls)
+        self.calls.append(
+            _CompiledCall(
+                ground.call,
+                _terms(ground.precondition),
+                tuple(effects),
+                self.pddl.action_cost(ground.call),
+            )
+        )
+        # One key per conjunction: a changeable positive literal, the least used one so
+        # far; a conjunction without one is checked at every expansion.
+        for term in ground.precondition:
+            keys = [lit for lit in term if lit >= 0 and self._fluent[lit]]
+            if not keys:
+                self._unkeyed.append(index)
+                continue
+            key = min(keys, key=lambda lit: len(self._by_key.get(lit, ())))
+            self._by_key.setdefault(key, []).append(index)
+            self._key_mask |= 1 << key
+
+    def cover(self, state: int) -> None:
+        """Ground the actions reachable from a state (bits) that are not grounded yet."""
+        if self._reach is None or (self._covered and not state & ~self._reached_bits):
+            return
+        self._covered = True
+        for call in self._reach.extend(_set_bits(state)):
+            if call not in self.exclude:
+                self._compile(self._reach.actions[call])
+        self._reached_bits = sum(1 << n for n in self._reach.reached)
+        strata: dict[int, list[tuple[tuple[Term, ...], int]]] = {}
+        for (rule, _), (head, body) in self._reach.rules.items():
+            stratum = self.pddl.derived_rules[rule].stratum
+            strata.setdefault(stratum, []).append((_terms(body), 1 << head))
+        self._strata = [strata[k] for k in sorted(strata)]
+
+    def derive(self, state: int) -> int:
+        """The state with its derived propositions set to their stratified fixpoint."""
+        if not self._strata:
+            return state
+        state &= ~self._derived_mask
+        for rules in self._strata:
+            grew = True
+            while grew:
+                grew = False
+                for terms, head in rules:
+                    if not state & head and _holds(terms, state):
+                        state |= head
+                        grew = True
+        return state
 
     def goal_terms(self, goal: str | None = None) -> tuple[Term, ...]:
         """The goal formula (default: the problem's :goal) as DNF bit masks."""
@@ -119,8 +222,23 @@ class Planner:
             )
         return _terms(self.pddl.grounder.dnf(self.pddl.formula(text, "<goal>"), {}))
 
+    def _expand(self, state: int) -> list[tuple[_CompiledCall, int]]:
+        candidates = set(self._unkeyed)
+        by_key = self._by_key
+        for n in _set_bits(state & self._key_mask):
+            candidates.update(by_key[n])
+        calls = self.calls
+        out = []
+        for i in sorted(candidates):
+            c = calls[i]
+            if _holds(c.precondition, state):
+                out.append((c, self.derive(c.apply(state))))
+        return out
+
     def successors(self, state: int) -> list[tuple[str, int]]:
-        return [(c.call, c.apply(state)) for c in self.calls if _holds(c.precondition, state)]
+        """(call, successor) for every grounded call applicable in a state (bits)."""
+        self.cover(state)
+        return [(c.call, nxt) for c, nxt in self._expand(self.derive(state))]
 
     def search(
         self,
@@ -132,40 +250,50 @@ class Planner:
     ) -> PlanResult:
         """Plan from a complete state bool [N] to a goal formula.
 
-        strategy: "bfs" (shortest plans), "astar" (g + goal-count heuristic) or
-        "greedy" (goal count only). Stops after `max_nodes` expansions or
-        `time_limit` seconds.
+        strategy: "bfs" (fewest steps), "ucs" (uniform-cost search: least total
+        action cost, optimal under `:action-costs`), "astar" (g = cost so far +
+        goal-count heuristic, which is not admissible) or "greedy" (goal count
+        only). Stops after `max_nodes` expansions or `time_limit` seconds.
         """
         if strategy not in STRATEGIES:
             raise ValueError(
                 f"unknown strategy '{strategy}': expected one of {', '.join(STRATEGIES)}"
             )
-        goal_t = self.goal_terms(goal)
-        start = state_to_bits(state)
         t0 = time.perf_counter()
+        goal_t = self.goal_terms(goal)
         if not goal_t:
             return PlanResult(None, "the goal is unsatisfiable", 0, 0.0)
+        start = state_to_bits(state)
+        self.cover(start)
+        start = self.derive(start)
 
         def h(s: int) -> int:
+            if strategy == "ucs":
+                return 0
             return min(bin(pos & ~s).count("1") + bin(neg & s).count("1") for pos, neg in goal_t)
 
+        def found(s: int, g: int) -> PlanResult:
+            return PlanResult(
+                self._path(parent, s), "found", expanded, time.perf_counter() - t0, cost=g
+            )
+
         parent: dict[int, tuple[int, str] | None] = {start: None}
+        best: dict[int, int] = {start: 0}  # cheapest cost found so far (ucs, astar)
         tie = itertools.count()
         if strategy == "bfs":
-            frontier: deque[int] | list = deque([start])
+            frontier: deque[tuple[int, int]] | list = deque([(0, start)])
         else:
             frontier = [(h(start), next(tie), 0, start)]
         expanded = 0
         while frontier:
             if strategy == "bfs":
-                s = frontier.popleft()
-                g = 0
+                g, s = frontier.popleft()
             else:
                 _, _, g, s = heapq.heappop(frontier)
+                if g > best[s]:
+                    continue  # a cheaper path to s was queued after this entry
             if _holds(goal_t, s):
-                return PlanResult(
-                    self._path(parent, s), "found", expanded, time.perf_counter() - t0
-                )
+                return found(s, g)
             if expanded >= max_nodes:
                 return PlanResult(
                     None,
@@ -178,20 +306,25 @@ class Planner:
                     None, f"time limit hit: {time_limit} s", expanded, time.perf_counter() - t0
                 )
             expanded += 1
-            for call, nxt in self.successors(s):
-                if nxt in parent:
-                    continue
-                parent[nxt] = (s, call)
+            for c, nxt in self._expand(s):
                 if strategy == "bfs":
+                    if nxt in parent:
+                        continue
+                    parent[nxt] = (s, c.call)
                     # Goal test on generation keeps BFS optimal and saves a layer.
                     if _holds(goal_t, nxt):
-                        return PlanResult(
-                            self._path(parent, nxt), "found", expanded, time.perf_counter() - t0
-                        )
-                    frontier.append(nxt)
-                else:
-                    f = h(nxt) + (g + 1 if strategy == "astar" else 0)
-                    heapq.heappush(frontier, (f, next(tie), g + 1, nxt))
+                        return found(nxt, g + c.cost)
+                    frontier.append((g + c.cost, nxt))
+                    continue
+                cost = g + c.cost
+                if strategy != "greedy" and best.get(nxt, cost + 1) <= cost:
+                    continue
+                if strategy == "greedy" and nxt in parent:
+                    continue
+                parent[nxt] = (s, c.call)
+                best[nxt] = cost
+                f = h(nxt) + (cost if strategy != "greedy" else 0)
+                heapq.heappush(frontier, (f, next(tie), cost, nxt))
         return PlanResult(
             None, "the goal is unreachable from this state", expanded, time.perf_counter() - t0
         )

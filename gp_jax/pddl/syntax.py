@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Iterator
 from typing import NamedTuple
 
@@ -42,8 +43,13 @@ REQUIREMENTS = frozenset(
         ":derived-predicates",
         ":non-deterministic",
         ":adl",
+        ":action-costs",
     }
 )
+
+#: Numeric effects beside `increase` of `total-cost`: refused with a clear error.
+NUMERIC_EFFECTS = ("decrease", "assign", "scale-up", "scale-down")
+COMPARISONS = ("<", ">", "<=", ">=")
 
 
 class PddlError(Exception):
@@ -91,7 +97,8 @@ start: _sexpr*
 _sexpr: list | SYMBOL
 list: LPAR _sexpr* ")"
 LPAR: "("
-SYMBOL: /[^\s();]+/
+// '?' always starts a variable, also right after a name: `(aircraft?a)` in zenotravel
+SYMBOL: /\?[^\s();?]*|[^\s();?]+/
 COMMENT: /;[^\n]*/
 %import common.WS
 %ignore WS
@@ -268,7 +275,16 @@ class OneOf:
     pos: Pos
 
 
-Effect = Literal | EffectAnd | EffectForall | When | OneOf
+@dataclasses.dataclass(frozen=True)
+class Increase:
+    """`(increase (total-cost) AMOUNT)`: AMOUNT is a number or a function term `(f ?x ...)`."""
+
+    fluent: Atom
+    amount: Sym | Atom
+    pos: Pos
+
+
+Effect = Literal | EffectAnd | EffectForall | When | OneOf | Increase
 
 
 @dataclasses.dataclass(frozen=True)
@@ -296,6 +312,16 @@ class AxiomDef:
 
 
 @dataclasses.dataclass(frozen=True)
+class DerivedDef:
+    """`(:derived (predicate ?x - t ...) BODY)`: PDDL 2.2's derived predicate rule."""
+
+    predicate: str
+    params: tuple[Param, ...]
+    body: Formula
+    pos: Pos
+
+
+@dataclasses.dataclass(frozen=True)
 class DomainDef:
     name: str
     requirements: tuple[str, ...]
@@ -305,6 +331,8 @@ class DomainDef:
     actions: tuple[ActionDef, ...]
     axioms: tuple[AxiomDef, ...]
     pos: Pos
+    derived: tuple[DerivedDef, ...] = ()
+    functions: tuple[PredicateDef, ...] = ()  # numeric functions (`:action-costs`)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -315,6 +343,8 @@ class ProblemDef:
     init: tuple[Atom, ...]
     goal: Formula | None
     pos: Pos
+    numeric_init: tuple[tuple[Atom, float, Pos], ...] = ()  # `(= (f a b) 5)`
+    metric: Atom | None = None  # the function `:metric minimize` names
 
 
 # ---------------------------------------------------------------------------
@@ -423,8 +453,18 @@ def formula(x: SExpr) -> Formula:
         return Quantified(head == "forall", params, formula(args[1]), lst.pos)
     if head == "=":
         _arity(lst, 2, "'(= TERM TERM)'")
+        if any(isinstance(a, List) for a in args):
+            raise lst.pos.error(_NUMERIC)
         return Equals(_term(args[0]), _term(args[1]), lst.pos)
+    if head in COMPARISONS:
+        raise lst.pos.error(_NUMERIC)
     return _atom(lst)
+
+
+_NUMERIC = (
+    "numeric fluents are not supported: only ':action-costs' "
+    "((increase (total-cost) N) effects with ':metric minimize (total-cost)')"
+)
 
 
 def effect(x: SExpr) -> Effect:
@@ -458,6 +498,15 @@ def effect(x: SExpr) -> Effect:
         if len(args) < 2:
             raise lst.pos.error("expected '(oneof EFFECT EFFECT ...)' with two or more effects")
         return OneOf(tuple(effect(a) for a in args), lst.pos)
+    if head == "increase":
+        _arity(lst, 2, "'(increase (total-cost) AMOUNT)'")
+        fluent = _atom(_expect_list(args[0], "a function term such as '(total-cost)'"))
+        amount = args[1]
+        if isinstance(amount, List):
+            return Increase(fluent, _atom(amount), lst.pos)
+        return Increase(fluent, _expect_sym(amount, "a number"), lst.pos)
+    if head in NUMERIC_EFFECTS:
+        raise lst.pos.error(_NUMERIC)
     if head in ("or", "exists", "imply", "="):
         raise lst.pos.error(
             f"'{head}' is not allowed in an effect: expected and/not/forall/when/oneof"
@@ -514,11 +563,13 @@ def parse_domain(text: str, file: str = "<string>") -> DomainDef:
     predicates: list[PredicateDef] = []
     actions: list[ActionDef] = []
     axioms: list[AxiomDef] = []
+    derived: list[DerivedDef] = []
+    functions: list[PredicateDef] = []
     seen: set[str] = set()
     for sec in sections:
         head = _head(sec, "a section keyword such as ':predicates'")
         body = sec.items[1:]
-        if head in (":requirements", ":types", ":constants", ":predicates"):
+        if head in (":requirements", ":types", ":constants", ":predicates", ":functions"):
             if head in seen:
                 raise sec.pos.error(f"duplicate section '{head}'")
             seen.add(head)
@@ -542,6 +593,14 @@ def parse_domain(text: str, file: str = "<string>") -> DomainDef:
                 predicates.append(
                     PredicateDef(pname.text, _typed_list(plist.items[1:], True), plist.pos)
                 )
+        elif head == ":functions":
+            functions.extend(_functions(body))
+        elif head == ":derived":
+            _arity(sec, 2, "'(:derived (PREDICATE ?x - type ...) FORMULA)'")
+            hlist = _expect_list(body[0], "the derived atom '(predicate ?x - type ...)'")
+            hname = _expect_name(hlist.items[0] if hlist.items else hlist, "a predicate name")
+            params = _typed_list(hlist.items[1:], True)
+            derived.append(DerivedDef(hname.text, params, formula(body[1]), sec.pos))
         elif head == ":action":
             if not body:
                 raise sec.pos.error("expected an action name after ':action'")
@@ -572,7 +631,7 @@ def parse_domain(text: str, file: str = "<string>") -> DomainDef:
         else:
             raise sec.pos.error(
                 f"unsupported section '{head}': expected :requirements, :types, :constants, "
-                ":predicates, :action or :axiom"
+                ":predicates, :functions, :action, :derived or :axiom"
             )
     return DomainDef(
         name.text,
@@ -583,7 +642,27 @@ def parse_domain(text: str, file: str = "<string>") -> DomainDef:
         tuple(actions),
         tuple(axioms),
         top.pos,
+        tuple(derived),
+        tuple(functions),
     )
+
+
+def _functions(items: tuple[SExpr, ...]) -> list[PredicateDef]:
+    """`(f ?x - t) (g) - number ...`: numeric function declarations (only `number` values)."""
+    out: list[PredicateDef] = []
+    i = 0
+    while i < len(items):
+        x = items[i]
+        if isinstance(x, Sym) and x.text == "-":
+            if i + 1 >= len(items) or _type_spec(items[i + 1]) != ("number",):
+                raise x.pos.error("expected 'number' after '-': functions take numbers only")
+            i += 2
+            continue
+        flist = _expect_list(x, "a function declaration '(name ?x - type ...)'")
+        fname = _expect_name(flist.items[0] if flist.items else flist, "a function name")
+        out.append(PredicateDef(fname.text, _typed_list(flist.items[1:], True), flist.pos))
+        i += 1
+    return out
 
 
 def parse_problem(text: str, file: str = "<string>") -> ProblemDef:
@@ -592,6 +671,8 @@ def parse_problem(text: str, file: str = "<string>") -> ProblemDef:
     objects: list[Param] = []
     init: list[Atom] = []
     goal: Formula | None = None
+    numeric_init: list[tuple[Atom, float, Pos]] = []
+    metric: Atom | None = None
     seen: set[str] = set()
     for sec in sections:
         head = _head(sec, "a section keyword such as ':objects'")
@@ -609,21 +690,57 @@ def parse_problem(text: str, file: str = "<string>") -> ProblemDef:
         elif head == ":init":
             for a in body:
                 alist = _expect_list(a, "a ground atom '(predicate obj ...)'")
-                if _head(alist, "a predicate name") == "not":
+                head = _head(alist, "a predicate name")
+                if head == "not":
                     raise alist.pos.error(
                         "expected a positive ground atom in ':init' (closed world: omit false atoms)"
                     )
+                if head == "=" and len(alist.items) == 3 and isinstance(alist.items[1], List):
+                    fluent = _atom(alist.items[1])
+                    numeric_init.append((fluent, _number(alist.items[2]), alist.pos))
+                    continue
                 init.append(_atom(alist))
         elif head == ":goal":
             _arity(sec, 1, "'(:goal FORMULA)'")
             goal = formula(body[0])
+        elif head == ":metric":
+            if (
+                len(body) != 2
+                or not isinstance(body[0], Sym)
+                or body[0].text != "minimize"
+                or not isinstance(body[1], List)
+            ):
+                raise sec.pos.error(
+                    "expected '(:metric minimize (total-cost))': other metrics are not supported"
+                )
+            metric = _atom(body[1])
         else:
             raise sec.pos.error(
-                f"unsupported section '{head}': expected :domain, :objects, :init or :goal"
+                f"unsupported section '{head}': expected :domain, :objects, :init, :goal or :metric"
             )
     if domain is None:
         raise top.pos.error("expected a '(:domain NAME)' section in the problem")
-    return ProblemDef(name.text, domain, tuple(objects), tuple(init), goal, top.pos)
+    return ProblemDef(
+        name.text,
+        domain,
+        tuple(objects),
+        tuple(init),
+        goal,
+        top.pos,
+        tuple(numeric_init),
+        metric,
+    )
+
+
+def _number(x: SExpr) -> float:
+    s = _expect_sym(x, "a number")
+    try:
+        value = float(s.text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise s.pos.error(f"expected a number, found '{s.text}'")
+    return value
 
 
 def parse_formula(text: str, file: str = "<string>") -> Formula:
