@@ -174,12 +174,19 @@ def pyperplan(domain: Path, problem: Path, time_limit: float) -> dict | str:
     proc.start()
     row: dict = {"operators": None, "ground_s": None, "plan": None, "search_s": None}
     deadline = time.perf_counter() + time_limit
-    for _ in range(2):
+    received = 0
+    while received < 2:
         try:
-            kind, count, seconds = queue.get(timeout=max(0.1, deadline - time.perf_counter()))
-        except Exception:  # queue.Empty: out of time
-            row["failed"] = f"> {time_limit:g} s"
-            break
+            kind, count, seconds = queue.get(timeout=0.2)
+        except Exception:  # queue.Empty: still working, out of time, or failed
+            if not proc.is_alive() and queue.empty():
+                row["failed"] = f"error (exit {proc.exitcode})"
+                break
+            if time.perf_counter() > deadline:
+                row["failed"] = f"> {time_limit:g} s"
+                break
+            continue
+        received += 1
         if kind == "ground":
             row["operators"], row["ground_s"] = count, seconds
         else:
@@ -187,8 +194,6 @@ def pyperplan(domain: Path, problem: Path, time_limit: float) -> dict | str:
     if proc.is_alive():
         proc.kill()
     proc.join()
-    if proc.exitcode not in (0, None) and "failed" not in row and row["plan"] is None:
-        row["failed"] = f"error (exit {proc.exitcode})"
     return row
 
 

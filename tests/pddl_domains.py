@@ -152,3 +152,53 @@ ALL = {
     "kitchen": (KITCHEN_DOMAIN, KITCHEN_PROBLEM),
     "shop": (SHOP_DOMAIN, SHOP_PROBLEM),
 }
+
+WIRES_DOMAIN = """
+; PDDL 2.2 derived predicates: recursive `powered`, and `dark` by negation on a lower stratum
+(define (domain wires)
+  (:requirements :strips :typing :negative-preconditions :derived-predicates
+                 :existential-preconditions :disjunctive-preconditions)
+  (:types node)
+  (:predicates (edge ?x ?y - node) (can-link ?x ?y - node) (source ?x - node)
+               (broken ?x - node) (powered ?x - node) (dark ?x - node))
+  (:derived (powered ?x - node)
+    (or (source ?x) (exists (?y - node) (and (edge ?y ?x) (powered ?y) (not (broken ?y))))))
+  (:derived (dark ?x) (not (powered ?x)))
+  (:action connect :parameters (?x ?y - node)
+    :precondition (and (can-link ?x ?y) (not (edge ?x ?y))) :effect (edge ?x ?y))
+  (:action break :parameters (?x - node) :precondition (powered ?x) :effect (broken ?x))
+  (:action fix :parameters (?x - node) :precondition (and (broken ?x) (dark ?x))
+    :effect (not (broken ?x))))
+"""
+
+WIRES_PROBLEM = """
+(define (problem three) (:domain wires) (:objects n1 n2 n3 - node)
+  (:init (source n1) (edge n1 n2) (can-link n2 n3) (can-link n3 n1))
+  (:goal (and (powered n3) (broken n2))))
+"""
+
+ROADS_DOMAIN = """
+; :action-costs with a static cost table and a constant cost
+(define (domain roads)
+  (:requirements :strips :typing :action-costs)
+  (:types place)
+  (:predicates (at ?p - place) (road ?a ?b - place))
+  (:functions (total-cost) - number (road-length ?a ?b - place) - number)
+  (:action drive :parameters (?a ?b - place)
+    :precondition (and (at ?a) (road ?a ?b))
+    :effect (and (not (at ?a)) (at ?b) (increase (total-cost) (road-length ?a ?b))))
+  (:action fly :parameters (?a ?b - place)
+    :precondition (at ?a)
+    :effect (and (not (at ?a)) (at ?b) (increase (total-cost) 10))))
+"""
+
+ROADS_PROBLEM = """
+(define (problem four) (:domain roads) (:objects p1 p2 p3 p4 - place)
+  (:init (at p1) (road p1 p2) (road p2 p3) (road p3 p4) (road p1 p3)
+         (= (road-length p1 p2) 2) (= (road-length p2 p3) 2) (= (road-length p3 p4) 3)
+         (= (road-length p1 p3) 5) (= (total-cost) 0))
+  (:goal (at p4)) (:metric minimize (total-cost)))
+"""
+
+WIRES = (WIRES_DOMAIN, WIRES_PROBLEM)
+ROADS = (ROADS_DOMAIN, ROADS_PROBLEM)

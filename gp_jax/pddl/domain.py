@@ -599,9 +599,7 @@ class Pddl:
         Volatile predicates are never static.
         """
         # Volatile predicates change without actions; `(:derived ...)` ones with their rules.
-        changed = self._volatile_mask | np.array(
-            [p in self.derived_rule_predicates for p in self._prop_predicate_names], dtype=bool
-        )
+        changed = self._volatile_mask | self._rule_derived_mask
         for action in self.actions.values():
             if action.effect is None:
                 continue
@@ -648,28 +646,35 @@ class Pddl:
         """The objects of any of the given types, in object order."""
         return self._objects_of(tuple(types))
 
-    def ground_rule(self, rule: int, args: Sequence[str]) -> tuple[int | None, logic.Dnf]:
-        """(head proposition, body DNF) of a derived rule bound to `args`.
+    def rule_binding(self, rule: int, args: Sequence[str]) -> tuple[int | None, dict[str, str]]:
+        """(head proposition, binding) of a derived rule applied to `args`.
 
         The head is None where it is no proposition (a repeated object under
-        `distinct_arguments`): such a rule can never make anything true.
+        `distinct_arguments`): such a rule can never make anything true. Rule
+        bodies are evaluated on the lifted formula, never turned into a DNF
+        (a `forall` over a disjunction, as in optical-telegraphs, would explode).
         """
         r = self.derived_rules[rule]
         binding = dict(zip((var for var, _ in r.params), args, strict=True))
-        head = self._prop_key_index.get((r.predicate, tuple(args)))
-        return head, self.grounder.dnf(r.body, binding)
+        return self._prop_key_index.get((r.predicate, tuple(args))), binding
 
     @functools.cached_property
-    def _ground_rules(self) -> list[list[tuple[logic.Dnf, int]]]:
-        """Every typed ground derived rule as (body DNF, head), one list per stratum."""
-        strata: dict[int, list[tuple[logic.Dnf, int]]] = {}
+    def _ground_rules(self) -> list[list[tuple[sx.Formula, dict[str, str], int]]]:
+        """Every typed ground derived rule as (body, binding, head), one list per stratum."""
+        strata: dict[int, list[tuple[sx.Formula, dict[str, str], int]]] = {}
         for i, r in enumerate(self.derived_rules):
             params = [sx.Param(var, types, r.pos) for var, types in r.params]
             for b in self.grounder.bindings(params, {}):
-                head, body = self.ground_rule(i, [b[var] for var, _ in r.params])
-                if head is not None and body:
-                    strata.setdefault(r.stratum, []).append((body, head))
+                head, binding = self.rule_binding(i, [b[var] for var, _ in r.params])
+                if head is not None:
+                    strata.setdefault(r.stratum, []).append((r.body, binding, head))
         return [strata[k] for k in sorted(strata)]
+
+    @functools.cached_property
+    def _rule_derived_mask(self) -> np.ndarray:
+        return np.array(
+            [p in self.derived_rule_predicates for p in self._prop_predicate_names], dtype=bool
+        )
 
     def derive(self, state: Sequence[bool]) -> np.ndarray:
         """A complete state with its `(:derived ...)` propositions set by their rules.
@@ -680,17 +685,13 @@ class Pddl:
         s = np.array(state, dtype=bool)
         if not self.derived_rules:
             return s
-        for n, p in enumerate(self._prop_predicate_names):
-            if p in self.derived_rule_predicates:
-                s[n] = False
+        s[self._rule_derived_mask] = False
         for rules in self._ground_rules:
             grew = True
             while grew:
                 grew = False
-                for body, head in rules:
-                    if not s[head] and any(
-                        all(s[m] if m >= 0 else not s[~m] for m in t) for t in body
-                    ):
+                for body, binding, head in rules:
+                    if not s[head] and logic.evaluate(body, binding, self.grounder, s):
                         s[head] = grew = True
         return s
 

@@ -11,7 +11,7 @@ conjunction is a superset of another).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Container, Iterable, Mapping, Sequence
 
 from gp_jax.pddl import syntax as sx
 
@@ -238,6 +238,43 @@ def evaluate(
             evaluate(f.body, b, grounder, state) for b in grounder.bindings(f.params, binding)
         )
         return all(values) if f.universal else any(values)
+    raise TypeError(f"not a formula: {f!r}")
+
+
+def evaluate_relaxed(
+    f: sx.Formula,
+    binding: Mapping[str, str],
+    grounder: Grounder,
+    reached: Container[int],
+    negated: bool = False,
+) -> bool:
+    """Truth of `f` (of `not f` when `negated`) under the delete relaxation.
+
+    A positive literal holds when its proposition is in `reached`; a negative
+    literal always holds (some reachable state may have deleted it). An
+    over-approximation: whatever holds in a reachable state holds here.
+    """
+    if isinstance(f, sx.Atom | sx.Equals):
+        value = grounder.literal(f, binding)
+        if isinstance(value, bool):
+            return value != negated
+        return True if negated else value in reached
+    if isinstance(f, sx.Not):
+        return evaluate_relaxed(f.arg, binding, grounder, reached, not negated)
+    if isinstance(f, sx.And | sx.Or):
+        values = (evaluate_relaxed(a, binding, grounder, reached, negated) for a in f.args)
+        return all(values) if isinstance(f, sx.And) != negated else any(values)
+    if isinstance(f, sx.Imply):
+        left = evaluate_relaxed(f.left, binding, grounder, reached, not negated)
+        if negated:  # not (a -> b) == a and not b
+            return left and evaluate_relaxed(f.right, binding, grounder, reached, True)
+        return left or evaluate_relaxed(f.right, binding, grounder, reached, False)
+    if isinstance(f, sx.Quantified):
+        values = (
+            evaluate_relaxed(f.body, b, grounder, reached, negated)
+            for b in grounder.bindings(f.params, binding)
+        )
+        return all(values) if f.universal != negated else any(values)
     raise TypeError(f"not a formula: {f!r}")
 
 

@@ -23,6 +23,7 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 
 from gp_jax.pddl import logic
+from gp_jax.pddl import syntax as sx
 from gp_jax.pddl.domain import Pddl, normalize_call
 from gp_jax.pddl.labels import GroundAction
 from gp_jax.pddl.reach import Reachability
@@ -55,6 +56,81 @@ def _set_bits(bits: int) -> Iterable[int]:
         low = bits & -bits
         yield low.bit_length() - 1
         bits ^= low
+
+
+#: A ground formula as a circuit over bit sets: True, False, ("and", pos, neg, children)
+#: (the literals as masks, and the other conjuncts) or ("or", children).
+Circuit = bool | tuple
+
+
+def _circuit(
+    f: sx.Formula,
+    binding: Mapping[str, str],
+    grounder: logic.Grounder,
+    reached: set[int],
+    negated: bool = False,
+) -> Circuit:
+    """Ground a formula without distributing it into a DNF (which can explode).
+
+    Atoms outside `reached` (the relaxed closure) are false in every state the
+    planner can meet, so they fold away with the constants.
+    """
+    if isinstance(f, sx.Atom | sx.Equals):
+        value = grounder.literal(f, binding)
+        if isinstance(value, bool):
+            return value != negated
+        if value not in reached:
+            return negated
+        return ("and", 0, 1 << value, ()) if negated else ("and", 1 << value, 0, ())
+    if isinstance(f, sx.Not):
+        return _circuit(f.arg, binding, grounder, reached, not negated)
+    if isinstance(f, sx.Imply):
+        parts = [
+            _circuit(f.left, binding, grounder, reached, not negated),
+            _circuit(f.right, binding, grounder, reached, negated),
+        ]
+        conjunctive = negated
+    elif isinstance(f, sx.And | sx.Or):
+        parts = [_circuit(a, binding, grounder, reached, negated) for a in f.args]
+        conjunctive = isinstance(f, sx.And) != negated
+    elif isinstance(f, sx.Quantified):
+        parts = [
+            _circuit(f.body, b, grounder, reached, negated)
+            for b in grounder.bindings(f.params, binding)
+        ]
+        conjunctive = f.universal != negated
+    else:
+        raise TypeError(f"not a formula: {f!r}")
+    if conjunctive:
+        pos = neg = 0
+        rest = []
+        for c in parts:
+            if c is False:
+                return False
+            if c is True:
+                continue
+            if c[0] == "and":
+                pos, neg = pos | c[1], neg | c[2]
+                rest.extend(c[3])
+            else:
+                rest.append(c)
+        if pos & neg:
+            return False
+        return ("and", pos, neg, tuple(rest)) if pos or neg or rest else True
+    kept = [c for c in parts if c is not False]
+    if any(c is True for c in kept):
+        return True
+    if not kept:
+        return False
+    return kept[0] if len(kept) == 1 else ("or", tuple(kept))
+
+
+def _evaluate(c: Circuit, state: int) -> bool:
+    if c is True or c is False:
+        return c
+    if c[0] == "and":
+        return state & c[1] == c[1] and not state & c[2] and all(_evaluate(x, state) for x in c[3])
+    return any(_evaluate(x, state) for x in c[1])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,11 +196,15 @@ class Planner:
         self._fluent = np.array(
             [pddl.proposition_parts(n)[0] in fluent for n in range(pddl.num_propositions)], bool
         )
+        # A good key is rarely true: rank predicates by how many facts the initial state has.
+        self._true_count: dict[str, int] = dict.fromkeys(pddl.predicates, 0)
+        for n in np.flatnonzero(pddl.initial_state):
+            self._true_count[pddl.proposition_parts(int(n))[0]] += 1
         self._derived_mask = 0
         for n in range(pddl.num_propositions):
             if pddl.proposition_parts(n)[0] in pddl.derived_rule_predicates:
                 self._derived_mask |= 1 << n
-        self._strata: list[list[tuple[tuple[Term, ...], int]]] = []
+        self._strata: list[list[tuple[Circuit, int]]] = []  # (body, head bit) per stratum
         self._reach: Reachability | None = None
         self._reached_bits = 0
         self._covered = False  # whether the reachability ran once (the empty state too)
@@ -172,14 +252,21 @@ class Planner:
                 self.pddl.action_cost(ground.call),
             )
         )
-        # One key per conjunction: a changeable positive literal, the least used one so
-        # far; a conjunction without one is checked at every expansion.
+        # One key per conjunction: a changeable positive literal of a predicate with few
+        # true facts, the least used one so far; a conjunction without one is checked at
+        # every expansion.
         for term in ground.precondition:
             keys = [lit for lit in term if lit >= 0 and self._fluent[lit]]
             if not keys:
                 self._unkeyed.append(index)
                 continue
-            key = min(keys, key=lambda lit: len(self._by_key.get(lit, ())))
+            key = min(
+                keys,
+                key=lambda lit: (
+                    self._true_count[self.pddl.proposition_parts(lit)[0]],
+                    len(self._by_key.get(lit, ())),
+                ),
+            )
             self._by_key.setdefault(key, []).append(index)
             self._key_mask |= 1 << key
 
@@ -192,10 +279,14 @@ class Planner:
             if call not in self.exclude:
                 self._compile(self._reach.actions[call])
         self._reached_bits = sum(1 << n for n in self._reach.reached)
-        strata: dict[int, list[tuple[tuple[Term, ...], int]]] = {}
-        for (rule, _), (head, body) in self._reach.rules.items():
-            stratum = self.pddl.derived_rules[rule].stratum
-            strata.setdefault(stratum, []).append((_terms(body), 1 << head))
+        # The circuits fold what is unreached, so they are rebuilt as the closure grows.
+        strata: dict[int, list[tuple[Circuit, int]]] = {}
+        reached = self._reach.reached
+        for (rule, _), (head, binding) in self._reach.rules.items():
+            r = self.pddl.derived_rules[rule]
+            body = _circuit(r.body, binding, self.pddl.grounder, reached)
+            if body is not False:
+                strata.setdefault(r.stratum, []).append((body, 1 << head))
         self._strata = [strata[k] for k in sorted(strata)]
 
     def derive(self, state: int) -> int:
@@ -207,8 +298,8 @@ class Planner:
             grew = True
             while grew:
                 grew = False
-                for terms, head in rules:
-                    if not state & head and _holds(terms, state):
+                for body, head in rules:
+                    if not state & head and _evaluate(body, state):
                         state |= head
                         grew = True
         return state
@@ -231,8 +322,13 @@ class Planner:
         out = []
         for i in sorted(candidates):
             c = calls[i]
-            if _holds(c.precondition, state):
-                out.append((c, self.derive(c.apply(state))))
+            if len(c.precondition) == 1:  # the common case, without the generic loop
+                pos, neg = c.precondition[0]
+                if state & pos != pos or state & neg:
+                    continue
+            elif not _holds(c.precondition, state):
+                continue
+            out.append((c, self.derive(c.apply(state))))
         return out
 
     def successors(self, state: int) -> list[tuple[str, int]]:

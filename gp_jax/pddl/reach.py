@@ -74,18 +74,17 @@ class Reachability:
     `extend(props)` adds facts (proposition indices), grows the closure to a
     fixpoint and returns the calls that became usable, in discovery order.
     `actions` holds every usable call's `GroundAction`; `rules` the usable
-    ground derived rules as (rule index, head proposition, body DNF).
+    ground derived rules, (rule index, args) -> (head proposition, binding).
     """
 
     def __init__(self, pddl: Pddl):
         self.pddl = pddl
         self.reached: set[int] = set()
         self.actions: dict[str, GroundAction] = {}
-        self.rules: dict[tuple[int, tuple[str, ...]], tuple[int, logic.Dnf]] = {}
+        self.rules: dict[tuple[int, tuple[str, ...]], tuple[int, dict[str, str]]] = {}
         self._by_predicate: dict[str, list[tuple[str, ...]]] = {}
         self._by_argument: dict[tuple[str, int, str], list[tuple[str, ...]]] = {}
         self._pending: list[tuple[logic.Dnf, int]] = []  # conditional adds not yet enabled
-        self._rule_cache: dict[tuple[int, tuple[str, ...]], tuple[int | None, logic.Dnf]] = {}
         self._schemas: list[_Schema] = []
         declared = set(pddl.predicates)
         for action in pddl.actions.values():
@@ -199,12 +198,13 @@ class Reachability:
             key = (schema.rule, args)
             if key in self.rules:
                 return False
-            if key not in self._rule_cache:
-                self._rule_cache[key] = self.pddl.ground_rule(schema.rule, args)
-            head, body = self._rule_cache[key]
-            if head is None or not self._relaxed(body):
+            head, binding = self.pddl.rule_binding(schema.rule, args)
+            if head is None:
                 return False
-            self.rules[key] = (head, body)
+            body = self.pddl.derived_rules[schema.rule].body
+            if not logic.evaluate_relaxed(body, binding, self.pddl.grounder, self.reached):
+                return False
+            self.rules[key] = (head, binding)
             return self._add(head)
         call = format_call(schema.name, args)
         if call in self.actions:
