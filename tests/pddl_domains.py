@@ -174,7 +174,7 @@ WIRES_DOMAIN = """
 WIRES_PROBLEM = """
 (define (problem three) (:domain wires) (:objects n1 n2 n3 - node)
   (:init (source n1) (edge n1 n2) (can-link n2 n3) (can-link n3 n1))
-  (:goal (and (powered n3) (broken n2))))
+  (:goal (and (powered n3) (broken n3))))
 """
 
 ROADS_DOMAIN = """

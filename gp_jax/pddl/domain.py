@@ -377,7 +377,9 @@ class Pddl:
                 for p, types in zip(r.params, declared, strict=True)
             )
             checked.append((r, params))
-        self.derived_rule_predicates: frozenset[str] = frozenset(r.predicate for r in rules)
+        self.derived_rule_predicates: tuple[str, ...] = tuple(
+            dict.fromkeys(r.predicate for r in rules)
+        )
         # stratum(p) >= stratum(q) where p's body uses q, > where it uses q negated.
         uses = {r.predicate: list(_atom_polarities(r.body, True)) for r, _ in checked}
         stratum = dict.fromkeys(self.derived_rule_predicates, 0)
