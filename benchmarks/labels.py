@@ -191,7 +191,8 @@ def main() -> None:
     print(f"source:             {source}")
     print(
         f"size:               {len(pddl.predicates)} predicates, {len(pddl.actions)} actions, "
-        f"{len(pddl.objects)} objects, {len(pddl.propositions)} propositions, "
+        f"{len(pddl.objects)} objects, {len(pddl.propositions)} propositions over distinct "
+        "objects, "
         f"{len(pddl.closure.clauses)} ground axiom clauses"
     )
     print(f"ground calls:       {len(calls)} satisfiable ({errors} raised label errors)")

@@ -10,7 +10,8 @@ typed calls a full grounding would enumerate, the ground actions reachable
 under the delete relaxation, the grounding time, and the BFS plan length,
 expansions and search time; then pyperplan's operators, grounding time, BFS
 plan length and search time (the optional extra `pip install pyperplan`;
-without it that column says so). Every plan we find is checked step by step
+without it that column says so; it reads no numbers, so it gets `:action-costs`
+domains with the costs taken out, which leaves its BFS unchanged). Every plan we find is checked step by step
 with `Pddl.is_applicable` / `apply` and against the goal. With `:action-costs`
 it also runs uniform-cost search and prints the plan's cost.
 """
@@ -161,12 +162,40 @@ def _pyperplan_job(domain: str, problem: str, queue: mp.Queue) -> None:
     queue.put(("plan", None if plan is None else len(plan), time.perf_counter() - t1))
 
 
-def pyperplan(domain: Path, problem: Path, time_limit: float) -> dict | str:
+_COST_PARTS = ("(:functions", "(increase", "(:metric", "(= (")
+
+
+def strip_costs(text: str) -> str:
+    """The text without `:action-costs` (pyperplan reads no numbers; BFS ignores costs)."""
+    out, i = [], 0
+    lower = text.lower()
+    while i < len(text):
+        start = min((j for j in (lower.find(p, i) for p in _COST_PARTS) if j >= 0), default=-1)
+        if start < 0:
+            out.append(text[i:])
+            break
+        out.append(text[i:start])
+        depth, j = 0, start
+        while j < len(text):  # skip the balanced expression (no parentheses in comments here)
+            depth += {"(": 1, ")": -1}.get(text[j], 0)
+            j += 1
+            if depth == 0:
+                break
+        i = j
+    return "".join(out).replace(":action-costs", "")
+
+
+def pyperplan(domain: Path, problem: Path, time_limit: float, tmp: Path) -> dict | str:
     """pyperplan's grounding and BFS in a child process (killed after the time limit)."""
     try:
         import pyperplan  # noqa: F401
     except ImportError:
         return "pyperplan is not installed (pip install pyperplan): column skipped"
+    texts = [Path(f).read_text() for f in (domain, problem)]
+    if ":action-costs" in texts[0]:
+        domain, problem = tmp / "nocost-domain.pddl", tmp / "nocost-problem.pddl"
+        domain.write_text(strip_costs(texts[0]))
+        problem.write_text(strip_costs(texts[1]))
     queue: mp.Queue = mp.Queue()
     proc = mp.get_context("fork").Process(
         target=_pyperplan_job, args=(str(domain), str(problem), queue)
@@ -223,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         if not jobs:
             parser.error("nothing to run: give DOMAIN PROBLEM pairs or --generated")
         header = (
-            "| problem | N | typed calls | reachable actions | ground s | BFS plan | expanded "
+            "| problem | N (standard PDDL) | typed calls | reachable actions | ground s | BFS plan | expanded "
             "| search s | UCS cost | pyperplan operators | pyperplan ground s | pyperplan BFS plan "
             "| pyperplan search s |"
         )
@@ -236,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
             except Exception as e:  # a parse error or an unsupported feature: say which
                 print(f"| {label} | {type(e).__name__}: {str(e)[:120]} |")
                 continue
-            theirs = pyperplan(domain, problem, args.time_limit)
+            theirs = pyperplan(domain, problem, args.time_limit, Path(tmp))
             if isinstance(theirs, str):
                 skipped = theirs
                 theirs = {}

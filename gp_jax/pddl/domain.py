@@ -73,6 +73,9 @@ class Pddl:
     `frame` picks the frame rule of the post labels (`FRAMES`, DESIGN.md §2):
     `stated` (default, sound when effects do not name everything an action
     changes) or `closure` (for domains whose effects are complete).
+    Predicates defined by `(:derived ...)` rules join `derived`; in complete
+    states they are the rules' stratified fixpoint (`derive`). `action_cost`
+    reads `:action-costs`.
     `distinct_arguments` declares that no predicate ever holds of a repeated
     object (`touching(a, a)`): such atoms are then false constants instead of
     propositions, as in the paper's vision domains. The default is standard

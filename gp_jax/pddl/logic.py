@@ -69,8 +69,8 @@ class Grounder:
     """Grounds lifted formulas of one `Pddl` against its objects and propositions.
 
     `prop_index` maps (predicate, args) to the proposition index; a ground atom
-    that is not a proposition (a repeated object, arguments outside the
-    predicate's types) is false. A type name used as a unary predicate tests the
+    that is not a proposition (a repeated object under `distinct_arguments`,
+    arguments outside the predicate's types) is false. A type name used as a unary predicate tests the
     object's type.
     """
 

@@ -138,7 +138,7 @@ class _CompiledCall:
     call: str
     precondition: tuple[Term, ...]
     effects: tuple[tuple[tuple[Term, ...], int, int], ...]  # (condition, add bits, delete bits)
-    cost: int
+    cost: int | float
 
     def apply(self, state: int) -> int:
         adds = dels = 0
@@ -161,7 +161,7 @@ class PlanResult:
     reason: str
     expanded: int
     seconds: float
-    cost: int | None = None
+    cost: int | float | None = None
 
 
 def state_to_bits(state: Sequence[bool]) -> int:

@@ -184,13 +184,17 @@ class Reachability:
                     grew |= self._try(schema, args, new_calls)
             pending, self._pending = self._pending, []
             for cond, lit in pending:
-                if lit in self.reached:
-                    continue
-                if self._relaxed(cond):
-                    grew |= self._add(lit)
-                else:
-                    self._pending.append((cond, lit))
+                grew |= self._offer(cond, lit)
         return new_calls
+
+    def _offer(self, cond: logic.Dnf, lit: int) -> bool:
+        """Reach an add effect now if its condition holds relaxed, else keep it pending."""
+        if lit < 0 or lit in self.reached:
+            return False
+        if self._relaxed(cond):
+            return self._add(lit)
+        self._pending.append((cond, lit))
+        return False
 
     def _try(self, schema: _Schema, args: tuple[str, ...], new_calls: list[str]) -> bool:
         """Keep a candidate whose precondition (or rule body) holds relaxed; add its facts."""
@@ -217,10 +221,5 @@ class Reachability:
         grew = False
         for outcome in ground.outcomes:
             for cond, lit in outcome:
-                if lit < 0 or lit in self.reached:
-                    continue
-                if self._relaxed(cond):
-                    grew |= self._add(lit)
-                else:
-                    self._pending.append((cond, lit))
+                grew |= self._offer(cond, lit)
         return grew

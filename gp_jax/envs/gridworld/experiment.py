@@ -622,7 +622,8 @@ def format_report(summary: Mapping[str, Any]) -> str:
         "",
         *format_table(summary).splitlines(),
         "",
-        f"*Test F1* counts all {data['num_propositions']} propositions of both images of "
+        f"*Test F1* counts all {data['num_propositions']} propositions (over distinct objects) "
+        "of both images of "
         f"every test action; *changeable* counts only the {data['num_changeable']} that some "
         "action can change (where the agent, the things and the hand are, reachable, closed, "
         "locked), leaving out the static layout (`matches`, `connects`, where the door and "
