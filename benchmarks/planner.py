@@ -9,7 +9,7 @@ and, with --generated, also plans on IPC-style problems it writes itself
 typed calls a full grounding would enumerate, the ground actions reachable
 under the delete relaxation, the grounding time, and the BFS plan length,
 expansions and search time; then pyperplan's operators, grounding time, BFS
-plan length and search time (the optional extra `pip install pyperplan`;
+plan length and search time (the optional extra `pip install -e ".[planner-bench]"`;
 without it that column says so; it reads no numbers, so it gets `:action-costs`
 domains with the costs taken out, which leaves its BFS unchanged). Every plan we find is checked step by step
 with `Pddl.is_applicable` / `apply` and against the goal. With `:action-costs`

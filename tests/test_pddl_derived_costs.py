@@ -73,14 +73,19 @@ def test_labels_of_a_derived_domain_are_sound_and_never_carry_derived_atoms(wire
         for n in range(wires.num_propositions)
         if wires.proposition_parts(n)[0] not in wires.derived
     ]
-    n1_n2 = [n for n in base if "n3" not in wires.proposition_parts(n)[1]]
+    # every value of the changeable and source atoms over n1, n2; can-link as in :init
+    varied = [
+        n
+        for n in base
+        if "n3" not in wires.proposition_parts(n)[1] and wires.proposition_parts(n)[0] != "can-link"
+    ]
     states = []
-    for bits in itertools.product([False, True], repeat=len(n1_n2)):
-        s = wires.initial_state & False
-        s[n1_n2] = bits
+    for bits in itertools.product([False, True], repeat=len(varied)):
+        s = wires.initial_state.copy()
+        s[varied] = bits
         states.append(wires.derive(s))
     checked = 0
-    for call in ["break(n1)", "break(n2)", "fix(n1)", "fix(n2)", "connect(n1, n2)"]:
+    for call in ["break(n1)", "break(n2)", "fix(n1)", "fix(n2)", "connect(n2, n3)"]:
         labels = wires.partial_states(call)
         pre = [s for s in states if wires.is_applicable(s, call)]
         assert pre, call

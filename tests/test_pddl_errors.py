@@ -189,7 +189,10 @@ def test_deep_nesting_is_a_pddl_error_not_a_recursion_error():
 
 # -- fuzzing: nothing but PddlError may escape ----------------------------------------------
 
-VALID = [pddl_domains.ALL[k] for k in sorted(pddl_domains.ALL)]
+VALID = [pddl_domains.ALL[k] for k in sorted(pddl_domains.ALL)] + [
+    pddl_domains.WIRES,
+    pddl_domains.ROADS,
+]
 TOKENS = [
     "(",
     ")",
@@ -231,6 +234,14 @@ TOKENS = [
     "hand",
     "a",
     "b",
+    ":derived",
+    ":functions",
+    "increase",
+    "(total-cost)",
+    ":metric",
+    "minimize",
+    "number",
+    "5",
     ";c\n",
     "\n",
     " ",

@@ -15,6 +15,7 @@ import functools
 import hashlib
 import itertools
 import json
+import math
 import re
 import warnings
 from collections.abc import Hashable, Iterable, Mapping, Sequence
@@ -502,7 +503,7 @@ class Pddl:
                     amount = float(e.amount.text)
                 except ValueError:
                     amount = -1.0
-                if not amount >= 0:
+                if not (math.isfinite(amount) and amount >= 0):
                     raise e.amount.pos.error(
                         f"expected a non-negative number or a function term, found '{e.amount.text}'"
                     )

@@ -423,7 +423,7 @@ def _term(x: SExpr) -> Sym:
 
 
 def _atom(lst: List) -> Atom:
-    name = _expect_name(lst.items[0], "a predicate name")
+    name = _expect_name(lst.items[0] if lst.items else lst, "a predicate name")
     return Atom(name.text, tuple(_term(a) for a in lst.items[1:]), lst.pos)
 
 
