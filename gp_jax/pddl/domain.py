@@ -385,7 +385,7 @@ class Pddl:
             dict.fromkeys(r.predicate for r in rules)
         )
         # stratum(p) >= stratum(q) where p's body uses q, > where it uses q negated.
-        uses = {r.predicate: list(_atom_polarities(r.body, True)) for r, _ in checked}
+        uses = {r.predicate: list(logic.atom_polarities(r.body)) for r, _ in checked}
         stratum = dict.fromkeys(self.derived_rule_predicates, 0)
         for _ in range(len(stratum) + 1):
             grew = False
@@ -937,22 +937,6 @@ def _top_effects(e: sx.Effect | None) -> Iterable[sx.Increase]:
     elif isinstance(e, sx.EffectAnd):
         for a in e.args:
             yield from _top_effects(a)
-
-
-def _atom_polarities(f: sx.Formula, positive: bool) -> Iterable[tuple[str, bool]]:
-    """(predicate, occurs positively) for every atom of a formula, through not/imply."""
-    if isinstance(f, sx.Atom):
-        yield f.predicate, positive
-    elif isinstance(f, sx.Not):
-        yield from _atom_polarities(f.arg, not positive)
-    elif isinstance(f, sx.And | sx.Or):
-        for a in f.args:
-            yield from _atom_polarities(a, positive)
-    elif isinstance(f, sx.Imply):
-        yield from _atom_polarities(f.left, not positive)
-        yield from _atom_polarities(f.right, positive)
-    elif isinstance(f, sx.Quantified):
-        yield from _atom_polarities(f.body, positive)
 
 
 def _effect_literals(e: sx.Effect | None) -> Iterable[sx.Literal]:

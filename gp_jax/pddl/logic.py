@@ -11,7 +11,7 @@ conjunction is a superset of another).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Container, Iterable, Mapping, Sequence
+from collections.abc import Callable, Container, Iterable, Iterator, Mapping, Sequence
 
 from gp_jax.pddl import syntax as sx
 
@@ -202,6 +202,22 @@ class Grounder:
         for o in outcomes:
             out.extend(x for x in o if x not in out)
         return out
+
+
+def atom_polarities(f: sx.Formula, positive: bool = True) -> Iterator[tuple[str, bool]]:
+    """(predicate, occurs positively) for every atom of a formula, through not/imply."""
+    if isinstance(f, sx.Atom):
+        yield f.predicate, positive
+    elif isinstance(f, sx.Not):
+        yield from atom_polarities(f.arg, not positive)
+    elif isinstance(f, sx.And | sx.Or):
+        for a in f.args:
+            yield from atom_polarities(a, positive)
+    elif isinstance(f, sx.Imply):
+        yield from atom_polarities(f.left, not positive)
+        yield from atom_polarities(f.right, positive)
+    elif isinstance(f, sx.Quantified):
+        yield from atom_polarities(f.body, positive)
 
 
 def literals_of(f: sx.Formula) -> list[sx.Formula]:

@@ -36,6 +36,9 @@ class _Schema:
     allowed: tuple[frozenset[str], ...]  # the objects each parameter's types admit
     domains: tuple[tuple[str, ...], ...]  # the same, in object order
     atoms: tuple[tuple[str, tuple[str, ...]], ...]  # top-level positive atoms, join order
+    # Predicates whose new facts can make the body hold (positive occurrences; a
+    # negative literal holds in the relaxation anyway). None: re-check every round.
+    triggers: frozenset[str]
 
 
 def _positive_atoms(f: sx.Formula | None) -> Iterator[sx.Atom]:
@@ -85,6 +88,8 @@ class Reachability:
         self._by_predicate: dict[str, list[tuple[str, ...]]] = {}
         self._by_argument: dict[tuple[str, int, str], list[tuple[str, ...]]] = {}
         self._pending: list[tuple[logic.Dnf, int]] = []  # conditional adds not yet enabled
+        self._grown: set[str] = set()  # predicates that gained facts since the last round
+        self._checked = False  # whether every schema was checked once
         self._schemas: list[_Schema] = []
         declared = set(pddl.predicates)
         for action in pddl.actions.values():
@@ -109,8 +114,17 @@ class Reachability:
             if a.predicate in declared  # a type used as a predicate is not a fact
         ]
         domains = tuple(self.pddl.objects_of(types) for _, types in params)
+        triggers = frozenset(
+            p for p, positive in ([] if body is None else logic.atom_polarities(body)) if positive
+        )
         return _Schema(
-            name, rule, names, tuple(frozenset(d) for d in domains), domains, _join_order(atoms)
+            name,
+            rule,
+            names,
+            tuple(frozenset(d) for d in domains),
+            domains,
+            _join_order(atoms),
+            triggers,
         )
 
     def _relaxed(self, dnf: logic.Dnf) -> bool:
@@ -122,6 +136,7 @@ class Reachability:
             return False
         self.reached.add(prop)
         predicate, args = self.pddl.proposition_parts(prop)
+        self._grown.add(predicate)
         self._by_predicate.setdefault(predicate, []).append(args)
         for i, a in enumerate(args):
             self._by_argument.setdefault((predicate, i, a), []).append(args)
@@ -176,12 +191,18 @@ class Reachability:
         for n in props:
             grew |= self._add(n)
         new_calls: list[str] = []
-        first = not self.actions and not self.rules
+        first = not self._checked
         while grew or first:
-            grew = first = False
+            grew = False
+            grown, self._grown = self._grown, set()
             for schema in self._schemas:
+                # A schema none of whose body predicates gained facts has nothing new.
+                if not first and not schema.triggers & grown:
+                    continue
                 for args in self._bindings(schema):
                     grew |= self._try(schema, args, new_calls)
+            first = False
+            self._checked = True
             pending, self._pending = self._pending, []
             for cond, lit in pending:
                 grew |= self._offer(cond, lit)
