@@ -706,7 +706,9 @@ class Pddl:
         if self.metric is None:
             return 1
         action, b = self._action_and_binding(call)
-        return sum(self._increase(e, b) for e in _top_effects(action.effect))
+        # Cost increases stand at the top of an effect only (see `_check_effect`).
+        increases = logic.conjuncts(action.effect, sx.EffectAnd)
+        return sum(self._increase(e, b) for e in increases if isinstance(e, sx.Increase))
 
     def _increase(self, e: sx.Increase, binding: Mapping[str, str]) -> int | float:
         if isinstance(e.amount, sx.Sym):
@@ -928,15 +930,6 @@ class Pddl:
         """Truth of a ground PDDL formula, e.g. `(in trophy hand)`, in a complete state."""
         s = self.derive(self._check_state(state))
         return logic.evaluate(self.formula(formula), {}, self.grounder, s)
-
-
-def _top_effects(e: sx.Effect | None) -> Iterable[sx.Increase]:
-    """The cost increases of an effect (only at its top level, see `_check_effect`)."""
-    if isinstance(e, sx.Increase):
-        yield e
-    elif isinstance(e, sx.EffectAnd):
-        for a in e.args:
-            yield from _top_effects(a)
 
 
 def _effect_literals(e: sx.Effect | None) -> Iterable[sx.Literal]:

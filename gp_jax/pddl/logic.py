@@ -220,6 +220,15 @@ def atom_polarities(f: sx.Formula, positive: bool = True) -> Iterator[tuple[str,
         yield from atom_polarities(f.body, positive)
 
 
+def conjuncts(node: sx.Formula | sx.Effect | None, conjunction: type) -> Iterator:
+    """The parts of nested `conjunction`s (`sx.And` or `sx.EffectAnd`) at the top of a tree."""
+    if isinstance(node, conjunction):
+        for a in node.args:
+            yield from conjuncts(a, conjunction)
+    elif node is not None:
+        yield node
+
+
 def literals_of(f: sx.Formula) -> list[sx.Formula]:
     """The literals of a literal or a conjunction of literals (axiom context / implies)."""
     if isinstance(f, sx.And):

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 
 from gp_jax.pddl import logic
 from gp_jax.pddl import syntax as sx
@@ -39,15 +39,6 @@ class _Schema:
     # Predicates whose new facts can make the body hold (positive occurrences; a
     # negative literal holds in the relaxation anyway). None: re-check every round.
     triggers: frozenset[str]
-
-
-def _positive_atoms(f: sx.Formula | None) -> Iterator[sx.Atom]:
-    """The atoms every satisfying state must make true at the top level of a formula."""
-    if isinstance(f, sx.Atom):
-        yield f
-    elif isinstance(f, sx.And):
-        for a in f.args:
-            yield from _positive_atoms(a)
 
 
 def _join_order(
@@ -110,8 +101,9 @@ class Reachability:
         names = tuple(var for var, _ in params)
         atoms = [
             (a.predicate, tuple(t.text for t in a.args))
-            for a in _positive_atoms(body)
-            if a.predicate in declared  # a type used as a predicate is not a fact
+            # the atoms every satisfying state makes true: the top-level conjuncts
+            for a in logic.conjuncts(body, sx.And)
+            if isinstance(a, sx.Atom) and a.predicate in declared  # a type is not a fact
         ]
         domains = tuple(self.pddl.objects_of(types) for _, types in params)
         triggers = frozenset(
