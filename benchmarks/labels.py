@@ -167,7 +167,7 @@ def main() -> None:
     parse_s, label_s, per_call = [], [], []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
-        pddl = Pddl.from_text(*texts, volatile=volatile)
+        pddl = Pddl.from_text(*texts, volatile=volatile, distinct_arguments=True)
         t1 = time.perf_counter()
         calls = pddl.action_calls()
         errors = 0
@@ -191,7 +191,8 @@ def main() -> None:
     print(f"source:             {source}")
     print(
         f"size:               {len(pddl.predicates)} predicates, {len(pddl.actions)} actions, "
-        f"{len(pddl.objects)} objects, {len(pddl.propositions)} propositions, "
+        f"{len(pddl.objects)} objects, {len(pddl.propositions)} propositions over distinct "
+        "objects, "
         f"{len(pddl.closure.clauses)} ground axiom clauses"
     )
     print(f"ground calls:       {len(calls)} satisfiable ({errors} raised label errors)")

@@ -47,7 +47,11 @@ def error_of(domain_text: str, problem_text: str = PROBLEM) -> PddlError:
             "'or' is not allowed in an effect",
         ),
         ("(:action go :parameters (?x -) :effect (open ?x))", "-)", "expected a type after '-'"),
-        ("(:functions (f ?x))", "(:functions", "unsupported section ':functions'"),
+        (
+            "(:durative-action go :parameters ())",
+            "(:durative-action",
+            "unsupported section ':durative-action'",
+        ),
         (
             "(:action go :parameters (x) :effect (open ?x))",
             "x)",
@@ -126,9 +130,9 @@ def test_error_names_file_line_column_and_expectation(body, anchor, message):
             "undeclared object 'b'",
         ),
         (
-            "(define (problem p) (:domain d) (:objects a - sth) (:init (in a a)))",
+            "(define (problem p) (:domain d) (:objects a - sth z) (:init (in a z)))",
             "(in",
-            "not a proposition",
+            "do not fit the predicate's parameter types",
         ),
         (
             "(define (problem p) (:domain d) (:objects a - sth) (:goal (opn a)))",
@@ -185,7 +189,10 @@ def test_deep_nesting_is_a_pddl_error_not_a_recursion_error():
 
 # -- fuzzing: nothing but PddlError may escape ----------------------------------------------
 
-VALID = [pddl_domains.ALL[k] for k in sorted(pddl_domains.ALL)]
+VALID = [pddl_domains.ALL[k] for k in sorted(pddl_domains.ALL)] + [
+    pddl_domains.WIRES,
+    pddl_domains.ROADS,
+]
 TOKENS = [
     "(",
     ")",
@@ -227,6 +234,14 @@ TOKENS = [
     "hand",
     "a",
     "b",
+    ":derived",
+    ":functions",
+    "increase",
+    "(total-cost)",
+    ":metric",
+    "minimize",
+    "number",
+    "5",
     ";c\n",
     "\n",
     " ",

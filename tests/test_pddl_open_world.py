@@ -50,6 +50,7 @@ def make_pddl(
         volatile=world.volatile,
         derived=world.derived if derived is None else derived,
         frame=frame,
+        distinct_arguments=True,  # the simulated worlds relate distinct things only
     )
 
 

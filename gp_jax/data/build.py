@@ -531,6 +531,7 @@ def finish_build(
         # frame rule, volatile and derived predicates: the labels depend on them
         "label_rule": getattr(p, "label_rule", None),
         "propositions": list(p.propositions),
+        "distinct_arguments": bool(getattr(p, "distinct_arguments", False)),
         "objects": list(p.objects),
         "predicates": list(p.predicates),
         "static": np.asarray(p.static, bool).tolist(),

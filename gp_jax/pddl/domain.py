@@ -1,9 +1,11 @@
 """`Pddl`: a domain plus a problem, resolved, grounded and ready to label.
 
 Objects are the domain's constants followed by the problem's objects.
-Propositions are every predicate over every tuple of distinct objects that
-fits its parameter types, in predicate order, then tuple order (first argument
-slowest). Ground actions (calls) are written `name(a, b)`.
+Propositions are every predicate over every tuple of objects that fits its
+parameter types, in predicate order, then tuple order (first argument
+slowest). With `distinct_arguments=True` (the vision domains) a tuple that
+repeats an object is left out and such atoms are false constants. Ground
+actions (calls) are written `name(a, b)`.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ import functools
 import hashlib
 import itertools
 import json
+import math
 import re
+import warnings
 from collections.abc import Hashable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -39,6 +43,24 @@ class Action:
     pos: sx.Pos
 
 
+@dataclasses.dataclass(frozen=True)
+class DerivedRule:
+    """One `(:derived ...)` rule: `predicate(params)` holds where `body` does.
+
+    `stratum`: rules of lower strata are evaluated first; a rule's body uses
+    derived predicates of its own stratum positively only (stratified negation).
+    """
+
+    predicate: str
+    params: tuple[tuple[str, tuple[str, ...]], ...]  # (?var, types), one per argument
+    body: sx.Formula
+    pos: sx.Pos
+    stratum: int
+
+
+#: The one numeric fluent `:action-costs` allows.
+TOTAL_COST = "total-cost"
+
 _CALL = re.compile(r"^\s*([^\s(),]+)\s*(?:\(([^()]*)\))?\s*$")
 
 
@@ -52,6 +74,13 @@ class Pddl:
     `frame` picks the frame rule of the post labels (`FRAMES`, DESIGN.md §2):
     `stated` (default, sound when effects do not name everything an action
     changes) or `closure` (for domains whose effects are complete).
+    Predicates defined by `(:derived ...)` rules join `derived`; in complete
+    states they are the rules' stratified fixpoint (`derive`). `action_cost`
+    reads `:action-costs`.
+    `distinct_arguments` declares that no predicate ever holds of a repeated
+    object (`touching(a, a)`): such atoms are then false constants instead of
+    propositions, as in the paper's vision domains. The default is standard
+    PDDL, where they are propositions like any other.
     """
 
     def __init__(
@@ -62,7 +91,9 @@ class Pddl:
         texts: tuple[str, str] = ("", ""),
         derived: Iterable[str] = (),
         frame: str = lb.FRAMES[0],
+        distinct_arguments: bool = False,
     ):
+        self.distinct_arguments = bool(distinct_arguments)
         self._domain = domain
         self._problem = problem
         self.domain_name = domain.name
@@ -72,12 +103,14 @@ class Pddl:
                 f"the problem is for domain '{problem.domain.text}', expected '{domain.name}'"
             )
         self._resolve_types(domain.types)
-        self._resolve_objects(domain.constants + problem.objects)
+        self._resolve_objects(domain.constants, problem.objects)
         self._resolve_predicates(domain.predicates)
+        self._resolve_functions(domain.functions, problem)
+        self._resolve_derived(domain.derived)
         self._resolve_actions(domain.actions)
         self._build_propositions()
         self.grounder = logic.Grounder(
-            self._prop_key_index, self._objects_of, self._is_of_type, self._parent
+            self._prop_key_index, self._objects_of, self._is_of_type, self._parents
         )
         self._resolve_axioms(domain.axioms)
 
@@ -87,7 +120,10 @@ class Pddl:
             )
         self.frame: str = frame
         self.volatile: tuple[str, ...] = self._predicate_names(volatile, "volatile")
-        self.derived: tuple[str, ...] = self._predicate_names(derived, "derived")
+        # Predicates defined by `(:derived ...)` rules are never carried either.
+        self.derived: tuple[str, ...] = self._predicate_names(
+            (*derived, *self.derived_rule_predicates), "derived"
+        )
         self._volatile_mask = np.array(
             [p in self.volatile for p in self._prop_predicate_names], dtype=bool
         )
@@ -103,7 +139,7 @@ class Pddl:
             if p not in changed and p not in self.volatile and p not in self.derived
         )
         self._check_defined_statics()
-        self._init = self._resolve_init(problem.init)
+        self._init = self.derive(self._resolve_init(problem.init))
         if problem.goal is not None:
             self._check_formula(problem.goal, {})
         # The labels depend on the rule as much as on the text.
@@ -124,10 +160,19 @@ class Pddl:
         problem_file: str = "<problem>",
         derived: Iterable[str] = (),
         frame: str = lb.FRAMES[0],
+        distinct_arguments: bool = False,
     ) -> Pddl:
         domain = sx.parse_domain(domain_text, domain_file)
         problem = sx.parse_problem(problem_text, problem_file)
-        return cls(domain, problem, volatile, (domain_text, problem_text), derived, frame)
+        return cls(
+            domain,
+            problem,
+            volatile,
+            (domain_text, problem_text),
+            derived,
+            frame,
+            distinct_arguments=distinct_arguments,
+        )
 
     @classmethod
     def load(
@@ -137,6 +182,7 @@ class Pddl:
         volatile: Iterable[str] = (),
         derived: Iterable[str] = (),
         frame: str = lb.FRAMES[0],
+        distinct_arguments: bool = False,
     ) -> Pddl:
         texts = []
         for path in (domain_path, problem_path):
@@ -152,6 +198,7 @@ class Pddl:
             str(problem_path),
             derived=derived,
             frame=frame,
+            distinct_arguments=distinct_arguments,
         )
 
     def _check_defined_statics(self) -> None:
@@ -193,47 +240,73 @@ class Pddl:
         return names
 
     def _resolve_types(self, types: Sequence[sx.Param]) -> None:
-        self._parent: dict[str, str | None] = {ROOT_TYPE: None}
+        self._parents: dict[str, tuple[str, ...]] = {ROOT_TYPE: ()}
         self._type_pos: dict[str, sx.Pos] = {}
         for t in types:
             if t.name == ROOT_TYPE:
                 continue
-            if t.name in self._type_pos:
-                raise t.pos.error(
-                    f"duplicate type '{t.name}' (first declared at line {self._type_pos[t.name].line})"
-                )
             if len(t.types) != 1:
                 raise t.pos.error(f"type '{t.name}' must have one parent type, not '(either ...)'")
-            self._parent[t.name] = t.types[0]
+            if t.name in self._type_pos:
+                # Real domains (storage) declare a type under two parents; planners
+                # take the union, so an object of the type is of both.
+                first = self._type_pos[t.name]
+                if t.types[0] not in self._parents[t.name]:
+                    warnings.warn(
+                        f"{t.pos.file}:{t.pos.line}:{t.pos.column}: type '{t.name}' is declared "
+                        f"again (first at line {first.line}), under '{t.types[0]}': it is taken to "
+                        f"have every parent it is declared under "
+                        f"({', '.join((*self._parents[t.name], t.types[0]))})",
+                        stacklevel=2,
+                    )
+                    self._parents[t.name] += (t.types[0],)
+                continue
+            self._parents[t.name] = (t.types[0],)
             self._type_pos[t.name] = t.pos
         for t in types:
-            if t.name == ROOT_TYPE:
-                continue
-            seen = {t.name}
-            parent = self._parent[t.name]
-            while parent is not None:
-                if parent not in self._parent:
+            for parent in t.types if t.name != ROOT_TYPE else ():
+                if parent not in self._parents:
                     raise t.pos.error(f"undeclared type '{parent}' (parent of '{t.name}')")
-                if parent in seen:
-                    raise t.pos.error(f"type '{t.name}' is its own ancestor")
-                seen.add(parent)
-                parent = self._parent[parent]
+        # Every type's ancestors (itself included), by a walk that rejects cycles.
+        self._ancestors: dict[str, frozenset[str]] = {}
+        for name in self._parents:
+            seen = {name}
+            stack = list(self._parents[name])
+            while stack:
+                parent = stack.pop()
+                if parent == name:
+                    raise self._type_pos[name].error(f"type '{name}' is its own ancestor")
+                if parent not in seen:
+                    seen.add(parent)
+                    stack.extend(self._parents[parent])
+            self._ancestors[name] = frozenset(seen)
 
     def _check_types(self, types: Sequence[str], pos: sx.Pos) -> None:
         for t in types:
-            if t not in self._parent:
+            if t not in self._parents:
                 raise pos.error(f"undeclared type '{t}': declare it in ':types'")
 
-    def _resolve_objects(self, objects: Sequence[sx.Param]) -> None:
+    def _resolve_objects(self, constants: Sequence[sx.Param], objects: Sequence[sx.Param]) -> None:
         self._obj_type: dict[str, str] = {}
         pos: dict[str, sx.Pos] = {}
-        for o in objects:
-            if o.name in pos:
-                raise o.pos.error(
-                    f"duplicate object '{o.name}' (first declared at {pos[o.name].file}:{pos[o.name].line})"
-                )
+        constant_names = {c.name for c in constants}
+        for i, o in enumerate((*constants, *objects)):
             if len(o.types) != 1:
                 raise o.pos.error(f"object '{o.name}' must have one type, not '(either ...)'")
+            if o.name in pos:
+                first = pos[o.name]
+                # A problem may list a domain constant among its objects again (real
+                # files do); it stays one object as long as the types agree.
+                is_constant = i >= len(constants) and o.name in constant_names
+                if not is_constant or o.types[0] != self._obj_type[o.name]:
+                    detail = (
+                        f"the domain constant '{o.name}' has type '{self._obj_type[o.name]}', "
+                        f"here '{o.types[0]}'"
+                        if is_constant
+                        else f"duplicate object '{o.name}'"
+                    )
+                    raise o.pos.error(f"{detail} (first declared at {first.file}:{first.line})")
+                continue
             self._check_types(o.types, o.pos)
             self._obj_type[o.name] = o.types[0]
             pos[o.name] = o.pos
@@ -241,12 +314,7 @@ class Pddl:
         self._objects_cache: dict[tuple[str, ...], tuple[str, ...]] = {}
 
     def _is_of_type(self, obj: str, type_name: str) -> bool:
-        t: str | None = self._obj_type[obj]
-        while t is not None:
-            if t == type_name:
-                return True
-            t = self._parent[t]
-        return False
+        return type_name in self._ancestors[self._obj_type[obj]]
 
     def _objects_of(self, types: tuple[str, ...]) -> tuple[str, ...]:
         if types not in self._objects_cache:
@@ -255,10 +323,12 @@ class Pddl:
             )
         return self._objects_cache[types]
 
-    def _check_params(self, params: Sequence[sx.Param], where: str) -> dict[str, tuple[str, ...]]:
+    def _check_params(
+        self, params: Sequence[sx.Param], where: str, unique: bool = True
+    ) -> dict[str, tuple[str, ...]]:
         scope: dict[str, tuple[str, ...]] = {}
         for p in params:
-            if p.name in scope:
+            if unique and p.name in scope:
                 raise p.pos.error(f"duplicate parameter '{p.name}' in {where}")
             self._check_types(p.types, p.pos)
             scope[p.name] = p.types
@@ -270,12 +340,103 @@ class Pddl:
         for p in predicates:
             if p.name in self._arity:
                 raise p.pos.error(f"duplicate predicate '{p.name}'")
-            if p.name in self._parent:
+            if p.name in self._parents:
                 raise p.pos.error(f"predicate '{p.name}' has the name of a type")
-            self._check_params(p.params, f"predicate '{p.name}'")
+            # Only the arity and the types matter in a declaration: real domains
+            # (logistics: `(in ?obj ?obj)`) repeat a variable name there.
+            self._check_params(p.params, f"predicate '{p.name}'", unique=False)
             self._arity[p.name] = len(p.params)
             self._pred_types[p.name] = tuple(q.types for q in p.params)
         self.predicates: tuple[str, ...] = tuple(self._arity)
+
+    def _resolve_functions(
+        self, functions: Sequence[sx.PredicateDef], problem: sx.ProblemDef
+    ) -> None:
+        """Numeric functions for `:action-costs`: `total-cost` and static cost tables."""
+        self._function_types: dict[str, tuple[tuple[str, ...], ...]] = {}
+        for f in functions:
+            if f.name in self._function_types or f.name in self._arity:
+                raise f.pos.error(f"duplicate function or predicate name '{f.name}'")
+            if f.name == TOTAL_COST and f.params:
+                raise f.pos.error(f"'{TOTAL_COST}' takes no arguments")
+            self._check_params(f.params, f"function '{f.name}'", unique=False)
+            self._function_types[f.name] = tuple(q.types for q in f.params)
+        self._function_values: dict[tuple[str, tuple[str, ...]], float] = {}
+        for atom, value, pos in problem.numeric_init:
+            self._check_function(atom, {})
+            if atom.predicate != TOTAL_COST:
+                self._function_values[(atom.predicate, tuple(a.text for a in atom.args))] = value
+            elif value != 0:
+                raise pos.error(f"'{TOTAL_COST}' must start at 0")
+        self.metric: str | None = None
+        if problem.metric is not None:
+            if problem.metric.predicate != TOTAL_COST or problem.metric.args:
+                raise problem.metric.pos.error(
+                    f"expected ':metric minimize ({TOTAL_COST})': other metrics are not supported"
+                )
+            self._check_function(problem.metric, {})
+            self.metric = TOTAL_COST
+
+    def _check_function(self, atom: sx.Atom, scope: Mapping[str, tuple[str, ...]]) -> None:
+        if atom.predicate not in self._function_types:
+            raise atom.pos.error(
+                f"undeclared function '{atom.predicate}': declare it in ':functions'"
+            )
+        arity = len(self._function_types[atom.predicate])
+        if len(atom.args) != arity:
+            raise atom.pos.error(
+                f"'{atom.predicate}' takes {arity} argument{'s' * (arity != 1)}, found {len(atom.args)}"
+            )
+        for t in atom.args:
+            self._check_term(t, scope)
+
+    def _resolve_derived(self, rules: Sequence[sx.DerivedDef]) -> None:
+        """Check `(:derived ...)` rules and stratify them (negation only on lower strata)."""
+        checked: list[tuple[sx.DerivedDef, tuple[tuple[str, tuple[str, ...]], ...]]] = []
+        for r in rules:
+            if r.predicate not in self._arity:
+                raise r.pos.error(f"undeclared predicate '{r.predicate}' in ':derived'")
+            declared = self._pred_types[r.predicate]
+            if len(r.params) != len(declared):
+                raise r.pos.error(
+                    f"'{r.predicate}' takes {len(declared)} arguments, the derived rule gives "
+                    f"{len(r.params)}"
+                )
+            scope = self._check_params(r.params, f"the derived rule of '{r.predicate}'")
+            self._check_formula(r.body, scope)
+            # An untyped head argument has the predicate's declared type.
+            params = tuple(
+                (p.name, p.types if p.types != (ROOT_TYPE,) else types)
+                for p, types in zip(r.params, declared, strict=True)
+            )
+            checked.append((r, params))
+        self.derived_rule_predicates: tuple[str, ...] = tuple(
+            dict.fromkeys(r.predicate for r in rules)
+        )
+        # stratum(p) >= stratum(q) where p's body uses q, > where it uses q negated.
+        uses = {r.predicate: list(logic.atom_polarities(r.body)) for r, _ in checked}
+        stratum = dict.fromkeys(self.derived_rule_predicates, 0)
+        for _ in range(len(stratum) + 1):
+            grew = False
+            for r, _ in checked:
+                for q, positive in uses[r.predicate]:
+                    if q in stratum:
+                        need = stratum[q] + (0 if positive else 1)
+                        if need > stratum[r.predicate]:
+                            stratum[r.predicate] = need
+                            grew = True
+            if not grew:
+                break
+        else:
+            r = next(r for r, _ in checked if stratum[r.predicate] > len(stratum))
+            raise r.pos.error(
+                f"the derived predicate '{r.predicate}' depends on its own negation: "
+                "the rules are not stratified"
+            )
+        self.derived_rules: tuple[DerivedRule, ...] = tuple(
+            DerivedRule(r.predicate, params, r.body, r.pos, stratum[r.predicate])
+            for r, params in checked
+        )
 
     def _resolve_actions(self, actions: Sequence[sx.ActionDef]) -> None:
         self.actions: dict[str, Action] = {}
@@ -305,15 +466,25 @@ class Pddl:
     ) -> None:
         if atom.predicate in self._arity:
             arity = self._arity[atom.predicate]
-        elif atom.predicate in self._parent and not effect:
+        elif atom.predicate in self._parents and not effect:
             arity = 1
-        elif atom.predicate in self._parent:
+        elif atom.predicate in self._parents:
             raise atom.pos.error(f"'{atom.predicate}' is a type: an effect cannot change it")
+        elif atom.predicate in self._function_types:
+            raise atom.pos.error(
+                f"'{atom.predicate}' is a numeric function: only '(increase ({TOTAL_COST}) N)' "
+                "may use it"
+            )
         else:
             raise atom.pos.error(f"undeclared predicate '{atom.predicate}'")
         if len(atom.args) != arity:
             raise atom.pos.error(
                 f"'{atom.predicate}' takes {arity} argument{'s' * (arity != 1)}, found {len(atom.args)}"
+            )
+        if effect and atom.predicate in self.derived_rule_predicates:
+            raise atom.pos.error(
+                f"'{atom.predicate}' is a derived predicate: its rules decide it, no effect or "
+                "':init' may state it"
             )
         for t in atom.args:
             self._check_term(t, scope)
@@ -337,22 +508,49 @@ class Pddl:
             inner.update(self._check_params(f.params, "a quantifier"))
             self._check_formula(f.body, inner)
 
-    def _check_effect(self, e: sx.Effect, scope: Mapping[str, tuple[str, ...]]) -> None:
-        if isinstance(e, sx.Literal):
+    def _check_effect(
+        self, e: sx.Effect, scope: Mapping[str, tuple[str, ...]], top: bool = True
+    ) -> None:
+        """Check an effect; `top`: not under forall/when/oneof (where costs may stand)."""
+        if isinstance(e, sx.Increase):
+            if e.fluent.predicate != TOTAL_COST:
+                raise e.fluent.pos.error(
+                    f"numeric fluents are not supported: only '({TOTAL_COST})' may be increased"
+                )
+            if not top:
+                raise e.pos.error(
+                    f"'(increase ({TOTAL_COST}) ...)' must stand at the top of the effect, not "
+                    "under forall, when or oneof"
+                )
+            self._check_function(e.fluent, scope)
+            if isinstance(e.amount, sx.Atom):
+                self._check_function(e.amount, scope)
+                if e.amount.predicate == TOTAL_COST:
+                    raise e.amount.pos.error(f"an action cost cannot be '({TOTAL_COST})' itself")
+            else:
+                try:
+                    amount = float(e.amount.text)
+                except ValueError:
+                    amount = -1.0
+                if not (math.isfinite(amount) and amount >= 0):
+                    raise e.amount.pos.error(
+                        f"expected a non-negative number or a function term, found '{e.amount.text}'"
+                    )
+        elif isinstance(e, sx.Literal):
             self._check_atom(e.atom, scope, effect=True)
         elif isinstance(e, sx.EffectAnd):
             for a in e.args:
-                self._check_effect(a, scope)
+                self._check_effect(a, scope, top)
         elif isinstance(e, sx.EffectForall):
             inner = dict(scope)
             inner.update(self._check_params(e.params, "a forall effect"))
-            self._check_effect(e.body, inner)
+            self._check_effect(e.body, inner, False)
         elif isinstance(e, sx.When):
             self._check_formula(e.condition, scope)
-            self._check_effect(e.body, scope)
+            self._check_effect(e.body, scope, False)
         elif isinstance(e, sx.OneOf):
             for a in e.args:
-                self._check_effect(a, scope)
+                self._check_effect(a, scope, False)
 
     def _build_propositions(self) -> None:
         props: list[str] = []
@@ -362,7 +560,7 @@ class Pddl:
         for p in self.predicates:
             domains = [self._objects_of(t) for t in self._pred_types[p]]
             for args in itertools.product(*domains):
-                if len(set(args)) != len(args):
+                if self.distinct_arguments and len(set(args)) != len(args):
                     continue
                 keys[(p, args)] = len(props)
                 props.append(format_call(p, args))
@@ -409,9 +607,14 @@ class Pddl:
             self._check_atom(atom, {}, effect=True)
             value = self.grounder.atom(atom, {})
             if isinstance(value, bool):
+                why = (
+                    "its objects repeat (the domain is loaded with distinct_arguments=True) or "
+                    if self.distinct_arguments
+                    else ""
+                )
                 raise atom.pos.error(
                     f"'{format_call(atom.predicate, [a.text for a in atom.args])}' is not a proposition: "
-                    "its objects repeat or do not fit the predicate's parameter types"
+                    f"{why}its objects do not fit the predicate's parameter types"
                 )
             state[value] = True
         return state
@@ -430,7 +633,8 @@ class Pddl:
         `torn -> is-tearable` constrains the action instead of changing).
         Volatile predicates are never static.
         """
-        changed = self._volatile_mask.copy()
+        # Volatile predicates change without actions; `(:derived ...)` ones with their rules.
+        changed = self._volatile_mask | self._rule_derived_mask
         for action in self.actions.values():
             if action.effect is None:
                 continue
@@ -455,7 +659,16 @@ class Pddl:
     @property
     def label_rule(self) -> dict[str, Any]:
         """What the labels depend on beside the PDDL text (recorded with records and models)."""
-        return {"frame": self.frame, "volatile": list(self.volatile), "derived": list(self.derived)}
+        rule: dict[str, Any] = {
+            "frame": self.frame,
+            "volatile": list(self.volatile),
+            "derived": list(self.derived),
+        }
+        # Distinct arguments were the only semantics before standard PDDL became the
+        # default: leaving the key out there keeps the hashes of existing records.
+        if not self.distinct_arguments:
+            rule["arguments"] = "standard"
+        return rule
 
     @property
     def num_propositions(self) -> int:
@@ -463,6 +676,82 @@ class Pddl:
 
     def arity(self, predicate: str) -> int:
         return self._arity[predicate]
+
+    def objects_of(self, types: Sequence[str]) -> tuple[str, ...]:
+        """The objects of any of the given types, in object order."""
+        return self._objects_of(tuple(types))
+
+    def rule_binding(self, rule: int, args: Sequence[str]) -> tuple[int | None, dict[str, str]]:
+        """(head proposition, binding) of a derived rule applied to `args`.
+
+        The head is None where it is no proposition (a repeated object under
+        `distinct_arguments`): such a rule can never make anything true. Rule
+        bodies are evaluated on the lifted formula, never turned into a DNF
+        (a `forall` over a disjunction, as in optical-telegraphs, would explode).
+        """
+        r = self.derived_rules[rule]
+        binding = dict(zip((var for var, _ in r.params), args, strict=True))
+        return self._prop_key_index.get((r.predicate, tuple(args))), binding
+
+    @functools.cached_property
+    def _ground_rules(self) -> list[list[tuple[sx.Formula, dict[str, str], int]]]:
+        """Every typed ground derived rule as (body, binding, head), one list per stratum."""
+        strata: dict[int, list[tuple[sx.Formula, dict[str, str], int]]] = {}
+        for i, r in enumerate(self.derived_rules):
+            params = [sx.Param(var, types, r.pos) for var, types in r.params]
+            for b in self.grounder.bindings(params, {}):
+                head, binding = self.rule_binding(i, [b[var] for var, _ in r.params])
+                if head is not None:
+                    strata.setdefault(r.stratum, []).append((r.body, binding, head))
+        return [strata[k] for k in sorted(strata)]
+
+    @functools.cached_property
+    def _rule_derived_mask(self) -> np.ndarray:
+        return np.array(
+            [p in self.derived_rule_predicates for p in self._prop_predicate_names], dtype=bool
+        )
+
+    def derive(self, state: Sequence[bool]) -> np.ndarray:
+        """A complete state with its `(:derived ...)` propositions set by their rules.
+
+        Whatever the state says of derived propositions is replaced by the stratified
+        fixpoint: strata in order, each closed under its rules from all-false.
+        """
+        s = np.array(state, dtype=bool)
+        if not self.derived_rules:
+            return s
+        s[self._rule_derived_mask] = False
+        for rules in self._ground_rules:
+            grew = True
+            while grew:
+                grew = False
+                for body, binding, head in rules:
+                    if not s[head] and logic.evaluate(body, binding, self.grounder, s):
+                        s[head] = grew = True
+        return s
+
+    def action_cost(self, call: str) -> int | float:
+        """What a call adds to `total-cost` under `:metric minimize`; 1 without a metric."""
+        if self.metric is None:
+            return 1
+        action, b = self._action_and_binding(call)
+        # Cost increases stand at the top of an effect only (see `_check_effect`).
+        increases = logic.conjuncts(action.effect, sx.EffectAnd)
+        return sum(self._increase(e, b) for e in increases if isinstance(e, sx.Increase))
+
+    def _increase(self, e: sx.Increase, binding: Mapping[str, str]) -> int | float:
+        if isinstance(e.amount, sx.Sym):
+            value = float(e.amount.text)
+        else:
+            args = tuple(binding.get(a.text, a.text) for a in e.amount.args)
+            key = (e.amount.predicate, args)
+            if key not in self._function_values:
+                raise e.amount.pos.error(
+                    f"no value for ({' '.join(key[:1] + args)}) in the problem's ':init': "
+                    f"give it as '(= ({' '.join(key[:1] + args)}) N)'"
+                )
+            value = self._function_values[key]
+        return int(value) if value == int(value) else value
 
     def parameter_types(self, predicate: str) -> tuple[tuple[str, ...], ...]:
         """The types each argument of `predicate` may take (several for `either`)."""
@@ -606,7 +895,7 @@ class Pddl:
 
     def is_applicable(self, state: Sequence[bool], call: str) -> bool:
         """Whether the call's precondition holds in a complete state bool [N]."""
-        s = self._check_state(state)
+        s = self.derive(self._check_state(state))
         action, b = self._action_and_binding(call)
         return action.precondition is None or logic.evaluate(
             action.precondition, b, self.grounder, s
@@ -615,11 +904,12 @@ class Pddl:
     def apply(self, state: Sequence[bool], call: str) -> np.ndarray:
         """Successor of a complete state bool [N]: conditions read before, deletes before adds.
 
-        The precondition is not checked (use `is_applicable`); axioms are not applied.
+        The precondition is not checked (use `is_applicable`); axioms are not applied;
+        derived propositions are set by their rules (`derive`) before and after.
         An action with a `oneof` effect has no single successor: `apply` raises
         `PddlError` and `successors` lists them all.
         """
-        s = self._check_state(state)
+        s = self.derive(self._check_state(state))
         action, b = self._action_and_binding(call)
         adds: set[int] = set()
         deletes: set[int] = set()
@@ -628,7 +918,7 @@ class Pddl:
         out = s.copy()
         out[list(deletes)] = False
         out[list(adds)] = True
-        return out
+        return self.derive(out)
 
     def successors(self, state: Sequence[bool], call: str) -> np.ndarray:
         """Every possible successor of a complete state, one per `oneof` outcome: bool [S, N].
@@ -636,7 +926,7 @@ class Pddl:
         As `apply` (conditions read before, deletes before adds, no axioms), for
         non-deterministic actions too; duplicates are removed.
         """
-        s = self._check_state(state)
+        s = self.derive(self._check_state(state))
         out: list[np.ndarray] = []
         for outcome in self.ground(call).outcomes:
             adds, deletes = set(), set()
@@ -646,6 +936,7 @@ class Pddl:
             nxt = s.copy()
             nxt[list(deletes)] = False
             nxt[list(adds)] = True
+            nxt = self.derive(nxt)
             if not any(np.array_equal(nxt, o) for o in out):
                 out.append(nxt)
         return np.stack(out)
@@ -666,7 +957,8 @@ class Pddl:
 
     def holds(self, state: Sequence[bool], formula: str) -> bool:
         """Truth of a ground PDDL formula, e.g. `(in trophy hand)`, in a complete state."""
-        return logic.evaluate(self.formula(formula), {}, self.grounder, self._check_state(state))
+        s = self.derive(self._check_state(state))
+        return logic.evaluate(self.formula(formula), {}, self.grounder, s)
 
 
 def _effect_literals(e: sx.Effect | None) -> Iterable[sx.Literal]:

@@ -11,7 +11,7 @@ conjunction is a superset of another).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Container, Iterable, Iterator, Mapping, Sequence
 
 from gp_jax.pddl import syntax as sx
 
@@ -69,8 +69,8 @@ class Grounder:
     """Grounds lifted formulas of one `Pddl` against its objects and propositions.
 
     `prop_index` maps (predicate, args) to the proposition index; a ground atom
-    that is not a proposition (a repeated object, arguments outside the
-    predicate's types) is false. A type name used as a unary predicate tests the
+    that is not a proposition (a repeated object under `distinct_arguments`,
+    arguments outside the predicate's types) is false. A type name used as a unary predicate tests the
     object's type.
     """
 
@@ -168,6 +168,8 @@ class Grounder:
         if isinstance(e, sx.When):
             cond = dnf_and([condition, self.dnf(e.condition, binding)])
             return self.outcomes(e.body, binding, cond) if cond else [[]]
+        if isinstance(e, sx.Increase):
+            return [[]]  # action costs change no proposition
         if isinstance(e, sx.OneOf):
             out: list[Outcome] = []
             for a in e.args:
@@ -200,6 +202,31 @@ class Grounder:
         for o in outcomes:
             out.extend(x for x in o if x not in out)
         return out
+
+
+def atom_polarities(f: sx.Formula, positive: bool = True) -> Iterator[tuple[str, bool]]:
+    """(predicate, occurs positively) for every atom of a formula, through not/imply."""
+    if isinstance(f, sx.Atom):
+        yield f.predicate, positive
+    elif isinstance(f, sx.Not):
+        yield from atom_polarities(f.arg, not positive)
+    elif isinstance(f, sx.And | sx.Or):
+        for a in f.args:
+            yield from atom_polarities(a, positive)
+    elif isinstance(f, sx.Imply):
+        yield from atom_polarities(f.left, not positive)
+        yield from atom_polarities(f.right, positive)
+    elif isinstance(f, sx.Quantified):
+        yield from atom_polarities(f.body, positive)
+
+
+def conjuncts(node: sx.Formula | sx.Effect | None, conjunction: type) -> Iterator:
+    """The parts of nested `conjunction`s (`sx.And` or `sx.EffectAnd`) at the top of a tree."""
+    if isinstance(node, conjunction):
+        for a in node.args:
+            yield from conjuncts(a, conjunction)
+    elif node is not None:
+        yield node
 
 
 def literals_of(f: sx.Formula) -> list[sx.Formula]:
@@ -239,6 +266,43 @@ def evaluate(
     raise TypeError(f"not a formula: {f!r}")
 
 
+def evaluate_relaxed(
+    f: sx.Formula,
+    binding: Mapping[str, str],
+    grounder: Grounder,
+    reached: Container[int],
+    negated: bool = False,
+) -> bool:
+    """Truth of `f` (of `not f` when `negated`) under the delete relaxation.
+
+    A positive literal holds when its proposition is in `reached`; a negative
+    literal always holds (some reachable state may have deleted it). An
+    over-approximation: whatever holds in a reachable state holds here.
+    """
+    if isinstance(f, sx.Atom | sx.Equals):
+        value = grounder.literal(f, binding)
+        if isinstance(value, bool):
+            return value != negated
+        return True if negated else value in reached
+    if isinstance(f, sx.Not):
+        return evaluate_relaxed(f.arg, binding, grounder, reached, not negated)
+    if isinstance(f, sx.And | sx.Or):
+        values = (evaluate_relaxed(a, binding, grounder, reached, negated) for a in f.args)
+        return all(values) if isinstance(f, sx.And) != negated else any(values)
+    if isinstance(f, sx.Imply):
+        left = evaluate_relaxed(f.left, binding, grounder, reached, not negated)
+        if negated:  # not (a -> b) == a and not b
+            return left and evaluate_relaxed(f.right, binding, grounder, reached, True)
+        return left or evaluate_relaxed(f.right, binding, grounder, reached, False)
+    if isinstance(f, sx.Quantified):
+        values = (
+            evaluate_relaxed(f.body, b, grounder, reached, negated)
+            for b in grounder.bindings(f.params, binding)
+        )
+        return all(values) if f.universal != negated else any(values)
+    raise TypeError(f"not a formula: {f!r}")
+
+
 def effect_changes(
     e: sx.Effect,
     binding: Mapping[str, str],
@@ -261,6 +325,8 @@ def effect_changes(
     elif isinstance(e, sx.When):
         if evaluate(e.condition, binding, grounder, state):
             effect_changes(e.body, binding, grounder, state, adds, deletes)
+    elif isinstance(e, sx.Increase):
+        pass  # action costs change no proposition
     elif isinstance(e, sx.OneOf):
         raise e.pos.error(
             "a 'oneof' effect has no single successor: a classical planner or `apply` cannot "
