@@ -16,7 +16,9 @@ Conventions (stated because they decide the 0/0 cases):
 
 * ``support`` = number of positive ground-truth entries (tp + fn), as in sklearn;
   ``count`` = number of counted entries (tp + fp + fn + tn);
-  ``dist`` = support / count, the fraction of positive labels (Table I "Dist").
+  ``dist`` = support / count, the fraction of positive labels (Table I's "Pos. frac.";
+  the paper's "Dist", each predicate's share of all labelled entries, is
+  ``gp_jax.report.label_share``).
 * precision = tp / (tp + fp), recall = tp / (tp + fn), F1 = 2 tp / (2 tp + fp + fn);
   each is 0 when its denominator is 0; accuracy and dist are 0 when count is 0.
 * *Average* is the mean over the predicates with support > 0 (for the others recall,

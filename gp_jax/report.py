@@ -7,13 +7,15 @@ Everything here works on host data: a *summary* is the output of
 ``metrics`` entry of :func:`gp_jax.train.evaluate`'s record and in ``metrics.jsonl``.
 
 Table I (Migimatsu & Bohg, ICRA 2022) has, per predicate, the label distribution
-``Dist`` (fraction of the labelled test entries that are positive) and precision, recall
-and F1, then the *Average* (macro, over predicates with positive labels) and *Overall*
-(micro, all entries pooled) rows. The *random baseline* is a classifier that says "true"
-with probability q = the Overall Dist, independently of the image: on a predicate whose
-positive fraction is d its expected precision is d, its recall q and its F1
-``2 d q / (d + q)``; pooled over all entries its precision, recall and F1 all equal q (the
-paper: "a random classifier that says true 36% of the time gets 0.36").
+``Dist`` (the predicate's share of all labelled test entries: the column sums to 1 and
+Overall is 1) and precision, recall and F1, then the *Average* (macro, over predicates with
+positive labels) and *Overall* (micro, all entries pooled) rows. Ours adds ``Pos. frac.``,
+the fraction of a predicate's labelled entries that are positive (the summaries' ``dist``
+key). The *random baseline* is a classifier that says "true" with probability q = the
+Overall positive fraction, independently of the image: on a predicate whose positive
+fraction is d its expected precision is d, its recall q and its F1 ``2 d q / (d + q)``;
+pooled over all entries its precision, recall and F1 all equal q (the paper: "a random
+classifier that says true 36% of the time gets 0.36").
 
 Plots are PNG files written with matplotlib's Agg backend (no display needed).
 """
@@ -33,6 +35,7 @@ __all__ = [
     "Literal",
     "format_comparison",
     "format_table_i",
+    "label_share",
     "plot_curves",
     "plot_keyframes",
     "plot_per_predicate_f1",
@@ -136,8 +139,19 @@ def summary_from_predictions(
     return metrics.summarize(counts, list(predicates))
 
 
+def label_share(summary: Mapping[str, Mapping[str, float]], key: str) -> float | None:
+    """Table I's Dist of row ``key``: its labelled entries over all labelled entries (the
+    predicates' shares sum to 1, Overall is 1); None for the Average row (a mean of shares
+    says nothing) and when nothing is labelled."""
+    total = int(summary["Overall"]["count"])
+    if key == "Average" or total == 0:
+        return None
+    return int(summary[key]["count"]) / total
+
+
 def random_baseline(summary: Mapping[str, Mapping[str, float]]) -> dict[str, dict[str, float]]:
-    """Expected scores of a classifier that says "true" with probability q = Overall Dist.
+    """Expected scores of a classifier that says "true" with probability q = the Overall
+    positive fraction (the summary's ``dist``).
 
     Returns ``{predicate: {"precision", "recall", "f1"}}`` plus ``"Overall"`` (all = q) and
     ``"Average"`` (means over the predicates with positive labels, as the Average row).
@@ -187,12 +201,14 @@ def format_table_i(
 ) -> str:
     """The paper's Table I for one run, as Markdown.
 
-    Columns: predicate, Dist, P, R, F1, the random baseline's F1, the number of labelled
-    entries, and (if ``paper_f1`` is given, ``{predicate | "Overall" | "Average": F1}``) the
-    paper's F1. Rows: every predicate, then Average and Overall, then the random baseline.
+    Columns: predicate, Dist (share of the labelled entries, :func:`label_share`), Pos.
+    frac. (fraction of the row's labelled entries that are positive), P, R, F1, the random
+    baseline's F1, the number of labelled entries, and (if ``paper_f1`` is given,
+    ``{predicate | "Overall" | "Average": F1}``) the paper's F1. Rows: every predicate, then
+    Average and Overall, then the random baseline.
     """
     rnd = random_baseline(summary)
-    head = ["Predicate", "Dist", "P", "R", "F1", "Random F1", "Labels"]
+    head = ["Predicate", "Dist", "Pos. frac.", "P", "R", "F1", "Random F1", "Labels"]
     if paper_f1 is not None:
         head.append("Paper F1")
     lines = [
@@ -204,6 +220,7 @@ def format_table_i(
         s = _shown(summary[key])
         cells = [
             label,
+            _f(label_share(summary, key), digits),
             _f(s["dist"], digits),
             _f(s["precision"], digits),
             _f(s["recall"], digits),
@@ -222,6 +239,7 @@ def format_table_i(
     r = rnd["Overall"]
     cells = [
         "*Random*",
+        "",
         _f(summary["Overall"]["dist"], digits),
         _f(r["precision"], digits),
         _f(r["recall"], digits),
@@ -242,8 +260,8 @@ def format_comparison(
 ) -> str:
     """Table I with several runs side by side (e.g. ``{"DNF CE": s_ce, "DNF WCE": s_wce}``).
 
-    Dist and the random baseline come from the first run (runs on the same test split have
-    the same labels). ``paper_f1`` maps a run's title to the paper's ``{predicate: F1}``.
+    Dist, Pos. frac. and the random baseline come from the first run (runs on the same test
+    split have the same labels). ``paper_f1`` maps a run's title to the paper's ``{predicate: F1}``.
     """
     if not summaries:
         raise ValueError("format_comparison: no runs")
@@ -257,7 +275,7 @@ def format_comparison(
             )
     rnd = random_baseline(first)
     paper_f1 = paper_f1 or {}
-    head = ["Predicate", "Dist"]
+    head = ["Predicate", "Dist", "Pos. frac."]
     for t in titles:
         head += [f"{t} P", f"{t} R", f"{t} F1"]
     head.append("Random F1")
@@ -271,7 +289,7 @@ def format_comparison(
         ("**Average**", "Average"),
         ("**Overall**", "Overall"),
     ]:
-        cells = [label, _f(_shown(first[key])["dist"], digits)]
+        cells = [label, _f(label_share(first, key), digits), _f(_shown(first[key])["dist"], digits)]
         for t in titles:
             s = _shown(summaries[t][key])
             cells += [_f(s["precision"], digits), _f(s["recall"], digits), _f(s["f1"], digits)]

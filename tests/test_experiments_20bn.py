@@ -235,9 +235,14 @@ def test_entry_points_are_thin_shells_of_the_library():
 
 def test_smoke_run_writes_the_report_and_figures(smoke):
     report = (smoke / "report.md").read_text()
-    assert "| Predicate | Dist | P | R | F1 | Random F1 | Labels | Paper F1 |" in report
+    assert (
+        "| Predicate | Dist | Pos. frac. | P | R | F1 | Random F1 | Labels | Paper F1 |" in report
+    )
     for row in ("| **Average** |", "| **Overall** |", "| *Random* |", "| visible |"):
         assert row in report
+    rows = [line.strip("|").split("|") for line in report.splitlines() if line.startswith("| ")]
+    dist = [float(r[1]) for r in rows if r[0].strip() in twentybn.load_pddl().predicates]
+    assert len(dist) == 35 and sum(dist) == pytest.approx(1.0, abs=35 * 0.005)  # 2 digits
     results = json.loads((smoke / "results.json").read_text())
     assert results["loss"] == "wce" and results["step"] == 2 * 3  # 12 videos, batches of 4
     from gp_jax.infer import Predictor
@@ -317,7 +322,7 @@ def test_compare_writes_the_side_by_side_table(smoke, tmp_path):
     (ce / "results.json").write_text(json.dumps(r))
     text = tb_report.compare([ce, smoke], tmp_path / "cmp")
     assert text == (tmp_path / "cmp" / "comparison.md").read_text()
-    assert "| Predicate | Dist | DNF CE P | DNF CE R | DNF CE F1 | DNF WCE P |" in text
+    assert "| Predicate | Dist | Pos. frac. | DNF CE P | DNF CE R | DNF CE F1 | DNF WCE P |" in text
     assert "Paper DNF CE F1 | Paper DNF WCE F1 |" in text
     assert "| is-holdable |" in text and text.index("is-holdable") < text.index("| visible |")
     _assert_png(tmp_path / "cmp" / "per_predicate_f1.png")

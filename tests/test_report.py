@@ -27,9 +27,9 @@ def _known():
             (0,post,1) unlabelled -> 0.99 (not counted)
       open: (0,pre,2) neg -> 0.6 FP    (0,post,2) pos -> 0.55 TP  (1,pre,2) neg -> 0.3 TN
             (1,post,2) neg -> 0.5 TN (0.5 is not > 0.5)
-    on:   TP 2, FP 1, FN 1, TN 1 -> P 2/3, R 2/3, F1 2/3, Dist 3/5, 5 labels
-    open: TP 1, FP 1, FN 0, TN 2 -> P 1/2, R 1,   F1 2/3, Dist 1/4, 4 labels
-    Overall: TP 3, FP 2, FN 1, TN 3 -> P 3/5, R 3/4, F1 6/9 = 2/3, Dist 4/9, accuracy 6/9
+    on:   TP 2, FP 1, FN 1, TN 1 -> P 2/3, R 2/3, F1 2/3, Pos. frac. 3/5, 5 labels (Dist 5/9)
+    open: TP 1, FP 1, FN 0, TN 2 -> P 1/2, R 1,   F1 2/3, Pos. frac. 1/4, 4 labels (Dist 4/9)
+    Overall: TP 3, FP 2, FN 1, TN 3 -> P 3/5, R 3/4, F1 6/9 = 2/3, Pos. frac. 4/9, accuracy 6/9
     """
     probs = np.full((2, 2, 3), 0.05)
     labels = np.zeros((2, 2, 2, 3), bool)
@@ -83,26 +83,55 @@ def _cells(table: str, label: str) -> list[str]:
 def test_table_i_rows_show_the_hand_computed_values(summary):
     table = report.format_table_i(summary, paper_f1={"on": 0.63, "Overall": 0.92}, digits=3)
     head = [c.strip() for c in table.splitlines()[0].strip("|").split("|")]
-    assert head == ["Predicate", "Dist", "P", "R", "F1", "Random F1", "Labels", "Paper F1"]
+    assert head == [
+        "Predicate", "Dist", "Pos. frac.", "P", "R", "F1", "Random F1", "Labels", "Paper F1",
+    ]  # fmt: skip
     q = 4 / 9  # the random classifier says true as often as the labels are positive
     assert _cells(table, "on") == [
-        "0.600", "0.667", "0.667", "0.667", f"{2 * 0.6 * q / (0.6 + q):.3f}", "5", "0.630",
+        "0.556", "0.600", "0.667", "0.667", "0.667", f"{2 * 0.6 * q / (0.6 + q):.3f}", "5",
+        "0.630",
     ]  # fmt: skip
     assert _cells(table, "open") == [
-        "0.250", "0.500", "1.000", "0.667", f"{2 * 0.25 * q / (0.25 + q):.3f}", "4", "-",
+        "0.444", "0.250", "0.500", "1.000", "0.667", f"{2 * 0.25 * q / (0.25 + q):.3f}", "4",
+        "-",
     ]  # fmt: skip
-    assert _cells(table, "**Overall**")[:6] == ["0.444", "0.600", "0.750", "0.667", "0.444", "9"]
+    assert _cells(table, "**Overall**")[:7] == [
+        "1.000", "0.444", "0.600", "0.750", "0.667", "0.444", "9",
+    ]  # fmt: skip
     rnd_avg = (2 * 0.6 * q / (0.6 + q) + 2 * 0.25 * q / (0.25 + q)) / 2
-    assert _cells(table, "**Average**")[:5] == [
+    assert _cells(table, "**Average**")[:6] == [
+        "-",  # a mean of shares is no share
         "0.425",
         "0.583",
         "0.833",
         "0.667",
         f"{rnd_avg:.3f}",
     ]
-    assert _cells(table, "*Random*")[:4] == ["0.444", "0.444", "0.444", "0.444"]
+    assert _cells(table, "*Random*")[:5] == ["", "0.444", "0.444", "0.444", "0.444"]
     rows = [line.split("|")[1].strip() for line in table.splitlines()[2:]]
     assert rows == ["on", "open", "**Average**", "**Overall**", "*Random*"]
+
+
+def test_dist_is_each_predicates_share_of_the_labels_and_sums_to_one():
+    """The paper's Dist: the column sums to 1 over the predicates, Overall is 1."""
+    rng = np.random.default_rng(3)
+    names = [f"p{i}" for i in range(7)]
+    prop_predicate = np.repeat(np.arange(7), 3)  # 21 propositions
+    labels = np.zeros((40, 2, 2, 21), bool)
+    sign = rng.integers(0, 2, (40, 2, 21))
+    labelled = rng.random((40, 2, 21)) < np.linspace(0.05, 0.9, 21)  # unequal shares
+    labels[:, :, 0] = labelled & (sign == 0)
+    labels[:, :, 1] = labelled & (sign == 1)
+    s = report.summary_from_predictions(rng.random((40, 2, 21)), labels, prop_predicate, names)
+    table = report.format_table_i(s, digits=4)
+    dist = [float(_cells(table, n)[0]) for n in names]
+    assert sum(dist) == pytest.approx(1.0, abs=len(names) * 5e-5)
+    assert _cells(table, "**Overall**")[0] == "1.0000"
+    for n, d in zip(names, dist, strict=True):
+        assert d == pytest.approx(labels[..., prop_predicate == names.index(n)].sum() /
+                                  labels.sum(), abs=5e-5)  # fmt: skip
+        assert float(_cells(table, n)[1]) == pytest.approx(s[n]["dist"], abs=5e-5)
+    assert len(set(dist)) > 1  # the shares differ, so a constant 1/P would fail
 
 
 def test_undefined_scores_are_shown_as_dashes():
@@ -111,16 +140,17 @@ def test_undefined_scores_are_shown_as_dashes():
     probs = np.full((1, 2, 3), 0.2)
     s = report.summary_from_predictions(probs, labels, PROP_PREDICATE, PREDICATES)
     table = report.format_table_i(s)
-    assert _cells(table, "on")[:4] == ["0.00", "0.00", "-", "-"]
-    assert _cells(table, "open")[:5] == ["-", "-", "-", "-", "-"]  # no labels at all
+    assert _cells(table, "on")[:5] == ["1.00", "0.00", "0.00", "-", "-"]
+    # no labels at all: a share of 0, nothing else defined
+    assert _cells(table, "open")[:6] == ["0.00", "-", "-", "-", "-", "-"]
 
 
 def test_random_baseline_is_the_expected_score_of_a_label_rate_coin(summary):
     rnd = report.random_baseline(summary)
     q = 4 / 9
-    # simulate the coin: precision -> Dist, recall -> q
+    # simulate the coin: precision -> Pos. frac., recall -> q
     rng = np.random.default_rng(0)
-    pos = np.r_[np.ones(3_000), np.zeros(2_000)].astype(bool)  # "on": Dist 3/5
+    pos = np.r_[np.ones(3_000), np.zeros(2_000)].astype(bool)  # "on": Pos. frac. 3/5
     says = rng.random((50, pos.size)) < q
     tp = (says & pos).sum(1)
     assert rnd["on"]["precision"] == pytest.approx((tp / says.sum(1)).mean(), abs=0.01)
@@ -135,11 +165,11 @@ def test_comparison_puts_runs_side_by_side(summary):
     )
     head = [c.strip() for c in table.splitlines()[0].strip("|").split("|")]
     assert head == [
-        "Predicate", "Dist", "DNF CE P", "DNF CE R", "DNF CE F1", "DNF WCE P", "DNF WCE R",
+        "Predicate", "Dist", "Pos. frac.", "DNF CE P", "DNF CE R", "DNF CE F1", "DNF WCE P", "DNF WCE R",
         "DNF WCE F1", "Random F1", "Paper DNF WCE F1",
     ]  # fmt: skip
     on = _cells(table, "on")
-    assert on[:7] == ["0.600", "0.667", "0.667", "0.667", "0.667", "0.667", "0.333"]
+    assert on[:8] == ["0.556", "0.600", "0.667", "0.667", "0.667", "0.667", "0.667", "0.333"]
     assert on[-1] == "0.620"
     with pytest.raises(ValueError, match="different predicates"):
         report.format_comparison({"a": summary, "b": {"x": summary["on"], **summary}})
