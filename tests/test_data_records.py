@@ -237,3 +237,80 @@ def test_empty_split_reads_as_empty(tmp_path):
     assert len(records.open_split(tmp_path, "test")) == 0
     with pytest.raises(records.RecordError, match="no split 'val'"):
         records.open_split(tmp_path, "val")
+
+
+def _fixed_view(src, eval_frames: str, batch_size: int = 4, num_workers: int = 0) -> list:
+    """The rows (real ones only) of the fixed view (epoch None) of ``src``."""
+    cfg = pipeline.PipelineConfig(
+        batch_size=batch_size, height=30, width=48, seed=3, shuffle=False,
+        num_workers=num_workers, eval_frames=eval_frames,
+    )  # fmt: skip
+    return [
+        {k: b[k][r] for k in b}
+        for b in pipeline.epoch_batches(src, None, cfg)
+        for r in range(batch_size)
+        if b["mask"][r]
+    ]
+
+
+def _level(image: np.ndarray) -> float:
+    return round(float(image[0, 0, 0]), -1)  # the frame's grey level (JPEG: about)
+
+
+def test_first_eval_frames_are_index_0_of_each_phase(dataset):
+    out, *_ = dataset
+    src = records.open_split(out, "train")
+    rows = _fixed_view(src, "first")
+    assert len(rows) == len(src)
+    cfg = pipeline.PipelineConfig(height=30, width=48)
+    for i, row in enumerate(rows):
+        for p, phase in enumerate(("pre", "post")):
+            image, boxes, _ = pipeline.phase_view(src[i], phase, 0, cfg)
+            np.testing.assert_array_equal(row["images"][p], image)
+            np.testing.assert_array_equal(row["boxes"][p], boxes)
+        assert (_level(row["images"][0]), _level(row["images"][1])) == (40.0, 160.0)
+    # the seeded draw takes later frames of some records, so "first" is a real choice
+    drawn = _fixed_view(src, "random")
+    assert any(_level(r["images"][0]) != 40.0 for r in drawn)
+
+
+def test_all_eval_frames_pair_pre_k_with_post_k(dataset):
+    out, *_ = dataset
+    src = records.open_split(out, "train")
+    rows = _fixed_view(src, "all")
+    want = [
+        (src[i]["id"], k)
+        for i in range(len(src))
+        for k in range(min(len(src[i]["pre_frames"]), len(src[i]["post_frames"])))
+    ]
+    assert len(rows) == len(want) > len(src)
+    by_labels = {src[i]["labels"].tobytes(): src[i]["id"] for i in range(len(src))}
+    got = [(by_labels[r["labels"].tobytes()], int(_level(r["images"][0]) - 40) // 10) for r in rows]
+    assert got == want
+    for r, (_, k) in zip(rows, want, strict=True):
+        assert _level(r["images"][1]) == 160.0 + 10 * k
+
+
+def _eval_counts(rows: list) -> dict:
+    """Confusion counts of a fixed, image-dependent scorer, as evaluation sums them."""
+    from gp_jax import metrics
+
+    images = np.stack([r["images"] for r in rows]).astype(np.float32)
+    logits = (images.mean(axis=(2, 3, 4))[..., None] + 7.0 * np.arange(N)) % 40 - 20  # [E,2,N]
+    labels = np.stack([r["labels"] for r in rows])
+    counts = metrics.counts_from_labels(logits, labels, np.arange(N) % 3, 3)
+    return {k: np.asarray(v).tolist() for k, v in counts.items()}
+
+
+@pytest.mark.parametrize("eval_frames", pipeline.EVAL_FRAMES)
+def test_eval_metrics_do_not_depend_on_batch_size_or_workers(dataset, eval_frames):
+    out, *_ = dataset
+    src = records.open_split(out, "train")
+    ref = _eval_counts(_fixed_view(src, eval_frames, batch_size=4))
+    assert _eval_counts(_fixed_view(src, eval_frames, batch_size=2)) == ref
+    assert _eval_counts(_fixed_view(src, eval_frames, batch_size=3, num_workers=1)) == ref
+
+
+def test_unknown_eval_frames_are_refused():
+    with pytest.raises(ValueError, match="eval_frames: expected one of"):
+        pipeline.PipelineConfig(eval_frames="middle")

@@ -181,6 +181,7 @@ def test_paper_defaults():
         assert (m.head_width, m.roi_size) == (2048, 7)
         assert (c.learning_rate, c.lr_decay_factor, c.lr_decay_epochs) == (1e-4, 0.5, 4)
         assert c.num_epochs == 20 and c.backbone_weights == ""
+        assert c.data.eval_frames == "first"  # the original's evaluation frames
 
 
 def test_config_overrides_are_typed_and_checked():

@@ -4,7 +4,7 @@ Per example and epoch, one pre and one post keyframe are drawn with a generator 
 (the epoch's key, example index), so an epoch is the same whatever the worker count; the
 order is shuffled per epoch with a seed derived from the epoch's key. The key is derived
 from (seed, epoch) here and nowhere else; epoch None is a fixed view (evaluation) keyed by
-the seed alone. Frames are JPEG-decoded, optionally resized to a target height (boxes
+the seed alone, whose frames `PipelineConfig.eval_frames` chooses (`EVAL_FRAMES`). Frames are JPEG-decoded, optionally resized to a target height (boxes
 scaled alike) and zero-padded to a fixed [H, W] (`gp_jax.data.images.prepare_frame`, which
 inference applies too). The last batch is padded to the batch size with `mask` 0.
 
@@ -33,6 +33,17 @@ import numpy as np
 
 from gp_jax.data.images import decode_jpeg, prepare_frame
 
+#: How a fixed view (epoch None: validation, test) picks its keyframes. A record keeps up
+#: to K pre keyframes (the earliest) and K post keyframes (the latest), each phase in time
+#: order (`gp_jax.data.keyframes`), so index 0 of each phase is its earliest stored frame.
+#:   first:  pre 0 and post 0, one pair per record. The original evaluates the first pre
+#:           keyframe and the earliest post keyframe after the action; our post frames are
+#:           the latest K, so post 0 is the earliest we *stored*, the closest we can give.
+#:   all:    the pairs (pre k, post k) for k < min(K_pre, K_post), each its own example
+#:           (frames past the shorter phase's count are left out).
+#:   random: one seeded random pre and post frame per record, as training draws them.
+EVAL_FRAMES = ("first", "all", "random")
+
 
 @dataclasses.dataclass(frozen=True)
 class PipelineConfig:
@@ -46,6 +57,7 @@ class PipelineConfig:
       shuffle: shuffle the order every epoch (off for evaluation).
       num_workers: grain worker processes (0: decode in this process).
       with_state: emit `state` (None: when the records have it).
+      eval_frames: the keyframes of a fixed view (epoch None), one of `EVAL_FRAMES`.
     """
 
     batch_size: int = 32
@@ -56,6 +68,13 @@ class PipelineConfig:
     shuffle: bool = True
     num_workers: int = 0
     with_state: bool | None = None
+    eval_frames: str = "first"
+
+    def __post_init__(self) -> None:
+        if self.eval_frames not in EVAL_FRAMES:
+            raise ValueError(
+                f"eval_frames: expected one of {EVAL_FRAMES}, got {self.eval_frames!r}"
+            )
 
 
 def num_batches(num_examples: int, batch_size: int) -> int:
@@ -67,7 +86,8 @@ def from_config(
     config: Any, batch_size: int, *, shuffle: bool, with_state: bool | None = None
 ) -> PipelineConfig:
     """The pipeline settings of an experiment config: ``config.input`` (frame size),
-    ``config.seed`` and ``config.data.num_workers`` (0 when the config has none)."""
+    ``config.seed``, ``config.data.num_workers`` (0 when the config has none) and
+    ``config.data.eval_frames`` ("first" when it has none)."""
     size = config.input
     return PipelineConfig(
         batch_size=int(batch_size),
@@ -78,6 +98,7 @@ def from_config(
         shuffle=bool(shuffle),
         num_workers=int(config.data.get("num_workers", 0)),
         with_state=with_state,
+        eval_frames=str(config.data.get("eval_frames", "first")),
     )
 
 
@@ -99,11 +120,20 @@ def phase_view(
 
 
 def sample_example(
-    ex: Mapping[str, Any], rng: np.random.Generator, cfg: PipelineConfig, with_state: bool
+    ex: Mapping[str, Any],
+    rng: np.random.Generator,
+    cfg: PipelineConfig,
+    with_state: bool,
+    frames: tuple[int, int] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Draws one pre and one post keyframe of a record and returns one batch row."""
-    kpre = int(rng.integers(len(ex["pre_frames"])))
-    kpost = int(rng.integers(len(ex["post_frames"])))
+    """One batch row of a record: keyframes ``frames`` (pre, post), or drawn with ``rng``
+    when None."""
+    if frames is None:
+        frames = (
+            int(rng.integers(len(ex["pre_frames"]))),
+            int(rng.integers(len(ex["post_frames"]))),
+        )
+    kpre, kpost = frames
     pre = phase_view(ex, "pre", kpre, cfg)
     post = phase_view(ex, "post", kpost, cfg)
     row = {
@@ -119,16 +149,33 @@ def sample_example(
 
 
 class _Load:
-    """index -> batch row; a picklable callable for grain workers."""
+    """index -> batch row; a picklable callable for grain workers.
 
-    def __init__(self, source: Sequence, cfg: PipelineConfig, key: int, with_state: bool):
+    ``frames``: "random" draws the keyframes; "first" takes index 0 of each phase; an
+    ``[M, 2]`` array maps each index to (record, k) and takes the pair (pre k, post k).
+    """
+
+    def __init__(
+        self,
+        source: Sequence,
+        cfg: PipelineConfig,
+        key: int,
+        with_state: bool,
+        frames: str | np.ndarray = "random",
+    ):
         self.source, self.cfg, self.key, self.with_state = source, cfg, key, with_state
+        self.frames = frames
 
     def __call__(self, index: int) -> dict[str, np.ndarray]:
-        index = int(index)
+        record, frames = int(index), None
+        if isinstance(self.frames, np.ndarray):
+            record, k = (int(v) for v in self.frames[record])
+            frames = (k, k)
+        elif self.frames == "first":
+            frames = (0, 0)
         # (key, 0, index): the 0 keeps the draws of runs made before the key was derived here
-        rng = np.random.default_rng((self.key, 0, index))
-        return sample_example(self.source[index], rng, self.cfg, self.with_state)
+        rng = np.random.default_rng((self.key, 0, record))
+        return sample_example(self.source[record], rng, self.cfg, self.with_state, frames)
 
 
 class _Collate:
@@ -164,13 +211,26 @@ def _source_has_state(source: Sequence) -> bool:
     return len(source) > 0 and "state" in source[0]
 
 
+def all_frame_pairs(source: Sequence) -> np.ndarray:
+    """``[M, 2]`` int64 (record, k) of eval_frames "all": k < min(K_pre, K_post) per record.
+
+    Reads every record once (its frame counts; nothing is decoded)."""
+    pairs = [
+        (i, k)
+        for i in range(len(source))
+        for k in range(min(len(source[i]["pre_frames"]), len(source[i]["post_frames"])))
+    ]
+    return np.asarray(pairs, np.int64).reshape(-1, 2)
+
+
 def epoch_dataset(source: Sequence, epoch: int | None, cfg: PipelineConfig):
     """A grain dataset of the batches of one epoch (`num_batches(len(source), B)` of them).
 
     Args:
       source: random-access examples (`records.open_split(...)` or any sequence of dicts).
       epoch: the epoch (0-based); with `cfg.seed` it fixes the order and the keyframes
-        drawn (`epoch_key`). None: a fixed view, the same every time.
+        drawn (`epoch_key`). None: a fixed view, the same every time, with the keyframes of
+        `cfg.eval_frames` (for "all" one example per frame pair, not per record).
     """
     import grain
 
@@ -178,10 +238,13 @@ def epoch_dataset(source: Sequence, epoch: int | None, cfg: PipelineConfig):
         raise ValueError("epoch_dataset: the source is empty")
     with_state = _source_has_state(source) if cfg.with_state is None else cfg.with_state
     key = epoch_key(cfg.seed, epoch)
-    ds = grain.MapDataset.range(len(source))
+    frames: str | np.ndarray = "random" if epoch is not None else cfg.eval_frames
+    if isinstance(frames, str) and frames == "all":
+        frames = all_frame_pairs(source)
+    ds = grain.MapDataset.range(len(frames) if isinstance(frames, np.ndarray) else len(source))
     if cfg.shuffle:
         ds = ds.shuffle(seed=_shuffle_seed(key))
-    ds = ds.map(_Load(source, cfg, key, with_state))
+    ds = ds.map(_Load(source, cfg, key, with_state, frames))
     ds = ds.batch(cfg.batch_size, drop_remainder=False, batch_fn=_Collate(cfg.batch_size))
     it = ds.to_iter_dataset()
     if cfg.num_workers > 0:

@@ -72,7 +72,10 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
       loss: "ce" or "wce" (sets ``loss_weighting``).
       input.height, input.width: padded frame size (SSv2: 240 high, <= 494 wide);
         input.target_height: resize frames to this height first (0: keep);
-      data.num_workers: grain decoding processes; data.eval_batch_size (0: batch_size).
+      data.num_workers: grain decoding processes; data.eval_batch_size (0: batch_size);
+        data.eval_frames: the keyframes val and test see (``gp_jax.data.pipeline.EVAL_FRAMES``):
+        "first" (default, the original's protocol: the first pre keyframe and the earliest
+        stored post keyframe), "all" (every (pre k, post k) pair) or "random" (seeded draw).
       sharding: "auto" (split batches over all devices when there are several) or "none".
       predict.videos: comma-separated test video ids for ``--mode=predict`` ("" = spread
         ``predict.count`` over the test split); predict.split; predict.step (-1: latest).
@@ -86,7 +89,9 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     config.num_epochs = 20
     config.log_every_steps = 50
     config.input = configs.input_config(240, 496)
-    config.data = ml_collections.ConfigDict({"num_workers": 0, "eval_batch_size": 0})
+    config.data = ml_collections.ConfigDict(
+        {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first"}
+    )
     config.sharding = "auto"
     config.predict = ml_collections.ConfigDict(
         {"videos": "", "count": 4, "split": "test", "step": -1}

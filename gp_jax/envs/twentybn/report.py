@@ -32,17 +32,19 @@ def format_report(results: Mapping[str, Any]) -> str:
         f"Records `{results['data_dir']}` (train {sizes.get('train')}, val {sizes.get('val')}, "
         f"test {sizes.get('test')} videos), model `{cfg['model_name']}`, "
         f"{cfg['num_epochs']} epochs of batch {cfg['batch_size']} ({results['step']} steps), "
-        f"seed {cfg['seed']}. Test: {test['num_examples']} videos, one pre and one post "
-        "keyframe each, counted over the labelled entries.",
+        f"seed {cfg['seed']}. Test: {test['num_examples']} {pairs_of(cfg)}, counted over the "
+        "labelled entries.",
         "",
         f"**Overall F1 {test['overall_f1']:.3f}, accuracy {test['overall_accuracy']:.3f}; "
         f"Average F1 {test['average_f1']:.3f}** (paper, {results['title']} on the full data: "
         f"Overall {paper['Overall']:.2f}, Average {paper['Average']:.2f}).",
         "",
-        "Dist = fraction of the labelled entries that are positive. Random = a classifier that "
-        "says true with probability equal to the Overall Dist (expected precision = Dist, "
-        "recall = that probability). Labels = labelled entries counted. Average = mean over the "
-        "predicates with positive labels; Overall = all entries pooled.",
+        "Dist = the predicate's share of all labelled entries (as the paper's; sums to 1). "
+        "Pos. frac. = fraction of the predicate's labelled entries that are positive. Random = "
+        "a classifier that says true with probability equal to the Overall Pos. frac. "
+        "(expected precision = Pos. frac., recall = that probability). Labels = labelled "
+        "entries counted. Average = mean over the predicates with positive labels; Overall = "
+        "all entries pooled.",
         "",
         report_lib.format_table_i(
             test["metrics"],
@@ -77,6 +79,20 @@ def format_report(results: Mapping[str, Any]) -> str:
         *report_lib.config_section(cfg),
     ]
     return "\n".join(lines)
+
+
+def eval_frames_of(config: Mapping[str, Any]) -> str:
+    """The run's ``data.eval_frames``; runs made before the option drew frames at random."""
+    return str(config.get("data", {}).get("eval_frames", "random"))
+
+
+def pairs_of(config: Mapping[str, Any]) -> str:
+    """What one evaluated example is, in words, under the run's eval frames."""
+    return {
+        "first": "videos, each its first pre and earliest stored post keyframe",
+        "all": "keyframe pairs (pre k, post k) of the videos",
+        "random": "videos, each one seeded random pre and post keyframe",
+    }.get(eval_frames_of(config), "examples")
 
 
 def literals_of(
