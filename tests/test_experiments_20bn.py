@@ -234,7 +234,7 @@ def test_entry_points_are_thin_shells_of_the_library():
         assert (REPO / "configs" / f"20bn_{loss}.py").is_file()
 
 
-def test_smoke_run_writes_the_report_and_figures(smoke):
+def test_smoke_run_writes_the_report_and_figures(smoke, data_dir):
     report = (smoke / "report.md").read_text()
     assert (
         "| Predicate | Dist | Pos. frac. | P | R | F1 | Random F1 | Labels | Paper F1 |" in report
@@ -256,6 +256,15 @@ def test_smoke_run_writes_the_report_and_figures(smoke):
     }
     test = results["test"]
     assert test["num_examples"] == 4
+    # report.md opens with its setup: label rule and domain hash of the records, the
+    # evaluation frames, the backbone weights
+    meta = json.loads((data_dir / "metadata.json").read_text())
+    head = report.split("\nRecords ")[0]
+    assert "- label rule: frame stated; volatile visible; derived empty, under, infront" in head
+    assert f"- domain hash: `{meta['domain_hash']}`" in head and meta["domain_hash"]
+    assert "- evaluation frames: first\n" in head
+    assert "- backbone weights: none (random init)" in head
+    assert results["label_rule"] == meta["label_rule"] == rule
     assert f"**Overall F1 {test['overall_f1']:.3f}" in report
     assert [r["epoch"] for r in _epoch_rows(smoke) if r["split"] == "val"] == [1, 2]
     for name in ("per_predicate_f1.png", "curves.png"):
@@ -320,9 +329,15 @@ def test_compare_writes_the_side_by_side_table(smoke, tmp_path):
     shutil.copytree(smoke, ce, ignore=shutil.ignore_patterns("checkpoints", "predict"))
     r = json.loads((ce / "results.json").read_text())
     r.update(loss="ce", title="DNF CE")
+    r["config"]["data"]["eval_frames"] = "random"
     (ce / "results.json").write_text(json.dumps(r))
     text = tb_report.compare([ce, smoke], tmp_path / "cmp")
     assert text == (tmp_path / "cmp" / "comparison.md").read_text()
+    assert "| Setup | DNF CE | DNF WCE |" in text
+    assert "| evaluation frames (differs) | random | first |" in text
+    assert f"| domain hash | `{r['domain_hash']}` | `{r['domain_hash']}` |" in text
+    assert "| label rule | frame stated;" in text  # the same in both: not flagged
+    assert "**The runs differ in: evaluation frames.**" in text
     assert "| Predicate | Dist | Pos. frac. | DNF CE P | DNF CE R | DNF CE F1 | DNF WCE P |" in text
     assert "Paper DNF CE F1 | Paper DNF WCE F1 |" in text
     assert "| is-holdable |" in text and text.index("is-holdable") < text.index("| visible |")

@@ -346,6 +346,7 @@ def evaluate_and_report(
         "data_dir": str(exp.data_dir),
         "split_sizes": exp.sizes,
         "domain_hash": exp.meta.get("domain_hash"),
+        "label_rule": exp.meta.get("label_rule"),
         "step": int(state.step),
         "timing": {**dict(timing or {}), "test_eval_seconds": eval_seconds},
         "config": json.loads(config.to_json()),

@@ -29,6 +29,8 @@ def format_report(results: Mapping[str, Any]) -> str:
     lines = [
         f"# 20BN: {results['title']} (test split)",
         "",
+        *(f"- {k}: {v}" for k, v in setup_of(results).items()),
+        "",
         f"Records `{results['data_dir']}` (train {sizes.get('train')}, val {sizes.get('val')}, "
         f"test {sizes.get('test')} videos), model `{cfg['model_name']}`, "
         f"{cfg['num_epochs']} epochs of batch {cfg['batch_size']} ({results['step']} steps), "
@@ -79,6 +81,26 @@ def format_report(results: Mapping[str, Any]) -> str:
         *report_lib.config_section(cfg),
     ]
     return "\n".join(lines)
+
+
+def setup_of(results: Mapping[str, Any]) -> dict[str, str]:
+    """The settings that decide what a run's figures mean, as report.md opens with them:
+    label rule and domain hash (of the records), evaluation frames, backbone weights."""
+    rule = results.get("label_rule")
+    if isinstance(rule, Mapping):
+        rule_text = "; ".join(
+            f"{k} {', '.join(map(str, v)) if isinstance(v, list | tuple) else v}"
+            for k, v in rule.items()
+        )
+    else:  # results of runs made before the records stated it
+        rule_text = "not recorded"
+    weights = str(results["config"].get("backbone_weights") or "")
+    return {
+        "label rule": rule_text,
+        "domain hash": f"`{results.get('domain_hash')}`",
+        "evaluation frames": eval_frames_of(results["config"]),
+        "backbone weights": f"`{weights}`" if weights else "none (random init)",
+    }
 
 
 def eval_frames_of(config: Mapping[str, Any]) -> str:
@@ -154,6 +176,7 @@ def compare(workdirs: Sequence[str | Path], out: str | Path) -> str:
             paper[title] = {**p["f1"], "Overall": p["Overall"], "Average": p["Average"]}
     hashes = {r.get("domain_hash") for r in runs}
     sizes = {json.dumps(r.get("split_sizes"), sort_keys=True) for r in runs}
+    setups = [setup_of(r) for r in runs]
     lines = [
         "# 20BN: " + " vs ".join(titles) + " (test split)",
         "",
@@ -163,7 +186,19 @@ def compare(workdirs: Sequence[str | Path], out: str | Path) -> str:
             for t, w, r in zip(titles, workdirs, runs, strict=True)
         ),
         "",
+        "| Setup | " + " | ".join(titles) + " |",
+        "| --- |" + " --- |" * len(titles),
+        *(
+            f"| {k}{' (differs)' if len({s[k] for s in setups}) > 1 else ''} | "
+            + " | ".join(s[k] for s in setups)
+            + " |"
+            for k in setups[0]
+        ),
+        "",
     ]
+    differ = [k for k in setups[0] if len({s[k] for s in setups}) > 1]
+    if differ:
+        lines += [f"**The runs differ in: {', '.join(differ)}.**", ""]
     if len(hashes) > 1 or len(sizes) > 1:
         lines += [
             "**Warning: the runs used different records or domains** "
