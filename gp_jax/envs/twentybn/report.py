@@ -29,20 +29,24 @@ def format_report(results: Mapping[str, Any]) -> str:
     lines = [
         f"# 20BN: {results['title']} (test split)",
         "",
+        *(f"- {k}: {v}" for k, v in setup_of(results).items()),
+        "",
         f"Records `{results['data_dir']}` (train {sizes.get('train')}, val {sizes.get('val')}, "
         f"test {sizes.get('test')} videos), model `{cfg['model_name']}`, "
         f"{cfg['num_epochs']} epochs of batch {cfg['batch_size']} ({results['step']} steps), "
-        f"seed {cfg['seed']}. Test: {test['num_examples']} videos, one pre and one post "
-        "keyframe each, counted over the labelled entries.",
+        f"seed {cfg['seed']}. Test: {test['num_examples']} {pairs_of(cfg)}, counted over the "
+        "labelled entries.",
         "",
         f"**Overall F1 {test['overall_f1']:.3f}, accuracy {test['overall_accuracy']:.3f}; "
         f"Average F1 {test['average_f1']:.3f}** (paper, {results['title']} on the full data: "
         f"Overall {paper['Overall']:.2f}, Average {paper['Average']:.2f}).",
         "",
-        "Dist = fraction of the labelled entries that are positive. Random = a classifier that "
-        "says true with probability equal to the Overall Dist (expected precision = Dist, "
-        "recall = that probability). Labels = labelled entries counted. Average = mean over the "
-        "predicates with positive labels; Overall = all entries pooled.",
+        "Dist = the predicate's share of all labelled entries (as the paper's; sums to 1). "
+        "Pos. frac. = fraction of the predicate's labelled entries that are positive. Random = "
+        "a classifier that says true with probability equal to the Overall Pos. frac. "
+        "(expected precision = Pos. frac., recall = that probability). Labels = labelled "
+        "entries counted. Average = mean over the predicates with positive labels; Overall = "
+        "all entries pooled.",
         "",
         report_lib.format_table_i(
             test["metrics"],
@@ -77,6 +81,40 @@ def format_report(results: Mapping[str, Any]) -> str:
         *report_lib.config_section(cfg),
     ]
     return "\n".join(lines)
+
+
+def setup_of(results: Mapping[str, Any]) -> dict[str, str]:
+    """The settings that decide what a run's figures mean, as report.md opens with them:
+    label rule and domain hash (of the records), evaluation frames, backbone weights."""
+    rule = results.get("label_rule")
+    if isinstance(rule, Mapping):
+        rule_text = "; ".join(
+            f"{k} {', '.join(map(str, v)) if isinstance(v, list | tuple) else v}"
+            for k, v in rule.items()
+        )
+    else:  # results of runs made before the records stated it
+        rule_text = "not recorded"
+    weights = str(results["config"].get("backbone_weights") or "")
+    return {
+        "label rule": rule_text,
+        "domain hash": f"`{results.get('domain_hash')}`",
+        "evaluation frames": eval_frames_of(results["config"]),
+        "backbone weights": f"`{weights}`" if weights else "none (random init)",
+    }
+
+
+def eval_frames_of(config: Mapping[str, Any]) -> str:
+    """The run's ``data.eval_frames``; runs made before the option drew frames at random."""
+    return str(config.get("data", {}).get("eval_frames", "random"))
+
+
+def pairs_of(config: Mapping[str, Any]) -> str:
+    """What one evaluated example is, in words, under the run's eval frames."""
+    return {
+        "first": "videos, each its first pre and earliest stored post keyframe",
+        "all": "keyframe pairs (pre k, post k) of the videos",
+        "random": "videos, each one seeded random pre and post keyframe",
+    }.get(eval_frames_of(config), "examples")
 
 
 def literals_of(
@@ -138,6 +176,7 @@ def compare(workdirs: Sequence[str | Path], out: str | Path) -> str:
             paper[title] = {**p["f1"], "Overall": p["Overall"], "Average": p["Average"]}
     hashes = {r.get("domain_hash") for r in runs}
     sizes = {json.dumps(r.get("split_sizes"), sort_keys=True) for r in runs}
+    setups = [setup_of(r) for r in runs]
     lines = [
         "# 20BN: " + " vs ".join(titles) + " (test split)",
         "",
@@ -147,7 +186,19 @@ def compare(workdirs: Sequence[str | Path], out: str | Path) -> str:
             for t, w, r in zip(titles, workdirs, runs, strict=True)
         ),
         "",
+        "| Setup | " + " | ".join(titles) + " |",
+        "| --- |" + " --- |" * len(titles),
+        *(
+            f"| {k}{' (differs)' if len({s[k] for s in setups}) > 1 else ''} | "
+            + " | ".join(s[k] for s in setups)
+            + " |"
+            for k in setups[0]
+        ),
+        "",
     ]
+    differ = [k for k in setups[0] if len({s[k] for s in setups}) > 1]
+    if differ:
+        lines += [f"**The runs differ in: {', '.join(differ)}.**", ""]
     if len(hashes) > 1 or len(sizes) > 1:
         lines += [
             "**Warning: the runs used different records or domains** "
