@@ -1,5 +1,20 @@
 """Small PDDL domains written for the label tests (brute force must stay cheap: N <= 12)."""
 
+from __future__ import annotations
+
+import itertools
+
+
+def typed_calls(pddl) -> list[str]:
+    """Full grounding: every call whose arguments fit the parameter types (also those
+    `action_calls` drops as unsatisfiable)."""
+    out = []
+    for a in pddl.actions.values():
+        for args in itertools.product(*(pddl.objects_of(t) for _, t in a.parameters)):
+            out.append(f"{a.name}({', '.join(args)})" if args else a.name)
+    return out
+
+
 SWITCHES_DOMAIN = """
 ; forall / exists / when / imply / or / =, no axioms, untyped
 (define (domain switches)

@@ -29,20 +29,6 @@ def brute_force(pddl: Pddl, call: str, states: np.ndarray) -> tuple[np.ndarray, 
     return out, post
 
 
-def typed_calls(pddl: Pddl) -> list[str]:
-    calls = []
-    for a in pddl.actions.values():
-        domains = [
-            [o for o in pddl.objects if any(pddl.is_of_type(o, t) for t in types)]
-            for _, types in a.parameters
-        ]
-        calls += [
-            f"{a.name}({', '.join(args)})" if args else a.name
-            for args in itertools.product(*domains)
-        ]
-    return calls
-
-
 @pytest.fixture(scope="module", params=sorted(pddl_domains.ALL))
 def domain(request):
     # switches has 15 propositions under standard semantics; distinct arguments keep it
@@ -59,7 +45,7 @@ def test_labels_are_sound_and_exact_without_axioms_on_test_domains(domain):
     has_axioms = bool(pddl.closure.clauses)
     assert has_axioms == (name == "kitchen")
     checked = 0
-    for call in typed_calls(pddl):
+    for call in pddl_domains.typed_calls(pddl):
         truth = brute_force(pddl, call, states)
         if truth is None:
             assert call not in pddl.action_calls() or has_axioms
@@ -482,7 +468,7 @@ ONEOF_PROBLEM = "(define (problem p) (:domain coin) (:objects c d))"
 def test_oneof_post_labels_equal_brute_force_over_every_outcome():
     pddl = Pddl.from_text(ONEOF_DOMAIN, ONEOF_PROBLEM)
     states = all_states(pddl.num_propositions)
-    for call in typed_calls(pddl):
+    for call in pddl_domains.typed_calls(pddl):
         pre = np.array([s for s in states if pddl.is_applicable(s, call)])
         post = np.concatenate([pddl.successors(s, call) for s in pre])
         expected = np.stack(

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import itertools
 from typing import Any
 
 import numpy as np
@@ -20,7 +19,7 @@ import open_world_sims as sims
 import pddl_domains
 import pytest
 
-from gp_jax.pddl import Pddl, format_call, logic, parse_call
+from gp_jax.pddl import Pddl, logic, parse_call
 
 
 @dataclasses.dataclass
@@ -74,7 +73,7 @@ def explore(world_type: type[sims.World], domain: str | None = None) -> Explored
     inverse = inverse.reshape(-1)
     transitions: dict[str, np.ndarray] = {}
     impossible, escaped = [], []
-    for call in all_calls(pddl):
+    for call in pddl_domains.typed_calls(pddl):
         applies = np.array([pddl.is_applicable(u, call) for u in unique])[inverse]
         name, args = parse_call(call)
         pairs = []
@@ -86,18 +85,6 @@ def explore(world_type: type[sims.World], domain: str | None = None) -> Explored
             pairs += sorted((int(r), row[t]) for t in succ if t in row)
         transitions[call] = np.array(pairs, dtype=int).reshape(-1, 2)
     return Explored(world, pddl, states, proj, transitions, impossible, escaped)
-
-
-def all_calls(pddl: Pddl) -> list[str]:
-    """Every typed call, also those `action_calls` drops as unsatisfiable."""
-    calls = []
-    for action in pddl.actions.values():
-        domains = [
-            [o for o in pddl.objects if any(pddl.is_of_type(o, t) for t in types)]
-            for _, types in action.parameters
-        ]
-        calls += [format_call(action.name, args) for args in itertools.product(*domains)]
-    return calls
 
 
 @pytest.fixture(scope="module", params=sims.WORLDS, ids=lambda w: w.name)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 from collections import deque
 
 import numpy as np
@@ -59,18 +58,9 @@ DOMAINS = {
 }
 
 
-def typed_calls(pddl: Pddl) -> list[str]:
-    """Full grounding: every call whose arguments fit the parameter types."""
-    out = []
-    for a in pddl.actions.values():
-        for args in itertools.product(*(pddl.objects_of(t) for _, t in a.parameters)):
-            out.append(f"{a.name}({', '.join(args)})" if args else a.name)
-    return out
-
-
 def explore(pddl: Pddl) -> tuple[list[np.ndarray], dict[bytes, dict[str, np.ndarray]]]:
     """Brute force over the full grounding: reachable states and each one's successors."""
-    calls = typed_calls(pddl)
+    calls = pddl_domains.typed_calls(pddl)
     start = pddl.initial_state
     states, edges = [start], {}
     queue = deque([start])
@@ -96,7 +86,7 @@ def test_reachable_grounding_equals_full_grounding_on_every_reachable_state(expl
     planner = Planner(pddl)
     grounded = len(planner.calls)
     if name in ("minilog", "hanoi", "wires", "roads"):
-        assert grounded < len(typed_calls(pddl))
+        assert grounded < len(pddl_domains.typed_calls(pddl))
     n = pddl.num_propositions
     for s in states:
         got = dict(planner.successors(state_to_bits(s)))
@@ -163,7 +153,7 @@ def test_a_search_from_a_state_outside_the_closure_grounds_what_it_needs():
     assert result.plan == ["drive(t, p1, p3)"]
     # The closure of the new start was added; the successors still match full grounding.
     got = {call for call, _ in planner.successors(state_to_bits(state))}
-    assert got == {c for c in typed_calls(pddl) if pddl.is_applicable(state, c)}
+    assert got == {c for c in pddl_domains.typed_calls(pddl) if pddl.is_applicable(state, c)}
 
 
 def test_without_drops_the_banned_calls_only():
