@@ -1150,14 +1150,14 @@
   ; 139 Spinning [something] so it continues spinning
   (:action spin-continue
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 140 Spinning [something] that quickly stops spinning
   (:action spin-stop
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
+    :precondition (and (is-holdable ?a) (onsurface ?a) (touching ?a hand) (visible ?a))
     :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
