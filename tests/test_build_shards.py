@@ -135,6 +135,21 @@ def _json_boxes(sample: Path) -> dict[str, list]:
     return out
 
 
+def _assert_same_records(out: Path, expected: Path) -> None:
+    """Every split holds the same examples, in order, equal in every field."""
+    for split in ("train", "val", "test"):
+        a = list(records.open_split(out, split))
+        b = list(records.open_split(expected, split))
+        assert [e["id"] for e in a] == [e["id"] for e in b], split
+        for ea, eb in zip(a, b, strict=True):
+            assert sorted(ea) == sorted(eb)
+            for k in ea:
+                if isinstance(ea[k], np.ndarray):
+                    np.testing.assert_array_equal(ea[k], eb[k], err_msg=f"{ea['id']} {k}")
+                else:
+                    assert ea[k] == eb[k], (ea["id"], k)
+
+
 def test_every_video_is_accounted_for_exactly_once(sample, built):
     _, report = built
     manifest = _manifest(sample)
@@ -296,13 +311,7 @@ def test_resume_after_interruption_gives_the_same_dataset(sample, built, tmp_pat
     assert report["written"] == report_full["written"]
     assert report["skipped"] == report_full["skipped"]
     assert 0 < report["counts"]["processed_this_run"] < report_full["counts"]["processed_this_run"]
-    for split in ("train", "val", "test"):
-        a = list(records.open_split(out, split))
-        b = list(records.open_split(out_full, split))
-        assert [e["id"] for e in a] == [e["id"] for e in b]
-        for ea, eb in zip(a, b, strict=True):
-            assert ea["pre_frames"] == eb["pre_frames"] and ea["post_frames"] == eb["post_frames"]
-            np.testing.assert_array_equal(ea["post_boxes"], eb["post_boxes"])
+    _assert_same_records(out, out_full)
     # resuming a finished build redoes nothing and duplicates nothing
     again = _build(sample, out, resume=True)
     assert again["counts"]["processed_this_run"] == 0
@@ -344,14 +353,7 @@ def test_sigkill_then_resume_gives_the_same_dataset(sample, built, tmp_path):
     assert report["skipped"] == report_full["skipped"]
     assert report["details"] == report_full["details"]
     assert 0 < report["counts"]["processed_this_run"] < report_full["counts"]["processed_this_run"]
-    for split in ("train", "val", "test"):
-        a = list(records.open_split(out, split))
-        b = list(records.open_split(out_full, split))
-        assert [e["id"] for e in a] == [e["id"] for e in b]
-        for ea, eb in zip(a, b, strict=True):
-            assert ea["pre_frames"] == eb["pre_frames"] and ea["post_frames"] == eb["post_frames"]
-            np.testing.assert_array_equal(ea["pre_boxes"], eb["pre_boxes"])
-            np.testing.assert_array_equal(ea["labels"], eb["labels"])
+    _assert_same_records(out, out_full)
 
 
 def test_workers_give_the_same_dataset(sample, built, tmp_path):
@@ -517,16 +519,8 @@ def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
     assert json.loads((out / bd.REPORT_FILE).read_text())["skipped"] == report_local["skipped"]
     assert records.read_metadata(out) == records.read_metadata(out_local)
     for split in ("train", "val", "test"):
-        a = list(records.open_split(out, split))
-        b = list(records.open_split(out_local, split))
-        assert len(a) == len(b) == len(report_local["written"][split])
-        for ea, eb in zip(a, b, strict=True):
-            assert sorted(ea) == sorted(eb)
-            for k in ea:
-                if isinstance(ea[k], np.ndarray):
-                    np.testing.assert_array_equal(ea[k], eb[k], err_msg=f"{ea['id']} {k}")
-                else:
-                    assert ea[k] == eb[k], (ea["id"], k)
+        assert len(list(records.open_split(out, split))) == len(report_local["written"][split])
+    _assert_same_records(out, out_local)
     # a rerun on the same output writes only the chunks that are missing
     victim = next(p for _, p in records.list_parts(out)["train"])
     victim.unlink()
