@@ -185,16 +185,17 @@ def literal_matrix(lits: Iterable[int], num_propositions: int) -> np.ndarray:
 
 def pre_terms(
     action: GroundAction, closure: AxiomClosure
-) -> tuple[list[Conjunction], list[Clause]]:
-    """Closed pre conjunctions and the clauses that dropped the others."""
-    closed: list[Conjunction] = []
+) -> tuple[list[tuple[Conjunction, Conjunction]], list[Clause]]:
+    """(precondition conjunction, its closure) of the satisfiable cases, and the clauses
+    that dropped the others."""
+    kept: list[tuple[Conjunction, Conjunction]] = []
     dropped: list[Clause] = []
     for term in action.precondition:
         try:
-            closed.append(closure.close(term))
+            kept.append((term, closure.close(term)))
         except Conflict as c:
             dropped.append(c.clause)
-    return closed, dropped
+    return kept, dropped
 
 
 def compute(
@@ -215,20 +216,13 @@ def compute(
         raise ValueError(f"unknown frame rule {frame!r}: expected one of {', '.join(FRAMES)}")
     if not action.precondition:
         raise PddlError(f"the precondition of {action.call} is unsatisfiable")
-    stated: list[Conjunction] = []  # the DNF conjunction each closed term comes from
-    terms: list[Conjunction] = []
-    dropped: list[Clause] = []
-    for term in action.precondition:
-        try:
-            terms.append(closure.close(term))
-            stated.append(term)
-        except Conflict as c:
-            dropped.append(c.clause)
-    if not terms:
+    kept, dropped = pre_terms(action, closure)
+    if not kept:
         raise PddlError(
             f"every conjunction of the precondition of {action.call} violates the axioms: "
             + "; ".join(sorted({c.origin for c in dropped}))
         )
+    terms = [closed for _, closed in kept]
     pre = frozenset.intersection(*terms)
 
     outcomes: list[dict[frozenset[Conjunction], list[int]]] = []
@@ -242,7 +236,7 @@ def compute(
     splits = [(list(c), list(c) + logic.dnf_not(list(c))) for c in conditions]
 
     posts: list[Conjunction] = []
-    for term, said in zip(terms, stated, strict=True):
+    for said, term in kept:
         cases = [(term, said)]
         for cond, alternatives in splits:
             split: list[tuple[Conjunction, Conjunction]] = []
