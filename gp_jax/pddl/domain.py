@@ -910,15 +910,16 @@ class Pddl:
         `PddlError` and `successors` lists them all.
         """
         s = self.derive(self._check_state(state))
-        action, b = self._action_and_binding(call)
-        adds: set[int] = set()
-        deletes: set[int] = set()
-        if action.effect is not None:
-            logic.effect_changes(action.effect, b, self.grounder, s, adds, deletes)
-        out = s.copy()
-        out[list(deletes)] = False
-        out[list(adds)] = True
-        return self.derive(out)
+        outcomes = self._outcomes(call)
+        if len(outcomes) != 1:
+            raise PddlError(
+                f"{normalize_call(call)} has a 'oneof' effect with {len(outcomes)} outcomes: it "
+                "has no single successor; use `Pddl.successors` for every possible successor",
+                "<call>",
+                1,
+                1,
+            )
+        return self._successor(s, outcomes[0])
 
     def successors(self, state: Sequence[bool], call: str) -> np.ndarray:
         """Every possible successor of a complete state, one per `oneof` outcome: bool [S, N].
@@ -928,18 +929,32 @@ class Pddl:
         """
         s = self.derive(self._check_state(state))
         out: list[np.ndarray] = []
-        for outcome in self.ground(call).outcomes:
-            adds, deletes = set(), set()
-            for cond, lit in outcome:
-                if any(all(s[m] if m >= 0 else not s[~m] for m in t) for t in cond):
-                    (adds if lit >= 0 else deletes).add(logic.prop_of(lit))
-            nxt = s.copy()
-            nxt[list(deletes)] = False
-            nxt[list(adds)] = True
-            nxt = self.derive(nxt)
+        for outcome in self._outcomes(call):
+            nxt = self._successor(s, outcome)
             if not any(np.array_equal(nxt, o) for o in out):
                 out.append(nxt)
         return np.stack(out)
+
+    def _outcomes(self, call: str) -> list[logic.Outcome] | tuple[logic.Outcome, ...]:
+        """The ground effect outcomes of a call, without grounding its precondition (a
+        quantified precondition's DNF can be large; `apply` needs none of it)."""
+        key = normalize_call(call)
+        if key in self._ground:
+            return self._ground[key].outcomes
+        action, b = self._action_and_binding(call)
+        return [[]] if action.effect is None else self.grounder.outcomes(action.effect, b)
+
+    def _successor(self, state: np.ndarray, outcome: logic.Outcome) -> np.ndarray:
+        """One outcome applied to a derived complete state: conditions read before, deletes
+        before adds, derived propositions set again after."""
+        adds, deletes = set(), set()
+        for cond, lit in outcome:
+            if any(all(state[m] if m >= 0 else not state[~m] for m in t) for t in cond):
+                (adds if lit >= 0 else deletes).add(logic.prop_of(lit))
+        out = state.copy()
+        out[list(deletes)] = False
+        out[list(adds)] = True
+        return self.derive(out)
 
     def satisfies_axioms(self, state: Sequence[bool]) -> bool:
         return self.violated_axiom(state) is None

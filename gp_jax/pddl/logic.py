@@ -301,36 +301,3 @@ def evaluate_relaxed(
         )
         return all(values) if f.universal != negated else any(values)
     raise TypeError(f"not a formula: {f!r}")
-
-
-def effect_changes(
-    e: sx.Effect,
-    binding: Mapping[str, str],
-    grounder: Grounder,
-    state: Sequence[bool],
-    adds: set[int],
-    deletes: set[int],
-) -> None:
-    """Collect the adds and deletes of an effect, conditions read in `state`."""
-    if isinstance(e, sx.Literal):
-        value = grounder.atom(e.atom, binding)
-        if not isinstance(value, bool):
-            (adds if e.positive else deletes).add(value)
-    elif isinstance(e, sx.EffectAnd):
-        for a in e.args:
-            effect_changes(a, binding, grounder, state, adds, deletes)
-    elif isinstance(e, sx.EffectForall):
-        for b in grounder.bindings(e.params, binding):
-            effect_changes(e.body, b, grounder, state, adds, deletes)
-    elif isinstance(e, sx.When):
-        if evaluate(e.condition, binding, grounder, state):
-            effect_changes(e.body, binding, grounder, state, adds, deletes)
-    elif isinstance(e, sx.Increase):
-        pass  # action costs change no proposition
-    elif isinstance(e, sx.OneOf):
-        raise e.pos.error(
-            "a 'oneof' effect has no single successor: a classical planner or `apply` cannot "
-            "choose its outcome; use `Pddl.successors` for every possible successor"
-        )
-    else:
-        raise TypeError(f"not an effect: {e!r}")
