@@ -41,6 +41,7 @@ from typing import Any
 
 from gp_jax.data import build as bd
 from gp_jax.data import ssv2
+from gp_jax.data.listing import VideoBoxes
 
 try:
     import apache_beam as beam
@@ -87,7 +88,7 @@ class _ReadPart(beam.DoFn):
 
     def process(
         self, part: tuple[int, str], keep: Iterable[str]
-    ) -> Iterator[tuple[str, tuple[int, ssv2.VideoBoxes]]]:
+    ) -> Iterator[tuple[str, tuple[int, VideoBoxes]]]:
         index, path = part
         keep = set(keep)
         for _, vid, vb in ssv2.iter_boxes([path], self.objects, self.categories, keep):
@@ -196,9 +197,8 @@ def build_beam(
     """
     config = config or bd.BuildConfig()
     options = pipeline_options(runner, pipeline_args, config.workers)
-    st = bd.start_build(
-        labels_dir, videos_dir, box_paths, out, domain, config, resume, with_boxes=False
-    )
+    listing = bd.ssv2_listing(labels_dir, videos_dir, box_paths, domain, with_boxes=False)
+    st = bd.start_build(listing, out, domain, config, resume)
     per_call = {t.call: (t.labels, t.lits) for _, _, c in st.pending for t in c}
     # the tasks of each chunk go to a file beside the shards, so that the pipeline itself
     # carries only chunk names (a graph of 130,000 tasks is too big for a job submission)

@@ -1,22 +1,29 @@
-"""Build compact sharded records from raw SSv2 videos and Something-Else boxes.
+"""Build compact sharded records from action-labelled videos with object boxes.
 
-Flow: label files -> one entry per listed video -> ground action call through the
-domain's template table -> boxes -> keyframes chosen from box-decidable literals
-(`gp_jax.data.keyframes`) -> decode only the frames needed (PyAV) -> JPEG -> ArrayRecord
-shards (`gp_jax.data.records`), one shard per fixed chunk of candidate videos. Here the
-videos are processed in `workers` local processes; `gp_jax.data.beam_build` runs the same
-per-video work (`process_video`, `write_chunk`) as an Apache Beam pipeline.
+Flow: a source -> its videos in the internal form (`gp_jax.data.listing`: one candidate per
+video with its ground call and boxes) -> splits and chunks -> keyframes chosen from
+box-decidable literals (`gp_jax.data.keyframes`) or the action's given boundaries -> decode
+only the frames needed (PyAV) -> JPEG -> ArrayRecord shards (`gp_jax.data.records`), one
+shard per fixed chunk of candidate videos. Sources: a JSON Lines manifest over any domain
+(`gp_jax.data.manifest`, `build_manifest`) and SSv2 + Something-Else through an
+environment's template map (`gp_jax.data.ssv2.listing`, `build`); everything after the
+listing is the same code. Here the videos are processed in `workers` local processes;
+`gp_jax.data.beam_build` runs the same per-video work (`process_video`, `write_chunk`) as an
+Apache Beam pipeline.
 
 Every listed video (and every boxed video that no label file lists) ends in exactly one
 place of `build_report.json`: `written[split]` or `skipped[reason]`. Reasons:
 
+    malformed_line          manifest line that breaks the schema (`<manifest>:<line>`)
+    not_in_domain           manifest call or object that the domain does not have
+    object_without_boxes    manifest maps an object to a track no frame has a box for
     test_split_unlabelled   official test split (no labels, no boxes)
     unknown_template        template not in the labels file
     excluded_template       the domain's template table does not model it
     bad_record              the template table rejects the record (ValueError, e.g. slots)
-    no_boxes                no Something-Else boxes
+    no_boxes                no boxes (SSv2: no Something-Else boxes)
     not_in_labels           boxes for a video no label file lists
-    missing_file            no <id>.webm
+    missing_file            no video file (SSv2: <id>.webm)
     corrupt_video           PyAV cannot decode it, or it ends before its announced length
     no_usable_keyframes     no pre and post frame consistent with the box literals
     over_limit              left out by --limit
@@ -26,8 +33,9 @@ chunk is done when its shard and its summary (`parts/<split>-<index>.json`, writ
 the shard) exist. A resumed build redoes only unfinished chunks; the configuration is stored
 in `build_config.json` and must match.
 
-Splits as in the paper: test = the official validation split; train and val from the
-official train split, `val_fraction` (15%) of its candidates to val by a seeded permutation.
+Splits: a manifest line's own split, else the train pool, of which `val_fraction` (15%)
+goes to val by a seeded permutation. SSv2 as in the paper: test = the official validation
+split; the official train split is the train pool.
 """
 
 from __future__ import annotations
@@ -47,12 +55,16 @@ import numpy as np
 from gp_jax.data import keyframes as kf
 from gp_jax.data import records, ssv2
 from gp_jax.data.images import clip_boxes, encode_jpeg
+from gp_jax.data.listing import Candidate, Listing, VideoBoxes, sorted_ids
 from gp_jax.data.video import VideoError, read_frames
 
 REPORT_FILE = "build_report.json"
 CONFIG_FILE = "build_config.json"
 SPLITS = ("train", "val", "test")
 REASONS = (
+    "malformed_line",
+    "not_in_domain",
+    "object_without_boxes",
     "test_split_unlabelled",
     "unknown_template",
     "excluded_template",
@@ -76,15 +88,16 @@ class Domain:
 
     Attributes:
       pddl: a `gp_jax.pddl.Pddl` (objects, propositions, predicates, partial_states, hash).
-      call_for: SSv2 record dict (id, label, template, placeholders) -> ground action call,
-        or None when the template is not modelled.
+      call_for: the SSv2 template map: SSv2 record dict (id, label, template, placeholders)
+        -> ground action call, or None when the template is not modelled (None: no SSv2
+        builds; a manifest names its calls itself).
       name: a short name stored in the metadata.
       categories: Something-Else standard_category -> object name.
       visible_predicate, touching_predicate: the predicates boxes can decide.
     """
 
     pddl: Any
-    call_for: Callable[[Mapping[str, Any]], str | None]
+    call_for: Callable[[Mapping[str, Any]], str | None] | None = None
     name: str = "custom"
     categories: Mapping[str, str] = dataclasses.field(
         default_factory=lambda: dict(ssv2.DEFAULT_CATEGORIES)
@@ -127,9 +140,10 @@ class _Task:
     objects: tuple[str, ...]
     labels: np.ndarray  # bool [2, 2, N]
     lits: tuple[kf.BoxLiterals, kf.BoxLiterals]
-    boxes: ssv2.VideoBoxes | None  # None until joined (distributed build)
+    boxes: VideoBoxes | None  # None until joined (distributed build)
     k: int
     quality: int
+    span: tuple[int, int] | None = None  # the action's (start, end) frames, when known
 
 
 @dataclasses.dataclass
@@ -145,10 +159,12 @@ class _Result:
     total_s: float = 0.0
 
 
-def _select(task: _Task, vb: ssv2.VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None:
+def _select(task: _Task, vb: VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None:
     pre_ok = kf.consistent_frames(task.lits[0], vb.boxes, vb.present)
     post_ok = kf.consistent_frames(task.lits[1], vb.boxes, vb.present)
-    return kf.select_keyframes(pre_ok, post_ok, task.k)
+    if task.span is None:
+        return kf.select_keyframes(pre_ok, post_ok, task.k)
+    return kf.select_in_span(pre_ok, post_ok, vb.frames, task.span, task.k)
 
 
 def process_video(task: _Task) -> _Result:
@@ -174,7 +190,7 @@ def process_video(task: _Task) -> _Result:
                 break
             # boxes for frames past the end of an intact video: drop them and choose again
             keep = vb.frames < n
-            vb = ssv2.VideoBoxes(vb.frames[keep], vb.boxes[keep], vb.present[keep])
+            vb = VideoBoxes(vb.frames[keep], vb.boxes[keep], vb.present[keep])
             sel = _select(task, vb)
             if sel is None:
                 break
@@ -218,85 +234,58 @@ class _Plan:
     details: dict[str, str]
     chunks: dict[str, list[list[_Task]]]  # split -> chunk -> tasks
     duplicate_listings: int = 0  # entries naming a video listed before (first one counts)
+    source: str = "manifest"
 
 
-def _sorted_ids(ids: Iterable[str]) -> list[str]:
-    return sorted(ids, key=lambda s: (len(s), s))  # numeric order for digit ids
-
-
-def plan_build(
-    labels: ssv2.Ssv2Labels,
+def ssv2_listing(
+    labels_dir: str | os.PathLike,
+    videos_dir: str | os.PathLike,
     box_paths: Sequence[str | os.PathLike],
-    videos_dir: Path,
     domain: Domain,
-    config: BuildConfig,
     with_boxes: bool = True,
-) -> _Plan:
-    """Classifies every video, assigns splits and chunks; labels computed once per call.
+) -> Listing:
+    """SSv2 + Something-Else through the domain's template map, in the internal form."""
+    if domain.call_for is None:
+        raise BuildError(f"domain {domain.name!r} has no SSv2 template map (call_for)")
+    return ssv2.listing(
+        ssv2.read_labels(labels_dir), box_paths, Path(videos_dir), tuple(domain.pddl.objects),
+        domain.call_for, domain.categories, with_boxes=with_boxes,
+    )  # fmt: skip
 
-    `with_boxes=False`: the boxes are read (streaming) only to tell which videos have any;
-    the tasks carry none.
+
+def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan:
+    """Classifies every candidate, assigns splits and chunks; labels computed once per call.
+
+    Splits: a candidate's own split, or for the train pool (split None) train, with
+    `val_fraction` of the pool (sorted ids, seeded permutation) held out as val.
     """
     p = domain.pddl
     objects = tuple(p.objects)
     skipped: dict[str, list[str]] = {r: [] for r in REASONS}
-    details: dict[str, str] = {}
-    listed: set[str] = set()
-    duplicates = 0
-    cands: dict[str, tuple[ssv2.VideoEntry, str, int]] = {}  # id -> (entry, call, class id)
-    for split in ("train", "validation", "test"):
-        for e in labels.entries.get(split, []):
-            if e.id in listed:
-                duplicates += 1  # listed twice: the first listing counts
-                continue
-            listed.add(e.id)
-            if split == "test":
-                skipped["test_split_unlabelled"].append(e.id)
-                continue
-            cid = labels.class_id(e.template or "")
-            if cid is None:
-                skipped["unknown_template"].append(e.id)
-                details[e.id] = f"template {e.template!r} is not in {labels.files['labels']}"
-                continue
-            try:
-                call = domain.call_for(e.record())
-            except ValueError as err:  # the table rejects this record: skip it, say why
-                skipped["bad_record"].append(e.id)
-                details[e.id] = f"{e.template!r}: {err}"
-                continue
-            if call is None:
-                skipped["excluded_template"].append(e.id)
-                continue
-            cands[e.id] = (e, call, cid)
-    seen: set[str] = set()
-    boxes: dict[str, ssv2.VideoBoxes] = {}
-    if with_boxes:
-        boxes = ssv2.read_boxes(box_paths, objects, domain.categories, keep=cands, seen=seen)
-        boxed = {v for v, vb in boxes.items() if vb.frames.size}
-    else:  # a video has frames once merged iff one of its listings has
-        boxed = {
-            v
-            for _, v, vb in ssv2.iter_boxes(box_paths, objects, domain.categories, cands, seen)
-            if vb.frames.size
-        }
-    skipped["not_in_labels"] = _sorted_ids(seen - listed)
-    ready: dict[str, list[str]] = {"train": [], "validation": []}
-    for vid, (e, _call, _cid) in cands.items():
-        if vid not in boxed:
-            skipped["no_boxes"].append(vid)
-        elif not (videos_dir / f"{vid}.webm").is_file():
-            skipped["missing_file"].append(vid)
-            details[vid] = f"{videos_dir / (vid + '.webm')} does not exist"
+    for r, ids in listing.skipped.items():
+        if r not in skipped:
+            raise BuildError(f"internal error: unknown skip reason {r!r}")
+        skipped[r].extend(ids)
+    details = dict(listing.details)
+    ready: dict[str | None, list[str]] = {None: [], "train": [], "val": [], "test": []}
+    cands: dict[str, Candidate] = {}
+    for c in listing.candidates:
+        if not c.has_boxes:
+            skipped["no_boxes"].append(c.id)
+        elif not c.path.exists():
+            skipped["missing_file"].append(c.id)
+            details[c.id] = f"{c.path} does not exist"
         else:
-            ready[e.split].append(vid)
-    train_ids = _sorted_ids(ready["train"])
-    perm = np.random.default_rng(config.split_seed).permutation(len(train_ids))
-    n_val = int(round(config.val_fraction * len(train_ids)))
-    val_set = {train_ids[i] for i in perm[:n_val]}
+            ready[c.split].append(c.id)
+            cands[c.id] = c
+    pool = sorted_ids(ready[None])
+    perm = np.random.default_rng(config.split_seed).permutation(len(pool))
+    n_val = int(round(config.val_fraction * len(pool)))
+    val_set = {pool[i] for i in perm[:n_val]}
     split_ids = {
-        "train": [v for v in train_ids if v not in val_set],
-        "val": [v for v in train_ids if v in val_set],
-        "test": _sorted_ids(ready["validation"]),
+        "train": sorted_ids(ready["train"] + [v for v in pool if v not in val_set]),
+        "val": sorted_ids(ready["val"] + [v for v in pool if v in val_set]),
+        "test": sorted_ids(ready["test"]),
     }
     if config.limit is not None:
         budget = config.limit
@@ -311,9 +300,9 @@ def plan_build(
     for s in SPLITS:
         tasks = []
         for i, vid in enumerate(split_ids[s]):
-            e, call, cid = cands[vid]
-            if call not in per_call:
-                lab = np.asarray(p.partial_states(call), bool)
+            c = cands[vid]
+            if c.call not in per_call:
+                lab = np.asarray(p.partial_states(c.call), bool)
                 lits = tuple(
                     kf.box_literals(
                         p.propositions, lab[j], objects,
@@ -321,20 +310,20 @@ def plan_build(
                     )
                     for j in (0, 1)
                 )  # fmt: skip
-                per_call[call] = (lab, lits)
-            lab, lits = per_call[call]
+                per_call[c.call] = (lab, lits)
+            lab, lits = per_call[c.call]
             tasks.append(
                 _Task(
-                    vid, s, i // config.videos_per_shard, str(videos_dir / f"{vid}.webm"), call,
-                    cid, objects, lab, lits, boxes.get(vid), config.frames_per_phase,
-                    config.jpeg_quality,
+                    vid, s, i // config.videos_per_shard, str(c.path), c.call, c.action_id,
+                    objects, lab, lits, c.boxes, config.frames_per_phase, config.jpeg_quality,
+                    c.span,
                 )
             )  # fmt: skip
         n = config.videos_per_shard
         chunks[s] = [tasks[j : j + n] for j in range(0, len(tasks), n)]
     for r in skipped:
-        skipped[r] = _sorted_ids(skipped[r])
-    return _Plan(skipped, details, chunks, duplicates)
+        skipped[r] = sorted_ids(skipped[r])
+    return _Plan(skipped, details, chunks, listing.duplicates, listing.source)
 
 
 def _summary_path(out: Path, split: str, index: int) -> Path:
@@ -389,25 +378,19 @@ class _Started:
 
 
 def start_build(
-    labels_dir: str | os.PathLike,
-    videos_dir: str | os.PathLike,
-    box_paths: Sequence[str | os.PathLike],
+    listing: Listing,
     out: str | os.PathLike,
     domain: Domain,
     config: BuildConfig,
     resume: bool,
-    with_boxes: bool = True,
 ) -> _Started:
-    """Plans the build, checks a resumed one matches, and lists the chunks still to do.
-
-    `with_boxes=False` leaves the boxes out of the tasks (`_Task.boxes` is None): a
-    distributed build joins them to the tasks itself.
+    """Plans the build of a source's listing, checks a resumed one matches, and lists the
+    chunks still to do (a listing made without boxes leaves `_Task.boxes` None: a
+    distributed build joins them to the tasks itself).
     """
     t_start = time.perf_counter()
     out = Path(out)
-    videos_dir = Path(videos_dir)
-    labels = ssv2.read_labels(labels_dir)
-    plan = plan_build(labels, box_paths, videos_dir, domain, config, with_boxes=with_boxes)
+    plan = plan_listing(listing, domain, config)
     fp = _fingerprint(plan, domain, config)
     cfg_path = out / CONFIG_FILE
     if cfg_path.exists() or (out / records.PARTS_DIR).exists():
@@ -491,8 +474,43 @@ def build(
     resume: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Runs the build and returns the report (also written to `out/build_report.json`)."""
-    st = start_build(labels_dir, videos_dir, box_paths, out, domain, config, resume)
+    """Builds SSv2 + Something-Else (the domain's template map gives the calls); returns the
+    report (also written to `out/build_report.json`)."""
+    t_start = time.perf_counter()
+    listing = ssv2_listing(labels_dir, videos_dir, box_paths, domain)
+    return build_listing(listing, out, domain, config, resume, progress, t_start)
+
+
+def build_manifest(
+    manifest_path: str | os.PathLike,
+    out: str | os.PathLike,
+    domain: Domain,
+    config: BuildConfig = BuildConfig(),
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Builds the videos of a JSON Lines manifest (`gp_jax.data.manifest`); returns the
+    report (also written to `out/build_report.json`)."""
+    from gp_jax.data import manifest
+
+    t_start = time.perf_counter()
+    listing = manifest.listing(manifest_path, domain.pddl)
+    return build_listing(listing, out, domain, config, resume, progress, t_start)
+
+
+def build_listing(
+    listing: Listing,
+    out: str | os.PathLike,
+    domain: Domain,
+    config: BuildConfig = BuildConfig(),
+    resume: bool = False,
+    progress: bool = True,
+    t_start: float | None = None,
+) -> dict[str, Any]:
+    """Runs the build of any source's listing and returns the report."""
+    st = start_build(listing, out, domain, config, resume)
+    if t_start is not None:  # the report's total includes reading the source
+        st.t_start = t_start
     timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
     num_pending = st.num_pending
     t_process = time.perf_counter()
@@ -525,7 +543,7 @@ def finish_build(
             records.write_shard(out, s, 0, [], feats)
     p = domain.pddl
     metadata = {
-        "source": "ssv2+something-else",
+        "source": plan.source,
         "domain": domain.name,
         "domain_hash": domain.hash,
         # frame rule, volatile and derived predicates: the labels depend on them
@@ -547,8 +565,8 @@ def finish_build(
     else:  # nothing to read: no tfds metadata, the report says why
         counts_by_split = {s: 0 for s in SPLITS}
     for s in SPLITS:
-        written[s] = _sorted_ids(written[s])
-    skipped = {r: _sorted_ids(v) for r, v in skipped.items()}
+        written[s] = sorted_ids(written[s])
+    skipped = {r: sorted_ids(v) for r, v in skipped.items()}
     bytes_written = sum(
         path.stat().st_size for s in records.list_parts(out).values() for _, path in s
     )

@@ -136,3 +136,22 @@ def select_keyframes(
     post = b + np.flatnonzero(np.asarray(post_ok[b:], bool))
     post = post[-k:] if k > 0 else post[:0]
     return pre.astype(np.int64), post.astype(np.int64)
+
+
+def select_in_span(
+    pre_ok: np.ndarray, post_ok: np.ndarray, frames: np.ndarray, span: tuple[int, int], k: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Like `select_keyframes`, with the action's boundaries given instead of chosen.
+
+    Pre keyframes are the earliest k consistent frames at or before `span[0]`, post
+    keyframes the latest k consistent frames at or after `span[1]`; `frames` int [F] are
+    the video frame indices of the F annotated frames. None when a side has none.
+    """
+    frames = np.asarray(frames)
+    start, end = span
+    pre = np.flatnonzero(np.asarray(pre_ok, bool) & (frames <= start))[:k]
+    post = np.flatnonzero(np.asarray(post_ok, bool) & (frames >= end))
+    post = post[-k:] if k > 0 else post[:0]
+    if not pre.size or not post.size:
+        return None
+    return pre.astype(np.int64), post.astype(np.int64)

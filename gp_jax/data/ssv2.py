@@ -15,11 +15,13 @@ import dataclasses
 import json
 import os
 import re
-from collections.abc import Container, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Container, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from gp_jax.data.listing import Candidate, Listing, VideoBoxes
 
 LABEL_SCHEMES = (
     {
@@ -205,20 +207,6 @@ def read_labels(labels_dir: str | os.PathLike) -> Ssv2Labels:
             ) from e
     entries = {s: _entries(files[s], s, load_json(files[s])) for s in files if s != "labels"}
     return Ssv2Labels(classes, entries, files)
-
-
-@dataclasses.dataclass(frozen=True)
-class VideoBoxes:
-    """Boxes of one video in compact arrays (F annotated frames, O objects).
-
-    frames:   int32   [F]         0-based frame indices, increasing
-    boxes:    float32 [F, O, 4]   x1 y1 x2 y2 in pixels of the original frame (not clipped)
-    present:  bool    [F, O]
-    """
-
-    frames: np.ndarray
-    boxes: np.ndarray
-    present: np.ndarray
 
 
 def parse_video_boxes(
@@ -493,3 +481,64 @@ def merge_boxes(a: VideoBoxes, b: VideoBoxes) -> VideoBoxes:
         np.concatenate([a.boxes, b.boxes])[sel],
         np.concatenate([a.present, b.present])[sel],
     )
+
+
+def listing(
+    labels: Ssv2Labels,
+    box_paths: Sequence[str | os.PathLike],
+    videos_dir: Path,
+    objects: Sequence[str],
+    call_for: Callable[[Mapping[str, Any]], str | None],
+    categories: Mapping[str, str] = DEFAULT_CATEGORIES,
+    with_boxes: bool = True,
+) -> Listing:
+    """SSv2 + Something-Else in the build's internal form (`gp_jax.data.listing`).
+
+    `call_for` is the environment's template map (SSv2 record -> ground call, None when the
+    template is not modelled, ValueError when it rejects the record). Official train videos
+    form the train pool (the build holds `val_fraction` of it out for val), official
+    validation videos are the test split, official test videos are skipped (no labels).
+    `with_boxes=False`: the boxes are streamed only to learn which videos have any.
+    """
+    out = Listing([], {}, {}, source="ssv2+something-else")
+    listed: set[str] = set()
+    cands: dict[str, tuple[VideoEntry, str, int]] = {}  # id -> (entry, call, class id)
+    for split in ("train", "validation", "test"):
+        for e in labels.entries.get(split, []):
+            if e.id in listed:
+                out.duplicates += 1  # listed twice: the first listing counts
+                continue
+            listed.add(e.id)
+            if split == "test":
+                out.skip("test_split_unlabelled", e.id)
+                continue
+            cid = labels.class_id(e.template or "")
+            if cid is None:
+                detail = f"template {e.template!r} is not in {labels.files['labels']}"
+                out.skip("unknown_template", e.id, detail)
+                continue
+            try:
+                call = call_for(e.record())
+            except ValueError as err:  # the table rejects this record: skip it, say why
+                out.skip("bad_record", e.id, f"{e.template!r}: {err}")
+                continue
+            if call is None:
+                out.skip("excluded_template", e.id)
+                continue
+            cands[e.id] = (e, call, cid)
+    seen: set[str] = set()
+    boxes: dict[str, VideoBoxes] = {}
+    if with_boxes:
+        boxes = read_boxes(box_paths, objects, categories, keep=cands, seen=seen)
+        boxed = {v for v, vb in boxes.items() if vb.frames.size}
+    else:  # a video has frames once merged iff one of its listings has
+        boxed = {
+            v for _, v, vb in iter_boxes(box_paths, objects, categories, cands, seen) if vb.frames.size
+        }
+    for vid in seen - listed:
+        out.skip("not_in_labels", vid)
+    for vid, (e, call, cid) in cands.items():
+        split = None if e.split == "train" else "test"
+        path = videos_dir / f"{vid}.webm"
+        out.candidates.append(Candidate(vid, split, path, call, cid, boxes.get(vid), vid in boxed))
+    return out

@@ -1,0 +1,91 @@
+"""The internal form every video collection is converted to before a build.
+
+A source (`gp_jax.data.ssv2.listing` for SSv2 + Something-Else, `gp_jax.data.manifest.listing`
+for a JSON Lines manifest) reads its own files and yields one `Candidate` per video it can
+build, plus the videos it already rejects, by reason. Everything after that (splits, chunks,
+keyframes, decoding, shards, report) is the same code for every source (`gp_jax.data.build`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+#: The splits of a candidate; None = the train pool (`val_fraction` of it goes to val).
+CANDIDATE_SPLITS = ("train", "val", "test")
+
+
+@dataclasses.dataclass(frozen=True)
+class VideoBoxes:
+    """Boxes of one video in compact arrays (F annotated frames, O objects).
+
+    frames:   int32   [F]         0-based frame indices, increasing
+    boxes:    float32 [F, O, 4]   x1 y1 x2 y2 in pixels of the original frame (not clipped)
+    present:  bool    [F, O]
+    """
+
+    frames: np.ndarray
+    boxes: np.ndarray
+    present: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Candidate:
+    """One video that a source can build, as the build sees it.
+
+    Attributes:
+      id: the video id (unique in the collection).
+      split: "train", "val", "test", or None for the train pool.
+      path: the video file (any container PyAV decodes) or a folder of frame images.
+      call: the ground action call, normalized (`put-into(a, b)`).
+      action_id: the action's index (20BN: the template id).
+      boxes: the video's boxes, or None when a distributed build joins them later.
+      has_boxes: whether any frame has a box (what the plan needs when `boxes` is None).
+      span: (start, end) frames of the action when known: pre keyframes come from frames
+        <= start, post keyframes from frames >= end; None = the box literals decide.
+    """
+
+    id: str
+    split: str | None
+    path: Path
+    call: str
+    action_id: int
+    boxes: VideoBoxes | None
+    has_boxes: bool
+    span: tuple[int, int] | None = None
+
+
+@dataclasses.dataclass
+class Listing:
+    """A source's videos before planning: candidates in listing order and early skips.
+
+    `skipped` maps a reason of `gp_jax.data.build.REASONS` to ids, `details` an id to why.
+    `duplicates` counts listings of an id seen before (the first one counts).
+    """
+
+    candidates: list[Candidate]
+    skipped: dict[str, list[str]]
+    details: dict[str, str]
+    duplicates: int = 0
+    source: str = "manifest"
+
+    def skip(self, reason: str, vid: str, detail: str = "") -> None:
+        self.skipped.setdefault(reason, []).append(vid)
+        if detail:
+            self.details[vid] = detail
+
+
+def empty_boxes(num_objects: int) -> VideoBoxes:
+    return VideoBoxes(
+        np.zeros((0,), np.int32),
+        np.zeros((0, num_objects, 4), np.float32),
+        np.zeros((0, num_objects), bool),
+    )
+
+
+def sorted_ids(ids: Iterable[str]) -> list[str]:
+    """Numeric order for digit ids, then by text."""
+    return sorted(ids, key=lambda s: (len(s), s))
