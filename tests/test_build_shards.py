@@ -555,3 +555,30 @@ def test_beam_options_keep_the_runners_own_flags():
     assert flink.view_as(StandardOptions).runner == "FlinkRunner"
     with pytest.raises(bd.BuildError, match="--runner must be one of"):
         beam_build.pipeline_options("local", [], workers=1)
+
+
+def test_the_ssv2_sample_through_a_manifest_gives_the_same_records(sample, built, tmp_path):
+    """The template map is 20BN's manifest builder: SSv2 written as a manifest and built
+    from it gives the SSv2 build's records (ids, labels, frames, boxes) and skips."""
+    from gp_jax.data import manifest
+
+    out_ssv2, report_ssv2 = built
+    path = tmp_path / "manifest.jsonl"
+    listing = bd.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"],
+                              toy_domain())  # fmt: skip
+    assert manifest.write_manifest(listing, toy_domain().pddl.objects, path) == len(
+        listing.candidates
+    )
+    out = tmp_path / "from_manifest"
+    report = bd.build_manifest(path, out, toy_domain(), CONFIG, progress=False)
+    assert report["written"] == report_ssv2["written"]
+    _assert_same_records(out, out_ssv2)
+    meta, meta_ssv2 = records.read_metadata(out), records.read_metadata(out_ssv2)
+    assert meta.pop("source") == "manifest" and meta_ssv2.pop("source") == "ssv2+something-else"
+    assert meta == meta_ssv2
+    # what the manifest holds is skipped for the same reasons; SSv2's own skips stay out
+    for reason in ("no_boxes", "missing_file", "corrupt_video", "no_usable_keyframes"):
+        assert report["skipped"][reason] == report_ssv2["skipped"][reason], reason
+    assert (
+        not report["skipped"]["excluded_template"] and report_ssv2["skipped"]["excluded_template"]
+    )

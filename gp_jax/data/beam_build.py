@@ -62,11 +62,17 @@ _METRICS = "gp_jax.build"
 TASKS_DIR = "beam_tasks"  # under the output folder while a Beam build runs
 
 
-def _write_tasks(task_dir: Path, split: str, index: int, chunk: Sequence[bd._Task]) -> str:
-    """Pickles a chunk's tasks, without their per-call labels and boxes; returns the path."""
+def _write_tasks(
+    task_dir: Path, split: str, index: int, chunk: Sequence[bd._Task], keep_boxes: bool = False
+) -> str:
+    """Pickles a chunk's tasks, without their per-call labels (and boxes, unless
+    `keep_boxes`: no join will bring them); returns the path."""
     task_dir.mkdir(parents=True, exist_ok=True)
     path = task_dir / f"{split}-{index:05d}.pkl"
-    slim = [dataclasses.replace(t, labels=None, lits=None, boxes=None) for t in chunk]
+    slim = [
+        dataclasses.replace(t, labels=None, lits=None, boxes=t.boxes if keep_boxes else None)
+        for t in chunk
+    ]
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(pickle.dumps(slim, protocol=pickle.HIGHEST_PROTOCOL))
     os.replace(tmp, path)
@@ -107,7 +113,7 @@ class _ProcessVideo(beam.DoFn):
         _vid, joined = element
         parts = sorted(joined["boxes"], key=lambda x: x[0])  # file order, as read_boxes
         for pos, task in joined["task"]:
-            boxes = None
+            boxes = task.boxes  # carried by the task, or joined from the part files
             for _, vb in parts:  # a video in two parts: merged as the local build does
                 boxes = vb if boxes is None else ssv2.merge_boxes(boxes, vb)
             if boxes is None:  # the box files changed since planning
@@ -192,12 +198,49 @@ def build_beam(
     runner: str = "direct",
     pipeline_args: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """Runs the build on Beam and returns the report (as `build.build`'s, also written to
-    `out/build_report.json`); `timing.workers` names the runner.
+    """Runs the SSv2 build on Beam and returns the report (as `build.build`'s, also written
+    to `out/build_report.json`); `timing.workers` names the runner.
     """
     config = config or bd.BuildConfig()
     options = pipeline_options(runner, pipeline_args, config.workers)
     listing = bd.ssv2_listing(labels_dir, videos_dir, box_paths, domain, with_boxes=False)
+    parts = list(enumerate(str(p) for p in ssv2.box_files(box_paths)))
+    return _run(listing, parts, out, domain, config, resume, progress, runner, options)
+
+
+def build_beam_manifest(
+    manifest_path: str | os.PathLike,
+    out: str | os.PathLike,
+    domain: bd.Domain,
+    config: bd.BuildConfig | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    runner: str = "direct",
+    pipeline_args: Sequence[str] = (),
+) -> dict[str, Any]:
+    """Runs a manifest build on Beam (as `build.build_manifest`'s); the driver reads the
+    manifest, and each chunk's task file carries its videos' boxes (no join)."""
+    from gp_jax.data import manifest
+
+    config = config or bd.BuildConfig()
+    options = pipeline_options(runner, pipeline_args, config.workers)
+    listing = manifest.listing(manifest_path, domain.pddl)
+    return _run(listing, None, out, domain, config, resume, progress, runner, options)
+
+
+def _run(
+    listing: Any,
+    parts: list[tuple[int, str]] | None,
+    out: str | os.PathLike,
+    domain: bd.Domain,
+    config: bd.BuildConfig,
+    resume: bool,
+    progress: bool,
+    runner: str,
+    options: Any,
+) -> dict[str, Any]:
+    """The pipeline over a listing; `parts`: the box files to join by video id (SSv2), or
+    None when the tasks carry their boxes."""
     st = bd.start_build(listing, out, domain, config, resume)
     per_call = {t.call: (t.labels, t.lits) for _, _, c in st.pending for t in c}
     # the tasks of each chunk go to a file beside the shards, so that the pipeline itself
@@ -205,8 +248,7 @@ def build_beam(
     task_dir = st.out / TASKS_DIR
     chunks = []
     for s, i, chunk in st.pending:
-        chunks.append(_write_tasks(task_dir, s, i, chunk))
-    parts = list(enumerate(str(p) for p in ssv2.box_files(box_paths)))
+        chunks.append(_write_tasks(task_dir, s, i, chunk, keep_boxes=parts is None))
     n, o = len(domain.pddl.propositions), len(domain.pddl.objects)
     num_pending = st.num_pending
     t_process = time.perf_counter()
@@ -223,20 +265,25 @@ def build_beam(
                     | "Chunks" >> beam.Create(chunks, reshuffle=True)
                     | "Tasks" >> beam.FlatMap(_read_tasks)
                 )
-                ids = keyed | "Ids" >> beam.Keys()
-                boxes = (
-                    p
-                    | "Parts" >> beam.Create(parts)
-                    | "SpreadParts" >> beam.Reshuffle()
-                    | "ReadParts"
-                    >> beam.ParDo(
-                        _ReadPart(domain.pddl.objects, domain.categories),
-                        keep=beam.pvalue.AsList(ids),
+                if parts is None:
+                    joined = keyed | "Wrap" >> beam.MapTuple(
+                        lambda vid, task: (vid, {"task": [task], "boxes": []})
                     )
-                )
+                else:
+                    ids = keyed | "Ids" >> beam.Keys()
+                    boxes = (
+                        p
+                        | "Parts" >> beam.Create(parts)
+                        | "SpreadParts" >> beam.Reshuffle()
+                        | "ReadParts"
+                        >> beam.ParDo(
+                            _ReadPart(domain.pddl.objects, domain.categories),
+                            keep=beam.pvalue.AsList(ids),
+                        )
+                    )
+                    joined = {"task": keyed, "boxes": boxes} | "Join" >> beam.CoGroupByKey()
                 _ = (
-                    {"task": keyed, "boxes": boxes}
-                    | "Join" >> beam.CoGroupByKey()
+                    joined
                     | "Process" >> beam.ParDo(_ProcessVideo(per_call))
                     | "ByChunk" >> beam.GroupByKey()
                     | "Write" >> beam.ParDo(_WriteShard(str(st.out), n, o))

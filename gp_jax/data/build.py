@@ -114,6 +114,32 @@ class Domain:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
+def domain_from_files(
+    domain_path: str | os.PathLike,
+    problem_path: str | os.PathLike,
+    volatile: Sequence[str] = (),
+    derived: Sequence[str] = (),
+    frame: str = "stated",
+    visible_predicate: str = "visible",
+    touching_predicate: str = "touching",
+) -> Domain:
+    """A user's PDDL domain and problem as the build takes them (for a manifest build).
+
+    `distinct_arguments=True`: the network's grid holds distinct objects only. The frame
+    rule, volatile and derived predicates become the label rule recorded with the records.
+    """
+    from gp_jax.pddl import Pddl
+
+    pddl = Pddl.load(
+        domain_path, problem_path, volatile=volatile, derived=derived, frame=frame,
+        distinct_arguments=True,
+    )  # fmt: skip
+    return Domain(
+        pddl, None, pddl.domain_name, {}, visible_predicate=visible_predicate,
+        touching_predicate=touching_predicate,
+    )  # fmt: skip
+
+
 @dataclasses.dataclass(frozen=True)
 class BuildConfig:
     """Settings of a build (all but `workers`, `limit`-free parts are checked on resume)."""

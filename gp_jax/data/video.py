@@ -19,13 +19,15 @@ class VideoError(Exception):
 def read_frames(
     path: str | os.PathLike, indices: Iterable[int], tolerance: int = 2
 ) -> tuple[dict[int, np.ndarray], int]:
-    """Decodes the frames `indices` (0-based) of a video.
+    """Decodes the frames `indices` (0-based) of a video (or of a folder of frame images).
 
     Decoding stops after the largest requested index. Returns the frames found,
     index -> uint8 [h, w, 3], and the number of frames decoded. A request past the end of
     an intact video returns fewer frames; a video that ends more than `tolerance` frames
     before the duration in its header, or that fails to decode, raises `VideoError`.
     """
+    if os.path.isdir(path):
+        return _read_image_folder(path, indices)
     import av
 
     wanted = sorted(set(int(i) for i in indices))
@@ -57,6 +59,31 @@ def read_frames(
     if rate > 0 and announced - n > tolerance:
         raise VideoError(f"{path}: truncated: decoded {n} frames, its header announces {announced}")
     return out, n
+
+
+FRAME_SUFFIXES = (".jpg", ".jpeg", ".png")
+
+
+def _read_image_folder(
+    path: str | os.PathLike, indices: Iterable[int]
+) -> tuple[dict[int, np.ndarray], int]:
+    """A folder of frame images as a video: frame i is the i-th image file by name."""
+    from PIL import Image, UnidentifiedImageError
+
+    files = sorted(
+        e.name for e in os.scandir(path) if e.is_file() and e.name.lower().endswith(FRAME_SUFFIXES)
+    )
+    out: dict[int, np.ndarray] = {}
+    for i in sorted(set(int(i) for i in indices)):
+        if i >= len(files):
+            break
+        f = os.path.join(path, files[i])
+        try:
+            with Image.open(f) as im:
+                out[i] = np.asarray(im.convert("RGB"), np.uint8)
+        except (UnidentifiedImageError, OSError) as e:
+            raise VideoError(f"{f}: frame {i} is not a readable image ({e})") from e
+    return out, len(files)
 
 
 def write_webm(

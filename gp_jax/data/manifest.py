@@ -1,0 +1,306 @@
+"""A JSON Lines manifest of action-labelled videos with boxes, for any PDDL domain.
+
+One video per line (the JSON Schema ships as `gp_jax/data/schemas/manifest.schema.json`,
+`schema()`):
+
+    {"id": "v1", "video": "videos/v1.webm", "call": "put-into(a, b)",
+     "objects": {"a": "cup", "b": "bowl"},
+     "boxes": {"0": {"hand": [10, 20, 60, 90], "cup": [100, 40, 150, 120]}, "1": {...}},
+     "split": "train", "start": 12, "end": 30}
+
+* `video`: a file PyAV decodes or a folder of frame images; paths are relative to the
+  manifest's folder.
+* `call`: the ground action call in the user's domain.
+* `objects`: domain object -> box track; left out, each object's track is its own name.
+* `boxes`: frame index -> track -> `[x1, y1, x2, y2]` pixels, inline or a JSON side file.
+  Several frames may be left out; an object without a box in a frame is absent there.
+* `split` ("train", "val", "test"; left out: the train pool), `start`/`end` (the action's
+  frames, when known), `action_id` (left out: the action's index in the domain).
+
+`listing` reads a manifest into the build's internal form (`gp_jax.data.listing`). A line
+that breaks the format is skipped, counted under a reason and described in the build
+report with its place (`file:line` and what was expected), never fatal to the other lines:
+
+    malformed_line        not JSON, against the schema, a box with x2 < x1 or not finite,
+                          start > end, an unreadable boxes file, an id already used
+                          (skipped as `<manifest name>:<line>` when the id is not usable)
+    not_in_domain         a call the domain does not have (unknown action, object, type,
+                          or a precondition that cannot hold), or an object not in it
+    object_without_boxes  an object mapped to a track that no frame has a box for
+    no_boxes              no frame has any box (build), or a boxes file that does not exist
+    missing_file          the video does not exist (build)
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gp_jax.data.listing import Candidate, Listing, VideoBoxes, empty_boxes
+from gp_jax.pddl import PddlError
+from gp_jax.pddl.domain import normalize_call, parse_call
+from gp_jax.pddl.labels import pre_terms
+
+SCHEMA_FILE = "manifest.schema.json"
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+class ManifestError(ValueError):
+    """The manifest file itself cannot be read (each bad line is skipped, not raised)."""
+
+
+@functools.cache
+def schema() -> dict[str, Any]:
+    """The manifest line's JSON Schema (draft 2020-12), as shipped with the package."""
+    text = resources.files("gp_jax.data").joinpath("schemas", SCHEMA_FILE).read_text("utf-8")
+    return json.loads(text)
+
+
+@functools.cache
+def _validators() -> tuple[Any, Any]:
+    """Validators of a whole line and of a boxes object (the side file's format)."""
+    import jsonschema
+
+    line = jsonschema.Draft202012Validator(schema())
+    frames = jsonschema.Draft202012Validator({"$ref": "#/$defs/frames", "$defs": schema()["$defs"]})
+    return line, frames
+
+
+def _schema_error(validator: Any, value: Any) -> str | None:
+    """The most relevant schema violation, as 'at PATH: MESSAGE (expected: ...)', or None."""
+    import jsonschema
+
+    err = jsonschema.exceptions.best_match(validator.iter_errors(value))
+    if err is None:
+        return None
+    expected = err.schema.get("description") if isinstance(err.schema, Mapping) else None
+    text = f"at {err.json_path}: {err.message}"
+    return f"{text} (expected: {expected})" if expected else text
+
+
+class _LineError(Exception):
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason, self.message = reason, message
+
+
+def check_call(pddl: Any, call: str) -> str:
+    """The normalized call if the domain has it (typed objects, satisfiable precondition);
+    `_LineError("not_in_domain", ...)` saying what is wrong otherwise."""
+    try:
+        name, args = parse_call(call)
+        call = normalize_call(call)
+        ground = pddl.ground(call)
+    except PddlError as e:
+        raise _LineError("not_in_domain", f"call {call!r}: {e.message}") from None
+    terms, _ = pre_terms(ground, pddl.closure)
+    if not terms:
+        raise _LineError(
+            "not_in_domain",
+            f"call {call!r}: its precondition cannot hold with the domain's axioms "
+            f"(action '{name}' over {', '.join(args) or 'no objects'})",
+        )
+    return call
+
+
+def _frames_boxes(
+    frames: Mapping[str, Mapping[str, Sequence[float]]],
+    tracks: Mapping[str, str],
+    objects: Sequence[str],
+    where: str,
+) -> VideoBoxes:
+    """Validated frames object -> `VideoBoxes` over `objects` (tracks: object -> track)."""
+    col = {tracks[o]: i for i, o in enumerate(objects) if o in tracks}
+    ts = sorted(int(t) for t in frames)
+    boxes = np.zeros((len(ts), len(objects), 4), np.float32)
+    present = np.zeros((len(ts), len(objects)), bool)
+    for f, t in enumerate(ts):
+        for track, box in frames[str(t)].items():
+            x1, y1, x2, y2 = (float(v) for v in box)
+            if not all(abs(v) <= _F32_MAX for v in (x1, y1, x2, y2)):
+                raise _LineError(
+                    "malformed_line", f"{where} frame {t} track {track!r}: non-finite box {box}"
+                )
+            if x2 < x1 or y2 < y1:
+                raise _LineError(
+                    "malformed_line",
+                    f"{where} frame {t} track {track!r}: box {box} has x2 < x1 or y2 < y1 "
+                    "(expected [x1, y1, x2, y2] with x1 <= x2 and y1 <= y2)",
+                )
+            i = col.get(track)
+            if i is not None:  # tracks no object maps to are other things in the scene
+                boxes[f, i] = (x1, y1, x2, y2)
+                present[f, i] = True
+    return VideoBoxes(np.asarray(ts, np.int32), boxes, present)
+
+
+def _read_side_file(path: Path, where: str) -> Mapping[str, Any]:
+    _, frames_validator = _validators()
+    if not path.is_file():
+        raise _LineError("no_boxes", f"{where}: boxes file {path} does not exist")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as e:
+        raise _LineError(
+            "malformed_line", f"{where}: boxes file {path}: cannot read: {e}"
+        ) from None
+    except json.JSONDecodeError as e:
+        raise _LineError(
+            "malformed_line", f"{path}:{e.lineno}:{e.colno}: malformed JSON: {e.msg} ({where})"
+        ) from None
+    problem = _schema_error(frames_validator, data)
+    if problem:
+        raise _LineError("malformed_line", f"{path}: {problem} ({where})")
+    return data
+
+
+def _candidate(entry: Mapping[str, Any], pddl: Any, root: Path, where: str) -> Candidate:
+    """A schema-valid line -> its candidate, or `_LineError`."""
+    call = check_call(pddl, entry["call"])
+    objects = tuple(pddl.objects)
+    tracks = dict(entry.get("objects", {o: o for o in objects}))
+    unknown = [o for o in tracks if o not in objects]
+    if unknown:
+        raise _LineError(
+            "not_in_domain",
+            f"{where}: 'objects' maps {unknown[0]!r}, which is not an object of the domain "
+            f"(objects: {', '.join(objects)})",
+        )
+    raw = entry["boxes"]
+    boxes_where = f"{where}: boxes"
+    if isinstance(raw, str):
+        side = root / raw
+        raw = _read_side_file(side, where)
+        boxes_where = f"{where}: boxes file {side}"
+    vb = _frames_boxes(raw, tracks, objects, boxes_where)
+    if "objects" in entry:  # a track named on purpose must exist
+        for i, o in enumerate(objects):
+            if o in tracks and not vb.present[:, i].any():
+                raise _LineError(
+                    "object_without_boxes",
+                    f"{where}: object {o!r} is mapped to track {tracks[o]!r}, but no frame "
+                    f"has a box for {tracks[o]!r}",
+                )
+    span = None
+    if "start" in entry:
+        span = (int(entry["start"]), int(entry["end"]))
+        if span[0] > span[1]:
+            raise _LineError("malformed_line", f"{where}: start {span[0]} is after end {span[1]}")
+    action = parse_call(call)[0]
+    action_id = int(entry.get("action_id", list(pddl.actions).index(action)))
+    video = root / entry["video"]
+    return Candidate(
+        str(entry["id"]), entry.get("split"), video, call, action_id, vb, bool(vb.frames.size),
+        span,
+    )  # fmt: skip
+
+
+def listing(path: str | os.PathLike, pddl: Any) -> Listing:
+    """Reads a manifest into the internal form; bad lines are skipped with their place.
+
+    Raises:
+      ManifestError: the manifest file cannot be read at all.
+    """
+    path = Path(path)
+    line_validator, _ = _validators()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ManifestError(f"{path}: cannot read the manifest: {e}") from None
+    out = Listing([], {}, {}, source="manifest")
+    first_line: dict[str, int] = {}
+    root = path.parent
+    for lineno, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue  # blank lines carry nothing
+        where = f"{path}:{lineno}"
+        key = f"{path.name}:{lineno}"
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError as e:
+            out.skip("malformed_line", key, f"{where}:{e.colno}: malformed JSON: {e.msg}")
+            continue
+        problem = _schema_error(line_validator, entry)
+        if problem:
+            out.skip("malformed_line", key, f"{where}: {problem}")
+            continue
+        vid = entry["id"]
+        if vid in first_line:
+            out.skip("malformed_line", key, f"{where}: id {vid!r} is already used on line "
+                     f"{first_line[vid]}; ids must be unique")  # fmt: skip
+            continue
+        first_line[vid] = lineno
+        try:
+            cand = _candidate(entry, pddl, root, f"{where} (id {vid!r})")
+        except _LineError as e:
+            out.skip(e.reason, vid, e.message)
+            continue
+        out.candidates.append(cand)
+    return out
+
+
+def write_line(
+    f: Any,
+    vid: str,
+    video: str,
+    call: str,
+    boxes: Mapping[int, Mapping[str, Sequence[float]]] | str,
+    objects: Mapping[str, str] | None = None,
+    split: str | None = None,
+    span: tuple[int, int] | None = None,
+    action_id: int | None = None,
+) -> None:
+    """Writes one manifest line to the text file `f` (the inverse of reading one)."""
+    entry: dict[str, Any] = {"id": vid, "video": video, "call": call}
+    if objects is not None:
+        entry["objects"] = dict(objects)
+    if isinstance(boxes, str):
+        entry["boxes"] = boxes
+    else:
+        entry["boxes"] = {
+            str(int(t)): {k: [float(v) for v in b] for k, b in fb.items()}
+            for t, fb in boxes.items()
+        }
+    if split is not None:
+        entry["split"] = split
+    if span is not None:
+        entry["start"], entry["end"] = int(span[0]), int(span[1])
+    if action_id is not None:
+        entry["action_id"] = int(action_id)
+    f.write(json.dumps(entry, separators=(",", ":")) + "\n")
+
+
+def write_manifest(listing_: Listing, objects: Sequence[str], path: str | os.PathLike) -> int:
+    """Writes a listing's candidates (of any source) as a manifest; returns the lines written.
+
+    Every candidate with boxes needs them read (a listing made with boxes). Track names are the object
+    names; video paths are written relative to the manifest's folder where they lie below
+    it. The listing's early skips have no call and are not written.
+    """
+    path = Path(path)
+    root = path.parent.resolve()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        for c in listing_.candidates:
+            if c.boxes is None and c.has_boxes:
+                raise ManifestError(f"candidate {c.id!r}: its boxes were not read")
+            video = Path(c.path).resolve()
+            rel = os.path.relpath(video, root) if video.is_relative_to(root) else str(video)
+            vb = c.boxes or empty_boxes(len(objects))  # no boxes: an empty object
+            frames = {
+                int(t): {
+                    o: vb.boxes[j, i].tolist() for i, o in enumerate(objects) if vb.present[j, i]
+                }
+                for j, t in enumerate(vb.frames)
+            }
+            write_line(f, c.id, rel, c.call, frames, None, c.split, c.span, c.action_id)
+    os.replace(tmp, path)
+    return len(listing_.candidates)
