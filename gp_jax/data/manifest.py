@@ -28,7 +28,7 @@ report with its place (`file:line` and what was expected), never fatal to the ot
                           or a precondition that cannot hold), or an object not in it
     object_without_boxes  an object mapped to a track that no frame has a box for
     no_boxes              no frame has any box (build), or a boxes file that does not exist
-    missing_file          the video does not exist (build)
+    missing_file          the video file or frame folder does not exist
 """
 
 from __future__ import annotations
@@ -81,6 +81,9 @@ def _schema_error(validator: Any, value: Any) -> str | None:
     if err is None:
         return None
     expected = err.schema.get("description") if isinstance(err.schema, Mapping) else None
+    if err.validator == "required":  # say what the missing field is, not what a line is
+        missing = [k for k in err.validator_value if k not in err.instance]
+        expected = err.schema["properties"][missing[0]].get("description") if missing else None
     text = f"at {err.json_path}: {err.message}"
     return f"{text} (expected: {expected})" if expected else text
 
@@ -163,7 +166,10 @@ def _read_side_file(path: Path, where: str) -> Mapping[str, Any]:
 
 def _candidate(entry: Mapping[str, Any], pddl: Any, root: Path, where: str) -> Candidate:
     """A schema-valid line -> its candidate, or `_LineError`."""
-    call = check_call(pddl, entry["call"])
+    try:
+        call = check_call(pddl, entry["call"])
+    except _LineError as e:
+        raise _LineError(e.reason, f"{where}: {e.message}") from None
     objects = tuple(pddl.objects)
     tracks = dict(entry.get("objects", {o: o for o in objects}))
     unknown = [o for o in tracks if o not in objects]
@@ -196,6 +202,8 @@ def _candidate(entry: Mapping[str, Any], pddl: Any, root: Path, where: str) -> C
     action = parse_call(call)[0]
     action_id = int(entry.get("action_id", list(pddl.actions).index(action)))
     video = root / entry["video"]
+    if not video.exists():
+        raise _LineError("missing_file", f"{where}: video {video} does not exist")
     return Candidate(
         str(entry["id"]), entry.get("split"), video, call, action_id, vb, bool(vb.frames.size),
         span,

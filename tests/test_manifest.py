@@ -1,0 +1,157 @@
+"""The manifest format: a malformed line is skipped with its place and loses nothing else."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from data_prep import build_shards
+from gp_jax.data import build as bd
+from gp_jax.data import example, images, manifest, records
+from gp_jax.data.keyframes import select_in_span
+
+CONFIG = bd.BuildConfig(frames_per_phase=2, videos_per_shard=4)
+
+
+@pytest.fixture(scope="module")
+def collection(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("example")
+    example.make_example(out, videos=5, seconds=0.5, seed=3)
+    return out
+
+
+def _domain(root: Path) -> bd.Domain:
+    return bd.domain_from_files(root / "domain.pddl", root / "problem.pddl", volatile=("visible",))
+
+
+def _lines(root: Path) -> list[dict]:
+    return [json.loads(x) for x in (root / "manifest.jsonl").read_text().splitlines()]
+
+
+def test_the_shipped_schema_is_valid_and_accepts_the_example(collection):
+    import jsonschema
+
+    jsonschema.Draft202012Validator.check_schema(manifest.schema())
+    validator = jsonschema.Draft202012Validator(manifest.schema())
+    for entry in _lines(collection):
+        assert not list(validator.iter_errors(entry))
+    assert list(validator.iter_errors({"id": "x", "video": "v.webm", "call": "pick-up(cube)"}))
+
+
+def test_each_malformed_line_is_skipped_with_its_place(collection, tmp_path):
+    good = _lines(collection)
+    inline = next(e for e in good if isinstance(e["boxes"], dict) and e["video"].endswith(".webm"))
+    first = min(inline["boxes"], key=int)
+    bad = {
+        "missing": {**inline, "id": "missing", "video": "videos/nowhere.webm"},
+        "fly": {**inline, "id": "fly", "call": "fly(cube)"},
+        "table": {**inline, "id": "table", "call": "pick-up(table)"},
+        "ghost": {**inline, "id": "ghost", "objects": {**inline["objects"], "bowl": "bowl-9"}},
+        "edge": {
+            **inline,
+            "id": "edge",
+            "boxes": {
+                **inline["boxes"],
+                **{
+                    t: {
+                        **b,
+                        "cube-1": [
+                            b["cube-1"][0] - 200,
+                            b["cube-1"][1],
+                            b["cube-1"][2] + 200,
+                            b["cube-1"][3] + 99,
+                        ],
+                    }
+                    for t, b in inline["boxes"].items()
+                    if "cube-1" in b
+                },
+            },
+        },
+        "short_box": {**inline, "id": "short_box", "boxes": {first: {"hand": [1, 2, 3]}}},
+        "flipped": {**inline, "id": "flipped", "boxes": {first: {"hand": [30, 2, 10, 40]}}},
+        "no_side_file": {**inline, "id": "no_side_file", "boxes": "boxes/nothing.json"},
+    }
+    path = tmp_path / "manifest.jsonl"
+    lines = [json.dumps(e) for e in good] + [json.dumps(e) for e in bad.values()]
+    lines.insert(2, '{"id": "broken", "video": ')  # a bad JSON line: line 3
+    lines.insert(4, json.dumps(good[0]))  # the same id again: line 5
+    path.write_text("\n".join(lines) + "\n")
+    for sub in ("videos", "boxes", "frames"):  # paths are relative to the manifest's folder
+        (tmp_path / sub).symlink_to(collection / sub)
+    report = bd.build_manifest(path, tmp_path / "out", _domain(collection), CONFIG, progress=False)
+    skipped = {v: r for r, ids in report["skipped"].items() for v in ids}
+    details = report["details"]
+    assert skipped["manifest.jsonl:3"] == "malformed_line"
+    assert (
+        f"{path}:3:" in details["manifest.jsonl:3"]
+        and "malformed JSON" in details["manifest.jsonl:3"]
+    )
+    assert skipped["manifest.jsonl:5"] == "malformed_line"
+    assert "already used on line 1" in details["manifest.jsonl:5"]
+    assert skipped["missing"] == "missing_file" and "nowhere.webm" in details["missing"]
+    assert skipped["fly"] == "not_in_domain" and "unknown action 'fly'" in details["fly"]
+    assert skipped["table"] == "not_in_domain" and "unknown object 'table'" in details["table"]
+    assert skipped["ghost"] == "object_without_boxes"
+    assert "'bowl'" in details["ghost"] and "'bowl-9'" in details["ghost"]
+    short_line = next(k for k, r in skipped.items() if k.startswith("manifest.jsonl:") and
+                      "too short" in details[k])  # fmt: skip
+    assert "$.boxes" in details[short_line] and "x1, y1, x2, y2" in details[short_line]
+    assert skipped["flipped"] == "malformed_line" and "x2 < x1" in details["flipped"]
+    assert skipped["no_side_file"] == "no_boxes" and "nothing.json" in details["no_side_file"]
+    for vid in ("fly", "table", "ghost", "flipped", "no_side_file", "missing"):
+        n = 1 + [json.loads(x).get("id") if x.startswith("{") and x.endswith("}") else None
+                 for x in lines].index(vid)  # fmt: skip
+        assert f"{path}:{n}" in details[vid], (vid, details[vid])
+    # nothing else is lost: every good line and the clipped one are written
+    written = {v for ids in report["written"].values() for v in ids}
+    assert written == {e["id"] for e in good} | {"edge"}
+    assert report["counts"]["videos"] == len(lines)
+    # boxes past the frame edge are clipped, as for 20BN
+    split = next(s for s, ids in report["written"].items() if "edge" in ids)
+    ex = next(e for e in records.open_split(tmp_path / "out", split) if e["id"] == "edge")
+    cube = list(ex["objects"]).index("cube")
+    tops = {b["cube-1"][1] for b in inline["boxes"].values() if "cube-1" in b}
+    clipped = 0
+    for phase in ("pre", "post"):
+        for q, jpeg in enumerate(ex[f"{phase}_frames"]):
+            h, w = images.decode_jpeg(jpeg).shape[:2]
+            box = ex[f"{phase}_boxes"][q, cube]
+            assert ex[f"{phase}_present"][q, cube]
+            assert box[0] == 0 and box[2] == w and box[3] == h
+            assert any(abs(float(box[1]) - y) < 1e-4 for y in tops)
+            clipped += 1
+    assert clipped == len(ex["pre_frames"]) + len(ex["post_frames"])
+
+
+def test_a_malformed_manifest_is_reported_by_the_command_line(collection, tmp_path, capsys):
+    path = tmp_path / "m.jsonl"
+    path.write_text('{"id": "a"}\n{"id": 3, "video": "v", "call": "x", "boxes": {}}\n')
+    rc = build_shards.main(
+        ["--manifest", str(path), "--domain", str(collection / "domain.pddl"), "--problem",
+         str(collection / "problem.pddl"), "--volatile", "visible", "--out",
+         str(tmp_path / "o"), "--no-progress"]
+    )  # fmt: skip
+    assert rc == 0
+    report = json.loads((tmp_path / "o" / bd.REPORT_FILE).read_text())
+    assert report["skipped"]["malformed_line"] == ["m.jsonl:1", "m.jsonl:2"]
+    first, second = report["details"]["m.jsonl:1"], report["details"]["m.jsonl:2"]
+    assert f"{path}:1: at $: 'video' is a required property (expected: a video file" in first
+    assert f"{path}:2: at $.id: 3 is not of type 'string'" in second
+    assert "malformed_line 2" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        build_shards.parse_args(["--manifest", str(path), "--out", str(tmp_path / "o2")])
+
+
+def test_given_action_boundaries_choose_the_keyframes():
+    frames = np.arange(10)
+    ok = np.ones(10, bool)
+    pre, post = select_in_span(ok, ok, frames, (3, 6), k=3)
+    assert pre.tolist() == [0, 1, 2] and post.tolist() == [7, 8, 9]
+    pre_ok = ok.copy()
+    pre_ok[:3] = False  # frames the pre label's box literals contradict stay out
+    pre, _ = select_in_span(pre_ok, ok, frames, (3, 6), k=3)
+    assert pre.tolist() == [3]
+    assert select_in_span(ok, ok, frames, (3, 10), k=2) is None  # nothing after the end
