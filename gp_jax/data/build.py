@@ -40,6 +40,7 @@ split; the official train split is the train pool.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -57,6 +58,7 @@ from gp_jax.data import records, ssv2
 from gp_jax.data.images import clip_boxes, encode_jpeg
 from gp_jax.data.listing import Candidate, Listing, VideoBoxes, sorted_ids
 from gp_jax.data.video import VideoError, read_frames
+from gp_jax.pddl.combos import Layout
 
 REPORT_FILE = "build_report.json"
 CONFIG_FILE = "build_config.json"
@@ -586,6 +588,10 @@ def finish_build(
         # split -> action call -> written examples: class counts without reading records
         "action_counts": _action_counts(plan, written),
     }
+    # the network's grid, so that training needs no code of the domain (none for domains
+    # with propositions over a repeated object: the grid holds distinct objects)
+    with contextlib.suppress(ValueError):
+        metadata["layout"] = Layout.from_pddl(p).to_json()
     if any(written.values()):
         counts_by_split = records.finalize(out, feats, metadata)
     else:  # nothing to read: no tfds metadata, the report says why

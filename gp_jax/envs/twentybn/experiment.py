@@ -38,10 +38,17 @@ import numpy as np
 
 from gp_jax import checkpoint as ckpt_lib
 from gp_jax import configs, train
-from gp_jax import loss as loss_lib
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.twentybn.report import RESULTS_FILE, TITLES, format_report, literals_of
+from gp_jax.experiment import (  # noqa: F401 (shared with every records experiment)
+    batch_source,
+    check_weights,
+    eval_batch_size,
+    make_mesh,
+    restore_state,
+    train_label_counts,
+)
 from gp_jax.pddl.combos import Layout
 
 LOSSES = ("ce", "wce")
@@ -177,57 +184,8 @@ def layout_of(pddl: Any) -> Layout:
     return Layout.from_pddl(pddl)
 
 
-def batch_source(
-    config: ml_collections.ConfigDict, source: Sequence, batch_size: int, shuffle: bool
-) -> train.BatchSource:
-    """A :data:`gp_jax.train.BatchSource`: ``epoch -> its batches`` (None: a fixed view)."""
-    cfg = pipeline.from_config(config, batch_size, shuffle=shuffle, with_state=False)
-    return lambda epoch: pipeline.epoch_batches(source, epoch, cfg)
-
-
-def eval_batch_size(config: ml_collections.ConfigDict) -> int:
-    return int(config.data.eval_batch_size) or int(config.batch_size)
-
-
-def train_label_counts(
-    source: Sequence, layout: Layout, cache: Path | None, domain_hash: str | None
-) -> np.ndarray:
-    """``[2, P]`` label counts of the training split (cached in ``cache`` for resumed runs)."""
-    if cache is not None and cache.is_file():
-        saved = json.loads(cache.read_text())
-        if saved.get("domain_hash") == domain_hash and saved.get("num_examples") == len(source):
-            return np.asarray(saved["counts"], np.int64)
-    counts = np.zeros((2, layout.num_predicates), np.int64)
-    for ex in source:
-        counts += loss_lib.label_counts(ex["labels"], layout.prop_predicate, layout.num_predicates)
-    if cache is not None:
-        cache.write_text(
-            json.dumps(
-                {"domain_hash": domain_hash, "num_examples": len(source), "counts": counts.tolist()}
-            )
-        )
-    return counts
-
-
 # ---------------------------------------------------------------------------------------
 # Several devices
-
-
-def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
-    """A 1-D mesh ("batch") over the local devices, or None for one device / sharding off."""
-    if config.sharding not in ("auto", "none"):
-        raise ValueError(f"config.sharding: expected 'auto' or 'none', got {config.sharding!r}")
-    devices = jax.local_devices()
-    if config.sharding == "none" or len(devices) < 2:
-        return None
-    for name, size in (("batch_size", config.batch_size), ("eval", eval_batch_size(config))):
-        if int(size) % len(devices):
-            raise ValueError(
-                f"config.{'data.eval_batch_size' if name == 'eval' else name}={size} does not "
-                f"split over {len(devices)} devices; use a multiple of {len(devices)} or "
-                "--config.sharding=none"
-            )
-    return jax.sharding.Mesh(np.asarray(devices), ("batch",))
 
 
 # ---------------------------------------------------------------------------------------
@@ -264,16 +222,6 @@ class Experiment:
             "env": "twentybn",
             "loss": str(self.config.loss),
         }
-
-
-def check_weights(config: ml_collections.ConfigDict) -> None:
-    path = str(config.get("backbone_weights", "") or "")
-    if path and not os.path.isfile(path):
-        raise FileNotFoundError(
-            f"--config.backbone_weights={path}: file not found. Export torchvision's ImageNet "
-            "weights once on a machine with torch: python -m gp_jax.model.weights export "
-            "--arch resnet50 --out resnet50.safetensors"
-        )
 
 
 def train_and_evaluate(
@@ -360,14 +308,6 @@ def evaluate_and_report(
     )
     report_lib.plot_curves(log, exp.workdir / "curves.png", title)
     return results
-
-
-def restore_state(exp: Experiment, step: int | None = None) -> train.TrainState:
-    """The TrainState of the checkpoint at ``step`` (default latest) in ``WORKDIR/checkpoints``."""
-    template = train.restore_template(exp.config, exp.layout, exp.steps_per_epoch)
-    with ckpt_lib.Checkpointer(exp.workdir / "checkpoints", max_to_keep=None, create=False) as c:
-        state, _ = c.restore(template, step)
-    return jax.device_put(state, jax.local_devices()[0])
 
 
 def report_only(

@@ -1,0 +1,14 @@
+"""Config of ``python -m experiments.train``: DNF WCE (class-balanced DNF cross entropy) on any records.
+
+    python -m experiments.train --config=configs/dnf_wce.py --config.data_dir=DATA --workdir runs/mine
+    python -m experiments.train --config=configs/dnf_wce.py:quick --config.data_dir=DATA   # tiny, CPU
+
+The records carry their domain (propositions, objects, layout). The values (and what each
+means) are in `gp_jax.experiment.get_config`; "quick" is the tiny model on 96 x 128 frames.
+"""
+
+from gp_jax import configs, experiment
+
+
+def get_config(arg: str = ""):
+    return configs.variant(experiment.get_config("wce"), arg, experiment.quick)

@@ -1,0 +1,46 @@
+"""Train DNF CE or DNF WCE on the records of any domain; write Table I, plots, checkpoints.
+
+```
+python -m experiments.train --config=configs/dnf_wce.py --config.data_dir=DATA \
+    --workdir runs/mine [--config.KEY=VALUE ...]
+python -m experiments.train --config=configs/dnf_ce.py:quick --config.data_dir=DATA   # tiny
+python -m experiments.train --config=configs/dnf_wce.py --config.data_dir=DATA \
+    --workdir runs/mine --mode=report       # the test report of the latest checkpoint
+python -m gp_jax.infer --checkpoint runs/mine --image frame.jpg --boxes boxes.json
+```
+
+The library: `gp_jax.experiment`.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from absl import app, flags, logging
+
+from gp_jax import configs, experiment
+
+_CONFIG = configs.define_config_flag(Path(__file__).parents[1] / "configs" / "dnf_wce.py")
+_WORKDIR = flags.DEFINE_string("workdir", "runs/train", "output folder")
+_MODE = flags.DEFINE_enum("mode", "train", experiment.MODES, "train or report")
+_NO_PROGRESS = flags.DEFINE_bool("no-progress", False, "hide progress bars")
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) > 1:
+        raise app.UsageError(f"unexpected arguments {argv[1:]}")
+    logging.set_verbosity(logging.WARNING)  # absl's default INFO would print every checkpoint
+    try:
+        cfg = configs.check(_CONFIG.value)
+    except ValueError as e:
+        raise app.UsageError(str(e)) from None
+    if not str(cfg.data_dir):
+        raise app.UsageError("--config.data_dir=DIR is required (records of build_shards)")
+    if _NO_PROGRESS.value:
+        cfg.progress = False
+    return experiment.run(cfg, _WORKDIR.value, _MODE.value)
+
+
+if __name__ == "__main__":
+    app.run(lambda argv: sys.exit(main(argv)))

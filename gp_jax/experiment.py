@@ -1,0 +1,443 @@
+"""Train DNF CE or DNF WCE on the records of any domain, and write Table I for it.
+
+The library behind ``python -m experiments.train`` (configs ``configs/dnf_wce.py``,
+``configs/dnf_ce.py``)::
+
+    python -m experiments.train --config=configs/dnf_wce.py --config.data_dir=DATA \\
+        --workdir runs/mine [--config.KEY=VALUE ...]
+
+The records (``python -m data_prep.build_shards --manifest ...``, or any other build) carry
+their domain: propositions, predicates, objects and the network's layout are read from their
+metadata, so a user's domain needs no code. Training resumes from the latest checkpoint in
+``WORKDIR/checkpoints`` and evaluates on val every epoch; then the test split is evaluated and
+``report.md`` (Table I over the domain's predicates), ``per_predicate_f1.png``,
+``curves.png`` and ``results.json`` are written. ``--mode=report`` redoes only the test
+report. The checkpoints restore with ``gp_jax.infer.Predictor.restore(WORKDIR)`` and
+``python -m gp_jax.infer --checkpoint WORKDIR --image F --boxes JSON``.
+
+The helpers here (batches, label counts, device mesh, weights check, restore) are shared
+with the 20BN experiment (``gp_jax.envs.twentybn.experiment``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import ml_collections
+import numpy as np
+
+from gp_jax import checkpoint as ckpt_lib
+from gp_jax import configs, train
+from gp_jax import loss as loss_lib
+from gp_jax import report as report_lib
+from gp_jax.data import pipeline, records
+from gp_jax.pddl.combos import Layout
+
+LOSSES = ("ce", "wce")
+TITLES = {"ce": "DNF CE", "wce": "DNF WCE"}
+MODES = ("train", "report")
+REPORT_FILE = "report.md"
+RESULTS_FILE = "results.json"
+COUNTS_FILE = "label_counts.json"
+
+
+class MissingRecordsError(FileNotFoundError):
+    """No usable records at ``config.data_dir``; the message says how to build them."""
+
+
+# ---------------------------------------------------------------------------------------
+# Config
+
+
+def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
+    """DNF CE ("ce") or DNF WCE ("wce") on the records at ``data_dir``, the paper's settings.
+
+    The model, optimizer and schedule are the 20BN experiment's (ResNet-50 to stride 16,
+    frozen, ``backbone_weights`` from a local export; AdamW 1e-4, x0.5 every 4 epochs, clip 1,
+    20 epochs; batch 32 for WCE, 16 for CE; WCE weights class-balanced with beta from the
+    geometric mean of the training label counts).
+
+    Fields beyond :func:`gp_jax.configs.get_config`:
+      data_dir: the records folder (required).
+      loss: "ce" or "wce" (sets ``loss_weighting``).
+      input.height, input.width, input.target_height: the padded frame size (0: keep).
+      data.num_workers, data.eval_batch_size (0: batch_size), data.eval_frames ("first",
+        "all" or "random": the keyframes val and test see, ``gp_jax.data.pipeline``).
+      sharding: "auto" (split batches over all devices when there are several) or "none".
+    """
+    if loss not in LOSSES:
+        raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
+    config = configs.get_config("paper")
+    config.data_dir = ""
+    config.loss = loss
+    config.loss_weighting = "class_balanced" if loss == "wce" else "none"
+    config.batch_size = 32 if loss == "wce" else 16
+    config.num_epochs = 20
+    config.log_every_steps = 50
+    config.input = configs.input_config(240, 432, target_height=240)
+    config.data = ml_collections.ConfigDict(
+        {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first"}
+    )
+    config.sharding = "auto"
+    return config
+
+
+def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+    """A CPU-sized run: the ``tiny`` model (random frozen backbone) on 96 x 128 frames for 3
+    epochs; its figures say that the pipeline works, not how well the method does."""
+    from gp_jax import model as model_lib
+
+    config = ml_collections.ConfigDict(config.to_dict())
+    config.model_name = "tiny"
+    config.model = model_lib.model_config("tiny")
+    config.input = configs.input_config(96, 128)
+    config.num_epochs = 3
+    config.batch_size = 8
+    config.learning_rate = 1e-3  # the head learns from scratch
+    config.lr_decay_epochs = 2
+    config.log_every_steps = 2
+    config.checkpoint_max_to_keep = 2
+    return config
+
+
+# ---------------------------------------------------------------------------------------
+# Data
+
+
+def missing_records_message(data_dir: str | os.PathLike, why: str) -> str:
+    d = os.fspath(data_dir) or "DIR"
+    return (
+        f"no records at {d}: {why}.\n"
+        "Build them from a manifest of your videos and your PDDL domain:\n"
+        "    python -m data_prep.build_shards --manifest MANIFEST.jsonl --domain DOMAIN.pddl "
+        f"--problem PROBLEM.pddl --out {d}\n"
+        "or try the worked example first: python -m data_prep.make_example --out runs/example "
+        "(see BUILD.md), then pass the folder as --config.data_dir."
+    )
+
+
+def check_records(data_dir: str | os.PathLike) -> dict[str, Any]:
+    """The metadata of ``data_dir`` after checking it holds usable records with a layout.
+
+    Raises:
+      MissingRecordsError: no finalized records, or an empty train or test split.
+      ValueError: records whose metadata holds no layout (built before it was recorded).
+    """
+    path = Path(data_dir)
+    if not os.fspath(data_dir) or not path.is_dir():
+        raise MissingRecordsError(missing_records_message(path, "the folder does not exist"))
+    try:
+        meta = records.read_metadata(path)
+    except records.RecordError:
+        what = "no metadata.json (not a finalized build_shards output)"
+        if (path / "build_report.json").is_file():
+            what = "build_shards wrote no examples (see build_report.json there)"
+        raise MissingRecordsError(missing_records_message(path, what)) from None
+    sizes = meta.get("split_sizes", {})
+    for split in ("train", "test"):
+        if not sizes.get(split):
+            raise MissingRecordsError(
+                missing_records_message(path, f"its {split!r} split is empty (splits: {sizes})")
+            )
+    if "layout" not in meta:
+        raise ValueError(
+            f"{path / records.METADATA_FILE}: no 'layout' (records built before it was "
+            "recorded); rebuild them with python -m data_prep.build_shards"
+        )
+    return meta
+
+
+def layout_of(meta: Mapping[str, Any], where: str = "metadata") -> Layout:
+    """The network's layout of the records' domain (every argument combination)."""
+    layout = Layout.from_json(meta["layout"], where=where)
+    if list(layout.propositions) != list(meta["propositions"]):
+        raise ValueError(f"{where}: the layout's propositions differ from the records'")
+    return layout
+
+
+def batch_source(
+    config: ml_collections.ConfigDict, source: Sequence, batch_size: int, shuffle: bool
+) -> train.BatchSource:
+    """A :data:`gp_jax.train.BatchSource`: ``epoch -> its batches`` (None: a fixed view)."""
+    cfg = pipeline.from_config(config, batch_size, shuffle=shuffle, with_state=False)
+    return lambda epoch: pipeline.epoch_batches(source, epoch, cfg)
+
+
+def eval_batch_size(config: ml_collections.ConfigDict) -> int:
+    return int(config.data.eval_batch_size) or int(config.batch_size)
+
+
+def train_label_counts(
+    source: Sequence, layout: Layout, cache: Path | None, domain_hash: str | None
+) -> np.ndarray:
+    """``[2, P]`` label counts of the training split (cached in ``cache`` for resumed runs)."""
+    if cache is not None and cache.is_file():
+        saved = json.loads(cache.read_text())
+        if saved.get("domain_hash") == domain_hash and saved.get("num_examples") == len(source):
+            return np.asarray(saved["counts"], np.int64)
+    counts = np.zeros((2, layout.num_predicates), np.int64)
+    for ex in source:
+        counts += loss_lib.label_counts(ex["labels"], layout.prop_predicate, layout.num_predicates)
+    if cache is not None:
+        cache.write_text(
+            json.dumps(
+                {"domain_hash": domain_hash, "num_examples": len(source), "counts": counts.tolist()}
+            )
+        )
+    return counts
+
+
+# ---------------------------------------------------------------------------------------
+# Devices, weights, restore
+
+
+def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
+    """A 1-D mesh ("batch") over the local devices, or None for one device / sharding off."""
+    if config.sharding not in ("auto", "none"):
+        raise ValueError(f"config.sharding: expected 'auto' or 'none', got {config.sharding!r}")
+    devices = jax.local_devices()
+    if config.sharding == "none" or len(devices) < 2:
+        return None
+    for name, size in (("batch_size", config.batch_size), ("eval", eval_batch_size(config))):
+        if int(size) % len(devices):
+            raise ValueError(
+                f"config.{'data.eval_batch_size' if name == 'eval' else name}={size} does not "
+                f"split over {len(devices)} devices; use a multiple of {len(devices)} or "
+                "--config.sharding=none"
+            )
+    return jax.sharding.Mesh(np.asarray(devices), ("batch",))
+
+
+def check_weights(config: ml_collections.ConfigDict) -> None:
+    path = str(config.get("backbone_weights", "") or "")
+    if path and not os.path.isfile(path):
+        raise FileNotFoundError(
+            f"--config.backbone_weights={path}: file not found. Export torchvision's ImageNet "
+            "weights once on a machine with torch: python -m gp_jax.model.weights export "
+            "--arch resnet50 --out resnet50.safetensors"
+        )
+
+
+def restore_state(exp: Any, step: int | None = None) -> train.TrainState:
+    """The TrainState of the checkpoint at ``step`` (default latest) in ``WORKDIR/checkpoints``
+    (``exp``: an experiment with ``config``, ``layout``, ``steps_per_epoch``, ``workdir``)."""
+    template = train.restore_template(exp.config, exp.layout, exp.steps_per_epoch)
+    with ckpt_lib.Checkpointer(exp.workdir / "checkpoints", max_to_keep=None, create=False) as c:
+        state, _ = c.restore(template, step)
+    return jax.device_put(state, jax.local_devices()[0])
+
+
+# ---------------------------------------------------------------------------------------
+# Training, evaluation, report
+
+
+class Experiment:
+    """The records, their domain's layout and the config of one run."""
+
+    def __init__(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> None:
+        self.config = config
+        self.data_dir = Path(str(config.data_dir))
+        self.workdir = Path(workdir)
+        self.meta = check_records(config.data_dir)
+        self.layout = layout_of(self.meta, f"{self.data_dir / records.METADATA_FILE}")
+        self.sizes = dict(self.meta["split_sizes"])
+
+    def split(self, name: str) -> Sequence:
+        return records.open_split(self.data_dir, name)
+
+    @property
+    def steps_per_epoch(self) -> int:
+        return pipeline.num_batches(self.sizes["train"], int(self.config.batch_size))
+
+    def ckpt_metadata(self) -> dict[str, Any]:
+        return {
+            "domain": self.meta.get("domain"),
+            "domain_hash": self.meta.get("domain_hash"),
+            "label_rule": self.meta.get("label_rule"),
+            "env": "records",
+            "loss": str(self.config.loss),
+        }
+
+    def label_counts(self) -> np.ndarray | None:
+        if self.config.loss_weighting != "class_balanced":
+            return None
+        cache = self.workdir / COUNTS_FILE
+        return train_label_counts(
+            self.split("train"), self.layout, cache, self.meta.get("domain_hash")
+        )
+
+
+def train_and_evaluate(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict:
+    """Trains (resuming), evaluates on val every epoch, then test; writes the report."""
+    check_weights(config)
+    exp = Experiment(config, workdir)
+    exp.workdir.mkdir(parents=True, exist_ok=True)
+    counts = exp.label_counts()
+    evals = {}
+    if exp.sizes.get("val"):
+        evals["val"] = batch_source(config, exp.split("val"), eval_batch_size(config), False)
+    else:
+        print(f"note: {exp.data_dir} has no val examples; no per-epoch validation", file=sys.stderr)
+    mesh = make_mesh(config)
+    source = batch_source(config, exp.split("train"), int(config.batch_size), True)
+    t0 = time.perf_counter()
+    start_step = ckpt_lib.latest_step(exp.workdir / "checkpoints") * exp.steps_per_epoch
+    state = train.fit(
+        config, exp.workdir, source, evals, exp.layout, mesh=mesh,
+        steps_per_epoch=exp.steps_per_epoch, label_counts=counts, metadata=exp.ckpt_metadata(),
+    )  # fmt: skip
+    seconds = time.perf_counter() - t0
+    trained = int(state.step) - start_step
+    timing = {
+        "train_seconds": seconds,
+        "train_steps": trained,
+        "devices": 1 if mesh is None else int(mesh.size),
+        "examples_per_second": trained * int(config.batch_size) / seconds if trained else None,
+    }
+    return evaluate_and_report(exp, state, counts, mesh, timing)
+
+
+def evaluate_and_report(
+    exp: Experiment,
+    state: train.TrainState,
+    counts: np.ndarray | None,
+    mesh: jax.sharding.Mesh | None,
+    timing: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Test evaluation -> ``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png``."""
+    config = exp.config
+    weights = train.resolve_loss_weights(config, counts)
+    steps = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights)
+    test_src = batch_source(config, exp.split("test"), eval_batch_size(config), False)
+    batches: Iterable = test_src(None)
+    if mesh is not None:
+        batches = train.shard_batches(mesh, batches)
+    t0 = time.perf_counter()
+    test = train.evaluate(steps, state, batches, exp.layout.predicates)
+    eval_seconds = time.perf_counter() - t0
+    log = train.read_metrics(exp.workdir)
+    last = {r["split"]: r for r in log if r.get("kind") == "epoch"}
+    results = {
+        "loss": str(config.loss),
+        "title": TITLES[str(config.loss)],
+        "domain": exp.meta.get("domain"),
+        "test": test,
+        "last_epoch": {
+            k: {kk: v[kk] for kk in ("epoch", "loss", "overall_f1", "average_f1")}
+            for k, v in last.items()
+        },  # fmt: skip
+        "data_dir": str(exp.data_dir),
+        "split_sizes": exp.sizes,
+        "domain_hash": exp.meta.get("domain_hash"),
+        "label_rule": exp.meta.get("label_rule"),
+        "step": int(state.step),
+        "timing": {**dict(timing or {}), "test_eval_seconds": eval_seconds},
+        "config": json.loads(config.to_json()),
+    }
+    (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
+    (exp.workdir / REPORT_FILE).write_text(format_report(results), encoding="utf-8")
+    title = f"{results['domain']}: {results['title']}"
+    report_lib.plot_per_predicate_f1(
+        {results["title"]: test["metrics"]}, exp.workdir / "per_predicate_f1.png", title
+    )
+    report_lib.plot_curves(log, exp.workdir / "curves.png", title)
+    return results
+
+
+def format_report(results: Mapping[str, Any]) -> str:
+    """report.md: Table I of the test split over the domain's predicates, and the run."""
+    test, cfg, sizes = results["test"], results["config"], results["split_sizes"]
+    rule = results.get("label_rule") or {}
+    rule_text = "; ".join(
+        f"{k} {', '.join(map(str, v)) if isinstance(v, list | tuple) else v}"
+        for k, v in rule.items()
+    )
+    weights = str(cfg.get("backbone_weights") or "")
+    timing = results.get("timing", {})
+    lines = [
+        f"# {results['domain']}: {results['title']} (test split)",
+        "",
+        f"- label rule: {rule_text or 'not recorded'}",
+        f"- domain hash: `{results.get('domain_hash')}`",
+        f"- evaluation frames: {cfg.get('data', {}).get('eval_frames')}",
+        f"- backbone weights: {f'`{weights}`' if weights else 'none (random init)'}",
+        "",
+        f"Records `{results['data_dir']}` (train {sizes.get('train')}, val {sizes.get('val')}, "
+        f"test {sizes.get('test')} videos), model `{cfg['model_name']}`, {cfg['num_epochs']} "
+        f"epochs of batch {cfg['batch_size']} ({results['step']} steps), seed {cfg['seed']}. "
+        f"Test: {test['num_examples']} examples, counted over the labelled entries.",
+        "",
+        f"**Overall F1 {test['overall_f1']:.3f}, accuracy {test['overall_accuracy']:.3f}; "
+        f"Average F1 {test['average_f1']:.3f}.**",
+        "",
+        "Dist = the predicate's share of all labelled entries. Pos. frac. = fraction of the "
+        "predicate's labelled entries that are positive. Random = a classifier that says true "
+        "with probability equal to the Overall Pos. frac. Labels = labelled entries counted.",
+        "",
+        report_lib.format_table_i(test["metrics"]),
+        "",
+        "Plots: `per_predicate_f1.png`, `curves.png`.",
+        "",
+        "## Last epoch",
+        "",
+        "| split | epoch | loss | Overall F1 | Average F1 |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for split, r in results.get("last_epoch", {}).items():
+        lines.append(
+            f"| {split} | {r['epoch']} | {r['loss']:.4f} | {r['overall_f1']:.3f} | "
+            f"{r['average_f1']:.3f} |"
+        )
+    lines += ["", "## Timing", ""]
+    if timing.get("train_steps"):
+        lines.append(
+            f"- training: {timing['train_steps']} steps in {timing['train_seconds']:.1f} s on "
+            f"{timing['devices']} device(s), {timing['examples_per_second']:.2f} examples/s"
+        )
+    lines += [
+        f"- test evaluation: {timing.get('test_eval_seconds', 0.0):.1f} s",
+        "",
+        *report_lib.config_section(cfg),
+    ]
+    return "\n".join(lines)
+
+
+def report_only(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict:
+    """``--mode=report``: the test evaluation and report of the latest checkpoint."""
+    exp = Experiment(config, workdir)
+    timing = None
+    if (exp.workdir / RESULTS_FILE).is_file():  # keep the training run's figures
+        timing = json.loads((exp.workdir / RESULTS_FILE).read_text()).get("timing")
+        if timing:
+            timing.pop("test_eval_seconds", None)
+    return evaluate_and_report(exp, restore_state(exp), exp.label_counts(), None, timing)
+
+
+def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike, mode: str = "train") -> int:
+    """The command line's one call; prints what it wrote and returns the exit status
+    (2: no records, 1: another error named on stderr)."""
+    if mode not in MODES:
+        raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
+    step = {"train": train_and_evaluate, "report": report_only}[mode]
+    try:
+        result = step(config, workdir)
+    except MissingRecordsError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    t = result["test"]
+    print(
+        f"test: Overall F1 {t['overall_f1']:.3f}, Average F1 {t['average_f1']:.3f}, "
+        f"accuracy {t['overall_accuracy']:.3f} ({t['num_examples']} examples)"
+    )
+    print(f"report: {workdir}/{REPORT_FILE}")
+    return 0
