@@ -1,0 +1,114 @@
+"""The worked example from nothing: manifest -> build -> train -> report -> predict.
+
+The BUILD.md walk-through at tiny scale: six generated videos of the example's own domain,
+the tiny model on 48 px frames, one training step.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from data_prep import build_shards, make_example
+from gp_jax import experiment, infer
+from gp_jax.data import example, records
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _config(data_dir: Path):
+    spec = importlib.util.spec_from_file_location("dnf_wce", REPO / "configs" / "dnf_wce.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    config = module.get_config("quick")
+    config.data_dir = str(data_dir)
+    config.num_epochs = 1
+    config.batch_size = 4
+    config.input.height = config.input.width = 48
+    config.log_every_steps = 1
+    config.progress = False
+    return config
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> tuple[Path, Path, Path]:
+    root = tmp_path_factory.mktemp("example")
+    src, data, work = root / "src", root / "records", root / "run"
+    assert make_example.main(["--out", str(src), "--videos", "6", "--seconds", "0.5"]) == 0
+    rc = build_shards.main(
+        ["--manifest", str(src / "manifest.jsonl"), "--domain", str(src / "domain.pddl"),
+         "--problem", str(src / "problem.pddl"), "--volatile", "visible", "--out", str(data),
+         "--frames-per-phase", "2", "--no-progress"]
+    )  # fmt: skip
+    assert rc == 0
+    assert experiment.run(_config(data), work) == 0
+    return src, data, work
+
+
+def test_the_example_builds_trains_and_reports_its_own_domain(trained):
+    src, data, work = trained
+    report = json.loads((data / "build_report.json").read_text())
+    assert report["counts"]["written"] == 6 and report["counts"]["skipped"] == 0
+    meta = records.read_metadata(data)
+    assert meta["source"] == "manifest" and meta["domain"] == "tabletop"
+    assert meta["label_rule"] == {"frame": "stated", "volatile": ["visible"], "derived": []}
+    pddl = example_pddl(src)
+    assert meta["domain_hash"] == pddl.hash
+    for split in ("train", "val", "test"):
+        for ex in records.open_split(data, split):  # the labels are the domain's own
+            np.testing.assert_array_equal(ex["labels"], pddl.partial_states(ex["action"]))
+    results = json.loads((work / "results.json").read_text())
+    assert list(results["test"]["metrics"])[:4] == ["visible", "touching", "held", "in"]
+    text = (work / "report.md").read_text()
+    assert text.startswith("# tabletop: DNF WCE (test split)")
+    for predicate in ("visible", "touching", "held", "in"):
+        assert f"| {predicate} |" in text
+    for name in ("per_predicate_f1.png", "curves.png"):
+        assert (work / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert results["step"] == 1
+
+
+def example_pddl(src: Path):
+    from gp_jax.pddl import Pddl
+
+    return Pddl.load(
+        src / "domain.pddl", src / "problem.pddl", volatile=example.VOLATILE,
+        distinct_arguments=True,
+    )  # fmt: skip
+
+
+def test_the_restored_model_predicts_the_example_propositions_from_a_raw_frame(trained, capsys):
+    src, data, work = trained
+    predictor = infer.Predictor.restore(work)
+    assert list(predictor.layout.propositions) == records.read_metadata(data)["propositions"]
+    image = infer.load_image(src / "predict" / "frame.jpg")
+    boxes = infer.load_boxes(str(src / "predict" / "boxes.json"))
+    assert image.shape[:2] == (example.HEIGHT, example.WIDTH) and set(boxes) == {
+        "hand", "cube", "bowl",
+    }  # fmt: skip
+    probs = predictor.predict(image, boxes)
+    assert set(probs) == set(predictor.layout.propositions)  # every object has a box
+    assert all(0.0 < p < 1.0 for p in probs.values())
+    # the same frame without the bowl: propositions about it are left out
+    no_bowl = predictor.predict(image, {k: v for k, v in boxes.items() if k != "bowl"})
+    assert set(no_bowl) == {p for p in probs if "bowl" not in p}
+    rc = infer.main(["--checkpoint", str(work), "--image", str(src / "predict" / "frame.jpg"),
+                     "--boxes", str(src / "predict" / "boxes.json")])  # fmt: skip
+    assert rc == 0
+    rows = [r.split("|") for r in capsys.readouterr().out.splitlines()[2:] if r.startswith("|")]
+    printed = {r[1].strip(): float(r[2]) for r in rows}
+    assert printed.keys() == probs.keys()
+    for prop, p in printed.items():
+        assert p == pytest.approx(probs[prop], abs=5e-5)
+
+
+def test_records_without_a_train_split_stop_with_build_instructions(tmp_path, capsys):
+    config = _config(tmp_path / "nothing")
+    assert experiment.run(config, tmp_path / "run") == 2
+    err = capsys.readouterr().err
+    assert "python -m data_prep.build_shards --manifest" in err
+    assert "python -m data_prep.make_example" in err
