@@ -356,7 +356,7 @@ def format_report(results: Mapping[str, Any]) -> str:
     test, cfg, sizes = results["test"], results["config"], results["split_sizes"]
     rule = results.get("label_rule") or {}
     rule_text = "; ".join(
-        f"{k} {', '.join(map(str, v)) if isinstance(v, list | tuple) else v}"
+        f"{k} {(', '.join(map(str, v)) or 'none') if isinstance(v, list | tuple) else v}"
         for k, v in rule.items()
     )
     weights = str(cfg.get("backbone_weights") or "")

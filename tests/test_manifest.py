@@ -155,3 +155,24 @@ def test_given_action_boundaries_choose_the_keyframes():
     pre, _ = select_in_span(pre_ok, ok, frames, (3, 6), k=3)
     assert pre.tolist() == [3]
     assert select_in_span(ok, ok, frames, (3, 10), k=2) is None  # nothing after the end
+
+
+def test_a_manifest_build_on_beam_equals_the_local_build(collection, tmp_path):
+    pytest.importorskip(
+        "apache_beam", reason="Apache Beam is not installed: pip install -e '.[beam]'"
+    )
+    from test_build_shards import _assert_same_records
+
+    from gp_jax.data import beam_build
+
+    path = collection / "manifest.jsonl"
+    local = bd.build_manifest(path, tmp_path / "local", _domain(collection), CONFIG, progress=False)
+    report = beam_build.build_beam_manifest(
+        path, tmp_path / "beam", _domain(collection), CONFIG, progress=False, runner="direct",
+        pipeline_args=["--direct_running_mode=in_memory"],
+    )  # fmt: skip
+    assert report["timing"]["workers"] == "beam:direct"
+    for key in ("written", "skipped", "details", "counts"):
+        assert report[key] == local[key], key
+    assert sum(len(v) for v in report["written"].values()) == 5
+    _assert_same_records(tmp_path / "beam", tmp_path / "local")
