@@ -13,6 +13,7 @@ CORE = (
     "gp_jax.checkpoint",
     "gp_jax.configs",
     "gp_jax.data",
+    "gp_jax.experiment",
     "gp_jax.infer",
     "gp_jax.loss",
     "gp_jax.metrics",

@@ -1,4 +1,8 @@
-"""The 20BN build as an Apache Beam pipeline: the same records and report as `build.build`.
+"""The build as an Apache Beam pipeline: the same records and report as the local build.
+
+`build_beam` builds SSv2 + Something-Else (as `build.build`), `build_beam_manifest` a JSON
+Lines manifest (as `build.build_manifest`: the driver reads the manifest and each chunk's
+task file carries its videos' boxes, so steps 1-2's box streaming and join are left out).
 
     pip install -e '.[beam]'
 

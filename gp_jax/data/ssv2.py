@@ -5,7 +5,8 @@ Formats (see DATA-FORMATS.md): label files under two naming schemes
 box files `bounding_box_smthsmth_part*.json`, each mapping a video id to per-frame records
 whose boxes carry a `standard_category` of `hand`, `0000`, `0001`, `0002`.
 
-Every malformed file raises `Ssv2FormatError` naming the file and, for JSON syntax errors,
+`listing` converts both to the build's internal form (`gp_jax.data.listing`) through an
+environment's template map. Every malformed file raises `Ssv2FormatError` naming the file and, for JSON syntax errors,
 the line, column and character offset; for structural errors the video id and frame.
 """
 
@@ -533,7 +534,9 @@ def listing(
         boxed = {v for v, vb in boxes.items() if vb.frames.size}
     else:  # a video has frames once merged iff one of its listings has
         boxed = {
-            v for _, v, vb in iter_boxes(box_paths, objects, categories, cands, seen) if vb.frames.size
+            v
+            for _, v, vb in iter_boxes(box_paths, objects, categories, cands, seen)
+            if vb.frames.size
         }
     for vid in seen - listed:
         out.skip("not_in_labels", vid)
