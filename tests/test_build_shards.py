@@ -564,11 +564,16 @@ def test_the_ssv2_sample_through_a_manifest_gives_the_same_records(sample, built
 
     out_ssv2, report_ssv2 = built
     path = tmp_path / "manifest.jsonl"
+    rc = build_shards.main(
+        ["--ssv2", str(sample), "--boxes", str(sample / "boxes"), "--write-manifest", str(path)],
+        domain=toy_domain(),
+    )
+    assert rc == 0
+    lines = [json.loads(x) for x in path.read_text().splitlines()]
     listing = bd.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"],
                               toy_domain())  # fmt: skip
-    assert manifest.write_manifest(listing, toy_domain().pddl.objects, path) == len(
-        listing.candidates
-    )
+    assert [e["id"] for e in lines] == [c.id for c in listing.candidates]
+    assert not set(manifest.schema()["required"]) - set(lines[0])
     out = tmp_path / "from_manifest"
     report = bd.build_manifest(path, out, toy_domain(), CONFIG, progress=False)
     assert report["written"] == report_ssv2["written"]
