@@ -73,6 +73,7 @@ def test_each_malformed_line_is_skipped_with_its_place(collection, tmp_path):
         "short_box": {**inline, "id": "short_box", "boxes": {first: {"hand": [1, 2, 3]}}},
         "flipped": {**inline, "id": "flipped", "boxes": {first: {"hand": [30, 2, 10, 40]}}},
         "no_side_file": {**inline, "id": "no_side_file", "boxes": "boxes/nothing.json"},
+        "twin": {**inline, "id": "twin", "objects": {"cube": "cube-1", "bowl": "cube-1"}},
     }
     path = tmp_path / "manifest.jsonl"
     lines = [json.dumps(e) for e in good] + [json.dumps(e) for e in bad.values()]
@@ -101,7 +102,8 @@ def test_each_malformed_line_is_skipped_with_its_place(collection, tmp_path):
     assert "$.boxes" in details[short_line] and "x1, y1, x2, y2" in details[short_line]
     assert skipped["flipped"] == "malformed_line" and "x2 < x1" in details["flipped"]
     assert skipped["no_side_file"] == "no_boxes" and "nothing.json" in details["no_side_file"]
-    for vid in ("fly", "table", "ghost", "flipped", "no_side_file", "missing"):
+    assert skipped["twin"] == "malformed_line" and "all map to track 'cube-1'" in details["twin"]
+    for vid in ("fly", "table", "ghost", "flipped", "no_side_file", "missing", "twin"):
         n = 1 + [json.loads(x).get("id") if x.startswith("{") and x.endswith("}") else None
                  for x in lines].index(vid)  # fmt: skip
         assert f"{path}:{n}" in details[vid], (vid, details[vid])

@@ -22,7 +22,8 @@ that breaks the format is skipped, counted under a reason and described in the b
 report with its place (`file:line` and what was expected), never fatal to the other lines:
 
     malformed_line        not JSON, against the schema, a box with x2 < x1 or not finite,
-                          start > end, an unreadable boxes file, an id already used
+                          start > end, an unreadable boxes file, an id already used,
+                          two objects mapped to one track
                           (skipped as `<manifest name>:<line>` when the id is not usable)
     not_in_domain         a call the domain does not have (unknown action, object, type,
                           or a precondition that cannot hold), or an object not in it
@@ -110,6 +111,10 @@ def check_call(pddl: Any, call: str) -> str:
             f"call {call!r}: its precondition cannot hold with the domain's axioms "
             f"(action '{name}' over {', '.join(args) or 'no objects'})",
         )
+    try:  # labels computed now (cached): an under-specified action costs only its lines
+        pddl.partial_states(call)
+    except PddlError as e:
+        raise _LineError("not_in_domain", f"call {call!r}: no labels: {e}") from None
     return call
 
 
@@ -172,6 +177,13 @@ def _candidate(entry: Mapping[str, Any], pddl: Any, root: Path, where: str) -> C
         raise _LineError(e.reason, f"{where}: {e.message}") from None
     objects = tuple(pddl.objects)
     tracks = dict(entry.get("objects", {o: o for o in objects}))
+    shared = [t for t in set(tracks.values()) if list(tracks.values()).count(t) > 1]
+    if shared:
+        raise _LineError(
+            "malformed_line",
+            f"{where}: objects {sorted(o for o, t in tracks.items() if t == shared[0])} all map "
+            f"to track {shared[0]!r} (expected one track per object)",
+        )
     unknown = [o for o in tracks if o not in objects]
     if unknown:
         raise _LineError(
@@ -225,7 +237,9 @@ def listing(path: str | os.PathLike, pddl: Any) -> Listing:
     out = Listing([], {}, {}, source="manifest")
     first_line: dict[str, int] = {}
     root = path.parent
-    for lineno, line in enumerate(text.splitlines(), 1):
+    # "\n" only: str.splitlines would also split at U+2028, which JSON strings may hold
+    for lineno, line in enumerate(text.split("\n"), 1):
+        line = line.removesuffix("\r")
         if not line.strip():
             continue  # blank lines carry nothing
         where = f"{path}:{lineno}"
