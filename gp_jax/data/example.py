@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -191,7 +190,6 @@ def make_example(
     num_frames = max(4, int(round(seconds * FPS)))
     start, end = int(0.3 * (num_frames - 1)), int(np.ceil(0.7 * (num_frames - 1)))
     made: dict[str, Any] = {"videos": {}, "num_frames": num_frames}
-    write: Callable[..., None] = manifest.write_line
     with open(out / "manifest.jsonl", "w", encoding="utf-8") as f:
         for i in range(videos):
             call = CALLS[i % len(CALLS)]
@@ -199,8 +197,8 @@ def make_example(
             v = render_video(vid, call, num_frames, rng)
             if i == 1:  # one video as a folder of frames
                 video = f"frames/{vid}"
+                (out / video).mkdir(exist_ok=True)
                 for j, img in enumerate(v.frames):
-                    (out / video).mkdir(exist_ok=True)
                     (out / video / f"{j:04d}.jpg").write_bytes(encode_jpeg(img, 95))
             else:
                 video = f"videos/{vid}.webm"
@@ -213,7 +211,7 @@ def make_example(
                 boxes = f"boxes/{vid}.json"
             split = "test" if i % 4 == 3 or i % 5 == 4 else None
             span = (start, end) if i % 3 == 0 else None
-            write(f, vid, video, call, boxes, TRACKS, split, span)
+            manifest.write_line(f, vid, video, call, boxes, TRACKS, split, span)
             made["videos"][vid] = {"call": call, "video": video, "split": split, "span": span}
     # a raw frame to predict on: the cube held over the table
     v = render_video("predict", "pick-up(cube)", num_frames, np.random.default_rng(seed + 1))
