@@ -2,9 +2,11 @@
 
     python -m experiments.20bn_ce --data-dir DATA --config.backbone_weights=resnet50.safetensors
     python -m experiments.20bn_ce --data-dir DATA --quick   # = --config=configs/20bn_ce.py:quick
+    python -m experiments.20bn_ce --data-dir DATA --config=configs/20bn_ce.py:original
 
 The values (and what each means) are in `gp_jax.envs.twentybn.experiment.get_config`; "quick"
-is the tiny model on small frames for 2 epochs.
+is the tiny model on small frames for 2 epochs; "original" switches every training choice to
+the original code's (`experiment.original`); "original,quick" is its smoke-run size.
 """
 
 from gp_jax import configs
@@ -12,4 +14,5 @@ from gp_jax.envs.twentybn import experiment
 
 
 def get_config(arg: str = ""):
-    return configs.variant(experiment.get_config("ce"), arg, experiment.quick)
+    """``arg``: "" (paper), "quick", "original" or "original,quick" (``experiment.PRESETS``)."""
+    return configs.variant(experiment.get_config("ce"), arg, experiment.quick, experiment.presets())

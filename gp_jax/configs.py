@@ -20,8 +20,11 @@ Fields:
   grad_clip_norm: clip_by_global_norm; <= 0 disables.
   loss_weighting: "none" (DNF CE) or "class_balanced" (DNF WCE, Cui et al.);
     cb_beta: beta of the class-balanced weights, < 0 = from the geometric mean of the counts.
-  mask_invalid: leave propositions of invalid combinations (an argument absent from the
-    image) out of loss and metrics.
+  absent_objects: propositions of a combination whose argument has no box in the image:
+    "mask" (leave them out of loss and metrics) or "score" (the original code's: zero
+    features for the absent argument, trained and scored with the action's labels).
+  loss_reduction: "mean" (the loss averaged over the batch's examples) or "sum" (the
+    original code's: summed, so clipping at grad_clip_norm is nearly always active).
   eval_target: "labels" (partial labels, 20BN) or "state" (full states, Gridworld test).
   log_every_steps: train metrics + NaN check cadence (steps).
   checkpoint_max_to_keep: checkpoints kept (one per epoch).
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import ml_collections
@@ -58,7 +62,8 @@ def get_config(model_name: str = "tiny") -> ml_collections.ConfigDict:
     config.grad_clip_norm = 1.0
     config.loss_weighting = "none"
     config.cb_beta = -1.0
-    config.mask_invalid = True
+    config.absent_objects = "mask"
+    config.loss_reduction = "mean"
     config.eval_target = "labels"
     config.log_every_steps = 50
     config.checkpoint_max_to_keep = 3
@@ -77,14 +82,26 @@ def input_config(height: int, width: int, target_height: int = 0) -> ml_collecti
 def variant(
     config: ml_collections.ConfigDict,
     arg: str,
-    quick: Any,
+    quick: Callable[[ml_collections.ConfigDict], ml_collections.ConfigDict],
+    presets: Mapping[str, Callable[[ml_collections.ConfigDict], ml_collections.ConfigDict]]
+    | None = None,
 ) -> ml_collections.ConfigDict:
-    """A config file's ``get_config(arg)``: ``config`` for "", ``quick(config)`` for "quick"."""
-    if arg == "quick":
-        return quick(config)
-    if arg:
-        raise ValueError(f"config argument {arg!r}: expected none or 'quick' (FILE:quick)")
-    return config
+    """A config file's ``get_config(arg)``: ``arg`` is "" (``config``) or comma-separated
+    words, at most one preset name of ``presets`` and "quick": the preset is applied first,
+    then ``quick`` (e.g. ``FILE:original,quick``, the smoke-run size of the preset)."""
+    presets = dict(presets or {})
+    words = [w.strip() for w in arg.split(",") if w.strip()]
+    allowed = ["quick", *presets]
+    unknown = [w for w in words if w not in allowed]
+    chosen = [w for w in words if w in presets]
+    if unknown or len(chosen) > 1 or len(set(words)) < len(words):
+        raise ValueError(
+            f"config argument {arg!r}: expected none or comma-separated words of {allowed} "
+            "with at most one preset (FILE:quick, FILE:PRESET, FILE:PRESET,quick)"
+        )
+    for name in chosen:
+        config = presets[name](config)
+    return quick(config) if "quick" in words else config
 
 
 def define_config_flag(path: str | os.PathLike[str]) -> Any:
@@ -100,6 +117,13 @@ def define_config_flag(path: str | os.PathLike[str]) -> Any:
     # --quick picks the config file's argument, which absl parses before any flag's value is
     # known: read it from the command line itself.
     quick = "--quick" in sys.argv[1:]
+    explicit = [a for a in sys.argv[1:] if a == "--config" or a.startswith("--config=")]
+    if quick and explicit:
+        # absl would take the explicit file and drop --quick without a word
+        sys.exit(
+            f"error: --quick with {explicit[0]}: give the file's argument instead, e.g. "
+            f"--config={os.fspath(path)}:quick or FILE:PRESET,quick"
+        )
     flags.DEFINE_bool("quick", False, f"shorthand for --config={os.fspath(path)}:quick")
     return config_flags.DEFINE_config_file(
         "config",

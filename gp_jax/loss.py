@@ -33,11 +33,13 @@ def dnf_cross_entropy(
     prop_predicate: jax.Array | np.ndarray,
     mask: jax.Array | None = None,
     entry_mask: jax.Array | None = None,
+    reduction: str = "mean",
 ) -> jax.Array:
     """DNF cross entropy: ``pos * softplus(-y) + neg * softplus(y)``.
 
     Summed over the labelled entries of the pre and post image of each example,
-    weighted per (sign, predicate), averaged over the real examples of the batch.
+    weighted per (sign, predicate), then averaged (``reduction="mean"``) or summed
+    (``"sum"``, the original code's) over the real examples of the batch.
 
     Args:
       logits_props: ``[B, 2, N]`` float, proposition logits y of the pre and post image.
@@ -48,9 +50,14 @@ def dnf_cross_entropy(
       entry_mask: ``[B, 2, N]`` bool/float, entries to count (e.g. propositions whose
         combination is valid in that image); None means all.
 
+      reduction: "mean" or "sum" over the real examples.
+
     Returns:
-      Scalar float32: summed weighted loss / number of real examples (0 if none).
+      Scalar float32: summed weighted loss / number of real examples (0 if none), or the
+      sum itself.
     """
+    if reduction not in ("mean", "sum"):
+        raise ValueError(f"dnf_cross_entropy: reduction must be 'mean' or 'sum', got {reduction!r}")
     y = logits_props.astype(jnp.float32)
     pos = labels[..., 0, :].astype(jnp.float32)
     neg = labels[..., 1, :].astype(jnp.float32)
@@ -65,9 +72,10 @@ def dnf_cross_entropy(
         per_entry = per_entry * entry_mask.astype(jnp.float32)
     per_example = per_entry.sum(axis=(-2, -1))  # [B]
     if mask is None:
-        return per_example.mean()
+        return per_example.sum() if reduction == "sum" else per_example.mean()
     mask = mask.astype(jnp.float32)
-    return (per_example * mask).sum() / jnp.maximum(mask.sum(), 1.0)
+    total = (per_example * mask).sum()
+    return total if reduction == "sum" else total / jnp.maximum(mask.sum(), 1.0)
 
 
 def label_counts(labels: np.ndarray, prop_predicate: np.ndarray, num_predicates: int) -> np.ndarray:

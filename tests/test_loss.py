@@ -58,6 +58,25 @@ def test_mask_excludes_padding_examples_from_sum_and_mean():
     assert float(empty) == 0.0
 
 
+def test_sum_reduction_is_the_mean_times_the_real_example_count():
+    rng = np.random.default_rng(0)
+    prop_predicate = np.array([0, 1, 1])
+    logits = rng.normal(size=(4, 2, 3)).astype(np.float32)
+    labels = rng.random((4, 2, 2, 3)) < 0.4
+    mask = np.array([1.0, 1.0, 1.0, 0.0], np.float32)
+
+    def value(reduction: str, x=logits) -> jax.Array:
+        return loss.dnf_cross_entropy(x, labels, None, prop_predicate, mask, reduction=reduction)
+
+    assert float(value("sum")) == pytest.approx(3 * float(value("mean")), rel=1e-6)
+    g_sum, g_mean = (jax.grad(lambda x, r=r: value(r, x))(logits) for r in ("sum", "mean"))
+    np.testing.assert_allclose(np.asarray(g_sum), 3 * np.asarray(g_mean), rtol=1e-6)
+    unmasked = loss.dnf_cross_entropy(logits, labels, None, prop_predicate, reduction="sum")
+    assert float(unmasked) > float(value("sum"))  # the fourth example counts without a mask
+    with pytest.raises(ValueError, match="reduction must be 'mean' or 'sum'"):
+        value("max")
+
+
 def test_entry_mask_drops_entries():
     prop_predicate = np.array([0, 0])
     logits = np.zeros((1, 2, 2), np.float32)

@@ -1,7 +1,8 @@
 """grain input pipeline: records -> static-shape batches for the jit-compiled step.
 
 Per example and epoch, one pre and one post keyframe are drawn with a generator seeded by
-(the epoch's key, example index), so an epoch is the same whatever the worker count; the
+(the epoch's key, example index), uniformly or skewed (`TRAIN_FRAMES`, `skewed_weights`),
+so an epoch is the same whatever the worker count; the
 order is shuffled per epoch with a seed derived from the epoch's key. The key is derived
 from (seed, epoch) here and nowhere else; epoch None is a fixed view (evaluation) keyed by
 the seed alone, whose frames `PipelineConfig.eval_frames` chooses (`EVAL_FRAMES`). Frames are JPEG-decoded, optionally resized to a target height (boxes
@@ -44,6 +45,45 @@ from gp_jax.data.images import decode_jpeg, prepare_frame
 #:   random: one seeded random pre and post frame per record, as training draws them.
 EVAL_FRAMES = ("first", "all", "random")
 
+#: How training (and eval_frames "random") draws one pre and one post keyframe per record:
+#:   uniform: every stored keyframe of the phase equally likely.
+#:   skewed:  the original code's cosine draw (`skewed_weights`), peaking a third of the way
+#:            into the pre window and two thirds of the way into the post window.
+TRAIN_FRAMES = ("uniform", "skewed")
+#: Where the skewed draw peaks in the pre window (the post window's peak is its mirror).
+SKEW_PEAK = 1 / 3
+
+
+def skewed_weights(n: int, reverse: bool = False, peak: float = SKEW_PEAK) -> np.ndarray:
+    """``[n]`` probabilities of the skewed keyframe draw over a window of n frames.
+
+    Frame i sits at t = i / n of the window; its weight is ``cos(pi/2 * (t - peak) /
+    (1 - peak))``, normalised to sum to 1: highest at t = peak, falling to cos(pi/4) at
+    the window's start and towards 0 at its end (t = 1), so every frame stays possible.
+    ``reverse`` mirrors it (frame i weighs what frame n - 1 - i weighs unmirrored): the
+    post window, whose peak is then two thirds in, nearer the action's end.
+    """
+    if n < 1:
+        raise ValueError(f"skewed_weights: a window needs at least one frame, got n={n}")
+    t = np.arange(n, dtype=np.float64) / n
+    w = np.cos(0.5 * np.pi * (t - peak) / (1.0 - peak))
+    w = w[::-1] if reverse else w
+    return w / w.sum()
+
+
+def draw_keyframes(
+    rng: np.random.Generator, num_pre: int, num_post: int, mode: str = "uniform"
+) -> tuple[int, int]:
+    """One (pre, post) keyframe index pair drawn with ``rng`` under ``mode`` (`TRAIN_FRAMES`)."""
+    if mode == "uniform":
+        return int(rng.integers(num_pre)), int(rng.integers(num_post))
+    if mode == "skewed":
+        return (
+            int(rng.choice(num_pre, p=skewed_weights(num_pre))),
+            int(rng.choice(num_post, p=skewed_weights(num_post, reverse=True))),
+        )
+    raise ValueError(f"train_frames: expected one of {TRAIN_FRAMES}, got {mode!r}")
+
 
 @dataclasses.dataclass(frozen=True)
 class PipelineConfig:
@@ -58,6 +98,7 @@ class PipelineConfig:
       num_workers: grain worker processes (0: decode in this process).
       with_state: emit `state` (None: when the records have it).
       eval_frames: the keyframes of a fixed view (epoch None), one of `EVAL_FRAMES`.
+      train_frames: how an epoch's keyframes are drawn, one of `TRAIN_FRAMES`.
     """
 
     batch_size: int = 32
@@ -69,11 +110,16 @@ class PipelineConfig:
     num_workers: int = 0
     with_state: bool | None = None
     eval_frames: str = "first"
+    train_frames: str = "uniform"
 
     def __post_init__(self) -> None:
         if self.eval_frames not in EVAL_FRAMES:
             raise ValueError(
                 f"eval_frames: expected one of {EVAL_FRAMES}, got {self.eval_frames!r}"
+            )
+        if self.train_frames not in TRAIN_FRAMES:
+            raise ValueError(
+                f"train_frames: expected one of {TRAIN_FRAMES}, got {self.train_frames!r}"
             )
 
 
@@ -86,8 +132,9 @@ def from_config(
     config: Any, batch_size: int, *, shuffle: bool, with_state: bool | None = None
 ) -> PipelineConfig:
     """The pipeline settings of an experiment config: ``config.input`` (frame size),
-    ``config.seed``, ``config.data.num_workers`` (0 when the config has none) and
-    ``config.data.eval_frames`` ("first" when it has none)."""
+    ``config.seed``, ``config.data.num_workers`` (0 when the config has none),
+    ``config.data.eval_frames`` ("first" when it has none) and ``config.data.train_frames``
+    ("uniform" when it has none)."""
     size = config.input
     return PipelineConfig(
         batch_size=int(batch_size),
@@ -99,6 +146,7 @@ def from_config(
         num_workers=int(config.data.get("num_workers", 0)),
         with_state=with_state,
         eval_frames=str(config.data.get("eval_frames", "first")),
+        train_frames=str(config.data.get("train_frames", "uniform")),
     )
 
 
@@ -127,11 +175,10 @@ def sample_example(
     frames: tuple[int, int] | None = None,
 ) -> dict[str, np.ndarray]:
     """One batch row of a record: keyframes ``frames`` (pre, post), or drawn with ``rng``
-    when None."""
+    (`draw_keyframes`, ``cfg.train_frames``) when None."""
     if frames is None:
-        frames = (
-            int(rng.integers(len(ex["pre_frames"]))),
-            int(rng.integers(len(ex["post_frames"]))),
+        frames = draw_keyframes(
+            rng, len(ex["pre_frames"]), len(ex["post_frames"]), cfg.train_frames
         )
     kpre, kpost = frames
     pre = phase_view(ex, "pre", kpre, cfg)

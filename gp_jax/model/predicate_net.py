@@ -17,6 +17,13 @@ DESIGN.md section 3. For a batch of B images with O object boxes each and a comb
 Output logits ``[B, C, P]`` (zero where invalid) and validity ``[B, C]``: a combination is valid
 when it uses at least one slot and every object it names is present.
 
+Absent objects (``absent``, :data:`ABSENT_MODES`): ``"mask"`` (default) zeroes the logits of
+invalid combinations and leaves them out of the head's BatchNorm statistics, so they can be
+neither trained nor scored. ``"score"`` is the original code's: an absent argument contributes
+zero features (its roi, its box channels; the union roi too when no argument has a box), and
+the head classifies that combination like any other (``not visible(a)`` before "moving
+something into view" is learnable); ``valid`` still says which combinations had every box.
+
 The first head layer (two 1x1 convolutions) is computed by parts (:class:`CombinationInput`):
 the argument-roi part once per object rather than once per combination, the repeated box channels
 through the sum of their kernel rows. This is exactly the 1x1 convolution of the concatenated
@@ -39,20 +46,23 @@ import ml_collections
 import numpy as np
 from jax import Array
 
-from gp_jax.model.resnet import ResNet, conv_init
+from gp_jax.model.resnet import ResNet, check_batch_norm, conv_init
 from gp_jax.model.roi_align import roi_align
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 PRESETS = ("tiny", "cpu", "paper")
+#: What the network does with a combination whose argument has no box (module docstring).
+ABSENT_MODES = ("mask", "score")
 
 
 def model_config(preset: str = "paper") -> ml_collections.ConfigDict:
     """Model hyper-parameters for a preset.
 
     * ``paper``: ResNet-50 conv1..layer3 (stride 16, 1024 channels), frozen; 256 box channels per
-      slot; 2048-wide head. The original code's model.
+      slot; 2048-wide head. The original code's model (whose frozen backbone adapted its
+      BatchNorm statistics: ``backbone.batch_norm = "adapted"``).
     * ``cpu``: ResNet-18 conv1..layer3 (256 channels), trainable, small head: Gridworld on CPU.
     * ``tiny``: a few-channel ResNet-18 cut with one block per stage, frozen, 16-wide head: tests.
     """
@@ -66,6 +76,7 @@ def model_config(preset: str = "paper") -> ml_collections.ConfigDict:
     cfg.backbone.num_stages = 3  # stride-16 cut: conv1 .. layer3
     cfg.backbone.blocks = ml_collections.FieldReference(None, field_type=tuple)
     cfg.backbone.frozen = True
+    cfg.backbone.batch_norm = "frozen"  # or "adapted" (gp_jax.model.resnet.BATCH_NORM_MODES)
     cfg.roi_size = 7
     cfg.sampling_ratio = -1  # torchvision's default, as in the original code: adaptive
     cfg.aligned = False  # torchvision's default, as in the original code
@@ -87,10 +98,12 @@ def model_config(preset: str = "paper") -> ml_collections.ConfigDict:
 
 
 def build_model(cfg: ml_collections.ConfigDict, num_predicates: int, **overrides) -> PredicateNet:
-    """The PredicateNet for a config from :func:`model_config` (overrides: e.g. paper_dataflow)."""
+    """The PredicateNet for a config from :func:`model_config` (overrides: e.g. paper_dataflow,
+    absent). ``backbone.batch_norm`` defaults to "frozen" (configs written before it)."""
     if num_predicates < 1:
         raise ValueError(f"build_model: num_predicates must be >= 1, got {num_predicates}")
     blocks = cfg.backbone.get("blocks", None)
+    check_batch_norm(str(cfg.backbone.get("batch_norm", "frozen")), bool(cfg.backbone.frozen))
     return PredicateNet(
         num_predicates=int(num_predicates),
         arch=cfg.backbone.arch,
@@ -98,6 +111,7 @@ def build_model(cfg: ml_collections.ConfigDict, num_predicates: int, **overrides
         num_stages=int(cfg.backbone.num_stages),
         blocks=None if blocks is None else tuple(int(b) for b in blocks),
         frozen=bool(cfg.backbone.frozen),
+        batch_norm=str(cfg.backbone.get("batch_norm", "frozen")),
         roi_size=int(cfg.roi_size),
         sampling_ratio=int(cfg.sampling_ratio),
         aligned=bool(cfg.aligned),
@@ -124,6 +138,7 @@ def proposition_logits(
     *,
     train: bool = False,
     rng: Array | None = None,
+    image_mask: Array | None = None,
 ) -> tuple[Array, Array, Any]:
     """The forward pass from raw pixels to proposition logits: normalise, run ``net`` on
     ``layout``'s combinations, gather ``logits[..., pc, pp]``.
@@ -135,8 +150,11 @@ def proposition_logits(
       boxes: float32 [B, O, 4] x1 y1 x2 y2 pixels; present: bool [B, O].
       layout: a ``gp_jax.pddl.combos.Layout`` (anything with ``table [C, M]`` and
         ``gather``).
-      train: training mode; BatchNorm statistics of trainable layers then update.
+      train: training mode; BatchNorm statistics of trainable layers (and of an adapted
+        backbone) then update.
       rng: the dropout key (training).
+      image_mask: bool [B], the real images (False: padding), which alone enter BatchNorm
+        batch statistics; None: all.
 
     Returns:
       logits float32 [B, N], valid bool [B, N] (every argument of the proposition has a
@@ -145,14 +163,15 @@ def proposition_logits(
     x = normalize_images(images)
     args = (x, boxes, present, jnp.asarray(layout.table, jnp.int32))
     rngs = None if rng is None else {"dropout": rng}
+    kwargs = {} if image_mask is None else {"image_mask": image_mask}
     batch_stats = variables.get("batch_stats", {})
     if train and batch_stats:
         (logits, valid), updates = net.apply(
-            variables, *args, train=True, mutable=["batch_stats"], rngs=rngs
+            variables, *args, train=True, mutable=["batch_stats"], rngs=rngs, **kwargs
         )
         batch_stats = updates["batch_stats"]
     else:
-        logits, valid = net.apply(variables, *args, train=train, rngs=rngs)
+        logits, valid = net.apply(variables, *args, train=train, rngs=rngs, **kwargs)
     return (
         layout.gather(logits).astype(jnp.float32),
         valid[..., layout.prop_combination],
@@ -357,12 +376,14 @@ class PredicateNet(nn.Module):
     num_stages: int = 3
     blocks: Sequence[int] | None = None
     frozen: bool = True
+    batch_norm: str = "frozen"  # of a frozen backbone: "frozen" | "adapted" (ResNet)
     roi_size: int = 7
     sampling_ratio: int = -1
     aligned: bool = False
     box_channels: int = 256
     head_width: int = 2048
     head_blocks: int = 3
+    absent: str = "mask"  # ABSENT_MODES: "mask" | "score" (module docstring)
     paper_dataflow: bool = False  # benchmarks only: backbone once per (image, combination) row
     factorized_head_input: bool = True  # first head layer by parts (CombinationInput); exact
 
@@ -373,13 +394,21 @@ class PredicateNet(nn.Module):
             num_stages=self.num_stages,
             blocks=self.blocks,
             frozen=self.frozen,
+            batch_norm=self.batch_norm,
         )
         self.head = Head(self.head_width, self.head_blocks)
         self.classifier = nn.Dense(self.num_predicates)
 
-    def features(self, images: Array, train: bool = False) -> Array:
-        """Backbone: [N, H, W, 3] -> [N, Hf, Wf, Cf] (gradient-stopped when frozen)."""
-        return self.backbone(images, train=train)[f"layer{self.num_stages}"]
+    def features(
+        self, images: Array, train: bool = False, image_mask: Array | None = None
+    ) -> Array:
+        """Backbone: [N, H, W, 3] -> [N, Hf, Wf, Cf] (gradient-stopped when frozen);
+        ``image_mask`` [N]: the images of an adapted backbone's BatchNorm batch statistics.
+
+        A trainable backbone's BatchNorm still sees every row, padding included, as before
+        the mask existed (so the measured runs of such models stay reproducible)."""
+        mask = image_mask if self.batch_norm == "adapted" else None
+        return self.backbone(images, train=train, mask=mask)[f"layer{self.num_stages}"]
 
     def __call__(
         self,
@@ -388,6 +417,7 @@ class PredicateNet(nn.Module):
         present: Array,
         combos: Array,
         train: bool = False,
+        image_mask: Array | None = None,
     ) -> tuple[Array, Array]:
         """Predicate logits of every combination.
 
@@ -397,10 +427,17 @@ class PredicateNet(nn.Module):
           present: [B, O] bool, object has a box in this image.
           combos: [C, M] int32 object indices (-1 = unused slot), e.g. ``Layout.table``.
           train: batch statistics for trainable BatchNorms (mutable=["batch_stats"]).
+          image_mask: [B] bool, real images (False: batch padding, kept out of BatchNorm
+            batch statistics); None: all.
 
         Returns:
-          logits [B, C, P] float32 (0 where not valid) and valid [B, C] bool.
+          logits [B, C, P] float32 (0 where not valid under absent="mask") and valid [B, C]
+          bool (every object the combination names has a box).
         """
+        if self.absent not in ABSENT_MODES:
+            raise ValueError(
+                f"PredicateNet: absent must be one of {ABSENT_MODES}, got {self.absent!r}"
+            )
         images = jnp.asarray(images)
         if images.ndim != 4 or images.shape[-1] != 3:
             raise ValueError(f"PredicateNet: images must be [B, H, W, 3], got {images.shape}")
@@ -438,35 +475,46 @@ class PredicateNet(nn.Module):
         slot = arg_mask.astype(jnp.float32)  # [B, C, M]
         cover = box_coverage(union, arg_boxes, out) * slot[..., None, None]  # [B, C, M, out, out]
         cover = jnp.moveaxis(cover, 2, -1)  # [B, C, out, out, M]
+        # "score": a combination none of whose arguments has a box gets a zero union roi (not
+        # the roi of the stand-in box); its other parts are zero already.
+        has_box = jnp.any(arg_mask, axis=-1).astype(jnp.float32)[..., None, None, None]
         if not self.paper_dataflow:
-            feats = self.features(images, train)  # [B, Hf, Wf, Cf], once per image
+            feats = self.features(images, train, image_mask)  # [B, Hf, Wf, Cf], once per image
             rois = jnp.concatenate([union, boxes], axis=1)  # [B, C + O, 4]
             pooled = jax.vmap(pool)(feats, rois)  # [B, C + O, out, out, Cf]
             select = jax.nn.one_hot(jnp.maximum(combos, 0), num_objects) * slot[..., None]
-            x = CombinationInput(pooled[:, :c], cover, pooled[:, c:], select, self.box_channels)
+            union_f = pooled[:, :c] * has_box if self.absent == "score" else pooled[:, :c]
+            x = CombinationInput(union_f, cover, pooled[:, c:], select, self.box_channels)
             if not self.factorized_head_input:
                 x = x.dense()
         else:
             # The original data flow: one backbone pass per (image, combination) row, then the
             # concatenated channels [union | box channels | argument rois].
             rows = jnp.repeat(images, c, axis=0)  # [B * C, H, W, 3]
-            feats = self.features(rows, train)  # [B * C, Hf, Wf, Cf]
+            row_mask = None if image_mask is None else jnp.repeat(image_mask, c, axis=0)
+            feats = self.features(rows, train, row_mask)  # [B * C, Hf, Wf, Cf]
             rois = jnp.concatenate([union[:, :, None], arg_boxes], axis=2).reshape(b * c, m + 1, 4)
             pooled = jax.vmap(pool)(feats, rois).reshape(b, c, m + 1, out, out, -1)
             cf = pooled.shape[-1]
             arg_f = pooled[:, :, 1:] * slot[..., None, None, None]  # [B, C, M, out, out, Cf]
             arg_f = jnp.moveaxis(arg_f, 2, -2).reshape(b, c, out, out, m * cf)
+            union_f = pooled[:, :, 0] * has_box if self.absent == "score" else pooled[:, :, 0]
             x = jnp.concatenate(
-                [pooled[:, :, 0], jnp.repeat(cover, self.box_channels, axis=-1), arg_f], axis=-1
+                [union_f, jnp.repeat(cover, self.box_channels, axis=-1), arg_f], axis=-1
             )
             x = x.reshape(b * c, out, out, x.shape[-1])
 
-        rows_valid = valid.reshape(b * c)
+        if self.absent == "score":  # every combination of a real image is classified
+            real = jnp.ones((b,), bool) if image_mask is None else jnp.asarray(image_mask, bool)
+            rows_valid = jnp.broadcast_to(real[:, None], (b, c)).reshape(b * c)
+        else:
+            rows_valid = valid.reshape(b * c)
         # With no valid row at all, fall back to every row (avoids empty-batch statistics).
         bn_rows = rows_valid | ~jnp.any(rows_valid)
         h = self.head(x, train, bn_rows)  # [B * C, head_width]
         logits = self.classifier(h).reshape(b, c, self.num_predicates)
-        logits = jnp.where(valid[..., None], logits, 0.0)
+        if self.absent == "mask":
+            logits = jnp.where(valid[..., None], logits, 0.0)
         return logits, valid
 
 

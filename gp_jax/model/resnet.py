@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import flax.linen as nn
 import jax
+import jax.numpy as jnp
 from jax import Array
 
 # Block type and blocks per stage of torchvision's ResNets.
@@ -23,6 +24,9 @@ ARCHS: dict[str, tuple[str, tuple[int, ...]]] = {
     "resnet34": ("basic", (3, 4, 6, 3)),
     "resnet50": ("bottleneck", (3, 4, 6, 3)),
 }
+
+#: BatchNorm of a frozen backbone: ImageNet statistics kept, or adapted to the data in training.
+BATCH_NORM_MODES = ("frozen", "adapted")
 
 # torchvision's kaiming_normal_(mode="fan_out", nonlinearity="relu").
 conv_init = nn.initializers.variance_scaling(2.0, "fan_out", "normal")
@@ -51,6 +55,20 @@ def _bn(name: str, zero_scale: bool = False) -> nn.BatchNorm:
     )
 
 
+def check_batch_norm(batch_norm: str, frozen: bool) -> None:
+    """Raises ValueError unless ``batch_norm`` is a mode of :data:`BATCH_NORM_MODES` that
+    applies (``"adapted"`` needs a frozen backbone)."""
+    if batch_norm not in BATCH_NORM_MODES:
+        raise ValueError(
+            f"backbone.batch_norm: expected one of {BATCH_NORM_MODES}, got {batch_norm!r}"
+        )
+    if batch_norm == "adapted" and not frozen:
+        raise ValueError(
+            "backbone.batch_norm='adapted' is for a frozen backbone (a trainable one always "
+            "trains its BatchNorm); set backbone.frozen=True or batch_norm='frozen'"
+        )
+
+
 class Downsample(nn.Module):
     """Projection shortcut: torchvision's ``downsample`` Sequential (``0`` conv, ``1`` bn)."""
 
@@ -58,9 +76,9 @@ class Downsample(nn.Module):
     stride: int
 
     @nn.compact
-    def __call__(self, x: Array, use_running_average: bool) -> Array:
+    def __call__(self, x: Array, use_running_average: bool, mask: Array | None = None) -> Array:
         x = _conv(self.features, 1, self.stride, "0")(x)
-        return _bn("1")(x, use_running_average=use_running_average)
+        return _bn("1")(x, use_running_average=use_running_average, mask=mask)
 
 
 class BasicBlock(nn.Module):
@@ -74,15 +92,16 @@ class BasicBlock(nn.Module):
     expansion = 1
 
     @nn.compact
-    def __call__(self, x: Array, use_running_average: bool) -> Array:
-        """[N, H, W, Cin] -> [N, H / stride, W / stride, planes]."""
+    def __call__(self, x: Array, use_running_average: bool, mask: Array | None = None) -> Array:
+        """[N, H, W, Cin] -> [N, H / stride, W / stride, planes]; ``mask`` [N, 1, 1, 1]: the
+        images BatchNorm statistics are computed over (training mode only)."""
         ura = use_running_average
         out = _conv(self.planes, 3, self.stride, "conv1")(x)
-        out = nn.relu(_bn("bn1")(out, use_running_average=ura))
+        out = nn.relu(_bn("bn1")(out, use_running_average=ura, mask=mask))
         out = _conv(self.planes, 3, 1, "conv2")(out)
-        out = _bn("bn2", self.zero_init_residual)(out, use_running_average=ura)
+        out = _bn("bn2", self.zero_init_residual)(out, use_running_average=ura, mask=mask)
         identity = (
-            Downsample(self.planes, self.stride, name="downsample")(x, ura)
+            Downsample(self.planes, self.stride, name="downsample")(x, ura, mask)
             if self.downsample
             else x
         )
@@ -101,18 +120,19 @@ class Bottleneck(nn.Module):
     expansion = 4
 
     @nn.compact
-    def __call__(self, x: Array, use_running_average: bool) -> Array:
-        """[N, H, W, Cin] -> [N, H / stride, W / stride, out_features]."""
+    def __call__(self, x: Array, use_running_average: bool, mask: Array | None = None) -> Array:
+        """[N, H, W, Cin] -> [N, H / stride, W / stride, out_features] (``mask`` as in
+        :class:`BasicBlock`)."""
         ura = use_running_average
         out_features = self.out_features or self.planes * self.expansion
         out = _conv(self.planes, 1, 1, "conv1")(x)
-        out = nn.relu(_bn("bn1")(out, use_running_average=ura))
+        out = nn.relu(_bn("bn1")(out, use_running_average=ura, mask=mask))
         out = _conv(self.planes, 3, self.stride, "conv2")(out)
-        out = nn.relu(_bn("bn2")(out, use_running_average=ura))
+        out = nn.relu(_bn("bn2")(out, use_running_average=ura, mask=mask))
         out = _conv(out_features, 1, 1, "conv3")(out)
-        out = _bn("bn3", self.zero_init_residual)(out, use_running_average=ura)
+        out = _bn("bn3", self.zero_init_residual)(out, use_running_average=ura, mask=mask)
         identity = (
-            Downsample(out_features, self.stride, name="downsample")(x, ura)
+            Downsample(out_features, self.stride, name="downsample")(x, ura, mask)
             if self.downsample
             else x
         )
@@ -128,13 +148,13 @@ class Stage(nn.Module):
     stride: int
 
     @nn.compact
-    def __call__(self, x: Array, use_running_average: bool) -> Array:
+    def __call__(self, x: Array, use_running_average: bool, mask: Array | None = None) -> Array:
         cls = BasicBlock if self.block == "basic" else Bottleneck
         out_features = self.planes * cls.expansion
         for i in range(self.num_blocks):
             stride = self.stride if i == 0 else 1
             needs_proj = i == 0 and (stride != 1 or x.shape[-1] != out_features)
-            x = cls(self.planes, stride, needs_proj, name=str(i))(x, use_running_average)
+            x = cls(self.planes, stride, needs_proj, name=str(i))(x, use_running_average, mask)
         return x
 
 
@@ -159,8 +179,12 @@ class ResNet(nn.Module):
       width: planes of layer1 (64 in torchvision); stage i has ``width * 2**i`` planes.
       num_stages: 1..4; 3 is the stride-16 cut (conv1 .. layer3).
       blocks: optional override of blocks per stage (tests); default the arch's.
-      frozen: stop gradients at every output and always use BatchNorm running statistics
-        (running statistics are then never updated).
+      frozen: stop gradients at every output (no weight of the backbone learns).
+      batch_norm: BatchNorm of a frozen backbone (:data:`BATCH_NORM_MODES`): "frozen" always
+        normalises with the running (ImageNet) statistics, never updating them; "adapted"
+        runs BatchNorm in training mode when ``train`` (batch statistics, running statistics
+        updated), as the original code's frozen backbone did. A trainable backbone always
+        trains its BatchNorm; "adapted" with it is refused.
     """
 
     arch: str = "resnet50"
@@ -168,11 +192,17 @@ class ResNet(nn.Module):
     num_stages: int = 4
     blocks: Sequence[int] | None = None
     frozen: bool = False
+    batch_norm: str = "frozen"
 
     @nn.compact
-    def __call__(self, x: Array, train: bool = False) -> dict[str, Array]:
+    def __call__(
+        self, x: Array, train: bool = False, mask: Array | None = None
+    ) -> dict[str, Array]:
         """Images [N, H, W, 3] (normalised) -> {"stem": [N, H/4, W/4, width], "layer1": ...,
-        "layer{k}": [N, H / 2**(k+1), W / 2**(k+1), channels]} (spatial sizes rounded up)."""
+        "layer{k}": [N, H / 2**(k+1), W / 2**(k+1), channels]} (spatial sizes rounded up).
+
+        ``mask`` [N] bool: the images whose batch statistics BatchNorm uses in training
+        (padding rows left out); None: all."""
         block, default_blocks = _arch(self.arch)
         blocks = tuple(self.blocks) if self.blocks is not None else default_blocks
         if not 1 <= self.num_stages <= 4 or len(blocks) < self.num_stages:
@@ -180,16 +210,18 @@ class ResNet(nn.Module):
                 f"ResNet: num_stages must be 1..4 with a block count per stage, got "
                 f"num_stages={self.num_stages}, blocks={blocks}"
             )
-        ura = self.frozen or not train
+        check_batch_norm(self.batch_norm, self.frozen)
+        ura = (self.frozen and self.batch_norm == "frozen") or not train
+        bn_mask = None if mask is None else jnp.asarray(mask, bool)[:, None, None, None]
         outputs: dict[str, Array] = {}
         x = _conv(self.width, 7, 2, "conv1")(x)
-        x = nn.relu(_bn("bn1")(x, use_running_average=ura))
+        x = nn.relu(_bn("bn1")(x, use_running_average=ura, mask=bn_mask))
         x = nn.max_pool(x, (3, 3), strides=(2, 2), padding=((1, 1), (1, 1)))
         outputs["stem"] = x
         for i in range(self.num_stages):
             x = Stage(
                 block, self.width * 2**i, blocks[i], 1 if i == 0 else 2, name=f"layer{i + 1}"
-            )(x, ura)
+            )(x, ura, bn_mask)
             outputs[f"layer{i + 1}"] = x
         if self.frozen:
             outputs = jax.tree_util.tree_map(jax.lax.stop_gradient, outputs)

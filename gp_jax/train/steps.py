@@ -20,8 +20,15 @@ pos/neg labels for an Oracle, one image's rows cleared for Half DNF, ...). Entri
 does not use (``state`` unless ``config.eval_target == "state"``, ids, ...) are dropped
 before the jitted call; a missing ``mask`` means all rows are real.
 
-With ``config.mask_invalid`` (default) propositions of an invalid combination (an argument
-without a box in that image) count neither in the loss nor in the metrics.
+``config.absent_objects`` decides the propositions of an invalid combination (an argument
+without a box in that image): "mask" (default) counts them neither in the loss nor in the
+metrics; "score" (the original code's) trains and scores them on the network's zero features
+for the absent argument, with the action's labels as usual.
+
+``config.loss_reduction`` is what is differentiated: "mean" (default) the loss averaged over
+the real examples of the batch, "sum" (the original code's) summed over them, so gradient
+clipping sees a batch-size times larger gradient. The logged ``loss`` is the per-example mean
+either way.
 
 Step metrics are device values: ``loss`` (mean over real examples), ``loss_sum``,
 ``num_examples``, ``grad_norm``, ``learning_rate`` (train only) and ``counts``
@@ -97,11 +104,25 @@ class TrainState(struct.PyTreeNode):
         return {"params": self.params}
 
 
+ABSENT_OBJECTS = ("mask", "score")
+LOSS_REDUCTIONS = ("mean", "sum")
+
+
+def absent_objects(config: ml_collections.ConfigDict) -> str:
+    """``config.absent_objects``, checked ("mask" for configs written before the option)."""
+    mode = str(config.get("absent_objects", "mask"))
+    if mode not in ABSENT_OBJECTS:
+        raise ValueError(f"config.absent_objects: expected one of {ABSENT_OBJECTS}, got {mode!r}")
+    return mode
+
+
 def build_net(config: ml_collections.ConfigDict, layout: Layout) -> nn.Module:
-    """The ``PredicateNet`` of ``config.model`` with P outputs."""
+    """The ``PredicateNet`` of ``config.model`` with P outputs (and ``config.absent_objects``)."""
     from gp_jax import model as model_lib
 
-    return model_lib.build_model(config.model, num_predicates=layout.num_predicates)
+    return model_lib.build_model(
+        config.model, num_predicates=layout.num_predicates, absent=absent_objects(config)
+    )
 
 
 def _split_images(batch: Batch) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -267,7 +288,8 @@ class StepSpec:
     optimizer: OptimizerSpec
     layout: Layout
     loss_weights: tuple[tuple[float, ...], ...] | None
-    mask_invalid: bool
+    absent_objects: str
+    loss_reduction: str
     eval_target: str
 
     def __post_init__(self) -> None:
@@ -285,11 +307,15 @@ def _forward(spec: StepSpec, variables, batch: Batch, rng, train: bool):
 
     images, boxes, present = _split_images(batch)
     b = images.shape[0] // 2
+    image_mask = jnp.repeat(_batch_mask(batch) > 0, 2)  # [2B], pre and post adjacent
     props, valid, batch_stats = model_lib.proposition_logits(
-        spec.net, variables, images, boxes, present, spec.layout, train=train, rng=rng
-    )
+        spec.net, variables, images, boxes, present, spec.layout, train=train, rng=rng,
+        image_mask=image_mask,
+    )  # fmt: skip
     props = props.reshape((b, 2, props.shape[-1]))  # [B, 2, N]
-    entry_mask = valid.reshape((b, 2, valid.shape[-1])) if spec.mask_invalid else None
+    entry_mask = None
+    if spec.absent_objects == "mask":
+        entry_mask = valid.reshape((b, 2, valid.shape[-1]))
     return props, entry_mask, batch_stats
 
 
@@ -311,20 +337,25 @@ def _train_step(state: TrainState, batch: Batch, *, spec: StepSpec):
     def loss_fn(params):
         variables = {**state.variables, "params": params}
         props, entry_mask, new_stats = _forward(spec, variables, batch, step_rng, train=True)
-        value = loss_lib.dnf_cross_entropy(
-            props, batch["labels"], _weights(spec), pp, mask=mask, entry_mask=entry_mask
-        )
-        return value, (props, entry_mask, new_stats)
+        objective = loss_lib.dnf_cross_entropy(
+            props, batch["labels"], _weights(spec), pp, mask=mask, entry_mask=entry_mask,
+            reduction=spec.loss_reduction,
+        )  # fmt: skip
+        return objective, (props, entry_mask, new_stats)
 
-    (value, (props, entry_mask, new_stats)), grads = jax.value_and_grad(loss_fn, has_aux=True)(
+    (objective, (props, entry_mask, new_stats)), grads = jax.value_and_grad(loss_fn, has_aux=True)(
         state.params
     )
     updates, opt_state = tx.update(grads, state.opt_state, state.params)
     params = optax.apply_updates(state.params, updates)
     num = mask.sum()
+    if spec.loss_reduction == "sum":
+        value, total = objective / jnp.maximum(num, 1.0), objective
+    else:
+        value, total = objective, objective * jnp.maximum(num, 1.0)
     metrics = {
         "loss": value,
-        "loss_sum": value * jnp.maximum(num, 1.0),
+        "loss_sum": total,
         "num_examples": num,
         "grad_norm": optax.tree.norm(grads),
         "learning_rate": spec.optimizer.schedule()(state.step),
@@ -378,7 +409,8 @@ def make_steps(
     ``[2B]`` batch; images are normalised inside the step.
 
     Args:
-      config: training config (optimizer values, ``mask_invalid``, ``eval_target``).
+      config: training config (optimizer values, ``absent_objects``, ``loss_reduction``,
+        ``eval_target``).
       layout: the domain's :class:`Layout`.
       steps_per_epoch: for the learning-rate schedule.
       loss_weights: ``[2, P]`` (pos row, neg row) or None (:func:`resolve_loss_weights`).
@@ -387,6 +419,11 @@ def make_steps(
     if config.eval_target not in ("labels", "state"):
         raise ValueError(
             f"config.eval_target: expected 'labels' or 'state', got {config.eval_target!r}"
+        )
+    reduction = str(config.get("loss_reduction", "mean"))
+    if reduction not in LOSS_REDUCTIONS:
+        raise ValueError(
+            f"config.loss_reduction: expected one of {LOSS_REDUCTIONS}, got {reduction!r}"
         )
     p = layout.num_predicates
     weights = None
@@ -400,7 +437,8 @@ def make_steps(
         optimizer=OptimizerSpec.from_config(config, steps_per_epoch),
         layout=layout,
         loss_weights=weights,
-        mask_invalid=bool(config.mask_invalid),
+        absent_objects=absent_objects(config),
+        loss_reduction=reduction,
         eval_target=str(config.eval_target),
     )
     eval_keys = _TRAIN_KEYS + (("state",) if spec.eval_target == "state" else ())

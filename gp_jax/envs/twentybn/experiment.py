@@ -45,6 +45,8 @@ from gp_jax.envs.twentybn.report import RESULTS_FILE, TITLES, format_report, lit
 from gp_jax.pddl.combos import Layout
 
 LOSSES = ("ce", "wce")
+#: ``configs/20bn_{ce,wce}.py:PRESET``: "paper" (the defaults) or "original" (:func:`original`).
+PRESETS = ("paper", "original")
 MODES = ("train", "report", "predict")
 SPLITS = ("train", "val", "test")
 REPORT_FILE = "report.md"
@@ -69,13 +71,17 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     geometric mean of the training label counts (``cb_beta = -1``).
 
     Fields beyond :func:`gp_jax.configs.get_config`:
+      preset: "paper" (these defaults) or "original" (:func:`original`), as the config file
+        was asked for (``configs/20bn_wce.py:original``); reports state it.
       loss: "ce" or "wce" (sets ``loss_weighting``).
       input.height, input.width: padded frame size (SSv2: 240 high, <= 494 wide);
         input.target_height: resize frames to this height first (0: keep);
       data.num_workers: grain decoding processes; data.eval_batch_size (0: batch_size);
         data.eval_frames: the keyframes val and test see (``gp_jax.data.pipeline.EVAL_FRAMES``):
         "first" (default, the original's protocol: the first pre keyframe and the earliest
-        stored post keyframe), "all" (every (pre k, post k) pair) or "random" (seeded draw).
+        stored post keyframe), "all" (every (pre k, post k) pair) or "random" (seeded draw);
+        data.train_frames: the training keyframe draw (``gp_jax.data.pipeline.TRAIN_FRAMES``),
+        "uniform" or "skewed" (the original's cosine draw).
       sharding: "auto" (split batches over all devices when there are several) or "none".
       predict.videos: comma-separated test video ids for ``--mode=predict`` ("" = spread
         ``predict.count`` over the test split); predict.split; predict.step (-1: latest).
@@ -83,6 +89,7 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     if loss not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
     config = configs.get_config("paper")
+    config.preset = "paper"
     config.loss = loss
     config.loss_weighting = "class_balanced" if loss == "wce" else "none"
     config.batch_size = 32 if loss == "wce" else 16
@@ -90,7 +97,7 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     config.log_every_steps = 50
     config.input = configs.input_config(240, 496)
     config.data = ml_collections.ConfigDict(
-        {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first"}
+        {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first", "train_frames": "uniform"}
     )
     config.sharding = "auto"
     config.predict = ml_collections.ConfigDict(
@@ -99,17 +106,49 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     return config
 
 
+def original(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+    """The ``original`` preset (``configs/20bn_wce.py:original``): every training choice of
+    the original code where ours differs, to reproduce Table I as closely as it allows.
+
+    * ``absent_objects = "score"``: combinations whose argument has no box are trained and
+      scored on zero features;
+    * ``model.backbone.batch_norm = "adapted"``: the frozen backbone's BatchNorm runs in
+      training mode, its running statistics adapting to 20BN;
+    * ``data.train_frames = "skewed"``: the cosine keyframe draw;
+    * ``loss_reduction = "sum"``: the loss summed over the batch;
+    * ``data.eval_frames = "first"`` (also our default), batch 16 (CE) / 32 (WCE), 20 epochs.
+    """
+    config = ml_collections.ConfigDict(config.to_dict())
+    config.preset = "original"
+    config.absent_objects = "score"
+    config.model.backbone.batch_norm = "adapted"
+    config.data.train_frames = "skewed"
+    config.data.eval_frames = "first"
+    config.loss_reduction = "sum"
+    config.batch_size = 32 if config.loss == "wce" else 16
+    config.num_epochs = 20
+    return config
+
+
+def presets() -> dict[str, Any]:
+    """The config file arguments of :data:`PRESETS` (for :func:`gp_jax.configs.variant`)."""
+    return {"paper": lambda config: config, "original": original}
+
+
 def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
     """The ``--quick`` smoke-run version: the ``tiny`` model on 64 x 128 frames, 2 epochs.
 
     The tiny backbone is random (no weights file) and frozen, so only the head learns; the
-    numbers of such a run say that the pipeline works, not how well the method does.
+    numbers of such a run say that the pipeline works, not how well the method does. The
+    backbone's BatchNorm mode is kept (``:original,quick`` adapts it, as the preset does).
     """
     from gp_jax import model as model_lib
 
+    batch_norm = config.model.backbone.get("batch_norm", "frozen")
     config = ml_collections.ConfigDict(config.to_dict())
     config.model_name = "tiny"
     config.model = model_lib.model_config("tiny")
+    config.model.backbone.batch_norm = batch_norm
     config.input = configs.input_config(64, 128, target_height=64)
     config.num_epochs = 2
     config.batch_size = 8

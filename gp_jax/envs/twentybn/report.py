@@ -14,6 +14,11 @@ import numpy as np
 from gp_jax import report as report_lib
 
 TITLES = {"ce": "DNF CE", "wce": "DNF WCE"}
+# Which labelled entries the figures count, by config.absent_objects.
+ABSENT_COUNTED = {
+    "mask": "whose objects all have a box in the image",
+    "score": "of every combination, those with an object without a box scored on zero features",
+}
 RESULTS_FILE = "results.json"
 
 
@@ -35,7 +40,7 @@ def format_report(results: Mapping[str, Any]) -> str:
         f"test {sizes.get('test')} videos), model `{cfg['model_name']}`, "
         f"{cfg['num_epochs']} epochs of batch {cfg['batch_size']} ({results['step']} steps), "
         f"seed {cfg['seed']}. Test: {test['num_examples']} {pairs_of(cfg)}, counted over the "
-        "labelled entries.",
+        f"labelled entries {ABSENT_COUNTED[str(cfg.get('absent_objects', 'mask'))]}.",
         "",
         f"**Overall F1 {test['overall_f1']:.3f}, accuracy {test['overall_accuracy']:.3f}; "
         f"Average F1 {test['average_f1']:.3f}** (paper, {results['title']} on the full data: "
@@ -85,7 +90,9 @@ def format_report(results: Mapping[str, Any]) -> str:
 
 def setup_of(results: Mapping[str, Any]) -> dict[str, str]:
     """The settings that decide what a run's figures mean, as report.md opens with them:
-    label rule and domain hash (of the records), evaluation frames, backbone weights."""
+    the preset, label rule and domain hash (of the records), evaluation frames, absent-object
+    mode, backbone BatchNorm, training frames, loss reduction and backbone weights. A run
+    made before an option existed had what is now its default (the ``paper`` choice)."""
     rule = results.get("label_rule")
     if isinstance(rule, Mapping):
         rule_text = "; ".join(
@@ -94,11 +101,21 @@ def setup_of(results: Mapping[str, Any]) -> dict[str, str]:
         )
     else:  # results of runs made before the records stated it
         rule_text = "not recorded"
-    weights = str(results["config"].get("backbone_weights") or "")
+    cfg = results["config"]
+    weights = str(cfg.get("backbone_weights") or "")
+    data = cfg.get("data", {})
+    backbone = cfg.get("model", {}).get("backbone", {})
     return {
+        "preset": str(cfg.get("preset", "paper")),
         "label rule": rule_text,
         "domain hash": f"`{results.get('domain_hash')}`",
-        "evaluation frames": eval_frames_of(results["config"]),
+        "evaluation frames": eval_frames_of(cfg),
+        "absent objects": str(cfg.get("absent_objects", "mask")),
+        "backbone BatchNorm": str(backbone.get("batch_norm", "frozen"))
+        if backbone.get("frozen", True)
+        else "trained (trainable backbone)",
+        "training frames": str(data.get("train_frames", "uniform")),
+        "loss reduction": str(cfg.get("loss_reduction", "mean")),
         "backbone weights": f"`{weights}`" if weights else "none (random init)",
     }
 
