@@ -314,3 +314,66 @@ def test_eval_metrics_do_not_depend_on_batch_size_or_workers(dataset, eval_frame
 def test_unknown_eval_frames_are_refused():
     with pytest.raises(ValueError, match="eval_frames: expected one of"):
         pipeline.PipelineConfig(eval_frames="middle")
+
+
+def test_skewed_weights_are_the_original_cosine_draw():
+    """Peaks a third of the way into the pre window and two thirds (its mirror) into the post
+    window; checked against the original code's form of the weights."""
+    for n in (1, 2, 6, 9):
+        x = np.arange(n)
+        original = np.cos((x - n / 3) * (np.pi / 2) / (n * (1 - 1 / 3)))
+        np.testing.assert_allclose(pipeline.skewed_weights(n), original / original.sum())
+        np.testing.assert_allclose(
+            pipeline.skewed_weights(n, reverse=True), original[::-1] / original.sum()
+        )
+        assert np.all(pipeline.skewed_weights(n) > 0)  # every frame stays possible
+    assert int(np.argmax(pipeline.skewed_weights(9))) == 3  # 9 / 3
+    assert int(np.argmax(pipeline.skewed_weights(9, reverse=True))) == 5  # 9 - 1 - 9 / 3
+
+
+def test_skewed_draw_follows_its_weights_and_is_seeded():
+    def draws(seed: int, mode: str) -> np.ndarray:
+        rng = np.random.default_rng(seed)
+        return np.array([pipeline.draw_keyframes(rng, 9, 6, mode) for _ in range(4000)])
+
+    skewed = draws(0, "skewed")
+    np.testing.assert_array_equal(skewed, draws(0, "skewed"))
+    for column, n, reverse in ((0, 9, False), (1, 6, True)):
+        freq = np.bincount(skewed[:, column], minlength=n) / len(skewed)
+        want = pipeline.skewed_weights(n, reverse=reverse)
+        np.testing.assert_allclose(freq, want, atol=0.025)
+    # skewed: early in the pre window, late in the post window (mean positions)
+    assert skewed[:, 0].mean() < (9 - 1) / 2 and skewed[:, 1].mean() > (6 - 1) / 2
+    uniform = np.bincount(draws(0, "uniform")[:, 0], minlength=9) / 4000
+    np.testing.assert_allclose(uniform, np.full(9, 1 / 9), atol=0.025)
+    with pytest.raises(ValueError, match="train_frames: expected one of"):
+        pipeline.PipelineConfig(train_frames="cosine")
+
+
+def test_training_epochs_draw_their_frames_as_train_frames_says(dataset):
+    """Through the pipeline: each row of an epoch shows the keyframes `draw_keyframes` gives
+    for (epoch key, record) under ``train_frames`` (workers load rows with the same seeds:
+    `test_worker_processes_give_the_same_epoch`)."""
+    out, *_ = dataset
+    src = records.open_split(out, "train")
+    by_labels = {src[i]["labels"].tobytes(): i for i in range(len(src))}
+    shown = {}
+    for mode in pipeline.TRAIN_FRAMES:
+        cfg = pipeline.PipelineConfig(batch_size=4, height=30, width=48, train_frames=mode)
+        shown[mode] = []
+        for epoch in range(3):
+            key = pipeline.epoch_key(cfg.seed, epoch)
+            for b in pipeline.epoch_batches(src, epoch, cfg):
+                for r in np.flatnonzero(b["mask"]):
+                    i = by_labels[b["labels"][r].tobytes()]
+                    ex = src[i]
+                    kpre, kpost = pipeline.draw_keyframes(
+                        np.random.default_rng((key, 0, i)),
+                        len(ex["pre_frames"]),
+                        len(ex["post_frames"]),
+                        mode,
+                    )
+                    got = (_level(b["images"][r, 0]), _level(b["images"][r, 1]))
+                    assert got == (40.0 + 10 * kpre, 160.0 + 10 * kpost), (mode, epoch, i)
+                    shown[mode].append(got)
+    assert shown["skewed"] != shown["uniform"]  # the option changes the frames seen
