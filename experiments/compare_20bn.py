@@ -6,10 +6,11 @@ python -m experiments.compare_20bn runs/20bn_ce runs/20bn_wce [--out runs/20bn_c
 
 Reads each work dir's ``results.json`` (written by ``python -m experiments.20bn_ce`` /
 ``20bn_wce`` after the test evaluation) and writes ``comparison.md`` (the runs' setups side
-by side: label rule, domain hash, evaluation frames, backbone weights, flagged where they
-differ; then Dist, Pos. frac., P, R, F1 of each run per predicate, Average, Overall, the
-random baseline and the paper's F1) and
-``per_predicate_f1.png`` into ``--out`` (default: the parent of the first work dir); see
+by side: preset, label rule, domain hash, evaluation frames, absent objects, backbone
+BatchNorm, training frames, loss reduction, backbone weights, flagged where they differ;
+then Dist, Pos. frac., P, R, F1 of each run per predicate, Average, Overall, the random
+baseline and the paper's F1) and ``per_predicate_f1.png`` into ``--out`` (default: the
+parent of the first work dir); see
 `gp_jax.envs.twentybn.report.compare`.
 """
 

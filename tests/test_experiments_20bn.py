@@ -1,6 +1,7 @@
 """The 20BN experiments: missing data, the config files and their overrides, the smoke run
-(train -> report -> predict figures), resume after an interruption, sharded == unsharded
-(through the command line), and the comparison of runs."""
+(train -> report -> predict figures) of both presets (paper, original), resume after an
+interruption and sharded == unsharded (through the command line) under the original preset,
+and the comparison of runs."""
 
 from __future__ import annotations
 
@@ -35,6 +36,8 @@ SMALL = [
     "--config.input.target_height=48",
     "--config.log_every_steps=1",
 ]
+# The same under the original preset (every training choice of the original code).
+ORIGINAL_SMALL = [f"--config={REPO / 'configs' / '20bn_wce.py'}:original,quick", *SMALL[1:]]
 
 
 def parse_config(loss: str, *args: str):
@@ -47,10 +50,10 @@ def parse_config(loss: str, *args: str):
     return configs.check(values.config)
 
 
-def small_config(loss: str, *overrides: str):
-    """SMALL's config, plus ``--config.KEY=VALUE`` overrides."""
+def small_config(loss: str, *overrides: str, preset: str = "paper"):
+    """SMALL's config (of ``preset``), plus ``--config.KEY=VALUE`` overrides."""
     config = parse_config(
-        loss, f"--config={REPO / 'configs' / f'20bn_{loss}.py'}:quick",
+        loss, f"--config={REPO / 'configs' / f'20bn_{loss}.py'}:{preset},quick",
         *(a for a in SMALL if a.startswith("--config.")), *overrides,
     )  # fmt: skip
     config.progress = False
@@ -88,13 +91,13 @@ def data_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module", autouse=True)
 def sharded_run(data_dir, tmp_path_factory):
-    """The 1-epoch run on 2 (forced host) devices, in a subprocess started first so that its
-    compiles overlap the in-process runs; yields (workdir, Popen)."""
+    """The 2-epoch run of the original preset on 2 (forced host) devices, in a subprocess
+    started first so that its compiles overlap the in-process runs; yields (workdir, Popen)."""
     work = tmp_path_factory.mktemp("sharded")
     env = dict(os.environ)
     env["XLA_FLAGS"] = env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
     env["JAX_PLATFORMS"] = "cpu"
-    args = ["--data-dir", str(data_dir), "--workdir", str(work), *SMALL, "--config.num_epochs=1"]
+    args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL]
     proc = subprocess.Popen(
         [sys.executable, "-m", "experiments.20bn_wce", *args],
         cwd=REPO,
@@ -109,8 +112,11 @@ def sharded_run(data_dir, tmp_path_factory):
     proc.communicate()
 
 
-def _run(loss: str, data_dir: Path, workdir: Path, *overrides: str, mode: str = "train") -> int:
-    return tb.run(small_config(loss, *overrides), data_dir, workdir, mode)
+def _run(
+    loss: str, data_dir: Path, workdir: Path, *overrides: str, mode: str = "train",
+    preset: str = "paper",
+) -> int:  # fmt: skip
+    return tb.run(small_config(loss, *overrides, preset=preset), data_dir, workdir, mode)
 
 
 @pytest.fixture(scope="module")
@@ -123,10 +129,10 @@ def smoke(data_dir, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def one_epoch(data_dir, tmp_path_factory) -> Path:
-    """The same run stopped after its first epoch (an interruption), on one device."""
-    work = tmp_path_factory.mktemp("one_epoch")
-    assert _run("wce", data_dir, work, "--config.num_epochs=1") == 0
+def original(data_dir, tmp_path_factory) -> Path:
+    """The smoke run of the original preset (``:original,quick``), two epochs, one device."""
+    work = tmp_path_factory.mktemp("original")
+    assert _run("wce", data_dir, work, preset="original") == 0
     return work
 
 
@@ -182,6 +188,35 @@ def test_paper_defaults():
         assert (c.learning_rate, c.lr_decay_factor, c.lr_decay_epochs) == (1e-4, 0.5, 4)
         assert c.num_epochs == 20 and c.backbone_weights == ""
         assert c.data.eval_frames == "first"  # the original's evaluation frames
+        assert (c.preset, c.absent_objects, m.backbone.batch_norm) == ("paper", "mask", "frozen")
+        assert (c.data.train_frames, c.loss_reduction) == ("uniform", "mean")
+
+
+def test_original_preset_switches_every_choice_to_the_original_codes():
+    path = {loss: REPO / "configs" / f"20bn_{loss}.py" for loss in ("wce", "ce")}
+    for loss, batch in (("wce", 32), ("ce", 16)):
+        c = parse_config(loss, f"--config={path[loss]}:original")
+        assert c.preset == "original" and c.model.preset == "paper"
+        assert (c.absent_objects, c.model.backbone.batch_norm) == ("score", "adapted")
+        assert (c.data.train_frames, c.loss_reduction) == ("skewed", "sum")
+        assert (c.data.eval_frames, c.batch_size, c.num_epochs) == ("first", batch, 20)
+        assert c.model.backbone.frozen and c.loss_weighting == parse_config(loss).loss_weighting
+    # the smoke-run size keeps every choice (the tiny model's BatchNorm adapts too)
+    q = parse_config("wce", f"--config={path['wce']}:original,quick")
+    assert q.model.preset == "tiny" and (q.num_epochs, q.batch_size) == (2, 8)
+    assert (q.preset, q.absent_objects, q.model.backbone.batch_norm) == (
+        "original",
+        "score",
+        "adapted",
+    )
+    assert (q.data.train_frames, q.loss_reduction) == ("skewed", "sum")
+    assert (
+        parse_config("wce", f"--config={path['wce']}:paper").to_dict()
+        == parse_config("wce").to_dict()
+    )
+    for bad in ("fast", "original,paper", "quick,quick"):
+        with pytest.raises(flags.IllegalFlagValueError, match="expected none or comma-sep"):
+            parse_config("wce", f"--config={path['wce']}:{bad}")
 
 
 def test_config_overrides_are_typed_and_checked():
@@ -281,15 +316,59 @@ def test_smoke_run_writes_the_report_and_figures(smoke, data_dir):
             assert ok is None or (0.0 <= p <= 1.0 and ok == (p > 0.5)), (text, p, ok)
 
 
+def _labelled_entries(data_dir: Path, split: str) -> tuple[int, int]:
+    """(all, with every object boxed) labelled entries of ``split`` at the first keyframes:
+    what Table I counts under absent_objects "score" and "mask" (brute force)."""
+    from gp_jax.data import records
+
+    layout = tb.layout_of(twentybn.load_pddl())
+    objects = [[o for o in layout.table[c] if o >= 0] for c in layout.prop_combination]
+    total = boxed = 0
+    for ex in records.open_split(data_dir, split):
+        labelled = np.asarray(ex["labels"], bool).any(axis=1)  # [2, N]
+        for p, phase in enumerate(("pre", "post")):
+            present = np.asarray(ex[f"{phase}_present"][0], bool)
+            ok = np.array([present[objs].all() for objs in objects])
+            total += int(labelled[p].sum())
+            boxed += int((labelled[p] & ok).sum())
+    return total, boxed
+
+
+def test_original_smoke_run_states_its_setup_and_scores_absent_objects(original, smoke, data_dir):
+    report = (original / "report.md").read_text()
+    head = report.split("\nRecords ")[0]
+    for line in (
+        "- preset: original",
+        "- absent objects: score",
+        "- backbone BatchNorm: adapted",
+        "- training frames: skewed",
+        "- loss reduction: sum",
+        "- evaluation frames: first",
+    ):
+        assert line + "\n" in head, line
+    paper_head = (smoke / "report.md").read_text().split("\nRecords ")[0]
+    for line in ("- preset: paper", "- absent objects: mask", "- backbone BatchNorm: frozen"):
+        assert line + "\n" in paper_head, line
+    assert "- training frames: uniform\n" in paper_head and "- loss reduction: mean\n" in paper_head
+    # Table I counts every labelled entry under "score", only those of boxed objects under "mask"
+    total, boxed = _labelled_entries(data_dir, "test")
+    got = json.loads((original / "results.json").read_text())["test"]["metrics"]["Overall"]
+    want = json.loads((smoke / "results.json").read_text())["test"]["metrics"]["Overall"]
+    assert (got["count"], want["count"]) == (total, boxed)
+    assert "of every combination, those with an object without a box" in report
+
+
 def test_predict_rejects_unknown_video_ids(smoke, data_dir, capsys):
     rc = _run("wce", data_dir, smoke, "--config.predict.videos=nope", mode="predict")
     assert rc == 1 and "'nope'" in capsys.readouterr().err
 
 
 def test_resume_after_interruption_continues_as_if_never_stopped(
-    smoke, data_dir, tmp_path, monkeypatch
+    original, data_dir, tmp_path, monkeypatch
 ):
-    """Interrupted in the middle of epoch 2 (Ctrl-C while a batch is read), then restarted."""
+    """Interrupted in the middle of epoch 2 (Ctrl-C while a batch is read), then restarted,
+    under the original preset: the adapted BatchNorm statistics, the skewed frame draws and
+    the summed loss resume exactly too (the paper preset's resume: tests/test_train_fit.py)."""
     real = tb.pipeline.epoch_batches
 
     def interrupted(source, epoch, cfg):
@@ -301,23 +380,23 @@ def test_resume_after_interruption_continues_as_if_never_stopped(
     work = tmp_path / "resumed"
     monkeypatch.setattr(tb.pipeline, "epoch_batches", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        _run("wce", data_dir, work, "--config.num_epochs=2")
+        _run("wce", data_dir, work, preset="original")
     monkeypatch.setattr(tb.pipeline, "epoch_batches", real)
     assert [r["epoch"] for r in _epoch_rows(work)] == [1, 1]  # train and val of epoch 1
-    assert _run("wce", data_dir, work, "--config.num_epochs=2") == 0
-    a, b = _restore_params(smoke), _restore_params(work)
+    assert _run("wce", data_dir, work, preset="original") == 0
+    a, b = _restore_params(original), _restore_params(work)
     import jax
 
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    ra, rb = _epoch_rows(smoke), _epoch_rows(work)
+    ra, rb = _epoch_rows(original), _epoch_rows(work)
     assert [(r["split"], r["epoch"], r["step"]) for r in ra] == [
         (r["split"], r["epoch"], r["step"]) for r in rb
     ]
     for x, y in zip(ra, rb, strict=True):
         assert x["loss"] == pytest.approx(y["loss"], rel=1e-6)
         assert x["metrics"] == y["metrics"]
-    ta = json.loads((smoke / "results.json").read_text())["test"]
+    ta = json.loads((original / "results.json").read_text())["test"]
     tb_ = json.loads((work / "results.json").read_text())["test"]
     assert ta["metrics"] == tb_["metrics"]
 
@@ -346,8 +425,26 @@ def test_compare_writes_the_side_by_side_table(smoke, tmp_path):
         tb_report.compare([tmp_path / "missing", smoke], tmp_path / "cmp2")
 
 
-def test_sharded_run_equals_the_single_device_run(one_epoch, sharded_run):
-    single, (sharded, proc) = one_epoch, sharded_run
+def test_compare_shows_the_original_presets_differences(smoke, original, tmp_path):
+    text = tb_report.compare([smoke, original], tmp_path / "cmp")
+    for row in (
+        "| preset (differs) | paper | original |",
+        "| absent objects (differs) | mask | score |",
+        "| backbone BatchNorm (differs) | frozen | adapted |",
+        "| training frames (differs) | uniform | skewed |",
+        "| loss reduction (differs) | mean | sum |",
+        "| evaluation frames | first | first |",
+    ):
+        assert row in text, row
+    assert (
+        "**The runs differ in: preset, absent objects, backbone BatchNorm, training frames, "
+        "loss reduction.**" in text
+    )
+
+
+def test_sharded_run_equals_the_single_device_run(original, sharded_run):
+    """Under the original preset: the adapted backbone's batch statistics span both devices."""
+    single, (sharded, proc) = original, sharded_run
     out, _ = proc.communicate(timeout=600)
     assert proc.returncode == 0, out[-3000:]
     results = json.loads((sharded / "results.json").read_text())

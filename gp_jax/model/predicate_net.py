@@ -153,8 +153,8 @@ def proposition_logits(
       train: training mode; BatchNorm statistics of trainable layers (and of an adapted
         backbone) then update.
       rng: the dropout key (training).
-      image_mask: bool [B], the real images (False: padding), which alone enter BatchNorm
-        batch statistics; None: all.
+      image_mask: bool [B], the real images (False: padding), which alone enter the batch
+        statistics of an adapted backbone and, under absent "score", of the head; None: all.
 
     Returns:
       logits float32 [B, N], valid bool [B, N] (every argument of the proposition has a
@@ -427,8 +427,10 @@ class PredicateNet(nn.Module):
           present: [B, O] bool, object has a box in this image.
           combos: [C, M] int32 object indices (-1 = unused slot), e.g. ``Layout.table``.
           train: batch statistics for trainable BatchNorms (mutable=["batch_stats"]).
-          image_mask: [B] bool, real images (False: batch padding, kept out of BatchNorm
-            batch statistics); None: all.
+          image_mask: [B] bool, real images (False: batch padding, kept out of the batch
+            statistics of an adapted backbone and, under absent "score", of the head); None:
+            all. Under "mask" the head's statistics use the valid combinations (padding has
+            no boxes).
 
         Returns:
           logits [B, C, P] float32 (0 where not valid under absent="mask") and valid [B, C]
