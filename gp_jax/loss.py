@@ -49,7 +49,6 @@ def dnf_cross_entropy(
       mask: ``[B]`` float, 1 for real examples and 0 for padding; None means all real.
       entry_mask: ``[B, 2, N]`` bool/float, entries to count (e.g. propositions whose
         combination is valid in that image); None means all.
-
       reduction: "mean" or "sum" over the real examples.
 
     Returns:

@@ -1,9 +1,9 @@
 """grain input pipeline: records -> static-shape batches for the jit-compiled step.
 
-Per example and epoch, one pre and one post keyframe are drawn with a generator seeded by
-(the epoch's key, example index), uniformly or skewed (`TRAIN_FRAMES`, `skewed_weights`),
-so an epoch is the same whatever the worker count; the
-order is shuffled per epoch with a seed derived from the epoch's key. The key is derived
+Per example and epoch, one pre and one post keyframe are drawn (uniformly or skewed,
+`TRAIN_FRAMES`) with a generator seeded by (the epoch's key, example index), so an epoch is
+the same whatever the worker count; the order is shuffled per epoch with a seed derived
+from the epoch's key. The key is derived
 from (seed, epoch) here and nowhere else; epoch None is a fixed view (evaluation) keyed by
 the seed alone, whose frames `PipelineConfig.eval_frames` chooses (`EVAL_FRAMES`). Frames are JPEG-decoded, optionally resized to a target height (boxes
 scaled alike) and zero-padded to a fixed [H, W] (`gp_jax.data.images.prepare_frame`, which

@@ -15,6 +15,7 @@ import importlib
 from typing import Any
 
 from gp_jax.model.predicate_net import (
+    ABSENT_MODES,
     IMAGENET_MEAN,
     IMAGENET_STD,
     PredicateNet,
@@ -32,6 +33,7 @@ from gp_jax.model.resnet import ResNet, stage_channels
 from gp_jax.model.roi_align import roi_align
 
 __all__ = [
+    "ABSENT_MODES",
     "IMAGENET_MEAN",
     "IMAGENET_STD",
     "PredicateNet",

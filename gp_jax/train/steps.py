@@ -104,15 +104,18 @@ class TrainState(struct.PyTreeNode):
         return {"params": self.params}
 
 
-ABSENT_OBJECTS = ("mask", "score")
 LOSS_REDUCTIONS = ("mean", "sum")
 
 
 def absent_objects(config: ml_collections.ConfigDict) -> str:
     """``config.absent_objects``, checked ("mask" for configs written before the option)."""
+    from gp_jax import model as model_lib
+
     mode = str(config.get("absent_objects", "mask"))
-    if mode not in ABSENT_OBJECTS:
-        raise ValueError(f"config.absent_objects: expected one of {ABSENT_OBJECTS}, got {mode!r}")
+    if mode not in model_lib.ABSENT_MODES:
+        raise ValueError(
+            f"config.absent_objects: expected one of {model_lib.ABSENT_MODES}, got {mode!r}"
+        )
     return mode
 
 
