@@ -89,16 +89,16 @@ def data_dir(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.fixture(scope="module", autouse=True)
-def sharded_run(data_dir, tmp_path_factory):
-    """The 2-epoch run of the original preset on 2 (forced host) devices, in a subprocess
-    started first so that its compiles overlap the in-process runs; yields (workdir, Popen)."""
-    work = tmp_path_factory.mktemp("sharded")
+def _start_original(data_dir: Path, work: Path, devices: int) -> subprocess.Popen:
+    """``python -m experiments.20bn_wce`` of the original preset's smoke run (BUILD.md's
+    command) on ``devices`` host devices, started in the background."""
     env = dict(os.environ)
-    env["XLA_FLAGS"] = env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+    if devices > 1:
+        flag = f" --xla_force_host_platform_device_count={devices}"
+        env["XLA_FLAGS"] = env.get("XLA_FLAGS", "") + flag
     env["JAX_PLATFORMS"] = "cpu"
     args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL]
-    proc = subprocess.Popen(
+    return subprocess.Popen(
         [sys.executable, "-m", "experiments.20bn_wce", *args],
         cwd=REPO,
         env=env,
@@ -106,10 +106,29 @@ def sharded_run(data_dir, tmp_path_factory):
         stderr=subprocess.STDOUT,
         text=True,
     )
-    yield work, proc
-    if proc.poll() is None:
-        proc.kill()
-    proc.communicate()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def background_runs(data_dir, tmp_path_factory):
+    """The original preset's smoke run on one device and on 2 (forced host) devices, in
+    subprocesses started first so that they use the core the in-process runs leave idle;
+    yields {"single" | "sharded": (workdir, Popen)}."""
+    runs = {}
+    for name, devices in (("single", 1), ("sharded", 2)):
+        work = tmp_path_factory.mktemp(name)
+        runs[name] = (work, _start_original(data_dir, work, devices))
+    yield runs
+    for _, proc in runs.values():
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
+
+
+def _finished(run: tuple[Path, subprocess.Popen]) -> Path:
+    work, proc = run
+    out, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, out[-3000:]
+    return work
 
 
 def _run(
@@ -129,11 +148,9 @@ def smoke(data_dir, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def original(data_dir, tmp_path_factory) -> Path:
+def original(background_runs) -> Path:
     """The smoke run of the original preset (``:original,quick``), two epochs, one device."""
-    work = tmp_path_factory.mktemp("original")
-    assert _run("wce", data_dir, work, preset="original") == 0
-    return work
+    return _finished(background_runs["single"])
 
 
 def _restore_params(workdir: Path, step: int | None = None):
@@ -246,12 +263,29 @@ def test_config_overrides_are_typed_and_checked():
 
 
 def test_command_line_rejects_bad_values_and_unknown_flags(data_dir):
-    for bad, why in (("--config.num_epochs=x", "num_epochs"), ("--epochs=3", "epochs")):
-        out = subprocess.run(
-            [sys.executable, "-m", "experiments.20bn_ce", "--data-dir", str(data_dir), bad],
-            cwd=REPO, capture_output=True, text=True, timeout=120,
+    cases = {"--config.num_epochs=x": "num_epochs", "--epochs=3": "epochs"}
+    cases[f"--config={REPO / 'configs' / '20bn_ce.py'}:original"] = "--quick with --config="
+    procs = {  # side by side: each is mostly start-up
+        bad: subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "experiments.20bn_ce",
+                "--data-dir",
+                str(data_dir),
+                bad,
+                *(["--quick"] if why.startswith("--quick") else []),
+            ],
+            cwd=REPO,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
         )  # fmt: skip
-        assert out.returncode != 0 and why in out.stderr, out.stderr[-2000:]
+        for bad, why in cases.items()
+    }
+    for bad, proc in procs.items():
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode != 0 and cases[bad] in err, (bad, err[-2000:])
 
 
 def test_missing_backbone_weights_file_is_named(data_dir, tmp_path, capsys):
@@ -442,11 +476,9 @@ def test_compare_shows_the_original_presets_differences(smoke, original, tmp_pat
     )
 
 
-def test_sharded_run_equals_the_single_device_run(original, sharded_run):
+def test_sharded_run_equals_the_single_device_run(original, background_runs):
     """Under the original preset: the adapted backbone's batch statistics span both devices."""
-    single, (sharded, proc) = original, sharded_run
-    out, _ = proc.communicate(timeout=600)
-    assert proc.returncode == 0, out[-3000:]
+    single, sharded = original, _finished(background_runs["sharded"])
     results = json.loads((sharded / "results.json").read_text())
     assert results["timing"]["devices"] == 2
     a, b = _restore_params(single), _restore_params(sharded)
