@@ -280,7 +280,7 @@ def test_command_line_rejects_bad_values_and_unknown_flags(data_dir):
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
-        )  # fmt: skip
+        )
         for bad, why in cases.items()
     }
     for bad, proc in procs.items():
@@ -388,7 +388,7 @@ def test_original_smoke_run_states_its_setup_and_scores_absent_objects(original,
     total, boxed = _labelled_entries(data_dir, "test")
     got = json.loads((original / "results.json").read_text())["test"]["metrics"]["Overall"]
     want = json.loads((smoke / "results.json").read_text())["test"]["metrics"]["Overall"]
-    assert (got["count"], want["count"]) == (total, boxed)
+    assert (got["count"], want["count"]) == (total, boxed) and total > boxed
     assert "of every combination, those with an object without a box" in report
 
 

@@ -45,8 +45,6 @@ from gp_jax.envs.twentybn.report import RESULTS_FILE, TITLES, format_report, lit
 from gp_jax.pddl.combos import Layout
 
 LOSSES = ("ce", "wce")
-#: ``configs/20bn_{ce,wce}.py:PRESET``: "paper" (the defaults) or "original" (:func:`original`).
-PRESETS = ("paper", "original")
 MODES = ("train", "report", "predict")
 SPLITS = ("train", "val", "test")
 REPORT_FILE = "report.md"
@@ -131,7 +129,8 @@ def original(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
 
 
 def presets() -> dict[str, Any]:
-    """The config file arguments of :data:`PRESETS` (for :func:`gp_jax.configs.variant`)."""
+    """``configs/20bn_{ce,wce}.py:PRESET``: "paper" (the defaults) or "original"
+    (:func:`original`), for :func:`gp_jax.configs.variant`."""
     return {"paper": lambda config: config, "original": original}
 
 
