@@ -4,11 +4,12 @@
     python -m experiments.train --config=configs/dnf_ce.py:quick --config.data_dir=DATA   # tiny, CPU
 
 The records carry their domain (propositions, objects, layout). The values (and what each
-means) are in `gp_jax.experiment.get_config`; "quick" is the tiny model on 96 x 128 frames.
+means) are in `gp_jax.experiment.get_config`; "quick" is the tiny model on 96 x 128 frames;
+"original" switches every training choice to the original code's (`experiment.original`).
 """
 
 from gp_jax import configs, experiment
 
 
 def get_config(arg: str = ""):
-    return configs.variant(experiment.get_config("ce"), arg, experiment.quick)
+    return configs.variant(experiment.get_config("ce"), arg, experiment.quick, experiment.presets())

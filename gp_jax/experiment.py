@@ -25,7 +25,7 @@ import json
 import os
 import sys
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -59,23 +59,30 @@ class MissingRecordsError(FileNotFoundError):
 def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     """DNF CE ("ce") or DNF WCE ("wce") on the records at ``data_dir``, the paper's settings.
 
-    The model, optimizer and schedule are the 20BN experiment's (ResNet-50 to stride 16,
+    The model, optimizer and schedule are the paper's 20BN ones (ResNet-50 to stride 16,
     frozen, ``backbone_weights`` from a local export; AdamW 1e-4, x0.5 every 4 epochs, clip 1,
     20 epochs; batch 32 for WCE, 16 for CE; WCE weights class-balanced with beta from the
     geometric mean of the training label counts).
 
     Fields beyond :func:`gp_jax.configs.get_config`:
       data_dir: the records folder (required).
+      preset: "paper" (these defaults) or "original" (:func:`original`), as the config file
+        was asked for (``FILE:original``); reports state it.
       loss: "ce" or "wce" (sets ``loss_weighting``).
       input.height, input.width, input.target_height: the padded frame size (0: keep).
-      data.num_workers, data.eval_batch_size (0: batch_size), data.eval_frames ("first",
-        "all" or "random": the keyframes val and test see, ``gp_jax.data.pipeline``).
+      data.num_workers: grain decoding processes; data.eval_batch_size (0: batch_size);
+        data.eval_frames: the keyframes val and test see (``gp_jax.data.pipeline.EVAL_FRAMES``):
+        "first" (default, the original's protocol: the first pre keyframe and the earliest
+        stored post keyframe), "all" (every (pre k, post k) pair) or "random" (seeded draw);
+        data.train_frames: the training keyframe draw (``gp_jax.data.pipeline.TRAIN_FRAMES``),
+        "uniform" or "skewed" (the original's cosine draw).
       sharding: "auto" (split batches over all devices when there are several) or "none".
     """
     if loss not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
     config = configs.get_config("paper")
     config.data_dir = ""
+    config.preset = "paper"
     config.loss = loss
     config.loss_weighting = "class_balanced" if loss == "wce" else "none"
     config.batch_size = 32 if loss == "wce" else 16
@@ -83,20 +90,54 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     config.log_every_steps = 50
     config.input = configs.input_config(240, 432, target_height=240)
     config.data = ml_collections.ConfigDict(
-        {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first"}
+        {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first", "train_frames": "uniform"}
     )
     config.sharding = "auto"
     return config
 
 
+def original(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+    """The ``original`` preset (``configs/20bn_wce.py:original``, ``configs/dnf_wce.py:original``):
+    every training choice of the original code where ours differs, to reproduce Table I as
+    closely as it allows.
+
+    * ``absent_objects = "score"``: combinations whose argument has no box are trained and
+      scored on zero features;
+    * ``model.backbone.batch_norm = "adapted"``: the frozen backbone's BatchNorm runs in
+      training mode, its running statistics adapting to the data;
+    * ``data.train_frames = "skewed"``: the cosine keyframe draw;
+    * ``loss_reduction = "sum"``: the loss summed over the batch;
+    * ``data.eval_frames = "first"`` (also our default), batch 16 (CE) / 32 (WCE), 20 epochs.
+    """
+    config = ml_collections.ConfigDict(config.to_dict())
+    config.preset = "original"
+    config.absent_objects = "score"
+    config.model.backbone.batch_norm = "adapted"
+    config.data.train_frames = "skewed"
+    config.data.eval_frames = "first"
+    config.loss_reduction = "sum"
+    config.batch_size = 32 if config.loss == "wce" else 16
+    config.num_epochs = 20
+    return config
+
+
+def presets() -> dict[str, Callable[[ml_collections.ConfigDict], ml_collections.ConfigDict]]:
+    """A config file's ``FILE:PRESET``: "paper" (the defaults) or "original"
+    (:func:`original`), for :func:`gp_jax.configs.variant`."""
+    return {"paper": lambda config: config, "original": original}
+
+
 def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
     """A CPU-sized run: the ``tiny`` model (random frozen backbone) on 96 x 128 frames for 3
-    epochs; its figures say that the pipeline works, not how well the method does."""
+    epochs; its figures say that the pipeline works, not how well the method does. The
+    backbone's BatchNorm mode is kept (``:original,quick`` adapts it, as the preset does)."""
     from gp_jax import model as model_lib
 
+    batch_norm = config.model.backbone.get("batch_norm", "frozen")
     config = ml_collections.ConfigDict(config.to_dict())
     config.model_name = "tiny"
     config.model = model_lib.model_config("tiny")
+    config.model.backbone.batch_norm = batch_norm
     config.input = configs.input_config(96, 128)
     config.num_epochs = 3
     config.batch_size = 8
@@ -123,39 +164,48 @@ def missing_records_message(data_dir: str | os.PathLike, why: str) -> str:
     )
 
 
-def check_records(data_dir: str | os.PathLike) -> dict[str, Any]:
-    """The metadata of ``data_dir`` after checking it holds usable records with a layout.
+def check_records(
+    data_dir: str | os.PathLike,
+    message: Callable[[str], str] | None = None,
+) -> dict[str, Any]:
+    """The metadata of ``data_dir`` after checking it holds finalized records with a train
+    and a test split (``message(why)``: what to tell the user, default
+    :func:`missing_records_message`).
 
     Raises:
       MissingRecordsError: no finalized records, or an empty train or test split.
-      ValueError: records whose metadata holds no layout (built before it was recorded).
     """
     path = Path(data_dir)
-    if not os.fspath(data_dir) or not path.is_dir():
-        raise MissingRecordsError(missing_records_message(path, "the folder does not exist"))
+    if message is None:
+        message = lambda why: missing_records_message(path, why)  # noqa: E731
+    if not path.is_dir():
+        raise MissingRecordsError(message("the folder does not exist"))
     try:
         meta = records.read_metadata(path)
     except records.RecordError:
         what = "no metadata.json (not a finalized build_shards output)"
         if (path / "build_report.json").is_file():
             what = "build_shards wrote no examples (see build_report.json there)"
-        raise MissingRecordsError(missing_records_message(path, what)) from None
+        raise MissingRecordsError(message(what)) from None
     sizes = meta.get("split_sizes", {})
     for split in ("train", "test"):
         if not sizes.get(split):
-            raise MissingRecordsError(
-                missing_records_message(path, f"its {split!r} split is empty (splits: {sizes})")
-            )
-    if "layout" not in meta:
-        raise ValueError(
-            f"{path / records.METADATA_FILE}: no 'layout' (records built before it was "
-            "recorded); rebuild them with python -m data_prep.build_shards"
-        )
+            raise MissingRecordsError(message(f"its {split!r} split is empty (splits: {sizes})"))
     return meta
 
 
 def layout_of(meta: Mapping[str, Any], where: str = "metadata") -> Layout:
-    """The network's layout of the records' domain (every argument combination)."""
+    """The network's layout of the records' domain (every argument combination).
+
+    Raises:
+      ValueError: metadata without a layout (records built before it was recorded), or one
+        whose propositions differ from the records'.
+    """
+    if "layout" not in meta:
+        raise ValueError(
+            f"{where}: no 'layout' (records built before it was recorded); rebuild them with "
+            "python -m data_prep.build_shards"
+        )
     layout = Layout.from_json(meta["layout"], where=where)
     if list(layout.propositions) != list(meta["propositions"]):
         raise ValueError(f"{where}: the layout's propositions differ from the records'")
@@ -239,15 +289,38 @@ def restore_state(exp: Any, step: int | None = None) -> train.TrainState:
 
 
 class Experiment:
-    """The records, their domain's layout and the config of one run."""
+    """The records, their domain's layout and the config of one run.
 
-    def __init__(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> None:
+    An environment's experiment (e.g. 20BN's) subclasses it to check the records against its
+    own domain, say how to build them, and write its own report; the training, evaluation
+    and report steps below are the same for every domain.
+    """
+
+    env = "records"  # the checkpoints' metadata "env"
+
+    def __init__(
+        self,
+        config: ml_collections.ConfigDict,
+        data_dir: str | os.PathLike,
+        workdir: str | os.PathLike,
+    ) -> None:
+        if not os.fspath(data_dir):
+            raise MissingRecordsError(missing_records_message("", "no records folder given"))
         self.config = config
-        self.data_dir = Path(str(config.data_dir))
+        self.data_dir = Path(data_dir)
         self.workdir = Path(workdir)
-        self.meta = check_records(config.data_dir)
-        self.layout = layout_of(self.meta, f"{self.data_dir / records.METADATA_FILE}")
+        self.meta = self.check_records()
+        self.layout = self.make_layout()
         self.sizes = dict(self.meta["split_sizes"])
+
+    def missing_records_message(self, why: str) -> str:
+        return missing_records_message(self.data_dir, why)
+
+    def check_records(self) -> dict[str, Any]:
+        return check_records(self.data_dir, self.missing_records_message)
+
+    def make_layout(self) -> Layout:
+        return layout_of(self.meta, f"{self.data_dir / records.METADATA_FILE}")
 
     def split(self, name: str) -> Sequence:
         return records.open_split(self.data_dir, name)
@@ -256,16 +329,25 @@ class Experiment:
     def steps_per_epoch(self) -> int:
         return pipeline.num_batches(self.sizes["train"], int(self.config.batch_size))
 
+    @property
+    def title(self) -> str:
+        return TITLES[str(self.config.loss)]
+
+    def heading(self) -> str:
+        """What the report and plots are titled with: the domain."""
+        return str(self.meta.get("domain"))
+
     def ckpt_metadata(self) -> dict[str, Any]:
         return {
             "domain": self.meta.get("domain"),
             "domain_hash": self.meta.get("domain_hash"),
             "label_rule": self.meta.get("label_rule"),
-            "env": "records",
+            "env": self.env,
             "loss": str(self.config.loss),
         }
 
     def label_counts(self) -> np.ndarray | None:
+        """``[2, P]`` training label counts for WCE's weights (None: not weighted)."""
         if self.config.loss_weighting != "class_balanced":
             return None
         cache = self.workdir / COUNTS_FILE
@@ -273,11 +355,14 @@ class Experiment:
             self.split("train"), self.layout, cache, self.meta.get("domain_hash")
         )
 
+    def format_report(self, results: Mapping[str, Any]) -> str:
+        return report_lib.format_run_report(results, self.heading())
 
-def train_and_evaluate(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict:
+
+def train_and_evaluate(exp: Experiment) -> dict[str, Any]:
     """Trains (resuming), evaluates on val every epoch, then test; writes the report."""
+    config = exp.config
     check_weights(config)
-    exp = Experiment(config, workdir)
     exp.workdir.mkdir(parents=True, exist_ok=True)
     counts = exp.label_counts()
     evals = {}
@@ -326,7 +411,7 @@ def evaluate_and_report(
     last = {r["split"]: r for r in log if r.get("kind") == "epoch"}
     results = {
         "loss": str(config.loss),
-        "title": TITLES[str(config.loss)],
+        "title": exp.title,
         "domain": exp.meta.get("domain"),
         "test": test,
         "last_epoch": {
@@ -341,9 +426,10 @@ def evaluate_and_report(
         "timing": {**dict(timing or {}), "test_eval_seconds": eval_seconds},
         "config": json.loads(config.to_json()),
     }
+    # not sort_keys: the metrics keep the predicate order of Table I
     (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
-    (exp.workdir / REPORT_FILE).write_text(format_report(results), encoding="utf-8")
-    title = f"{results['domain']}: {results['title']}"
+    (exp.workdir / REPORT_FILE).write_text(exp.format_report(results), encoding="utf-8")
+    title = f"{exp.heading()} {results['title']}"
     report_lib.plot_per_predicate_f1(
         {results["title"]: test["metrics"]}, exp.workdir / "per_predicate_f1.png", title
     )
@@ -351,67 +437,8 @@ def evaluate_and_report(
     return results
 
 
-def format_report(results: Mapping[str, Any]) -> str:
-    """report.md: Table I of the test split over the domain's predicates, and the run."""
-    test, cfg, sizes = results["test"], results["config"], results["split_sizes"]
-    rule = results.get("label_rule") or {}
-    rule_text = "; ".join(
-        f"{k} {(', '.join(map(str, v)) or 'none') if isinstance(v, list | tuple) else v}"
-        for k, v in rule.items()
-    )
-    weights = str(cfg.get("backbone_weights") or "")
-    timing = results.get("timing", {})
-    lines = [
-        f"# {results['domain']}: {results['title']} (test split)",
-        "",
-        f"- label rule: {rule_text or 'not recorded'}",
-        f"- domain hash: `{results.get('domain_hash')}`",
-        f"- evaluation frames: {cfg.get('data', {}).get('eval_frames')}",
-        f"- backbone weights: {f'`{weights}`' if weights else 'none (random init)'}",
-        "",
-        f"Records `{results['data_dir']}` (train {sizes.get('train')}, val {sizes.get('val')}, "
-        f"test {sizes.get('test')} videos), model `{cfg['model_name']}`, {cfg['num_epochs']} "
-        f"epochs of batch {cfg['batch_size']} ({results['step']} steps), seed {cfg['seed']}. "
-        f"Test: {test['num_examples']} examples, counted over the labelled entries.",
-        "",
-        f"**Overall F1 {test['overall_f1']:.3f}, accuracy {test['overall_accuracy']:.3f}; "
-        f"Average F1 {test['average_f1']:.3f}.**",
-        "",
-        "Dist = the predicate's share of all labelled entries. Pos. frac. = fraction of the "
-        "predicate's labelled entries that are positive. Random = a classifier that says true "
-        "with probability equal to the Overall Pos. frac. Labels = labelled entries counted.",
-        "",
-        report_lib.format_table_i(test["metrics"]),
-        "",
-        "Plots: `per_predicate_f1.png`, `curves.png`.",
-        "",
-        "## Last epoch",
-        "",
-        "| split | epoch | loss | Overall F1 | Average F1 |",
-        "| --- | ---: | ---: | ---: | ---: |",
-    ]
-    for split, r in results.get("last_epoch", {}).items():
-        lines.append(
-            f"| {split} | {r['epoch']} | {r['loss']:.4f} | {r['overall_f1']:.3f} | "
-            f"{r['average_f1']:.3f} |"
-        )
-    lines += ["", "## Timing", ""]
-    if timing.get("train_steps"):
-        lines.append(
-            f"- training: {timing['train_steps']} steps in {timing['train_seconds']:.1f} s on "
-            f"{timing['devices']} device(s), {timing['examples_per_second']:.2f} examples/s"
-        )
-    lines += [
-        f"- test evaluation: {timing.get('test_eval_seconds', 0.0):.1f} s",
-        "",
-        *report_lib.config_section(cfg),
-    ]
-    return "\n".join(lines)
-
-
-def report_only(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict:
+def report_only(exp: Experiment) -> dict[str, Any]:
     """``--mode=report``: the test evaluation and report of the latest checkpoint."""
-    exp = Experiment(config, workdir)
     timing = None
     if (exp.workdir / RESULTS_FILE).is_file():  # keep the training run's figures
         timing = json.loads((exp.workdir / RESULTS_FILE).read_text()).get("timing")
@@ -420,20 +447,21 @@ def report_only(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -
     return evaluate_and_report(exp, restore_state(exp), exp.label_counts(), None, timing)
 
 
-def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike, mode: str = "train") -> int:
-    """The command line's one call; prints what it wrote and returns the exit status
-    (2: no records, 1: another error named on stderr)."""
-    if mode not in MODES:
-        raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
-    step = {"train": train_and_evaluate, "report": report_only}[mode]
+def run_mode(call: Callable[[], Any], workdir: str | os.PathLike) -> int:
+    """Runs one mode of a command line; prints what it wrote and returns the exit status
+    (2: no records, 1: another error named on stderr). A mode's result is the run's results
+    (its test figures are printed) or a list of the files it wrote."""
     try:
-        result = step(config, workdir)
+        result = call()
     except MissingRecordsError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
+    if isinstance(result, list):
+        print("\n".join(str(p) for p in result))
+        return 0
     t = result["test"]
     print(
         f"test: Overall F1 {t['overall_f1']:.3f}, Average F1 {t['average_f1']:.3f}, "
@@ -441,3 +469,11 @@ def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike, mode: str
     )
     print(f"report: {workdir}/{REPORT_FILE}")
     return 0
+
+
+def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike, mode: str = "train") -> int:
+    """The command line's one call (``mode``: train or report); the exit status."""
+    if mode not in MODES:
+        raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
+    step = {"train": train_and_evaluate, "report": report_only}[mode]
+    return run_mode(lambda: step(Experiment(config, str(config.data_dir), workdir)), workdir)

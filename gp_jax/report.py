@@ -34,6 +34,7 @@ __all__ = [
     "PAPER_20BN",
     "Literal",
     "format_comparison",
+    "format_run_report",
     "format_table_i",
     "label_share",
     "plot_curves",
@@ -41,6 +42,7 @@ __all__ = [
     "plot_per_predicate_f1",
     "predicate_names",
     "random_baseline",
+    "setup_of",
     "summary_from_predictions",
 ]
 
@@ -306,6 +308,134 @@ def format_comparison(
 def config_section(config: Mapping[str, Any]) -> list[str]:
     """The "## Config" section of a Markdown report: the run's config as JSON."""
     return ["## Config", "", "```json", json.dumps(config, indent=1, sort_keys=True), "```", ""]
+
+
+# ---------------------------------------------------------------------------------------
+# A training run's report.md
+
+# Which labelled entries the figures count, by config.absent_objects.
+ABSENT_COUNTED = {
+    "mask": "whose objects all have a box in the image",
+    "score": "of every combination, those with an object without a box scored on zero features",
+}
+
+
+def format_run_report(
+    results: Mapping[str, Any], heading: str, paper: Mapping[str, Any] | None = None
+) -> str:
+    """report.md of a training run: its setup, Table I of the test split, the last epoch,
+    timing and config.
+
+    Args:
+      results: the run's ``results.json`` (``gp_jax.experiment.evaluate_and_report``).
+      heading: what the report is of (the domain, e.g. "20BN").
+      paper: the paper's figures for this loss (``PAPER_20BN[loss]``), shown beside ours.
+    """
+    test, cfg, sizes = results["test"], results["config"], results["split_sizes"]
+    timing = results.get("timing", {})
+    overall = (
+        f"**Overall F1 {test['overall_f1']:.3f}, accuracy {test['overall_accuracy']:.3f}; "
+        f"Average F1 {test['average_f1']:.3f}**"
+    )
+    paper_f1 = None
+    if paper is not None:
+        overall += (
+            f" (paper, {results['title']} on the full data: Overall {paper['Overall']:.2f}, "
+            f"Average {paper['Average']:.2f})"
+        )
+        paper_f1 = {**paper["f1"], "Overall": paper["Overall"], "Average": paper["Average"]}
+    lines = [
+        f"# {heading}: {results['title']} (test split)",
+        "",
+        *(f"- {k}: {v}" for k, v in setup_of(results).items()),
+        "",
+        f"Records `{results['data_dir']}` (train {sizes.get('train')}, val {sizes.get('val')}, "
+        f"test {sizes.get('test')} videos), model `{cfg['model_name']}`, "
+        f"{cfg['num_epochs']} epochs of batch {cfg['batch_size']} ({results['step']} steps), "
+        f"seed {cfg['seed']}. Test: {test['num_examples']} {pairs_of(cfg)}, counted over the "
+        f"labelled entries {ABSENT_COUNTED[str(cfg.get('absent_objects', 'mask'))]}.",
+        "",
+        overall + ".",
+        "",
+        "Dist = the predicate's share of all labelled entries (as the paper's; sums to 1). "
+        "Pos. frac. = fraction of the predicate's labelled entries that are positive. Random = "
+        "a classifier that says true with probability equal to the Overall Pos. frac. "
+        "(expected precision = Pos. frac., recall = that probability). Labels = labelled "
+        "entries counted. Average = mean over the predicates with positive labels; Overall = "
+        "all entries pooled.",
+        "",
+        format_table_i(test["metrics"], paper_f1=paper_f1),
+        "",
+        "Plots: `per_predicate_f1.png`, `curves.png`.",
+        "",
+        "## Last epoch",
+        "",
+        "| split | epoch | loss | Overall F1 | Average F1 |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for split, r in results.get("last_epoch", {}).items():
+        lines.append(
+            f"| {split} | {r['epoch']} | {r['loss']:.4f} | {r['overall_f1']:.3f} | "
+            f"{r['average_f1']:.3f} |"
+        )
+    lines += ["", "## Timing", ""]
+    if timing.get("train_steps"):
+        lines.append(
+            f"- training: {timing['train_steps']} steps in {timing['train_seconds']:.1f} s on "
+            f"{timing['devices']} device(s), {timing['examples_per_second']:.2f} examples/s"
+        )
+    lines += [
+        f"- test evaluation: {timing.get('test_eval_seconds', 0.0):.1f} s",
+        "",
+        *config_section(cfg),
+    ]
+    return "\n".join(lines)
+
+
+def setup_of(results: Mapping[str, Any]) -> dict[str, str]:
+    """The settings that decide what a run's figures mean, as report.md opens with them:
+    the preset, label rule and domain hash (of the records), evaluation frames, absent-object
+    mode, backbone BatchNorm, training frames, loss reduction and backbone weights. A run
+    made before an option existed had what is now its default (the ``paper`` choice)."""
+    rule = results.get("label_rule")
+    if isinstance(rule, Mapping):
+        rule_text = "; ".join(
+            f"{k} {(', '.join(map(str, v)) or 'none') if isinstance(v, list | tuple) else v}"
+            for k, v in rule.items()
+        )
+    else:  # results of runs made before the records stated it
+        rule_text = "not recorded"
+    cfg = results["config"]
+    weights = str(cfg.get("backbone_weights") or "")
+    data = cfg.get("data", {})
+    backbone = cfg.get("model", {}).get("backbone", {})
+    return {
+        "preset": str(cfg.get("preset", "paper")),
+        "label rule": rule_text,
+        "domain hash": f"`{results.get('domain_hash')}`",
+        "evaluation frames": eval_frames_of(cfg),
+        "absent objects": str(cfg.get("absent_objects", "mask")),
+        "backbone BatchNorm": str(backbone.get("batch_norm", "frozen"))
+        if backbone.get("frozen", True)
+        else "trained (trainable backbone)",
+        "training frames": str(data.get("train_frames", "uniform")),
+        "loss reduction": str(cfg.get("loss_reduction", "mean")),
+        "backbone weights": f"`{weights}`" if weights else "none (random init)",
+    }
+
+
+def eval_frames_of(config: Mapping[str, Any]) -> str:
+    """The run's ``data.eval_frames``; runs made before the option drew frames at random."""
+    return str(config.get("data", {}).get("eval_frames", "random"))
+
+
+def pairs_of(config: Mapping[str, Any]) -> str:
+    """What one evaluated example is, in words, under the run's eval frames."""
+    return {
+        "first": "videos, each its first pre and earliest stored post keyframe",
+        "all": "keyframe pairs (pre k, post k) of the videos",
+        "random": "videos, each one seeded random pre and post keyframe",
+    }.get(eval_frames_of(config), "examples")
 
 
 def _pyplot():

@@ -26,26 +26,29 @@ from __future__ import annotations
 
 import json
 import os
-import sys
-import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import jax
 import ml_collections
 import numpy as np
 
-from gp_jax import checkpoint as ckpt_lib
-from gp_jax import configs, train
+from gp_jax import configs
+from gp_jax import experiment as records_experiment
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
-from gp_jax.envs.twentybn.report import RESULTS_FILE, TITLES, format_report, literals_of
+from gp_jax.envs.twentybn.report import format_report, literals_of
 from gp_jax.experiment import (  # noqa: F401 (shared with every records experiment)
+    COUNTS_FILE,
+    REPORT_FILE,
+    RESULTS_FILE,
+    MissingRecordsError,
     batch_source,
     check_weights,
     eval_batch_size,
     make_mesh,
+    original,
+    presets,
     restore_state,
     train_label_counts,
 )
@@ -54,12 +57,6 @@ from gp_jax.pddl.combos import Layout
 LOSSES = ("ce", "wce")
 MODES = ("train", "report", "predict")
 SPLITS = ("train", "val", "test")
-REPORT_FILE = "report.md"
-COUNTS_FILE = "label_counts.json"
-
-
-class MissingRecordsError(FileNotFoundError):
-    """No usable records at ``--data-dir``; the message says how to build them."""
 
 
 # ---------------------------------------------------------------------------------------
@@ -91,54 +88,13 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
       predict.videos: comma-separated test video ids for ``--mode=predict`` ("" = spread
         ``predict.count`` over the test split); predict.split; predict.step (-1: latest).
     """
-    if loss not in LOSSES:
-        raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
-    config = configs.get_config("paper")
-    config.preset = "paper"
-    config.loss = loss
-    config.loss_weighting = "class_balanced" if loss == "wce" else "none"
-    config.batch_size = 32 if loss == "wce" else 16
-    config.num_epochs = 20
-    config.log_every_steps = 50
+    config = records_experiment.get_config(loss)
+    del config.data_dir  # given as --data-dir
     config.input = configs.input_config(240, 496)
-    config.data = ml_collections.ConfigDict(
-        {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first", "train_frames": "uniform"}
-    )
-    config.sharding = "auto"
     config.predict = ml_collections.ConfigDict(
         {"videos": "", "count": 4, "split": "test", "step": -1}
     )
     return config
-
-
-def original(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
-    """The ``original`` preset (``configs/20bn_wce.py:original``): every training choice of
-    the original code where ours differs, to reproduce Table I as closely as it allows.
-
-    * ``absent_objects = "score"``: combinations whose argument has no box are trained and
-      scored on zero features;
-    * ``model.backbone.batch_norm = "adapted"``: the frozen backbone's BatchNorm runs in
-      training mode, its running statistics adapting to 20BN;
-    * ``data.train_frames = "skewed"``: the cosine keyframe draw;
-    * ``loss_reduction = "sum"``: the loss summed over the batch;
-    * ``data.eval_frames = "first"`` (also our default), batch 16 (CE) / 32 (WCE), 20 epochs.
-    """
-    config = ml_collections.ConfigDict(config.to_dict())
-    config.preset = "original"
-    config.absent_objects = "score"
-    config.model.backbone.batch_norm = "adapted"
-    config.data.train_frames = "skewed"
-    config.data.eval_frames = "first"
-    config.loss_reduction = "sum"
-    config.batch_size = 32 if config.loss == "wce" else 16
-    config.num_epochs = 20
-    return config
-
-
-def presets() -> dict[str, Any]:
-    """``configs/20bn_{ce,wce}.py:PRESET``: "paper" (the defaults) or "original"
-    (:func:`original`), for :func:`gp_jax.configs.variant`."""
-    return {"paper": lambda config: config, "original": original}
 
 
 def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
@@ -148,20 +104,10 @@ def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
     numbers of such a run say that the pipeline works, not how well the method does. The
     backbone's BatchNorm mode is kept (``:original,quick`` adapts it, as the preset does).
     """
-    from gp_jax import model as model_lib
-
-    batch_norm = config.model.backbone.get("batch_norm", "frozen")
-    config = ml_collections.ConfigDict(config.to_dict())
-    config.model_name = "tiny"
-    config.model = model_lib.model_config("tiny")
-    config.model.backbone.batch_norm = batch_norm
+    config = records_experiment.quick(config)
     config.input = configs.input_config(64, 128, target_height=64)
     config.num_epochs = 2
-    config.batch_size = 8
-    config.learning_rate = 1e-3  # the head learns from scratch
     config.lr_decay_epochs = 1
-    config.log_every_steps = 2
-    config.checkpoint_max_to_keep = 2
     return config
 
 
@@ -192,27 +138,13 @@ def check_records(data_dir: str | os.PathLike, pddl: Any) -> dict[str, Any]:
       ValueError: records of another domain.
     """
     path = Path(data_dir)
-    if not path.is_dir():
-        raise MissingRecordsError(missing_records_message(path, "the folder does not exist"))
-    try:
-        meta = records.read_metadata(path)
-    except records.RecordError:
-        what = "no metadata.json (not a finalized build_shards output)"
-        if (path / "build_report.json").is_file():
-            what = "build_shards wrote no examples (see build_report.json there)"
-        raise MissingRecordsError(missing_records_message(path, what)) from None
-    sizes = meta.get("split_sizes", {})
-    for split in ("train", "test"):
-        if not sizes.get(split):
-            raise MissingRecordsError(
-                missing_records_message(path, f"its {split!r} split is empty (splits: {sizes})")
-            )
+    meta = records_experiment.check_records(path, lambda why: missing_records_message(path, why))
     if list(meta.get("propositions", [])) != list(pddl.propositions):
         raise ValueError(
-            f"{path / records.METADATA_FILE}: the records were built with another 20BN domain "
-            f"(domain_hash {meta.get('domain_hash')}, {len(meta.get('propositions', []))} "
-            f"propositions; this code has {len(pddl.propositions)}). Rebuild them with "
-            "python -m data_prep.build_shards."
+            f"{path / records.METADATA_FILE}: the records were built with "
+            f"another 20BN domain (domain_hash {meta.get('domain_hash')}, "
+            f"{len(meta.get('propositions', []))} propositions; this code has "
+            f"{len(pddl.propositions)}). Rebuild them with python -m data_prep.build_shards."
         )
     return meta
 
@@ -222,148 +154,49 @@ def layout_of(pddl: Any) -> Layout:
     return Layout.from_pddl(pddl)
 
 
-# ---------------------------------------------------------------------------------------
-# Several devices
+class Experiment(records_experiment.Experiment):
+    """The data, domain and config of one 20BN run (shared by the three modes): the
+    records experiment, checked against this code's 20BN domain and reported beside the
+    paper's Table I."""
 
-
-# ---------------------------------------------------------------------------------------
-# Training, evaluation, report
-
-
-class Experiment:
-    """The data, domain and config of one 20BN run (shared by the three modes)."""
+    env = "twentybn"
 
     def __init__(
         self, config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str
     ) -> None:
         from gp_jax.envs import twentybn
 
-        self.config = config
-        self.data_dir = Path(data_dir)
-        self.workdir = Path(workdir)
         self.pddl = twentybn.load_pddl()
-        self.meta = check_records(self.data_dir, self.pddl)
-        self.layout = layout_of(self.pddl)
-        self.sizes = dict(self.meta["split_sizes"])
+        super().__init__(config, data_dir, workdir)
 
-    def split(self, name: str) -> Sequence:
-        return records.open_split(self.data_dir, name)
+    def check_records(self) -> dict[str, Any]:
+        return check_records(self.data_dir, self.pddl)
 
-    @property
-    def steps_per_epoch(self) -> int:
-        return pipeline.num_batches(self.sizes["train"], int(self.config.batch_size))
+    def make_layout(self) -> Layout:
+        return layout_of(self.pddl)
+
+    def heading(self) -> str:
+        return "20BN"
 
     def ckpt_metadata(self) -> dict[str, Any]:
-        return {
-            "domain_hash": self.meta.get("domain_hash"),
-            "label_rule": self.meta.get("label_rule"),
-            "env": "twentybn",
-            "loss": str(self.config.loss),
-        }
+        return {k: v for k, v in super().ckpt_metadata().items() if k != "domain"}
+
+    def format_report(self, results: dict[str, Any]) -> str:
+        return format_report(results)
 
 
 def train_and_evaluate(
     config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str | os.PathLike
 ) -> dict[str, Any]:
     """Trains (resuming), evaluates on val every epoch, then test; writes the report."""
-    check_weights(config)
-    exp = Experiment(config, data_dir, os.fspath(workdir))
-    exp.workdir.mkdir(parents=True, exist_ok=True)
-    train_src = exp.split("train")
-    counts = None
-    if config.loss_weighting == "class_balanced":
-        counts = train_label_counts(
-            train_src, exp.layout, exp.workdir / COUNTS_FILE, exp.meta.get("domain_hash")
-        )
-    evals = {}
-    if exp.sizes.get("val"):
-        evals["val"] = batch_source(config, exp.split("val"), eval_batch_size(config), False)
-    else:
-        print(f"note: {exp.data_dir} has no val examples; no per-epoch validation", file=sys.stderr)
-    mesh = make_mesh(config)
-    source = batch_source(config, train_src, int(config.batch_size), True)
-    kwargs = dict(
-        steps_per_epoch=exp.steps_per_epoch, label_counts=counts, metadata=exp.ckpt_metadata()
-    )
-    t0 = time.perf_counter()
-    start_step = ckpt_lib.latest_step(exp.workdir / "checkpoints") * exp.steps_per_epoch
-    state = train.fit(config, exp.workdir, source, evals, exp.layout, mesh=mesh, **kwargs)
-    seconds = time.perf_counter() - t0
-    trained = int(state.step) - start_step
-    timing = {
-        "train_seconds": seconds,
-        "train_steps": trained,
-        "devices": 1 if mesh is None else int(mesh.size),
-        "examples_per_second": trained * int(config.batch_size) / seconds if trained else None,
-    }
-    return evaluate_and_report(exp, state, counts, mesh, timing)
-
-
-def evaluate_and_report(
-    exp: Experiment,
-    state: train.TrainState,
-    counts: np.ndarray | None,
-    mesh: jax.sharding.Mesh | None,
-    timing: Mapping[str, Any] | None = None,
-) -> dict[str, Any]:
-    """Test evaluation -> ``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png``."""
-    config = exp.config
-    weights = train.resolve_loss_weights(config, counts)
-    steps = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights)
-    batches: Iterable = batch_source(config, exp.split("test"), eval_batch_size(config), False)(
-        None
-    )
-    if mesh is not None:
-        batches = train.shard_batches(mesh, batches)
-    t0 = time.perf_counter()
-    test = train.evaluate(steps, state, batches, exp.layout.predicates)
-    eval_seconds = time.perf_counter() - t0
-    log = train.read_metrics(exp.workdir)
-    epochs = [r for r in log if r.get("kind") == "epoch"]
-    last = {r["split"]: r for r in epochs}
-    results = {
-        "loss": str(config.loss),
-        "title": TITLES[str(config.loss)],
-        "test": test,
-        "last_epoch": {
-            k: {kk: v[kk] for kk in ("epoch", "loss", "overall_f1", "average_f1")}
-            for k, v in last.items()
-        },  # fmt: skip
-        "data_dir": str(exp.data_dir),
-        "split_sizes": exp.sizes,
-        "domain_hash": exp.meta.get("domain_hash"),
-        "label_rule": exp.meta.get("label_rule"),
-        "step": int(state.step),
-        "timing": {**dict(timing or {}), "test_eval_seconds": eval_seconds},
-        "config": json.loads(config.to_json()),
-    }
-    # not sort_keys: the metrics keep the predicate order of Table I
-    (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
-    (exp.workdir / REPORT_FILE).write_text(format_report(results), encoding="utf-8")
-    title = f"20BN {results['title']}"
-    report_lib.plot_per_predicate_f1(
-        {results["title"]: test["metrics"]}, exp.workdir / "per_predicate_f1.png", title
-    )
-    report_lib.plot_curves(log, exp.workdir / "curves.png", title)
-    return results
+    return records_experiment.train_and_evaluate(Experiment(config, data_dir, os.fspath(workdir)))
 
 
 def report_only(
     config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str | os.PathLike
 ) -> dict[str, Any]:
     """``--mode=report``: the test evaluation and report of the latest checkpoint."""
-    exp = Experiment(config, data_dir, os.fspath(workdir))
-    counts = None
-    if config.loss_weighting == "class_balanced":
-        counts = train_label_counts(
-            exp.split("train"), exp.layout, exp.workdir / COUNTS_FILE, exp.meta.get("domain_hash")
-        )
-    timing = None
-    if (exp.workdir / RESULTS_FILE).is_file():  # keep the training run's figures
-        timing = json.loads((exp.workdir / RESULTS_FILE).read_text()).get("timing")
-        if timing:
-            timing.pop("test_eval_seconds", None)
-    return evaluate_and_report(exp, restore_state(exp), counts, None, timing)
+    return records_experiment.report_only(Experiment(config, data_dir, os.fspath(workdir)))
 
 
 # ---------------------------------------------------------------------------------------
@@ -454,21 +287,4 @@ def run(
     if mode not in MODES:
         raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
     step = {"train": train_and_evaluate, "report": report_only, "predict": predict_figures}[mode]
-    try:
-        result = step(config, data_dir, workdir)
-    except MissingRecordsError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    if mode == "predict":
-        print("\n".join(str(p) for p in result))
-    else:
-        t = result["test"]
-        print(
-            f"test: Overall F1 {t['overall_f1']:.3f}, Average F1 {t['average_f1']:.3f}, "
-            f"accuracy {t['overall_accuracy']:.3f} ({t['num_examples']} videos)"
-        )
-        print(f"report: {workdir}/{REPORT_FILE}")
-    return 0
+    return records_experiment.run_mode(lambda: step(config, data_dir, workdir), workdir)
