@@ -13,6 +13,8 @@ the dataset or the PDDL files:
 * ``domain_hash`` (given by the caller), ``backbone_weights`` (path or null) and
   ``backbone_weights_loaded`` (false = the backbone was random, a warned-about run),
   ``loss_weights``, ``steps_per_epoch``, ``epoch``, ``format``;
+* ``dtype``: the compute dtype trained in (``config.dtype``; the parameters are float32, so
+  ``Predictor.restore(dir, dtype=...)`` predicts in either);
 * ``input`` = ``{"height", "width", "target_height"}``, the frame size of the training
   pipeline (``config.input``), which :class:`gp_jax.infer.Predictor` resizes and pads
   images to, as in training;

@@ -11,6 +11,9 @@ Fields:
   model_name / model: ``model.model_config(model_name)``.
   backbone_weights: path of a torchvision ResNet export (``.safetensors``/``.npz``/``.pth``);
     empty = random init (warned about loudly and recorded in the checkpoint metadata).
+  dtype: the compute dtype, "float32" or "bfloat16" (mixed precision: convolutions, RoIAlign
+    inputs and matmuls in bfloat16; parameters, optimizer state, loss and metrics float32).
+    Checkpoints record it; any checkpoint restores for inference in either dtype.
   expect_pretrained: warn when no backbone weights are given; False for experiments that
     train from scratch by design (Gridworld). The checkpoint metadata records it either way.
   num_epochs, batch_size: 20 epochs as in the paper's code; batch_size is informative
@@ -48,6 +51,7 @@ def get_config(model_name: str = "tiny") -> ml_collections.ConfigDict:
     config.model_name = model_name
     config.model = model.model_config(model_name)
     config.backbone_weights = ""
+    config.dtype = "float32"
     config.expect_pretrained = True
     config.num_epochs = 20
     config.batch_size = 8

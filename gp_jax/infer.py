@@ -110,12 +110,17 @@ class Predictor:
         self._object_index = {o: i for i, o in enumerate(layout.objects)}
 
     @classmethod
-    def restore(cls, ckpt_dir: str | os.PathLike[str], step: int | None = None) -> Predictor:
+    def restore(
+        cls, ckpt_dir: str | os.PathLike[str], step: int | None = None, dtype: str | None = None
+    ) -> Predictor:
         """Rebuilds the model from the checkpoint's metadata and loads its variables.
 
         Args:
           ckpt_dir: the checkpoint folder (``WORKDIR/checkpoints``) or a fit workdir.
           step: a checkpoint step (epoch); default the latest.
+          dtype: the compute dtype to predict in ("float32" | "bfloat16"); default the one
+            trained in (``metadata["dtype"]``; float32 for checkpoints without it). The
+            parameters are float32 whichever dtype trained them.
 
         Raises:
           CheckpointError: no checkpoint there; ValueError: metadata without a layout/config.
@@ -135,6 +140,8 @@ class Predictor:
                 raise ValueError(f"{where}: no 'config' entry (not written by gp_jax.train.fit?)")
             config = ml_collections.ConfigDict(meta["config"])
             layout = Layout.from_json(meta, where=where)
+            with config.unlocked():
+                config.dtype = dtype or str(meta.get("dtype") or config.get("dtype", "float32"))
             net = train.build_net(config, layout)
             template = train.restore_template(
                 config, layout, int(meta.get("steps_per_epoch", 1)), net
@@ -307,6 +314,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--checkpoint", required=True, help="checkpoint folder (or fit workdir)")
     parser.add_argument("--step", type=int, default=None, help="checkpoint step (default latest)")
+    parser.add_argument(
+        "--dtype",
+        choices=model_lib.DTYPES,
+        default=None,
+        help="compute dtype (default: the one the checkpoint was trained in)",
+    )
     parser.add_argument("--image", required=True, help="image file (JPEG, PNG, ...)")
     parser.add_argument(
         "--boxes", required=True, help='JSON file or inline object {"obj": [x1, y1, x2, y2]}'
@@ -315,7 +328,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         image = load_image(args.image)
         boxes = load_boxes(args.boxes)
-        predictor = Predictor.restore(args.checkpoint, args.step)
+        predictor = Predictor.restore(args.checkpoint, args.step, args.dtype)
         probs = predictor.predict(image, boxes)
     except (ValueError, ckpt_lib.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)

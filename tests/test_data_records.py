@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -314,3 +316,36 @@ def test_eval_metrics_do_not_depend_on_batch_size_or_workers(dataset, eval_frame
 def test_unknown_eval_frames_are_refused():
     with pytest.raises(ValueError, match="eval_frames: expected one of"):
         pipeline.PipelineConfig(eval_frames="middle")
+
+
+@pytest.mark.parametrize("epoch", [0, None])
+def test_process_shards_together_are_the_unsharded_epoch_batch_by_batch(dataset, epoch):
+    """11 examples, batches of 4 over 2 shards (processes): each shard yields the same number
+    of batches of 2 rows, and the rows of batch i of both shards are the rows of unsharded
+    batch i (the same examples with the same keyframes, padding included)."""
+    out, *_ = dataset
+    src = records.open_split(out, "train")
+    whole = list(pipeline.epoch_batches(src, epoch, CFG))
+    shards = [
+        list(pipeline.epoch_batches(src, epoch, replace(CFG, shard_index=s, shard_count=2)))
+        for s in range(2)
+    ]
+    assert [len(s) for s in shards] == [len(whole), len(whole)] == [3, 3]
+
+    def rows(batch: dict) -> list[bytes]:
+        return sorted(
+            b"".join(np.ascontiguousarray(batch[k][r]).tobytes() for k in sorted(batch))
+            for r in range(len(batch["mask"]))
+        )
+
+    for i, b in enumerate(whole):
+        assert all(s[i]["images"].shape[0] == 2 for s in shards)
+        assert rows(b) == sorted(rows(shards[0][i]) + rows(shards[1][i]))
+    assert sum(float(s[-1]["mask"].sum()) for s in shards) == 3.0  # 11 = 4 + 4 + 3
+
+
+def test_shards_must_split_the_batch():
+    with pytest.raises(ValueError, match="batch_size 5 does not split into 2 shards"):
+        pipeline.PipelineConfig(batch_size=5, shard_count=2)
+    with pytest.raises(ValueError, match="shard_index 2 is not in 0..1"):
+        pipeline.PipelineConfig(batch_size=4, shard_index=2, shard_count=2)

@@ -1,6 +1,6 @@
 """The 20BN experiments: missing data, the config files and their overrides, the smoke run
 (train -> report -> predict figures), resume after an interruption, sharded == unsharded
-(through the command line), and the comparison of runs."""
+and two processes == one (through the command line), and the comparison of runs."""
 
 from __future__ import annotations
 
@@ -107,6 +107,50 @@ def sharded_run(data_dir, tmp_path_factory):
     if proc.poll() is None:
         proc.kill()
     proc.communicate()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def two_process_run(data_dir, tmp_path_factory):
+    """The sharded run again as two processes with one CPU device each (jax's multi-process
+    runtime, a coordinator on 127.0.0.1), started with the module too; yields (workdir,
+    [Popen])."""
+    work = tmp_path_factory.mktemp("two_processes")
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env["JAX_PLATFORMS"] = "cpu"
+    group = ["--config.distributed.num_processes=2",
+             f"--config.distributed.coordinator_address=127.0.0.1:{_free_port()}"]  # fmt: skip
+    args = ["--data-dir", str(data_dir), "--workdir", str(work), *SMALL, "--config.num_epochs=1"]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "experiments.20bn_wce",
+                *args,
+                *group,
+                f"--config.distributed.process_id={i}",
+            ],
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )  # fmt: skip
+        for i in range(2)
+    ]
+    yield work, procs
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
 
 
 def _run(loss: str, data_dir: Path, workdir: Path, *overrides: str, mode: str = "train") -> int:
@@ -363,6 +407,53 @@ def test_sharded_run_equals_the_single_device_run(one_epoch, sharded_run):
     ta = json.loads((single / "results.json").read_text())["test"]
     assert results["test"]["loss"] == pytest.approx(ta["loss"], rel=1e-4)
     assert results["test"]["num_examples"] == ta["num_examples"]
+
+
+def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
+    sharded_run, two_process_run, smoke, data_dir, tmp_path
+):
+    """Two processes (one device each) give the parameters of one process with two devices
+    (the same global batches, the same SPMD program; only the all-reduce differs), process 0
+    alone writes the logs and the report, and their checkpoint resumes in one process on one
+    device to the run that was never split."""
+    import shutil
+
+    import jax
+
+    (work, procs), (sharded, ref) = two_process_run, sharded_run
+    for i, proc in enumerate(procs):
+        out, _ = proc.communicate(timeout=240)
+        assert proc.returncode == 0, f"process {i}:\n{out[-3000:]}"
+    assert ref.wait(timeout=240) == 0  # its output: test_sharded_run_equals_the_single_...
+    results = json.loads((work / "results.json").read_text())
+    assert (results["timing"]["processes"], results["timing"]["devices"]) == (2, 2)
+    a, b = _restore_params(sharded), _restore_params(work)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-5, atol=0)
+    # one writer: the log has each record once, as the one-process run's
+    rows, want = _epoch_rows(work), _epoch_rows(sharded)
+    assert [(r["split"], r["step"]) for r in rows] == [(r["split"], r["step"]) for r in want]
+    for x, y in zip(rows, want, strict=True):
+        assert x["loss"] == pytest.approx(y["loss"], rel=1e-5)
+    assert len(list((work / "tensorboard").iterdir())) == 1
+    test = json.loads((sharded / "results.json").read_text())["test"]
+    assert results["test"]["loss"] == pytest.approx(test["loss"], rel=1e-5)
+    assert results["test"]["num_examples"] == test["num_examples"]
+
+    # epoch 2 in one process on one device, from the checkpoint the two processes saved
+    resumed = tmp_path / "resumed"
+    shutil.copytree(work, resumed)
+    assert _run("wce", data_dir, resumed, "--config.num_epochs=2") == 0
+    a, b = _restore_params(smoke), _restore_params(resumed)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        # 1 device vs 2 in epoch 1: the tolerance of test_sharded_run_equals_the_single_device_run
+        np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-4, atol=1e-5)
+    assert [(r["split"], r["epoch"]) for r in _epoch_rows(resumed)] == [
+        (r["split"], r["epoch"]) for r in _epoch_rows(smoke)
+    ]
+    final = json.loads((resumed / "results.json").read_text())["test"]
+    smoke_test = json.loads((smoke / "results.json").read_text())["test"]
+    assert final["loss"] == pytest.approx(smoke_test["loss"], rel=1e-4)
 
 
 def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, data_dir, tmp_path):

@@ -58,6 +58,10 @@ class PipelineConfig:
       num_workers: grain worker processes (0: decode in this process).
       with_state: emit `state` (None: when the records have it).
       eval_frames: the keyframes of a fixed view (epoch None), one of `EVAL_FRAMES`.
+      shard_index, shard_count: yield only shard ``shard_index``'s rows of every batch
+        (``batch_size / shard_count`` of them; `gp_jax.train.distributed.process_shard`):
+        each process of a multi-process run reads its own part, and the shards' rows of
+        batch i together are the rows of batch i of the unsharded epoch.
     """
 
     batch_size: int = 32
@@ -69,11 +73,20 @@ class PipelineConfig:
     num_workers: int = 0
     with_state: bool | None = None
     eval_frames: str = "first"
+    shard_index: int = 0
+    shard_count: int = 1
 
     def __post_init__(self) -> None:
         if self.eval_frames not in EVAL_FRAMES:
             raise ValueError(
                 f"eval_frames: expected one of {EVAL_FRAMES}, got {self.eval_frames!r}"
+            )
+        if not 0 <= self.shard_index < self.shard_count:
+            raise ValueError(f"shard_index {self.shard_index} is not in 0..{self.shard_count - 1}")
+        if self.batch_size % self.shard_count:
+            raise ValueError(
+                f"batch_size {self.batch_size} does not split into {self.shard_count} shards "
+                f"(processes); use a multiple of {self.shard_count}"
             )
 
 
@@ -121,7 +134,7 @@ def phase_view(
 
 def sample_example(
     ex: Mapping[str, Any],
-    rng: np.random.Generator,
+    rng: np.random.Generator | None,
     cfg: PipelineConfig,
     with_state: bool,
     frames: tuple[int, int] | None = None,
@@ -153,6 +166,7 @@ class _Load:
 
     ``frames``: "random" draws the keyframes; "first" takes index 0 of each phase; an
     ``[M, 2]`` array maps each index to (record, k) and takes the pair (pre k, post k).
+    Index -1 is a padding row: zeros, ``mask`` 0 (as `_Collate` pads).
     """
 
     def __init__(
@@ -167,6 +181,9 @@ class _Load:
         self.frames = frames
 
     def __call__(self, index: int) -> dict[str, np.ndarray]:
+        if index < 0:
+            row = sample_example(self.source[0], None, self.cfg, self.with_state, (0, 0))
+            return {k: np.zeros_like(v) for k, v in row.items()}
         record, frames = int(index), None
         if isinstance(self.frames, np.ndarray):
             record, k = (int(v) for v in self.frames[record])
@@ -223,6 +240,20 @@ def all_frame_pairs(source: Sequence) -> np.ndarray:
     return np.asarray(pairs, np.int64).reshape(-1, 2)
 
 
+def _shard_positions(order: Sequence[int], n: int, cfg: PipelineConfig) -> np.ndarray:
+    """This shard's element indices of an epoch whose order is ``order`` (n elements).
+
+    The order is padded with -1 (padding rows) to whole batches, then every
+    ``shard_count``-th position is taken, from ``shard_index`` on (grain's sharding by
+    process): every shard gets the same number of batches, and shard s's batch i holds
+    rows of the unsharded batch i only.
+    """
+    total = num_batches(n, cfg.batch_size) * cfg.batch_size
+    positions = np.full((total,), -1, np.int64)
+    positions[:n] = [order[i] for i in range(n)]
+    return positions[cfg.shard_index :: cfg.shard_count]
+
+
 def epoch_dataset(source: Sequence, epoch: int | None, cfg: PipelineConfig):
     """A grain dataset of the batches of one epoch (`num_batches(len(source), B)` of them).
 
@@ -241,11 +272,15 @@ def epoch_dataset(source: Sequence, epoch: int | None, cfg: PipelineConfig):
     frames: str | np.ndarray = "random" if epoch is not None else cfg.eval_frames
     if isinstance(frames, str) and frames == "all":
         frames = all_frame_pairs(source)
-    ds = grain.MapDataset.range(len(frames) if isinstance(frames, np.ndarray) else len(source))
+    n = len(frames) if isinstance(frames, np.ndarray) else len(source)
+    ds = grain.MapDataset.range(n)
     if cfg.shuffle:
         ds = ds.shuffle(seed=_shuffle_seed(key))
+    batch_size = cfg.batch_size // cfg.shard_count
+    if cfg.shard_count > 1:
+        ds = grain.MapDataset.source(_shard_positions(ds, n, cfg))
     ds = ds.map(_Load(source, cfg, key, with_state, frames))
-    ds = ds.batch(cfg.batch_size, drop_remainder=False, batch_fn=_Collate(cfg.batch_size))
+    ds = ds.batch(batch_size, drop_remainder=False, batch_fn=_Collate(batch_size))
     it = ds.to_iter_dataset()
     if cfg.num_workers > 0:
         _ensure_absl_flags()

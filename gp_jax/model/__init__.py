@@ -15,6 +15,7 @@ import importlib
 from typing import Any
 
 from gp_jax.model.predicate_net import (
+    DTYPES,
     IMAGENET_MEAN,
     IMAGENET_STD,
     PredicateNet,
@@ -22,6 +23,7 @@ from gp_jax.model.predicate_net import (
     box_coverage,
     build_model,
     combination_boxes,
+    compute_dtype,
     count_params,
     model_config,
     normalize_images,
@@ -32,6 +34,7 @@ from gp_jax.model.resnet import ResNet, stage_channels
 from gp_jax.model.roi_align import roi_align
 
 __all__ = [
+    "DTYPES",
     "IMAGENET_MEAN",
     "IMAGENET_STD",
     "PredicateNet",
@@ -40,6 +43,7 @@ __all__ = [
     "box_coverage",
     "build_model",
     "combination_boxes",
+    "compute_dtype",
     "count_params",
     "model_config",
     "normalize_images",

@@ -22,6 +22,11 @@ the argument-roi part once per object rather than once per combination, the repe
 through the sum of their kernel rows. This is exactly the 1x1 convolution of the concatenated
 channels (``factorized_head_input=False`` computes it that way, for tests and benchmarks).
 
+``dtype`` is the compute dtype (``config.dtype``): with bfloat16 the convolutions, the RoIAlign
+inputs (the feature map; RoIAlign itself interpolates in float32) and the matmuls run in
+bfloat16, parameters stay float32 and the logits are returned in float32 (loss and metrics are
+float32).
+
 ``paper_dataflow=True`` gives the original code's data flow for benchmarks: the backbone is
 re-run on a copy of the image for every (image, combination) row and the head's input is
 concatenated. The parameters are the same; only the cost differs.
@@ -46,6 +51,14 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 PRESETS = ("tiny", "cpu", "paper")
+DTYPES = ("float32", "bfloat16")
+
+
+def compute_dtype(name: str) -> Any:
+    """``config.dtype`` ("float32" | "bfloat16") -> the jnp dtype the network computes in."""
+    if name not in DTYPES:
+        raise ValueError(f"config.dtype: expected one of {DTYPES}, got {name!r}")
+    return jnp.dtype(name)
 
 
 def model_config(preset: str = "paper") -> ml_collections.ConfigDict:
@@ -87,7 +100,8 @@ def model_config(preset: str = "paper") -> ml_collections.ConfigDict:
 
 
 def build_model(cfg: ml_collections.ConfigDict, num_predicates: int, **overrides) -> PredicateNet:
-    """The PredicateNet for a config from :func:`model_config` (overrides: e.g. paper_dataflow)."""
+    """The PredicateNet for a config from :func:`model_config` (overrides: e.g. paper_dataflow,
+    dtype)."""
     if num_predicates < 1:
         raise ValueError(f"build_model: num_predicates must be >= 1, got {num_predicates}")
     blocks = cfg.backbone.get("blocks", None)
@@ -231,6 +245,15 @@ class CombinationInput(NamedTuple):
     select: Array  # [B, C, M, O] float: one-hot of combination c's slot-m object, 0 if masked
     box_channels: int
 
+    def astype(self, dtype: Any) -> CombinationInput:
+        """The factors in ``dtype`` (the one-hot and coverage factors come as float32)."""
+        return self._replace(
+            union=self.union.astype(dtype),
+            cover=self.cover.astype(dtype),
+            objects=self.objects.astype(dtype),
+            select=self.select.astype(dtype),
+        )
+
     @property
     def channels(self) -> int:
         cf, m = self.union.shape[-1], self.cover.shape[-1]
@@ -267,15 +290,17 @@ class Conv1x1(nn.Module):
     :class:`CombinationInput`."""
 
     features: int
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: Array | CombinationInput) -> Array:
         factored = isinstance(x, CombinationInput)
         cin = x.channels if factored else x.shape[-1]
         kernel = self.param("kernel", conv_init, (1, 1, cin, self.features))[0, 0]
+        kernel = kernel.astype(self.dtype)
         if factored:
-            return x.project(kernel)
-        return jnp.einsum("rhwi,io->rhwo", x, kernel)
+            return x.astype(self.dtype).project(kernel)
+        return jnp.einsum("rhwi,io->rhwo", x.astype(self.dtype), kernel)
 
 
 class Head(nn.Module):
@@ -286,6 +311,7 @@ class Head(nn.Module):
 
     width: int = 2048
     num_blocks: int = 3
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(
@@ -295,7 +321,9 @@ class Head(nn.Module):
         BatchNorm statistics."""
         bn_mask = None if mask is None else mask[:, None, None, None]
         for i in range(self.num_blocks):
-            block = HeadBlock(self.width // 4, self.width, downsample=i == 0, name=str(i))
+            block = HeadBlock(
+                self.width // 4, self.width, downsample=i == 0, dtype=self.dtype, name=str(i)
+            )
             x = block(x, not train, bn_mask)
         return x.mean(axis=(1, 2))
 
@@ -308,6 +336,7 @@ class HeadBlock(nn.Module):
     planes: int
     out_features: int
     downsample: bool = False
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(
@@ -320,6 +349,7 @@ class HeadBlock(nn.Module):
                 momentum=0.9,
                 epsilon=1e-5,
                 scale_init=nn.initializers.zeros if zero else nn.initializers.ones,
+                dtype=self.dtype,
                 name=name,
             )
 
@@ -331,19 +361,20 @@ class HeadBlock(nn.Module):
                 padding=((pad, pad), (pad, pad)),
                 use_bias=False,
                 kernel_init=conv_init,
+                dtype=self.dtype,
                 name=name,
             )
 
         ura = use_running_average
         if isinstance(x, CombinationInput) and not self.downsample:
             raise ValueError("HeadBlock: a factored input needs the projection shortcut")
-        out = nn.relu(bn("bn1")(Conv1x1(self.planes, name="conv1")(x), ura, mask=mask))
+        out = nn.relu(bn("bn1")(Conv1x1(self.planes, self.dtype, name="conv1")(x), ura, mask=mask))
         out = nn.relu(bn("bn2")(conv(self.planes, 3, "conv2")(out), ura, mask=mask))
         out = bn("bn3", zero=True)(conv(self.out_features, 1, "conv3")(out), ura, mask=mask)
         identity = x
         if self.downsample:
             identity = bn("downsample_bn")(
-                Conv1x1(self.out_features, name="downsample_conv")(x), ura, mask=mask
+                Conv1x1(self.out_features, self.dtype, name="downsample_conv")(x), ura, mask=mask
             )
         return nn.relu(out + identity)
 
@@ -365,6 +396,7 @@ class PredicateNet(nn.Module):
     head_blocks: int = 3
     paper_dataflow: bool = False  # benchmarks only: backbone once per (image, combination) row
     factorized_head_input: bool = True  # first head layer by parts (CombinationInput); exact
+    dtype: Any = jnp.float32  # compute dtype (module docstring); parameters are float32
 
     def setup(self) -> None:
         self.backbone = ResNet(
@@ -373,9 +405,10 @@ class PredicateNet(nn.Module):
             num_stages=self.num_stages,
             blocks=self.blocks,
             frozen=self.frozen,
+            dtype=self.dtype,
         )
-        self.head = Head(self.head_width, self.head_blocks)
-        self.classifier = nn.Dense(self.num_predicates)
+        self.head = Head(self.head_width, self.head_blocks, self.dtype)
+        self.classifier = nn.Dense(self.num_predicates, dtype=self.dtype)
 
     def features(self, images: Array, train: bool = False) -> Array:
         """Backbone: [N, H, W, 3] -> [N, Hf, Wf, Cf] (gradient-stopped when frozen)."""
@@ -456,16 +489,15 @@ class PredicateNet(nn.Module):
             cf = pooled.shape[-1]
             arg_f = pooled[:, :, 1:] * slot[..., None, None, None]  # [B, C, M, out, out, Cf]
             arg_f = jnp.moveaxis(arg_f, 2, -2).reshape(b, c, out, out, m * cf)
-            x = jnp.concatenate(
-                [pooled[:, :, 0], jnp.repeat(cover, self.box_channels, axis=-1), arg_f], axis=-1
-            )
+            box = jnp.repeat(cover.astype(pooled.dtype), self.box_channels, axis=-1)
+            x = jnp.concatenate([pooled[:, :, 0], box, arg_f.astype(pooled.dtype)], axis=-1)
             x = x.reshape(b * c, out, out, x.shape[-1])
 
         rows_valid = valid.reshape(b * c)
         # With no valid row at all, fall back to every row (avoids empty-batch statistics).
         bn_rows = rows_valid | ~jnp.any(rows_valid)
         h = self.head(x, train, bn_rows)  # [B * C, head_width]
-        logits = self.classifier(h).reshape(b, c, self.num_predicates)
+        logits = self.classifier(h).reshape(b, c, self.num_predicates).astype(jnp.float32)
         logits = jnp.where(valid[..., None], logits, 0.0)
         return logits, valid
 

@@ -12,9 +12,11 @@ torchvision v1.5 (stride on the 3x3 conv of a bottleneck). Images are NHWC.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import flax.linen as nn
 import jax
+import jax.numpy as jnp
 from jax import Array
 
 # Block type and blocks per stage of torchvision's ResNets.
@@ -28,7 +30,7 @@ ARCHS: dict[str, tuple[str, tuple[int, ...]]] = {
 conv_init = nn.initializers.variance_scaling(2.0, "fan_out", "normal")
 
 
-def _conv(features: int, kernel: int, stride: int, name: str) -> nn.Conv:
+def _conv(features: int, kernel: int, stride: int, name: str, dtype: Any) -> nn.Conv:
     pad = (kernel - 1) // 2
     return nn.Conv(
         features,
@@ -37,16 +39,19 @@ def _conv(features: int, kernel: int, stride: int, name: str) -> nn.Conv:
         padding=((pad, pad), (pad, pad)),
         use_bias=False,
         kernel_init=conv_init,
+        dtype=dtype,
         name=name,
     )
 
 
-def _bn(name: str, zero_scale: bool = False) -> nn.BatchNorm:
-    # torch: eps 1e-5, momentum 0.1 (running = 0.9 * running + 0.1 * batch).
+def _bn(name: str, dtype: Any, zero_scale: bool = False) -> nn.BatchNorm:
+    # torch: eps 1e-5, momentum 0.1 (running = 0.9 * running + 0.1 * batch). Statistics are
+    # reduced in float32 whatever ``dtype`` (flax's force_float32_reductions).
     return nn.BatchNorm(
         momentum=0.9,
         epsilon=1e-5,
         scale_init=nn.initializers.zeros if zero_scale else nn.initializers.ones,
+        dtype=dtype,
         name=name,
     )
 
@@ -56,11 +61,12 @@ class Downsample(nn.Module):
 
     features: int
     stride: int
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: Array, use_running_average: bool) -> Array:
-        x = _conv(self.features, 1, self.stride, "0")(x)
-        return _bn("1")(x, use_running_average=use_running_average)
+        x = _conv(self.features, 1, self.stride, "0", self.dtype)(x)
+        return _bn("1", self.dtype)(x, use_running_average=use_running_average)
 
 
 class BasicBlock(nn.Module):
@@ -70,6 +76,7 @@ class BasicBlock(nn.Module):
     stride: int = 1
     downsample: bool = False
     zero_init_residual: bool = False
+    dtype: Any = jnp.float32
 
     expansion = 1
 
@@ -77,12 +84,13 @@ class BasicBlock(nn.Module):
     def __call__(self, x: Array, use_running_average: bool) -> Array:
         """[N, H, W, Cin] -> [N, H / stride, W / stride, planes]."""
         ura = use_running_average
-        out = _conv(self.planes, 3, self.stride, "conv1")(x)
-        out = nn.relu(_bn("bn1")(out, use_running_average=ura))
-        out = _conv(self.planes, 3, 1, "conv2")(out)
-        out = _bn("bn2", self.zero_init_residual)(out, use_running_average=ura)
+        dt = self.dtype
+        out = _conv(self.planes, 3, self.stride, "conv1", dt)(x)
+        out = nn.relu(_bn("bn1", dt)(out, use_running_average=ura))
+        out = _conv(self.planes, 3, 1, "conv2", dt)(out)
+        out = _bn("bn2", dt, self.zero_init_residual)(out, use_running_average=ura)
         identity = (
-            Downsample(self.planes, self.stride, name="downsample")(x, ura)
+            Downsample(self.planes, self.stride, dt, name="downsample")(x, ura)
             if self.downsample
             else x
         )
@@ -97,6 +105,7 @@ class Bottleneck(nn.Module):
     downsample: bool = False
     zero_init_residual: bool = False
     out_features: int | None = None  # default 4 * planes
+    dtype: Any = jnp.float32
 
     expansion = 4
 
@@ -105,14 +114,15 @@ class Bottleneck(nn.Module):
         """[N, H, W, Cin] -> [N, H / stride, W / stride, out_features]."""
         ura = use_running_average
         out_features = self.out_features or self.planes * self.expansion
-        out = _conv(self.planes, 1, 1, "conv1")(x)
-        out = nn.relu(_bn("bn1")(out, use_running_average=ura))
-        out = _conv(self.planes, 3, self.stride, "conv2")(out)
-        out = nn.relu(_bn("bn2")(out, use_running_average=ura))
-        out = _conv(out_features, 1, 1, "conv3")(out)
-        out = _bn("bn3", self.zero_init_residual)(out, use_running_average=ura)
+        dt = self.dtype
+        out = _conv(self.planes, 1, 1, "conv1", dt)(x)
+        out = nn.relu(_bn("bn1", dt)(out, use_running_average=ura))
+        out = _conv(self.planes, 3, self.stride, "conv2", dt)(out)
+        out = nn.relu(_bn("bn2", dt)(out, use_running_average=ura))
+        out = _conv(out_features, 1, 1, "conv3", dt)(out)
+        out = _bn("bn3", dt, self.zero_init_residual)(out, use_running_average=ura)
         identity = (
-            Downsample(out_features, self.stride, name="downsample")(x, ura)
+            Downsample(out_features, self.stride, dt, name="downsample")(x, ura)
             if self.downsample
             else x
         )
@@ -126,6 +136,7 @@ class Stage(nn.Module):
     planes: int
     num_blocks: int
     stride: int
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: Array, use_running_average: bool) -> Array:
@@ -134,7 +145,9 @@ class Stage(nn.Module):
         for i in range(self.num_blocks):
             stride = self.stride if i == 0 else 1
             needs_proj = i == 0 and (stride != 1 or x.shape[-1] != out_features)
-            x = cls(self.planes, stride, needs_proj, name=str(i))(x, use_running_average)
+            x = cls(self.planes, stride, needs_proj, dtype=self.dtype, name=str(i))(
+                x, use_running_average
+            )
         return x
 
 
@@ -161,6 +174,8 @@ class ResNet(nn.Module):
       blocks: optional override of blocks per stage (tests); default the arch's.
       frozen: stop gradients at every output and always use BatchNorm running statistics
         (running statistics are then never updated).
+      dtype: compute dtype of the convolutions and BatchNorm outputs (bfloat16: mixed
+        precision); parameters are float32 always.
     """
 
     arch: str = "resnet50"
@@ -168,6 +183,7 @@ class ResNet(nn.Module):
     num_stages: int = 4
     blocks: Sequence[int] | None = None
     frozen: bool = False
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: Array, train: bool = False) -> dict[str, Array]:
@@ -182,14 +198,15 @@ class ResNet(nn.Module):
             )
         ura = self.frozen or not train
         outputs: dict[str, Array] = {}
-        x = _conv(self.width, 7, 2, "conv1")(x)
-        x = nn.relu(_bn("bn1")(x, use_running_average=ura))
+        x = _conv(self.width, 7, 2, "conv1", self.dtype)(x)
+        x = nn.relu(_bn("bn1", self.dtype)(x, use_running_average=ura))
         x = nn.max_pool(x, (3, 3), strides=(2, 2), padding=((1, 1), (1, 1)))
         outputs["stem"] = x
         for i in range(self.num_stages):
             x = Stage(
-                block, self.width * 2**i, blocks[i], 1 if i == 0 else 2, name=f"layer{i + 1}"
-            )(x, ura)
+                block, self.width * 2**i, blocks[i], 1 if i == 0 else 2, self.dtype,
+                name=f"layer{i + 1}",
+            )(x, ura)  # fmt: skip
             outputs[f"layer{i + 1}"] = x
         if self.frozen:
             outputs = jax.tree_util.tree_map(jax.lax.stop_gradient, outputs)

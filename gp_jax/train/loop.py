@@ -30,6 +30,7 @@ import numpy as np
 
 from gp_jax import metrics as metrics_lib
 from gp_jax.pddl.combos import Layout
+from gp_jax.train import distributed
 from gp_jax.train.steps import (
     Batch,
     Steps,
@@ -68,10 +69,11 @@ class NonFiniteLossError(FloatingPointError):
 
 
 def shard_batches(mesh: jax.sharding.Mesh, batches: Iterable[Mapping]) -> Iterator[dict]:
-    """Puts each batch on ``mesh``, split along its first (batch) axis."""
-    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    """Puts each batch on ``mesh``, split along its first (batch) axis; with several
+    processes each batch is this process's rows of the global batch
+    (:func:`gp_jax.train.distributed.global_batch`)."""
     for batch in batches:
-        yield jax.device_put(dict(batch), sharding)
+        yield distributed.global_batch(mesh, batch)
 
 
 def _sharded_source(mesh: jax.sharding.Mesh, source: BatchSource) -> BatchSource:
@@ -115,10 +117,15 @@ def evaluate(
 
 
 class _MetricsLog:
-    """JSON lines in ``workdir/metrics.jsonl``; on resume, drops records past the restored step."""
+    """JSON lines in ``workdir/metrics.jsonl``; on resume, drops records past the restored step.
 
-    def __init__(self, path: str, resume_step: int | None) -> None:
+    ``enabled=False`` (processes other than 0) writes nothing."""
+
+    def __init__(self, path: str, resume_step: int | None, enabled: bool = True) -> None:
         self.path = path
+        self.enabled = enabled
+        if not enabled:
+            return
         if resume_step is not None and os.path.exists(path):
             kept = []
             with open(path, encoding="utf-8") as f:
@@ -134,8 +141,23 @@ class _MetricsLog:
             os.remove(path)
 
     def write(self, record: Mapping[str, Any]) -> None:
+        if not self.enabled:
+            return
         with open(self.path, "a", encoding="utf-8") as f:
             f.write(json.dumps(record, sort_keys=True) + "\n")
+
+
+class _NoWriter:
+    """The TensorBoard writer of processes other than 0."""
+
+    def add_scalar(self, *args: Any, **kwargs: Any) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
 
 
 def read_metrics(workdir: str | os.PathLike[str], kind: str | None = None) -> list[dict[str, Any]]:
@@ -202,6 +224,8 @@ def checkpoint_metadata(
         "backbone_weights_loaded": bool(backbone_weights_loaded),
         "loss_weights": None if loss_weights is None else np.asarray(loss_weights).tolist(),
         "steps_per_epoch": int(steps_per_epoch),
+        # the compute dtype trained in; parameters are float32, so either dtype restores
+        "dtype": str(config.get("dtype", "float32")),
         "domain_hash": None,
     }
     if extra:
@@ -248,7 +272,10 @@ def fit(
       example_batch: a batch of the training shapes (only shapes are used); default: the
         first batch of ``train_source(0)``.
       mesh: a 1-D ``jax.sharding.Mesh`` (axis "batch") to split every batch over its
-        devices, the state replicated (data parallelism); None runs on one device.
+        devices, the state replicated (data parallelism); None runs on one device. With
+        several processes (:mod:`gp_jax.train.distributed`) it is the global mesh, every
+        process calls ``fit`` alike with its own rows of each batch, all of them save the
+        checkpoints (one shared ``workdir``) and process 0 alone writes the logs.
       evaluators: ``{split: evaluator(state) -> record}`` run after every epoch (after
         ``eval_sources``), e.g. scores against full states; the records are logged.
 
@@ -293,6 +320,9 @@ def fit(
     if latest is not None:
         # Resume: the abstract target gives optax's state back as its own pytree types.
         template = abstract_train_state(config, layout, example, steps_per_epoch, net)
+        if mesh is not None:
+            # restored straight onto the mesh: any process count restores any checkpoint
+            template = distributed.replicated_target(template, mesh)
         state, saved = manager.restore(template, latest)
         if saved.get("propositions") != list(layout.propositions):
             manager.close()
@@ -313,12 +343,14 @@ def fit(
     if mesh is None:
         state = jax.device_put(state, jax.local_devices()[0])
     else:
-        state = jax.device_put(
-            state, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
-        )
+        state = distributed.replicate(state, mesh)
         train_source = _sharded_source(mesh, train_source)
         eval_sources = {k: _sharded_source(mesh, v) for k, v in eval_sources.items()}
-        metadata = {**dict(metadata or {}), "num_devices": int(mesh.size)}
+        metadata = {
+            **dict(metadata or {}),
+            "num_devices": int(mesh.size),
+            "num_processes": jax.process_count(),
+        }
     steps = make_steps(config, layout, steps_per_epoch, loss_weights, net)
 
     full_metadata = checkpoint_metadata(
@@ -329,9 +361,12 @@ def fit(
         backbone_weights_loaded=backbone_loaded,
         extra=metadata,
     )
-    log = _MetricsLog(os.path.join(workdir, METRICS_FILE), resume_step)
-    writer = tensorboardX.SummaryWriter(
-        os.path.join(workdir, "tensorboard"), purge_step=resume_step
+    main = distributed.is_main_process()
+    log = _MetricsLog(os.path.join(workdir, METRICS_FILE), resume_step, enabled=main)
+    writer = (
+        tensorboardX.SummaryWriter(os.path.join(workdir, "tensorboard"), purge_step=resume_step)
+        if main
+        else _NoWriter()
     )
     log_every = max(1, int(config.log_every_steps))
     try:
@@ -344,7 +379,7 @@ def fit(
                 train_source(epoch),
                 total=steps_per_epoch,
                 desc=f"epoch {epoch + 1}/{config.num_epochs}",
-                disable=not config.progress,
+                disable=not (config.progress and main),
                 leave=False,
             )
             for batch in bar:

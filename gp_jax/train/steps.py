@@ -98,10 +98,12 @@ class TrainState(struct.PyTreeNode):
 
 
 def build_net(config: ml_collections.ConfigDict, layout: Layout) -> nn.Module:
-    """The ``PredicateNet`` of ``config.model`` with P outputs."""
+    """The ``PredicateNet`` of ``config.model`` with P outputs, computing in ``config.dtype``
+    ("float32" when the config has none; parameters are float32 either way)."""
     from gp_jax import model as model_lib
 
-    return model_lib.build_model(config.model, num_predicates=layout.num_predicates)
+    dtype = model_lib.compute_dtype(str(config.get("dtype", "float32")))
+    return model_lib.build_model(config.model, num_predicates=layout.num_predicates, dtype=dtype)
 
 
 def _split_images(batch: Batch) -> tuple[jax.Array, jax.Array, jax.Array]:

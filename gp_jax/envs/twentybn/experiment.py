@@ -20,6 +20,11 @@ them the command stops and says how to build them (:class:`MissingRecordsError`)
 Several devices: when more than one device is visible (and ``config.sharding`` is "auto"),
 each batch is split over a 1-D ``jax.sharding.Mesh`` (axis "batch"), parameters and optimizer
 state replicated (``gp_jax.train.fit(..., mesh=...)``).
+
+Several processes (hosts): ``config.distributed`` (:mod:`gp_jax.train.distributed`) or the
+cluster's environment names the process group; ``--mode=train`` then joins it, the mesh spans
+every process's devices, each process decodes its own rows of every batch, all processes save
+the checkpoints, and process 0 alone writes ``metrics.jsonl``, TensorBoard and the report.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.twentybn.report import RESULTS_FILE, TITLES, format_report, literals_of
 from gp_jax.pddl.combos import Layout
+from gp_jax.train import distributed
 
 LOSSES = ("ce", "wce")
 MODES = ("train", "report", "predict")
@@ -77,6 +83,9 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
         "first" (default, the original's protocol: the first pre keyframe and the earliest
         stored post keyframe), "all" (every (pre k, post k) pair) or "random" (seeded draw).
       sharding: "auto" (split batches over all devices when there are several) or "none".
+      distributed: the process group of a multi-host run (``coordinator_address``,
+        ``num_processes``, ``process_id``; empty / 0 / -1 read the cluster's environment, see
+        :mod:`gp_jax.train.distributed`); one process by default.
       predict.videos: comma-separated test video ids for ``--mode=predict`` ("" = spread
         ``predict.count`` over the test split); predict.split; predict.step (-1: latest).
     """
@@ -93,6 +102,7 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
         {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first"}
     )
     config.sharding = "auto"
+    config.distributed = distributed.config()
     config.predict = ml_collections.ConfigDict(
         {"videos": "", "count": 4, "split": "test", "step": -1}
     )
@@ -180,8 +190,10 @@ def layout_of(pddl: Any) -> Layout:
 def batch_source(
     config: ml_collections.ConfigDict, source: Sequence, batch_size: int, shuffle: bool
 ) -> train.BatchSource:
-    """A :data:`gp_jax.train.BatchSource`: ``epoch -> its batches`` (None: a fixed view)."""
+    """A :data:`gp_jax.train.BatchSource`: ``epoch -> its batches`` (None: a fixed view);
+    with several processes, this process's rows of each batch of ``batch_size``."""
     cfg = pipeline.from_config(config, batch_size, shuffle=shuffle, with_state=False)
+    cfg = distributed.process_shard(cfg)
     return lambda epoch: pipeline.epoch_batches(source, epoch, cfg)
 
 
@@ -201,11 +213,14 @@ def train_label_counts(
     for ex in source:
         counts += loss_lib.label_counts(ex["labels"], layout.prop_predicate, layout.num_predicates)
     if cache is not None:
-        cache.write_text(
+        # write-then-rename: the processes of a multi-process run may read it meanwhile
+        tmp = cache.with_name(f"{cache.name}.{os.getpid()}.tmp")
+        tmp.write_text(
             json.dumps(
                 {"domain_hash": domain_hash, "num_examples": len(source), "counts": counts.tolist()}
             )
         )
+        os.replace(tmp, cache)
     return counts
 
 
@@ -214,10 +229,16 @@ def train_label_counts(
 
 
 def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
-    """A 1-D mesh ("batch") over the local devices, or None for one device / sharding off."""
+    """A 1-D mesh ("batch") over every device (of every process), or None for one device /
+    sharding off."""
     if config.sharding not in ("auto", "none"):
         raise ValueError(f"config.sharding: expected 'auto' or 'none', got {config.sharding!r}")
-    devices = jax.local_devices()
+    devices = jax.devices()
+    if config.sharding == "none" and jax.process_count() > 1:
+        raise ValueError(
+            f"config.sharding='none' with {jax.process_count()} processes: a multi-process "
+            "run splits every batch over all processes' devices; use 'auto'"
+        )
     if config.sharding == "none" or len(devices) < 2:
         return None
     for name, size in (("batch_size", config.batch_size), ("eval", eval_batch_size(config))):
@@ -227,7 +248,7 @@ def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
                 f"split over {len(devices)} devices; use a multiple of {len(devices)} or "
                 "--config.sharding=none"
             )
-    return jax.sharding.Mesh(np.asarray(devices), ("batch",))
+    return distributed.global_mesh()
 
 
 # ---------------------------------------------------------------------------------------
@@ -279,7 +300,9 @@ def check_weights(config: ml_collections.ConfigDict) -> None:
 def train_and_evaluate(
     config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str | os.PathLike
 ) -> dict[str, Any]:
-    """Trains (resuming), evaluates on val every epoch, then test; writes the report."""
+    """Trains (resuming), evaluates on val every epoch, then test; writes the report (joins
+    the process group of ``config.distributed`` first, when it names several processes)."""
+    distributed.initialize(config.get("distributed"))
     check_weights(config)
     exp = Experiment(config, data_dir, os.fspath(workdir))
     exp.workdir.mkdir(parents=True, exist_ok=True)
@@ -308,6 +331,7 @@ def train_and_evaluate(
         "train_seconds": seconds,
         "train_steps": trained,
         "devices": 1 if mesh is None else int(mesh.size),
+        "processes": jax.process_count(),
         "examples_per_second": trained * int(config.batch_size) / seconds if trained else None,
     }
     return evaluate_and_report(exp, state, counts, mesh, timing)
@@ -320,7 +344,8 @@ def evaluate_and_report(
     mesh: jax.sharding.Mesh | None,
     timing: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Test evaluation -> ``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png``."""
+    """Test evaluation -> ``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png``
+    (every process evaluates its rows; process 0 writes the files)."""
     config = exp.config
     weights = train.resolve_loss_weights(config, counts)
     steps = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights)
@@ -351,6 +376,8 @@ def evaluate_and_report(
         "timing": {**dict(timing or {}), "test_eval_seconds": eval_seconds},
         "config": json.loads(config.to_json()),
     }
+    if not distributed.is_main_process():
+        return results
     # not sort_keys: the metrics keep the predicate order of Table I
     (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
     (exp.workdir / REPORT_FILE).write_text(format_report(results), encoding="utf-8")
