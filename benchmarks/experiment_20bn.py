@@ -1,14 +1,19 @@
 """Throughput and memory of a 20BN training configuration on real batches.
 
     python -m benchmarks.experiment_20bn --data-dir DATA [--steps 5] [--warmup 1] \\
-        [--config=configs/20bn_ce.py] [--config.KEY=VALUE ...]
+        [--dtype float32,bfloat16] [--batch-sizes 16,32] [--config=configs/20bn_ce.py] \\
+        [--config.KEY=VALUE ...]
 
 Uses the config of ``python -m experiments.20bn_wce`` (``configs/20bn_wce.py``, or another
 with ``--config``; the paper's: ResNet-50 stride-16 frozen backbone, 2048-wide head, batch
-32 WCE / 16 CE) with the same ``--config.*`` overrides, e.g. ``--config.batch_size=2`` on a CPU. Prints examples/s overall and per device,
-seconds per step, the host pipeline's examples/s (one process), the time of the first
-(compiling) steps, peak host RSS and peak device memory where the backend reports it, and the
-hours one epoch of ``--epoch-examples`` training videos would take at that speed.
+32 WCE / 16 CE) with the same ``--config.*`` overrides, e.g. ``--config.batch_size=2`` on a CPU;
+``--dtype`` and ``--batch-sizes`` (comma lists) run every combination of compute dtype
+(``config.dtype``) and batch size in one go. Prints, for each, examples/s overall and per
+device, seconds per step, FLOPs per step (XLA's cost analysis) and the achieved FLOP/s against
+the rate of a matmul of the same dtype measured here, the host pipeline's examples/s (one
+process) next to the step's (is the device fed?), the time of the first (compiling) steps, peak
+host RSS and peak device memory where the backend reports it (the process's peak so far), and
+the hours one epoch of ``--epoch-examples`` training videos would take at that speed.
 Timings on a shared machine are noisy: say so when quoting them.
 """
 
@@ -25,6 +30,7 @@ import jax
 import ml_collections
 from absl import app, flags, logging
 
+from benchmarks import device as device_lib
 from gp_jax import configs, train
 from gp_jax.envs.twentybn import experiment
 
@@ -88,6 +94,10 @@ def benchmark(
         )
         placed = list(train.shard_batches(mesh, batches))
     step_fns = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights, net)
+    flops = device_lib.flops_of(jax.jit(step_fns.train_step).lower(state, placed[0]).compile())
+    matmul, matmul_flops = device_lib.matmul_step(2048, config.get("dtype", "float32"))
+    jax.block_until_ready(matmul())
+    matmul_rate = matmul_flops / device_lib.median_seconds(matmul, 5)
     t0 = time.perf_counter()
     for batch in placed[:warmup]:
         state, m = step_fns.train_step(state, batch)
@@ -98,13 +108,10 @@ def benchmark(
         state, m = step_fns.train_step(state, batch)
     jax.block_until_ready(m["loss"])
     seconds = time.perf_counter() - t0
-    device_peak = None
-    stats = devices[0].memory_stats() if hasattr(devices[0], "memory_stats") else None
-    if stats:
-        device_peak = int(stats.get("peak_bytes_in_use", 0)) or None
     n = len(devices)
     return {
         "model": str(config.model_name),
+        "dtype": str(config.get("dtype", "float32")),
         "batch_size": b,
         "image": [int(config.input.height), int(config.input.width)],
         "devices": n,
@@ -113,10 +120,15 @@ def benchmark(
         "seconds_per_step": seconds / steps,
         "examples_per_second": steps * b / seconds,
         "examples_per_second_per_device": steps * b / seconds / n,
+        "flops_per_step": flops,
+        "flops_per_second": flops * steps / seconds,
+        "matmul_flops_per_second": matmul_rate,
+        "matmul_fraction": flops * steps / seconds / matmul_rate,
         "host_pipeline_examples_per_second": total * b / host_seconds,
+        "pipeline_vs_step": total * b / host_seconds / (steps * b / seconds),
         "first_steps_seconds": compile_seconds,
         "peak_host_rss_bytes": _peak_rss_bytes(),
-        "peak_device_bytes": device_peak,
+        "peak_device_bytes": device_lib.peak_device_bytes(devices[0]),
         "final_loss": float(m["loss"]),
     }
 
@@ -126,6 +138,8 @@ _DATA_DIR = flags.DEFINE_string("data-dir", None, "records of data_prep.build_sh
 _STEPS = flags.DEFINE_integer("steps", 5, "timed steps")
 _WARMUP = flags.DEFINE_integer("warmup", 1, "untimed first steps (compile)")
 _EPOCH = flags.DEFINE_integer("epoch-examples", 100_000, "training videos per epoch (projection)")
+_DTYPE = flags.DEFINE_list("dtype", [], "compute dtypes to run (default: config.dtype)")
+_BATCHES = flags.DEFINE_list("batch-sizes", [], "batch sizes to run (default: config.batch_size)")
 _JSON = flags.DEFINE_string("json", None, "also write the figures to this file")
 
 
@@ -133,20 +147,27 @@ def main(argv: list[str]) -> int:
     if len(argv) > 1:
         raise app.UsageError(f"unexpected arguments {argv[1:]}")
     logging.set_verbosity(logging.WARNING)
-    config = configs.check(_CONFIG.value)
-    config.progress = False
-    try:
-        out = benchmark(config, _DATA_DIR.value, _STEPS.value, _WARMUP.value)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    out["epoch_hours_projected"] = _EPOCH.value / out["examples_per_second"] / 3600
-    out["epoch_examples"] = _EPOCH.value
-    for k, v in out.items():
-        print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
+    base = configs.check(_CONFIG.value)
+    base.progress = False
+    runs = []
+    for dtype in _DTYPE.value or [str(base.get("dtype", "float32"))]:
+        for b in _BATCHES.value or [str(base.batch_size)]:
+            config = ml_collections.ConfigDict(base.to_dict())
+            config.dtype, config.batch_size = dtype, int(b)
+            try:
+                out = benchmark(config, _DATA_DIR.value, _STEPS.value, _WARMUP.value)
+            except (FileNotFoundError, ValueError) as e:
+                print(f"error: {e}", file=sys.stderr)
+                return 1
+            out["epoch_hours_projected"] = _EPOCH.value / out["examples_per_second"] / 3600
+            out["epoch_examples"] = _EPOCH.value
+            print(f"--- dtype {dtype}, batch {b}")
+            for k, v in out.items():
+                print(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}")
+            runs.append(out)
     if _JSON.value:
         with open(_JSON.value, "w", encoding="utf-8") as f:
-            json.dump(out, f, indent=1)
+            json.dump(runs if len(runs) > 1 else runs[0], f, indent=1)
     return 0
 
 

@@ -1,6 +1,7 @@
 """Train-step speed of PredicateNet against the original code's data flow, side by side.
 
-    python -m benchmarks.train_step [--batch 2] [--height 240] [--width 494] [--repeats 3]
+    python -m benchmarks.train_step [--batch 2 ...] [--dtype float32,bfloat16] [--height 240]
+        [--width 494] [--repeats 3] [--workers 0]
 
 At 20BN shapes (240 x 494 frames, the 20BN domain's objects and argument combinations, ResNet-50
 stride-16 frozen backbone, 2048-wide head: the ``paper`` preset), on the same inputs and the same
@@ -13,10 +14,16 @@ script does not depend on gp_jax.loss) of:
 * ``paper``: the original code's data flow: the backbone re-run for every (image, combination)
   row (``paper_dataflow=True``).
 
-Reports examples/s (median of ``--repeats`` timed runs after one warm-up; runs are interleaved
-round by round so that load from other processes hits every variant alike), FLOPs per step from
-XLA's cost analysis of the compiled step, achieved FLOP/s, and the FLOP/s of a jitted float32
-matmul timed in the same rounds. Timings on a shared machine are noisy.
+For every batch size (``--batch 16 32``: the paper's DNF CE and DNF WCE runs) and compute dtype
+(``--dtype float32,bfloat16``, ``config.dtype``) it reports examples/s (median of ``--repeats``
+timed runs after one warm-up; runs are interleaved round by round so that load from other
+processes hits every variant alike), FLOPs per step from XLA's cost analysis of the compiled
+step, achieved FLOP/s against the rate of a jitted matmul of the same dtype timed in the same
+rounds, compile seconds, the step's device footprint (XLA's memory analysis: arguments,
+outputs, temporaries), the peak device memory the backend reports (GPU), and the input
+pipeline's examples/s (grain, JPEG decode + resize + pad, ``--workers`` processes) on records of
+the same frame size: above the step's rate, the device is fed. Timings on a shared machine are
+noisy.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from benchmarks import device as device_lib
 from gp_jax import model
 
 
@@ -83,39 +91,37 @@ def make_step(net: model.PredicateNet) -> Callable:
     return jax.jit(step)
 
 
-def flops_of(compiled: Any) -> float:
-    cost = compiled.cost_analysis()
-    if isinstance(cost, Sequence):  # older jax: one dict per device
-        cost = cost[0]
-    return float(cost.get("flops", float("nan")))
-
-
 def main(argv: Sequence[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--batch", type=int, default=2)
+    parser.add_argument("--batch", type=int, nargs="+", default=[2], help="batch sizes, e.g. 16 32")
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--width", type=int, default=494)
     parser.add_argument("--preset", default="paper", choices=model.predicate_net.PRESETS)
+    parser.add_argument(
+        "--dtype", default="float32", help="comma list of compute dtypes: float32,bfloat16"
+    )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--matmul", type=int, default=2048, help="side of the reference matmul")
     parser.add_argument(
         "--variants", default="ours,ours-dense,paper", help="comma list of ours,ours-dense,paper"
+    )
+    parser.add_argument(
+        "--workers", type=int, default=0, help="input pipeline processes (0: this process)"
     )
     parser.add_argument("--json", default=None, help="also write the figures to this file")
     args = parser.parse_args(argv)
 
     combos, num_predicates, num_objects = twentybn_combinations()
     cfg = model.model_config(args.preset)
-    images, boxes, present = make_inputs(args.batch, args.height, args.width, num_objects)
     combos = jnp.asarray(combos)
+    device = jax.devices()[0]
     print(
-        f"jax {jax.__version__} on {jax.devices()[0].platform} ({os.cpu_count()} CPUs visible); "
-        f"preset {args.preset}: {cfg.backbone.arch} stages 1..{cfg.backbone.num_stages} "
-        f"frozen={cfg.backbone.frozen}, head {cfg.head_width}; batch {args.batch} x "
-        f"{args.height}x{args.width}, O={num_objects}, C={combos.shape[0]}, M={combos.shape[1]}, "
-        f"P={num_predicates}"
+        f"jax {jax.__version__} on {device.platform} ({device.device_kind}; {os.cpu_count()} "
+        f"CPUs visible); preset {args.preset}: {cfg.backbone.arch} stages "
+        f"1..{cfg.backbone.num_stages} frozen={cfg.backbone.frozen}, head {cfg.head_width}; "
+        f"batch {args.batch} x {args.height}x{args.width}, O={num_objects}, "
+        f"C={combos.shape[0]}, M={combos.shape[1]}, P={num_predicates}"
     )
-
     variants = {
         "ours": {},
         "ours-dense": {"factorized_head_input": False},
@@ -125,8 +131,13 @@ def main(argv: Sequence[str] | None = None) -> dict:
     for name in chosen:
         if name not in variants:
             parser.error(f"unknown variant {name!r}; expected some of {sorted(variants)}")
+    dtypes = [d.strip() for d in args.dtype.split(",") if d.strip()]
+    for d in dtypes:
+        if d not in model.DTYPES:
+            parser.error(f"--dtype: unknown {d!r}; expected some of {model.DTYPES}")
 
     net = model.build_model(cfg, num_predicates)
+    images, boxes, present = make_inputs(1, args.height, args.width, num_objects)
     start = time.perf_counter()
     variables = jax.jit(net.init)(
         jax.random.key(0, impl="rbg"), model.normalize_images(images), boxes, present, combos
@@ -136,61 +147,98 @@ def main(argv: Sequence[str] | None = None) -> dict:
         f"init {time.perf_counter() - start:.1f} s, {model.count_params(variables['params'])} params"
     )
 
-    # Compile and warm up everything first, then time in rounds (each round runs every variant
-    # and the matmul once) so that load from other processes hits all of them alike.
-    batch = (variables["params"], variables["batch_stats"], images, boxes, present, combos)
-    runs: dict[str, Callable[[], Any]] = {}
-    flops: dict[str, float] = {}
-    for name in chosen:
-        step = make_step(model.build_model(cfg, num_predicates, **variants[name]))
-        start = time.perf_counter()
-        compiled = step.lower(*batch).compile()
-        flops[name] = flops_of(compiled)
-        runs[name] = lambda c=compiled: c(*batch)
-        jax.block_until_ready(runs[name]())
-        print(f"{name:>10}: compiled and warmed up in {time.perf_counter() - start:.0f} s")
-    n = args.matmul
-    key = jax.random.key(0)
-    a = jax.random.normal(key, (n, n), jnp.float32)
-    b = jax.random.normal(jax.random.fold_in(key, 1), (n, n), jnp.float32)
-    matmul = jax.jit(jnp.matmul).lower(a, b).compile()
-    runs["matmul"] = lambda: matmul(a, b)
-    jax.block_until_ready(runs["matmul"]())
-    times: dict[str, list[float]] = {name: [] for name in runs}
-    for _ in range(args.repeats):
-        for name, fn in runs.items():
-            for _ in range(3 if name == "matmul" else 1):
-                start = time.perf_counter()
-                jax.block_until_ready(fn())
-                times[name].append(time.perf_counter() - start)
-    rate = 2.0 * n**3 / statistics.median(times["matmul"])
-    print(f"float32 matmul {n}^3: {rate / 1e9:.1f} GFLOP/s (median of {len(times['matmul'])})")
+    matmul_rate: dict[str, float] = {}
     results: dict[str, dict[str, Any]] = {}
-    for name in chosen:
-        t = statistics.median(times[name])
-        results[name] = {
-            "seconds": t,
-            "times": times[name],
-            "examples_per_s": args.batch / t,
-            "flops": flops[name],
-            "flops_per_s": flops[name] / t,
-        }
-        print(
-            f"{name:>10}: {t:7.3f} s/step (runs {', '.join(f'{x:.2f}' for x in times[name])}), "
-            f"{args.batch / t:6.3f} examples/s, {flops[name] / 1e9:8.1f} GFLOP/step, "
-            f"{flops[name] / t / 1e9:6.1f} GFLOP/s"
+    for b in args.batch:
+        images, boxes, present = make_inputs(b, args.height, args.width, num_objects)
+        batch = (variables["params"], variables["batch_stats"], images, boxes, present, combos)
+        # Compile and warm up everything first, then time in rounds (each round runs every
+        # variant and the matmuls once) so that load from other processes hits all alike.
+        runs: dict[str, Callable[[], Any]] = {}
+        info: dict[str, dict[str, Any]] = {}
+        for dtype in dtypes:
+            for name in chosen:
+                key = f"{name}/{dtype}/b{b}"
+                net = model.build_model(
+                    cfg, num_predicates, dtype=model.compute_dtype(dtype), **variants[name]
+                )
+                start = time.perf_counter()
+                compiled = make_step(net).lower(*batch).compile()
+                runs[key] = lambda c=compiled, a=batch: c(*a)
+                jax.block_until_ready(runs[key]())
+                info[key] = {
+                    "variant": name,
+                    "dtype": dtype,
+                    "batch": b,
+                    "compile_seconds": time.perf_counter() - start,
+                    "flops": device_lib.flops_of(compiled),
+                    "compiled_bytes": device_lib.compiled_bytes(compiled),
+                }
+                print(f"{key:>24}: compiled and warmed up in {info[key]['compile_seconds']:.0f} s")
+            runs[f"matmul/{dtype}"], _ = device_lib.matmul_step(args.matmul, dtype)
+            jax.block_until_ready(runs[f"matmul/{dtype}"]())
+        times: dict[str, list[float]] = {name: [] for name in runs}
+        for _ in range(args.repeats):
+            for name, fn in runs.items():
+                for _ in range(3 if name.startswith("matmul/") else 1):
+                    start = time.perf_counter()
+                    jax.block_until_ready(fn())
+                    times[name].append(time.perf_counter() - start)
+        for dtype in dtypes:
+            matmul_rate[dtype] = 2.0 * args.matmul**3 / statistics.median(times[f"matmul/{dtype}"])
+            print(
+                f"{dtype} matmul {args.matmul}^3: {matmul_rate[dtype] / 1e9:.1f} GFLOP/s "
+                f"(median of {len(times[f'matmul/{dtype}'])})"
+            )
+        records = device_lib.jpeg_records(
+            max(4 * b, 16), args.height, args.width, num_objects, int(combos.shape[0])
         )
-    for name, r in results.items():
-        print(f"{name:>10}: achieved {r['flops_per_s'] / rate:6.1%} of the matmul rate")
-    if "ours" in results:
-        for other in ("ours-dense", "paper"):
-            if other in results:
-                speed = results["ours"]["examples_per_s"] / results[other]["examples_per_s"]
-                fl = results[other]["flops"] / results["ours"]["flops"]
-                print(f"ours vs {other}: {speed:.2f}x examples/s, {fl:.2f}x fewer FLOPs per step")
+        fed = device_lib.pipeline_rate(records, b, args.height, args.width, args.workers)
+        print(f"input pipeline (batch {b}, {args.workers} worker processes): {fed:.1f} examples/s")
+        for key, r in info.items():
+            t = statistics.median(times[key])
+            r.update(
+                seconds=t,
+                times=times[key],
+                examples_per_s=b / t,
+                flops_per_s=r["flops"] / t,
+                matmul_fraction=r["flops"] / t / matmul_rate[r["dtype"]],
+                pipeline_examples_per_s=fed,
+            )
+            mem = r["compiled_bytes"]
+            print(
+                f"{key:>24}: {t:7.3f} s/step (runs {', '.join(f'{x:.2f}' for x in times[key])}), "
+                f"{b / t:7.2f} examples/s, {r['flops'] / 1e9:8.1f} GFLOP/step, "
+                f"{r['flops'] / t / 1e9:7.1f} GFLOP/s = {r['matmul_fraction']:6.1%} of the "
+                f"{r['dtype']} matmul rate, compile {r['compile_seconds']:.0f} s, "
+                f"{'?' if mem is None else f'{mem / 2**20:.0f}'} MiB; input pipeline "
+                f"{fed / (b / t):.2f}x the step's rate"
+            )
+            results[key] = r
+        for dtype in dtypes:
+            ours = results.get(f"ours/{dtype}/b{b}")
+            for other in ("ours-dense", "paper"):
+                o = results.get(f"{other}/{dtype}/b{b}")
+                if ours and o:
+                    speed = ours["examples_per_s"] / o["examples_per_s"]
+                    fl = o["flops"] / ours["flops"]
+                    print(
+                        f"ours vs {other} ({dtype}, batch {b}): {speed:.2f}x examples/s, "
+                        f"{fl:.2f}x fewer FLOPs per step"
+                    )
+            if dtype != "float32" and "float32" in dtypes and f"ours/{dtype}/b{b}" in results:
+                speed = ours["examples_per_s"] / results[f"ours/float32/b{b}"]["examples_per_s"]
+                print(f"ours {dtype} vs float32 (batch {b}): {speed:.2f}x examples/s")
+    peak = device_lib.peak_device_bytes(device)
+    print(
+        "peak device memory: "
+        + ("not reported by this backend" if peak is None else f"{peak / 2**30:.2f} GiB")
+    )
     summary = {
         "config": vars(args),
-        "matmul_flops_per_s": rate,
+        "device": device.device_kind,
+        "matmul_flops_per_s": matmul_rate,
+        "peak_device_bytes": peak,
         "results": results,
     }
     if args.json:
