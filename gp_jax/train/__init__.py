@@ -4,7 +4,9 @@
   ``train_step`` / ``eval_step`` (:func:`make_steps`);
 * :mod:`gp_jax.train.optimizer`: AdamW with step decay and clipping;
 * :mod:`gp_jax.train.loop`: :func:`fit` (epochs, evaluation, checkpoints, metrics.jsonl,
-  TensorBoard, resume) and the checkpoint metadata.
+  TensorBoard, resume) and the checkpoint metadata;
+* :mod:`gp_jax.train.distributed`: several processes (hosts): the process group, the global
+  mesh, per-process input, global batches, the replicated state.
 
 Usage::
 
