@@ -117,11 +117,12 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module", autouse=True)
+@pytest.fixture(scope="module")
 def two_process_run(data_dir, tmp_path_factory):
     """The sharded run again as two processes with one CPU device each (jax's multi-process
-    runtime, a coordinator on 127.0.0.1), started with the module too; yields (workdir,
-    [Popen])."""
+    runtime, a coordinator on 127.0.0.1); yields (workdir, [Popen]). Started when its test
+    starts, not with the module: overlapping the in-process runs on 2 cores gains nothing and
+    slows the fixtures that time out."""
     work = tmp_path_factory.mktemp("two_processes")
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     env["JAX_PLATFORMS"] = "cpu"
