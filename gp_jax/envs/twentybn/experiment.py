@@ -214,7 +214,7 @@ def train_label_counts(
         counts += loss_lib.label_counts(ex["labels"], layout.prop_predicate, layout.num_predicates)
     if cache is not None:
         # write-then-rename: the processes of a multi-process run may read it meanwhile
-        tmp = cache.with_name(f"{cache.name}.{os.getpid()}.tmp")
+        tmp = cache.with_name(f"{cache.name}.{jax.process_index()}-{os.getpid()}.tmp")
         tmp.write_text(
             json.dumps(
                 {"domain_hash": domain_hash, "num_examples": len(source), "counts": counts.tolist()}
