@@ -79,7 +79,7 @@ def test_bfloat16_loss_and_gradients_stay_close_to_float32(setup):
     """Tolerance: bfloat16 keeps 8 significant bits (relative rounding 2^-9 = 0.2%); the
     tiny network has about ten bfloat16 layers between the float32 parameters and the
     float32 loss, so errors of about 1% are expected. Loss within 2%, the whole gradient
-    within 5% in L2 norm (cosine > 0.998); measured here: about 0.3% and 1.5%."""
+    within 5% in L2 norm (cosine > 0.998); measured here: 0.2% and 0.9% (cosine 0.99996)."""
     layout, batch, state = setup
     out = {}
     for dtype in ("float32", "bfloat16"):
