@@ -39,6 +39,7 @@ from gp_jax import loss as loss_lib
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
 from gp_jax.pddl.combos import Layout
+from gp_jax.train import distributed
 
 LOSSES = ("ce", "wce")
 TITLES = {"ce": "DNF CE", "wce": "DNF WCE"}
@@ -77,6 +78,9 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
         data.train_frames: the training keyframe draw (``gp_jax.data.pipeline.TRAIN_FRAMES``),
         "uniform" or "skewed" (the original's cosine draw).
       sharding: "auto" (split batches over all devices when there are several) or "none".
+      distributed: the process group of a multi-host run (``coordinator_address``,
+        ``num_processes``, ``process_id``; empty / 0 / -1 read the cluster's environment, see
+        :mod:`gp_jax.train.distributed`); one process by default.
     """
     if loss not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
@@ -93,6 +97,7 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
         {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first", "train_frames": "uniform"}
     )
     config.sharding = "auto"
+    config.distributed = distributed.config()
     return config
 
 
@@ -215,8 +220,10 @@ def layout_of(meta: Mapping[str, Any], where: str = "metadata") -> Layout:
 def batch_source(
     config: ml_collections.ConfigDict, source: Sequence, batch_size: int, shuffle: bool
 ) -> train.BatchSource:
-    """A :data:`gp_jax.train.BatchSource`: ``epoch -> its batches`` (None: a fixed view)."""
+    """A :data:`gp_jax.train.BatchSource`: ``epoch -> its batches`` (None: a fixed view);
+    with several processes, this process's rows of each batch of ``batch_size``."""
     cfg = pipeline.from_config(config, batch_size, shuffle=shuffle, with_state=False)
+    cfg = distributed.process_shard(cfg)
     return lambda epoch: pipeline.epoch_batches(source, epoch, cfg)
 
 
@@ -236,11 +243,14 @@ def train_label_counts(
     for ex in source:
         counts += loss_lib.label_counts(ex["labels"], layout.prop_predicate, layout.num_predicates)
     if cache is not None:
-        cache.write_text(
+        # write-then-rename: the processes of a multi-process run may read it meanwhile
+        tmp = cache.with_name(f"{cache.name}.{jax.process_index()}-{os.getpid()}.tmp")
+        tmp.write_text(
             json.dumps(
                 {"domain_hash": domain_hash, "num_examples": len(source), "counts": counts.tolist()}
             )
         )
+        os.replace(tmp, cache)
     return counts
 
 
@@ -249,10 +259,16 @@ def train_label_counts(
 
 
 def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
-    """A 1-D mesh ("batch") over the local devices, or None for one device / sharding off."""
+    """A 1-D mesh ("batch") over every device (of every process), or None for one device /
+    sharding off."""
     if config.sharding not in ("auto", "none"):
         raise ValueError(f"config.sharding: expected 'auto' or 'none', got {config.sharding!r}")
-    devices = jax.local_devices()
+    devices = jax.devices()
+    if config.sharding == "none" and jax.process_count() > 1:
+        raise ValueError(
+            f"config.sharding='none' with {jax.process_count()} processes: a multi-process "
+            "run splits every batch over all processes' devices; use 'auto'"
+        )
     if config.sharding == "none" or len(devices) < 2:
         return None
     for name, size in (("batch_size", config.batch_size), ("eval", eval_batch_size(config))):
@@ -262,7 +278,7 @@ def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
                 f"split over {len(devices)} devices; use a multiple of {len(devices)} or "
                 "--config.sharding=none"
             )
-    return jax.sharding.Mesh(np.asarray(devices), ("batch",))
+    return distributed.global_mesh()
 
 
 def check_weights(config: ml_collections.ConfigDict) -> None:
@@ -360,8 +376,10 @@ class Experiment:
 
 
 def train_and_evaluate(exp: Experiment) -> dict[str, Any]:
-    """Trains (resuming), evaluates on val every epoch, then test; writes the report."""
+    """Trains (resuming), evaluates on val every epoch, then test; writes the report (joins
+    the process group of ``config.distributed`` first, when it names several processes)."""
     config = exp.config
+    distributed.initialize(config.get("distributed"))
     check_weights(config)
     exp.workdir.mkdir(parents=True, exist_ok=True)
     counts = exp.label_counts()
@@ -384,6 +402,7 @@ def train_and_evaluate(exp: Experiment) -> dict[str, Any]:
         "train_seconds": seconds,
         "train_steps": trained,
         "devices": 1 if mesh is None else int(mesh.size),
+        "processes": jax.process_count(),
         "examples_per_second": trained * int(config.batch_size) / seconds if trained else None,
     }
     return evaluate_and_report(exp, state, counts, mesh, timing)
@@ -396,7 +415,8 @@ def evaluate_and_report(
     mesh: jax.sharding.Mesh | None,
     timing: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Test evaluation -> ``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png``."""
+    """Test evaluation -> ``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png``
+    (every process evaluates its rows; process 0 writes the files)."""
     config = exp.config
     weights = train.resolve_loss_weights(config, counts)
     steps = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights)
@@ -426,6 +446,8 @@ def evaluate_and_report(
         "timing": {**dict(timing or {}), "test_eval_seconds": eval_seconds},
         "config": json.loads(config.to_json()),
     }
+    if not distributed.is_main_process():
+        return results
     # not sort_keys: the metrics keep the predicate order of Table I
     (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
     (exp.workdir / REPORT_FILE).write_text(exp.format_report(results), encoding="utf-8")

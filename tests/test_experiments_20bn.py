@@ -1,7 +1,7 @@
 """The 20BN experiments: missing data, the config files and their overrides, the smoke run
 (train -> report -> predict figures) of both presets (paper, original), resume after an
-interruption and sharded == unsharded (through the command line) under the original preset,
-and the comparison of runs."""
+interruption, sharded == unsharded and two processes == one (through the command line) under
+the original preset, and the comparison of runs."""
 
 from __future__ import annotations
 
@@ -119,6 +119,52 @@ def background_runs(data_dir, tmp_path_factory):
         runs[name] = (work, _start_original(data_dir, work, devices))
     yield runs
     for _, proc in runs.values():
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def two_process_run(data_dir, tmp_path_factory):
+    """The sharded run's first epoch again as two processes with one CPU device each (jax's
+    multi-process runtime, a coordinator on 127.0.0.1); yields (workdir, [Popen]). Started
+    when its test starts, not with the module: overlapping the in-process runs on 2 cores
+    gains nothing and slows the fixtures that time out."""
+    work = tmp_path_factory.mktemp("two_processes")
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env["JAX_PLATFORMS"] = "cpu"
+    group = ["--config.distributed.num_processes=2",
+             f"--config.distributed.coordinator_address=127.0.0.1:{_free_port()}"]  # fmt: skip
+    args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "experiments.20bn_wce",
+                *args,
+                "--config.num_epochs=1",
+                *group,
+                f"--config.distributed.process_id={i}",
+            ],
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )  # fmt: skip
+        for i in range(2)
+    ]
+    yield work, procs
+    for proc in procs:
         if proc.poll() is None:
             proc.kill()
         proc.communicate()
@@ -492,6 +538,53 @@ def test_sharded_run_equals_the_single_device_run(original, background_runs):
     ta = json.loads((single / "results.json").read_text())["test"]
     assert results["test"]["loss"] == pytest.approx(ta["loss"], rel=1e-4)
     assert results["test"]["num_examples"] == ta["num_examples"]
+
+
+def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
+    background_runs, two_process_run, original, data_dir, tmp_path
+):
+    """Under the original preset: two processes (one device each) give the parameters of one
+    process with two devices after epoch 1 (the same global batches, the same SPMD program,
+    the adapted BatchNorm's statistics over both; only the all-reduce differs), process 0
+    alone writes the logs and the report, and their checkpoint resumes in one process on one
+    device to the run that was never split."""
+    import shutil
+
+    import jax
+
+    work, procs = two_process_run
+    for i, proc in enumerate(procs):
+        out, _ = proc.communicate(timeout=240)
+        assert proc.returncode == 0, f"process {i}:\n{out[-3000:]}"
+    sharded = _finished(background_runs["sharded"])
+    results = json.loads((work / "results.json").read_text())
+    assert (results["timing"]["processes"], results["timing"]["devices"]) == (2, 2)
+    a, b = _restore_params(sharded, 1), _restore_params(work)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-5, atol=0)
+    # one writer: the log has each record once, as the one-process run's first epoch
+    rows = _epoch_rows(work)
+    want = [r for r in _epoch_rows(sharded) if r["epoch"] == 1]
+    assert [(r["split"], r["step"]) for r in rows] == [(r["split"], r["step"]) for r in want]
+    for x, y in zip(rows, want, strict=True):
+        assert x["loss"] == pytest.approx(y["loss"], rel=1e-5)
+    assert len(list((work / "tensorboard").iterdir())) == 1
+
+    # epoch 2 in one process on one device, from the checkpoint the two processes saved
+    resumed = tmp_path / "resumed"
+    shutil.copytree(work, resumed)
+    assert _run("wce", data_dir, resumed, "--config.num_epochs=2", preset="original") == 0
+    a, b = _restore_params(original), _restore_params(resumed)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        # 1 device vs 2 in epoch 1: the tolerance of test_sharded_run_equals_the_single_device_run
+        np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-4, atol=1e-5)
+    assert [(r["split"], r["epoch"]) for r in _epoch_rows(resumed)] == [
+        (r["split"], r["epoch"]) for r in _epoch_rows(original)
+    ]
+    final = json.loads((resumed / "results.json").read_text())["test"]
+    single_test = json.loads((original / "results.json").read_text())["test"]
+    assert final["loss"] == pytest.approx(single_test["loss"], rel=1e-4)
+    assert final["num_examples"] == single_test["num_examples"]
 
 
 def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, data_dir, tmp_path):

@@ -16,6 +16,7 @@ from typing import Any
 
 from gp_jax.model.predicate_net import (
     ABSENT_MODES,
+    DTYPES,
     IMAGENET_MEAN,
     IMAGENET_STD,
     PredicateNet,
@@ -23,6 +24,7 @@ from gp_jax.model.predicate_net import (
     box_coverage,
     build_model,
     combination_boxes,
+    compute_dtype,
     count_params,
     model_config,
     normalize_images,
@@ -34,6 +36,7 @@ from gp_jax.model.roi_align import roi_align
 
 __all__ = [
     "ABSENT_MODES",
+    "DTYPES",
     "IMAGENET_MEAN",
     "IMAGENET_STD",
     "PredicateNet",
@@ -42,6 +45,7 @@ __all__ = [
     "box_coverage",
     "build_model",
     "combination_boxes",
+    "compute_dtype",
     "count_params",
     "model_config",
     "normalize_images",

@@ -12,6 +12,7 @@ torchvision v1.5 (stride on the 3x3 conv of a bottleneck). Images are NHWC.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -32,7 +33,7 @@ BATCH_NORM_MODES = ("frozen", "adapted")
 conv_init = nn.initializers.variance_scaling(2.0, "fan_out", "normal")
 
 
-def _conv(features: int, kernel: int, stride: int, name: str) -> nn.Conv:
+def _conv(features: int, kernel: int, stride: int, name: str, dtype: Any) -> nn.Conv:
     pad = (kernel - 1) // 2
     return nn.Conv(
         features,
@@ -41,16 +42,19 @@ def _conv(features: int, kernel: int, stride: int, name: str) -> nn.Conv:
         padding=((pad, pad), (pad, pad)),
         use_bias=False,
         kernel_init=conv_init,
+        dtype=dtype,
         name=name,
     )
 
 
-def _bn(name: str, zero_scale: bool = False) -> nn.BatchNorm:
-    # torch: eps 1e-5, momentum 0.1 (running = 0.9 * running + 0.1 * batch).
+def _bn(name: str, dtype: Any, zero_scale: bool = False) -> nn.BatchNorm:
+    # torch: eps 1e-5, momentum 0.1 (running = 0.9 * running + 0.1 * batch). Statistics are
+    # reduced in float32 whatever ``dtype`` (flax's force_float32_reductions).
     return nn.BatchNorm(
         momentum=0.9,
         epsilon=1e-5,
         scale_init=nn.initializers.zeros if zero_scale else nn.initializers.ones,
+        dtype=dtype,
         name=name,
     )
 
@@ -74,11 +78,12 @@ class Downsample(nn.Module):
 
     features: int
     stride: int
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: Array, use_running_average: bool, mask: Array | None = None) -> Array:
-        x = _conv(self.features, 1, self.stride, "0")(x)
-        return _bn("1")(x, use_running_average=use_running_average, mask=mask)
+        x = _conv(self.features, 1, self.stride, "0", self.dtype)(x)
+        return _bn("1", self.dtype)(x, use_running_average=use_running_average, mask=mask)
 
 
 class BasicBlock(nn.Module):
@@ -88,6 +93,7 @@ class BasicBlock(nn.Module):
     stride: int = 1
     downsample: bool = False
     zero_init_residual: bool = False
+    dtype: Any = jnp.float32
 
     expansion = 1
 
@@ -96,12 +102,13 @@ class BasicBlock(nn.Module):
         """[N, H, W, Cin] -> [N, H / stride, W / stride, planes]; ``mask`` [N, 1, 1, 1]: the
         images BatchNorm statistics are computed over (training mode only)."""
         ura = use_running_average
-        out = _conv(self.planes, 3, self.stride, "conv1")(x)
-        out = nn.relu(_bn("bn1")(out, use_running_average=ura, mask=mask))
-        out = _conv(self.planes, 3, 1, "conv2")(out)
-        out = _bn("bn2", self.zero_init_residual)(out, use_running_average=ura, mask=mask)
+        dt = self.dtype
+        out = _conv(self.planes, 3, self.stride, "conv1", dt)(x)
+        out = nn.relu(_bn("bn1", dt)(out, use_running_average=ura, mask=mask))
+        out = _conv(self.planes, 3, 1, "conv2", dt)(out)
+        out = _bn("bn2", dt, self.zero_init_residual)(out, use_running_average=ura, mask=mask)
         identity = (
-            Downsample(self.planes, self.stride, name="downsample")(x, ura, mask)
+            Downsample(self.planes, self.stride, dt, name="downsample")(x, ura, mask)
             if self.downsample
             else x
         )
@@ -116,6 +123,7 @@ class Bottleneck(nn.Module):
     downsample: bool = False
     zero_init_residual: bool = False
     out_features: int | None = None  # default 4 * planes
+    dtype: Any = jnp.float32
 
     expansion = 4
 
@@ -125,14 +133,15 @@ class Bottleneck(nn.Module):
         :class:`BasicBlock`)."""
         ura = use_running_average
         out_features = self.out_features or self.planes * self.expansion
-        out = _conv(self.planes, 1, 1, "conv1")(x)
-        out = nn.relu(_bn("bn1")(out, use_running_average=ura, mask=mask))
-        out = _conv(self.planes, 3, self.stride, "conv2")(out)
-        out = nn.relu(_bn("bn2")(out, use_running_average=ura, mask=mask))
-        out = _conv(out_features, 1, 1, "conv3")(out)
-        out = _bn("bn3", self.zero_init_residual)(out, use_running_average=ura, mask=mask)
+        dt = self.dtype
+        out = _conv(self.planes, 1, 1, "conv1", dt)(x)
+        out = nn.relu(_bn("bn1", dt)(out, use_running_average=ura, mask=mask))
+        out = _conv(self.planes, 3, self.stride, "conv2", dt)(out)
+        out = nn.relu(_bn("bn2", dt)(out, use_running_average=ura, mask=mask))
+        out = _conv(out_features, 1, 1, "conv3", dt)(out)
+        out = _bn("bn3", dt, self.zero_init_residual)(out, use_running_average=ura, mask=mask)
         identity = (
-            Downsample(out_features, self.stride, name="downsample")(x, ura, mask)
+            Downsample(out_features, self.stride, dt, name="downsample")(x, ura, mask)
             if self.downsample
             else x
         )
@@ -146,6 +155,7 @@ class Stage(nn.Module):
     planes: int
     num_blocks: int
     stride: int
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: Array, use_running_average: bool, mask: Array | None = None) -> Array:
@@ -154,7 +164,9 @@ class Stage(nn.Module):
         for i in range(self.num_blocks):
             stride = self.stride if i == 0 else 1
             needs_proj = i == 0 and (stride != 1 or x.shape[-1] != out_features)
-            x = cls(self.planes, stride, needs_proj, name=str(i))(x, use_running_average, mask)
+            x = cls(self.planes, stride, needs_proj, dtype=self.dtype, name=str(i))(
+                x, use_running_average, mask
+            )
         return x
 
 
@@ -185,6 +197,8 @@ class ResNet(nn.Module):
         runs BatchNorm in training mode when ``train`` (batch statistics, running statistics
         updated), as the original code's frozen backbone did. A trainable backbone always
         trains its BatchNorm; "adapted" with it is refused.
+      dtype: compute dtype of the convolutions and BatchNorm outputs (bfloat16: mixed
+        precision); parameters are float32 always.
     """
 
     arch: str = "resnet50"
@@ -193,6 +207,7 @@ class ResNet(nn.Module):
     blocks: Sequence[int] | None = None
     frozen: bool = False
     batch_norm: str = "frozen"
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(
@@ -214,14 +229,15 @@ class ResNet(nn.Module):
         ura = (self.frozen and self.batch_norm == "frozen") or not train
         bn_mask = None if mask is None else jnp.asarray(mask, bool)[:, None, None, None]
         outputs: dict[str, Array] = {}
-        x = _conv(self.width, 7, 2, "conv1")(x)
-        x = nn.relu(_bn("bn1")(x, use_running_average=ura, mask=bn_mask))
+        x = _conv(self.width, 7, 2, "conv1", self.dtype)(x)
+        x = nn.relu(_bn("bn1", self.dtype)(x, use_running_average=ura, mask=bn_mask))
         x = nn.max_pool(x, (3, 3), strides=(2, 2), padding=((1, 1), (1, 1)))
         outputs["stem"] = x
         for i in range(self.num_stages):
             x = Stage(
-                block, self.width * 2**i, blocks[i], 1 if i == 0 else 2, name=f"layer{i + 1}"
-            )(x, ura, bn_mask)
+                block, self.width * 2**i, blocks[i], 1 if i == 0 else 2, self.dtype,
+                name=f"layer{i + 1}",
+            )(x, ura, bn_mask)  # fmt: skip
             outputs[f"layer{i + 1}"] = x
         if self.frozen:
             outputs = jax.tree_util.tree_map(jax.lax.stop_gradient, outputs)

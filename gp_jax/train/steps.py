@@ -120,11 +120,17 @@ def absent_objects(config: ml_collections.ConfigDict) -> str:
 
 
 def build_net(config: ml_collections.ConfigDict, layout: Layout) -> nn.Module:
-    """The ``PredicateNet`` of ``config.model`` with P outputs (and ``config.absent_objects``)."""
+    """The ``PredicateNet`` of ``config.model`` with P outputs, ``config.absent_objects``, and
+    computing in ``config.dtype`` ("float32" when the config has none; parameters are float32
+    either way)."""
     from gp_jax import model as model_lib
 
+    dtype = model_lib.compute_dtype(str(config.get("dtype", "float32")))
     return model_lib.build_model(
-        config.model, num_predicates=layout.num_predicates, absent=absent_objects(config)
+        config.model,
+        num_predicates=layout.num_predicates,
+        absent=absent_objects(config),
+        dtype=dtype,
     )
 
 
