@@ -15,8 +15,9 @@ metadata, so a user's domain needs no code. Training resumes from the latest che
 report. The checkpoints restore with ``gp_jax.infer.Predictor.restore(WORKDIR)`` and
 ``python -m gp_jax.infer --checkpoint WORKDIR --image F --boxes JSON``.
 
-The helpers here (batches, label counts, device mesh, weights check, restore) are shared
-with the 20BN experiment (``gp_jax.envs.twentybn.experiment``).
+The 20BN experiment (``gp_jax.envs.twentybn.experiment``) is this one: its
+:class:`Experiment` subclass checks the records against the 20BN domain and reports beside
+the paper's Table I; training, evaluation, presets and the report format are the ones here.
 """
 
 from __future__ import annotations

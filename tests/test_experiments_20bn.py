@@ -561,7 +561,11 @@ def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
     assert (results["timing"]["processes"], results["timing"]["devices"]) == (2, 2)
     a, b = _restore_params(sharded, 1), _restore_params(work)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-        np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-5, atol=0)
+        # rtol 1e-5 of each tensor's scale: the all-reduce sums in another order across
+        # processes, and the summed loss and adapted BatchNorm carry that to ~1e-8 in every
+        # entry, which elementwise is 2e-5 of a bias entry at 5e-4 (measured)
+        x, y = np.asarray(x), np.asarray(y)
+        np.testing.assert_allclose(y, x, rtol=1e-5, atol=1e-5 * float(np.abs(x).max()))
     # one writer: the log has each record once, as the one-process run's first epoch
     rows = _epoch_rows(work)
     want = [r for r in _epoch_rows(sharded) if r["epoch"] == 1]

@@ -72,19 +72,9 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     epochs; batch 32 (WCE) or 16 (CE). WCE: class-balanced weights with beta from the
     geometric mean of the training label counts (``cb_beta = -1``).
 
-    Fields beyond :func:`gp_jax.configs.get_config`:
-      preset: "paper" (these defaults) or "original" (:func:`original`), as the config file
-        was asked for (``configs/20bn_wce.py:original``); reports state it.
-      loss: "ce" or "wce" (sets ``loss_weighting``).
-      input.height, input.width: padded frame size (SSv2: 240 high, <= 494 wide);
-        input.target_height: resize frames to this height first (0: keep);
-      data.num_workers: grain decoding processes; data.eval_batch_size (0: batch_size);
-        data.eval_frames: the keyframes val and test see (``gp_jax.data.pipeline.EVAL_FRAMES``):
-        "first" (default, the original's protocol: the first pre keyframe and the earliest
-        stored post keyframe), "all" (every (pre k, post k) pair) or "random" (seeded draw);
-        data.train_frames: the training keyframe draw (``gp_jax.data.pipeline.TRAIN_FRAMES``),
-        "uniform" or "skewed" (the original's cosine draw).
-      sharding: "auto" (split batches over all devices when there are several) or "none".
+    The fields are :func:`gp_jax.experiment.get_config`'s (preset, loss, data.*, sharding,
+    distributed; 20BN's records folder is the command line's ``--data-dir``), with frames
+    padded to 240 x 496 (SSv2: 240 high, <= 494 wide), and:
       predict.videos: comma-separated test video ids for ``--mode=predict`` ("" = spread
         ``predict.count`` over the test split); predict.split; predict.step (-1: latest).
     """

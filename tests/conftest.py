@@ -1,0 +1,36 @@
+"""The test session: one XLA compilation cache shared by every test and subprocess."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import tempfile
+
+import pytest
+
+_CACHE_ENV = "JAX_COMPILATION_CACHE_DIR"
+_made_cache: str | None = None
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # The tests compile the same tiny networks again and again, in this process and in the
+    # command-line runs they start (each a fresh process): compiling dominates the suite's
+    # time on CPU. A cache that lives for this session only compiles each program once and
+    # cannot hand a test a program of another version of the code.
+    global _made_cache
+    if os.environ.get(_CACHE_ENV):
+        return  # the caller chose a cache
+    _made_cache = tempfile.mkdtemp(prefix="gp_jax_test_xla_cache_")
+    os.environ[_CACHE_ENV] = _made_cache
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+    if "jax" in sys.modules:  # imported before this hook: its config has read the environment
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", _made_cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if _made_cache is not None:
+        shutil.rmtree(_made_cache, ignore_errors=True)
