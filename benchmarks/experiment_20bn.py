@@ -32,6 +32,7 @@ from absl import app, flags, logging
 
 from benchmarks import device as device_lib
 from gp_jax import configs, train
+from gp_jax import experiment as records_experiment
 from gp_jax.envs.twentybn import experiment
 
 
@@ -60,14 +61,14 @@ def benchmark(
       backend reports it) peak device memory.
     """
     exp = experiment.Experiment(config, data_dir, os.devnull)
-    experiment.check_weights(config)
-    mesh = experiment.make_mesh(config)
+    records_experiment.check_weights(config)
+    mesh = records_experiment.make_mesh(config)
     b = int(config.batch_size)
     total = warmup + steps
     t0 = time.perf_counter()
     batches: list[dict] = []
     epoch = 0
-    source = experiment.batch_source(config, exp.split("train"), b, True)
+    source = records_experiment.batch_source(config, exp.split("train"), b, True)
     while len(batches) < total:
         for batch in source(epoch):
             batches.append(batch)
@@ -77,7 +78,7 @@ def benchmark(
     host_seconds = time.perf_counter() - t0
     counts = None
     if config.loss_weighting == "class_balanced":
-        counts = experiment.train_label_counts(exp.split("train"), exp.layout, None, None)
+        counts = records_experiment.train_label_counts(exp.split("train"), exp.layout, None, None)
     weights = train.resolve_loss_weights(config, counts)
     net = train.build_net(config, exp.layout)
     state = train.create_train_state(

@@ -17,7 +17,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from absl import app, flags, logging
+from absl import app, flags
 
 from gp_jax import configs, experiment
 
@@ -28,17 +28,9 @@ _NO_PROGRESS = flags.DEFINE_bool("no-progress", False, "hide progress bars")
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) > 1:
-        raise app.UsageError(f"unexpected arguments {argv[1:]}")
-    logging.set_verbosity(logging.WARNING)  # absl's default INFO would print every checkpoint
-    try:
-        cfg = configs.check(_CONFIG.value)
-    except ValueError as e:
-        raise app.UsageError(str(e)) from None
+    cfg = configs.command_config(_CONFIG, argv, _NO_PROGRESS.value)
     if not str(cfg.data_dir):
         raise app.UsageError("--config.data_dir=DIR is required (records of build_shards)")
-    if _NO_PROGRESS.value:
-        cfg.progress = False
     return experiment.run(cfg, _WORKDIR.value, _MODE.value)
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from absl import app, flags, logging
+from absl import app, flags
 
 from gp_jax import configs
 from gp_jax.envs.twentybn import experiment
@@ -32,15 +32,7 @@ def main(loss: str) -> None:
     flags.mark_flag_as_required("data-dir")
 
     def run(argv: list[str]) -> int:
-        if len(argv) > 1:
-            raise app.UsageError(f"unexpected arguments {argv[1:]}")
-        logging.set_verbosity(logging.WARNING)  # absl's default INFO would print every checkpoint
-        try:
-            cfg = configs.check(config.value)
-        except ValueError as e:
-            raise app.UsageError(str(e)) from None
-        if no_progress.value:
-            cfg.progress = False
+        cfg = configs.command_config(config, argv, no_progress.value)
         return experiment.run(cfg, data_dir.value, workdir.value, mode.value)
 
     app.run(lambda argv: sys.exit(run(argv)))

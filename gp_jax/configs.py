@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import ml_collections
@@ -135,6 +135,26 @@ def define_config_flag(path: str | os.PathLike[str]) -> Any:
         "a configs/*.py file, FILE:ARG passes ARG to its get_config; --config.KEY=VALUE "
         "overrides one value",
     )
+
+
+def command_config(
+    config_flag: Any, argv: Sequence[str], no_progress: bool
+) -> ml_collections.ConfigDict:
+    """An experiment command line's config (absl ``main(argv)``): no positional arguments,
+    :func:`check`'s errors as usage errors, ``--no-progress`` applied. Sets absl's logging
+    to WARNING (its default INFO would print every checkpoint)."""
+    from absl import app, logging
+
+    if len(argv) > 1:
+        raise app.UsageError(f"unexpected arguments {list(argv[1:])}")
+    logging.set_verbosity(logging.WARNING)
+    try:
+        config = check(config_flag.value)
+    except ValueError as e:
+        raise app.UsageError(str(e)) from None
+    if no_progress:
+        config.progress = False
+    return config
 
 
 def check(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:

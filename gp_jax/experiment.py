@@ -22,6 +22,7 @@ the paper's Table I; training, evaluation, presets and the report format are the
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -46,7 +47,7 @@ LOSSES = ("ce", "wce")
 TITLES = {"ce": "DNF CE", "wce": "DNF WCE"}
 MODES = ("train", "report")
 REPORT_FILE = "report.md"
-RESULTS_FILE = "results.json"
+RESULTS_FILE = report_lib.RESULTS_FILE
 COUNTS_FILE = "label_counts.json"
 
 
@@ -182,8 +183,7 @@ def check_records(
       MissingRecordsError: no finalized records, or an empty train or test split.
     """
     path = Path(data_dir)
-    if message is None:
-        message = lambda why: missing_records_message(path, why)  # noqa: E731
+    message = message or functools.partial(missing_records_message, path)
     if not path.is_dir():
         raise MissingRecordsError(message("the folder does not exist"))
     try:

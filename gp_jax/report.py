@@ -313,6 +313,7 @@ def config_section(config: Mapping[str, Any]) -> list[str]:
 # ---------------------------------------------------------------------------------------
 # A training run's report.md
 
+RESULTS_FILE = "results.json"  # a training run's results (gp_jax.experiment)
 # Which labelled entries the figures count, by config.absent_objects.
 ABSENT_COUNTED = {
     "mask": "whose objects all have a box in the image",

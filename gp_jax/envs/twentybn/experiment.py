@@ -38,20 +38,7 @@ from gp_jax import experiment as records_experiment
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.twentybn.report import format_report, literals_of
-from gp_jax.experiment import (  # noqa: F401 (shared with every records experiment)
-    COUNTS_FILE,
-    REPORT_FILE,
-    RESULTS_FILE,
-    MissingRecordsError,
-    batch_source,
-    check_weights,
-    eval_batch_size,
-    make_mesh,
-    original,
-    presets,
-    restore_state,
-    train_label_counts,
-)
+from gp_jax.experiment import MissingRecordsError, original, presets  # noqa: F401 (its API)
 from gp_jax.pddl.combos import Layout
 
 LOSSES = ("ce", "wce")

@@ -13,8 +13,7 @@ import numpy as np
 
 from gp_jax import report as report_lib
 
-TITLES = {"ce": "DNF CE", "wce": "DNF WCE"}
-RESULTS_FILE = "results.json"
+RESULTS_FILE = report_lib.RESULTS_FILE
 
 
 def format_report(results: Mapping[str, Any]) -> str:
