@@ -1,4 +1,4 @@
-"""Orbax checkpoints of a TrainState plus JSON metadata (DESIGN.md section 4).
+"""Orbax checkpoints of a TrainState plus JSON metadata (docs/design.md section 4).
 
 Layout on disk: ``DIR/<step>/state`` (``ocp.args.StandardSave`` of the TrainState
 pytree) and ``DIR/<step>/metadata`` (``ocp.args.JsonSave``). :func:`gp_jax.train.fit`

@@ -1,4 +1,4 @@
-"""DNF cross entropy and class-balanced weights (DESIGN.md section 4).
+"""DNF cross entropy and class-balanced weights (docs/design.md section 4).
 
 Axis names: B batch, N propositions, P predicates. Label matrices are
 ``bool [B, 2, 2, N]``: (pre | post, pos | neg, proposition). A proposition that is

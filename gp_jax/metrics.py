@@ -1,4 +1,4 @@
-"""Per-predicate classification metrics, accumulated jit-friendly (DESIGN.md section 4).
+"""Per-predicate classification metrics, accumulated jit-friendly (docs/design.md section 4).
 
 A prediction is "true" when the proposition's logit is > 0 (sigmoid > 0.5).
 Counting works in two steps:

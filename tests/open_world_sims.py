@@ -1,4 +1,4 @@
-"""Small open worlds simulated behind PDDL domains (DESIGN.md section 2, 'Soundness').
+"""Small open worlds simulated behind PDDL domains (docs/design.md section 2, 'Soundness').
 
 Each world has real states richer than its PDDL (hidden objects, free positions after a
 move), a projection of a real state onto the complete PDDL state (the set of true

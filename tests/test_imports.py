@@ -1,4 +1,4 @@
-"""The plan of the house (DESIGN.md section 1), read from the source: the core never imports an
+"""The plan of the house (docs/design.md section 1), read from the source: the core never imports an
 environment, gp_jax.pddl never imports JAX, and module-level imports form no circle."""
 
 from __future__ import annotations

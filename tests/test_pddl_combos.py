@@ -1,4 +1,4 @@
-"""Proposition order and the (combination, predicate) index maps (DESIGN.md section 2)."""
+"""Proposition order and the (combination, predicate) index maps (docs/design.md section 2)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Labels against brute force over complete states (DESIGN.md section 2, 'Soundness')."""
+"""Labels against brute force over complete states (docs/design.md section 2, 'Soundness')."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Labels against brute force over open worlds simulated behind the PDDL (DESIGN.md section 2).
+"""Labels against brute force over open worlds simulated behind the PDDL (docs/design.md section 2).
 
 The worlds (tests/open_world_sims.py) hold more than their domains say: unnamed things in a
 container, free positions after a move, a hand that may let go. Each domain is first checked

@@ -1,6 +1,6 @@
 """Reading Something-Something v2 label files and Something-Else box files.
 
-Formats (see DATA-FORMATS.md): label files under two naming schemes
+Formats (see docs/data-formats.md): label files under two naming schemes
 (`something-something-v2-{labels,train,validation,test}.json` or `{labels,train,...}.json`);
 box files `bounding_box_smthsmth_part*.json`, each mapping a video id to per-frame records
 whose boxes carry a `standard_category` of `hand`, `0000`, `0001`, `0002`.

@@ -1,6 +1,6 @@
 """PredicateNet: image + object boxes -> predicate logits for every argument combination.
 
-DESIGN.md section 3. For a batch of B images with O object boxes each and a combination table
+docs/design.md section 3. For a batch of B images with O object boxes each and a combination table
 ``combos [C, M]`` (object indices, -1 for an unused slot):
 
 1. The backbone (ResNet stages up to stride 16) runs **once per image**: ``[B, Hf, Wf, Cf]``.

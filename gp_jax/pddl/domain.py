@@ -71,7 +71,7 @@ class Pddl:
     `volatile` names predicates whose truth can change without an action saying
     so (e.g. `visible`); `derived` names predicates whose truth follows from
     others through the axioms (e.g. `empty`). The frame rule carries neither.
-    `frame` picks the frame rule of the post labels (`FRAMES`, DESIGN.md §2):
+    `frame` picks the frame rule of the post labels (`FRAMES`, docs/design.md §2):
     `stated` (default, sound when effects do not name everything an action
     changes) or `closure` (for domains whose effects are complete).
     Predicates defined by `(:derived ...)` rules join `derived`; in complete

@@ -1,4 +1,4 @@
-"""Partial-state labels of a ground action (DESIGN.md section 2).
+"""Partial-state labels of a ground action (docs/design.md section 2).
 
 Pre label: DNF of the grounded precondition, each conjunction closed under the
 axioms (a conflict drops it), intersected. Post label: for each pre

@@ -1,4 +1,4 @@
-"""Training (DESIGN.md section 4): state and steps, the optimizer, the fit loop.
+"""Training (docs/design.md section 4): state and steps, the optimizer, the fit loop.
 
 * :mod:`gp_jax.train.steps`: ``TrainState``, ``create_train_state``, the jitted
   ``train_step`` / ``eval_step`` (:func:`make_steps`);

@@ -1,5 +1,5 @@
 """Multi-process (multi-host) data parallelism: the process group, the global mesh, global
-batches and replicated state (DESIGN.md section 7).
+batches and replicated state (docs/design.md section 7).
 
 JAX's multi-controller runtime runs one process per host; every process runs the same
 program on its own devices. ``config.distributed`` (:func:`config`) names the group:

@@ -1,6 +1,6 @@
 """The optimizer: AdamW with step decay and gradient clipping; frozen layers get no update.
 
-Defaults follow the paper's code (DESIGN.md section 4): AdamW lr 1e-4 (weight decay 0.01),
+Defaults follow the paper's code (docs/design.md section 4): AdamW lr 1e-4 (weight decay 0.01),
 x0.5 every 4 epochs, clip norm 1. The hyper-parameters form a hashable
 :class:`OptimizerSpec`, part of the jitted steps' static argument.
 """

@@ -1,4 +1,4 @@
-"""Train state and the jit-compiled train / eval steps (DESIGN.md section 4).
+"""Train state and the jit-compiled train / eval steps (docs/design.md section 4).
 
 Axis names: B batch, H W image size, O objects, C combinations, M max arity, P predicates,
 N propositions.

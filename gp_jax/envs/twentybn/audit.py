@@ -28,7 +28,7 @@ from gp_jax.pddl.domain import parse_call
 
 DEFAULT_OUT = Path("docs") / "twentybn-labels.md"
 
-# The paper's figures (PAPER-NUMBERS.md), printed beside ours for comparison.
+# The paper's figures (docs/paper-numbers.md), printed beside ours for comparison.
 PAPER_PROPOSITIONS = 151
 PAPER_ACTIONS = 172
 PAPER_PER_IMAGE = 37.0
