@@ -94,11 +94,14 @@ def toy_domain() -> bd.Domain:
 CONFIG = bd.BuildConfig(frames_per_phase=3, videos_per_shard=3)
 
 
-def _build(sample: Path, out: Path, config: bd.BuildConfig = CONFIG, **kw) -> dict:
-    return bd.build(
-        sample / "labels", sample / "videos", [sample / "boxes"], out, toy_domain(), config,
-        progress=False, **kw,
-    )  # fmt: skip
+def _listing_of(sample: Path, domain: bd.Domain | None = None, with_boxes: bool = True):
+    domain = domain or toy_domain()
+    return bd.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"], domain,
+                           with_boxes)  # fmt: skip
+
+
+def _build(sample: Path, out, config: bd.BuildConfig = CONFIG, **kw) -> dict:
+    return bd.build(_listing_of(sample), out, toy_domain(), config, progress=False, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -429,8 +432,8 @@ def test_records_the_table_rejects_are_skipped_with_the_reason(sample, tmp_path)
     dom = toy_domain()
     dom.call_for = strict
     report = bd.build(
-        sample / "labels", sample / "videos", [sample / "boxes"], tmp_path / "o", dom,
-        bd.BuildConfig(frames_per_phase=1, limit=2), progress=False,
+        _listing_of(sample, dom), tmp_path / "o", dom, bd.BuildConfig(frames_per_phase=1, limit=2),
+        progress=False,
     )  # fmt: skip
     videos = _manifest(sample)["videos"]
     pushing = {
@@ -496,13 +499,11 @@ def _beam_build(sample: Path, out: Path, **kw) -> dict:
     pytest.importorskip(
         "apache_beam", reason="Apache Beam is not installed: pip install -e '.[beam]'"
     )
-    from gp_jax.data import beam_build
-
-    return beam_build.build_beam(
-        sample / "labels", sample / "videos", [sample / "boxes"], out, toy_domain(), CONFIG,
-        progress=False, runner="direct",
-        pipeline_args=["--direct_running_mode=multi_processing", "--direct_num_workers=2"], **kw,
-    )  # fmt: skip
+    runner = bd.Runner(
+        "direct", ("--direct_running_mode=multi_processing", "--direct_num_workers=2")
+    )
+    listing = _listing_of(sample, with_boxes=False)
+    return bd.build(listing, out, toy_domain(), CONFIG, runner, progress=False, **kw)
 
 
 def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
@@ -546,15 +547,17 @@ def test_beam_options_keep_the_runners_own_flags():
 
     from gp_jax.data import beam_build
 
-    given = beam_build.pipeline_options("direct", ["--direct_num_workers=3"], workers=5)
+    given = beam_build.pipeline_options(bd.Runner("direct", ("--direct_num_workers=3",)), 5)
     assert given.view_as(DirectOptions).direct_num_workers == 3
     assert given.view_as(DirectOptions).direct_running_mode == "multi_processing"
-    default = beam_build.pipeline_options("direct", [], workers=5)
+    default = beam_build.pipeline_options(bd.Runner("direct"), workers=5)
     assert default.view_as(DirectOptions).direct_num_workers == 5
-    flink = beam_build.pipeline_options("flink", ["--flink_master=host:8081"], workers=5)
+    flink = beam_build.pipeline_options(bd.Runner("flink", ("--flink_master=host:8081",)), 5)
     assert flink.view_as(StandardOptions).runner == "FlinkRunner"
     with pytest.raises(bd.BuildError, match="--runner must be one of"):
-        beam_build.pipeline_options("local", [], workers=1)
+        beam_build.pipeline_options(bd.Runner("local"), workers=1)
+    with pytest.raises(bd.BuildError, match="--runner must be one of"):
+        bd.Runner("dask2")
 
 
 def test_the_ssv2_sample_through_a_manifest_gives_the_same_records(sample, built, tmp_path):
@@ -575,7 +578,8 @@ def test_the_ssv2_sample_through_a_manifest_gives_the_same_records(sample, built
     assert [e["id"] for e in lines] == [c.id for c in listing.candidates]
     assert not set(manifest.schema()["required"]) - set(lines[0])
     out = tmp_path / "from_manifest"
-    report = bd.build_manifest(path, out, toy_domain(), CONFIG, progress=False)
+    report = bd.build(manifest.listing(path, toy_domain().pddl), out, toy_domain(), CONFIG,
+                      progress=False)  # fmt: skip
     assert report["written"] == report_ssv2["written"]
     _assert_same_records(out, out_ssv2)
     meta, meta_ssv2 = records.read_metadata(out), records.read_metadata(out_ssv2)
@@ -587,3 +591,87 @@ def test_the_ssv2_sample_through_a_manifest_gives_the_same_records(sample, built
     assert (
         not report["skipped"]["excluded_template"] and report_ssv2["skipped"]["excluded_template"]
     )
+
+
+def test_a_dask_cluster_build_equals_the_local_build(sample, built, tmp_path):
+    """Beam's Dask runner on a LocalCluster of 2 worker processes (not skipped: `dask` and
+    `distributed` are in the [beam] and [test] extras)."""
+    import psutil
+    from dask.distributed import Client, LocalCluster
+
+    out_local, report_local = built
+    out = tmp_path / "dask"
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        runner = bd.Runner("dask", dask_address=cluster.scheduler_address)
+        listing = _listing_of(sample, with_boxes=False)
+        report = bd.build(listing, out, toy_domain(), CONFIG, runner, progress=False)
+        # both worker processes ran tasks of the pipeline
+        done = client.run(lambda dask_worker: dask_worker.state.transition_counter)
+        assert len(done) == 2 and all(n > 0 for n in done.values()), done
+    assert report["timing"]["workers"] == "beam:dask"
+    for key in ("written", "skipped", "details", "counts"):
+        assert report[key] == report_local[key], key
+    assert records.read_metadata(out) == records.read_metadata(out_local)
+    _assert_same_records(out, out_local)
+    # a rerun on its own cluster (--workers 2, no address) writes only the deleted shard
+    parts = dict(records.list_parts(out)["train"])
+    victim = parts.pop(1)
+    victim.unlink()
+    before = {p: p.stat().st_mtime_ns for p in parts.values()}
+    children = {c.pid for c in psutil.Process().children(recursive=True)}
+    rc = build_shards.main(
+        ["--ssv2", str(sample), "--boxes", str(sample / "boxes"), "--out", str(out), "--resume",
+         "--frames-per-phase", str(CONFIG.frames_per_phase), "--no-progress", "--workers", "2",
+         "--videos-per-shard", str(CONFIG.videos_per_shard), "--runner", "dask"],
+        domain=toy_domain(),
+    )  # fmt: skip
+    assert rc == 0 and victim.is_file()
+    assert {p: p.stat().st_mtime_ns for p in parts.values()} == before
+    again = json.loads((out / bd.REPORT_FILE).read_text())
+    assert again["counts"]["processed_this_run"] == CONFIG.videos_per_shard
+    for key in ("written", "skipped", "details"):
+        assert again[key] == report_local[key], key
+    _assert_same_records(out, out_local)
+    # the command's own cluster is closed: no worker process of it is left
+    assert {c.pid for c in psutil.Process().children(recursive=True)} <= children
+
+
+def test_a_build_to_a_beam_filesystem_equals_the_local_build(sample, built, tmp_path):
+    """Shards, summaries, metadata and report go through `FileSystems` to an in-memory
+    filesystem under a test scheme; resume lists the shards there."""
+    pytest.importorskip("apache_beam", reason="Apache Beam is not installed")
+    import memory_fs
+
+    out_local, report_local = built
+    url = "memtest://bucket/records"
+    memory_fs.FILES.clear()
+    report = _build(sample, url)
+    for key in ("written", "skipped", "details", "counts"):
+        assert report[key] == report_local[key], key
+    assert not Path("memtest:").exists()  # nothing went to a local path of that name
+
+    def copy_out(dest: Path) -> None:  # what a user does before training: copy the records
+        for path, data in memory_fs.FILES.items():
+            local = dest / path[len(url) + 1 :]
+            local.parent.mkdir(parents=True, exist_ok=True)
+            local.write_bytes(data)
+
+    copy_out(tmp_path / "copy")
+    names = {str(p.relative_to(out_local)) for p in out_local.rglob("*") if p.is_file()}
+    copied = {str(p.relative_to(tmp_path / "copy")) for p in (tmp_path / "copy").rglob("*")}
+    assert copied == names
+    assert records.read_metadata(tmp_path / "copy") == records.read_metadata(out_local)
+    _assert_same_records(tmp_path / "copy", out_local)
+    # resume lists the shards on the filesystem and writes only the deleted one
+    victim = f"{url}/parts/train-00001.array_record"
+    del memory_fs.FILES[victim]
+    again = _build(sample, url, resume=True)
+    assert victim in memory_fs.FILES
+    assert again["counts"]["processed_this_run"] == CONFIG.videos_per_shard
+    assert again["written"] == report_local["written"]
+    memory_fs.FILES.clear()

@@ -77,15 +77,11 @@ def data_dir(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("20bn")
     sample, out = root / "sample", root / "records"
     smp.make_sample(sample, videos=20, seed=1, seconds=1.0, width=160)
-    bd.build(
-        ssv2.resolve_labels_dir(sample),
-        ssv2.resolve_videos_dir(sample),
-        [sample / "boxes"],
-        out,
-        domain=twentybn.build_domain(),
-        config=bd.BuildConfig(frames_per_phase=2),
-        progress=False,
+    domain = twentybn.build_domain()
+    listing = bd.ssv2_listing(
+        ssv2.resolve_labels_dir(sample), ssv2.resolve_videos_dir(sample), [sample / "boxes"], domain
     )
+    bd.build(listing, out, domain, bd.BuildConfig(frames_per_phase=2), progress=False)
     return out
 
 

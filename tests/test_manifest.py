@@ -82,7 +82,10 @@ def test_each_malformed_line_is_skipped_with_its_place(collection, tmp_path):
     path.write_text("\n".join(lines) + "\n")
     for sub in ("videos", "boxes", "frames"):  # paths are relative to the manifest's folder
         (tmp_path / sub).symlink_to(collection / sub)
-    report = bd.build_manifest(path, tmp_path / "out", _domain(collection), CONFIG, progress=False)
+    dom = _domain(collection)
+    report = bd.build(
+        manifest.listing(path, dom.pddl), tmp_path / "out", dom, CONFIG, progress=False
+    )
     skipped = {v: r for r, ids in report["skipped"].items() for v in ids}
     details = report["details"]
     assert skipped["manifest.jsonl:3"] == "malformed_line"
@@ -165,13 +168,13 @@ def test_a_manifest_build_on_beam_equals_the_local_build(collection, tmp_path):
     )
     from test_build_shards import _assert_same_records
 
-    from gp_jax.data import beam_build
-
     path = collection / "manifest.jsonl"
-    local = bd.build_manifest(path, tmp_path / "local", _domain(collection), CONFIG, progress=False)
-    report = beam_build.build_beam_manifest(
-        path, tmp_path / "beam", _domain(collection), CONFIG, progress=False, runner="direct",
-        pipeline_args=["--direct_running_mode=in_memory"],
+    dom = _domain(collection)
+    local = bd.build(manifest.listing(path, dom.pddl), tmp_path / "local", dom, CONFIG,
+                     progress=False)  # fmt: skip
+    report = bd.build(
+        manifest.listing(path, dom.pddl), tmp_path / "beam", dom, CONFIG,
+        bd.Runner("direct", ("--direct_running_mode=in_memory",)), progress=False,
     )  # fmt: skip
     assert report["timing"]["workers"] == "beam:direct"
     for key in ("written", "skipped", "details", "counts"):

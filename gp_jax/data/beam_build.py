@@ -1,8 +1,9 @@
 """The build as an Apache Beam pipeline: the same records and report as the local build.
 
-`build_beam` builds SSv2 + Something-Else (as `build.build`), `build_beam_manifest` a JSON
-Lines manifest (as `build.build_manifest`: the driver reads the manifest and each chunk's
-task file carries its videos' boxes, so steps 1-2's box streaming and join are left out).
+`run` is what `build.build` calls for every runner but the local one: SSv2 + Something-Else
+from a listing made without boxes (`build.ssv2_listing(..., with_boxes=False)`: the boxes
+are joined by video id in the pipeline), a manifest (or any listing with boxes) with each
+chunk's task file carrying its videos' boxes (no join).
 
     pip install -e '.[beam]'
 
@@ -16,27 +17,35 @@ Steps (the planning and the metadata are the local build's own code):
    boxes that workers stream out of the part files (one part per worker, only the videos of
    the tasks kept). Each joined video is decoded, keyframed and encoded by
    `build.process_video`; the results are grouped by chunk and each chunk's shard and
-   summary are written by a worker (`build.write_chunk`, atomic: temporary name, renamed).
+   summary are written by a worker (`build.write_chunk`: to local scratch, then copied to
+   the output, which appears complete or not at all).
 3. The driver reads the chunk summaries back and finalises the metadata once
    (`build.finish_build`): readable by `tfds.builder_from_directory` without TensorFlow.
+
+Runners: the DirectRunner (`--direct_num_workers`, default `--workers`), Dask
+(`apache_beam.runners.dask`, on `dask.distributed`: `Runner.dask_address` joins a running
+scheduler, else a `LocalCluster` of `--workers` processes is started and closed at the
+end), and Dataflow, Flink and Spark with their own flags. Metrics: each video and shard
+increments the `gp_jax.build` counters; runners that collect metrics (Direct, Dataflow)
+report them at the end, Beam's Dask runner collects none.
 
 Failed work is redone in two ways. The runner retries a failed bundle (writing a shard is
 atomic and gives the same bytes, so a retried write is harmless). A failed job rerun with
 `--resume` on the same output plans again and runs only the chunks whose shard or summary is
 missing.
 
-The output folder and the videos must be paths every worker can open (a local disk for the
-DirectRunner, a shared mount on a cluster): shards are written with array_record's file
-writer.
+The output may be a local folder or a URL on any Beam filesystem (`gs://...`,
+`gp_jax.data.storage`); the videos and box files must be paths every worker can open (a
+local disk for the DirectRunner, a shared mount on a cluster).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import json
+import logging
 import os
 import pickle
-import shutil
 import threading
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -44,8 +53,9 @@ from pathlib import Path
 from typing import Any
 
 from gp_jax.data import build as bd
-from gp_jax.data import ssv2
-from gp_jax.data.listing import VideoBoxes
+from gp_jax.data import build_files as files
+from gp_jax.data import ssv2, storage
+from gp_jax.data.listing import Listing, VideoBoxes
 
 try:
     import apache_beam as beam
@@ -58,6 +68,7 @@ except ImportError as e:  # the local build needs no Beam; this module does
 
 RUNNERS = {
     "direct": "DirectRunner",
+    "dask": "apache_beam.runners.dask.dask_runner.DaskRunner",
     "dataflow": "DataflowRunner",
     "flink": "FlinkRunner",
     "spark": "SparkRunner",
@@ -67,27 +78,23 @@ TASKS_DIR = "beam_tasks"  # under the output folder while a Beam build runs
 
 
 def _write_tasks(
-    task_dir: Path, split: str, index: int, chunk: Sequence[bd._Task], keep_boxes: bool = False
+    task_dir: str, split: str, index: int, chunk: Sequence[bd._Task], keep_boxes: bool = False
 ) -> str:
     """Pickles a chunk's tasks, without their per-call labels (and boxes, unless
     `keep_boxes`: no join will bring them); returns the path."""
-    task_dir.mkdir(parents=True, exist_ok=True)
-    path = task_dir / f"{split}-{index:05d}.pkl"
+    path = storage.join(task_dir, f"{split}-{index:05d}.pkl")
     slim = [
         dataclasses.replace(t, labels=None, lits=None, boxes=t.boxes if keep_boxes else None)
         for t in chunk
     ]
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(pickle.dumps(slim, protocol=pickle.HIGHEST_PROTOCOL))
-    os.replace(tmp, path)
-    return str(path)
+    storage.write_bytes(path, pickle.dumps(slim, protocol=pickle.HIGHEST_PROTOCOL))
+    return path
 
 
 def _read_tasks(path: str) -> Iterator[tuple[str, tuple[int, bd._Task]]]:
     """A chunk's task file -> (video id, (position in the chunk, task))."""
-    with open(path, "rb") as f:
-        for pos, task in enumerate(pickle.load(f)):
-            yield task.id, (pos, task)
+    for pos, task in enumerate(pickle.loads(storage.read_bytes(path))):
+        yield task.id, (pos, task)
 
 
 class _ReadPart(beam.DoFn):
@@ -146,110 +153,102 @@ class _WriteShard(beam.DoFn):
     def process(self, element: tuple[tuple[str, int], Iterable]) -> Iterator[tuple[str, int, int]]:
         (split, index), items = element
         results = [r for _, r in sorted(items, key=lambda x: x[0])]  # chunk order
-        summary = bd.write_chunk(Path(self.out), split, index, results, self.feats)
+        summary = bd.write_chunk(self.out, split, index, results, self.feats)
         Metrics.counter(_METRICS, "shards").inc()
         yield split, index, len(summary["written"])
 
 
-def pipeline_options(
-    runner: str, pipeline_args: Sequence[str], workers: int
-) -> Any:  # apache_beam.options.pipeline_options.PipelineOptions
-    """Beam options from the runner name and the runner's own flags.
+def pipeline_options(runner: bd.Runner, workers: int, dask_address: str | None = None) -> Any:
+    """Beam options (apache_beam's PipelineOptions) from the runner and its own flags.
 
     The DirectRunner runs in multi_processing mode with `workers` processes unless
     `--direct_running_mode` or `--direct_num_workers` say otherwise: the local build's
-    `--workers` carries over.
+    `--workers` carries over. Dask joins `dask_address` (else `runner.dask_address`).
     """
     from apache_beam.options.pipeline_options import PipelineOptions
 
-    if runner not in RUNNERS:
-        raise bd.BuildError(f"--runner must be one of {', '.join(RUNNERS)}, got {runner!r}")
-    args = list(pipeline_args)
-    if runner == "direct":
+    if runner.name not in RUNNERS:
+        raise bd.BuildError(f"--runner must be one of {', '.join(RUNNERS)}, got {runner.name!r}")
+    args = list(runner.pipeline_args)
+    if runner.name == "direct":
         if not any(a.startswith("--direct_running_mode") for a in args):
             args.append("--direct_running_mode=multi_processing")
         if not any(a.startswith("--direct_num_workers") for a in args):
             args.append(f"--direct_num_workers={workers}")
-    return PipelineOptions(args, runner=RUNNERS[runner])
+    address = dask_address or runner.dask_address
+    if runner.name == "dask" and address:
+        args.append(f"--dask_client_address={address}")
+    return PipelineOptions(args, runner=RUNNERS[runner.name])
+
+
+@contextlib.contextmanager
+def _dask_scheduler(runner: bd.Runner, workers: int) -> Iterator[str | None]:
+    """The Dask scheduler's address: the given one, or a LocalCluster's for the build."""
+    if runner.name != "dask" or runner.dask_address:
+        yield runner.dask_address
+        return
+    from dask.distributed import LocalCluster
+
+    # one thread per process: decoding and JPEG encoding hold the GIL in places
+    with LocalCluster(
+        n_workers=max(workers, 1), threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        yield cluster.scheduler_address
 
 
 def _watch(
-    out: Path, pending: list[tuple[str, int, list]], progress: bool, stop: threading.Event
+    out: str, pending: list[tuple[str, int, list]], progress: bool, stop: threading.Event
 ) -> None:
     """Progress from the chunk summaries workers write: videos/s and time left (tqdm)."""
     from tqdm import tqdm
 
-    left = {(s, i): len(c) for s, i, c in pending}
+    left = {files.summary_path(out, s, i).rsplit("/", 1)[-1]: len(c) for s, i, c in pending}
     total = sum(left.values())
+
+    def tick(bar: Any) -> None:  # one listing of parts/ per poll
+        for name in files.done_summaries(out) & set(left):
+            bar.update(left.pop(name))
+
     with tqdm(total=total, unit="video", desc="videos (beam)", disable=not progress) as bar:
         while left and not stop.is_set():
-            for key in [k for k in left if bd._summary_path(out, *k).is_file()]:
-                bar.update(left.pop(key))
+            tick(bar)
             stop.wait(1.0)
-        for key in [k for k in left if bd._summary_path(out, *k).is_file()]:
-            bar.update(left.pop(key))
+        tick(bar)
 
 
-def build_beam(
-    labels_dir: str | os.PathLike,
-    videos_dir: str | os.PathLike,
-    box_paths: Sequence[str | os.PathLike],
-    out: str | os.PathLike,
-    domain: bd.Domain,
-    config: bd.BuildConfig | None = None,
-    resume: bool = False,
-    progress: bool = True,
-    runner: str = "direct",
-    pipeline_args: Sequence[str] = (),
-) -> dict[str, Any]:
-    """Runs the SSv2 build on Beam and returns the report (as `build.build`'s, also written
-    to `out/build_report.json`); `timing.workers` names the runner.
-    """
-    config = config or bd.BuildConfig()
-    options = pipeline_options(runner, pipeline_args, config.workers)
-    listing = bd.ssv2_listing(labels_dir, videos_dir, box_paths, domain, with_boxes=False)
-    parts = list(enumerate(str(p) for p in ssv2.box_files(box_paths)))
-    return _run(listing, parts, out, domain, config, resume, progress, runner, options)
+def _counters(result: Any) -> dict[str, int] | None:
+    """The `gp_jax.build` counters of a finished pipeline, or None (the runner keeps none)."""
+    from apache_beam.metrics.metric import MetricsFilter
+
+    try:
+        found = result.metrics().query(MetricsFilter().with_namespace(_METRICS))["counters"]
+    except NotImplementedError:  # Beam's Dask runner collects no metrics
+        return None
+    return {c.key.metric.name: int(c.committed or c.attempted or 0) for c in found}
 
 
-def build_beam_manifest(
-    manifest_path: str | os.PathLike,
-    out: str | os.PathLike,
-    domain: bd.Domain,
-    config: bd.BuildConfig | None = None,
-    resume: bool = False,
-    progress: bool = True,
-    runner: str = "direct",
-    pipeline_args: Sequence[str] = (),
-) -> dict[str, Any]:
-    """Runs a manifest build on Beam (as `build.build_manifest`'s); the driver reads the
-    manifest, and each chunk's task file carries its videos' boxes (no join)."""
-    from gp_jax.data import manifest
-
-    config = config or bd.BuildConfig()
-    options = pipeline_options(runner, pipeline_args, config.workers)
-    listing = manifest.listing(manifest_path, domain.pddl)
-    return _run(listing, None, out, domain, config, resume, progress, runner, options)
-
-
-def _run(
-    listing: Any,
-    parts: list[tuple[int, str]] | None,
+def run(
+    listing: Listing,
     out: str | os.PathLike,
     domain: bd.Domain,
     config: bd.BuildConfig,
-    resume: bool,
-    progress: bool,
-    runner: str,
-    options: Any,
+    runner: bd.Runner,
+    resume: bool = False,
+    progress: bool = True,
+    t_start: float | None = None,
 ) -> dict[str, Any]:
-    """The pipeline over a listing; `parts`: the box files to join by video id (SSv2), or
-    None when the tasks carry their boxes."""
+    """Runs the build of a listing as a Beam pipeline on `runner`; returns the report (as
+    the local build's, also written to `out/build_report.json`); `timing.workers` names the
+    runner. A listing with `box_files` has its boxes joined by video id in the pipeline.
+    """
+    parts = list(enumerate(listing.box_files)) if listing.box_files else None
     st = bd.start_build(listing, out, domain, config, resume)
+    if t_start is not None:  # the report's total includes reading the source
+        st.t_start = t_start
     per_call = {t.call: (t.labels, t.lits) for _, _, c in st.pending for t in c}
     # the tasks of each chunk go to a file beside the shards, so that the pipeline itself
     # carries only chunk names (a graph of 130,000 tasks is too big for a job submission)
-    task_dir = st.out / TASKS_DIR
+    task_dir = storage.join(st.out, TASKS_DIR)
     chunks = []
     for s, i, chunk in st.pending:
         chunks.append(_write_tasks(task_dir, s, i, chunk, keep_boxes=parts is None))
@@ -263,7 +262,9 @@ def _run(
         )
         watcher.start()
         try:
-            with beam.Pipeline(options=options) as p:
+            with _dask_scheduler(runner, config.workers) as address:
+                options = pipeline_options(runner, config.workers, address)
+                p = beam.Pipeline(options=options)
                 keyed = (
                     p
                     | "Chunks" >> beam.Create(chunks, reshuffle=True)
@@ -290,22 +291,36 @@ def _run(
                     joined
                     | "Process" >> beam.ParDo(_ProcessVideo(per_call))
                     | "ByChunk" >> beam.GroupByKey()
-                    | "Write" >> beam.ParDo(_WriteShard(str(st.out), n, o))
+                    | "Write" >> beam.ParDo(_WriteShard(st.out, n, o))
                 )
+                result = p.run()
+                try:
+                    result.wait_until_finish()
+                finally:
+                    client = getattr(result, "client", None)  # Dask's: closed before its cluster
+                    if client is not None:
+                        client.close()
+            counters = _counters(result)
+            if counters is not None:
+                logging.info("beam counters (%s): %s", _METRICS, counters)
         finally:
             stop.set()
             watcher.join()
     process_s = time.perf_counter() - t_process
-    shutil.rmtree(task_dir, ignore_errors=True)
+    storage.delete([storage.join(task_dir, name) for name in storage.list_files(task_dir)])
+    if not storage.is_remote(task_dir):
+        with contextlib.suppress(OSError):
+            Path(task_dir).rmdir()
     timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
+    done = files.done_summaries(st.out)
     for s, i, _chunk in st.pending:
-        path = bd._summary_path(st.out, s, i)
-        if not path.is_file():
+        path = files.summary_path(st.out, s, i)
+        if path.rsplit("/", 1)[-1] not in done:
             raise bd.BuildError(f"{path}: the pipeline finished without writing this chunk")
-        summary = json.loads(path.read_text())
+        summary = files.read_json(path)
         for k, v in summary.get("timing", {}).items():
             timing[k] += v
-        st.add_chunk(s, summary)
+        st.add_chunk(s, i, summary)
     return bd.finish_build(
-        st, domain, config, timing, process_s, num_pending, workers=f"beam:{runner}"
+        st, domain, config, timing, process_s, num_pending, workers=f"beam:{runner.name}"
     )

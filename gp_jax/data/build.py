@@ -7,9 +7,11 @@ only the frames needed (PyAV) -> JPEG -> ArrayRecord shards (`gp_jax.data.record
 shard per fixed chunk of candidate videos. Sources: a JSON Lines manifest over any domain
 (`gp_jax.data.manifest`, `build_manifest`) and SSv2 + Something-Else through an
 environment's template map (`gp_jax.data.ssv2.listing`, `build`); everything after the
-listing is the same code. Here the videos are processed in `workers` local processes;
-`gp_jax.data.beam_build` runs the same per-video work (`process_video`, `write_chunk`) as an
-Apache Beam pipeline.
+listing is the same code. One entry point, `build(listing, out, domain, options, runner)`:
+the local runner processes the videos in `options.workers` local processes; every other
+runner (`Runner.name`: direct, dask, dataflow, flink, spark) runs the same per-video work
+(`process_video`, `write_chunk`) as an Apache Beam pipeline (`gp_jax.data.beam_build`).
+`out` is a local folder or a URL on any Beam filesystem (`gp_jax.data.storage`).
 
 Every listed video (and every boxed video that no label file lists) ends in exactly one
 place of `build_report.json`: `written[split]` or `skipped[reason]`. Reasons:
@@ -53,8 +55,9 @@ from typing import Any
 
 import numpy as np
 
+from gp_jax.data import build_files as files
 from gp_jax.data import keyframes as kf
-from gp_jax.data import records, ssv2
+from gp_jax.data import records, ssv2, storage
 from gp_jax.data.images import clip_boxes, encode_jpeg
 from gp_jax.data.listing import Candidate, Listing, VideoBoxes, sorted_ids
 from gp_jax.data.video import VideoError, read_frames
@@ -153,6 +156,30 @@ class BuildConfig:
     videos_per_shard: int = 256
     workers: int = 1
     limit: int | None = None
+
+
+RUNNERS = ("local", "direct", "dask", "dataflow", "flink", "spark")
+
+
+@dataclasses.dataclass(frozen=True)
+class Runner:
+    """Where the per-video work runs.
+
+    Attributes:
+      name: "local" (processes on this machine, no Beam needed) or a Beam runner: "direct",
+        "dask", "dataflow", "flink", "spark" (`gp_jax.data.beam_build`).
+      pipeline_args: the Beam runner's own flags (`--project=...`, `--direct_num_workers=8`).
+      dask_address: the Dask scheduler to join (`tcp://host:8786`); None starts a local
+        cluster of `BuildConfig.workers` processes for the build.
+    """
+
+    name: str = "local"
+    pipeline_args: tuple[str, ...] = ()
+    dask_address: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.name not in RUNNERS:
+            raise BuildError(f"--runner must be one of {', '.join(RUNNERS)}, got {self.name!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -272,13 +299,20 @@ def ssv2_listing(
     domain: Domain,
     with_boxes: bool = True,
 ) -> Listing:
-    """SSv2 + Something-Else through the domain's template map, in the internal form."""
+    """SSv2 + Something-Else through the domain's template map, in the internal form.
+
+    `with_boxes=False` (for a Beam runner): the candidates carry no boxes, and
+    `Listing.box_files` names the box files the pipeline joins by video id.
+    """
     if domain.call_for is None:
         raise BuildError(f"domain {domain.name!r} has no SSv2 template map (call_for)")
-    return ssv2.listing(
+    listing = ssv2.listing(
         ssv2.read_labels(labels_dir), box_paths, Path(videos_dir), tuple(domain.pddl.objects),
         domain.call_for, domain.categories, with_boxes=with_boxes,
     )  # fmt: skip
+    if not with_boxes:
+        listing.box_files = tuple(str(p) for p in ssv2.box_files(box_paths))
+    return listing
 
 
 def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan:
@@ -354,17 +388,6 @@ def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan
     return _Plan(skipped, details, chunks, listing.duplicates, listing.source)
 
 
-def _summary_path(out: Path, split: str, index: int) -> Path:
-    return records.part_path(out, split, index).with_suffix(".json")
-
-
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=1, sort_keys=True)
-    os.replace(tmp, path)
-
-
 def _fingerprint(plan: _Plan, domain: Domain, config: BuildConfig) -> dict[str, Any]:
     chunk_ids = {s: [[t.id for t in c] for c in cs] for s, cs in plan.chunks.items()}
     digest = hashlib.sha256(json.dumps(chunk_ids, sort_keys=True).encode()).hexdigest()
@@ -384,7 +407,7 @@ def _fingerprint(plan: _Plan, domain: Domain, config: BuildConfig) -> dict[str, 
 class _Started:
     """A build after planning: what is done already and what remains (see `start_build`)."""
 
-    out: Path
+    out: str  # a local folder or a URL (`gp_jax.data.storage`)
     plan: _Plan
     feats: Any  # the tfds FeaturesDict of the records
     written: dict[str, list[str]]
@@ -392,13 +415,15 @@ class _Started:
     details: dict[str, str]
     pending: list[tuple[str, int, list[_Task]]]  # (split, chunk index, tasks) to process
     t_start: float
+    shard_counts: dict[str, dict[int, int]] = dataclasses.field(default_factory=dict)
 
     @property
     def num_pending(self) -> int:
         return sum(len(c) for _, _, c in self.pending)
 
-    def add_chunk(self, split: str, summary: Mapping[str, Any]) -> None:
+    def add_chunk(self, split: str, index: int, summary: Mapping[str, Any]) -> None:
         """Counts a finished chunk's summary (written ids, skips, details)."""
+        self.shard_counts.setdefault(split, {})[index] = len(summary["written"])
         self.written[split].extend(summary["written"])
         for r, ids in summary["skipped"].items():
             self.skipped[r].extend(ids)
@@ -417,50 +442,52 @@ def start_build(
     distributed build joins them to the tasks itself).
     """
     t_start = time.perf_counter()
-    out = Path(out)
+    out = str(out)
     plan = plan_listing(listing, domain, config)
     fp = _fingerprint(plan, domain, config)
-    cfg_path = out / CONFIG_FILE
-    if cfg_path.exists() or (out / records.PARTS_DIR).exists():
+    cfg_path = storage.join(out, CONFIG_FILE)
+    parts = files.list_parts(out)
+    if storage.exists(cfg_path) or parts or files.done_summaries(out):
         if not resume:
             raise BuildError(
                 f"{out} already holds a build; pass --resume to continue it or remove the folder"
             )
-        if cfg_path.exists():
-            old = json.loads(cfg_path.read_text())
+        if storage.exists(cfg_path):
+            old = files.read_json(cfg_path)
             diff = {k: (old.get(k), v) for k, v in fp.items() if old.get(k) != v}
             if diff:
                 raise BuildError(
                     f"{cfg_path}: the build to resume was made with other settings or inputs: "
                     + ", ".join(f"{k} was {a!r}, now {b!r}" for k, (a, b) in diff.items())
                 )
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in (out / records.PARTS_DIR).glob("*.tmp"):  # left by an interrupted write
-        stale.unlink()
-    _write_json(cfg_path, fp)
+    if not storage.is_remote(out):
+        Path(out).mkdir(parents=True, exist_ok=True)
+        for stale in (Path(out) / records.PARTS_DIR).glob("*.tmp"):  # an interrupted write
+            stale.unlink()
+    files.write_json(cfg_path, fp)
     n, o = len(domain.pddl.propositions), len(domain.pddl.objects)
     started = _Started(
         out, plan, records.features(num_propositions=n, num_objects=o),
         {s: [] for s in SPLITS}, {r: list(v) for r, v in plan.skipped.items()},
         dict(plan.details), [], t_start,
     )  # fmt: skip
+    summaries = files.done_summaries(out)  # listed once: one request on an object store
     for s, cs in plan.chunks.items():
         for i, chunk in enumerate(cs):
-            summary = _summary_path(out, s, i)
-            if summary.is_file() and records.part_path(out, s, i).is_file():
-                started.add_chunk(s, json.loads(summary.read_text()))
+            summary = files.summary_path(out, s, i)
+            if summary.rsplit("/", 1)[-1] in summaries and i in parts.get(s, {}):
+                started.add_chunk(s, i, files.read_json(summary))
             else:
                 started.pending.append((s, i, chunk))
         # shards beyond this plan's chunks (none unless the inputs changed): remove
-        for idx, path in records.list_parts(out).get(s, []):
-            if idx >= len(cs):
-                path.unlink()
-                _summary_path(out, s, idx).unlink(missing_ok=True)
+        stale = [i for i in parts.get(s, {}) if i >= len(cs)]
+        storage.delete([files.part_path(out, s, i) for i in stale])
+        storage.delete([files.summary_path(out, s, i) for i in stale])
     return started
 
 
 def write_chunk(
-    out: Path, split: str, index: int, results: Sequence[_Result], feats: Any
+    out: str | os.PathLike, split: str, index: int, results: Sequence[_Result], feats: Any
 ) -> dict[str, Any]:
     """Writes one chunk's shard, then its summary (the mark that the chunk is done).
 
@@ -480,7 +507,7 @@ def write_chunk(
             if r.detail:
                 chunk_details[r.id] = r.detail
     tw = time.perf_counter()
-    records.write_shard(out, split, index, exs, feats)
+    files.write_shard(out, split, index, exs, feats)
     timing["write_s"] = time.perf_counter() - tw
     summary = {
         "written": [e["id"] for e in exs],
@@ -488,69 +515,47 @@ def write_chunk(
         "details": chunk_details,
         "timing": timing,
     }
-    _write_json(_summary_path(out, split, index), summary)
+    files.write_json(files.summary_path(out, split, index), summary)
     return summary
 
 
 def build(
-    labels_dir: str | os.PathLike,
-    videos_dir: str | os.PathLike,
-    box_paths: Sequence[str | os.PathLike],
-    out: str | os.PathLike,
-    domain: Domain,
-    config: BuildConfig = BuildConfig(),
-    resume: bool = False,
-    progress: bool = True,
-) -> dict[str, Any]:
-    """Builds SSv2 + Something-Else (the domain's template map gives the calls); returns the
-    report (also written to `out/build_report.json`)."""
-    t_start = time.perf_counter()
-    listing = ssv2_listing(labels_dir, videos_dir, box_paths, domain)
-    return build_listing(listing, out, domain, config, resume, progress, t_start)
-
-
-def build_manifest(
-    manifest_path: str | os.PathLike,
-    out: str | os.PathLike,
-    domain: Domain,
-    config: BuildConfig = BuildConfig(),
-    resume: bool = False,
-    progress: bool = True,
-) -> dict[str, Any]:
-    """Builds the videos of a JSON Lines manifest (`gp_jax.data.manifest`); returns the
-    report (also written to `out/build_report.json`)."""
-    from gp_jax.data import manifest
-
-    t_start = time.perf_counter()
-    listing = manifest.listing(manifest_path, domain.pddl)
-    return build_listing(listing, out, domain, config, resume, progress, t_start)
-
-
-def build_listing(
     listing: Listing,
     out: str | os.PathLike,
     domain: Domain,
-    config: BuildConfig = BuildConfig(),
+    options: BuildConfig = BuildConfig(),
+    runner: Runner = Runner(),
     resume: bool = False,
     progress: bool = True,
     t_start: float | None = None,
 ) -> dict[str, Any]:
-    """Runs the build of any source's listing and returns the report."""
-    st = start_build(listing, out, domain, config, resume)
-    if t_start is not None:  # the report's total includes reading the source
+    """Builds a source's listing (`manifest.listing`, `ssv2_listing`) on `runner`; returns
+    the report (also written to `out/build_report.json`). `t_start`: when reading the
+    source began (the report's total includes it).
+    """
+    if runner.name != "local":
+        try:
+            from gp_jax.data import beam_build
+        except ImportError as e:  # Beam not installed: say how to get it
+            raise BuildError(str(e)) from e
+        return beam_build.run(listing, out, domain, options, runner, resume, progress, t_start)
+    if listing.box_files:
+        raise BuildError("a listing made without boxes (with_boxes=False) is for a Beam runner")
+    st = start_build(listing, out, domain, options, resume)
+    if t_start is not None:
         st.t_start = t_start
     timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
     num_pending = st.num_pending
     t_process = time.perf_counter()
     for res_chunk, (s, i, _chunk) in zip(
-        _run(st.pending, config.workers, num_pending, progress), st.pending, strict=True
+        _run(st.pending, options.workers, num_pending, progress), st.pending, strict=True
     ):
         summary = write_chunk(st.out, s, i, res_chunk, st.feats)
         for k, v in summary["timing"].items():
             timing[k] += v
-        st.add_chunk(s, summary)
+        st.add_chunk(s, i, summary)
     process_s = time.perf_counter() - t_process
-    return finish_build(st, domain, config, timing, process_s, num_pending)
+    return finish_build(st, domain, options, timing, process_s, num_pending)
 
 
 def finish_build(
@@ -567,8 +572,8 @@ def finish_build(
     written, skipped, details, t_start = st.written, st.skipped, st.details, st.t_start
     # a split without candidates still gets an (empty) shard, so every split is readable
     for s in SPLITS:
-        if not plan.chunks[s] and not records.part_path(out, s, 0).exists():
-            records.write_shard(out, s, 0, [], feats)
+        if not plan.chunks[s] and not storage.exists(files.part_path(out, s, 0)):
+            files.write_shard(out, s, 0, [], feats)
     p = domain.pddl
     metadata = {
         "source": plan.source,
@@ -593,15 +598,13 @@ def finish_build(
     with contextlib.suppress(ValueError):
         metadata["layout"] = Layout.from_pddl(p).to_json()
     if any(written.values()):
-        counts_by_split = records.finalize(out, feats, metadata)
+        counts_by_split = files.finalize(out, feats, metadata, st.shard_counts)
     else:  # nothing to read: no tfds metadata, the report says why
         counts_by_split = {s: 0 for s in SPLITS}
     for s in SPLITS:
         written[s] = sorted_ids(written[s])
     skipped = {r: sorted_ids(v) for r, v in skipped.items()}
-    bytes_written = sum(
-        path.stat().st_size for s in records.list_parts(out).values() for _, path in s
-    )
+    bytes_written = sum(n for sizes in files.list_parts(out).values() for n in sizes.values())
     total_written = sum(len(v) for v in written.values())
     all_ids = [v for ids in written.values() for v in ids] + [
         v for ids in skipped.values() for v in ids
@@ -638,7 +641,7 @@ def finish_build(
             "workers": config.workers if workers is None else workers,
         },
     }
-    _write_json(out / REPORT_FILE, report)
+    files.write_json(storage.join(out, REPORT_FILE), report)
     return report
 
 

@@ -64,6 +64,8 @@ class Listing:
 
     `skipped` maps a reason of `gp_jax.data.build.REASONS` to ids, `details` an id to why.
     `duplicates` counts listings of an id seen before (the first one counts).
+    `box_files`: when the candidates carry no boxes (`boxes` None), the files a distributed
+    build reads them from, joined by video id (SSv2's Something-Else parts).
     """
 
     candidates: list[Candidate]
@@ -71,6 +73,7 @@ class Listing:
     details: dict[str, str]
     duplicates: int = 0
     source: str = "manifest"
+    box_files: tuple[str, ...] = ()
 
     def skip(self, reason: str, vid: str, detail: str = "") -> None:
         self.skipped.setdefault(reason, []).append(vid)
