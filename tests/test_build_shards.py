@@ -661,12 +661,13 @@ def test_a_build_to_a_beam_filesystem_equals_the_local_build(sample, built, tmp_
             local.parent.mkdir(parents=True, exist_ok=True)
             local.write_bytes(data)
 
-    copy_out(tmp_path / "copy")
+    copy = tmp_path / "copy"
+    copy_out(copy)
     names = {str(p.relative_to(out_local)) for p in out_local.rglob("*") if p.is_file()}
-    copied = {str(p.relative_to(tmp_path / "copy")) for p in (tmp_path / "copy").rglob("*")}
+    copied = {str(p.relative_to(copy)) for p in copy.rglob("*") if p.is_file()}
     assert copied == names
-    assert records.read_metadata(tmp_path / "copy") == records.read_metadata(out_local)
-    _assert_same_records(tmp_path / "copy", out_local)
+    assert records.read_metadata(copy) == records.read_metadata(out_local)
+    _assert_same_records(copy, out_local)
     # resume lists the shards on the filesystem and writes only the deleted one
     victim = f"{url}/parts/train-00001.array_record"
     del memory_fs.FILES[victim]

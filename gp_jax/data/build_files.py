@@ -84,7 +84,7 @@ def finalize(
     parts = list_parts(out)
     old = [n for n in storage.list_files(out) if records._FINAL_RE.match(n)]
     storage.delete([storage.join(out, n) for n in old])
-    split_infos, counts = [], {}
+    split_infos, counts, final_names = [], {}, []
     for split, sizes in parts.items():
         if list(sizes) != list(range(len(sizes))):
             raise records.RecordError(
@@ -95,6 +95,7 @@ def finalize(
         for j, i in enumerate(nonempty):
             name = f"{records.DATASET_NAME}-{split}.array_record-{j:05d}-of-{len(nonempty):05d}"
             storage.copy(part_path(out, split, i), storage.join(out, name))
+            final_names.append(name)
         lengths = [shard_counts[split][i] for i in nonempty]
         counts[split] = sum(lengths)
         if lengths:
@@ -110,12 +111,14 @@ def finalize(
         meta.setdefault(k, v)
     meta["split_sizes"] = counts
     with tempfile.TemporaryDirectory(prefix="gp_jax_meta_") as scratch:
+        for name in final_names:  # tfds infers the file name pattern from their names
+            (Path(scratch) / name).touch()
         tfds.folder_dataset.write_metadata(
             data_dir=scratch, features=feats, split_infos=split_infos, filename_template=None,
             check_data=False, description="gp_jax action-labelled keyframes",
             metadata=tfds.core.MetadataDict(meta),
         )  # fmt: skip
         for p in sorted(Path(scratch).iterdir()):
-            if p.is_file():
+            if p.is_file() and p.name not in final_names:
                 storage.put_file(p, storage.join(out, p.name))
     return counts
