@@ -1,6 +1,7 @@
 """Speed and size of `data_prep.build_shards` on a generated sample of realistic size.
 
-    python -m benchmarks.build_shards [--videos 64] [--workers 1 2] [--frames-per-phase 4] [--beam]
+    python -m benchmarks.build_shards [--videos 64] [--workers 1 2] [--frames-per-phase 4]
+        [--runner direct dask]
 
 Videos are 240x427, 4 s at 12 fps (VP9 WebM, textured background), with the 20BN domain.
 Prints, per worker count: videos/s and videos/s per worker, the share of the per-video time
@@ -9,7 +10,10 @@ decoding nor JPEG encoding, over the whole build) and bytes per written video, p
 the paper's 132,853 videos beside the 773 GB of the original prepared data. A decode-only pass
 over the same videos (every frame, nothing else) is timed alongside as the floor. Peak memory:
 the resident set of the main process and of the largest worker process, so far (Linux).
-`--beam` adds, per worker count, the same build on Beam's DirectRunner (multi-process).
+`--runner direct dask` adds, per worker count and after the local build on the same input,
+the same build on Beam's DirectRunner (multi-process) and on Beam's Dask runner (a
+`LocalCluster` of that many worker processes, started and closed inside the timed loop;
+there a chunk of `--videos-per-shard` videos is the unit of parallel work).
 """
 
 from __future__ import annotations
@@ -54,10 +58,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--videos", type=int, default=64)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--frames-per-phase", type=int, default=bd.BuildConfig.frames_per_phase)
+    ap.add_argument("--videos-per-shard", type=int, default=bd.BuildConfig.videos_per_shard)
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--texture", type=float, default=14.0)
     ap.add_argument("--dir", default=None, help="work folder (default: a temporary one)")
-    ap.add_argument("--beam", action="store_true", help="also build on Beam's DirectRunner")
+    ap.add_argument(
+        "--runner", nargs="+", choices=("direct", "dask"), default=[],
+        help="Beam runners to time beside the local build",
+    )  # fmt: skip
     args = ap.parse_args(argv)
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -76,29 +84,28 @@ def main(argv: list[str] | None = None) -> int:
         print(f"videos: {mb:.1f} kB each; decode-only pass: {len(vids) / floor:.1f} videos/s")
         domain = twentybn.build_domain()
         rows = []
-        runs = [(w, False) for w in args.workers] + [(w, True) for w in args.workers if args.beam]
-        for w, beam in runs:
-            out = work / f"out-w{w}{'-beam' if beam else ''}"
-            cfg = bd.BuildConfig(frames_per_phase=args.frames_per_phase, workers=w)
-            if beam:
-                from gp_jax.data import beam_build
-
-                rep = beam_build.build_beam(
-                    sample / "labels", sample / "videos", [sample / "boxes"], out, domain, cfg,
-                    progress=False, runner="direct",
-                )  # fmt: skip
-            else:
-                rep = bd.build(
-                    sample / "labels", sample / "videos", [sample / "boxes"], out, domain, cfg,
-                    progress=False,
-                )  # fmt: skip
+        runs = [(w, r) for r in ["local", *args.runner] for w in args.workers]
+        for w, name in runs:
+            out = work / f"out-w{w}-{name}"
+            cfg = bd.BuildConfig(
+                frames_per_phase=args.frames_per_phase, workers=w,
+                videos_per_shard=args.videos_per_shard,
+            )  # fmt: skip
+            t_read = time.perf_counter()
+            listing = bd.ssv2_listing(
+                sample / "labels", sample / "videos", [sample / "boxes"], domain,
+                with_boxes=name == "local",
+            )  # fmt: skip
+            rep = bd.build(
+                listing, out, domain, cfg, bd.Runner(name), progress=False, t_start=t_read
+            )
             own, child = peak_rss()
             c, tm = rep["counts"], rep["timing"]
             n = c["processed_this_run"]
             busy = tm["video_s"]  # summed over workers
             rows.append(
                 {
-                    "workers": f"{w} (beam direct)" if beam else w,
+                    "workers": w if name == "local" else f"{w} (beam {name})",
                     "peak_rss_main": own,
                     "peak_rss_worker": child,
                     "videos": n,

@@ -1,38 +1,30 @@
 """Build records: videos + boxes -> sharded ArrayRecords, from a manifest or from 20BN.
 
-    python -m data_prep.build_shards --manifest FILE --domain domain.pddl --problem problem.pddl
-        --out DIR [--volatile P ...] [--derived P ...] [--frame stated|closure]
-        [--visible-predicate visible] [--touching-predicate touching] [COMMON OPTIONS]
-    python -m data_prep.build_shards --ssv2 DIR --boxes PATH... --out DIR [COMMON OPTIONS]
-        [--labels DIR] [--videos DIR] [--write-manifest FILE]
+    python -m data_prep.build_shards --manifest FILE --domain D.pddl --problem P.pddl --out DIR
+        [--volatile P ...] [--derived P ...] [--frame stated|closure] [OPTIONS]
+    python -m data_prep.build_shards --ssv2 DIR --boxes PATH... --out DIR [--labels DIR]
+        [--videos DIR] [--write-manifest FILE] [OPTIONS]
+    OPTIONS: --workers N, --resume, --limit N, --frames-per-phase K, ... (see --help), and
+        --runner direct|dask|dataflow|flink|spark [--dask-address tcp://HOST:PORT] [BEAM FLAGS]
 
-    COMMON OPTIONS: [--frames-per-phase K] [--workers N] [--resume] [--limit N]
-        [--videos-per-shard N] [--jpeg-quality Q] [--val-fraction F] [--split-seed S]
-        [--runner direct|dask|dataflow|flink|spark [--dask-address tcp://HOST:PORT]
-         [BEAM PIPELINE OPTIONS...]]
-
-`--manifest`: JSON Lines, one video per line (gp_jax/data/manifest.py); `--ssv2`: the
-label files and videos (`--labels`, `--videos` override), `--boxes`: Something-Else files
-or folders, with the 20BN domain (gp_jax.envs.twentybn.build_domain); `--write-manifest`
-writes the 20BN videos as a manifest instead of building. `--out`: a folder or a URL on
-any Beam filesystem (gs://...). Steps and report: gp_jax/data/build.py. Without
-`--runner` the build runs here in `--workers` processes; with it, as an Apache Beam
-pipeline (`pip install -e '.[beam]'`); `--runner dask` joins `--dask-address`, else starts
-a local cluster of `--workers` processes. Options this command does not know go to Beam.
+`--manifest`: JSON Lines, one video per line (gp_jax/data/manifest.py). `--ssv2`: label files
+and videos, `--boxes`: Something-Else files, with the 20BN domain; `--write-manifest` writes
+them as a manifest instead. `--out`: a folder or a URL on any Beam filesystem (gs://...).
+Steps and report: gp_jax/data/build.py. Without `--runner` the build runs here in `--workers`
+processes; with it, as an Apache Beam pipeline (`pip install -e '.[beam]'`; unknown options go
+to Beam); `--runner dask` joins `--dask-address`, else runs a local cluster of `--workers`.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 
 from gp_jax.data import build as bd
 from gp_jax.data import manifest, ssv2
 from gp_jax.pddl import PddlError
-
-_CONFIG = ("frames_per_phase", "jpeg_quality", "val_fraction", "split_seed",
-           "videos_per_shard", "workers", "limit")  # fmt: skip
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -41,37 +33,38 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         allow_abbrev=False,  # an unknown option goes to Beam whole, never as an abbreviation
     )  # fmt: skip
-    add, cfg = ap.add_argument, bd.BuildConfig
+    add, d = ap.add_argument, bd.BuildConfig
     for name, nargs, default, text in (
         ("manifest", None, None, "JSON Lines manifest of the videos"),
-        ("domain", None, None, "PDDL domain of the manifest's calls"),
-        ("problem", None, None, "PDDL problem (the objects)"),
+        ("domain", None, None, "PDDL domain of the calls"), ("problem", None, None, "its objects"),
         ("volatile", "*", [], "volatile predicates"), ("derived", "*", [], "derived predicates"),
         ("visible-predicate", None, "visible", "holds iff a box is there"),
         ("touching-predicate", None, "touching", "false if boxes are disjoint"),
-        ("ssv2", None, None, "SSv2 root folder"),
-        ("boxes", "+", None, "Something-Else box files/folders"),
+        ("ssv2", None, None, "SSv2 root folder"), ("boxes", "+", None, "Something-Else boxes"),
         ("write-manifest", None, None, "write the SSv2 videos as a manifest"),
         ("out", None, None, "output folder, or a URL on a Beam filesystem (gs://...)"),
-        ("labels", None, None, "folder of the label files"),
-        ("videos", None, None, "folder of the <id>.webm videos"),
+        ("labels", None, None, "label files' folder"), ("videos", None, None, "<id>.webm folder"),
         ("dask-address", None, None, "--runner dask: the scheduler (tcp://HOST:PORT)"),
     ):  # fmt: skip
         add(f"--{name}", nargs=nargs, default=default, help=text)
     add("--frame", choices=("stated", "closure"), default="stated", help="frame rule")
-    add("--frames-per-phase", type=int, default=cfg.frames_per_phase, help="K keyframes")
-    add("--workers", type=int, default=1, help="decoding processes (Dask: local workers)")
     add("--resume", action="store_true", help="continue an interrupted build")
-    add("--limit", type=int, default=None, help="process at most N videos")
-    add("--videos-per-shard", type=int, default=cfg.videos_per_shard)
-    add("--jpeg-quality", type=int, default=cfg.jpeg_quality)
-    add("--val-fraction", type=float, default=cfg.val_fraction)
-    add("--split-seed", type=int, default=cfg.split_seed)
     add("--no-progress", action="store_true", help="no progress bar")
+    for name, typ, default, text in (
+        ("frames-per-phase", int, d.frames_per_phase, "K keyframes per phase"),
+        ("workers", int, 1, "decoding processes (--runner dask: local workers)"),
+        ("limit", int, None, "process at most N videos"),
+        ("videos-per-shard", int, d.videos_per_shard, None),
+        ("split-seed", int, d.split_seed, None),
+        ("jpeg-quality", int, d.jpeg_quality, None), ("val-fraction", float, d.val_fraction, None),
+    ):  # fmt: skip
+        add(f"--{name}", type=typ, default=default, help=text)
     add("--runner", choices=bd.RUNNERS[1:], default=None, help="an Apache Beam runner")
     args, rest = ap.parse_known_args(argv)
     if rest and args.runner is None:
         ap.error(f"unrecognized arguments: {' '.join(rest)} (Beam options need --runner)")
+    if args.frames_per_phase < 1:
+        ap.error("--frames-per-phase must be at least 1")
     if args.dask_address and args.runner != "dask":
         ap.error("--dask-address needs --runner dask")
     if args.manifest is not None:
@@ -88,12 +81,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
-    args = parse_args(argv)
-    if args.frames_per_phase < 1:
-        print("error: --frames-per-phase must be at least 1", file=sys.stderr)
-        return 2
-    t_start = time.perf_counter()
-    config = bd.BuildConfig(**{k: getattr(args, k) for k in _CONFIG})
+    args, t_start = parse_args(argv), time.perf_counter()
+    fields = [f.name for f in dataclasses.fields(bd.BuildConfig)]
+    config = bd.BuildConfig(**{k: getattr(args, k) for k in fields})
     try:
         runner = bd.Runner(args.runner or "local", tuple(args.pipeline_args), args.dask_address)
         if args.manifest is not None:
@@ -116,10 +106,8 @@ def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
                 left = {r: len(v) for r, v in listing.skipped.items() if v}
                 print(f"manifest: {args.write_manifest}, {n} videos (left out: {left or 'none'})")
                 return 0
-        report = bd.build(
-            listing, args.out, domain, config, runner, resume=args.resume,
-            progress=not args.no_progress, t_start=t_start,
-        )  # fmt: skip
+        progress = not args.no_progress
+        report = bd.build(listing, args.out, domain, config, runner, args.resume, progress, t_start)
     except (ssv2.Ssv2FormatError, manifest.ManifestError, bd.BuildError, PddlError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

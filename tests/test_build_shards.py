@@ -597,7 +597,7 @@ def test_a_dask_cluster_build_equals_the_local_build(sample, built, tmp_path):
     """Beam's Dask runner on a LocalCluster of 2 worker processes (not skipped: `dask` and
     `distributed` are in the [beam] and [test] extras)."""
     import psutil
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client, LocalCluster, get_task_stream
 
     out_local, report_local = built
     out = tmp_path / "dask"
@@ -609,10 +609,10 @@ def test_a_dask_cluster_build_equals_the_local_build(sample, built, tmp_path):
     ):
         runner = bd.Runner("dask", dask_address=cluster.scheduler_address)
         listing = _listing_of(sample, with_boxes=False)
-        report = bd.build(listing, out, toy_domain(), CONFIG, runner, progress=False)
+        with get_task_stream(client) as stream:
+            report = bd.build(listing, out, toy_domain(), CONFIG, runner, progress=False)
         # both worker processes ran tasks of the pipeline
-        done = client.run(lambda dask_worker: dask_worker.state.transition_counter)
-        assert len(done) == 2 and all(n > 0 for n in done.values()), done
+        assert len({t["worker"] for t in stream.data}) == 2
     assert report["timing"]["workers"] == "beam:dask"
     for key in ("written", "skipped", "details", "counts"):
         assert report[key] == report_local[key], key

@@ -163,7 +163,8 @@ def pipeline_options(runner: bd.Runner, workers: int, dask_address: str | None =
 
     The DirectRunner runs in multi_processing mode with `workers` processes unless
     `--direct_running_mode` or `--direct_num_workers` say otherwise: the local build's
-    `--workers` carries over. Dask joins `dask_address` (else `runner.dask_address`).
+    `--workers` carries over. Dask joins `dask_address` (else `runner.dask_address`); on
+    Dask a chunk (`videos_per_shard` videos) is the unit of parallel work.
     """
     from apache_beam.options.pipeline_options import PipelineOptions
 
@@ -175,9 +176,14 @@ def pipeline_options(runner: bd.Runner, workers: int, dask_address: str | None =
             args.append("--direct_running_mode=multi_processing")
         if not any(a.startswith("--direct_num_workers") for a in args):
             args.append(f"--direct_num_workers={workers}")
-    address = dask_address or runner.dask_address
-    if runner.name == "dask" and address:
-        args.append(f"--dask_client_address={address}")
+    if runner.name == "dask":
+        address = dask_address or runner.dask_address
+        if address:
+            args.append(f"--dask_client_address={address}")
+        # a created collection becomes one Dask partition per element (Beam's default packs
+        # 128 into one, and the shuffles keep the partition count): chunks run in parallel
+        if not any(a.startswith(("--dask_npartitions", "--dask_partition_size")) for a in args):
+            args.append("--dask_partition_size=1")
     return PipelineOptions(args, runner=RUNNERS[runner.name])
 
 

@@ -46,10 +46,9 @@ import contextlib
 import dataclasses
 import hashlib
 import json
-import multiprocessing
 import os
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +56,7 @@ import numpy as np
 
 from gp_jax.data import build_files as files
 from gp_jax.data import keyframes as kf
-from gp_jax.data import records, ssv2, storage
+from gp_jax.data import pool, records, ssv2, storage
 from gp_jax.data.images import clip_boxes, encode_jpeg
 from gp_jax.data.listing import Candidate, Listing, VideoBoxes, sorted_ids
 from gp_jax.data.video import VideoError, read_frames
@@ -547,8 +546,9 @@ def build(
     timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
     num_pending = st.num_pending
     t_process = time.perf_counter()
+    chunks = [c for _, _, c in st.pending]
     for res_chunk, (s, i, _chunk) in zip(
-        _run(st.pending, options.workers, num_pending, progress), st.pending, strict=True
+        pool.map_chunks(process_video, chunks, options.workers, progress), st.pending, strict=True
     ):
         summary = write_chunk(st.out, s, i, res_chunk, st.feats)
         for k, v in summary["timing"].items():
@@ -656,34 +656,6 @@ def _action_counts(plan: _Plan, written: Mapping[str, list[str]]) -> dict[str, d
                     counts[t.call] = counts.get(t.call, 0) + 1
         out[s] = dict(sorted(counts.items()))
     return out
-
-
-def _run(
-    pending: list[tuple[str, int, list[_Task]]], workers: int, total: int, progress: bool
-) -> Iterable[list[_Result]]:
-    """Yields the results of each pending chunk, in order, decoding in `workers` processes."""
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, unit="video", desc="videos", disable=not progress, smoothing=0.1)
-
-    def by_chunk(results: Iterator[_Result]) -> Iterator[list[_Result]]:
-        for _, _, chunk in pending:
-            out = []
-            for _ in chunk:
-                out.append(next(results))
-                bar.update(1)
-            yield out
-
-    flat = (t for _, _, chunk in pending for t in chunk)
-    try:
-        if workers <= 1:
-            yield from by_chunk(map(process_video, flat))
-            return
-        ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers) as pool:
-            yield from by_chunk(pool.imap(process_video, flat, chunksize=4))
-    finally:
-        bar.close()
 
 
 def format_summary(report: Mapping[str, Any]) -> str:
