@@ -558,6 +558,14 @@ def test_beam_options_keep_the_runners_own_flags():
         beam_build.pipeline_options(bd.Runner("local"), workers=1)
     with pytest.raises(bd.BuildError, match="--runner must be one of"):
         bd.Runner("dask2")
+    from apache_beam.runners.dask.dask_runner import DaskOptions
+
+    dask = beam_build.pipeline_options(bd.Runner("dask", dask_address="tcp://h:8786"), 2)
+    assert dask.view_as(DaskOptions).address == "tcp://h:8786"
+    assert dask.view_as(DaskOptions).partition_size == 1  # one chunk per partition
+    mine = beam_build.pipeline_options(bd.Runner("dask", ("--dask_npartitions=4",)), 2)
+    assert mine.view_as(DaskOptions).npartitions == 4
+    assert mine.view_as(DaskOptions).partition_size is None
 
 
 def test_the_ssv2_sample_through_a_manifest_gives_the_same_records(sample, built, tmp_path):

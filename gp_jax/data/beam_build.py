@@ -189,8 +189,14 @@ def pipeline_options(runner: bd.Runner, workers: int, dask_address: str | None =
 
 @contextlib.contextmanager
 def _dask_scheduler(runner: bd.Runner, workers: int) -> Iterator[str | None]:
-    """The Dask scheduler's address: the given one, or a LocalCluster's for the build."""
-    if runner.name != "dask" or runner.dask_address:
+    """The Dask scheduler's address: the given one, or a LocalCluster's for the build (none
+    when Beam's own `--dask_client_address` or `--dask_scheduler_file` names the cluster)."""
+    own = ("--dask_client_address", "--dask_scheduler_file")
+    if (
+        runner.name != "dask"
+        or runner.dask_address
+        or any(a.startswith(own) for a in runner.pipeline_args)
+    ):
         yield runner.dask_address
         return
     from dask.distributed import LocalCluster
