@@ -5,8 +5,8 @@ video with its ground call and boxes) -> splits and chunks -> keyframes chosen f
 box-decidable literals (`gp_jax.data.keyframes`) or the action's given boundaries -> decode
 only the frames needed (PyAV) -> JPEG -> ArrayRecord shards (`gp_jax.data.records`), one
 shard per fixed chunk of candidate videos. Sources: a JSON Lines manifest over any domain
-(`gp_jax.data.manifest`, `build_manifest`) and SSv2 + Something-Else through an
-environment's template map (`gp_jax.data.ssv2.listing`, `build`); everything after the
+(`gp_jax.data.manifest.listing`) and SSv2 + Something-Else through an
+environment's template map (`ssv2_listing`); everything after the
 listing is the same code. One entry point, `build(listing, out, domain, options, runner)`:
 the local runner processes the videos in `options.workers` local processes; every other
 runner (`Runner.name`: direct, dask, dataflow, flink, spark) runs the same per-video work
