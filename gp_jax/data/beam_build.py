@@ -199,7 +199,12 @@ def _dask_scheduler(runner: bd.Runner, workers: int) -> Iterator[str | None]:
     ):
         yield runner.dask_address
         return
-    from dask.distributed import LocalCluster
+    try:
+        from dask.distributed import LocalCluster
+    except ImportError as e:
+        raise bd.BuildError(
+            f"--runner dask needs dask.distributed: pip install -e '.[beam]' ({e})"
+        ) from e
 
     # one thread per process: decoding and JPEG encoding hold the GIL in places
     with LocalCluster(
