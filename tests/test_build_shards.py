@@ -676,11 +676,20 @@ def test_a_build_to_a_beam_filesystem_equals_the_local_build(sample, built, tmp_
     assert copied == names
     assert records.read_metadata(copy) == records.read_metadata(out_local)
     _assert_same_records(copy, out_local)
-    # resume lists the shards on the filesystem and writes only the deleted one
+    # resume on Beam (in this process, where the test filesystem lives) lists the shards on
+    # the filesystem and writes only the deleted one, its task file there too
     victim = f"{url}/parts/train-00001.array_record"
+    data_of_victim = memory_fs.FILES[victim]
+    kept = {p: d for p, d in memory_fs.FILES.items() if "/parts/" in p and p != victim}
     del memory_fs.FILES[victim]
-    again = _build(sample, url, resume=True)
-    assert victim in memory_fs.FILES
+    runner = bd.Runner("direct", ("--direct_running_mode=in_memory",))
+    again = bd.build(_listing_of(sample, with_boxes=False), url, toy_domain(), CONFIG, runner,
+                     resume=True, progress=False)  # fmt: skip
+    assert memory_fs.FILES[victim] == data_of_victim
+    changed = sorted(p for p, d in kept.items() if memory_fs.FILES[p] != d)
+    assert changed == [victim.replace(".array_record", ".json")]  # its summary, rewritten
+    assert not [p for p in memory_fs.FILES if "/beam_tasks/" in p]
     assert again["counts"]["processed_this_run"] == CONFIG.videos_per_shard
-    assert again["written"] == report_local["written"]
+    for key in ("written", "skipped", "details"):
+        assert again[key] == report_local[key], key
     memory_fs.FILES.clear()
