@@ -89,7 +89,7 @@ def error_of(domain_text: str, problem_text: str = PROBLEM) -> PddlError:
         (
             "(:axiom :vars (?x - sth) :context (or (open ?x) (in ?x ?x)) :implies (open ?x))",
             "(or",
-            "axioms take literals only",
+            "an axiom's context takes literals only",
         ),
         ("(:action go :parameters (?x - sth) :effect (sth ?x))", "(sth", "'sth' is a type"),
     ],

@@ -579,7 +579,6 @@ class Pddl:
             self._check_formula(ax.context, scope)
             self._check_formula(ax.implies, scope)
             context = logic.literals_of(ax.context)
-            implies = logic.literals_of(ax.implies)
             where = f"the axiom at {ax.pos.file}:{ax.pos.line}:{ax.pos.column}"
             for b in self.grounder.bindings(ax.params, {}):
                 ctx = [self.grounder.literal(lit, b) for lit in context]
@@ -588,11 +587,10 @@ class Pddl:
                 body = tuple(~lit for lit in ctx if not isinstance(lit, bool))
                 binding = ", ".join(f"{k}={v}" for k, v in b.items())
                 origin = where + (f" with {binding}" if binding else "")
-                for lit in implies:
-                    value = self.grounder.literal(lit, b)
-                    if value is True:
-                        continue
-                    clause = body if value is False else (*body, value)
+                # The conclusion may be any formula (a disjunction, an exists over typed
+                # objects): its clauses, each joined to the negated context.
+                for conclusion in self.grounder.cnf(ax.implies, b):
+                    clause = (*body, *conclusion)
                     if not clause:
                         raise ax.pos.error(
                             f"{origin} can never be satisfied: its context always holds and its conclusion never does"

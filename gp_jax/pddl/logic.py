@@ -27,6 +27,13 @@ Outcome = list[tuple[Dnf, int]]
 #: More outcomes than this in one ground action is refused: the labels enumerate them.
 MAX_OUTCOMES = 4096
 
+#: More clauses than this from one ground axiom conclusion is refused (a disjunction of
+#: conjunctions multiplies out).
+MAX_CLAUSES = 4096
+
+#: A ground clause: literals of which at least one holds; `()` is false.
+Clause = tuple[int, ...]
+
 
 def prop_of(lit: int) -> int:
     return lit if lit >= 0 else ~lit
@@ -145,6 +152,51 @@ class Grounder:
             return dnf_and(parts) if conjunctive else dnf_or(parts)
         raise TypeError(f"not a formula: {f!r}")
 
+    def cnf(self, f: sx.Formula, binding: Mapping[str, str], negated: bool = False) -> list[Clause]:
+        """Clauses of the grounded formula (CNF; `[]` is true, `[()]` false), in formula order.
+
+        A conjunction of literals gives one unit clause per literal, in order; a disjunction
+        or an `exists` multiplies its parts out (tautologies dropped). More than
+        `MAX_CLAUSES` clauses raises `PddlError` at the formula.
+        """
+        if isinstance(f, (sx.Atom, sx.Equals)):
+            value = self.literal(f, binding)
+            if isinstance(value, bool):
+                return [] if value != negated else [()]
+            return [(~value if negated else value,)]
+        if isinstance(f, sx.Not):
+            return self.cnf(f.arg, binding, not negated)
+        if isinstance(f, sx.And | sx.Or):
+            parts = [self.cnf(a, binding, negated) for a in f.args]
+            conjunctive = isinstance(f, sx.And) != negated
+        elif isinstance(f, sx.Imply):
+            # a -> b  ==  (not a) or b
+            parts = [self.cnf(f.left, binding, not negated), self.cnf(f.right, binding, negated)]
+            conjunctive = negated
+        elif isinstance(f, sx.Quantified):
+            parts = [self.cnf(f.body, b, negated) for b in self.bindings(f.params, binding)]
+            conjunctive = f.universal != negated
+        else:
+            raise TypeError(f"not a formula: {f!r}")
+        if conjunctive:
+            return list(dict.fromkeys(c for p in parts for c in p))
+        out: list[Clause] = [()]
+        for part in parts:
+            if len(out) * len(part) > MAX_CLAUSES:
+                raise f.pos.error(
+                    f"this formula multiplies out to more than {MAX_CLAUSES} clauses: "
+                    "state it as several axioms, or with fewer disjuncts of conjunctions"
+                )
+            out = [
+                merged
+                for a in out
+                for b in part
+                if is_consistent(merged := tuple(dict.fromkeys((*a, *b))))
+            ]
+            if not out:  # one part is true: so is the disjunction
+                return []
+        return list(dict.fromkeys(out))
+
     def outcomes(
         self, e: sx.Effect, binding: Mapping[str, str], condition: Dnf = TRUE
     ) -> list[Outcome]:
@@ -236,7 +288,7 @@ def literals_of(f: sx.Formula) -> list[sx.Formula]:
     inner = f.arg if isinstance(f, sx.Not) else f
     if not isinstance(inner, sx.Atom | sx.Equals):
         raise f.pos.error(
-            "expected a literal or '(and LITERAL ...)' here: axioms take literals only"
+            "expected a literal or '(and LITERAL ...)' here: an axiom's context takes literals only"
         )
     return [f]
 

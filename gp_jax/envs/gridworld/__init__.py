@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from gp_jax.pddl import Pddl
+from gp_jax.pddl.evidence import BoxEvidence
 
 HERE = Path(__file__).resolve().parent
 DOMAIN_PATH = HERE / "domain.pddl"
@@ -25,6 +26,13 @@ PROBLEM_PATH = HERE / "problem.pddl"
 #: rule is sound here.
 FRAME = "closure"
 
+#: What an image's boxes decide (docs/design.md §8). Every object is always drawn, so
+#: there is no visibility to read. `in(x, p)` needs x's box to overlap p's: a thing
+#: lies on its room's floor, in the chest's box or at the hand, and the agent in its
+#: room; boxes apart by more than half a pixel rule `in` out. Nothing else is a
+#: contact relation (`reachable` is where the agent stands: no pair of boxes).
+BOX_EVIDENCE = BoxEvidence(visible=None, contact=("in",), margin=0.5)
+
 
 def load_pddl() -> Pddl:
     """The Gridworld domain and problem, parsed and grounded, with the `closure` frame rule.
@@ -35,4 +43,4 @@ def load_pddl() -> Pddl:
     return Pddl.load(DOMAIN_PATH, PROBLEM_PATH, frame=FRAME, distinct_arguments=True)
 
 
-__all__ = ["DOMAIN_PATH", "FRAME", "PROBLEM_PATH", "load_pddl"]
+__all__ = ["BOX_EVIDENCE", "DOMAIN_PATH", "FRAME", "PROBLEM_PATH", "load_pddl"]

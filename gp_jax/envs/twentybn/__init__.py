@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from gp_jax.pddl import Pddl
+from gp_jax.pddl.evidence import BoxEvidence
 
 #: The packaged PDDL files (for tools that want paths; `load_pddl` reads them as resources).
 DOMAIN_PATH: Path = Path(__file__).with_name("domain.pddl")
@@ -23,6 +24,15 @@ VOLATILE: tuple[str, ...] = ("visible",)
 #: `under` and `infront` as the converses of `above` and `behind`. The frame rule
 #: never carries them; the closure after the action derives them again where it can.
 DERIVED: tuple[str, ...] = ("empty", "under", "infront")
+
+
+#: What an image's boxes decide (docs/design.md §8): `visible(x)` iff x has a box; a
+#: thing touches, is in, on or attached to another only if their boxes come within
+#: `margin` pixels (of the frame the boxes are given in; 10 px is about 4% of a 240-px
+#: Something-Something frame, room for loose annotations).
+BOX_EVIDENCE = BoxEvidence(
+    visible="visible", contact=("touching", "in", "on", "attached"), margin=10.0
+)
 
 
 def domain_text() -> str:
