@@ -209,6 +209,19 @@
 
   ; --- State constraints -----------------------------------------------------
 
+  ; Every thing is somewhere: on a floor, in a container or in the hand (with "in at
+  ; most one place" below: in exactly one).
+  (:axiom
+    :vars (?m - movable)
+    :context (and)
+    :implies (exists (?p - (either location container gripper)) (in ?m ?p)))
+
+  ; The agent is in a room (with "in at most one place" below: in exactly one).
+  (:axiom
+    :vars (?a - actor)
+    :context (and)
+    :implies (exists (?r - location) (in ?a ?r)))
+
   ; The hand holds at most one thing.
   (:axiom
     :vars (?a - movable ?b - movable)
