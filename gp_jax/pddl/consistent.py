@@ -7,7 +7,10 @@ the evidence: literals known for sure (box evidence, a static layout). Up to a c
 this is the sum of the logits of the propositions set true, so each known proposition
 becomes one soft unit clause weighted by ``|logit|``, on the side of its sign.
 
-Solver: PySAT's RC2 (core-guided, exact) over Glucose 4. Weights are integers:
+Solver: PySAT's RC2 (core-guided, exact) over Glucose 4, in its stratified form: the
+weights of a state take many distinct values, and plain RC2 can spend seconds on such an
+instance (measured: 13 s on one random Gridworld vector that the stratified form solves in
+2 ms). Weights are integers:
 ``round(|logit| * SCALE)`` after clamping ``p`` to ``[EPS, 1 - EPS]``, so the state found
 is optimal up to ``N / (2 * SCALE)`` in log-likelihood; only ties closer than that can be
 broken differently from the real-valued optimum. A proposition that appears in no clause
@@ -23,7 +26,7 @@ import weakref
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from pysat.examples.rc2 import RC2
+from pysat.examples.rc2 import RC2Stratified
 from pysat.formula import WCNF
 from pysat.solvers import Solver
 
@@ -206,8 +209,12 @@ def most_likely_state(pddl: Pddl, probs: np.ndarray, *, evidence: Evidence = Non
         wcnf.wght.append(int(weights[i]))
     wcnf.nv = pddl.num_propositions
     wcnf.topw = int(sum(wcnf.wght)) + 1
-    with RC2(wcnf, solver=SAT_SOLVER) as rc2:
-        model = rc2.compute()
+    if wcnf.soft:
+        with RC2Stratified(wcnf, solver=SAT_SOLVER) as rc2:
+            model = rc2.compute()
+    else:  # nothing to weigh: any model will do
+        with Solver(name=SAT_SOLVER, bootstrap_with=wcnf.hard) as sat:
+            model = sat.get_model() if sat.solve() else None
     if model is None:
         raise _conflict(pddl, enc, units)
     for d in model:
