@@ -196,32 +196,96 @@ def most_likely_state(pddl: Pddl, probs: np.ndarray, *, evidence: Evidence = Non
     if not enc.clauses or _satisfies(enc, state[None])[0].all():
         # Every soft clause is satisfied and the evidence holds: nothing can do better.
         return state
-    units = [
-        *(np.flatnonzero(ev[0] & enc.in_clause) + 1),
-        *-(np.flatnonzero(ev[1] & enc.in_clause) + 1),
-    ]
-    units = [int(d) for d in units]
-    wcnf = WCNF()
-    wcnf.hard = [list(c) for c in enc.clauses] + [[d] for d in units]
-    free = np.flatnonzero(enc.in_clause & known & ~ev.any(axis=0) & (weights > 0))
-    for i in free.tolist():
-        wcnf.soft.append([i + 1 if logit[i] > 0 else -(i + 1)])
-        wcnf.wght.append(int(weights[i]))
-    wcnf.nv = pddl.num_propositions
-    wcnf.topw = int(sum(wcnf.wght)) + 1
-    if wcnf.soft:
-        with RC2Stratified(wcnf, solver=SAT_SOLVER) as rc2:
-            model = rc2.compute()
-    else:  # nothing to weigh: any model will do
-        with Solver(name=SAT_SOLVER, bootstrap_with=wcnf.hard) as sat:
-            model = sat.get_model() if sat.solve() else None
-    if model is None:
-        raise _conflict(pddl, enc, units)
-    for d in model:
-        i = abs(d) - 1
-        if i < len(state) and enc.in_clause[i]:
-            state[i] = d > 0
+    # The rest goes to the solver, part by part: the objective is a sum over propositions,
+    # so clauses that share no undecided proposition are solved apart, exactly.
+    weighted = known & (weights > 0)
+    prefer = logit > 0
+    decided, value, alive = _simplify(pddl, enc, ev, prefer, weighted)
+    state = np.where(decided, value, prefer & weighted)
+    for comp in _components(enc, decided, alive):
+        clauses = [[d for d in enc.clauses[k] if not decided[abs(d) - 1]] for k in comp]
+        if all(any((d > 0) == state[abs(d) - 1] for d in c) for c in clauses):
+            continue  # each proposition's own choice already satisfies this part
+        props = sorted({abs(d) - 1 for c in clauses for d in c})
+        wcnf = WCNF()
+        wcnf.hard = clauses
+        for i in props:
+            if weighted[i]:
+                wcnf.soft.append([i + 1 if prefer[i] else -(i + 1)])
+                wcnf.wght.append(int(weights[i]))
+        wcnf.nv = max(props) + 1
+        wcnf.topw = int(sum(wcnf.wght)) + 1
+        if wcnf.soft:
+            with RC2Stratified(wcnf, solver=SAT_SOLVER) as rc2:
+                model = rc2.compute()
+        else:  # nothing to weigh: any model will do
+            with Solver(name=SAT_SOLVER, bootstrap_with=clauses) as sat:
+                model = sat.get_model() if sat.solve() else None
+        if model is None:
+            raise _conflict(pddl, enc, _units(ev))
+        for d in model:
+            if abs(d) - 1 in props:
+                state[abs(d) - 1] = d > 0
     return state
+
+
+def _units(ev: np.ndarray) -> list[int]:
+    """Evidence bool [2, N] as DIMACS unit literals."""
+    return [int(i) + 1 for i in np.flatnonzero(ev[0])] + [
+        -int(i) - 1 for i in np.flatnonzero(ev[1])
+    ]
+
+
+def _simplify(
+    pddl: Pddl, enc: _Encoding, ev: np.ndarray, prefer: np.ndarray, weighted: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact reductions before the solver: (decided bool [N], value bool [N], alive bool [K]).
+
+    The evidence decides its propositions and satisfies clauses. Then, repeatedly, a
+    proposition that occurs in the remaining clauses with one sign only, and whose own
+    weight does not pull the other way, takes that sign: it satisfies every clause it is
+    in and loses nothing, so some optimal state agrees (a monotone literal). `alive`: the
+    clauses left, none satisfied by a decided proposition.
+    """
+    pos, neg = enc.pos.astype(bool), enc.neg.astype(bool)
+    decided = ev[0] | ev[1]
+    value = ev[0].copy()
+    alive = ~((pos & ev[0]).any(axis=1) | (neg & ev[1]).any(axis=1))
+    pos &= ~decided
+    neg &= ~decided
+    if (alive & ~(pos.any(axis=1) | neg.any(axis=1))).any():
+        raise _conflict(pddl, enc, _units(ev))
+    while True:
+        p_occ, n_occ = pos[alive].any(axis=0), neg[alive].any(axis=0)
+        up = p_occ & ~n_occ & (prefer | ~weighted)
+        down = n_occ & ~p_occ & (~prefer | ~weighted)
+        if not (up.any() or down.any()):
+            return decided, value, alive
+        value[up] = True
+        decided |= up | down
+        alive &= ~(pos[:, up].any(axis=1) | neg[:, down].any(axis=1))
+
+
+def _components(enc: _Encoding, decided: np.ndarray, alive: np.ndarray) -> list[list[int]]:
+    """The alive clauses in groups that share no undecided proposition: [[clause index]]."""
+    parent: dict[int, int] = {}
+
+    def root(x: int) -> int:
+        while parent.setdefault(x, x) != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    ks = np.flatnonzero(alive).tolist()
+    for k in ks:
+        props = [abs(d) - 1 for d in enc.clauses[k] if not decided[abs(d) - 1]]
+        for i in props[1:]:
+            parent[root(i)] = root(props[0])
+    groups: dict[int, list[int]] = {}
+    for k in ks:
+        first = next(abs(d) - 1 for d in enc.clauses[k] if not decided[abs(d) - 1])
+        groups.setdefault(root(first), []).append(k)
+    return list(groups.values())
 
 
 def most_likely_states(
