@@ -1,6 +1,6 @@
 """Time of the consistent-state decoder per state, with random probabilities.
 
-    python -m benchmarks.consistent [--states 300] [--seed 0]
+    python -m benchmarks.consistent [--states 300] [--seed 0] [--gridworld-domain FILE]
 
 Per domain: the 20BN domain (151 propositions, no evidence), and Gridworld with its
 static layout fixed from `:init` as evidence (where the enumeration of its consistent
@@ -9,7 +9,10 @@ per proposition, the hardest case for the solver (a trained model is mostly conf
 and a state whose thresholded form already obeys the axioms costs no solver call). Prints
 the median, 90th percentile and largest time per state, the share of thresholded and
 decoded states that break an axiom, and, for Gridworld, the enumeration's time per state
-beside the solver's. Target: median at most 20 ms per state on the 20BN domain.
+beside the solver's and how many decoded states lie outside the enumeration (0 once the
+axioms state every invariant). `--gridworld-domain` decodes under another Gridworld domain
+file (e.g. an older one, `git show REV:gp_jax/envs/gridworld/domain.pddl > old.pddl`); the
+enumeration is the same. Target: median at most 20 ms per state on the 20BN domain.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import time
 
 import numpy as np
 
+from gp_jax.envs import gridworld
 from gp_jax.envs.gridworld import load_pddl as gridworld_pddl
 from gp_jax.envs.gridworld.sampler import changeable_mask, consistent_states
 from gp_jax.envs.twentybn import load_pddl as twentybn_pddl
@@ -51,10 +55,18 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.consistent", description=__doc__)
     ap.add_argument("--states", type=int, default=300, help="random probability vectors")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gridworld-domain", help="decode Gridworld under this domain file")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
 
     grid = gridworld_pddl()
+    if args.gridworld_domain:
+        grid = Pddl.load(
+            args.gridworld_domain,
+            gridworld.PROBLEM_PATH,
+            frame=gridworld.FRAME,
+            distinct_arguments=True,
+        )
     layout = ~changeable_mask(grid, grid.action_calls())
     init = grid.initial_state
     cases = [
@@ -63,7 +75,8 @@ def main(argv: list[str] | None = None) -> None:
     ]
     head = (
         f"{'domain':<20} {'N':>4} {'clauses':>7} {'median ms':>9} {'p90 ms':>7} {'max ms':>7} "
-        f"{'target':>6} {'thr. broken':>11} {'dec. broken':>11} {'enum. ms':>8} {'dec./enum.':>10}"
+        f"{'target':>6} {'thr. broken':>11} {'dec. broken':>11} {'enum. ms':>8} {'dec./enum.':>10} "
+        f"{'outside enum.':>13}"
     )
     print(head)
     for name, pddl, evidence, enumerable in cases:
@@ -71,17 +84,21 @@ def main(argv: list[str] | None = None) -> None:
         decoded, seconds = _time(pddl, probs, evidence)
         ms = seconds * 1e3
         median = float(np.median(ms))
-        enum_ms = ratio = "-"
+        enum_ms = ratio = outside = "-"
         if enumerable is not None:
-            e = _enumeration_seconds(consistent_states(enumerable), probs) * 1e3
+            states = consistent_states(enumerable)
+            e = _enumeration_seconds(states, probs) * 1e3
             enum_ms, ratio = f"{e:.2f}", f"{median / e:.1f}x"
+            rows = {s.tobytes() for s in states}
+            outside = f"{sum(d.tobytes() not in rows for d in decoded)}/{len(decoded)}"
         target = "ok" if median <= TARGET_MS or name != "20BN" else "MISS"
         print(
             f"{name:<20} {pddl.num_propositions:>4} {len(pddl.closure.clauses):>7} "
             f"{median:>9.2f} {np.percentile(ms, 90):>7.2f} {ms.max():>7.2f} "
             f"{target if name == '20BN' else '-':>6} "
             f"{breaks_axioms(pddl, probs > 0.5).mean():>11.1%} "
-            f"{breaks_axioms(pddl, decoded).mean():>11.1%} {enum_ms:>8} {ratio:>10}"
+            f"{breaks_axioms(pddl, decoded).mean():>11.1%} {enum_ms:>8} {ratio:>10} "
+            f"{outside:>13}"
         )
     print(
         f"({args.states} random states per domain, seed {args.seed}; target: 20BN median <= "
