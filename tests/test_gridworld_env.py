@@ -67,24 +67,17 @@ def test_consistent_states_satisfy_the_axioms_and_the_layout(pddl, sampler):
 
 
 def test_consistent_states_are_all_axiom_states_with_one_place_per_thing(pddl, sampler):
-    """Flip any single changeable proposition of a consistent state: the result either violates
-    an axiom or a one-place rule, or is itself enumerated (so the enumeration misses nothing
-    reachable by one flip)."""
+    """Flip any single changeable proposition of a consistent state: the result violates an
+    axiom exactly when it is not enumerated. The axioms themselves now say that every thing
+    is in one place and the agent in one room (no separate well-formedness rule)."""
     rows = _rows(sampler.states)
     rng = np.random.default_rng(0)
     changeable = np.flatnonzero(sampler.changeable)
-    places = {
-        who: [pddl.index(f"in({who}, {p})") for p in ps]
-        for who, ps in [("agent", ("room_a", "room_b"))]
-        + [(m, ("room_a", "room_b", "chest", "hand")) for m in ("trophy", "door_key", "chest_key")]
-    }
     for i in rng.choice(len(sampler.states), size=150, replace=False):
         for n in changeable:
             s = sampler.states[i].copy()
             s[n] = ~s[n]
-            well_formed = all(s[cols].sum() == 1 for cols in places.values())
-            if well_formed and pddl.satisfies_axioms(s):
-                assert s.tobytes() in rows, pddl.propositions[n]
+            assert pddl.satisfies_axioms(s) == (s.tobytes() in rows), pddl.propositions[n]
 
 
 def test_applicable_mask_agrees_with_is_applicable(pddl, sampler):

@@ -188,6 +188,11 @@ def test_evidence_forms_agree_and_batches_match_single_states(rooms, rooms_state
     np.testing.assert_array_equal(
         most_likely_states(rooms, probs), [most_likely_state(rooms, p) for p in probs]
     )
+    # One [2, N] mask for the whole batch.
+    np.testing.assert_array_equal(
+        most_likely_states(rooms, probs, evidence=masks[0]),
+        [most_likely_state(rooms, p, evidence=masks[0]) for p in probs],
+    )
 
 
 def test_infeasible_evidence_names_the_conflicting_literals(rooms):

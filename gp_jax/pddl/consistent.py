@@ -297,7 +297,7 @@ def most_likely_states(
     """`most_likely_state` for a batch: probs float [B, N] -> bool [B, N].
 
     `evidence`: None, one entry per state (a sequence of what `most_likely_state`
-    takes), or bool [B, 2, N].
+    takes), bool [B, 2, N], or one bool [2, N] for every state.
     """
     p = np.asarray(probs, dtype=np.float64)
     if p.ndim != 2:
@@ -307,6 +307,8 @@ def most_likely_states(
     elif isinstance(evidence, Mapping):
         raise ValueError("evidence for a batch must be one entry per state or bool [B, 2, N]")
     else:
+        if isinstance(evidence, np.ndarray) and evidence.ndim == 2:
+            evidence = np.broadcast_to(evidence, (len(p), *evidence.shape))
         per = evidence if not isinstance(evidence, np.ndarray) else list(evidence)
         if len(per) != len(p):
             raise ValueError(f"evidence has {len(per)} entries for {len(p)} states")

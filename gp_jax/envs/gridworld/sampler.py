@@ -8,8 +8,9 @@ s_pre = (s0 | pre+) - pre-, with pre+/pre- the action's pre label
 
 *Consistent* means: the static layout of the problem's ``:init`` (where the
 chest and the door are, which key matches which lock, what the door connects),
-the domain's axioms (`Pddl.satisfies_axioms`), and a well-formed scene: the
-agent is in exactly one room and every movable thing in exactly one place. The
+the domain's axioms (`Pddl.satisfies_axioms`), which include a well-formed scene:
+the agent is in exactly one room and every movable thing in exactly one place
+(with the layout fixed, the axioms admit exactly the enumerated states). The
 repair is a projection: among the consistent states in which the action is
 applicable, take one nearest to s_pre in Hamming distance (ties broken at
 random). The consistent states of this domain are few (a few thousand), so they
