@@ -24,7 +24,7 @@ import numpy as np
 
 from gp_jax.envs import gridworld
 from gp_jax.envs.gridworld import load_pddl as gridworld_pddl
-from gp_jax.envs.gridworld.sampler import changeable_mask, consistent_states
+from gp_jax.envs.gridworld.sampler import consistent_states, layout_evidence
 from gp_jax.envs.twentybn import load_pddl as twentybn_pddl
 from gp_jax.pddl import Pddl
 from gp_jax.pddl.consistent import breaks_axioms, most_likely_state
@@ -67,11 +67,9 @@ def main(argv: list[str] | None = None) -> None:
             frame=gridworld.FRAME,
             distinct_arguments=True,
         )
-    layout = ~changeable_mask(grid, grid.action_calls())
-    init = grid.initial_state
     cases = [
         ("20BN", twentybn_pddl(), None, None),
-        ("Gridworld + layout", grid, np.stack([layout & init, layout & ~init]), grid),
+        ("Gridworld + layout", grid, layout_evidence(grid), grid),
     ]
     head = (
         f"{'domain':<20} {'N':>4} {'clauses':>7} {'median ms':>9} {'p90 ms':>7} {'max ms':>7} "

@@ -9,7 +9,7 @@ import pytest
 from pysat.solvers import Solver
 
 from gp_jax.envs.gridworld import load_pddl as gridworld_pddl
-from gp_jax.envs.gridworld.sampler import changeable_mask, consistent_states
+from gp_jax.envs.gridworld.sampler import consistent_states, layout_evidence
 from gp_jax.envs.twentybn import load_pddl as twentybn_pddl
 from gp_jax.pddl import Pddl, PddlError
 from gp_jax.pddl.consistent import (
@@ -264,9 +264,7 @@ def test_conclusions_that_multiply_out_too_far_are_refused():
 @pytest.fixture(scope="module")
 def grid():
     pddl = gridworld_pddl()
-    layout = ~changeable_mask(pddl, pddl.action_calls())
-    init = pddl.initial_state
-    return pddl, consistent_states(pddl), np.stack([layout & init, layout & ~init])
+    return pddl, consistent_states(pddl), layout_evidence(pddl)
 
 
 def test_gridworld_axiom_states_with_the_layout_fixed_are_exactly_consistent_states(grid):

@@ -78,6 +78,19 @@ def changeable_mask(pddl: Pddl, calls: Sequence[str]) -> np.ndarray:
     return mask
 
 
+def layout_evidence(pddl: Pddl) -> np.ndarray:
+    """The static layout of ``:init`` as decoder evidence: bool [2 (pos | neg), N].
+
+    Every proposition no call can change (`changeable_mask`) is fixed to its ``:init``
+    value. With it, the states that satisfy the axioms are exactly `consistent_states`, so
+    `gp_jax.pddl.consistent.most_likely_state(pddl, probs, evidence=layout_evidence(pddl))`
+    picks the enumeration's most likely state.
+    """
+    layout = ~changeable_mask(pddl, pddl.action_calls())
+    init = pddl.initial_state
+    return np.stack([layout & init, layout & ~init])
+
+
 def consistent_states(pddl: Pddl) -> np.ndarray:
     """Every consistent Gridworld state: bool [S, N].
 
