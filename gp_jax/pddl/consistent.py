@@ -10,11 +10,16 @@ becomes one soft unit clause weighted by ``|logit|``, on the side of its sign.
 Solver: PySAT's RC2 (core-guided, exact) over Glucose 4, in its stratified form: the
 weights of a state take many distinct values, and plain RC2 can spend seconds on such an
 instance (measured: 13 s on one random Gridworld vector that the stratified form solves in
-2 ms). Weights are integers:
-``round(|logit| * SCALE)`` after clamping ``p`` to ``[EPS, 1 - EPS]``, so the state found
-is optimal up to ``N / (2 * SCALE)`` in log-likelihood; only ties closer than that can be
-broken differently from the real-valued optimum. A proposition that appears in no clause
-and no evidence is set by its own sign; the solver sees the rest.
+2 ms). Weights are integers: ``round(|logit| * SCALE)`` after clamping ``p`` to
+``[EPS, 1 - EPS]``. Each weight is off by at most ``0.5 / SCALE``, so the state found is
+optimal to within ``N / SCALE`` in (clamped) log-likelihood; only ties closer than that can
+be broken differently from the real-valued optimum.
+
+Before the solver, exact reductions: a thresholded state that satisfies every clause is
+returned as it is; the evidence decides its propositions; a proposition that occurs in the
+remaining clauses with one sign only, and whose weight does not pull the other way, takes
+that sign (a monotone literal); clauses that share no undecided proposition are solved
+apart, and a part that the propositions' own choices already satisfy needs no solver.
 
 NumPy and the solver only: this module never imports JAX.
 """
