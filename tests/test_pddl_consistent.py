@@ -161,6 +161,46 @@ def test_most_likely_state_equals_brute_force_on_label_test_domains(domain):
         assert _loglik(got[None], probs)[0] >= _loglik(good, probs).max() - TOL
 
 
+def _random_cnf_domain(rng: np.random.Generator, n: int, k: int) -> str:
+    """A domain of n 0-ary predicates and k random axioms `(or LITERAL ...)`."""
+    axioms = []
+    for _ in range(k):
+        props = rng.choice(n, size=int(rng.integers(1, 5)), replace=False)
+        lits = [f"(v{i})" if rng.random() < 0.5 else f"(not (v{i}))" for i in props]
+        axioms.append(f"(:axiom :vars () :context (and) :implies (or {' '.join(lits)}))")
+    preds = " ".join(f"(v{i})" for i in range(n))
+    return (
+        f"(define (domain cnf) (:requirements :strips :domain-axioms) (:predicates {preds}) "
+        + " ".join(axioms)
+        + ")"
+    )
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_most_likely_state_equals_brute_force_on_random_clause_sets(seed):
+    """Random clauses of one to four literals over 12 propositions (unit clauses, monotone
+    literals, independent parts: every reduction before the solver gets exercised)."""
+    rng = np.random.default_rng(100 + seed)
+    problem = "(define (problem p) (:domain cnf) (:init) (:goal (and)))"
+    n = 12
+    for _ in range(4):
+        try:
+            pddl = Pddl.from_text(_random_cnf_domain(rng, n, int(rng.integers(4, 30))), problem)
+        except PddlError:
+            continue  # two unit axioms that contradict each other
+        states = _all_states(n)
+        good = states[~breaks_axioms(pddl, states)]
+        for _ in range(10):
+            probs = _random_probs(rng, n)
+            if not len(good):
+                with pytest.raises(InconsistentEvidence, match="no model"):
+                    most_likely_state(pddl, probs)
+                continue
+            got = most_likely_state(pddl, probs)
+            assert got.tobytes() in {s.tobytes() for s in good}
+            assert _loglik(got[None], probs)[0] >= _loglik(good, probs).max() - TOL
+
+
 def test_ties_and_all_unknown(rooms):
     n = rooms.num_propositions
     for probs in (np.full(n, np.nan), np.full(n, 0.5)):
