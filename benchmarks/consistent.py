@@ -7,7 +7,9 @@ static layout fixed from `:init` as evidence (where the enumeration of its consi
 states gives a second decoder to compare against). Probabilities are uniform in [0, 1]
 per proposition, the hardest case for the solver (a trained model is mostly confident,
 and a state whose thresholded form already obeys the axioms costs no solver call). Prints
-the median, 90th percentile and largest time per state, the share of thresholded and
+the median, 90th percentile and largest wall time per state, the median CPU time of this
+process per state (what the wall time would be on an idle machine: shared cores inflate the
+wall time, not the CPU time), the share of thresholded and
 decoded states that break an axiom, and, for Gridworld, the enumeration's time per state
 beside the solver's and how many decoded states lie outside the enumeration (0 once the
 axioms state every invariant). `--gridworld-domain` decodes under another Gridworld domain
@@ -32,14 +34,17 @@ from gp_jax.pddl.consistent import breaks_axioms, most_likely_state
 TARGET_MS = 20.0
 
 
-def _time(pddl: Pddl, probs: np.ndarray, evidence: np.ndarray | None) -> tuple[np.ndarray, list]:
-    """Decoded states bool [B, N] and the seconds each took [B]."""
-    states, seconds = [], []
+def _time(
+    pddl: Pddl, probs: np.ndarray, evidence: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Decoded states bool [B, N], the wall seconds and the CPU seconds each took [B]."""
+    states, wall, cpu = [], [], []
     for p in probs:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         states.append(most_likely_state(pddl, p, evidence=evidence))
-        seconds.append(time.perf_counter() - t)
-    return np.stack(states), np.asarray(seconds)
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return np.stack(states), np.asarray(wall), np.asarray(cpu)
 
 
 def _enumeration_seconds(states: np.ndarray, probs: np.ndarray) -> float:
@@ -73,13 +78,14 @@ def main(argv: list[str] | None = None) -> None:
     ]
     head = (
         f"{'domain':<20} {'N':>4} {'clauses':>7} {'median ms':>9} {'p90 ms':>7} {'max ms':>7} "
+        f"{'CPU ms':>6} "
         f"{'target':>6} {'thr. broken':>11} {'dec. broken':>11} {'enum. ms':>8} {'dec./enum.':>10} "
         f"{'outside enum.':>13}"
     )
     print(head)
     for name, pddl, evidence, enumerable in cases:
         probs = rng.random((args.states, pddl.num_propositions))
-        decoded, seconds = _time(pddl, probs, evidence)
+        decoded, seconds, cpu = _time(pddl, probs, evidence)
         ms = seconds * 1e3
         median = float(np.median(ms))
         enum_ms = ratio = outside = "-"
@@ -93,6 +99,7 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"{name:<20} {pddl.num_propositions:>4} {len(pddl.closure.clauses):>7} "
             f"{median:>9.2f} {np.percentile(ms, 90):>7.2f} {ms.max():>7.2f} "
+            f"{np.median(cpu) * 1e3:>6.2f} "
             f"{target if name == '20BN' else '-':>6} "
             f"{breaks_axioms(pddl, probs > 0.5).mean():>11.1%} "
             f"{breaks_axioms(pddl, decoded).mean():>11.1%} {enum_ms:>8} {ratio:>10} "
