@@ -162,12 +162,22 @@ def test_most_likely_state_equals_brute_force_on_label_test_domains(domain):
 
 
 def _random_cnf_domain(rng: np.random.Generator, n: int, k: int) -> str:
-    """A domain of n 0-ary predicates and k random axioms `(or LITERAL ...)`."""
+    """A domain of n 0-ary predicates, k random axioms `(or LITERAL ...)` and a few
+    equivalences (`vi <-> vj` or `vi <-> not vj`, as two binary clauses)."""
     axioms = []
+
+    def lit(i: int, positive: bool) -> str:
+        return f"(v{i})" if positive else f"(not (v{i}))"
+
     for _ in range(k):
         props = rng.choice(n, size=int(rng.integers(1, 5)), replace=False)
-        lits = [f"(v{i})" if rng.random() < 0.5 else f"(not (v{i}))" for i in props]
+        lits = [lit(i, rng.random() < 0.5) for i in props]
         axioms.append(f"(:axiom :vars () :context (and) :implies (or {' '.join(lits)}))")
+    for _ in range(int(rng.integers(0, 4))):
+        i, j = rng.choice(n, size=2, replace=False)
+        same = bool(rng.random() < 0.5)
+        for a, b in (((i, False), (j, same)), ((i, True), (j, not same))):
+            axioms.append(f"(:axiom :vars () :context (and) :implies (or {lit(*a)} {lit(*b)}))")
     preds = " ".join(f"(v{i})" for i in range(n))
     return (
         f"(define (domain cnf) (:requirements :strips :domain-axioms) (:predicates {preds}) "
@@ -176,10 +186,11 @@ def _random_cnf_domain(rng: np.random.Generator, n: int, k: int) -> str:
     )
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(8))
 def test_most_likely_state_equals_brute_force_on_random_clause_sets(seed):
-    """Random clauses of one to four literals over 12 propositions (unit clauses, monotone
-    literals, independent parts: every reduction before the solver gets exercised)."""
+    """Random clauses of one to four literals over 12 propositions, with random evidence
+    (unit clauses, equivalent propositions, monotone literals, independent parts: every
+    reduction before the solver gets exercised, and infeasible evidence too)."""
     rng = np.random.default_rng(100 + seed)
     problem = "(define (problem p) (:domain cnf) (:init) (:goal (and)))"
     n = 12
@@ -190,15 +201,23 @@ def test_most_likely_state_equals_brute_force_on_random_clause_sets(seed):
             continue  # two unit axioms that contradict each other
         states = _all_states(n)
         good = states[~breaks_axioms(pddl, states)]
-        for _ in range(10):
+        for trial in range(10):
             probs = _random_probs(rng, n)
             if not len(good):
                 with pytest.raises(InconsistentEvidence, match="no model"):
                     most_likely_state(pddl, probs)
                 continue
-            got = most_likely_state(pddl, probs)
-            assert got.tobytes() in {s.tobytes() for s in good}
-            assert _loglik(got[None], probs)[0] >= _loglik(good, probs).max() - TOL
+            ev, admitted = None, good
+            if trial % 2:
+                ev = _random_evidence(rng, states[rng.integers(len(states))], k=2)
+                admitted = good[good[:, ev[0]].all(axis=1) & ~good[:, ev[1]].any(axis=1)]
+            if not len(admitted):
+                with pytest.raises(InconsistentEvidence, match="contradicts the axioms"):
+                    most_likely_state(pddl, probs, evidence=ev)
+                continue
+            got = most_likely_state(pddl, probs, evidence=ev)
+            assert got.tobytes() in {s.tobytes() for s in admitted}
+            assert _loglik(got[None], probs)[0] >= _loglik(admitted, probs).max() - TOL
 
 
 def test_ties_and_all_unknown(rooms):
@@ -257,6 +276,26 @@ def test_infeasible_evidence_names_the_conflicting_literals(rooms):
     mask[:, 0] = True
     with pytest.raises(InconsistentEvidence, match=r"both true and false of in\(t1, p1\)"):
         most_likely_state(rooms, probs, evidence=mask)
+
+
+def test_evidence_against_an_equivalence_names_both_sides():
+    domain = """(define (domain eq) (:requirements :strips :domain-axioms)
+      (:predicates (a) (b) (c))
+      (:axiom :vars () :context (a) :implies (b))
+      (:axiom :vars () :context (b) :implies (a))
+      (:axiom :vars () :context (a) :implies (not (c)))
+      (:axiom :vars () :context (not (c)) :implies (a)))"""
+    pddl = Pddl.from_text(domain, "(define (problem p) (:domain eq) (:init) (:goal (and)))")
+    probs = np.array([0.9, 0.2, 0.9])  # a and c both likely, but a == b == not c
+    got = most_likely_state(pddl, probs)
+    # a b c: true true false scores log .9 + log .2 + log .1; false false true beats it.
+    np.testing.assert_array_equal(got, [False, False, True])
+    with pytest.raises(InconsistentEvidence) as e:
+        most_likely_state(pddl, probs, evidence={"a": True, "b": False})
+    assert set(e.value.literals) == {"a", "not b"}
+    with pytest.raises(InconsistentEvidence) as e:
+        most_likely_state(pddl, probs, evidence={"b": True, "c": True})
+    assert set(e.value.literals) == {"b", "c"}
 
 
 def test_bad_input_is_refused_clearly(rooms):

@@ -36,7 +36,6 @@ from pysat.formula import WCNF
 from pysat.solvers import Solver
 
 from gp_jax.pddl.domain import Pddl
-from gp_jax.pddl.logic import prop_of
 from gp_jax.pddl.syntax import PddlError
 
 #: Probabilities are clamped to [EPS, 1 - EPS]: no literal is ever certain from the model.
@@ -60,13 +59,22 @@ class InconsistentEvidence(PddlError):
 
 @dataclasses.dataclass(frozen=True)
 class _Encoding:
-    """The axiom clauses of one `Pddl` in solver form, built once per domain."""
+    """The axiom clauses of one `Pddl` in solver form, built once per domain.
+
+    `merged_*`: the same clauses over one representative per class of equivalent
+    propositions (pairs of binary clauses `a -> b`, `b -> a`, e.g. `touching(a, b)` and
+    `touching(b, a)`): proposition n equals `rep[n]`, negated where `flip[n]`.
+    """
 
     clauses: tuple[tuple[int, ...], ...]  # DIMACS literals: n + 1 true, -(n + 1) false
-    in_clause: np.ndarray  # bool [N]: the proposition occurs in some clause
     pos: np.ndarray  # int8 [K, N]: proposition occurs positively in clause k
     neg: np.ndarray  # int8 [K, N]: proposition occurs negatively in clause k
     origins: tuple[str, ...]  # [K]
+    rep: np.ndarray  # int [N]
+    flip: np.ndarray  # bool [N]
+    merged_clauses: tuple[tuple[int, ...], ...]  # [K'] over representatives
+    merged_pos: np.ndarray  # bool [K', N]
+    merged_neg: np.ndarray  # bool [K', N]
 
 
 _ENCODINGS: weakref.WeakKeyDictionary[Pddl, _Encoding] = weakref.WeakKeyDictionary()
@@ -76,22 +84,78 @@ def _dimacs(lit: int) -> int:
     return lit + 1 if lit >= 0 else -(~lit + 1)
 
 
+def _matrices(clauses: Sequence[Sequence[int]], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """DIMACS clauses [K] -> (pos, neg) int8 [K, N] occurrence matrices."""
+    pos = np.zeros((len(clauses), n), dtype=np.int8)
+    neg = np.zeros((len(clauses), n), dtype=np.int8)
+    for k, c in enumerate(clauses):
+        for d in c:
+            (pos if d > 0 else neg)[k, abs(d) - 1] = 1
+    return pos, neg
+
+
+def _equivalences(clauses: Sequence[Sequence[int]], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(rep int [N], flip bool [N]): classes of propositions that the binary clauses make
+    equal or opposite. A class that would equal its own negation is left unmerged (the
+    solver then finds the axioms unsatisfiable)."""
+    binary = {frozenset(c) for c in clauses if len(set(c)) == 2}
+    edges: dict[int, list[tuple[int, int]]] = {}
+    for pair in binary:
+        a, b = tuple(pair)
+        if frozenset((-a, -b)) in binary:
+            # a == not b: x_a xor x_b = 1 xor [a > 0] xor [b > 0]
+            parity = 1 ^ (a > 0) ^ (b > 0)
+            edges.setdefault(abs(a) - 1, []).append((abs(b) - 1, parity))
+            edges.setdefault(abs(b) - 1, []).append((abs(a) - 1, parity))
+    rep, flip = np.arange(n), np.zeros(n, dtype=bool)
+    seen: set[int] = set()
+    for start in sorted(edges):
+        if start in seen:
+            continue
+        parity_of, stack, consistent = {start: 0}, [start], True
+        while stack:
+            x = stack.pop()
+            for y, par in edges[x]:
+                if y not in parity_of:
+                    parity_of[y] = parity_of[x] ^ par
+                    stack.append(y)
+                elif parity_of[y] != parity_of[x] ^ par:
+                    consistent = False
+        seen |= set(parity_of)
+        if consistent:
+            for x, par in parity_of.items():
+                rep[x], flip[x] = start, bool(par)
+    return rep, flip
+
+
 def _encoding(pddl: Pddl) -> _Encoding:
     enc = _ENCODINGS.get(pddl)
     if enc is None:
         n = pddl.num_propositions
-        clauses = pddl.closure.clauses
-        pos = np.zeros((len(clauses), n), dtype=np.int8)
-        neg = np.zeros((len(clauses), n), dtype=np.int8)
-        for k, c in enumerate(clauses):
-            for lit in c.literals:
-                (pos if lit >= 0 else neg)[k, prop_of(lit)] = 1
+        clauses = tuple(tuple(_dimacs(lit) for lit in c.literals) for c in pddl.closure.clauses)
+        pos, neg = _matrices(clauses, n)
+        rep, flip = _equivalences(clauses, n)
+        merged: dict[tuple[int, ...], None] = {}
+        for c in clauses:
+            lits = tuple(
+                dict.fromkeys(
+                    (int(rep[abs(d) - 1]) + 1) * (1 if (d > 0) != flip[abs(d) - 1] else -1)
+                    for d in c
+                )
+            )
+            if not any(-d in lits for d in lits):  # an equivalence itself becomes a tautology
+                merged[lits] = None
+        merged_pos, merged_neg = _matrices(list(merged), n)
         enc = _Encoding(
-            clauses=tuple(tuple(_dimacs(lit) for lit in c.literals) for c in clauses),
-            in_clause=(pos | neg).any(axis=0),
+            clauses=clauses,
             pos=pos,
             neg=neg,
-            origins=tuple(c.origin for c in clauses),
+            origins=tuple(c.origin for c in pddl.closure.clauses),
+            rep=rep,
+            flip=flip,
+            merged_clauses=tuple(merged),
+            merged_pos=merged_pos.astype(bool),
+            merged_neg=merged_neg.astype(bool),
         )
         _ENCODINGS[pddl] = enc
     return enc
@@ -193,7 +257,6 @@ def most_likely_state(pddl: Pddl, probs: np.ndarray, *, evidence: Evidence = Non
     known = ~np.isnan(p)
     q = np.clip(np.where(known, p, 0.5), EPS, 1 - EPS)
     logit = np.log(q) - np.log1p(-q)
-    weights = np.rint(np.abs(logit) * SCALE).astype(np.int64)
     # Each proposition on its own: the sign of its logit, or what the evidence says.
     state = (logit > 0) & known
     state[ev[0]] = True
@@ -201,14 +264,43 @@ def most_likely_state(pddl: Pddl, probs: np.ndarray, *, evidence: Evidence = Non
     if not enc.clauses or _satisfies(enc, state[None])[0].all():
         # Every soft clause is satisfied and the evidence holds: nothing can do better.
         return state
-    # The rest goes to the solver, part by part: the objective is a sum over propositions,
-    # so clauses that share no undecided proposition are solved apart, exactly.
-    weighted = known & (weights > 0)
-    prefer = logit > 0
-    decided, value, alive = _simplify(pddl, enc, ev, prefer, weighted)
+    try:
+        return _solve(enc, logit, known, ev)
+    except _Infeasible:
+        raise _conflict(pddl, enc, _units(ev)) from None
+
+
+class _Infeasible(Exception):
+    """The clauses and the evidence have no model (named by `_conflict`)."""
+
+
+def _solve(enc: _Encoding, logit: np.ndarray, known: np.ndarray, ev: np.ndarray) -> np.ndarray:
+    """The optimum over the merged clauses, spread back to every proposition: bool [N].
+
+    A class of equivalent propositions is one variable with the signed sum of its members'
+    logits. The rest goes to the solver part by part: the objective is a sum over
+    propositions, so clauses that share no undecided proposition are solved apart, exactly.
+    """
+    rep, flip = enc.rep, enc.flip
+    merged_logit = np.zeros(len(logit))
+    np.add.at(merged_logit, rep, np.where(known, np.where(flip, -logit, logit), 0.0))
+    merged_known = np.zeros(len(logit), dtype=bool)
+    merged_known[rep[known]] = True
+    weights = np.rint(np.abs(merged_logit) * SCALE).astype(np.int64)
+    weighted = merged_known & (weights > 0)
+    prefer = merged_logit > 0
+    merged_ev = np.zeros_like(ev)
+    for side in (0, 1):
+        members = np.flatnonzero(ev[side])
+        true = (side == 0) != flip[members]
+        merged_ev[0, rep[members[true]]] = True
+        merged_ev[1, rep[members[~true]]] = True
+    if (merged_ev[0] & merged_ev[1]).any():
+        raise _Infeasible
+    decided, value, alive = _simplify(enc, merged_ev, prefer, weighted)
     state = np.where(decided, value, prefer & weighted)
     for comp in _components(enc, decided, alive):
-        clauses = [[d for d in enc.clauses[k] if not decided[abs(d) - 1]] for k in comp]
+        clauses = [[d for d in enc.merged_clauses[k] if not decided[abs(d) - 1]] for k in comp]
         if all(any((d > 0) == state[abs(d) - 1] for d in c) for c in clauses):
             continue  # each proposition's own choice already satisfies this part
         props = sorted({abs(d) - 1 for c in clauses for d in c})
@@ -227,11 +319,11 @@ def most_likely_state(pddl: Pddl, probs: np.ndarray, *, evidence: Evidence = Non
             with Solver(name=SAT_SOLVER, bootstrap_with=clauses) as sat:
                 model = sat.get_model() if sat.solve() else None
         if model is None:
-            raise _conflict(pddl, enc, _units(ev))
+            raise _Infeasible
         for d in model:
             if abs(d) - 1 in props:
                 state[abs(d) - 1] = d > 0
-    return state
+    return state[rep] != flip
 
 
 def _units(ev: np.ndarray) -> list[int]:
@@ -242,9 +334,9 @@ def _units(ev: np.ndarray) -> list[int]:
 
 
 def _simplify(
-    pddl: Pddl, enc: _Encoding, ev: np.ndarray, prefer: np.ndarray, weighted: np.ndarray
+    enc: _Encoding, ev: np.ndarray, prefer: np.ndarray, weighted: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact reductions before the solver: (decided bool [N], value bool [N], alive bool [K]).
+    """Exact reductions of the merged clauses: (decided bool [N], value bool [N], alive [K']).
 
     The evidence decides its propositions and satisfies clauses. Then, repeatedly, a
     proposition that occurs in the remaining clauses with one sign only, and whose own
@@ -252,14 +344,14 @@ def _simplify(
     in and loses nothing, so some optimal state agrees (a monotone literal). `alive`: the
     clauses left, none satisfied by a decided proposition.
     """
-    pos, neg = enc.pos.astype(bool), enc.neg.astype(bool)
+    pos, neg = enc.merged_pos.copy(), enc.merged_neg.copy()
     decided = ev[0] | ev[1]
     value = ev[0].copy()
     alive = ~((pos & ev[0]).any(axis=1) | (neg & ev[1]).any(axis=1))
     pos &= ~decided
     neg &= ~decided
     if (alive & ~(pos.any(axis=1) | neg.any(axis=1))).any():
-        raise _conflict(pddl, enc, _units(ev))
+        raise _Infeasible
     while True:
         p_occ, n_occ = pos[alive].any(axis=0), neg[alive].any(axis=0)
         up = p_occ & ~n_occ & (prefer | ~weighted)
@@ -283,12 +375,12 @@ def _components(enc: _Encoding, decided: np.ndarray, alive: np.ndarray) -> list[
 
     ks = np.flatnonzero(alive).tolist()
     for k in ks:
-        props = [abs(d) - 1 for d in enc.clauses[k] if not decided[abs(d) - 1]]
+        props = [abs(d) - 1 for d in enc.merged_clauses[k] if not decided[abs(d) - 1]]
         for i in props[1:]:
             parent[root(i)] = root(props[0])
     groups: dict[int, list[int]] = {}
     for k in ks:
-        first = next(abs(d) - 1 for d in enc.clauses[k] if not decided[abs(d) - 1])
+        first = next(abs(d) - 1 for d in enc.merged_clauses[k] if not decided[abs(d) - 1])
         groups.setdefault(root(first), []).append(k)
     return list(groups.values())
 
