@@ -18,10 +18,10 @@ be broken differently from the real-valued optimum.
 Before the solver, exact reductions: a thresholded state that satisfies every clause is
 returned as it is; propositions the axioms make equal or opposite (`a -> b` and `b -> a`)
 become one variable weighted by the signed sum of their logits; the evidence decides its
-propositions; a proposition that occurs in the
-remaining clauses with one sign only, and whose weight does not pull the other way, takes
-that sign (a monotone literal); clauses that share no undecided proposition are solved
-apart, and a part that the propositions' own choices already satisfy needs no solver.
+propositions; a proposition that occurs in the remaining clauses with one sign only, and
+whose weight does not pull the other way, takes that sign (a monotone literal); clauses
+that share no undecided proposition are solved apart, and a part that the propositions'
+own choices already satisfy needs no solver.
 
 NumPy and the solver only: this module never imports JAX.
 """
