@@ -153,6 +153,7 @@ class BuildConfig:
     videos_per_shard: int = 256
     workers: int = 1
     limit: int | None = None
+    keyframe_rule: kf.Rule = kf.Rule()  # `kf.OVERLAP`: the first rule, by name
 
 
 @dataclasses.dataclass(frozen=True)
@@ -248,6 +249,7 @@ def process_video(task: _Task) -> _Result:
         boxes = np.where(present[..., None], clip_boxes(vb.boxes[pos], w, h), 0.0)
         ex[f"{phase}_boxes"] = boxes.astype(np.float32)
         ex[f"{phase}_present"] = present
+        ex[f"{phase}_frame_index"] = vb.frames[pos].astype(np.int32)  # source frames
     res.encode_s = time.perf_counter() - te
     res.example = ex
     res.total_s = time.perf_counter() - t0
@@ -333,8 +335,8 @@ def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan
                 lab = np.asarray(p.partial_states(c.call), bool)
                 lits = tuple(
                     kf.box_literals(
-                        p.propositions, lab[j], objects,
-                        domain.visible_predicate, domain.touching_predicate,
+                        p.propositions, lab[j], objects, domain.visible_predicate,
+                        domain.touching_predicate, config.keyframe_rule,
                     )
                     for j in (0, 1)
                 )  # fmt: skip
@@ -376,6 +378,7 @@ def _fingerprint(plan: _Plan, domain: Domain, config: BuildConfig) -> dict[str, 
         "split_seed": config.split_seed,
         "videos_per_shard": config.videos_per_shard,
         "limit": config.limit,
+        "keyframe_rule": config.keyframe_rule.to_json(),
         "chunks_sha256": digest,
     }
 
@@ -585,6 +588,7 @@ def finish_build(
         "jpeg_quality": config.jpeg_quality,
         "val_fraction": config.val_fraction,
         "split_seed": config.split_seed,
+        "keyframe_rule": config.keyframe_rule.to_json(),
         # split -> action call -> written examples: class counts without reading records
         "action_counts": _action_counts(plan, written),
     }

@@ -10,6 +10,16 @@ and [b, F) after it; the chosen b maximises the frames consistent with the pre l
 it plus those consistent with the post label after it, among the boundaries that leave at
 least one consistent frame on each side (ties: the middle of the tied range). Up to K pre
 frames are kept earliest first, K post frames latest first (both returned in time order).
+
+Two rules decide what a frame must show (`Rule`, recorded in the records' metadata):
+
+* `overlap` (the first rule): only contradictions count; a positive `touching(x, y)` needs
+  the boxes not to be disjoint.
+* `contact` (the default): the hand literals need evidence (`gp_jax.data.contact`): a
+  positive `touching(hand, x)` a contact frame, a positive `in(x, hand)` a frame where x's box
+  moves with the hand's, a negative `touching(hand, x)` or `in(x, hand)` a frame where the
+  hand has no box or one disjoint from x's (or, where the label says `not visible(x)`, no box
+  for x). Touching between two things stays as `overlap`.
 """
 
 from __future__ import annotations
@@ -19,6 +29,10 @@ import re
 from collections.abc import Sequence
 
 import numpy as np
+
+from gp_jax.data import contact as ct
+
+RULES = ("overlap", "contact")
 
 _PROP = re.compile(r"^([^()\s]+)(?:\((.*)\))?$")
 
@@ -33,17 +47,49 @@ def parse_proposition(prop: str) -> tuple[str, tuple[str, ...]]:
 
 
 @dataclasses.dataclass(frozen=True)
+class Rule:
+    """The keyframe rule: its name (one of `RULES`), the hand object, the held-in predicate
+    and the contact evidence's parameters (used by `contact` only)."""
+
+    name: str = "contact"
+    hand: str = "hand"
+    in_predicate: str = "in"
+    evidence: ct.Evidence = ct.Evidence()
+
+    def __post_init__(self) -> None:
+        if self.name not in RULES:
+            raise ValueError(f"unknown keyframe rule {self.name!r}; rules are {RULES}")
+
+    def to_json(self) -> dict:
+        """The rule as stored in the records' metadata and the build configuration."""
+        if self.name == "overlap":
+            return {"name": "overlap"}
+        return {"name": self.name, "hand": self.hand, "in_predicate": self.in_predicate,
+                **dataclasses.asdict(self.evidence)}  # fmt: skip
+
+
+OVERLAP = Rule("overlap")
+
+
+@dataclasses.dataclass(frozen=True)
 class BoxLiterals:
     """Box-decidable literals of one phase label (object indices into the record objects).
 
     visible:     int32 [V]     objects that must have a box
     invisible:   int32 [V']    objects that must not have a box
     touching:    int32 [T, 2]  pairs whose boxes must not be disjoint (when both are present)
+    contact:     int32 [C, 2]  (hand, x): a contact frame (rule `contact`)
+    held:        int32 [H, 2]  (hand, x): x's box moves with the hand's (rule `contact`)
+    free:        int32 [G, 2]  (hand, x): no hand box, or one disjoint from x's (`contact`)
     """
 
     visible: np.ndarray
     invisible: np.ndarray
     touching: np.ndarray
+    contact: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2), np.int32))
+    held: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2), np.int32))
+    free: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2), np.int32))
+    evidence: ct.Evidence = ct.Evidence()
 
 
 def box_literals(
@@ -52,11 +98,14 @@ def box_literals(
     objects: Sequence[str],
     visible_predicate: str = "visible",
     touching_predicate: str = "touching",
+    rule: Rule = OVERLAP,
 ) -> BoxLiterals:
-    """The box-decidable literals of a phase label `bool [2, N]` (pos, neg)."""
+    """The box-decidable literals of a phase label `bool [2, N]` (pos, neg) under `rule`."""
     col = {o: i for i, o in enumerate(objects)}
     pos, neg = np.asarray(phase_label[0], bool), np.asarray(phase_label[1], bool)
     vis, invis, touch = [], [], []
+    hand_lits: dict[str, list[tuple[int, int]]] = {"contact": [], "held": [], "free": []}
+    aware = rule.name == "contact" and rule.hand in col
     for n, prop in enumerate(propositions):
         if not (pos[n] or neg[n]):
             continue
@@ -67,10 +116,23 @@ def box_literals(
             (vis if pos[n] else invis).append(col[args[0]])
         elif name == touching_predicate and len(args) == 2 and pos[n]:
             touch.append((col[args[0]], col[args[1]]))
+        is_hand_touch = name == touching_predicate and len(args) == 2 and rule.hand in args
+        is_held = name == rule.in_predicate and len(args) == 2 and args[1] == rule.hand
+        if aware and (is_hand_touch or is_held) and args[0] != args[1]:
+            x = args[1] if args[0] == rule.hand else args[0]
+            kind = "free" if neg[n] else ("held" if is_held else "contact")
+            pair = (col[rule.hand], col[x])
+            if pair not in hand_lits[kind]:
+                hand_lits[kind].append(pair)
+    # a thing the label puts out of sight cannot be seen touched: its absence is the evidence
+    hand_lits["free"] = [(h, x) for h, x in hand_lits["free"] if x not in invis]
+    pairs = {k: np.asarray(v, np.int32).reshape(-1, 2) for k, v in hand_lits.items()}
     return BoxLiterals(
         np.asarray(vis, np.int32),
         np.asarray(invis, np.int32),
         np.asarray(touch, np.int32).reshape(-1, 2),
+        evidence=rule.evidence,
+        **pairs,
     )
 
 
@@ -85,7 +147,7 @@ def disjoint(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def consistent_frames(lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray) -> np.ndarray:
-    """Frames that contradict none of `lits`.
+    """Frames that contradict none of `lits` and show the evidence its hand literals need.
 
     Args:
       boxes: float32 [F, O, 4]; present: bool [F, O].
@@ -100,6 +162,13 @@ def consistent_frames(lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray)
     for x, y in lits.touching:
         both = present[:, x] & present[:, y]
         ok &= ~(both & disjoint(boxes[:, x], boxes[:, y]))
+    ev = lits.evidence
+    for h, x in lits.contact:
+        ok &= ct.contact(boxes[:, h], boxes[:, x], present[:, h], present[:, x], ev)
+    for h, x in lits.held:
+        ok &= ct.held(boxes[:, h], boxes[:, x], present[:, h], present[:, x], ev)
+    for h, x in lits.free:
+        ok &= ct.free(boxes[:, h], boxes[:, x], present[:, h], present[:, x])
     return ok
 
 

@@ -12,6 +12,8 @@ One example is one action instance (one video, one Gridworld sample):
     post_boxes    [K', O, 4] float32
     pre_present   [K, O] bool            object visible with a box
     post_present  [K', O] bool
+    pre_frame_index  [K] int32           source video frame of each keyframe (-1: none, e.g.
+    post_frame_index [K'] int32          a rendered scene; optional when writing)
     labels        [2, 2, N] bool         (pre | post, pos | neg, proposition)
     state         [2, N] bool            full (pre, post) state, only `with_state=True`
 
@@ -51,6 +53,7 @@ _FINAL_RE = re.compile(
 _WRITER_OPTIONS = "group_size:1,uncompressed"  # JPEG bytes do not compress
 
 FRAME_KEYS = ("pre_frames", "post_frames")
+FRAME_INDEX_KEYS = ("pre_frame_index", "post_frame_index")
 
 
 class RecordError(ValueError):
@@ -89,6 +92,7 @@ def features(num_propositions: int, num_objects: int, with_state: bool = False):
         )
         spec[f"{phase}_boxes"] = tf.Tensor(shape=(None, o, 4), dtype=np.float32)
         spec[f"{phase}_present"] = tf.Tensor(shape=(None, o), dtype=np.bool_)
+        spec[f"{phase}_frame_index"] = tf.Tensor(shape=(None,), dtype=np.int32)
     if with_state:
         spec["state"] = tf.Tensor(shape=(2, n), dtype=np.bool_)
     return tf.FeaturesDict(spec)
@@ -115,7 +119,7 @@ def _check_example(example: Mapping[str, Any], n: int, o: int, with_state: bool)
     missing = keys - set(example)
     if missing:
         fail(f"missing keys {sorted(missing)}")
-    extra = set(example) - keys
+    extra = set(example) - keys - set(FRAME_INDEX_KEYS)
     if extra:
         fail(f"unexpected keys {sorted(extra)} (with_state={with_state})")
     out: dict[str, Any] = {
@@ -157,6 +161,12 @@ def _check_example(example: Mapping[str, Any], n: int, o: int, with_state: bool)
         out[f"{phase}_frames"] = [bytes(f) for f in frames]
         out[f"{phase}_boxes"] = boxes
         out[f"{phase}_present"] = present
+        index = np.asarray(example.get(f"{phase}_frame_index", np.full(k, -1)))
+        if index.shape != (k,) or not np.issubdtype(index.dtype, np.integer):
+            fail(
+                f"{phase}_frame_index has shape {index.shape} ({index.dtype}), expected ({k},) int"
+            )
+        out[f"{phase}_frame_index"] = index.astype(np.int32)
     return out
 
 

@@ -1,0 +1,123 @@
+"""Box evidence for the hand literals: contact, holding, and being free of the hand.
+
+2-D box overlap starts before contact (the hand's box meets a thing's while the fingers are
+still on the way) and lasts a few frames after the release, so bare overlap is no evidence
+that the hand touches the thing (`docs/keyframes.md` argues the design from real clips).
+These pure functions turn the boxes of a hand and a thing over the F annotated frames of a
+video into per-frame evidence:
+
+* `contact`: the frame lies in a run of overlapping frames, not among the run's first or last
+  `trim` frames (a short run keeps at least its middle frame), and the overlap covers at least
+  `min_overlap` of the smaller box, or the thing moves with the hand around it (`held`).
+* `held`: the thing's box moves with the hand's: within `window` frames, inside the same
+  overlap run, the thing's centre moves by at least `min_motion` of its box diagonal, and
+  the hand's centre moves the same way (positive dot product).
+* `free`: the hand has no box, or its box is disjoint from the thing's.
+
+Boxes are `x1 y1 x2 y2`; a box with x2 < x1 never occurs (readers reject it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Evidence:
+    """Parameters of the contact evidence (see the module docstring)."""
+
+    min_overlap: float = 0.2  # intersection / area of the smaller box
+    trim: int = 2  # frames skipped at each end of an overlap run
+    window: int = 3  # frames around t searched for joint motion
+    min_motion: float = 0.1  # thing's centre displacement / its box diagonal
+
+
+def _disjoint(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return (
+        (a[..., 2] < b[..., 0])
+        | (b[..., 2] < a[..., 0])
+        | (a[..., 3] < b[..., 1])
+        | (b[..., 3] < a[..., 1])
+    )
+
+
+def overlap_ratio(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Intersection area over the smaller box's area, boxes [..., 4] -> float [...]."""
+    w = np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0])
+    h = np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1])
+    inter = np.clip(w, 0, None) * np.clip(h, 0, None)
+    area = lambda x: (x[..., 2] - x[..., 0]) * (x[..., 3] - x[..., 1])  # noqa: E731
+    small = np.minimum(area(a), area(b))
+    return np.where(small > 0, inter / np.where(small > 0, small, 1.0), 0.0)
+
+
+def overlapping(hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray) -> np.ndarray:
+    """Frames where both boxes are present and share a point: [F, 4] x2, [F] x2 -> bool [F]."""
+    return np.asarray(hp, bool) & np.asarray(tp, bool) & ~_disjoint(hand, thing)
+
+
+def run_ids(mask: np.ndarray) -> np.ndarray:
+    """Label of the run of True frames each frame is in (-1 outside runs): bool [F] -> int [F]."""
+    mask = np.asarray(mask, bool)
+    starts = mask & ~np.concatenate([[False], mask[:-1]])
+    ids = np.cumsum(starts) - 1
+    return np.where(mask, ids, -1)
+
+
+def trimmed(mask: np.ndarray, trim: int) -> np.ndarray:
+    """`mask` without the first and last `trim` frames of each run; a run of n frames keeps
+    at least its middle frame(s) (trim is cut to (n - 1) // 2). bool [F] -> bool [F]."""
+    mask = np.asarray(mask, bool)
+    out = np.zeros_like(mask)
+    ids = run_ids(mask)
+    for r in range(int(ids.max(initial=-1)) + 1):
+        idx = np.flatnonzero(ids == r)
+        m = min(int(trim), (len(idx) - 1) // 2)
+        out[idx[m : len(idx) - m]] = True
+    return out
+
+
+def _centres(b: np.ndarray) -> np.ndarray:
+    return np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], axis=-1)
+
+
+def held(
+    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
+) -> np.ndarray:
+    """Frames where the thing's box moves with the hand's (module docstring).
+
+    Args: hand, thing float [F, 4]; hp, tp bool [F] (box present). Returns bool [F].
+    """
+    ov = overlapping(hand, thing, hp, tp)
+    ids = run_ids(ov)
+    ch, ct = _centres(np.asarray(hand, float)), _centres(np.asarray(thing, float))
+    diag = np.hypot(thing[:, 2] - thing[:, 0], thing[:, 3] - thing[:, 1])
+    f = ov.shape[0]
+    out = np.zeros(f, bool)
+    for t in np.flatnonzero(ov):
+        lo, hi = max(0, t - ev.window), min(f, t + ev.window + 1)
+        for s in range(lo, hi):
+            if s == t or ids[s] != ids[t]:
+                continue
+            dt, dh = ct[s] - ct[t], ch[s] - ch[t]
+            if np.hypot(*dt) >= ev.min_motion * max(diag[t], 1e-6) and float(dt @ dh) > 0:
+                out[t] = True
+                break
+    return out
+
+
+def contact(
+    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
+) -> np.ndarray:
+    """Frames with evidence that the hand touches the thing (module docstring). bool [F]."""
+    ov = overlapping(hand, thing, hp, tp)
+    deep = ov & (overlap_ratio(np.asarray(hand, float), np.asarray(thing, float)) >= ev.min_overlap)
+    return (trimmed(ov, ev.trim) & deep) | held(hand, thing, hp, tp, ev)
+
+
+def free(hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray) -> np.ndarray:
+    """Frames where the hand has no box, or a box disjoint from the thing's. bool [F]."""
+    hp, tp = np.asarray(hp, bool), np.asarray(tp, bool)
+    return ~hp | (tp & _disjoint(hand, thing))
