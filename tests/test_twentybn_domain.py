@@ -299,3 +299,24 @@ def test_labels_over_own_objects_are_counted_per_action(pddl):
     assert abs(sum(p + q for p, q in own.values()) - result.mean_own_per_action) < 1e-9
     move = next(a for a in result.actions if a.call == "move-together(a, b)")
     assert all("c" not in lit.split("(", 1)[1] for lit in move.own_pre + move.own_post)
+
+
+# Classes E and F of docs/twentybn-label-judgement.md: a camera turn moves the thing toward
+# one side of the frame (where it was is not carried over), and a thing that falls lands on
+# the floor or a table (onsurface is not known false).
+TURNS_AND_FALLS = [
+    (165, "high(a)"),
+    (166, "right(a)"),
+    (167, "left(a)"),
+    (168, "low(a)"),
+    (34, "onsurface(a)"),
+    (99, "onsurface(a)"),
+]
+
+
+@pytest.mark.parametrize("tid, prop", TURNS_AND_FALLS)
+def test_turns_and_falls_leave_the_place_they_change_unknown(pddl, tid, prop):
+    pre, post = _labels(pddl, templates.call_of(tid))
+    assert not {prop, f"not {prop}"} & post
+    if tid >= 165:  # before the turn it is not on that side; no hand in view (it holds the camera)
+        assert f"not {prop}" in pre and "visible(a)" in post and "not visible(hand)" in post

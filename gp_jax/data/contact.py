@@ -9,9 +9,10 @@ video into per-frame evidence:
 * `contact`: the frame lies in a run of overlapping frames, not among the run's first or last
   `trim` frames (a short run keeps at least its middle frame), and the overlap covers at least
   `min_overlap` of the smaller box, or the thing moves with the hand around it (`held`).
-* `held`: the thing's box moves with the hand's: within `window` frames, inside the same
-  overlap run, the thing's centre moves by at least `min_motion` of its box diagonal, and
-  the hand's centre moves the same way (positive dot product).
+* `held`: the thing's box has moved with the hand's: from some frame at most `window`
+  frames earlier in the same overlap run, the thing's centre moved by at least `min_motion`
+  of its box diagonal, and the hand's centre moved along (its displacement projected on the
+  thing's is at least half the thing's).
 * `free`: the hand has no box, or its box is disjoint from the thing's.
 
 Boxes are `x1 y1 x2 y2`; a box with x2 < x1 never occurs (readers reject it).
@@ -30,7 +31,7 @@ class Evidence:
 
     min_overlap: float = 0.2  # intersection / area of the smaller box
     trim: int = 2  # frames skipped at each end of an overlap run
-    window: int = 3  # frames around t searched for joint motion
+    window: int = 3  # frames before t searched for joint motion
     min_motion: float = 0.1  # thing's centre displacement / its box diagonal
 
 
@@ -97,12 +98,13 @@ def held(
     f = ov.shape[0]
     out = np.zeros(f, bool)
     for t in np.flatnonzero(ov):
-        lo, hi = max(0, t - ev.window), min(f, t + ev.window + 1)
-        for s in range(lo, hi):
-            if s == t or ids[s] != ids[t]:
+        # only earlier frames: that x moves after t says nothing of t (the reach's end)
+        for s in range(max(0, t - ev.window), t):
+            if ids[s] != ids[t]:
                 continue
-            dt, dh = ct[s] - ct[t], ch[s] - ch[t]
-            if np.hypot(*dt) >= ev.min_motion * max(diag[t], 1e-6) and float(dt @ dh) > 0:
+            dt, dh = ct[t] - ct[s], ch[t] - ch[s]
+            # the hand went along: at least half x's displacement, in x's direction
+            if np.hypot(*dt) >= ev.min_motion * max(diag[t], 1e-6) and dt @ dh >= 0.5 * (dt @ dt):
                 out[t] = True
                 break
     return out

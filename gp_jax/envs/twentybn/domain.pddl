@@ -437,7 +437,9 @@
   (:action move-across-fall
     :parameters (?a - sth)
     :precondition (and (is-holdable ?a) (onsurface ?a) (not (is-fluid ?a)) (touching ?a hand) (visible ?a) (visible hand))
-    :effect (and (not (far ?a)) (not (onsurface ?a)) (not (in ?a hand)) (not (touching ?a hand))
+    :effect (and (not (far ?a)) 
+                 ; it lands on the floor or a table, which onsurface covers
+                 (oneof (onsurface ?a) (not (onsurface ?a))) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a))))
 
   ; 35 Moving [something] across a surface without it falling down
@@ -873,7 +875,9 @@
   (:action push-fall-off-table
     :parameters (?a - sth)
     :precondition (and (touching ?a hand) (is-holdable ?a) (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (visible ?a) (visible hand))
-    :effect (and (not (onsurface ?a)) (not (touching ?a hand)) (not (touching hand ?a))))
+    :effect (and
+                 ; it lands on the floor or a table, which onsurface covers
+                 (oneof (onsurface ?a) (not (onsurface ?a))) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 100 Pushing [something] so that it slightly moves
   (:action push-slightly
@@ -1323,26 +1327,42 @@
   ; (the camera tilts down: what it films moves up in the frame)
   (:action turn-camera-down
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (high ?a)) (not (touching ?a hand)))
-    :effect (and (not (low ?a)) (visible ?a)))
+    :precondition (and (visible ?a) (not (high ?a)) (not (touching ?a hand))
+      ; the hand turns the camera: none in view (boxes check it: a frame with one is not picked)
+      (not (visible hand)))
+    :effect (and (not (low ?a)) (visible ?a) (not (visible hand))
+                 ; the turn moves a toward the high side of the frame: it may get there
+                 (oneof (high ?a) (not (high ?a)))))
 
   ; 166 Turning the camera left while filming [something]
   (:action turn-camera-left
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (right ?a)) (not (touching ?a hand)))
-    :effect (and (not (left ?a)) (visible ?a)))
+    :precondition (and (visible ?a) (not (right ?a)) (not (touching ?a hand))
+      ; the hand turns the camera: none in view (boxes check it: a frame with one is not picked)
+      (not (visible hand)))
+    :effect (and (not (left ?a)) (visible ?a) (not (visible hand))
+                 ; the turn moves a toward the right side of the frame: it may get there
+                 (oneof (right ?a) (not (right ?a)))))
 
   ; 167 Turning the camera right while filming [something]
   (:action turn-camera-right
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (left ?a)) (not (touching ?a hand)))
-    :effect (and (not (right ?a)) (visible ?a)))
+    :precondition (and (visible ?a) (not (left ?a)) (not (touching ?a hand))
+      ; the hand turns the camera: none in view (boxes check it: a frame with one is not picked)
+      (not (visible hand)))
+    :effect (and (not (right ?a)) (visible ?a) (not (visible hand))
+                 ; the turn moves a toward the left side of the frame: it may get there
+                 (oneof (left ?a) (not (left ?a)))))
 
   ; 168 Turning the camera upwards while filming [something]
   (:action turn-camera-up
     :parameters (?a - sth)
-    :precondition (and (visible ?a) (not (low ?a)) (not (touching ?a hand)))
-    :effect (and (not (high ?a)) (visible ?a)))
+    :precondition (and (visible ?a) (not (low ?a)) (not (touching ?a hand))
+      ; the hand turns the camera: none in view (boxes check it: a frame with one is not picked)
+      (not (visible hand)))
+    :effect (and (not (high ?a)) (visible ?a) (not (visible hand))
+                 ; the turn moves a toward the low side of the frame: it may get there
+                 (oneof (low ?a) (not (low ?a)))))
 
   ; 169 Twisting (wringing) [something] wet until water comes out
   (:action wring

@@ -1,0 +1,155 @@
+"""The contact-aware keyframe rule on generated box tracks with a known approach, contact,
+carry and release, and the first rule kept by name."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gp_jax.data import contact as ct
+from gp_jax.data import keyframes as kf
+
+OBJECTS = ("hand", "a")
+PROPS = ("visible(hand)", "visible(a)", "touching(hand, a)", "touching(a, hand)", "in(a, hand)")
+
+
+def _track(n_free: int, n_approach: int, n_still: int, n_carry: int, n_release: int, n_away: int):
+    """Boxes [F, 2, 4] of a hand that comes in, reaches a (its box overlaps a's a little
+    while the fingers are on the way), grips it, carries it, lets go (its box lingers on a
+    few frames) and leaves; and the true phase of every frame (0 free, 1 approach or release
+    overlap, 2 contact at rest, 3 carried)."""
+    boxes, phase = [], []
+    a = np.array([100.0, 100, 140, 140])
+    hand_at = lambda x: np.array([x, 95, x + 40, 145])  # noqa: E731
+    for i in range(n_free):
+        boxes.append((hand_at(10 + 5 * i), a.copy()))
+        phase.append(0)
+    for i in range(n_approach):  # corner of the hand box on a: 2-4 % of a's area
+        boxes.append((hand_at(62 + i * 0.5), a.copy()))
+        phase.append(1)
+    for _ in range(n_still):  # fingers on a: deep overlap, a at rest
+        boxes.append((hand_at(85), a.copy()))
+        phase.append(2)
+    for i in range(n_carry):  # a moves with the hand
+        d = 12.0 * (i + 1)
+        boxes.append((hand_at(85 + d), a + [d, 0, d, 0]))
+        phase.append(3)
+    end = a + [12.0 * n_carry, 0, 12.0 * n_carry, 0]
+    for i in range(n_release):  # the hand's box leaves a's slowly: lingering overlap
+        boxes.append((hand_at(end[0] - 38 - 0.5 * i), end.copy()))
+        phase.append(1)
+    for i in range(n_away):
+        boxes.append((hand_at(end[0] - 80 - 10 * i), end.copy()))
+        phase.append(0)
+    return np.array(boxes, np.float32), np.ones((len(phase), 2), bool), np.array(phase)
+
+
+def _label(pos: tuple[str, ...], neg: tuple[str, ...]) -> np.ndarray:
+    lab = np.zeros((2, len(PROPS)), bool)
+    for p in pos:
+        lab[0, PROPS.index(p)] = True
+    for p in neg:
+        lab[1, PROPS.index(p)] = True
+    return lab
+
+
+HOLD = ("visible(hand)", "visible(a)", "touching(hand, a)", "touching(a, hand)", "in(a, hand)")
+TOUCH = ("visible(hand)", "visible(a)", "touching(hand, a)", "touching(a, hand)")
+FREE = ("touching(hand, a)", "touching(a, hand)", "in(a, hand)")
+
+
+def _pick(pre: np.ndarray, post: np.ndarray, boxes, present, rule: kf.Rule, k: int = 3):
+    oks = [
+        kf.consistent_frames(kf.box_literals(PROPS, lab, OBJECTS, rule=rule), boxes, present)
+        for lab in (pre, post)
+    ]
+    return kf.select_keyframes(oks[0], oks[1], k)
+
+
+tracks = st.tuples(
+    st.integers(2, 6), st.integers(2, 5), st.integers(1, 6), st.integers(2, 6),
+    st.integers(2, 5), st.integers(2, 6),
+)  # fmt: skip
+
+
+@settings(max_examples=150, deadline=None)
+@given(tracks)
+def test_lift_picks_only_carried_frames_before_and_free_frames_after(lengths):
+    """pre: a held (in(a, hand)); post: a let go (not touching, not in)."""
+    boxes, present, phase = _track(*lengths)
+    sel = _pick(_label(HOLD, ()), _label(("visible(hand)",), FREE), boxes, present, kf.Rule())
+    assert sel is not None
+    pre, post = sel
+    assert (phase[pre] == 3).all(), (phase, pre)
+    assert (phase[post] == 0).all(), (phase, post)
+    # the first rule takes approach frames for the same labels
+    old_pre, _ = _pick(
+        _label(HOLD, ()), _label(("visible(hand)",), FREE), boxes, present, kf.OVERLAP
+    )
+    assert (phase[old_pre] == 1).any()
+
+
+@settings(max_examples=150, deadline=None)
+@given(tracks)
+def test_touch_picks_only_contact_frames_and_reach_picks_free_frames(lengths):
+    """pre: the hand free of a; post: the hand on a (touching, not necessarily holding)."""
+    boxes, present, phase = _track(*lengths)
+    f = len(phase)
+    last_contact = int(np.flatnonzero(phase >= 2).max())
+    cut = slice(0, last_contact + 1)  # the video ends while the hand is on a
+    pre_lab = _label(("visible(hand)", "visible(a)"), FREE)
+    sel = _pick(pre_lab, _label(TOUCH, ()), boxes[cut], present[cut], kf.Rule())
+    assert sel is not None and f > last_contact
+    pre, post = sel
+    assert (phase[pre] == 0).all(), (phase, pre)
+    assert (phase[post] >= 2).all(), (phase, post)
+
+
+def test_the_first_rule_by_name_is_the_first_rule():
+    """`OVERLAP` gives the literals and frames the rule had before `contact` existed."""
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        lab = rng.random((2, len(PROPS))) < 0.3
+        lab[1] &= ~lab[0]
+        lits = kf.box_literals(PROPS, lab, OBJECTS)  # the default is the first rule
+        assert lits.contact.size == lits.held.size == lits.free.size == 0
+        boxes = rng.uniform(0, 50, (8, 2, 4)).astype(np.float32)
+        boxes[..., 2:] = boxes[..., :2] + rng.uniform(1, 30, (8, 2, 2))
+        present = rng.random((8, 2)) < 0.8
+        got = kf.consistent_frames(
+            kf.box_literals(PROPS, lab, OBJECTS, rule=kf.OVERLAP), boxes, present
+        )
+        # the first rule's definition: visible literals, then positive touching not disjoint
+        want = np.ones(8, bool)
+        for i, prop in enumerate(PROPS):
+            name, args = kf.parse_proposition(prop)
+            idx = [OBJECTS.index(x) for x in args]
+            if name == "visible":
+                want &= ~(lab[0, i] & ~present[:, idx[0]]) & ~(lab[1, i] & present[:, idx[0]])
+            elif name == "touching" and lab[0, i]:
+                both = present[:, idx[0]] & present[:, idx[1]]
+                want &= ~(both & kf.disjoint(boxes[:, idx[0]], boxes[:, idx[1]]))
+        np.testing.assert_array_equal(got, want)
+
+
+def test_rule_names_and_metadata():
+    assert kf.OVERLAP.to_json() == {"name": "overlap"}
+    meta = kf.Rule().to_json()
+    assert meta["name"] == "contact" and meta["trim"] == ct.Evidence().trim
+    with pytest.raises(ValueError, match="unknown keyframe rule 'nearest'"):
+        kf.Rule("nearest")
+
+
+def test_evidence_pieces():
+    mask = np.array([0, 1, 1, 1, 1, 1, 1, 0, 1, 1, 0, 1], bool)
+    # runs of 6, 2, 1: trim 2 leaves the middle 2 of the first, and the short runs whole
+    assert ct.trimmed(mask, 2).astype(int).tolist() == [0, 0, 0, 1, 1, 0, 0, 0, 1, 1, 0, 1]
+    assert ct.run_ids(mask).tolist() == [-1, 0, 0, 0, 0, 0, 0, -1, 1, 1, -1, 2]
+    a = np.array([[0, 0, 10, 10]], np.float32)
+    b = np.array([[5, 5, 25, 25]], np.float32)
+    assert ct.overlap_ratio(a, b)[0] == pytest.approx(0.25)
+    yes, no = np.array([True]), np.array([False])
+    assert ct.free(a, b, no, yes)[0] and not ct.free(a, b, yes, yes)[0]
+    assert ct.free(a, b + 20, yes, yes)[0] and not ct.free(a, b, yes, no)[0]
