@@ -61,11 +61,8 @@ FREE = ("touching(hand, a)", "touching(a, hand)", "in(a, hand)")
 
 
 def _pick(pre: np.ndarray, post: np.ndarray, boxes, present, rule: kf.Rule, k: int = 3):
-    oks = [
-        kf.consistent_frames(kf.box_literals(PROPS, lab, OBJECTS, rule=rule), boxes, present)
-        for lab in (pre, post)
-    ]
-    return kf.select_keyframes(oks[0], oks[1], k)
+    lits = tuple(kf.box_literals(PROPS, lab, OBJECTS, rule=rule) for lab in (pre, post))
+    return kf.select(lits, boxes, present, np.arange(len(boxes)), k)
 
 
 tracks = st.tuples(

@@ -189,11 +189,7 @@ class _Result:
 
 
 def _select(task: _Task, vb: VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None:
-    pre_ok = kf.consistent_frames(task.lits[0], vb.boxes, vb.present)
-    post_ok = kf.consistent_frames(task.lits[1], vb.boxes, vb.present)
-    if task.span is None:
-        return kf.select_keyframes(pre_ok, post_ok, task.k)
-    return kf.select_in_span(pre_ok, post_ok, vb.frames, task.span, task.k)
+    return kf.select(task.lits, vb.boxes, vb.present, vb.frames, task.k, task.span)
 
 
 def process_video(task: _Task) -> _Result:

@@ -29,7 +29,7 @@ import numpy as np
 class Evidence:
     """Parameters of the contact evidence (see the module docstring)."""
 
-    min_overlap: float = 0.2  # intersection / area of the smaller box
+    min_overlap: float = 0.5  # intersection / area of the smaller box
     trim: int = 2  # frames skipped at each end of an overlap run
     window: int = 3  # frames before t searched for joint motion
     min_motion: float = 0.1  # thing's centre displacement / its box diagonal

@@ -15,11 +15,12 @@ Two rules decide what a frame must show (`Rule`, recorded in the records' metada
 
 * `overlap` (the first rule): only contradictions count; a positive `touching(x, y)` needs
   the boxes not to be disjoint.
-* `contact` (the default): the hand literals need evidence (`gp_jax.data.contact`): a
-  positive `touching(hand, x)` a contact frame, a positive `in(x, hand)` a frame where x's box
-  moves with the hand's, a negative `touching(hand, x)` or `in(x, hand)` a frame where the
-  hand has no box or one disjoint from x's (or, where the label says `not visible(x)`, no box
-  for x). Touching between two things stays as `overlap`.
+* `contact` (the default): the hand literals need evidence (`gp_jax.data.contact`). A
+  positive `touching(hand, x)` needs a contact frame, a positive `in(x, hand)` a frame where
+  x's box moves with the hand's. For a negative `touching(hand, x)` or `in(x, hand)`, frames
+  where the hand has no box or one disjoint from x's (where the label says `not visible(x)`,
+  any frame) are evidence: the boundary counts them twice and a side's keyframes come from
+  them where it has any (`preferred_frames`). Touching between two things stays as `overlap`.
 """
 
 from __future__ import annotations
@@ -80,7 +81,8 @@ class BoxLiterals:
     touching:    int32 [T, 2]  pairs whose boxes must not be disjoint (when both are present)
     contact:     int32 [C, 2]  (hand, x): a contact frame (rule `contact`)
     held:        int32 [H, 2]  (hand, x): x's box moves with the hand's (rule `contact`)
-    free:        int32 [G, 2]  (hand, x): no hand box, or one disjoint from x's (`contact`)
+    free:        int32 [G, 2]  (hand, x): no hand box, or one disjoint from x's, preferred
+                               (`contact`; see `preferred_frames`)
     """
 
     visible: np.ndarray
@@ -104,7 +106,8 @@ def box_literals(
     col = {o: i for i, o in enumerate(objects)}
     pos, neg = np.asarray(phase_label[0], bool), np.asarray(phase_label[1], bool)
     vis, invis, touch = [], [], []
-    hand_lits: dict[str, list[tuple[int, int]]] = {"contact": [], "held": [], "free": []}
+    kinds = ("contact", "held", "free")
+    hand_lits: dict[str, list[tuple[int, int]]] = {k: [] for k in kinds}
     aware = rule.name == "contact" and rule.hand in col
     for n, prop in enumerate(propositions):
         if not (pos[n] or neg[n]):
@@ -120,6 +123,8 @@ def box_literals(
         is_held = name == rule.in_predicate and len(args) == 2 and args[1] == rule.hand
         if aware and (is_hand_touch or is_held) and args[0] != args[1]:
             x = args[1] if args[0] == rule.hand else args[0]
+            # negatives: free frames are preferred, not required (a hand over a thing it
+            # does not touch overlaps it in 2-D; a push moves x with the hand, unheld)
             kind = "free" if neg[n] else ("held" if is_held else "contact")
             pair = (col[rule.hand], col[x])
             if pair not in hand_lits[kind]:
@@ -167,48 +172,111 @@ def consistent_frames(lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray)
         ok &= ct.contact(boxes[:, h], boxes[:, x], present[:, h], present[:, x], ev)
     for h, x in lits.held:
         ok &= ct.held(boxes[:, h], boxes[:, x], present[:, h], present[:, x], ev)
+    return ok
+
+
+def preferred_frames(
+    lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray
+) -> np.ndarray | None:
+    """The consistent frames that also show evidence for the label's negative hand literals
+    (`not touching(hand, x)`, `not in(x, hand)`: the hand has no box, or one disjoint from
+    x's), bool [F]; None when it has none.
+
+    Not a requirement: a hand over a thing it does not touch overlaps it in 2-D, so a label
+    whose only such frames overlap is not dropped; the boundary counts them twice and the
+    keyframes are taken from them where a side has any.
+    """
+    if not lits.free.size:
+        return None
+    ok = consistent_frames(lits, boxes, present)
     for h, x in lits.free:
         ok &= ct.free(boxes[:, h], boxes[:, x], present[:, h], present[:, x])
     return ok
 
 
-def choose_boundary(pre_ok: np.ndarray, post_ok: np.ndarray) -> int | None:
-    """The boundary b in [1, F - 1] described in the module docstring, or None."""
+def frame_masks(
+    lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """(`consistent_frames`, `preferred_frames`) of one phase."""
+    return consistent_frames(lits, boxes, present), preferred_frames(lits, boxes, present)
+
+
+def _before_after(pre: np.ndarray, post: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # before[b] = pre frames in [0, b); after[b] = post frames in [b, F)
+    before = np.concatenate([[0], np.cumsum(pre)])
+    after = np.concatenate([np.cumsum(post[::-1])[::-1], [0]])
+    return before, after
+
+
+def choose_boundary(
+    pre_ok: np.ndarray,
+    post_ok: np.ndarray,
+    pre_pref: np.ndarray | None = None,
+    post_pref: np.ndarray | None = None,
+) -> int | None:
+    """The boundary b in [1, F - 1] described in the module docstring, or None; preferred
+    frames (`preferred_frames`, subsets of the consistent ones) add to the score."""
     pre_ok, post_ok = np.asarray(pre_ok, bool), np.asarray(post_ok, bool)
     f = pre_ok.shape[0]
     if f < 2:
         return None
-    # before[b] = consistent pre frames in [0, b); after[b] = consistent post frames in [b, F)
-    before = np.concatenate([[0], np.cumsum(pre_ok)])
-    after = np.concatenate([np.cumsum(post_ok[::-1])[::-1], [0]])
+    before, after = _before_after(pre_ok, post_ok)
     b = np.arange(f + 1)
     valid = (before >= 1) & (after >= 1)
     if not valid.any():
         return None
-    score = np.where(valid, before + after, -1)
+    score = before + after
+    if pre_pref is not None or post_pref is not None:
+        none = np.zeros(f, bool)
+        pb, pa = _before_after(
+            none if pre_pref is None else np.asarray(pre_pref, bool) & pre_ok,
+            none if post_pref is None else np.asarray(post_pref, bool) & post_ok,
+        )
+        score = score + pb + pa
+    score = np.where(valid, score, -1)
     best = b[score == score.max()]
     return int(best[(len(best) - 1) // 2])
 
 
+def _side(ok: np.ndarray, pref: np.ndarray | None, side: np.ndarray) -> np.ndarray:
+    """The frames of one side to pick from: the preferred ones where the side has any."""
+    mask = np.asarray(ok, bool) & side
+    if pref is not None and (np.asarray(pref, bool) & mask).any():
+        mask &= np.asarray(pref, bool)
+    return mask
+
+
 def select_keyframes(
-    pre_ok: np.ndarray, post_ok: np.ndarray, k: int
+    pre_ok: np.ndarray,
+    post_ok: np.ndarray,
+    k: int,
+    pre_pref: np.ndarray | None = None,
+    post_pref: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Positions (into the F annotated frames) of up to k pre and k post keyframes, or None.
 
     Returns int arrays in time order: the earliest k consistent frames before the boundary
-    and the latest k consistent frames after it.
+    and the latest k consistent frames after it (preferred frames only, where a side has
+    any).
     """
-    b = choose_boundary(pre_ok, post_ok)
+    b = choose_boundary(pre_ok, post_ok, pre_pref, post_pref)
     if b is None:
         return None
-    pre = np.flatnonzero(np.asarray(pre_ok[:b], bool))[:k]
-    post = b + np.flatnonzero(np.asarray(post_ok[b:], bool))
+    f = np.asarray(pre_ok).shape[0]
+    pre = np.flatnonzero(_side(pre_ok, pre_pref, np.arange(f) < b))[:k]
+    post = np.flatnonzero(_side(post_ok, post_pref, np.arange(f) >= b))
     post = post[-k:] if k > 0 else post[:0]
     return pre.astype(np.int64), post.astype(np.int64)
 
 
 def select_in_span(
-    pre_ok: np.ndarray, post_ok: np.ndarray, frames: np.ndarray, span: tuple[int, int], k: int
+    pre_ok: np.ndarray,
+    post_ok: np.ndarray,
+    frames: np.ndarray,
+    span: tuple[int, int],
+    k: int,
+    pre_pref: np.ndarray | None = None,
+    post_pref: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Like `select_keyframes`, with the action's boundaries given instead of chosen.
 
@@ -218,9 +286,26 @@ def select_in_span(
     """
     frames = np.asarray(frames)
     start, end = span
-    pre = np.flatnonzero(np.asarray(pre_ok, bool) & (frames <= start))[:k]
-    post = np.flatnonzero(np.asarray(post_ok, bool) & (frames >= end))
+    pre = np.flatnonzero(_side(pre_ok, pre_pref, frames <= start))[:k]
+    post = np.flatnonzero(_side(post_ok, post_pref, frames >= end))
     post = post[-k:] if k > 0 else post[:0]
     if not pre.size or not post.size:
         return None
     return pre.astype(np.int64), post.astype(np.int64)
+
+
+def select(
+    lits: tuple[BoxLiterals, BoxLiterals],
+    boxes: np.ndarray,
+    present: np.ndarray,
+    frames: np.ndarray,
+    k: int,
+    span: tuple[int, int] | None = None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Keyframe positions of one video from its (pre, post) box literals: `select_keyframes`,
+    or `select_in_span` when the action's span is known. boxes [F, O, 4], present [F, O],
+    frames int [F] (video frame of each annotated frame)."""
+    (pre_ok, pre_pref), (post_ok, post_pref) = (frame_masks(x, boxes, present) for x in lits)
+    if span is None:
+        return select_keyframes(pre_ok, post_ok, k, pre_pref, post_pref)
+    return select_in_span(pre_ok, post_ok, frames, span, k, pre_pref, post_pref)
