@@ -33,6 +33,7 @@ import argparse
 import sys
 
 from gp_jax.data import build as bd
+from gp_jax.data import keyframes as kf
 from gp_jax.data import manifest, ssv2
 from gp_jax.pddl import PddlError
 
@@ -63,6 +64,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         type=int,
         default=bd.BuildConfig.frames_per_phase,
         help="K: keyframes kept before and after the action",
+    )
+    ap.add_argument(
+        "--keyframe-rule",
+        choices=kf.RULES,
+        default=bd.BuildConfig.keyframe_rule.name,
+        help="contact: hand literals need box evidence of contact; overlap: the first rule",
     )
     ap.add_argument("--workers", type=int, default=1, help="decoding processes")
     ap.add_argument("--resume", action="store_true", help="continue an interrupted build")
@@ -109,6 +116,7 @@ def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
         videos_per_shard=args.videos_per_shard,
         workers=args.workers,
         limit=args.limit,
+        keyframe_rule=kf.Rule(args.keyframe_rule),
     )
     try:
         if args.manifest is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import pytest
 from data_prep import build_shards
 from gp_jax.data import build as bd
 from gp_jax.data import example, images, manifest, records
-from gp_jax.data.keyframes import select_in_span
+from gp_jax.data.keyframes import OVERLAP, select_in_span
 
 CONFIG = bd.BuildConfig(frames_per_phase=2, videos_per_shard=4)
 
@@ -82,7 +83,10 @@ def test_each_malformed_line_is_skipped_with_its_place(collection, tmp_path):
     path.write_text("\n".join(lines) + "\n")
     for sub in ("videos", "boxes", "frames"):  # paths are relative to the manifest's folder
         (tmp_path / sub).symlink_to(collection / sub)
-    report = bd.build_manifest(path, tmp_path / "out", _domain(collection), CONFIG, progress=False)
+    # the first keyframe rule: the edge video's widened cube box (800 px) moves too little,
+    # relative to its size, to show the cube held; this test is about lines, not evidence
+    config = dataclasses.replace(CONFIG, keyframe_rule=OVERLAP)
+    report = bd.build_manifest(path, tmp_path / "out", _domain(collection), config, progress=False)
     skipped = {v: r for r, ids in report["skipped"].items() for v in ids}
     details = report["details"]
     assert skipped["manifest.jsonl:3"] == "malformed_line"

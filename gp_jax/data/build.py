@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from gp_jax.data import keyframe_audit as kfa
 from gp_jax.data import keyframes as kf
 from gp_jax.data import records, ssv2
 from gp_jax.data.images import clip_boxes, encode_jpeg
@@ -631,6 +632,7 @@ def finish_build(
         "skipped": skipped,
         "counts": counts,
         "details": details,
+        "keyframes": kfa.summarise(plan.chunks, config.keyframe_rule, p.propositions),
         "timing": {
             **{k: round(v, 4) for k, v in timing.items()},
             "process_s": round(process_s, 4),

@@ -70,6 +70,7 @@ class Rule:
 
 
 OVERLAP = Rule("overlap")
+CONTACT = Rule()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from gp_jax.envs import twentybn
-from gp_jax.envs.twentybn import templates
+from gp_jax.envs.twentybn import frame_audit, templates
 from gp_jax.pddl import Pddl
 from gp_jax.pddl.domain import parse_call
 
@@ -31,7 +31,7 @@ DEFAULT_OUT = Path("docs") / "twentybn-labels.md"
 # The paper's figures (docs/paper-numbers.md), printed beside ours for comparison.
 PAPER_PROPOSITIONS = 151
 PAPER_ACTIONS = 172
-PAPER_PER_IMAGE = 37.0
+PAPER_PER_ACTION = 37.0  # "each action DNF specifies around 37 propositions": pre + post
 PAPER_PUBLIC_PRE, PAPER_PUBLIC_POST = 17.0, 18.4
 # The original authors' public domain through our labeller, over each template's own
 # objects (measured once; the file is not shipped).
@@ -361,8 +361,9 @@ def _predicate_usage(a: Audit) -> dict[str, tuple[int, int, int, int]]:
     return {p: (c[0], c[1], c[2], c[3]) for p, c in usage.items()}
 
 
-def render_markdown(a: Audit) -> str:
-    """The generated document `docs/twentybn-labels.md`."""
+def render_markdown(a: Audit, pddl: Pddl | None = None) -> str:
+    """The generated document `docs/twentybn-labels.md` (`pddl`: the audited domain, for
+    the keyframe evidence; None: the packaged one)."""
     lines = [
         "# 20BN domain: label audit",
         "",
@@ -380,9 +381,10 @@ def render_markdown(a: Audit) -> str:
         f"{PAPER_PUBLIC_PRE} (public PDDL) |",
         f"| labelled propositions per post image | {a.mean_post:.1f} | "
         f"{PAPER_PUBLIC_POST} (public PDDL) |",
-        f"| labelled propositions per image | {a.mean_per_image:.1f} | "
-        f"about {PAPER_PER_IMAGE:.0f} (paper, with axioms) |",
-        f"| labelled propositions per action (pre + post) | {a.mean_per_action:.1f} | |",
+        f"| labelled propositions per image | {a.mean_per_image:.1f} | |",
+        f"| labelled propositions per action (pre + post) | {a.mean_per_action:.1f} | "
+        f"about {PAPER_PER_ACTION:.0f} (paper: each action DNF, with axioms); "
+        f"{PAPER_PUBLIC_PRE + PAPER_PUBLIC_POST:.1f} (public PDDL) |",
         f"| over the template's own objects: per pre image | {a.mean_own_pre:.2f} | "
         f"{ORIGINAL_OWN_PRE} (public PDDL) |",
         f"| over the template's own objects: per post image | {a.mean_own_post:.2f} | "
@@ -404,6 +406,7 @@ def render_markdown(a: Audit) -> str:
     ]
     lines += [f"* {tid}: {reason}" for tid, reason in a.excluded]
     lines += [""] + _count_explanation(a) + ["", _NOTES]
+    lines += frame_audit.render_sections(pddl if pddl is not None else twentybn.load_pddl())
 
     lines += [
         "## Per template",

@@ -1,0 +1,102 @@
+"""The frame-level part of the 20BN label audit: which box evidence picks each template's
+keyframes, and the judged classes of doubtful literals argued against the keyframe rule.
+
+`render_sections` gives the Markdown that `gp_jax.envs.twentybn.audit` appends to
+`docs/twentybn-labels.md`. The evidence of a phase is what `gp_jax.data.keyframes` asks of a
+frame under the build's default rule (`contact`): `visible(x)` / `not visible(x)` a box or
+none, `overlap(x, y)` boxes not disjoint, `contact(hand, x)` contact beyond bare overlap,
+`moves-with(x, hand)` x's box moving with the hand's, `free(hand, x) preferred` frames where
+the hand is away from x picked where the video has any.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from gp_jax.data import keyframes as kf
+from gp_jax.data.keyframe_audit import evidence_of
+from gp_jax.envs.twentybn import templates
+from gp_jax.pddl import Pddl
+
+DOUBTFUL = """\
+## Doubtful classes and the keyframe rule
+
+The judgement of the labels at the picked frames (`docs/twentybn-label-judgement.md`) left
+classes of doubtful literals. Each is mended or argued here; the evidence is the `contact`
+keyframe rule (`docs/keyframes.md`) and the real-clip benchmark (`benchmarks/real_clips.py`).
+
+* **`touching(hand, x)` / `in(x, hand)` before, reach-first templates (classes A, B).**
+  Mended in the rule: a positive `touching(hand, x)` needs a contact frame (the overlap run
+  without its first and last frames, at least half of the smaller box covered, or x moving
+  with the hand), a positive `in(x, hand)` a frame where x's box has moved with the hand's.
+  The picked pre frames are no longer the reach's end.
+* **`touching(hand, a)` after, clips that end by letting go (class C: 35, 40, 42, 86).**
+  Mended in the rule that caused it, the keyframe rule: the last frames of the overlap run
+  (the hand's box lingering after the release) are no contact evidence, so the picked post
+  frames are the latest contact frames. The labels stay.
+* **`not in(a, hand)` after 88 (class D).** Not mended. The post label also says
+  `touching(hand, a)`, so the picked post frames are contact frames, and pulls mostly grip
+  a. Unlabelling it would take the axiom that a held thing is on nothing, which costs 0.13
+  labels per action over each template's own objects (30.03 to 29.90), below the floor of 30.
+* **Camera turns (class E: 165-168).** Mended in the domain: the turn moves the thing
+  toward one side of the frame, and the effect says it may get there (`oneof`), instead of
+  carrying its place from before. No hand is in view (the other holds the camera); boxes
+  check it.
+* **Falls (class F: 34, 99).** Mended in the domain: the thing lands on the floor or a
+  table, which `onsurface` covers; the effect leaves it unknown (`oneof`).
+* **Other touching: pushes, rolls, tips (158 doubtful).** Mended in the rule: overlap and
+  fingertip contact come within 1-2 frames, the frames the rule trims from the overlap run.
+* **Type literals (58 doubtful: `is-fluid` of granular stuff, `is-bendable` of brittle
+  things, `is-holdable` of walls).** Argued, kept: they are static, the frame choice cannot
+  change them, and they follow the domain's definitions: `is-fluid` is "no shape of its own"
+  (grains and powder pour), a thing bent until it breaks bends first; `is-holdable` follows
+  the template's words (the hand moves or holds the slot's thing).
+* **Other (46 doubtful: spatial relations, `onsurface`, image positions, `far`, `closed`,
+  `deformed`, `has-hole`, `upright`).** Not box-decidable; not mended here. They stay as the
+  judgement lists them.
+"""
+
+
+def _cell(items: Sequence[str]) -> str:
+    return ", ".join(f"`{x}`" for x in items) if items else "none (the clip's first/last frames)"
+
+
+def evidence_rows(
+    pddl: Pddl, rule: kf.Rule = kf.CONTACT
+) -> list[tuple[int, str, list[str], list[str]]]:
+    """(template id, call, pre evidence, post evidence) of every modelled template."""
+    rows = []
+    objects = list(pddl.objects)
+    for tid in sorted(templates.ACTIONS):
+        call = templates.call_of(tid)
+        lab = np.asarray(pddl.partial_states(call), bool)
+        ev = [
+            evidence_of(kf.box_literals(pddl.propositions, lab[j], objects, rule=rule), objects)
+            for j in (0, 1)
+        ]
+        rows.append((tid, call, ev[0], ev[1]))
+    return rows
+
+
+def render_sections(pddl: Pddl) -> list[str]:
+    """The Markdown lines of the doubtful classes and the per-template evidence table."""
+    rows = evidence_rows(pddl)
+    counts = {
+        k: sum(any(e.startswith(k) for e in pre + post) for _, _, pre, post in rows)
+        for k in ("contact(", "moves-with(", "free(")
+    }
+    lines = [DOUBTFUL, "## Keyframe evidence per template", ""]
+    lines += [
+        "What a frame must show to stand for each phase under the `contact` keyframe rule "
+        f"(`gp_jax/data/keyframes.py`). Of {len(rows)} templates, {counts['contact(']} ask "
+        f"for contact beyond overlap, {counts['moves-with(']} for a thing moving with the "
+        f"hand, and {counts['free(']} prefer frames with the hand away from a thing.",
+        "",
+        "| id | call | pre evidence | post evidence |",
+        "| ---: | --- | --- | --- |",
+    ]
+    for tid, call, pre, post in rows:
+        lines.append(f"| {tid} | `{call}` | {_cell(pre)} | {_cell(post)} |")
+    return lines + [""]
