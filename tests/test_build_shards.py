@@ -249,6 +249,12 @@ def test_records_agree_with_json_labels_and_literals(sample, built):
     assert meta["domain_hash"] == dom.pddl.hash
     assert meta["label_rule"] == report["label_rule"] == dom.pddl.label_rule
     assert meta["label_rule"]["frame"] in ("stated", "closure")
+    assert meta["keyframe_rule"] == CONFIG.keyframe_rule.to_json()
+    assert meta["keyframe_rule"]["name"] == "contact"
+    kfr = report["keyframes"]
+    # from the boxes alone: a video whose frames then fail to decode is picked, not written
+    assert kfr["total"]["picked"] == kfr["total"]["satisfied"]
+    assert kfr["total"]["picked"] >= sum(len(v) for v in report["written"].values())
     for split, ids in report["written"].items():
         calls = [call_for(listing[v]) for v in ids]
         assert meta["action_counts"][split] == {c: calls.count(c) for c in set(calls)}
@@ -280,6 +286,8 @@ def test_records_agree_with_json_labels_and_literals(sample, built):
                         if _frame_matches(f, ex["objects"], b, p, w, h)
                     ]
                     assert cands, (ex["id"], phase, q)
+                    # the record names its source frame: one whose boxes match
+                    assert int(ex[f"{phase}_frame_index"][q]) in cands, (ex["id"], phase, q)
                     decoded, _ = read_frames(video, cands)
                     err = [np.abs(decoded[t].astype(float) - img).mean() for t in cands]
                     assert min(err) < 4.0

@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gp_jax.data import contact as ct
+from gp_jax.data import keyframe_audit as kfa
 from gp_jax.data import keyframes as kf
 
 OBJECTS = ("hand", "a")
@@ -150,3 +151,22 @@ def test_evidence_pieces():
     yes, no = np.array([True]), np.array([False])
     assert ct.free(a, b, no, yes)[0] and not ct.free(a, b, yes, yes)[0]
     assert ct.free(a, b + 20, yes, yes)[0] and not ct.free(a, b, yes, no)[0]
+
+
+def test_a_thing_held_still_has_no_moves_with_evidence_and_the_audit_says_so():
+    boxes, present, phase = _track(3, 2, 5, 0, 2, 3)  # gripped, never carried
+    pre_lab, post_lab = _label(HOLD, ()), _label(("visible(hand)",), FREE)
+    lits = tuple(
+        kf.box_literals(PROPS, lab, OBJECTS, rule=kf.CONTACT) for lab in (pre_lab, post_lab)
+    )
+    assert kf.select(lits, boxes, present, np.arange(len(phase)), 2) is None
+    why = kfa.explain(lits, boxes, present, OBJECTS)
+    assert why == "pre: no frame shows a's box moving with the hand's"
+    touch_only = kf.box_literals(PROPS, _label(TOUCH, ()), OBJECTS, rule=kf.CONTACT)
+    assert kf.select((touch_only, lits[1]), boxes, present, np.arange(len(phase)), 2) is not None
+    assert kfa.evidence_of(lits[0], OBJECTS) == [
+        "visible(hand)",
+        "visible(a)",
+        "contact(hand, a)",
+        "moves-with(a, hand)",
+    ]
