@@ -5,6 +5,7 @@ The 20BN domain is not needed: the build takes any Pddl plus a template -> call 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -20,6 +21,7 @@ import pytest
 from data_prep import build_shards
 from gp_jax.data import build as bd
 from gp_jax.data import images, records, ssv2
+from gp_jax.data import keyframes as kf
 from gp_jax.data.keyframes import parse_proposition
 from gp_jax.data.ssv2_sample import make_sample
 from gp_jax.data.video import read_frames
@@ -595,3 +597,31 @@ def test_the_ssv2_sample_through_a_manifest_gives_the_same_records(sample, built
     assert (
         not report["skipped"]["excluded_template"] and report_ssv2["skipped"]["excluded_template"]
     )
+
+
+def test_the_first_keyframe_rule_by_name_picks_what_it_always_picked(sample, built, tmp_path):
+    """`--keyframe-rule overlap` is the rule the build had before `contact`: its records hold
+    the frames the first rule's definition picks (only contradictions count)."""
+    config = dataclasses.replace(CONFIG, keyframe_rule=kf.OVERLAP)
+    report = _build(sample, tmp_path / "overlap", config)
+    assert records.read_metadata(tmp_path / "overlap")["keyframe_rule"] == {"name": "overlap"}
+    dom = toy_domain()
+    listing = bd.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"], dom)
+    cands = {c.id: c for c in listing.candidates}
+    checked = 0
+    for split in ("train", "val", "test"):
+        for ex in records.open_split(tmp_path / "overlap", split):
+            c = cands[ex["id"]]
+            lab = np.asarray(dom.pddl.partial_states(c.call), bool)
+            ok = [
+                kf.consistent_frames(
+                    kf.box_literals(dom.pddl.propositions, lab[j], dom.pddl.objects),
+                    c.boxes.boxes, c.boxes.present,
+                )
+                for j in (0, 1)
+            ]  # fmt: skip
+            pre, post = kf.select_keyframes(ok[0], ok[1], CONFIG.frames_per_phase)
+            np.testing.assert_array_equal(ex["pre_frame_index"], c.boxes.frames[pre])
+            np.testing.assert_array_equal(ex["post_frame_index"], c.boxes.frames[post])
+            checked += 1
+    assert checked >= 10 and report["counts"]["written"] >= checked
