@@ -8,7 +8,7 @@ video into per-frame evidence:
 
 * `contact`: the frame lies in a run of overlapping frames, not among the run's first or last
   `trim` frames (a short run keeps at least its middle frame), and the overlap covers at least
-  `min_overlap` of the smaller box, or the thing moves with the hand around it (`held`).
+  `min_overlap` of the smaller box; or the thing's box has moved with the hand's (`held`).
 * `held`: the thing's box has moved with the hand's: from some frame at most `window`
   frames earlier in the same overlap run, the thing's centre moved by at least `min_motion`
   of its box diagonal, and the hand's centre moved along (its displacement projected on the
