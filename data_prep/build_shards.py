@@ -7,12 +7,11 @@
     OPTIONS: --workers N, --resume, --limit N, --frames-per-phase K, ... (see --help), and
         --runner direct|dask|dataflow|flink|spark [--dask-address tcp://HOST:PORT] [BEAM FLAGS]
 
-`--manifest`: JSON Lines, one video per line (gp_jax/data/manifest.py). `--ssv2`: label files
-and videos, `--boxes`: Something-Else files, with the 20BN domain; `--write-manifest` writes
-them as a manifest instead. `--out`: a folder or a URL on any Beam filesystem (gs://...).
-Steps and report: gp_jax/data/build.py. Without `--runner` the build runs here in `--workers`
-processes; with it, as an Apache Beam pipeline (`pip install -e '.[beam]'`; unknown options go
-to Beam); `--runner dask` joins `--dask-address`, else runs a local cluster of `--workers`.
+`--manifest`: JSON Lines, one video per line (gp_jax/data/manifest.py); `--ssv2`, `--boxes`:
+SSv2 and Something-Else with the 20BN domain (`--write-manifest`: as a manifest). `--out`: a
+folder or a URL on any Beam filesystem. Steps and report: gp_jax/data/build.py. `--runner`: an
+Apache Beam pipeline (`.[beam]`; unknown options go to Beam); dask: `--dask-address` or a local
+cluster of `--workers`.
 """
 
 from __future__ import annotations
@@ -23,6 +22,7 @@ import sys
 import time
 
 from gp_jax.data import build as bd
+from gp_jax.data import keyframes as kf
 from gp_jax.data import manifest, ssv2
 from gp_jax.pddl import PddlError
 
@@ -57,6 +57,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ("videos-per-shard", int, d.videos_per_shard, None),
         ("split-seed", int, d.split_seed, None),
         ("jpeg-quality", int, d.jpeg_quality, None), ("val-fraction", float, d.val_fraction, None),
+        ("keyframe-rule", kf.Rule, d.keyframe_rule, f"one of {kf.RULES}: contact (default) needs "
+         "box evidence of contact for hand literals; overlap is the first rule"),
     ):  # fmt: skip
         add(f"--{name}", type=typ, default=default, help=text)
     add("--runner", choices=bd.RUNNERS[1:], default=None, help="an Apache Beam runner")

@@ -5,6 +5,7 @@ The 20BN domain is not needed: the build takes any Pddl plus a template -> call 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -20,6 +21,7 @@ import pytest
 from data_prep import build_shards
 from gp_jax.data import build as bd
 from gp_jax.data import images, records, ssv2
+from gp_jax.data import keyframes as kf
 from gp_jax.data.keyframes import parse_proposition
 from gp_jax.data.ssv2_sample import make_sample
 from gp_jax.data.video import read_frames
@@ -252,6 +254,12 @@ def test_records_agree_with_json_labels_and_literals(sample, built):
     assert meta["domain_hash"] == dom.pddl.hash
     assert meta["label_rule"] == report["label_rule"] == dom.pddl.label_rule
     assert meta["label_rule"]["frame"] in ("stated", "closure")
+    assert meta["keyframe_rule"] == CONFIG.keyframe_rule.to_json()
+    assert meta["keyframe_rule"]["name"] == "contact"
+    kfr = report["keyframes"]
+    # from the boxes alone: a video whose frames then fail to decode is picked, not written
+    assert kfr["total"]["picked"] == kfr["total"]["satisfied"]
+    assert kfr["total"]["picked"] >= sum(len(v) for v in report["written"].values())
     for split, ids in report["written"].items():
         calls = [call_for(listing[v]) for v in ids]
         assert meta["action_counts"][split] == {c: calls.count(c) for c in set(calls)}
@@ -283,6 +291,8 @@ def test_records_agree_with_json_labels_and_literals(sample, built):
                         if _frame_matches(f, ex["objects"], b, p, w, h)
                     ]
                     assert cands, (ex["id"], phase, q)
+                    # the record names its source frame: one whose boxes match
+                    assert int(ex[f"{phase}_frame_index"][q]) in cands, (ex["id"], phase, q)
                     decoded, _ = read_frames(video, cands)
                     err = [np.abs(decoded[t].astype(float) - img).mean() for t in cands]
                     assert min(err) < 4.0
@@ -693,3 +703,31 @@ def test_a_build_to_a_beam_filesystem_equals_the_local_build(sample, built, tmp_
     for key in ("written", "skipped", "details"):
         assert again[key] == report_local[key], key
     memory_fs.FILES.clear()
+
+
+def test_the_first_keyframe_rule_by_name_picks_what_it_always_picked(sample, built, tmp_path):
+    """`--keyframe-rule overlap` is the rule the build had before `contact`: its records hold
+    the frames the first rule's definition picks (only contradictions count)."""
+    config = dataclasses.replace(CONFIG, keyframe_rule=kf.OVERLAP)
+    report = _build(sample, tmp_path / "overlap", config)
+    assert records.read_metadata(tmp_path / "overlap")["keyframe_rule"] == {"name": "overlap"}
+    dom = toy_domain()
+    listing = bd.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"], dom)
+    cands = {c.id: c for c in listing.candidates}
+    checked = 0
+    for split in ("train", "val", "test"):
+        for ex in records.open_split(tmp_path / "overlap", split):
+            c = cands[ex["id"]]
+            lab = np.asarray(dom.pddl.partial_states(c.call), bool)
+            ok = [
+                kf.consistent_frames(
+                    kf.box_literals(dom.pddl.propositions, lab[j], dom.pddl.objects),
+                    c.boxes.boxes, c.boxes.present,
+                )
+                for j in (0, 1)
+            ]  # fmt: skip
+            pre, post = kf.select_keyframes(ok[0], ok[1], CONFIG.frames_per_phase)
+            np.testing.assert_array_equal(ex["pre_frame_index"], c.boxes.frames[pre])
+            np.testing.assert_array_equal(ex["post_frame_index"], c.boxes.frames[post])
+            checked += 1
+    assert checked >= 10 and report["counts"]["written"] >= checked

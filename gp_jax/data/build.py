@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from gp_jax.data import build_files as files
+from gp_jax.data import keyframe_audit as kfa
 from gp_jax.data import keyframes as kf
 from gp_jax.data import pool, records, ssv2, storage
 from gp_jax.data.images import clip_boxes, encode_jpeg
@@ -155,6 +156,7 @@ class BuildConfig:
     videos_per_shard: int = 256
     workers: int = 1
     limit: int | None = None
+    keyframe_rule: kf.Rule = kf.Rule()  # `kf.OVERLAP`: the first rule, by name
 
 
 RUNNERS = ("local", "direct", "dask", "dataflow", "flink", "spark")
@@ -214,11 +216,7 @@ class _Result:
 
 
 def _select(task: _Task, vb: VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None:
-    pre_ok = kf.consistent_frames(task.lits[0], vb.boxes, vb.present)
-    post_ok = kf.consistent_frames(task.lits[1], vb.boxes, vb.present)
-    if task.span is None:
-        return kf.select_keyframes(pre_ok, post_ok, task.k)
-    return kf.select_in_span(pre_ok, post_ok, vb.frames, task.span, task.k)
+    return kf.select(task.lits, vb.boxes, vb.present, vb.frames, task.k, task.span)
 
 
 def process_video(task: _Task) -> _Result:
@@ -274,6 +272,7 @@ def process_video(task: _Task) -> _Result:
         boxes = np.where(present[..., None], clip_boxes(vb.boxes[pos], w, h), 0.0)
         ex[f"{phase}_boxes"] = boxes.astype(np.float32)
         ex[f"{phase}_present"] = present
+        ex[f"{phase}_frame_index"] = vb.frames[pos].astype(np.int32)  # source frames
     res.encode_s = time.perf_counter() - te
     res.example = ex
     res.total_s = time.perf_counter() - t0
@@ -366,8 +365,8 @@ def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan
                 lab = np.asarray(p.partial_states(c.call), bool)
                 lits = tuple(
                     kf.box_literals(
-                        p.propositions, lab[j], objects,
-                        domain.visible_predicate, domain.touching_predicate,
+                        p.propositions, lab[j], objects, domain.visible_predicate,
+                        domain.touching_predicate, config.keyframe_rule,
                     )
                     for j in (0, 1)
                 )  # fmt: skip
@@ -398,6 +397,7 @@ def _fingerprint(plan: _Plan, domain: Domain, config: BuildConfig) -> dict[str, 
         "split_seed": config.split_seed,
         "videos_per_shard": config.videos_per_shard,
         "limit": config.limit,
+        "keyframe_rule": config.keyframe_rule.to_json(),
         "chunks_sha256": digest,
     }
 
@@ -590,6 +590,7 @@ def finish_build(
         "jpeg_quality": config.jpeg_quality,
         "val_fraction": config.val_fraction,
         "split_seed": config.split_seed,
+        "keyframe_rule": config.keyframe_rule.to_json(),
         # split -> action call -> written examples: class counts without reading records
         "action_counts": _action_counts(plan, written),
     }
@@ -634,6 +635,7 @@ def finish_build(
         "skipped": skipped,
         "counts": counts,
         "details": details,
+        "keyframes": kfa.summarise(plan.chunks, config.keyframe_rule, p.propositions),
         "timing": {
             **{k: round(v, 4) for k, v in timing.items()},
             "process_s": round(process_s, 4),
