@@ -9,9 +9,8 @@
 
 `--manifest`: JSON Lines, one video per line (gp_jax/data/manifest.py); `--ssv2`, `--boxes`:
 SSv2 and Something-Else with the 20BN domain (`--write-manifest`: as a manifest). `--out`: a
-folder or a URL on any Beam filesystem. Steps and report: gp_jax/data/build.py. `--runner`: an
-Apache Beam pipeline (`.[beam]`; unknown options go to Beam); dask: `--dask-address` or a local
-cluster of `--workers`.
+folder or a URL on any Beam filesystem. Steps, report: gp_jax/data/build.py. `--runner`: a Beam
+pipeline (unknown options go to Beam); dask: `--dask-address`, or a cluster of `--workers`.
 """
 
 from __future__ import annotations
@@ -54,8 +53,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ("frames-per-phase", int, d.frames_per_phase, "K keyframes per phase"),
         ("workers", int, 1, "decoding processes (--runner dask: local workers)"),
         ("limit", int, None, "process at most N videos"),
-        ("videos-per-shard", int, d.videos_per_shard, None),
-        ("split-seed", int, d.split_seed, None),
+        ("videos-per-shard", int, d.videos_per_shard, None), ("split-seed", int, d.split_seed, None),
         ("jpeg-quality", int, d.jpeg_quality, None), ("val-fraction", float, d.val_fraction, None),
         ("keyframe-rule", kf.Rule, d.keyframe_rule, f"one of {kf.RULES}: contact (default) needs "
          "box evidence of contact for hand literals; overlap is the first rule"),
