@@ -1,27 +1,75 @@
-"""PDDL text -> syntax tree.
+"""PDDL text -> syntax tree: the structural reader.
 
-Two stages: a lark grammar turns the text into S-expressions with positions
-(`List` / `Sym`), then a structural reader turns those into the domain and
-problem syntax below, raising `PddlError` with file, line, column and what was
-expected. Names are lower-cased (PDDL is case-insensitive) and not resolved
-here: `gp_jax.pddl.domain` checks that predicates, types and objects exist.
+Two stages: `gp_jax.pddl.sexpr` turns the text into S-expressions with positions
+(`List` / `Sym`), then this reader turns those into the domain and problem
+syntax of `gp_jax.pddl.tree`, raising `PddlError` with file, line, column and
+what was expected. Names are lower-cased (PDDL is case-insensitive) and not
+resolved here: `gp_jax.pddl.resolve` checks that predicates, types and objects
+exist. The names of both modules are importable from here as well.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import math
 from collections.abc import Iterator
-from typing import NamedTuple
 
-import lark
+from gp_jax.pddl.sexpr import MAX_DEPTH, List, PddlError, Pos, SExpr, Sym, parse_sexprs
+from gp_jax.pddl.tree import (
+    ActionDef,
+    And,
+    Atom,
+    AxiomDef,
+    DerivedDef,
+    DomainDef,
+    Effect,
+    EffectAnd,
+    EffectForall,
+    Equals,
+    Formula,
+    Imply,
+    Increase,
+    Literal,
+    Not,
+    OneOf,
+    Or,
+    Param,
+    PredicateDef,
+    ProblemDef,
+    Quantified,
+    When,
+)
 
 __all__ = [
-    "PddlError",
-    "Pos",
-    "Sym",
+    "MAX_DEPTH",
+    "ActionDef",
+    "And",
+    "Atom",
+    "AxiomDef",
+    "DerivedDef",
+    "DomainDef",
+    "Effect",
+    "EffectAnd",
+    "EffectForall",
+    "Equals",
+    "Formula",
+    "Imply",
+    "Increase",
     "List",
+    "Literal",
+    "Not",
+    "OneOf",
+    "Or",
+    "Param",
+    "PddlError",
+    "PredicateDef",
+    "ProblemDef",
+    "Pos",
+    "Quantified",
+    "SExpr",
+    "Sym",
+    "When",
+    "effect",
+    "formula",
     "parse_sexprs",
     "parse_domain",
     "parse_problem",
@@ -50,305 +98,6 @@ REQUIREMENTS = frozenset(
 #: Numeric effects beside `increase` of `total-cost`: refused with a clear error.
 NUMERIC_EFFECTS = ("decrease", "assign", "scale-up", "scale-down")
 COMPARISONS = ("<", ">", "<=", ">=")
-
-
-class PddlError(Exception):
-    """A syntax or semantic error in PDDL text, located at file:line:column."""
-
-    def __init__(self, message: str, file: str = "<string>", line: int = 0, column: int = 0):
-        self.message = message
-        self.file = file
-        self.line = line
-        self.column = column
-        super().__init__(f"{file}:{line}:{column}: {message}")
-
-
-# The S-expression nodes are NamedTuples: a 20BN-sized domain has ~50k of them
-# and frozen dataclasses would double the parse time.
-
-
-class Pos(NamedTuple):
-    file: str
-    line: int
-    column: int
-
-    def error(self, message: str) -> PddlError:
-        return PddlError(message, self.file, self.line, self.column)
-
-
-class Sym(NamedTuple):
-    """An atom of the S-expression: a name, a ?variable, a :keyword or '-'."""
-
-    text: str
-    pos: Pos
-
-
-class List(NamedTuple):
-    items: tuple[Sym | List, ...]
-    pos: Pos
-
-
-SExpr = Sym | List
-
-MAX_DEPTH = 200  # far beyond real domains; keeps the recursive reader within Python's stack
-
-_GRAMMAR = r"""
-start: _sexpr*
-_sexpr: list | SYMBOL
-list: LPAR _sexpr* ")"
-LPAR: "("
-// '?' always starts a variable, also right after a name: `(aircraft?a)` in zenotravel
-SYMBOL: /\?[^\s();?]*|[^\s();?]+/
-COMMENT: /;[^\n]*/
-%import common.WS
-%ignore WS
-%ignore COMMENT
-"""
-
-
-class _ToSExpr(lark.Transformer):
-    """Builds `List` / `Sym` inside the LALR parser (no intermediate tree)."""
-
-    def __init__(self, file: str):
-        super().__init__()
-        self.file = file
-
-    def start(self, items: list[SExpr]) -> tuple[SExpr, ...]:
-        return tuple(items)
-
-    def list(self, items: list) -> List:
-        lpar = items[0]
-        return List(tuple(items[1:]), Pos(self.file, lpar.line, lpar.column))
-
-    def SYMBOL(self, tok: lark.Token) -> Sym:  # noqa: N802 - lark names callbacks by terminal
-        return Sym(str(tok).lower(), Pos(self.file, tok.line, tok.column))
-
-
-@functools.lru_cache(maxsize=16)
-def _lark(file: str) -> lark.Lark:
-    return lark.Lark(_GRAMMAR, parser="lalr", lexer="basic", transformer=_ToSExpr(file))
-
-
-def _check_parens(text: str, file: str) -> None:
-    """Report unbalanced parentheses at the offending one (lark only sees EOF)."""
-    opened: list[tuple[int, int]] = []
-    line, col = 1, 1
-    in_comment = False
-    for ch in text:
-        if in_comment:
-            if ch == "\n":
-                in_comment = False
-        elif ch == ";":
-            in_comment = True
-        elif ch == "(":
-            opened.append((line, col))
-            if len(opened) > MAX_DEPTH:
-                raise PddlError(f"lists nested deeper than {MAX_DEPTH} levels", file, line, col)
-        elif ch == ")":
-            if not opened:
-                raise PddlError("unexpected ')': no '(' is open here", file, line, col)
-            opened.pop()
-        if ch == "\n":
-            line, col = line + 1, 1
-        else:
-            col += 1
-    if opened:
-        line, col = opened[-1]
-        raise PddlError(
-            "'(' is never closed: expected ')' before the end of the text", file, line, col
-        )
-
-
-def parse_sexprs(text: str, file: str = "<string>") -> tuple[SExpr, ...]:
-    """Parse text into top-level S-expressions; symbols are lower-cased."""
-    _check_parens(text, file)
-    try:
-        return _lark(file).parse(text)
-    except lark.exceptions.UnexpectedInput as e:
-        raise PddlError(
-            "unexpected input: expected a symbol, '(' or ')'",
-            file,
-            getattr(e, "line", 0),
-            getattr(e, "column", 0),
-        ) from None
-
-
-# ---------------------------------------------------------------------------
-# Syntax tree of formulas, effects, domains and problems.
-
-
-@dataclasses.dataclass(frozen=True)
-class Param:
-    """A typed variable or object name; `types` has several entries for `either`."""
-
-    name: str
-    types: tuple[str, ...]
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class Atom:
-    predicate: str
-    args: tuple[Sym, ...]
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class Equals:
-    left: Sym
-    right: Sym
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class Not:
-    arg: Formula
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class And:
-    args: tuple[Formula, ...]
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class Or:
-    args: tuple[Formula, ...]
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class Imply:
-    left: Formula
-    right: Formula
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class Quantified:
-    """`forall` (universal=True) or `exists` over typed variables."""
-
-    universal: bool
-    params: tuple[Param, ...]
-    body: Formula
-    pos: Pos
-
-
-Formula = Atom | Equals | Not | And | Or | Imply | Quantified
-
-
-@dataclasses.dataclass(frozen=True)
-class Literal:
-    """An effect literal: add (positive) or delete an atom."""
-
-    atom: Atom
-    positive: bool
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class EffectAnd:
-    args: tuple[Effect, ...]
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class EffectForall:
-    params: tuple[Param, ...]
-    body: Effect
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class When:
-    condition: Formula
-    body: Effect
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class OneOf:
-    """FOND PDDL's non-deterministic effect: exactly one of the alternatives happens."""
-
-    args: tuple[Effect, ...]
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class Increase:
-    """`(increase (total-cost) AMOUNT)`: AMOUNT is a number or a function term `(f ?x ...)`."""
-
-    fluent: Atom
-    amount: Sym | Atom
-    pos: Pos
-
-
-Effect = Literal | EffectAnd | EffectForall | When | OneOf | Increase
-
-
-@dataclasses.dataclass(frozen=True)
-class PredicateDef:
-    name: str
-    params: tuple[Param, ...]
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class ActionDef:
-    name: str
-    params: tuple[Param, ...]
-    precondition: Formula | None
-    effect: Effect | None
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class AxiomDef:
-    params: tuple[Param, ...]
-    context: Formula
-    implies: Formula
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class DerivedDef:
-    """`(:derived (predicate ?x - t ...) BODY)`: PDDL 2.2's derived predicate rule."""
-
-    predicate: str
-    params: tuple[Param, ...]
-    body: Formula
-    pos: Pos
-
-
-@dataclasses.dataclass(frozen=True)
-class DomainDef:
-    name: str
-    requirements: tuple[str, ...]
-    types: tuple[Param, ...]  # name with its parent types
-    constants: tuple[Param, ...]
-    predicates: tuple[PredicateDef, ...]
-    actions: tuple[ActionDef, ...]
-    axioms: tuple[AxiomDef, ...]
-    pos: Pos
-    derived: tuple[DerivedDef, ...] = ()
-    functions: tuple[PredicateDef, ...] = ()  # numeric functions (`:action-costs`)
-
-
-@dataclasses.dataclass(frozen=True)
-class ProblemDef:
-    name: str
-    domain: Sym
-    objects: tuple[Param, ...]
-    init: tuple[Atom, ...]
-    goal: Formula | None
-    pos: Pos
-    numeric_init: tuple[tuple[Atom, float, Pos], ...] = ()  # `(= (f a b) 5)`
-    metric: Atom | None = None  # the function `:metric minimize` names
-
-
-# ---------------------------------------------------------------------------
-# Structural reader.
 
 
 def _describe(x: SExpr) -> str:
