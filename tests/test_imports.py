@@ -76,3 +76,10 @@ def test_module_level_imports_form_no_circle():
     for m in sorted(graph):
         if m not in state:
             visit(m, [m])
+
+
+@pytest.mark.parametrize("module", [m for m in MODULES if _is(m, "gp_jax.pddl")])
+def test_no_pddl_module_is_over_700_lines(module):
+    # Small modules with one job each: a room that outgrows this is split, not stretched.
+    lines = MODULES[module].read_text(encoding="utf-8").count("\n")
+    assert lines <= 700, f"{MODULES[module].relative_to(ROOT)} has {lines} lines"

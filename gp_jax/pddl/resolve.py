@@ -86,6 +86,8 @@ class Tables:
         )
         self._resolve_axioms(domain.axioms)
 
+    # -- checks of the label rule ----------------------------------------------
+
     def check_defined_statics(
         self, static_predicates: Sequence[str], volatile: Sequence[str]
     ) -> None:
@@ -121,6 +123,7 @@ class Tables:
                     )
 
     def predicate_names(self, names: Iterable[str], kind: str) -> tuple[str, ...]:
+        """`names` once each, in order, every one a declared predicate (`kind`: for the error)."""
         names = tuple(dict.fromkeys(names))
         for v in names:
             if v not in self._arity:
@@ -129,6 +132,8 @@ class Tables:
                     f"expected one of {', '.join(self.predicates)}"
                 )
         return names
+
+    # -- resolution, in the order the tables depend on each other -------------
 
     def _resolve_types(self, types: Sequence[sx.Param]) -> None:
         self._parents: dict[str, tuple[str, ...]] = {ROOT_TYPE: ()}
@@ -513,6 +518,8 @@ class Tables:
                 )
             state[value] = True
         return state
+
+    # -- lookups -----------------------------------------------------------------
 
     def arity(self, predicate: str) -> int:
         return self._arity[predicate]
