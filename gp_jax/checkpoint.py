@@ -18,6 +18,9 @@ the dataset or the PDDL files:
 * ``input`` = ``{"height", "width", "target_height"}``, the frame size of the training
   pipeline (``config.input``), which :class:`gp_jax.infer.Predictor` resizes and pads
   images to, as in training;
+* ``normalization`` = ``{"mean", "std"}`` per RGB channel (0..1 pixels), the backbone
+  weights' normalisation (``config.model.pixel_mean`` / ``pixel_std``, ImageNet's by
+  default), which the Predictor applies to frames as training did;
 * whatever the caller adds through ``fit(metadata=...)`` (``env``, ``domain_hash``, ...).
 
 Restoring a TrainState needs an abstract target (``jax.ShapeDtypeStruct`` leaves of the

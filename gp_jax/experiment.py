@@ -128,23 +128,41 @@ def original(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
     return config
 
 
+def dinov2(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+    """The ``dinov2`` preset (``configs/20bn_wce.py:dinov2``, ``configs/dnf_wce.py:dinov2``):
+    the paper's settings with a frozen DINOv2 ViT-S/14 backbone
+    (``gp_jax.model.dinov2_model_config``) instead of ResNet-50; weights from a Hugging Face
+    ``Dinov2Model`` ``model.safetensors`` (``--config.backbone_weights``), ViT-B/14 by
+    ``--config.model.backbone.arch=dinov2_vitb14``. ``:dinov2,quick`` is the smoke-run size
+    with a tiny random DINOv2 (:func:`quick`)."""
+    from gp_jax import model as model_lib
+
+    config = ml_collections.ConfigDict(config.to_dict())
+    config.preset = "dinov2"
+    config.model = model_lib.dinov2_model_config(config.model, "dinov2_vits14")
+    return config
+
+
 def presets() -> dict[str, Callable[[ml_collections.ConfigDict], ml_collections.ConfigDict]]:
-    """A config file's ``FILE:PRESET``: "paper" (the defaults) or "original"
-    (:func:`original`), for :func:`gp_jax.configs.variant`."""
-    return {"paper": lambda config: config, "original": original}
+    """A config file's ``FILE:PRESET``: "paper" (the defaults), "original" (:func:`original`)
+    or "dinov2" (:func:`dinov2`), for :func:`gp_jax.configs.variant`."""
+    return {"paper": lambda config: config, "original": original, "dinov2": dinov2}
 
 
 def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
-    """A CPU-sized run: the ``tiny`` model (random frozen backbone) on 96 x 128 frames for 3
-    epochs; its figures say that the pipeline works, not how well the method does. The
+    """A CPU-sized run: the ``tiny`` model (random frozen backbone; a tiny DINOv2 under the
+    ``dinov2`` preset) on 96 x 128 frames for 3 epochs; its figures say that the pipeline works, not how well the method does. The
     backbone's BatchNorm mode is kept (``:original,quick`` adapts it, as the preset does)."""
     from gp_jax import model as model_lib
 
     batch_norm = config.model.backbone.get("batch_norm", "frozen")
+    arch = str(config.model.backbone.arch)
     config = ml_collections.ConfigDict(config.to_dict())
     config.model_name = "tiny"
     config.model = model_lib.model_config("tiny")
     config.model.backbone.batch_norm = batch_norm
+    if model_lib.dinov2.is_dinov2(arch):  # :dinov2,quick: a tiny random DINOv2
+        config.model = model_lib.dinov2_model_config(config.model, arch, tiny=True)
     config.input = configs.input_config(96, 128)
     config.num_epochs = 3
     config.batch_size = 8
@@ -284,6 +302,14 @@ def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
 
 def check_weights(config: ml_collections.ConfigDict) -> None:
     path = str(config.get("backbone_weights", "") or "")
+    arch = str(config.model.backbone.arch)
+    if path and not os.path.isfile(path) and arch.startswith("dinov2"):
+        from gp_jax.model.weights import DINOV2_REPOS
+
+        raise FileNotFoundError(
+            f"--config.backbone_weights={path}: file not found. Download model.safetensors of "
+            f"the Hugging Face {DINOV2_REPOS.get(arch, arch)} repository once."
+        )
     if path and not os.path.isfile(path):
         raise FileNotFoundError(
             f"--config.backbone_weights={path}: file not found. Export torchvision's ImageNet "

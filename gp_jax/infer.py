@@ -142,6 +142,10 @@ class Predictor:
             layout = Layout.from_json(meta, where=where)
             with config.unlocked():
                 config.dtype = dtype or str(meta.get("dtype") or config.get("dtype", "float32"))
+                norm = meta.get("normalization")
+                if norm:  # frames normalised as in training (ImageNet's before it was recorded)
+                    config.model.pixel_mean = tuple(float(v) for v in norm["mean"])
+                    config.model.pixel_std = tuple(float(v) for v in norm["std"])
             net = train.build_net(config, layout)
             template = train.restore_template(
                 config, layout, int(meta.get("steps_per_epoch", 1)), net

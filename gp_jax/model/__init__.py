@@ -1,4 +1,4 @@
-"""The predicate classifier: RoIAlign, ResNet backbone, PredicateNet, weight import.
+"""The predicate classifier: RoIAlign, ResNet or DINOv2 backbone, PredicateNet, weight import.
 
 ```python
 from gp_jax import model
@@ -14,6 +14,7 @@ logits, valid, _ = model.proposition_logits(net, variables, images, boxes, prese
 import importlib
 from typing import Any
 
+from gp_jax.model import dinov2
 from gp_jax.model.predicate_net import (
     ABSENT_MODES,
     DTYPES,
@@ -26,7 +27,9 @@ from gp_jax.model.predicate_net import (
     combination_boxes,
     compute_dtype,
     count_params,
+    dinov2_model_config,
     model_config,
+    normalization,
     normalize_images,
     proposition_logits,
     trainable_mask,
@@ -47,7 +50,10 @@ __all__ = [
     "combination_boxes",
     "compute_dtype",
     "count_params",
+    "dinov2",
+    "dinov2_model_config",
     "model_config",
+    "normalization",
     "normalize_images",
     "proposition_logits",
     "roi_align",

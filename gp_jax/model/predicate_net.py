@@ -3,7 +3,8 @@
 docs/design.md section 3. For a batch of B images with O object boxes each and a combination table
 ``combos [C, M]`` (object indices, -1 for an unused slot):
 
-1. The backbone (ResNet stages up to stride 16) runs **once per image**: ``[B, Hf, Wf, Cf]``.
+1. The backbone (ResNet stages up to stride 16, or a DINOv2 ViT's patch tokens on the 1/14
+   patch grid, :mod:`gp_jax.model.dinov2`) runs **once per image**: ``[B, Hf, Wf, Cf]``.
 2. RoIAlign (7x7) of every object box and of every combination's union box, from that one
    feature map: O + C rois per image, computed together (vmapped over the batch).
 3. Per combination: ``[union roi (Cf) | box channels (M * box_channels) | argument rois (M * Cf)]``
@@ -51,6 +52,7 @@ import ml_collections
 import numpy as np
 from jax import Array
 
+from gp_jax.model import dinov2
 from gp_jax.model.resnet import ResNet, check_batch_norm, conv_init
 from gp_jax.model.roi_align import roi_align
 
@@ -61,6 +63,13 @@ PRESETS = ("tiny", "cpu", "paper")
 #: What the network does with a combination whose argument has no box (module docstring).
 ABSENT_MODES = ("mask", "score")
 DTYPES = ("float32", "bfloat16")
+#: ``model.backbone.vit`` of the tiny DINOv2 configuration (tests, smoke runs): a 4 x 4
+#: position grid, two 16-wide layers.
+TINY_VIT = {
+    "hidden_size": 16, "num_layers": 2, "num_heads": 2, "mlp_ratio": 2,
+    "image_size": 56, "patch_size": 14,
+}  # fmt: skip
+_VIT_FIELDS = ("hidden_size", "num_layers", "num_heads", "mlp_ratio", "image_size", "patch_size")
 
 
 def compute_dtype(name: str) -> Any:
@@ -110,6 +119,35 @@ def model_config(preset: str = "paper") -> ml_collections.ConfigDict:
     return cfg
 
 
+def dinov2_model_config(
+    cfg: ml_collections.ConfigDict, arch: str = "dinov2_vits14", tiny: bool = False
+) -> ml_collections.ConfigDict:
+    """``cfg`` (a :func:`model_config`) with a frozen DINOv2 backbone ``arch`` instead of the
+    ResNet: ``backbone.vit`` holds sizes that override the arch's (:data:`TINY_VIT` when
+    ``tiny``; empty otherwise, so ``--config.model.backbone.arch`` alone picks the model),
+    ``pixel_mean`` / ``pixel_std`` the normalisation its weights expect (ImageNet's, as
+    ``Dinov2Model``'s image processor). RoIAlign, box channels and head are ``cfg``'s."""
+    dinov2.arch_config(arch)  # a known arch
+    sizes = dict(TINY_VIT) if tiny else {}
+    cfg = ml_collections.ConfigDict(cfg.to_dict())
+    cfg.backbone.arch = arch
+    cfg.backbone.frozen = True
+    cfg.backbone.batch_norm = "frozen"  # a ViT has no BatchNorm
+    cfg.backbone.vit = ml_collections.ConfigDict(sizes)
+    cfg.pixel_mean = IMAGENET_MEAN
+    cfg.pixel_std = IMAGENET_STD
+    return cfg
+
+
+def normalization(cfg: ml_collections.ConfigDict) -> dict[str, list[float]]:
+    """``{"mean", "std"}`` per RGB channel (0..1 pixels) a model config normalises with
+    (ImageNet's for configs without ``pixel_mean`` / ``pixel_std``)."""
+    return {
+        "mean": [float(v) for v in cfg.get("pixel_mean", None) or IMAGENET_MEAN],
+        "std": [float(v) for v in cfg.get("pixel_std", None) or IMAGENET_STD],
+    }
+
+
 def build_model(cfg: ml_collections.ConfigDict, num_predicates: int, **overrides) -> PredicateNet:
     """The PredicateNet for a config from :func:`model_config` (overrides: e.g. paper_dataflow,
     absent, dtype). ``backbone.batch_norm`` defaults to "frozen" (configs written before it)."""
@@ -117,6 +155,15 @@ def build_model(cfg: ml_collections.ConfigDict, num_predicates: int, **overrides
         raise ValueError(f"build_model: num_predicates must be >= 1, got {num_predicates}")
     blocks = cfg.backbone.get("blocks", None)
     check_batch_norm(str(cfg.backbone.get("batch_norm", "frozen")), bool(cfg.backbone.frozen))
+    vit = None
+    if dinov2.is_dinov2(cfg.backbone.arch):
+        if cfg.backbone.get("batch_norm", "frozen") != "frozen":
+            raise ValueError(
+                "backbone.batch_norm='adapted' is for a ResNet; a ViT has no BatchNorm"
+            )
+        sizes = {**dinov2.arch_config(cfg.backbone.arch), **dict(cfg.backbone.get("vit") or {})}
+        vit = tuple(int(sizes[k]) for k in _VIT_FIELDS)
+    norm = normalization(cfg)
     return PredicateNet(
         num_predicates=int(num_predicates),
         arch=cfg.backbone.arch,
@@ -131,14 +178,22 @@ def build_model(cfg: ml_collections.ConfigDict, num_predicates: int, **overrides
         box_channels=int(cfg.box_channels),
         head_width=int(cfg.head_width),
         head_blocks=int(cfg.head_blocks),
+        vit=vit,
+        pixel_mean=tuple(norm["mean"]),
+        pixel_std=tuple(norm["std"]),
         **overrides,
     )
 
 
-def normalize_images(images: Array) -> Array:
-    """uint8 [..., 3] RGB in 0..255 -> float32 [..., 3], ImageNet mean/std normalised."""
+def normalize_images(
+    images: Array,
+    mean: Sequence[float] = IMAGENET_MEAN,
+    std: Sequence[float] = IMAGENET_STD,
+) -> Array:
+    """uint8 [..., 3] RGB in 0..255 -> float32 [..., 3], mean/std normalised (ImageNet's by
+    default)."""
     x = jnp.asarray(images).astype(jnp.float32) / 255.0
-    return (x - jnp.asarray(IMAGENET_MEAN, jnp.float32)) / jnp.asarray(IMAGENET_STD, jnp.float32)
+    return (x - jnp.asarray(mean, jnp.float32)) / jnp.asarray(std, jnp.float32)
 
 
 def proposition_logits(
@@ -173,7 +228,9 @@ def proposition_logits(
       logits float32 [B, N], valid bool [B, N] (every argument of the proposition has a
       box) and the batch_stats (updated in training, else those of ``variables``).
     """
-    x = normalize_images(images)
+    x = normalize_images(
+        images, getattr(net, "pixel_mean", IMAGENET_MEAN), getattr(net, "pixel_std", IMAGENET_STD)
+    )
     args = (x, boxes, present, jnp.asarray(layout.table, jnp.int32))
     rngs = None if rng is None else {"dropout": rng}
     kwargs = {} if image_mask is None else {"image_mask": image_mask}
@@ -417,8 +474,21 @@ class PredicateNet(nn.Module):
     paper_dataflow: bool = False  # benchmarks only: backbone once per (image, combination) row
     factorized_head_input: bool = True  # first head layer by parts (CombinationInput); exact
     dtype: Any = jnp.float32  # compute dtype (module docstring); parameters are float32
+    # A DINOv2 backbone's sizes (gp_jax.model.dinov2: hidden, layers, heads, MLP ratio,
+    # image size, patch size) when ``arch`` is one; None for a ResNet.
+    vit: tuple[int, ...] | None = None
+    pixel_mean: tuple[float, ...] = IMAGENET_MEAN  # normalisation of proposition_logits
+    pixel_std: tuple[float, ...] = IMAGENET_STD
 
     def setup(self) -> None:
+        self.head = Head(self.head_width, self.head_blocks, self.dtype)
+        self.classifier = nn.Dense(self.num_predicates, dtype=self.dtype)
+        if self.vit is not None:
+            hidden, layers, heads, mlp_ratio, image_size, patch = self.vit
+            self.backbone = dinov2.Dinov2(
+                hidden, layers, heads, mlp_ratio, image_size, patch, self.frozen, self.dtype
+            )
+            return
         self.backbone = ResNet(
             arch=self.arch,
             width=self.width,
@@ -428,8 +498,6 @@ class PredicateNet(nn.Module):
             batch_norm=self.batch_norm,
             dtype=self.dtype,
         )
-        self.head = Head(self.head_width, self.head_blocks, self.dtype)
-        self.classifier = nn.Dense(self.num_predicates, dtype=self.dtype)
 
     def features(
         self, images: Array, train: bool = False, image_mask: Array | None = None
@@ -439,6 +507,8 @@ class PredicateNet(nn.Module):
 
         A trainable backbone's BatchNorm still sees every row, padding included, as before
         the mask existed (so the measured runs of such models stay reproducible)."""
+        if self.vit is not None:  # [N, H // 14, W // 14, C] patch tokens
+            return self.backbone(images)["patch_map"]
         mask = image_mask if self.batch_norm == "adapted" else None
         return self.backbone(images, train=train, mask=mask)[f"layer{self.num_stages}"]
 
@@ -503,7 +573,9 @@ class PredicateNet(nn.Module):
         out = self.roi_size
 
         def pool(feats: Array, rois: Array) -> Array:
-            scale = feats.shape[0] / height
+            # A ViT's patch grid is 1 / patch of the image (pixels past the last patch are
+            # dropped); a ResNet's stride-16 map covers the image rounded up.
+            scale = 1.0 / self.vit[-1] if self.vit is not None else feats.shape[0] / height
             return roi_align(feats, rois, out, scale, self.sampling_ratio, self.aligned)
 
         slot = arg_mask.astype(jnp.float32)  # [B, C, M]

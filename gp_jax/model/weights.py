@@ -41,6 +41,8 @@ BACKBONE = "backbone"
 _PARAM_LEAVES = {"kernel": "weight", "scale": "weight", "bias": "bias"}
 _STAT_LEAVES = {"mean": "running_mean", "var": "running_var"}
 TORCHVISION_WEIGHTS = "IMAGENET1K_V1"
+#: The Hugging Face repositories whose ``model.safetensors`` a DINOv2 backbone imports.
+DINOV2_REPOS = {"dinov2_vits14": "facebook/dinov2-small", "dinov2_vitb14": "facebook/dinov2-base"}
 
 
 class WeightsError(ValueError):
@@ -218,6 +220,12 @@ def missing_weights_warning(cfg: Any = None) -> str:
     arch = "resnet50" if cfg is None else cfg.backbone.arch
     frozen = cfg is not None and bool(cfg.backbone.frozen)
     state = "FROZEN at random initialisation" if frozen else "trained from random initialisation"
+    if arch.startswith("dinov2"):
+        return (
+            f"NO PRETRAINED WEIGHTS: the {arch} backbone is {state}. Download the Hugging Face "
+            f"{DINOV2_REPOS.get(arch, 'facebook/dinov2-*')} model.safetensors once and pass it as "
+            "--config.backbone_weights=model.safetensors."
+        )
     return (
         f"NO PRETRAINED WEIGHTS: the {arch} backbone is {state}. Results will not match the "
         f"paper. Export ImageNet weights once with `python -m gp_jax.model.weights export --arch "

@@ -29,6 +29,7 @@ import ml_collections
 import numpy as np
 
 from gp_jax import metrics as metrics_lib
+from gp_jax import model as model_lib
 from gp_jax.pddl.combos import Layout
 from gp_jax.train import distributed
 from gp_jax.train.steps import (
@@ -220,6 +221,8 @@ def checkpoint_metadata(
             "width": int(size.width),
             "target_height": int(size.target_height) or None,
         },
+        # the pixel normalisation of the backbone's weights, which inference applies too
+        "normalization": model_lib.normalization(config.model),
         "backbone_weights": weights_path or None,
         "backbone_weights_loaded": bool(backbone_weights_loaded),
         "loss_weights": None if loss_weights is None else np.asarray(loss_weights).tolist(),

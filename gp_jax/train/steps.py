@@ -209,9 +209,14 @@ def create_train_state(
 
 def _pretrained(config: ml_collections.ConfigDict, variables: Any) -> Any:
     """``variables`` with ``config.backbone_weights`` imported, or a loud warning without."""
+    from gp_jax.model import dinov2
     from gp_jax.model import weights as weights_lib
 
     path = str(config.get("backbone_weights", "") or "")
+    if path and dinov2.is_dinov2(config.model.backbone.arch):
+        from gp_jax.model import dinov2_weights
+
+        return dinov2_weights.load_dinov2(path, variables, config.model)
     if path:
         return weights_lib.load_torchvision(path, variables, config.model)
     if config.get("expect_pretrained", True):
