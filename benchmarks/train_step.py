@@ -1,7 +1,7 @@
 """Train-step speed of PredicateNet against the original code's data flow, side by side.
 
     python -m benchmarks.train_step [--batch 2 ...] [--dtype float32,bfloat16] [--height 240]
-        [--width 494] [--repeats 3] [--workers 0]
+        [--width 494] [--repeats 3] [--workers 0] [--backbone dinov2_vits14]
 
 At 20BN shapes (240 x 494 frames, the 20BN domain's objects and argument combinations, ResNet-50
 stride-16 frozen backbone, 2048-wide head: the ``paper`` preset), on the same inputs and the same
@@ -13,6 +13,9 @@ script does not depend on gp_jax.loss) of:
 * ``ours-dense``: as ours but the first head layer on the concatenated channels;
 * ``paper``: the original code's data flow: the backbone re-run for every (image, combination)
   row (``paper_dataflow=True``).
+
+``--backbone dinov2_vits14`` (or ``dinov2_vitb14``, a comma list) times the preset's network
+with that frozen DINOv2 backbone beside the preset's own ResNet, in the same rounds.
 
 For every batch size (``--batch 16 32``: the paper's DNF CE and DNF WCE runs) and compute dtype
 (``--dtype float32,bfloat16``, ``config.dtype``) it reports examples/s (median of ``--repeats``
@@ -29,6 +32,7 @@ noisy.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import statistics
@@ -109,6 +113,9 @@ def main(argv: Sequence[str] | None = None) -> dict:
         "--workers", type=int, default=0, help="input pipeline processes (0: this process)"
     )
     parser.add_argument("--json", default=None, help="also write the figures to this file")
+    parser.add_argument(
+        "--backbone", default="", help="comma list of DINOv2 archs to time beside the ResNet"
+    )
     args = parser.parse_args(argv)
 
     combos, num_predicates, num_objects = twentybn_combinations()
@@ -136,45 +143,56 @@ def main(argv: Sequence[str] | None = None) -> dict:
         if d not in model.DTYPES:
             parser.error(f"--dtype: unknown {d!r}; expected some of {model.DTYPES}")
 
-    net = model.build_model(cfg, num_predicates)
+    cfgs = {cfg.backbone.arch: cfg}
+    for arch in (a.strip() for a in args.backbone.split(",") if a.strip()):
+        if not model.dinov2.is_dinov2(arch):
+            parser.error(f"--backbone: expected DINOv2 archs {sorted(model.dinov2.ARCHS)}")
+        cfgs[arch] = model.dinov2_model_config(cfg, arch)
     images, boxes, present = make_inputs(1, args.height, args.width, num_objects)
-    start = time.perf_counter()
-    variables = jax.jit(net.init)(
-        jax.random.key(0, impl="rbg"), model.normalize_images(images), boxes, present, combos
-    )
-    jax.block_until_ready(variables)
-    print(
-        f"init {time.perf_counter() - start:.1f} s, {model.count_params(variables['params'])} params"
-    )
+    all_variables = {}
+    for arch, c in cfgs.items():
+        net = model.build_model(c, num_predicates)
+        start = time.perf_counter()
+        all_variables[arch] = jax.jit(net.init)(
+            jax.random.key(0, impl="rbg"), model.normalize_images(images), boxes, present, combos
+        )
+        jax.block_until_ready(all_variables[arch])
+        print(
+            f"{arch}: init {time.perf_counter() - start:.1f} s, "
+            f"{model.count_params(all_variables[arch]['params'])} params"
+        )
+    multi = len(cfgs) > 1
 
     matmul_rate: dict[str, float] = {}
     results: dict[str, dict[str, Any]] = {}
     for b in args.batch:
         images, boxes, present = make_inputs(b, args.height, args.width, num_objects)
-        batch = (variables["params"], variables["batch_stats"], images, boxes, present, combos)
         # Compile and warm up everything first, then time in rounds (each round runs every
         # variant and the matmuls once) so that load from other processes hits all alike.
         runs: dict[str, Callable[[], Any]] = {}
         info: dict[str, dict[str, Any]] = {}
+        for dtype, (arch, c), name in itertools.product(dtypes, cfgs.items(), chosen):
+            v = all_variables[arch]
+            batch = (v["params"], v.get("batch_stats", {}), images, boxes, present, combos)
+            key = f"{arch}:{name}/{dtype}/b{b}" if multi else f"{name}/{dtype}/b{b}"
+            net = model.build_model(
+                c, num_predicates, dtype=model.compute_dtype(dtype), **variants[name]
+            )
+            start = time.perf_counter()
+            compiled = make_step(net).lower(*batch).compile()
+            runs[key] = lambda c=compiled, a=batch: c(*a)
+            jax.block_until_ready(runs[key]())
+            info[key] = {
+                "backbone": arch,
+                "variant": name,
+                "dtype": dtype,
+                "batch": b,
+                "compile_seconds": time.perf_counter() - start,
+                "flops": device_lib.flops_of(compiled),
+                "compiled_bytes": device_lib.compiled_bytes(compiled),
+            }
+            print(f"{key:>24}: compiled and warmed up in {info[key]['compile_seconds']:.0f} s")
         for dtype in dtypes:
-            for name in chosen:
-                key = f"{name}/{dtype}/b{b}"
-                net = model.build_model(
-                    cfg, num_predicates, dtype=model.compute_dtype(dtype), **variants[name]
-                )
-                start = time.perf_counter()
-                compiled = make_step(net).lower(*batch).compile()
-                runs[key] = lambda c=compiled, a=batch: c(*a)
-                jax.block_until_ready(runs[key]())
-                info[key] = {
-                    "variant": name,
-                    "dtype": dtype,
-                    "batch": b,
-                    "compile_seconds": time.perf_counter() - start,
-                    "flops": device_lib.flops_of(compiled),
-                    "compiled_bytes": device_lib.compiled_bytes(compiled),
-                }
-                print(f"{key:>24}: compiled and warmed up in {info[key]['compile_seconds']:.0f} s")
             runs[f"matmul/{dtype}"], _ = device_lib.matmul_step(args.matmul, dtype)
             jax.block_until_ready(runs[f"matmul/{dtype}"]())
         times: dict[str, list[float]] = {name: [] for name in runs}
@@ -216,6 +234,17 @@ def main(argv: Sequence[str] | None = None) -> dict:
             )
             results[key] = r
         for dtype in dtypes:
+            if multi:
+                base = results.get(f"{cfg.backbone.arch}:ours/{dtype}/b{b}")
+                for arch in list(cfgs)[1:]:
+                    o = results.get(f"{arch}:ours/{dtype}/b{b}")
+                    if base and o:
+                        print(
+                            f"{arch} vs {cfg.backbone.arch} ({dtype}, batch {b}): "
+                            f"{o['examples_per_s'] / base['examples_per_s']:.2f}x examples/s, "
+                            f"{o['flops'] / base['flops']:.2f}x FLOPs per step"
+                        )
+                continue
             ours = results.get(f"ours/{dtype}/b{b}")
             for other in ("ours-dense", "paper"):
                 o = results.get(f"{other}/{dtype}/b{b}")

@@ -14,7 +14,7 @@ from gp_jax.envs.twentybn import experiment
 
 
 def get_config(arg: str = ""):
-    """``arg``: "" (paper), "quick", "original" or "original,quick" (``experiment.presets``)."""
+    """``arg``: "" (paper), "quick", "original", "dinov2" or "PRESET,quick" (``experiment.presets``)."""
     return configs.variant(
         experiment.get_config("wce"), arg, experiment.quick, experiment.presets()
     )

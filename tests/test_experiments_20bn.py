@@ -637,3 +637,36 @@ def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, dat
     assert set(printed) == set(got)
     for prop, p in printed.items():
         assert p == pytest.approx(got[prop], abs=5e-5)  # printed with 4 decimals
+
+
+def test_dinov2_preset_trains_and_predicts_on_the_smoke_data(data_dir, tmp_path):
+    """``:dinov2,quick``: a tiny random DINOv2 under the same heads; one epoch, then
+    --mode=predict; the checkpoint records the ViT and its normalisation for the Predictor."""
+    from gp_jax.infer import Predictor
+
+    full = parse_config("wce", f"--config={REPO / 'configs' / '20bn_wce.py'}:dinov2")
+    assert full.preset == "dinov2" and full.model.backbone.arch == "dinov2_vits14"
+    assert full.model.backbone.frozen and full.model.head_width == 2048
+    assert full.input.height == 240  # the paper's frames, patch grid 17 x 35
+    work = tmp_path / "dinov2"
+    assert _run("wce", data_dir, work, "--config.num_epochs=1", preset="dinov2") == 0
+    assert (
+        _run("wce", data_dir, work, "--config.predict.count=1", mode="predict", preset="dinov2")
+        == 0
+    )
+    predictor = Predictor.restore(work / "checkpoints")
+    meta = predictor.metadata
+    assert meta["config"]["model"]["backbone"]["arch"] == "dinov2_vits14"
+    assert meta["config"]["model"]["backbone"]["vit"]["hidden_size"] == 16  # tiny
+    assert meta["normalization"] == {"mean": [0.485, 0.456, 0.406], "std": [0.229, 0.224, 0.225]}
+    assert meta["input"] == {"height": 48, "width": 48, "target_height": 48}
+    assert (
+        predictor.net.vit is not None and "cls_token" in predictor.variables["params"]["backbone"]
+    )
+    results = json.loads((work / "results.json").read_text())
+    assert results["step"] == 3 and np.isfinite(results["test"]["overall_f1"])
+    preds = json.loads((work / "predict" / "predictions.json").read_text())
+    assert len(preds) == 1
+    for entry in preds.values():
+        for _, p, _ in entry["pre"] + entry["post"]:
+            assert 0.0 <= p <= 1.0
