@@ -264,3 +264,25 @@ def test_the_heads_read_the_patch_map_once_per_image_and_bfloat16_follows_float3
     )
     assert all(float(jnp.abs(g).max()) == 0 for g in jax.tree_util.tree_leaves(grads["backbone"]))
     assert any(float(jnp.abs(g).max()) > 0 for g in jax.tree_util.tree_leaves(grads["head"]))
+
+
+def test_own_domain_configs_take_the_dinov2_preset():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "configs" / "dnf_wce.py"
+    spec = importlib.util.spec_from_file_location("dnf_wce", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    full = module.get_config("dinov2")
+    assert full.preset == "dinov2" and full.model.backbone.arch == "dinov2_vits14"
+    net = model.build_model(full.model, 3)
+    assert net.vit == (384, 12, 6, 4, 518, 14) and net.frozen
+    full.model.backbone.arch = "dinov2_vitb14"  # the arch alone picks the sizes
+    assert model.build_model(full.model, 3).vit == (768, 12, 12, 4, 518, 14)
+    quick = module.get_config("dinov2,quick")
+    assert quick.model.preset == "tiny" and model.build_model(quick.model, 3).vit[0] == C
+    assert module.get_config("quick").model.backbone.arch == "resnet18"
+    full.model.backbone.batch_norm = "adapted"
+    with pytest.raises(ValueError, match="a ViT has no BatchNorm"):
+        model.build_model(full.model, 3)
