@@ -639,6 +639,7 @@ def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, dat
         assert p == pytest.approx(got[prop], abs=5e-5)  # printed with 4 decimals
 
 
+@pytest.mark.timeout(600)  # two compilations of a new model (train, predict) on a busy CPU
 def test_dinov2_preset_trains_and_predicts_on_the_smoke_data(data_dir, tmp_path):
     """``:dinov2,quick``: a tiny random DINOv2 under the same heads; one epoch, then
     --mode=predict; the checkpoint records the ViT and its normalisation for the Predictor."""
