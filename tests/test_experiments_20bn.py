@@ -668,6 +668,7 @@ def test_dinov2_preset_trains_and_predicts_on_the_smoke_data(data_dir, tmp_path)
     assert results["step"] == 3 and np.isfinite(results["test"]["overall_f1"])
     preds = json.loads((work / "predict" / "predictions.json").read_text())
     assert len(preds) == 1
-    for entry in preds.values():
-        for _, p, _ in entry["pre"] + entry["post"]:
-            assert 0.0 <= p <= 1.0
+    scored = [(p, ok) for entry in preds.values() for _, p, ok in entry["pre"] + entry["post"]]
+    assert any(ok is not None for _, ok in scored)  # NaN only where an object has no box
+    for p, ok in scored:
+        assert ok is None or (0.0 <= p <= 1.0 and ok == (p > 0.5)), (p, ok)
