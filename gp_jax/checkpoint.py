@@ -18,7 +18,10 @@ the dataset or the PDDL files:
 * ``input`` = ``{"height", "width", "target_height"}``, the frame size of the training
   pipeline (``config.input``), which :class:`gp_jax.infer.Predictor` resizes and pads
   images to, as in training;
-* whatever the caller adds through ``fit(metadata=...)`` (``env``, ``domain_hash``, ...).
+* whatever the caller adds through ``fit(metadata=...)`` (``env``, ``domain_hash``, the
+  domain's ``pddl`` text and ``label_rule``, ``box_evidence``, ...);
+* ``temperatures`` (``{predicate: T}``), added after training by :func:`update_metadata`
+  (:mod:`gp_jax.calibration`); checkpoints without them restore uncalibrated.
 
 Restoring a TrainState needs an abstract target (``jax.ShapeDtypeStruct`` leaves of the
 same pytree): without one, orbax returns optax's NamedTuple states as plain lists.
@@ -34,7 +37,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-__all__ = ["CheckpointError", "Checkpointer", "read_metadata"]
+__all__ = ["CheckpointError", "Checkpointer", "read_metadata", "update_metadata"]
 
 
 class CheckpointError(FileNotFoundError):
@@ -161,6 +164,34 @@ def read_metadata(directory: str | os.PathLike[str], step: int | None = None) ->
     """The metadata of the checkpoint at ``step`` (default: latest) in ``directory``."""
     with Checkpointer(directory, max_to_keep=None, create=False) as ckpt:
         return ckpt.restore_metadata(step)
+
+
+def update_metadata(
+    directory: str | os.PathLike[str], updates: dict[str, Any], step: int | None = None
+) -> dict[str, Any]:
+    """Merges ``updates`` into the JSON metadata of the checkpoint at ``step`` (default:
+    latest) in place and returns the new metadata; the state is untouched.
+
+    Orbax writes ``ocp.args.JsonSave`` as the file ``DIR/<step>/metadata/metadata``; it is
+    replaced by write-then-rename, so a reader sees the old or the new metadata, never half.
+
+    Raises:
+      CheckpointError: no such checkpoint, or its metadata is not where orbax writes it.
+    """
+    import json
+
+    with Checkpointer(directory, max_to_keep=None, create=False) as ckpt:
+        step = ckpt._step_or_latest(step)
+        meta = ckpt.restore_metadata(step)
+        path = os.path.join(ckpt.directory, str(step), "metadata", "metadata")
+    if not os.path.isfile(path):
+        raise CheckpointError(f"{path}: the checkpoint's metadata file is missing")
+    meta.update(updates)
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(meta, f)
+    os.replace(tmp, path)
+    return meta
 
 
 def checkpoint_dir(path: str | os.PathLike[str]) -> str:

@@ -19,9 +19,20 @@ Propositions about an object that has no box (left out of ``boxes``) are **left 
 ``predict``'s dict; :meth:`Predictor.predict_batch` returns ``NaN`` for them. Images of
 one shape are compiled once; each new image size compiles again.
 
+Calibration: a checkpoint whose metadata holds ``"temperatures"`` (``{predicate: T}``, fitted
+on the validation split after training, :mod:`gp_jax.calibration`) predicts
+``sigmoid(logit / T)``; one without them predicts uncalibrated ``sigmoid(logit)``
+(:attr:`Predictor.calibrated` says which).
+
+States: :meth:`Predictor.predict_state` decodes the most likely state that obeys the
+domain's axioms (:func:`gp_jax.pddl.consistent.most_likely_state`), with the literals the
+boxes decide for sure as evidence (the checkpoint's ``"box_evidence"`` spec, when it has
+one). The domain is the checkpoint's own (its ``"pddl"`` text and ``"label_rule"``,
+:mod:`gp_jax.pddl.stored`).
+
 Command line: ``python -m gp_jax.infer --checkpoint DIR --image F --boxes JSON`` prints a
 table sorted by probability; JSON is a file (or an inline object) mapping object names
-to ``[x1, y1, x2, y2]`` pixels.
+to ``[x1, y1, x2, y2]`` pixels. ``--state`` prints the decoded state instead.
 """
 
 from __future__ import annotations
@@ -39,23 +50,26 @@ import jax.numpy as jnp
 import ml_collections
 import numpy as np
 
+from gp_jax import calibration, train
 from gp_jax import checkpoint as ckpt_lib
 from gp_jax import model as model_lib
-from gp_jax import train
 from gp_jax.data.images import prepare_frame
+from gp_jax.pddl import Pddl, PddlError
+from gp_jax.pddl import stored as stored_pddl
 from gp_jax.pddl.combos import Layout
 
 __all__ = ["Predictor", "input_size", "load_boxes", "load_image", "main"]
 
 
 @functools.partial(jax.jit, static_argnames=("net", "layout"))
-def _forward(variables, images, boxes, present, *, net, layout):
-    """uint8 [B, H, W, 3], [B, O, 4], [B, O] -> probabilities [B, N], NaN where invalid.
+def _forward(variables, images, boxes, present, inverse_temperature, *, net, layout):
+    """uint8 [B, H, W, 3], [B, O, 4], [B, O], float [N] -> probabilities [B, N], NaN where
+    invalid; ``sigmoid(logit / T)`` with ``inverse_temperature`` = 1 / T of each proposition.
 
     Module-level with hashable static parts, so predictors of equal models share the code.
     """
     logits, valid, _ = model_lib.proposition_logits(net, variables, images, boxes, present, layout)
-    return jnp.where(valid, jax.nn.sigmoid(logits), jnp.nan)
+    return jnp.where(valid, jax.nn.sigmoid(logits * inverse_temperature), jnp.nan)
 
 
 def input_size(metadata: Mapping[str, Any]) -> dict[str, Any] | None:
@@ -93,6 +107,8 @@ class Predictor:
       metadata: the checkpoint's metadata dict.
       variables: the model variables (params, batch_stats).
       input_size: the training frames' size (:func:`input_size`), None = images as given.
+      temperatures: ``float [P]`` per predicate (the metadata's ``"temperatures"``), None for
+        an uncalibrated checkpoint; ``calibrated`` says whether there are some.
     """
 
     def __init__(
@@ -108,6 +124,34 @@ class Predictor:
         self.metadata = dict(metadata or {})
         self.input_size = input_size(self.metadata)
         self._object_index = {o: i for i, o in enumerate(layout.objects)}
+        self.temperatures = calibration.temperatures_from_metadata(
+            self.metadata, layout.predicates, "checkpoint metadata"
+        )
+        self._pddl: Pddl | None = None
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether the probabilities are temperature-scaled (the checkpoint has temperatures)."""
+        return self.temperatures is not None
+
+    def _inverse_temperature(self, layout: Layout) -> np.ndarray:
+        """``float32 [N]`` 1 / T of each proposition of ``layout`` (ones when uncalibrated)."""
+        if self.temperatures is None:
+            return np.ones(layout.num_propositions, np.float32)
+        return (1.0 / self.temperatures[np.asarray(layout.prop_predicate)]).astype(np.float32)
+
+    @property
+    def pddl(self) -> Pddl:
+        """The checkpoint's own domain (its stored PDDL text and label rule).
+
+        Raises:
+          ValueError: a checkpoint written before checkpoints stored their domain.
+        """
+        if self._pddl is None:
+            self._pddl = stored_pddl.pddl_from_metadata(
+                self.metadata, self.layout.propositions, "checkpoint metadata"
+            )
+        return self._pddl
 
     @classmethod
     def restore(
@@ -214,8 +258,11 @@ class Predictor:
         images, box_arr = self.prepare(images, box_arr, pres)
         layout = self.layout if layout is None else layout
         return np.asarray(
-            _forward(self.variables, images, box_arr, pres, net=self.net, layout=layout)
-        )
+            _forward(
+                self.variables, images, box_arr, pres, self._inverse_temperature(layout),
+                net=self.net, layout=layout,
+            )
+        )  # fmt: skip
 
     def prepare(
         self, images: np.ndarray, boxes: np.ndarray, present: np.ndarray
@@ -244,6 +291,50 @@ class Predictor:
         return {
             prop: float(p)
             for prop, p in zip(self.layout.propositions, probs, strict=True)
+            if not np.isnan(p)
+        }
+
+    def box_evidence(self, boxes: np.ndarray, present: np.ndarray) -> np.ndarray | None:
+        """``bool [2, N]`` (true | false) literals that ``boxes [O, 4]`` / ``present [O]``
+        decide for sure under the checkpoint's ``"box_evidence"`` spec; None without one."""
+        spec = self.metadata.get("box_evidence")
+        if not spec:
+            return None
+        from gp_jax.pddl import evidence as evidence_lib
+
+        return evidence_lib.box_evidence(
+            self.pddl,
+            evidence_lib.BoxEvidence.from_dict(spec),
+            self.layout.objects,
+            np.asarray(boxes, np.float64),
+            np.asarray(present, bool),
+        )
+
+    def predict_state(
+        self, image: np.ndarray, boxes: Mapping[str, Sequence[float]]
+    ) -> dict[str, bool]:
+        """The most likely state of one uint8 ``[H, W, 3]`` image that obeys the domain's
+        axioms: ``{proposition: holds}``.
+
+        The probabilities are :meth:`predict`'s (calibrated when the checkpoint is); the
+        decoder maximises their joint likelihood over the states that satisfy every ground
+        axiom clause of the checkpoint's domain and the box evidence. Propositions about
+        objects missing from ``boxes`` are left out, as in :meth:`predict` (the decoder
+        chooses them freely).
+        """
+        from gp_jax.pddl import consistent
+
+        image = np.asarray(image)
+        if image.ndim != 3:
+            raise ValueError(f"image: expected uint8 [H, W, 3], got shape {image.shape}")
+        box_arr, present = self._boxes_array(boxes)
+        probs = self.predict_batch(image[None], box_arr[None], present[None])[0]
+        state = consistent.most_likely_state(
+            self.pddl, probs.astype(np.float64), evidence=self.box_evidence(box_arr, present)
+        )
+        return {
+            prop: bool(s)
+            for prop, s, p in zip(self.layout.propositions, state, probs, strict=True)
             if not np.isnan(p)
         }
 
@@ -306,6 +397,15 @@ def format_predictions(probs: Mapping[str, float]) -> str:
     return "\n".join(lines)
 
 
+def format_state(state: Mapping[str, bool]) -> str:
+    """A Markdown table of a decoded state ``{proposition: holds}``, true ones first."""
+    rows = sorted(state.items(), key=lambda kv: (not kv[1], kv[0]))
+    width = max([len("proposition"), *(len(k) for k in state)])
+    lines = [f"| {'proposition':<{width}} | holds |", f"| {'-' * width} | :---: |"]
+    lines += [f"| {k:<{width}} | {'yes' if v else 'no'} |" for k, v in rows]
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m gp_jax.infer --checkpoint DIR --image F --boxes JSON``."""
     parser = argparse.ArgumentParser(
@@ -324,20 +424,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--boxes", required=True, help='JSON file or inline object {"obj": [x1, y1, x2, y2]}'
     )
+    parser.add_argument(
+        "--state",
+        action="store_true",
+        help="print the most likely state that obeys the domain's axioms instead",
+    )
     args = parser.parse_args(argv)
     try:
         image = load_image(args.image)
         boxes = load_boxes(args.boxes)
         predictor = Predictor.restore(args.checkpoint, args.step, args.dtype)
-        probs = predictor.predict(image, boxes)
-    except (ValueError, ckpt_lib.CheckpointError) as e:
+        if args.state:
+            state = predictor.predict_state(image, boxes)
+        else:
+            probs = predictor.predict(image, boxes)
+    except (ValueError, PddlError, ckpt_lib.CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     if not predictor.metadata.get("backbone_weights_loaded", True):
         print(
             "note: this checkpoint was trained without pretrained backbone weights", file=sys.stderr
         )
-    print(format_predictions(probs))
+    if not predictor.calibrated:
+        print(
+            "note: this checkpoint has no temperatures: probabilities uncalibrated", file=sys.stderr
+        )
+    print(format_state(state) if args.state else format_predictions(probs))
     return 0
 
 

@@ -96,3 +96,23 @@ def test_a_checkpoint_saved_on_two_devices_restores_on_one(tmp_path):
     assert meta == {"devices": 2}
     np.testing.assert_array_equal(np.asarray(restored["w"]), np.arange(8.0))
     assert int(restored["n"]) == 3
+
+
+def test_update_metadata_merges_in_place_and_keeps_the_state(state, tmp_path):
+    with checkpoint.Checkpointer(tmp_path) as ckpt:
+        ckpt.save(1, state, {"note": "x"})
+        ckpt.save(2, state, {"note": "y"})
+    new = checkpoint.update_metadata(tmp_path, {"temperatures": {"p": 2.0}})
+    assert new == {"note": "y", "temperatures": {"p": 2.0}}
+    assert checkpoint.read_metadata(tmp_path) == new
+    assert checkpoint.read_metadata(tmp_path, 1) == {"note": "x"}
+    template = train.abstract_train_state(
+        tiny_config(), tiny_layout(), make_batch(np.random.default_rng(1)), 2
+    )
+    with checkpoint.Checkpointer(tmp_path, create=False) as ckpt:
+        restored, meta = ckpt.restore(template)
+    assert meta == new
+    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(checkpoint.CheckpointError, match="no checkpoint for step 7"):
+        checkpoint.update_metadata(tmp_path, {}, step=7)

@@ -94,6 +94,8 @@ class Pddl:
         distinct_arguments: bool = False,
     ):
         self.distinct_arguments = bool(distinct_arguments)
+        # the PDDL text, so that a model's checkpoint can rebuild its domain
+        self.texts: tuple[str, str] = (str(texts[0]), str(texts[1]))
         self._domain = domain
         self._problem = problem
         self.domain_name = domain.name
