@@ -36,7 +36,7 @@ import ml_collections
 import numpy as np
 
 from gp_jax import checkpoint as ckpt_lib
-from gp_jax import configs, train
+from gp_jax import configs, decoding, train
 from gp_jax import loss as loss_lib
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
@@ -361,6 +361,9 @@ class Experiment:
             "label_rule": self.meta.get("label_rule"),
             "env": self.env,
             "loss": str(self.config.loss),
+            # the domain text and box evidence: a checkpoint alone decodes states (issue 22)
+            "pddl": self.meta.get("pddl"),
+            "box_evidence": None,
         }
 
     def label_counts(self) -> np.ndarray | None:
@@ -449,9 +452,11 @@ def evaluate_and_report(
     }
     if not distributed.is_main_process():
         return results
+    results.update(decoding.records_extras(exp, state))  # calibration, consistent states
     # not sort_keys: the metrics keep the predicate order of Table I
     (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
-    (exp.workdir / REPORT_FILE).write_text(exp.format_report(results), encoding="utf-8")
+    report = exp.format_report(results) + decoding.report_section(results)
+    (exp.workdir / REPORT_FILE).write_text(report, encoding="utf-8")
     title = f"{exp.heading()} {results['title']}"
     report_lib.plot_per_predicate_f1(
         {results["title"]: test["metrics"]}, exp.workdir / "per_predicate_f1.png", title

@@ -588,6 +588,9 @@ def finish_build(
         # split -> action call -> written examples: class counts without reading records
         "action_counts": _action_counts(plan, written),
     }
+    # the PDDL text, so that the models trained on these records can decode states
+    if getattr(p, "texts", ("", ""))[0]:
+        metadata["pddl"] = {"domain": p.texts[0], "problem": p.texts[1]}
     # the network's grid, so that training needs no code of the domain (none for domains
     # with propositions over a repeated object: the grid holds distinct objects)
     with contextlib.suppress(ValueError):

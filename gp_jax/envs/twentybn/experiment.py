@@ -39,6 +39,7 @@ from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.twentybn.report import format_report, literals_of
 from gp_jax.experiment import MissingRecordsError, original, presets  # noqa: F401 (its API)
+from gp_jax.pddl import stored as stored_pddl
 from gp_jax.pddl.combos import Layout
 
 LOSSES = ("ce", "wce")
@@ -156,7 +157,8 @@ class Experiment(records_experiment.Experiment):
         return "20BN"
 
     def ckpt_metadata(self) -> dict[str, Any]:
-        return {k: v for k, v in super().ckpt_metadata().items() if k != "domain"}
+        meta = {k: v for k, v in super().ckpt_metadata().items() if k != "domain"}
+        return {**meta, **stored_pddl.pddl_metadata(self.pddl)}  # the domain text (issue 22)
 
     def format_report(self, results: dict[str, Any]) -> str:
         return format_report(results)
