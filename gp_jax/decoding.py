@@ -51,7 +51,11 @@ __all__ = [
 
 CALIBRATION_PLOT = "calibration.png"
 DECODINGS = ("threshold", "decoded")
-TITLES = {"threshold": "threshold at 0.5", "decoded": "most likely consistent state"}
+TITLES = {
+    "threshold": "threshold at 0.5",
+    "enumeration": "most likely enumerated state",
+    "decoded": "most likely consistent state",
+}
 
 
 @functools.partial(jax.jit, static_argnames=("net", "layout"))
@@ -151,6 +155,7 @@ def compare(
     truth: np.ndarray | None = None,
     counted: np.ndarray | None = None,
     evidence: np.ndarray | None = None,
+    others: Mapping[str, np.ndarray] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Thresholded against decoded states of ``probs float [B, N]`` (NaN: not scored).
 
@@ -162,9 +167,10 @@ def compare(
       counted: ``bool [N]``, the propositions scored (default all), e.g. Gridworld's
         changeable ones.
       evidence: ``bool [B, 2, N]`` literals fixed for the decoder.
+      others: more ``name -> bool [B, N]`` states scored alike (e.g. Gridworld's enumeration).
 
     Returns:
-      ``{"threshold" | "decoded": {"overall_f1", "average_f1", "overall_accuracy",
+      ``{"threshold" | "decoded" | other: {"overall_f1", "average_f1", "overall_accuracy",
       "metrics", "breaks_axioms" (share of rows), "num_breaking", "exact_state" (None
       without truth), "num_states"}}``.
     """
@@ -183,7 +189,8 @@ def compare(
         entries = scored & (labels[:, 0] | labels[:, 1])
     else:
         raise ValueError("compare: give labels or truth")
-    states = {"threshold": threshold(probs), "decoded": decode(pddl, probs, evidence)}
+    states = {"threshold": threshold(probs), **dict(others or {})}
+    states["decoded"] = decode(pddl, probs, evidence)
     out = {}
     for name, state in states.items():
         counts = _counts(state, target, entries, layout.prop_predicate, layout.num_predicates)
@@ -293,13 +300,14 @@ def _num(x: float | None) -> str:
 
 def decoded_table(decoded: Mapping[str, Any]) -> list[str]:
     """Markdown rows: threshold vs decoded (F1, accuracy, axiom-breaking share, exact)."""
-    exact = any(decoded[k].get("exact_state") is not None for k in DECODINGS)
+    names = [k for k in TITLES if k in decoded]
+    exact = any(decoded[k].get("exact_state") is not None for k in names)
     head = "| decoding | Overall F1 | Average F1 | accuracy | break an axiom |"
     rule = "| --- | ---: | ---: | ---: | ---: |"
     if exact:
         head, rule = head + " exact state |", rule + " ---: |"
     lines = [head, rule]
-    for k in DECODINGS:
+    for k in names:
         r = decoded[k]
         row = (
             f"| {TITLES[k]} | {_num(r['overall_f1'])} | {_num(r['average_f1'])} | "

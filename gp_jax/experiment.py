@@ -314,6 +314,7 @@ class Experiment:
     """
 
     env = "records"  # the checkpoints' metadata "env"
+    box_evidence: Any = None  # a gp_jax.pddl.evidence.BoxEvidence: what boxes decide
 
     def __init__(
         self,
@@ -363,7 +364,7 @@ class Experiment:
             "loss": str(self.config.loss),
             # the domain text and box evidence: a checkpoint alone decodes states (issue 22)
             "pddl": self.meta.get("pddl"),
-            "box_evidence": None,
+            "box_evidence": None if self.box_evidence is None else self.box_evidence.to_dict(),
         }
 
     def label_counts(self) -> np.ndarray | None:

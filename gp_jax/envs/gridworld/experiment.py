@@ -47,9 +47,11 @@ from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
 from gp_jax import model as model_lib
 from gp_jax.data import pipeline, records
-from gp_jax.envs.gridworld import dataset, load_pddl
-from gp_jax.envs.gridworld.report import format_report, plot_curves
+from gp_jax.envs.gridworld import BOX_EVIDENCE, dataset, load_pddl
+from gp_jax.envs.gridworld import decoded as decoded_lib
+from gp_jax.envs.gridworld.report import TITLES, format_report, plot_curves
 from gp_jax.pddl import Pddl
+from gp_jax.pddl import stored as stored_pddl
 from gp_jax.pddl.combos import Layout
 
 MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")
@@ -289,6 +291,13 @@ def train_model(
         c, layout, state, _source(c, test_examples, c.eval_batch_size, shuffle=False)(None)
     )
     eval_seconds = time.perf_counter() - t0
+    # thresholded, enumerated and decoded states (issue 22)
+    t0 = time.perf_counter()
+    decoded = decoded_lib.evaluate(
+        load_pddl(), layout, train.build_net(c, layout), state.variables,
+        _source(c, test_examples, c.eval_batch_size, shuffle=False)(None), changeable,
+    )  # fmt: skip
+    decode_seconds = time.perf_counter() - t0
     epochs = train.read_metrics(workdir, "epoch")
     train_records = {r["epoch"]: r for r in epochs if r["split"] == "train"}
     errors = {
@@ -315,6 +324,8 @@ def train_model(
         # Training time of every epoch, over all runs that trained it.
         "train_seconds": sum(r["seconds"] for r in train_records.values()),
         "eval_seconds": eval_seconds,
+        "decoded": decoded,
+        "decode_seconds": decode_seconds,
         "train_actions": len(view) * (2 if mode == "half_dnf" else 1),
         "train_images": 2 * len(view),
         "labels_per_image": float(train_labels.any(axis=2).sum() / max(1, 2 * len(view))),
@@ -416,6 +427,9 @@ def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[s
         "domain_hash": meta["domain_hash"],
         "label_rule": meta.get("label_rule", pddl.label_rule),
         "env": "gridworld",
+        # the domain text and box evidence: a checkpoint alone decodes states (issue 22)
+        **stored_pddl.pddl_metadata(pddl),
+        "box_evidence": BOX_EVIDENCE.to_dict(),
     }
     results = {}
     for mode in models:
@@ -447,7 +461,7 @@ def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[s
     with open(workdir / "results.json", "w", encoding="utf-8") as f:
         json.dump(summary, f, indent=1, sort_keys=True)
     plot_curves(results, workdir / "f1.png")
-    report = format_report(summary)
+    report = format_report(summary) + decoded_lib.report_section(results, TITLES)
     (workdir / "report.md").write_text(report, encoding="utf-8")
     return summary
 

@@ -145,6 +145,7 @@ class Experiment(records_experiment.Experiment):
         from gp_jax.envs import twentybn
 
         self.pddl = twentybn.load_pddl()
+        self.box_evidence = twentybn.BOX_EVIDENCE
         super().__init__(config, data_dir, workdir)
 
     def check_records(self) -> dict[str, Any]:
