@@ -86,7 +86,7 @@ def test_true_perceiver_gives_the_state_as_probabilities(pddl, world):
 
 def test_projection_snaps_a_prediction_to_the_most_likely_consistent_state(pddl, world):
     state = world.states[2024]
-    perfect = ProjectedPerceiver(TruePerceiver(pddl), world.states)
+    perfect = ProjectedPerceiver(TruePerceiver(pddl), pddl, world.fixed)
     np.testing.assert_array_equal(perfect.perceive(state), state.astype(float))
 
     class Unsure:
@@ -103,12 +103,49 @@ def test_projection_snaps_a_prediction_to_the_most_likely_consistent_state(pddl,
     held = next(s for s in world.states if s[pddl.index("in(trophy, hand)")])
     believed = Unsure().perceive(held) >= 0.5
     assert not pddl.satisfies_axioms(believed)
-    projected = ProjectedPerceiver(Unsure(), world.states).perceive(held)
+    projected = ProjectedPerceiver(Unsure(), pddl, world.fixed).perceive(held)
     assert world.is_consistent(projected.astype(bool))
     changeable = ~np.asarray(pddl.static) & (
         np.arange(pddl.num_propositions) != pddl.index("locked(door)")
     )
     np.testing.assert_array_equal(projected.astype(bool)[changeable], held[changeable])
+
+
+def _log_likelihood(probs: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """[B] log-likelihood of states bool [B, N] under probs [N] (the decoder's clamp)."""
+    from gp_jax.pddl import consistent
+
+    known = ~np.isnan(probs)
+    q = np.clip(np.where(known, probs, 0.5), consistent.EPS, 1 - consistent.EPS)
+    return np.where(states, np.log(q), np.log1p(-q))[:, known].sum(axis=1)
+
+
+def test_projection_is_at_least_as_likely_as_the_best_enumerated_state(pddl, world):
+    """200 random predictions of the changeable propositions (the map from :init, as the
+    closed loop perceives it): the projection never breaks a clause and is never less
+    likely than the best of the enumerated consistent states."""
+    from gp_jax.pddl import consistent
+
+    rng = np.random.default_rng(0)
+    init = np.asarray(pddl.initial_state, float)
+
+    class Given:
+        name = "given"
+        probs = init
+
+        def perceive(self, s):
+            return self.probs
+
+    inner = Given()
+    projection = ProjectedPerceiver(inner, pddl, world.fixed)
+    for _ in range(200):
+        inner.probs = np.where(world.fixed, init, rng.random(pddl.num_propositions))
+        got = projection.perceive(world.states[0]).astype(bool)
+        assert not consistent.breaks_axioms(pddl, got[None])[0]
+        assert np.array_equal(got[world.fixed], init[world.fixed].astype(bool))
+        enumerated = _log_likelihood(inner.probs, world.states)
+        mine = _log_likelihood(inner.probs, got[None])[0]
+        assert mine >= enumerated.max() - 1e-6
 
 
 def test_closed_loop_recovers_from_failures_where_the_open_loop_does_not(pddl, planner, specs):

@@ -144,7 +144,7 @@ def run_experiment(
         )
         perceivers.append(predicted)
         if config.project:
-            perceivers.append(ProjectedPerceiver(predicted, world.states))
+            perceivers.append(ProjectedPerceiver(predicted, pddl, world.fixed))
     else:
         notes.append(
             "No checkpoint given: only the perfect (true-state) perceiver was run; "

@@ -155,29 +155,38 @@ class PredictorPerceiver:
 
 
 class ProjectedPerceiver:
-    """Snaps another perceiver's prediction to the most likely consistent state.
+    """Snaps another perceiver's prediction to the most likely state that obeys the domain.
 
-    The world's consistent states (bool [S, N], e.g. `GridworldWorld.states`) are few;
-    the one maximising the likelihood of the predicted probabilities (independent
-    Bernoulli per proposition, clipped to [eps, 1 - eps]; NaN propositions ignored) is
-    returned as probabilities 0 / 1. A prediction that breaks an axiom (two things in
-    hand, an open locked door) thus still yields a state the planner can trust. The
-    output is 0 / 1, so `plan_from_prediction` reports no uncertain literals for it.
+    The state maximising the likelihood of the predicted probabilities (independent
+    Bernoulli per proposition; NaN propositions ignored) subject to every ground axiom
+    clause of the domain and to the ``fixed`` propositions (the map, taken from ``:init``)
+    is found by `gp_jax.pddl.consistent.most_likely_state` (exact weighted MaxSAT: no list
+    of consistent states is needed, so any domain can be projected) and returned as
+    probabilities 0 / 1. A prediction that breaks an axiom (two things in hand, an open
+    locked door) thus still yields a state the planner can trust. The output is 0 / 1, so
+    `plan_from_prediction` reports no uncertain literals for it.
+
+    Args:
+      inner: the perceiver whose prediction is projected.
+      pddl: the domain.
+      fixed: bool [N], propositions held at their ``:init`` value (e.g.
+        `GridworldWorld.fixed`); default none.
     """
 
-    def __init__(self, inner: Perceiver, states: np.ndarray, eps: float = 1e-3) -> None:
+    def __init__(self, inner: Perceiver, pddl: Pddl, fixed: np.ndarray | None = None) -> None:
         self.inner = inner
         self.name = f"{inner.name}+projection"
-        self.states = np.asarray(states, dtype=bool)
-        if self.states.ndim != 2 or not len(self.states):
-            raise ValueError(f"ProjectedPerceiver: expected states [S, N], got {self.states.shape}")
-        self._s = self.states.astype(np.float64)
-        self.eps = float(eps)
+        self.pddl = pddl
+        n = pddl.num_propositions
+        fixed = np.zeros(n, bool) if fixed is None else np.asarray(fixed, dtype=bool)
+        if fixed.shape != (n,):
+            raise ValueError(f"ProjectedPerceiver: fixed must be bool [{n}], got {fixed.shape}")
+        init = np.asarray(pddl.initial_state, dtype=bool)
+        self.evidence = np.stack([fixed & init, fixed & ~init])  # [2, N] true | false
 
     def perceive(self, state: np.ndarray) -> np.ndarray:
+        from gp_jax.pddl import consistent
+
         p = np.asarray(self.inner.perceive(state), dtype=np.float64)
-        known = ~np.isnan(p)
-        q = np.clip(np.where(known, p, 0.5), self.eps, 1.0 - self.eps)
-        gain = np.where(known, np.log(q) - np.log1p(-q), 0.0)  # [N] log-odds
-        best = int(np.argmax(self._s @ gain))  # same argmax as the full log-likelihood
-        return self.states[best].astype(np.float64)
+        best = consistent.most_likely_state(self.pddl, p, evidence=self.evidence)
+        return best.astype(np.float64)
