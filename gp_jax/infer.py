@@ -134,8 +134,10 @@ class Predictor:
         """Whether the probabilities are temperature-scaled (the checkpoint has temperatures)."""
         return self.temperatures is not None
 
-    def _inverse_temperature(self, layout: Layout) -> np.ndarray:
-        """``float32 [N]`` 1 / T of each proposition of ``layout`` (ones when uncalibrated)."""
+    def inverse_temperature(self, layout: Layout | None = None) -> np.ndarray:
+        """``float32 [N]`` 1 / T of each proposition of ``layout`` (default all; ones when
+        uncalibrated): the probabilities are ``sigmoid(logit * inverse_temperature)``."""
+        layout = self.layout if layout is None else layout
         if self.temperatures is None:
             return np.ones(layout.num_propositions, np.float32)
         return (1.0 / self.temperatures[np.asarray(layout.prop_predicate)]).astype(np.float32)
@@ -259,7 +261,7 @@ class Predictor:
         layout = self.layout if layout is None else layout
         return np.asarray(
             _forward(
-                self.variables, images, box_arr, pres, self._inverse_temperature(layout),
+                self.variables, images, box_arr, pres, self.inverse_temperature(layout),
                 net=self.net, layout=layout,
             )
         )  # fmt: skip
@@ -310,6 +312,25 @@ class Predictor:
             np.asarray(present, bool),
         )
 
+    def decode_state(
+        self, image: np.ndarray, boxes: Mapping[str, Sequence[float]]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The decoded state of one uint8 ``[H, W, 3]`` image: ``(state bool [N], probs
+        float [N])`` in ``layout.propositions`` order, ``probs`` NaN for propositions about
+        objects without a box (the decoder chooses them freely). See :meth:`predict_state`."""
+        from gp_jax.pddl import consistent
+
+        image = np.asarray(image)
+        if image.ndim != 3:
+            raise ValueError(f"image: expected uint8 [H, W, 3], got shape {image.shape}")
+        box_arr, present = self._boxes_array(boxes)
+        probs = self.predict_batch(image[None], box_arr[None], present[None])[0]
+        probs = probs.astype(np.float64)
+        state = consistent.most_likely_state(
+            self.pddl, probs, evidence=self.box_evidence(box_arr, present)
+        )
+        return np.asarray(state, bool), probs
+
     def predict_state(
         self, image: np.ndarray, boxes: Mapping[str, Sequence[float]]
     ) -> dict[str, bool]:
@@ -318,20 +339,15 @@ class Predictor:
 
         The probabilities are :meth:`predict`'s (calibrated when the checkpoint is); the
         decoder maximises their joint likelihood over the states that satisfy every ground
-        axiom clause of the checkpoint's domain and the box evidence. Propositions about
-        objects missing from ``boxes`` are left out, as in :meth:`predict` (the decoder
-        chooses them freely).
-        """
-        from gp_jax.pddl import consistent
+        axiom clause of the checkpoint's domain and the box evidence (boxes in the pixels
+        of ``image``). Propositions about objects missing from ``boxes`` are left out, as
+        in :meth:`predict`.
 
-        image = np.asarray(image)
-        if image.ndim != 3:
-            raise ValueError(f"image: expected uint8 [H, W, 3], got shape {image.shape}")
-        box_arr, present = self._boxes_array(boxes)
-        probs = self.predict_batch(image[None], box_arr[None], present[None])[0]
-        state = consistent.most_likely_state(
-            self.pddl, probs.astype(np.float64), evidence=self.box_evidence(box_arr, present)
-        )
+        Raises:
+          ValueError: the checkpoint stores no domain; InconsistentEvidence: the box
+            evidence contradicts the axioms.
+        """
+        state, probs = self.decode_state(image, boxes)
         return {
             prop: bool(s)
             for prop, s, p in zip(self.layout.propositions, state, probs, strict=True)

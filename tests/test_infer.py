@@ -209,3 +209,68 @@ def test_checkpoints_with_the_older_size_keys_predict_like_new_ones(trained, tmp
         for n, prop in enumerate(layout.propositions):
             if prop in probs:
                 assert probs[prop] == pytest.approx(float(want[n]), abs=1e-6), (key, prop)
+
+
+def test_an_uncalibrated_checkpoint_restores_and_says_so(trained, tmp_path, capsys):
+    workdir, _, image = trained
+    predictor = infer.Predictor.restore(workdir)
+    assert not predictor.calibrated and predictor.temperatures is None
+    np.testing.assert_array_equal(predictor.inverse_temperature(), 1.0)
+    Image.fromarray(image).save(tmp_path / "frame.png")
+    argv = ["--checkpoint", str(workdir), "--image", str(tmp_path / "frame.png"), "--boxes",
+            json.dumps(BOXES)]  # fmt: skip
+    assert infer.main(argv) == 0
+    assert "no temperatures: probabilities uncalibrated" in capsys.readouterr().err
+
+
+def test_temperatures_in_the_metadata_scale_the_logits(trained):
+    workdir, state, image = trained
+    plain = infer.Predictor.restore(workdir)
+    temps = {p: 0.5 + i for i, p in enumerate(plain.layout.predicates)}
+    calibrated = infer.Predictor(
+        plain.net, plain.variables, plain.layout, {**plain.metadata, "temperatures": temps}
+    )
+    assert calibrated.calibrated
+    before, after = plain.predict(image, BOXES), calibrated.predict(image, BOXES)
+    assert set(before) == set(after)
+    layout = plain.layout
+    for n, prop in enumerate(layout.propositions):
+        if prop in before:
+            logit = np.log(before[prop]) - np.log1p(-before[prop])
+            t = temps[layout.predicates[layout.prop_predicate[n]]]
+            assert after[prop] == pytest.approx(1 / (1 + np.exp(-logit / t)), abs=1e-5), prop
+    with pytest.raises(ValueError, match="temperatures"):
+        infer.Predictor(plain.net, plain.variables, layout, {"temperatures": {"x": 1.0}})
+
+
+def test_predict_state_decodes_with_the_stored_domain_and_box_evidence(trained, tmp_path):
+    from test_train_support import tiny_pddl
+
+    from gp_jax.pddl import stored
+    from gp_jax.pddl.evidence import BoxEvidence
+
+    workdir, _, image = trained
+    plain = infer.Predictor.restore(workdir)
+    with pytest.raises(ValueError, match="no stored domain"):
+        plain.predict_state(image, BOXES)
+    spec = BoxEvidence(visible="visible", contact=("in",), margin=0.0)
+    meta = {**plain.metadata, **stored.pddl_metadata(tiny_pddl()), "box_evidence": spec.to_dict()}
+    predictor = infer.Predictor(plain.net, plain.variables, plain.layout, meta)
+    probs = predictor.predict(image, BOXES)
+    state = predictor.predict_state(image, BOXES)
+    assert set(state) == set(probs)  # propositions about "b" (no box) are left out
+    # the tiny domain has no axioms: the decoder keeps each proposition's own side, except
+    # where the boxes decide: the boxed objects are visible
+    for prop, p in probs.items():
+        want = True if prop.startswith("visible(") else p > 0.5
+        assert state[prop] == want, prop
+    # "a" far from the hand: in(a, hand) is false whatever the network says
+    far = {"hand": [1.0, 2.0, 5.0, 5.0], "a": [20.0, 20.0, 30.0, 31.0]}
+    assert predictor.predict_state(image, far)["in(a, hand)"] is False
+    # the command line, from a checkpoint that stores the domain
+    with checkpoint.Checkpointer(tmp_path / "ck") as ckpt:
+        ckpt.save(1, jax.device_get(trained[1]), meta)
+    Image.fromarray(image).save(tmp_path / "frame.png")
+    argv = ["--checkpoint", str(tmp_path / "ck"), "--image", str(tmp_path / "frame.png"),
+            "--boxes", json.dumps(far), "--state"]  # fmt: skip
+    assert infer.main(argv) == 0

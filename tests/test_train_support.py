@@ -106,7 +106,8 @@ def test_tiny_layout_follows_the_combination_order():
 
 def network_on(predictor, image: np.ndarray, boxes: np.ndarray, present: np.ndarray) -> np.ndarray:
     """Probabilities [N] of ``predictor``'s network run straight on one prepared frame
-    (uint8 [H, W, 3], boxes [O, 4], present [O]): no resizing; NaN where invalid."""
+    (uint8 [H, W, 3], boxes [O, 4], present [O]): no resizing, the checkpoint's temperatures;
+    NaN where invalid."""
     import jax
 
     from gp_jax import model
@@ -115,5 +116,5 @@ def network_on(predictor, image: np.ndarray, boxes: np.ndarray, present: np.ndar
         predictor.net, predictor.variables, image[None], boxes[None], present[None],
         predictor.layout,
     )  # fmt: skip
-    probs = np.asarray(jax.nn.sigmoid(logits))[0]
+    probs = np.asarray(jax.nn.sigmoid(logits * predictor.inverse_temperature()))[0]
     return np.where(np.asarray(valid)[0], probs, np.nan)
