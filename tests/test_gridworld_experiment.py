@@ -201,3 +201,43 @@ def test_predictor_on_a_raw_rendering_sees_what_the_training_pipeline_saw(finish
     want = network_on(predictor, *view)
     got = predictor.predict_batch(raw[None], boxes[None])[0]
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+
+
+def test_decoded_states_break_no_axiom_and_score_beside_thresholded_ones(finished):
+    """Every model's report rows: threshold, enumeration, decoded; the decoded and the
+    enumerated states never break an axiom, the threshold's F1 is the changeable F1."""
+    from gp_jax.envs.gridworld.sampler import consistent_states
+    from gp_jax.infer import Predictor
+    from gp_jax.pddl import consistent
+
+    workdir, summary = finished
+    report = (workdir / "report.md").read_text()
+    assert "## Consistent states (test images, changeable propositions)" in report
+    for mode, r in summary["models"].items():
+        d = r["decoded"]
+        assert set(d) == {"threshold", "enumeration", "decoded"}
+        for row in d.values():
+            assert row["num_states"] == 12 * 2  # pre and post image of each test action
+            assert 0.0 <= row["exact_state"] <= 1.0
+        assert d["decoded"]["num_breaking"] == d["enumeration"]["num_breaking"] == 0
+        assert d["threshold"]["overall_f1"] == pytest.approx(r["test_changeable"]["overall_f1"])
+        assert f"### {report_lib.TITLES[mode]}" in report
+    assert "| most likely consistent state |" in report
+    # predict_state through a restored checkpoint: the checkpoint alone holds the domain
+    pddl = load_pddl()
+    predictor = Predictor.restore(workdir / "models" / "dnf_ce")
+    assert predictor.metadata["box_evidence"]["contact"] == ["in"]
+    from gp_jax.envs.gridworld.render import render
+
+    for k in (5, 500, 3000):
+        state = consistent_states(pddl)[k]
+        raw, boxes = render(
+            [p for p, t in zip(pddl.propositions, state, strict=True) if t], 32, pddl.objects
+        )
+        named = dict(zip(pddl.objects, boxes.tolist(), strict=True))
+        decoded = predictor.predict_state(raw, named)
+        assert set(decoded) == set(pddl.propositions)  # every object has a box
+        full = np.array([decoded[p] for p in pddl.propositions])
+        assert not consistent.breaks_axioms(pddl, full[None])[0], consistent.broken_clauses(
+            pddl, full
+        )
