@@ -8,8 +8,9 @@ s_pre = (s0 | pre+) - pre-, with pre+/pre- the action's pre label
 
 *Consistent* means: the static layout of the problem's ``:init`` (where the
 chest and the door are, which key matches which lock, what the door connects),
-the domain's axioms (`Pddl.satisfies_axioms`), and a well-formed scene: the
-agent is in exactly one room and every movable thing in exactly one place. The
+the domain's axioms (`Pddl.satisfies_axioms`), which include a well-formed scene:
+the agent is in exactly one room and every movable thing in exactly one place
+(with the layout fixed, the axioms admit exactly the enumerated states). The
 repair is a projection: among the consistent states in which the action is
 applicable, take one nearest to s_pre in Hamming distance (ties broken at
 random). The consistent states of this domain are few (a few thousand), so they
@@ -75,6 +76,19 @@ def changeable_mask(pddl: Pddl, calls: Sequence[str]) -> np.ndarray:
         for _cond, lit in pddl.ground(call).effects:
             mask[prop_of(lit)] = True
     return mask
+
+
+def layout_evidence(pddl: Pddl) -> np.ndarray:
+    """The static layout of ``:init`` as decoder evidence: bool [2 (pos | neg), N].
+
+    Every proposition no call can change (`changeable_mask`) is fixed to its ``:init``
+    value. With it, the states that satisfy the axioms are exactly `consistent_states`, so
+    `gp_jax.pddl.consistent.most_likely_state(pddl, probs, evidence=layout_evidence(pddl))`
+    picks the enumeration's most likely state.
+    """
+    layout = ~changeable_mask(pddl, pddl.action_calls())
+    init = pddl.initial_state
+    return np.stack([layout & init, layout & ~init])
 
 
 def consistent_states(pddl: Pddl) -> np.ndarray:
