@@ -123,7 +123,7 @@ def _log_likelihood(probs: np.ndarray, states: np.ndarray) -> np.ndarray:
 def test_projection_is_at_least_as_likely_as_the_best_enumerated_state(pddl, world):
     """200 random predictions of the changeable propositions (the map from :init, as the
     closed loop perceives it): the projection never breaks a clause and is never less
-    likely than the best of the enumerated consistent states."""
+    likely than the best of the enumerated consistent states: it is that state."""
     from gp_jax.pddl import consistent
 
     rng = np.random.default_rng(0)
@@ -138,6 +138,7 @@ def test_projection_is_at_least_as_likely_as_the_best_enumerated_state(pddl, wor
 
     inner = Given()
     projection = ProjectedPerceiver(inner, pddl, world.fixed)
+    same = 0
     for _ in range(200):
         inner.probs = np.where(world.fixed, init, rng.random(pddl.num_propositions))
         got = projection.perceive(world.states[0]).astype(bool)
@@ -146,6 +147,9 @@ def test_projection_is_at_least_as_likely_as_the_best_enumerated_state(pddl, wor
         enumerated = _log_likelihood(inner.probs, world.states)
         mine = _log_likelihood(inner.probs, got[None])[0]
         assert mine >= enumerated.max() - 1e-6
+        same += bool(np.array_equal(got, world.states[np.argmax(enumerated)]))
+    # with the map fixed, the axioms (each thing somewhere, ...) allow exactly those states
+    assert same == 200
 
 
 def test_closed_loop_recovers_from_failures_where_the_open_loop_does_not(pddl, planner, specs):
