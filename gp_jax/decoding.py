@@ -342,6 +342,8 @@ def report_section(extra: Mapping[str, Any]) -> str:
     lines += ["## Calibration", ""]
     if "note" in cal:
         lines += [f"Uncalibrated: {cal['note']}.", ""]
+    if "ece_before" not in cal:
+        return "\n".join(lines) + "\n"
     lines.append(
         "Expected calibration error (15 bins) on the test split's labelled entries"
         + (", before and after one temperature per predicate fitted on the validation split "

@@ -637,3 +637,51 @@ def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, dat
     assert set(printed) == set(got)
     for prop, p in printed.items():
         assert p == pytest.approx(got[prop], abs=5e-5)  # printed with 4 decimals
+
+
+def test_smoke_run_calibrates_and_decodes_states_that_obey_the_domain(smoke, data_dir):
+    """After training: temperatures fitted on val stored in the checkpoint, ECE before and
+    after in the report, calibration.png, thresholded vs decoded rows, and predict_state
+    through the restored checkpoint breaks no axiom."""
+    from gp_jax import infer
+    from gp_jax.data import images, records
+    from gp_jax.pddl import consistent
+
+    results = json.loads((smoke / "results.json").read_text())
+    pddl = twentybn.load_pddl()
+    cal = results["calibration"]
+    assert set(cal["temperatures"]) == set(pddl.predicates) and cal["val_entries"] > 0
+    assert cal["ece_before"]["overall"] is not None and cal["ece_after"]["overall"] is not None
+    decoded = results["decoded"]
+    assert decoded["calibrated"] is True
+    assert decoded["decoded"]["num_breaking"] == 0
+    assert decoded["threshold"]["num_states"] == decoded["decoded"]["num_states"] == 2 * 4
+    # the threshold row counts what Table I counts (temperatures keep every logit's sign)
+    assert decoded["threshold"]["overall_f1"] == pytest.approx(results["test"]["overall_f1"])
+    report = (smoke / "report.md").read_text()
+    for heading in ("## Consistent states", "## Calibration", "| most likely consistent state |"):
+        assert heading in report
+    _assert_png(smoke / "calibration.png")
+    predictor = infer.Predictor.restore(smoke)
+    assert predictor.calibrated
+    assert predictor.metadata["temperatures"] == cal["temperatures"]
+    assert predictor.metadata["box_evidence"]["visible"] == "visible"
+    assert list(predictor.pddl.propositions) == list(pddl.propositions)
+    for ex in records.open_split(data_dir, "test"):
+        for phase in ("pre", "post"):
+            raw = images.decode_jpeg(ex[f"{phase}_frames"][0])
+            boxes = {
+                o: [float(v) for v in ex[f"{phase}_boxes"][0][i]]
+                for i, o in enumerate(predictor.layout.objects)
+                if ex[f"{phase}_present"][0][i]
+            }
+            state, probs = predictor.decode_state(raw, boxes)
+            assert not consistent.breaks_axioms(pddl, state[None])[0], consistent.broken_clauses(
+                pddl, state
+            )
+            named = predictor.predict_state(raw, boxes)
+            assert set(named) == {
+                p for p, q in zip(pddl.propositions, probs, strict=True) if not np.isnan(q)
+            }
+            for o in boxes:
+                assert named[f"visible({o})"] is True  # box evidence

@@ -112,3 +112,29 @@ def test_records_without_a_train_split_stop_with_build_instructions(tmp_path, ca
     err = capsys.readouterr().err
     assert "python -m data_prep.build_shards --manifest" in err
     assert "python -m data_prep.make_example" in err
+
+
+def test_the_own_domain_run_decodes_states_from_the_checkpoint_alone(trained):
+    """The records carry the domain text, the checkpoint too: predict_state decodes with
+    the example's own axioms; the report rows the decoded states beside the thresholded."""
+    from gp_jax.pddl import consistent
+
+    src, data, work = trained
+    pddl = example_pddl(src)
+    stored = records.read_metadata(data)["pddl"]
+    assert stored["domain"] == (src / "domain.pddl").read_text()
+    results = json.loads((work / "results.json").read_text())
+    decoded = results["decoded"]
+    assert decoded["decoded"]["num_breaking"] == 0
+    assert decoded["threshold"]["overall_f1"] == pytest.approx(results["test"]["overall_f1"])
+    text = (work / "report.md").read_text()
+    assert "## Consistent states" in text and "## Calibration" in text
+    predictor = infer.Predictor.restore(work)
+    assert predictor.metadata["box_evidence"] is None  # a user's domain names none here
+    assert predictor.calibrated == bool(results["split_sizes"].get("val"))
+    image = infer.load_image(src / "predict" / "frame.jpg")
+    boxes = infer.load_boxes(str(src / "predict" / "boxes.json"))
+    state, _ = predictor.decode_state(image, boxes)
+    assert not consistent.breaks_axioms(pddl, state[None])[0]
+    named = predictor.predict_state(image, boxes)
+    assert named == dict(zip(pddl.propositions, state.tolist(), strict=True))
