@@ -359,7 +359,7 @@ def report_section(extra: Mapping[str, Any]) -> str:
         a = None if after is None else after["per_predicate"][name]
         temp = temps.get(name)
         lines.append(
-            f"| {name} | {before['count'][name]} | {_num(value)} | {_num(a)} | "
+            f"| `{name}` | {before['count'][name]} | {_num(value)} | {_num(a)} | "
             f"{'-' if temp is None else f'{temp:.3f}'} |"
         )
     lines.append(
