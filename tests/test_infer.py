@@ -243,7 +243,7 @@ def test_temperatures_in_the_metadata_scale_the_logits(trained):
         infer.Predictor(plain.net, plain.variables, layout, {"temperatures": {"x": 1.0}})
 
 
-def test_predict_state_decodes_with_the_stored_domain_and_box_evidence(trained, tmp_path):
+def test_predict_state_decodes_with_the_stored_domain_and_box_evidence(trained, tmp_path, capsys):
     from test_train_support import tiny_pddl
 
     from gp_jax.pddl import stored
@@ -274,3 +274,8 @@ def test_predict_state_decodes_with_the_stored_domain_and_box_evidence(trained, 
     argv = ["--checkpoint", str(tmp_path / "ck"), "--image", str(tmp_path / "frame.png"),
             "--boxes", json.dumps(far), "--state"]  # fmt: skip
     assert infer.main(argv) == 0
+    out = capsys.readouterr().out
+    rows = [r.split("|") for r in out.splitlines()[2:] if r.startswith("|")]
+    assert {r[1].strip(): r[2].strip() == "yes" for r in rows} == predictor.predict_state(
+        image, far
+    )
