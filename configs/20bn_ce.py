@@ -1,18 +1,17 @@
 """Config of ``python -m experiments.20bn_ce``: 20BN DNF CE (DNF cross entropy), Table I.
 
-    python -m experiments.20bn_ce --data-dir DATA --config.backbone_weights=resnet50.safetensors
-    python -m experiments.20bn_ce --data-dir DATA --quick   # = --config=configs/20bn_ce.py:quick
-    python -m experiments.20bn_ce --data-dir DATA --config=configs/20bn_ce.py:original
+    python -m experiments.20bn_ce --config.data_dir=DATA --config.backbone_weights=resnet50.safetensors
+    python -m experiments.20bn_ce --config.data_dir=DATA --quick   # = --config=configs/20bn_ce.py:quick
+    python -m experiments.20bn_ce --config.data_dir=DATA --config=configs/20bn_ce.py:original
 
-The values (and what each means) are in `gp_jax.envs.twentybn.experiment.get_config`; "quick"
-is the tiny model on small frames for 2 epochs; "original" switches every training choice to
-the original code's (`experiment.original`); "original,quick" is its smoke-run size.
+The values (and what each means) are in `configs/twentybn.py` and `configs/records.py`;
+"quick" is the tiny model on small frames for 2 epochs; "original" switches every training
+choice to the original code's (`records.original`); "original,quick" is its smoke-run size.
 """
 
-from gp_jax import configs
-from gp_jax.envs.twentybn import experiment
+from configs import twentybn
 
 
 def get_config(arg: str = ""):
-    """``arg``: "" (paper), "quick", "original" or "original,quick" (``experiment.presets``)."""
-    return configs.variant(experiment.get_config("ce"), arg, experiment.quick, experiment.presets())
+    """``arg``: "" (paper), "quick", "original" or "original,quick"."""
+    return twentybn.variant("ce", arg)

@@ -4,12 +4,13 @@
     python -m experiments.train --config=configs/dnf_ce.py:quick --config.data_dir=DATA   # tiny, CPU
 
 The records carry their domain (propositions, objects, layout). The values (and what each
-means) are in `gp_jax.experiment.get_config`; "quick" is the tiny model on 96 x 128 frames;
-"original" switches every training choice to the original code's (`experiment.original`).
+means) are in `configs/records.py`; "quick" is the tiny model on 96 x 128 frames;
+"original" switches every training choice to the original code's (`records.original`).
 """
 
-from gp_jax import configs, experiment
+from configs import records
 
 
 def get_config(arg: str = ""):
-    return configs.variant(experiment.get_config("ce"), arg, experiment.quick, experiment.presets())
+    """``arg``: "" (paper), "quick", "original" or "original,quick"."""
+    return records.variant("ce", arg)

@@ -1,10 +1,10 @@
 """20BN DNF WCE (class-balanced DNF cross entropy), the paper's Table I.
 
 ```
-python -m experiments.20bn_wce --data-dir DATA --workdir runs/20bn_wce \
+python -m experiments.20bn_wce --config.data_dir=DATA --workdir runs/20bn_wce \
     --config.backbone_weights=resnet50.safetensors
-python -m experiments.20bn_wce --data-dir DATA --workdir runs/20bn_wce --mode=predict
-python -m experiments.20bn_wce --data-dir DATA --quick      # tiny smoke run, 2 epochs
+python -m experiments.20bn_wce --config.data_dir=DATA --workdir runs/20bn_wce --mode=predict
+python -m experiments.20bn_wce --config.data_dir=DATA --quick      # tiny smoke run, 2 epochs
 ```
 
 Config: ``configs/20bn_wce.py``; every value can be overridden with ``--config.KEY=VALUE``.

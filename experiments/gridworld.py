@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from absl import app, flags, logging
+from absl import app, flags
 
 from gp_jax import configs
 from gp_jax.envs.gridworld import experiment, report
@@ -27,14 +27,9 @@ _NO_PROGRESS = flags.DEFINE_bool("no-progress", False, "hide progress bars")
 
 
 def main(argv: list[str]) -> None:
-    if len(argv) > 1:
-        raise app.UsageError(f"unexpected arguments {argv[1:]}")
-    logging.set_verbosity(logging.WARNING)  # absl's default INFO would print every checkpoint
-    config = configs.check(_CONFIG.value)
-    if _NO_PROGRESS.value:
-        config.progress = False
+    config = configs.command_config(_CONFIG, argv, _NO_PROGRESS.value)
     workdir = _WORKDIR.value or ("runs/gridworld-quick" if flags.FLAGS.quick else "runs/gridworld")
-    summary = experiment.run(config, workdir)
+    summary = experiment.GridworldExperiment().run(config, workdir)
     print(report.format_table(summary))
     print(f"report: {workdir}/report.md, plot: {workdir}/f1.png")
 

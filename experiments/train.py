@@ -9,7 +9,7 @@ python -m experiments.train --config=configs/dnf_wce.py --config.data_dir=DATA \
 python -m gp_jax.infer --checkpoint runs/mine --image frame.jpg --boxes boxes.json
 ```
 
-The library: `gp_jax.experiment`.
+The library: `gp_jax.experiment` (`RecordsExperiment`); the values: `configs/records.py`.
 """
 
 from __future__ import annotations
@@ -23,15 +23,15 @@ from gp_jax import configs, experiment
 
 _CONFIG = configs.define_config_flag(Path(__file__).parents[1] / "configs" / "dnf_wce.py")
 _WORKDIR = flags.DEFINE_string("workdir", "runs/train", "output folder")
-_MODE = flags.DEFINE_enum("mode", "train", experiment.MODES, "train or report")
+_MODE = flags.DEFINE_enum("mode", None, ("train", "report"), "shorthand for --config.mode")
 _NO_PROGRESS = flags.DEFINE_bool("no-progress", False, "hide progress bars")
 
 
 def main(argv: list[str]) -> int:
-    cfg = configs.command_config(_CONFIG, argv, _NO_PROGRESS.value)
-    if not str(cfg.data_dir):
-        raise app.UsageError("--config.data_dir=DIR is required (records of build_shards)")
-    return experiment.run(cfg, _WORKDIR.value, _MODE.value)
+    cfg = configs.command_config(_CONFIG, argv, _NO_PROGRESS.value, required=("data_dir",))
+    if _MODE.value:
+        cfg.mode = _MODE.value
+    return experiment.main(experiment.RecordsExperiment(), cfg, _WORKDIR.value)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,13 @@
 """The command line shared by ``python -m experiments.20bn_wce`` and ``20bn_ce``.
 
 ```
-python -m experiments.20bn_wce --data-dir DATA --workdir runs/20bn_wce \
+python -m experiments.20bn_wce --config.data_dir=DATA --workdir runs/20bn_wce \
     --config.backbone_weights=resnet50.safetensors [--config.KEY=VALUE ...]
-python -m experiments.20bn_wce --data-dir DATA --workdir runs/20bn_wce --mode=predict
-python -m experiments.20bn_wce --data-dir DATA --quick      # tiny smoke run, 2 epochs
+python -m experiments.20bn_wce --config.data_dir=DATA --workdir runs/20bn_wce --mode=predict
+python -m experiments.20bn_wce --config.data_dir=DATA --quick      # tiny smoke run, 2 epochs
 ```
 
+``--data-dir DIR`` (the spelling before this release) still works, with a warning.
 Configs: ``configs/20bn_{wce,ce}.py``; the library: `gp_jax.envs.twentybn.experiment`.
 """
 
@@ -18,6 +19,7 @@ from pathlib import Path
 from absl import app, flags
 
 from gp_jax import configs
+from gp_jax import experiment as records_experiment
 from gp_jax.envs.twentybn import experiment
 
 
@@ -25,14 +27,15 @@ def main(loss: str) -> None:
     """Defines the flags of ``python -m experiments.20bn_{loss}`` and runs it."""
     config_file = Path(__file__).parents[1] / "configs" / f"20bn_{loss}.py"
     config = configs.define_config_flag(config_file)
-    data_dir = flags.DEFINE_string("data-dir", None, "records of data_prep.build_shards")
     workdir = flags.DEFINE_string("workdir", f"runs/20bn_{loss}", "output folder")
-    mode = flags.DEFINE_enum("mode", "train", experiment.MODES, "train, report or predict")
+    modes = tuple(experiment.TwentyBnExperiment.modes)
+    mode = flags.DEFINE_enum("mode", None, modes, "shorthand for --config.mode")
     no_progress = flags.DEFINE_bool("no-progress", False, "hide progress bars")
-    flags.mark_flag_as_required("data-dir")
 
     def run(argv: list[str]) -> int:
-        cfg = configs.command_config(config, argv, no_progress.value)
-        return experiment.run(cfg, data_dir.value, workdir.value, mode.value)
+        cfg = configs.command_config(config, argv, no_progress.value, required=("data_dir",))
+        if mode.value:
+            cfg.mode = mode.value
+        return records_experiment.main(experiment.TwentyBnExperiment(), cfg, workdir.value)
 
     app.run(lambda argv: sys.exit(run(argv)))

@@ -1,86 +1,41 @@
-"""Base training configuration (``ml_collections.ConfigDict``), paper defaults.
+"""Loading, overriding, checking and locking experiment configs (``ml_collections``).
 
-Experiments start from :func:`get_config` and override single values, e.g.
-``config.batch_size = 8``; each run has its config file under ``configs/`` (loaded with
-``ml_collections.config_flags``, :func:`define_config_flag`), whose values the command line
-overrides one by one (``--config.num_epochs=2``).
-The model sub-config comes from :func:`gp_jax.model.model_config`.
+The values live in the config files under ``configs/`` (one base schema per experiment kind:
+``configs/base.py``, ``records.py``, ``twentybn.py``, ``gridworld.py``, ``closed_loop.py``;
+docs/design.md, "Configs"). A command line loads its file with ``--config=FILE[:ARG]``
+(:func:`define_config_flag`), overrides values one by one (``--config.num_epochs=2``) and
+gets the result checked and locked (:func:`command_config`): a key the schema lacks is a
+usage error naming the nearest valid key (:class:`ConfigError`), and nothing downstream can
+add one. The same file can be loaded in Python with :func:`load`.
 
-Fields:
-  seed: seeds parameter init, the step rng and the per-epoch shuffling seeds.
-  model_name / model: ``model.model_config(model_name)``.
-  backbone_weights: path of a torchvision ResNet export (``.safetensors``/``.npz``/``.pth``);
-    empty = random init (warned about loudly and recorded in the checkpoint metadata).
-  dtype: the compute dtype, "float32" or "bfloat16" (mixed precision: convolutions, RoIAlign
-    inputs and matmuls in bfloat16; parameters, optimizer state, loss and metrics float32).
-    Checkpoints record it; any checkpoint restores for inference in either dtype.
-  expect_pretrained: warn when no backbone weights are given; False for experiments that
-    train from scratch by design (Gridworld). The checkpoint metadata records it either way.
-  num_epochs, batch_size: 20 epochs as in the paper's code; batch_size is informative
-    (batches come from the caller's source, whose shapes decide).
-  learning_rate, weight_decay: AdamW (torch defaults of the original code: 1e-4, 0.01).
-  lr_decay_factor, lr_decay_epochs: step decay x0.5 every 4 epochs.
-  grad_clip_norm: clip_by_global_norm; <= 0 disables.
-  loss_weighting: "none" (DNF CE) or "class_balanced" (DNF WCE, Cui et al.);
-    cb_beta: beta of the class-balanced weights, < 0 = from the geometric mean of the counts.
-  absent_objects: propositions of a combination whose argument has no box in the image:
-    "mask" (leave them out of loss and metrics) or "score" (the original code's: zero
-    features for the absent argument, trained and scored with the action's labels).
-  loss_reduction: "mean" (the loss averaged over the batch's examples) or "sum" (the
-    original code's: summed, so clipping at grad_clip_norm is nearly always active).
-  eval_target: "labels" (partial labels, 20BN) or "state" (full states, Gridworld test).
-  log_every_steps: train metrics + NaN check cadence (steps).
-  checkpoint_max_to_keep: checkpoints kept (one per epoch).
-  progress: show tqdm bars.
-  input: the frame size the network sees (:func:`input_config`), which every experiment
-    sets and the checkpoint metadata keeps as ``input`` for inference.
+Deprecated spellings (:data:`DEPRECATED_FLAGS`) still work for one release, with a warning.
 """
 
 from __future__ import annotations
 
+import difflib
+import importlib.util
 import os
 import sys
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import ml_collections
 
-
-def get_config(model_name: str = "tiny") -> ml_collections.ConfigDict:
-    """The base training config with the paper's defaults and model ``model_name``."""
-    from gp_jax import model  # local import: configs stay importable without building models
-
-    config = ml_collections.ConfigDict()
-    config.seed = 0
-    config.model_name = model_name
-    config.model = model.model_config(model_name)
-    config.backbone_weights = ""
-    config.dtype = "float32"
-    config.expect_pretrained = True
-    config.num_epochs = 20
-    config.batch_size = 8
-    config.learning_rate = 1e-4
-    config.weight_decay = 0.01
-    config.lr_decay_factor = 0.5
-    config.lr_decay_epochs = 4
-    config.grad_clip_norm = 1.0
-    config.loss_weighting = "none"
-    config.cb_beta = -1.0
-    config.absent_objects = "mask"
-    config.loss_reduction = "mean"
-    config.eval_target = "labels"
-    config.log_every_steps = 50
-    config.checkpoint_max_to_keep = 3
-    config.progress = True
-    return config
+# old spelling -> the one flag every command line uses now
+DEPRECATED_FLAGS = {
+    "--data-dir": "--config.data_dir",  # 20BN command lines before the one data flag
+    "--config.data.dir": "--config.data_dir",  # Gridworld, when ``data`` meant generation
+    "--config.data.train": "--config.generate.train",
+    "--config.data.test": "--config.generate.test",
+    "--config.data.seed": "--config.generate.seed",
+    "--config.eval_batch_size": "--config.data.eval_batch_size",
+}
 
 
-def input_config(height: int, width: int, target_height: int = 0) -> ml_collections.ConfigDict:
-    """``config.input``: frames are resized to ``target_height`` (0: kept) and zero-padded
-    to ``[height, width]`` (shrunk further if still larger), boxes scaled alike."""
-    return ml_collections.ConfigDict(
-        {"height": int(height), "width": int(width), "target_height": int(target_height)}
-    )
+class ConfigError(ValueError):
+    """A config key or value the schema does not allow; the message names it."""
 
 
 def variant(
@@ -108,16 +63,121 @@ def variant(
     return quick(config) if "quick" in words else config
 
 
+# ---------------------------------------------------------------------------------------
+# Keys
+
+
+def key_paths(config: Mapping[str, Any] | ml_collections.ConfigDict, prefix: str = "") -> list[str]:
+    """Every dotted key of ``config``, groups and their fields (``data``, ``data.num_workers``)."""
+    out = []
+    for k, v in config.items():
+        path = f"{prefix}{k}"
+        out.append(path)
+        if isinstance(v, ml_collections.ConfigDict | dict):
+            out.extend(key_paths(v, f"{path}."))
+    return out
+
+
+def unknown_key(key: str, valid: Sequence[str], where: str) -> ConfigError:
+    """The error for ``key`` missing from a schema whose keys are ``valid``."""
+    close = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.6)
+    if not close:  # a mistyped last part: compare within its group
+        group, _, last = key.rpartition(".")
+        names = [v.rpartition(".")[2] for v in valid if v.rpartition(".")[0] == group]
+        close = [f"{group}.{m}" if group else m for m in difflib.get_close_matches(last, names, 1)]
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return ConfigError(f"{where}: unknown key {key!r}{hint}")
+
+
+def check_keys(
+    config: ml_collections.ConfigDict, schema: ml_collections.ConfigDict, where: str = "config"
+) -> None:
+    """Raises :class:`ConfigError` for the first key of ``config`` that ``schema`` lacks."""
+    valid = key_paths(schema)
+    for key in key_paths(config):
+        if key not in valid:
+            raise unknown_key(key, valid, where)
+
+
+def lock(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+    """``config`` locked: values may change, keys may not be added (a typo raises)."""
+    config.lock()
+    return config
+
+
+def check(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
+    """``config`` after checking what ``--config.KEY=VALUE`` cannot fix on its own."""
+    preset = config.model.get("preset", config.model_name) if "model" in config else None
+    if "model" in config and config.model_name != preset:
+        raise ConfigError(
+            f"config.model_name={config.model_name!r} but config.model is the {preset!r} "
+            "preset: a preset is chosen in the config file, not by --config.model_name"
+        )
+    return config
+
+
+# ---------------------------------------------------------------------------------------
+# Files and command lines
+
+
+def load(path: str | os.PathLike[str], arg: str = "") -> ml_collections.ConfigDict:
+    """``get_config(arg)`` of the config file at ``path`` (unlocked, for overriding)."""
+    path = os.fspath(path)
+    spec = importlib.util.spec_from_file_location(f"_config_{abs(hash(path))}", path)
+    if spec is None or spec.loader is None:
+        raise ConfigError(f"{path}: not a Python config file")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.get_config(arg) if arg else module.get_config()
+
+
+def check_overrides(config: ml_collections.ConfigDict, argv: Sequence[str], where: str) -> None:
+    """Raises :class:`ConfigError` for the first ``--config.KEY[=VALUE]`` of ``argv`` whose
+    KEY ``config`` lacks."""
+    valid = key_paths(config)
+    for a in argv:
+        if a.startswith("--config."):
+            key = a[len("--config.") :].split("=", 1)[0]
+            if key not in valid:
+                raise unknown_key(key, valid, f"--config.{key} ({where})")
+
+
+def replace_deprecated(argv: Sequence[str]) -> list[str]:
+    """``argv`` with :data:`DEPRECATED_FLAGS` spelled the current way (a warning for each);
+    ``--data-dir DIR`` becomes ``--config.data_dir=DIR`` (absl's config overrides take their
+    value in the same argument)."""
+    out: list[str] = []
+    args = list(argv)
+    i = 0
+    while i < len(args):
+        name, eq, value = args[i].partition("=")
+        i += 1
+        if name not in DEPRECATED_FLAGS:
+            out.append(args[i - 1])
+            continue
+        new = DEPRECATED_FLAGS[name]
+        message = f"{name} is deprecated and will be removed in the next release; use {new}"
+        warnings.warn(message, FutureWarning, stacklevel=2)
+        print(f"warning: {message}", file=sys.stderr)
+        if not eq and i < len(args):
+            value, i = args[i], i + 1
+        out.append(f"{new}={value}")
+    return out
+
+
 def define_config_flag(path: str | os.PathLike[str]) -> Any:
     """``--config=FILE[:ARG]`` (``ml_collections.config_flags``) with default ``path`` (a
     ``configs/*.py`` file), every value overridable as ``--config.KEY=VALUE``; and
     ``--quick``, shorthand for ``--config=path:quick``. Returns the flag holder (``.value``).
 
     Call it at import time of a ``__main__`` module, before absl parses the command line.
+    Deprecated flag spellings are rewritten (with a warning); an unknown ``--config.KEY``
+    stops the command with a usage error naming the nearest valid key.
     """
     from absl import flags
     from ml_collections import config_flags
 
+    sys.argv[1:] = replace_deprecated(sys.argv[1:])
     # --quick picks the config file's argument, which absl parses before any flag's value is
     # known: read it from the command line itself.
     quick = "--quick" in sys.argv[1:]
@@ -128,41 +188,48 @@ def define_config_flag(path: str | os.PathLike[str]) -> Any:
             f"error: --quick with {explicit[0]}: give the file's argument instead, e.g. "
             f"--config={os.fspath(path)}:quick or FILE:PRESET,quick"
         )
+    file_arg = explicit[-1].partition("=")[2] if explicit and "=" in explicit[-1] else None
+    chosen = file_arg or (os.fspath(path) + (":quick" if quick else ""))
     flags.DEFINE_bool("quick", False, f"shorthand for --config={os.fspath(path)}:quick")
-    return config_flags.DEFINE_config_file(
-        "config",
-        os.fspath(path) + (":quick" if quick else ""),
-        "a configs/*.py file, FILE:ARG passes ARG to its get_config; --config.KEY=VALUE "
-        "overrides one value",
-    )
+    try:
+        return config_flags.DEFINE_config_file(
+            "config",
+            os.fspath(path) + (":quick" if quick else ""),
+            "a configs/*.py file, FILE:ARG passes ARG to its get_config; --config.KEY=VALUE "
+            "overrides one value",
+        )
+    except (AttributeError, KeyError) as e:  # an override of a key the file lacks
+        file, _, arg = chosen.partition(":")
+        try:
+            check_overrides(load(file, arg), sys.argv[1:], file)
+        except ConfigError as usage:
+            sys.exit(f"error: {usage}")
+        raise e
 
 
 def command_config(
-    config_flag: Any, argv: Sequence[str], no_progress: bool
+    config_flag: Any,
+    argv: Sequence[str],
+    no_progress: bool,
+    required: Sequence[str] = (),
 ) -> ml_collections.ConfigDict:
-    """An experiment command line's config (absl ``main(argv)``): no positional arguments,
-    :func:`check`'s errors as usage errors, ``--no-progress`` applied. Sets absl's logging
-    to WARNING (its default INFO would print every checkpoint)."""
+    """An experiment command line's config (absl ``main(argv)``), locked: no positional
+    arguments, :func:`check`'s errors and a missing ``required`` value (e.g. "data_dir") as
+    usage errors, ``--no-progress`` applied. Sets absl's logging to WARNING (its default
+    INFO would print every checkpoint)."""
     from absl import app, logging
 
     if len(argv) > 1:
         raise app.UsageError(f"unexpected arguments {list(argv[1:])}")
     logging.set_verbosity(logging.WARNING)
+    config = config_flag.value
     try:
-        config = check(config_flag.value)
+        check(config)
     except ValueError as e:
         raise app.UsageError(str(e)) from None
+    for key in required:
+        if not str(config[key]):
+            raise app.UsageError(f"--config.{key}=DIR is required")
     if no_progress:
         config.progress = False
-    return config
-
-
-def check(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
-    """``config`` after checking what ``--config.KEY=VALUE`` cannot fix on its own."""
-    preset = config.get("model", {}).get("preset", config.get("model_name"))
-    if config.get("model_name") != preset:
-        raise ValueError(
-            f"config.model_name={config.model_name!r} but config.model is the {preset!r} "
-            "preset: a preset is chosen in the config file, not by --config.model_name"
-        )
-    return config
+    return lock(config)

@@ -15,19 +15,21 @@ metadata, so a user's domain needs no code. Training resumes from the latest che
 report. The checkpoints restore with ``gp_jax.infer.Predictor.restore(WORKDIR)`` and
 ``python -m gp_jax.infer --checkpoint WORKDIR --image F --boxes JSON``.
 
-The 20BN experiment (``gp_jax.envs.twentybn.experiment``) is this one: its
-:class:`Experiment` subclass checks the records against the 20BN domain and reports beside
-the paper's Table I; training, evaluation, presets and the report format are the ones here.
+Every experiment is an :class:`Experiment` with one ``run(config, workdir)``. The 20BN
+experiment (``gp_jax.envs.twentybn.experiment``) is this one: its :class:`Records`
+subclass checks the records against the 20BN domain and reports beside the paper's Table I;
+training, evaluation (test included, through ``fit``'s final sources) and the report format
+are the ones here. The values are in ``configs/records.py``.
 """
 
 from __future__ import annotations
 
+import abc
 import functools
 import json
 import os
 import sys
-import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,10 +37,9 @@ import jax
 import ml_collections
 import numpy as np
 
-from gp_jax import checkpoint as ckpt_lib
-from gp_jax import configs, train
 from gp_jax import loss as loss_lib
 from gp_jax import report as report_lib
+from gp_jax import train
 from gp_jax.data import pipeline, records
 from gp_jax.pddl.combos import Layout
 from gp_jax.train import distributed
@@ -53,106 +54,6 @@ COUNTS_FILE = "label_counts.json"
 
 class MissingRecordsError(FileNotFoundError):
     """No usable records at ``config.data_dir``; the message says how to build them."""
-
-
-# ---------------------------------------------------------------------------------------
-# Config
-
-
-def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
-    """DNF CE ("ce") or DNF WCE ("wce") on the records at ``data_dir``, the paper's settings.
-
-    The model, optimizer and schedule are the paper's 20BN ones (ResNet-50 to stride 16,
-    frozen, ``backbone_weights`` from a local export; AdamW 1e-4, x0.5 every 4 epochs, clip 1,
-    20 epochs; batch 32 for WCE, 16 for CE; WCE weights class-balanced with beta from the
-    geometric mean of the training label counts).
-
-    Fields beyond :func:`gp_jax.configs.get_config`:
-      data_dir: the records folder (required).
-      preset: "paper" (these defaults) or "original" (:func:`original`), as the config file
-        was asked for (``FILE:original``); reports state it.
-      loss: "ce" or "wce" (sets ``loss_weighting``).
-      input.height, input.width, input.target_height: the padded frame size (0: keep).
-      data.num_workers: grain decoding processes; data.eval_batch_size (0: batch_size);
-        data.eval_frames: the keyframes val and test see (``gp_jax.data.pipeline.EVAL_FRAMES``):
-        "first" (default, the original's protocol: the first pre keyframe and the earliest
-        stored post keyframe), "all" (every (pre k, post k) pair) or "random" (seeded draw);
-        data.train_frames: the training keyframe draw (``gp_jax.data.pipeline.TRAIN_FRAMES``),
-        "uniform" or "skewed" (the original's cosine draw).
-      sharding: "auto" (split batches over all devices when there are several) or "none".
-      distributed: the process group of a multi-host run (``coordinator_address``,
-        ``num_processes``, ``process_id``; empty / 0 / -1 read the cluster's environment, see
-        :mod:`gp_jax.train.distributed`); one process by default.
-    """
-    if loss not in LOSSES:
-        raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
-    config = configs.get_config("paper")
-    config.data_dir = ""
-    config.preset = "paper"
-    config.loss = loss
-    config.loss_weighting = "class_balanced" if loss == "wce" else "none"
-    config.batch_size = 32 if loss == "wce" else 16
-    config.num_epochs = 20
-    config.log_every_steps = 50
-    config.input = configs.input_config(240, 432, target_height=240)
-    config.data = ml_collections.ConfigDict(
-        {"num_workers": 0, "eval_batch_size": 0, "eval_frames": "first", "train_frames": "uniform"}
-    )
-    config.sharding = "auto"
-    config.distributed = distributed.config()
-    return config
-
-
-def original(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
-    """The ``original`` preset (``configs/20bn_wce.py:original``, ``configs/dnf_wce.py:original``):
-    every training choice of the original code where ours differs, to reproduce Table I as
-    closely as it allows.
-
-    * ``absent_objects = "score"``: combinations whose argument has no box are trained and
-      scored on zero features;
-    * ``model.backbone.batch_norm = "adapted"``: the frozen backbone's BatchNorm runs in
-      training mode, its running statistics adapting to the data;
-    * ``data.train_frames = "skewed"``: the cosine keyframe draw;
-    * ``loss_reduction = "sum"``: the loss summed over the batch;
-    * ``data.eval_frames = "first"`` (also our default), batch 16 (CE) / 32 (WCE), 20 epochs.
-    """
-    config = ml_collections.ConfigDict(config.to_dict())
-    config.preset = "original"
-    config.absent_objects = "score"
-    config.model.backbone.batch_norm = "adapted"
-    config.data.train_frames = "skewed"
-    config.data.eval_frames = "first"
-    config.loss_reduction = "sum"
-    config.batch_size = 32 if config.loss == "wce" else 16
-    config.num_epochs = 20
-    return config
-
-
-def presets() -> dict[str, Callable[[ml_collections.ConfigDict], ml_collections.ConfigDict]]:
-    """A config file's ``FILE:PRESET``: "paper" (the defaults) or "original"
-    (:func:`original`), for :func:`gp_jax.configs.variant`."""
-    return {"paper": lambda config: config, "original": original}
-
-
-def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
-    """A CPU-sized run: the ``tiny`` model (random frozen backbone) on 96 x 128 frames for 3
-    epochs; its figures say that the pipeline works, not how well the method does. The
-    backbone's BatchNorm mode is kept (``:original,quick`` adapts it, as the preset does)."""
-    from gp_jax import model as model_lib
-
-    batch_norm = config.model.backbone.get("batch_norm", "frozen")
-    config = ml_collections.ConfigDict(config.to_dict())
-    config.model_name = "tiny"
-    config.model = model_lib.model_config("tiny")
-    config.model.backbone.batch_norm = batch_norm
-    config.input = configs.input_config(96, 128)
-    config.num_epochs = 3
-    config.batch_size = 8
-    config.learning_rate = 1e-3  # the head learns from scratch
-    config.lr_decay_epochs = 2
-    config.log_every_steps = 2
-    config.checkpoint_max_to_keep = 2
-    return config
 
 
 # ---------------------------------------------------------------------------------------
@@ -228,8 +129,7 @@ def batch_source(
     return lambda epoch: pipeline.epoch_batches(source, epoch, cfg)
 
 
-def eval_batch_size(config: ml_collections.ConfigDict) -> int:
-    return int(config.data.eval_batch_size) or int(config.batch_size)
+eval_batch_size = pipeline.eval_batch_size
 
 
 def train_label_counts(
@@ -292,36 +192,37 @@ def check_weights(config: ml_collections.ConfigDict) -> None:
         )
 
 
-def restore_state(exp: Any, step: int | None = None) -> train.TrainState:
-    """The TrainState of the checkpoint at ``step`` (default latest) in ``WORKDIR/checkpoints``
-    (``exp``: an experiment with ``config``, ``layout``, ``steps_per_epoch``, ``workdir``)."""
-    template = train.restore_template(exp.config, exp.layout, exp.steps_per_epoch)
-    with ckpt_lib.Checkpointer(exp.workdir / "checkpoints", max_to_keep=None, create=False) as c:
-        state, _ = c.restore(template, step)
-    return jax.device_put(state, jax.local_devices()[0])
-
-
 # ---------------------------------------------------------------------------------------
 # Training, evaluation, report
 
 
-class Experiment:
-    """The records, their domain's layout and the config of one run.
+class Experiment(abc.ABC):
+    """The one experiment contract: ``run(config, workdir)`` does the whole experiment the
+    config (locked, of the experiment's schema under ``configs/``) describes, writes its
+    files into ``workdir`` and returns its results. The records (:class:`RecordsExperiment`),
+    20BN, Gridworld and closed-loop experiments are each one; their command lines are shells
+    that load the config file and call :func:`main`."""
+
+    name: str = "experiment"
+
+    @abc.abstractmethod
+    def run(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> Any:
+        """Runs the experiment; its results (a dict, or the list of files it wrote)."""
+
+
+class Records:
+    """The records, their domain's layout and the config of one records run.
 
     An environment's experiment (e.g. 20BN's) subclasses it to check the records against its
     own domain, say how to build them, and write its own report; the training, evaluation
-    and report steps below are the same for every domain.
+    and report steps of :class:`RecordsExperiment` are the same for every domain.
     """
 
     env = "records"  # the checkpoints' metadata "env"
 
-    def __init__(
-        self,
-        config: ml_collections.ConfigDict,
-        data_dir: str | os.PathLike,
-        workdir: str | os.PathLike,
-    ) -> None:
-        if not os.fspath(data_dir):
+    def __init__(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> None:
+        data_dir = os.fspath(config.data_dir)
+        if not data_dir:
             raise MissingRecordsError(missing_records_message("", "no records folder given"))
         self.config = config
         self.data_dir = Path(data_dir)
@@ -376,106 +277,125 @@ class Experiment:
         return report_lib.format_run_report(results, self.heading())
 
 
-def train_and_evaluate(exp: Experiment) -> dict[str, Any]:
-    """Trains (resuming), evaluates on val every epoch, then test; writes the report (joins
-    the process group of ``config.distributed`` first, when it names several processes)."""
-    config = exp.config
-    distributed.initialize(config.get("distributed"))
+def fit_records(recs: Records, train_now: bool = True) -> tuple[train.FitResult, dict[str, Any]]:
+    """Trains (resuming; ``train_now=False``: only restores the latest checkpoint), evaluating
+    on val every epoch and on test once at the end, all through :func:`gp_jax.train.fit`
+    (joins the process group of ``config.distributed`` first, when it names several
+    processes). Returns fit's result and the run's timing."""
+    config = recs.config
+    distributed.initialize(config.distributed)
     check_weights(config)
-    exp.workdir.mkdir(parents=True, exist_ok=True)
-    counts = exp.label_counts()
+    recs.workdir.mkdir(parents=True, exist_ok=True)
     evals = {}
-    if exp.sizes.get("val"):
-        evals["val"] = batch_source(config, exp.split("val"), eval_batch_size(config), False)
-    else:
-        print(f"note: {exp.data_dir} has no val examples; no per-epoch validation", file=sys.stderr)
+    if recs.sizes.get("val"):
+        evals["val"] = batch_source(config, recs.split("val"), eval_batch_size(config), False)
+    elif train_now:
+        print(
+            f"note: {recs.data_dir} has no val examples; no per-epoch validation", file=sys.stderr
+        )
+    test = batch_source(config, recs.split("test"), eval_batch_size(config), False)
     mesh = make_mesh(config)
-    source = batch_source(config, exp.split("train"), int(config.batch_size), True)
-    t0 = time.perf_counter()
-    start_step = ckpt_lib.latest_step(exp.workdir / "checkpoints") * exp.steps_per_epoch
-    state = train.fit(
-        config, exp.workdir, source, evals, exp.layout, mesh=mesh,
-        steps_per_epoch=exp.steps_per_epoch, label_counts=counts, metadata=exp.ckpt_metadata(),
+    result = train.fit(
+        config, recs.workdir, batch_source(config, recs.split("train"), int(config.batch_size), True),
+        evals, recs.layout, mesh=mesh, steps_per_epoch=recs.steps_per_epoch,
+        label_counts=recs.label_counts(), metadata=recs.ckpt_metadata(),
+        final_sources={"test": test}, train=train_now,
     )  # fmt: skip
-    seconds = time.perf_counter() - t0
-    trained = int(state.step) - start_step
+    trained = int(result.state.step) - result.start_step
     timing = {
-        "train_seconds": seconds,
+        "train_seconds": result.train_seconds,
         "train_steps": trained,
         "devices": 1 if mesh is None else int(mesh.size),
         "processes": jax.process_count(),
-        "examples_per_second": trained * int(config.batch_size) / seconds if trained else None,
+        "examples_per_second": (
+            trained * int(config.batch_size) / result.train_seconds if trained else None
+        ),
+        "test_eval_seconds": result.final["test"]["seconds"],
     }
-    return evaluate_and_report(exp, state, counts, mesh, timing)
+    return result, timing
 
 
-def evaluate_and_report(
-    exp: Experiment,
-    state: train.TrainState,
-    counts: np.ndarray | None,
-    mesh: jax.sharding.Mesh | None,
-    timing: Mapping[str, Any] | None = None,
+def write_report(
+    recs: Records, result: train.FitResult, timing: Mapping[str, Any]
 ) -> dict[str, Any]:
-    """Test evaluation -> ``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png``
-    (every process evaluates its rows; process 0 writes the files)."""
-    config = exp.config
-    weights = train.resolve_loss_weights(config, counts)
-    steps = train.make_steps(config, exp.layout, exp.steps_per_epoch, weights)
-    test_src = batch_source(config, exp.split("test"), eval_batch_size(config), False)
-    batches: Iterable = test_src(None)
-    if mesh is not None:
-        batches = train.shard_batches(mesh, batches)
-    t0 = time.perf_counter()
-    test = train.evaluate(steps, state, batches, exp.layout.predicates)
-    eval_seconds = time.perf_counter() - t0
-    log = train.read_metrics(exp.workdir)
-    last = {r["split"]: r for r in log if r.get("kind") == "epoch"}
+    """``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png`` from fit's
+    result (every process evaluated its rows; process 0 writes the files)."""
+    config = recs.config
+    test = {k: v for k, v in result.final["test"].items() if k != "seconds"}
+    last = {r["split"]: r for r in result.history if r.get("kind") == "epoch"}
     results = {
         "loss": str(config.loss),
-        "title": exp.title,
-        "domain": exp.meta.get("domain"),
+        "title": recs.title,
+        "domain": recs.meta.get("domain"),
         "test": test,
         "last_epoch": {
             k: {kk: v[kk] for kk in ("epoch", "loss", "overall_f1", "average_f1")}
             for k, v in last.items()
         },  # fmt: skip
-        "data_dir": str(exp.data_dir),
-        "split_sizes": exp.sizes,
-        "domain_hash": exp.meta.get("domain_hash"),
-        "label_rule": exp.meta.get("label_rule"),
-        "step": int(state.step),
-        "timing": {**dict(timing or {}), "test_eval_seconds": eval_seconds},
+        "data_dir": str(recs.data_dir),
+        "split_sizes": recs.sizes,
+        "domain_hash": recs.meta.get("domain_hash"),
+        "label_rule": recs.meta.get("label_rule"),
+        "step": int(result.state.step),
+        "timing": dict(timing),
         "config": json.loads(config.to_json()),
     }
     if not distributed.is_main_process():
         return results
     # not sort_keys: the metrics keep the predicate order of Table I
-    (exp.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
-    (exp.workdir / REPORT_FILE).write_text(exp.format_report(results), encoding="utf-8")
-    title = f"{exp.heading()} {results['title']}"
+    (recs.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
+    (recs.workdir / REPORT_FILE).write_text(recs.format_report(results), encoding="utf-8")
+    title = f"{recs.heading()} {results['title']}"
     report_lib.plot_per_predicate_f1(
-        {results["title"]: test["metrics"]}, exp.workdir / "per_predicate_f1.png", title
+        {results["title"]: test["metrics"]}, recs.workdir / "per_predicate_f1.png", title
     )
-    report_lib.plot_curves(log, exp.workdir / "curves.png", title)
+    report_lib.plot_curves(result.history, recs.workdir / "curves.png", title)
     return results
 
 
-def report_only(exp: Experiment) -> dict[str, Any]:
-    """``--mode=report``: the test evaluation and report of the latest checkpoint."""
-    timing = None
-    if (exp.workdir / RESULTS_FILE).is_file():  # keep the training run's figures
-        timing = json.loads((exp.workdir / RESULTS_FILE).read_text()).get("timing")
-        if timing:
-            timing.pop("test_eval_seconds", None)
-    return evaluate_and_report(exp, restore_state(exp), exp.label_counts(), None, timing)
+def train_and_evaluate(recs: Records) -> dict[str, Any]:
+    """``mode=train``: trains (resuming), evaluates on val every epoch, then test; writes the
+    report."""
+    result, timing = fit_records(recs)
+    return write_report(recs, result, timing)
 
 
-def run_mode(call: Callable[[], Any], workdir: str | os.PathLike) -> int:
-    """Runs one mode of a command line; prints what it wrote and returns the exit status
-    (2: no records, 1: another error named on stderr). A mode's result is the run's results
-    (its test figures are printed) or a list of the files it wrote."""
+def report_only(recs: Records) -> dict[str, Any]:
+    """``mode=report``: the test evaluation and report of the latest checkpoint (the training
+    run's timing is kept from its ``results.json``)."""
+    result, timing = fit_records(recs, train_now=False)
+    if (recs.workdir / RESULTS_FILE).is_file():  # a file of the earlier training run
+        trained = json.loads((recs.workdir / RESULTS_FILE).read_text()).get("timing")
+        if trained:
+            timing = {**trained, "test_eval_seconds": timing["test_eval_seconds"]}
+    return write_report(recs, result, timing)
+
+
+class RecordsExperiment(Experiment):
+    """``python -m experiments.train``: DNF CE / DNF WCE on the records at
+    ``config.data_dir`` (schema ``configs/records.py``); ``config.mode`` "train" or
+    "report"."""
+
+    name = "records"
+    records_class: type[Records] = Records
+    modes: dict[str, Callable[[Any], Any]] = {  # noqa: RUF012 (a fixed table)
+        "train": train_and_evaluate,
+        "report": report_only,
+    }
+
+    def run(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> Any:
+        mode = str(config.mode)
+        if mode not in self.modes:
+            raise ValueError(f"config.mode: expected one of {tuple(self.modes)}, got {mode!r}")
+        return self.modes[mode](self.records_class(config, workdir))
+
+
+def main(experiment: Experiment, config: ml_collections.ConfigDict, workdir: str) -> int:
+    """A records command line's one call: runs ``experiment``, prints what it wrote and
+    returns the exit status (2: no records, 1: another error named on stderr). A run's result
+    is its results (its test figures are printed) or a list of the files it wrote."""
     try:
-        result = call()
+        result = experiment.run(config, workdir)
     except MissingRecordsError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -494,9 +414,6 @@ def run_mode(call: Callable[[], Any], workdir: str | os.PathLike) -> int:
     return 0
 
 
-def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike, mode: str = "train") -> int:
-    """The command line's one call (``mode``: train or report); the exit status."""
-    if mode not in MODES:
-        raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
-    step = {"train": train_and_evaluate, "report": report_only}[mode]
-    return run_mode(lambda: step(Experiment(config, str(config.data_dir), workdir)), workdir)
+def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> int:
+    """The records experiment's exit status for ``config`` (``main(RecordsExperiment(), ...)``)."""
+    return main(RecordsExperiment(), config, os.fspath(workdir))

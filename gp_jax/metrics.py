@@ -40,6 +40,7 @@ __all__ = [
     "counts_from_labels",
     "counts_from_state",
     "format_table",
+    "proposition_counts_from_state",
     "summarize",
     "zeros_counts",
 ]
@@ -141,6 +142,20 @@ def counts_from_state(
     state = state.astype(bool)
     counted = _broadcast_masks(state.shape, mask, entry_mask)
     return _confusion(logits_props > 0, state, counted, prop_predicate, num_predicates)
+
+
+def proposition_counts_from_state(
+    logits_props: jax.Array,
+    state: jax.Array,
+    mask: jax.Array | None = None,
+    entry_mask: jax.Array | None = None,
+) -> Counts:
+    """:func:`counts_from_state` per proposition: ``{"tp", "fp", "fn", "tn"}`` of ``[N]``
+    int32, pre and post images pooled (Gridworld's per-proposition errors and subsets)."""
+    state = state.astype(bool)
+    n = state.shape[-1]
+    counted = _broadcast_masks(state.shape, mask, entry_mask)
+    return _confusion(logits_props > 0, state, counted, np.arange(n), n)
 
 
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:

@@ -7,8 +7,9 @@ import jax
 import numpy as np
 import pytest
 
+from configs import base as base_config
 from gp_jax import checkpoint as ckpt_lib
-from gp_jax import configs, train
+from gp_jax import train
 from gp_jax.closed_loop import GridworldWorld, PredictorPerceiver
 from gp_jax.closed_loop.experiment import (
     ExperimentConfig,
@@ -31,7 +32,7 @@ def pddl():
 def make_checkpoint(folder, pddl, extra):
     """A tiny checkpoint of pddl with random weights (shapes from eval_shape, no compile)."""
     layout = Layout.from_pddl(pddl)
-    config = configs.get_config("tiny")
+    config = base_config.get_config("tiny")
     abstract = train.restore_template(config, layout, 1)
     rng = np.random.default_rng(0)
 

@@ -46,9 +46,9 @@ def test_schedule_halves_the_rate_every_four_epochs():
 
 
 def test_default_config_follows_the_paper():
-    from gp_jax import configs
+    from configs import base as base_config
 
-    config = configs.get_config("tiny")
+    config = base_config.get_config("tiny")
     assert config.learning_rate == 1e-4
     assert (config.lr_decay_factor, config.lr_decay_epochs) == (0.5, 4)
     assert config.grad_clip_norm == 1.0

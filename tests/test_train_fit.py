@@ -38,7 +38,7 @@ def uninterrupted(tmp_path_factory):
     workdir = tmp_path_factory.mktemp("run_a")
     seen: list[int] = []
     with pytest.warns(UserWarning, match="NO PRETRAINED WEIGHTS"):
-        state = _fit(workdir, EPOCHS, seen)
+        state = _fit(workdir, EPOCHS, seen).state
     return workdir, jax.device_get(state), seen
 
 
@@ -101,7 +101,7 @@ def test_resuming_after_an_epoch_ends_where_the_uninterrupted_run_ends(uninterru
     workdir_a, state_a, _ = uninterrupted
     with pytest.warns(UserWarning, match="NO PRETRAINED"):
         _fit(tmp_path, 1)  # "killed" after epoch 1
-    state_b = jax.device_get(_fit(tmp_path, EPOCHS))  # restarted with the same workdir
+    state_b = jax.device_get(_fit(tmp_path, EPOCHS).state)  # restarted with the same workdir
     assert int(state_b.step) == int(state_a.step)
     leaves_a = jax.tree_util.tree_leaves_with_path(state_a)
     leaves_b = jax.tree.leaves(state_b)
@@ -191,7 +191,7 @@ def test_fit_trains_on_the_data_pipelines_batches(tmp_path):
             {"val": lambda epoch: pipeline.epoch_batches(examples, epoch, eval_cfg)},
             tiny_layout(),
             steps_per_epoch=steps_per_epoch,
-        )
+        ).state
     assert int(state.step) == steps_per_epoch == 2
     val = [r for r in _records(tmp_path) if r.get("split") == "val"]
     assert val[0]["num_examples"] == 3  # the padded row is not counted
@@ -212,16 +212,33 @@ def test_fit_rejects_an_eval_split_named_train(tmp_path):
 def test_fit_runs_each_evaluator_after_every_epoch_and_logs_it(tmp_path):
     seen = []
 
-    def probe(state):
+    def probe(state, steps):
+        assert isinstance(steps, train.Steps)  # the run's own compiled steps
         seen.append(int(state.step))
         return {"steps_seen": float(state.step), "note": "probe"}
 
     with pytest.warns(UserWarning, match="NO PRETRAINED"):
-        _fit(tmp_path, EPOCHS, evaluators={"probe": probe})
-    assert seen == [STEPS * (e + 1) for e in range(EPOCHS)]
+        result = _fit(
+            tmp_path, EPOCHS, evaluators={"probe": probe},
+            final_sources={"test": make_source(1)}, final_evaluators={"once": probe},
+        )  # fmt: skip
+    assert seen == [STEPS * (e + 1) for e in range(EPOCHS)] + [STEPS * EPOCHS]
     rows = [r for r in train.read_metrics(tmp_path, "epoch") if r["split"] == "probe"]
     assert [(r["epoch"], r["steps_seen"], r["note"]) for r in rows] == [
         (e + 1, float(STEPS * (e + 1)), "probe") for e in range(EPOCHS)
     ]
+    # fit returns what the callers need: the steps, the final records, the log in memory
+    assert result.start_step == 0 and int(result.state.step) == STEPS * EPOCHS
+    assert result.final["once"]["steps_seen"] == float(STEPS * EPOCHS)
+    assert result.final["test"]["num_examples"] > 0 and result.final["test"]["seconds"] >= 0
+    assert result.history == train.read_metrics(tmp_path)
+    assert [r["split"] for r in result.history if r["kind"] == "final"] == ["test", "once"]
+    assert list(result.epochs("probe")) == list(range(1, EPOCHS + 1))
+    # a finished run evaluated again: nothing trained, the final records replaced
+    again = _fit(tmp_path, EPOCHS, final_evaluators={"once": probe}, train=False)
+    assert again.start_step == int(again.state.step) == STEPS * EPOCHS
+    assert [r["split"] for r in train.read_metrics(tmp_path, "final")] == ["once"]
+    with pytest.raises(ValueError, match="no checkpoint"):
+        _fit(tmp_path / "none", 1, train=False)
     with pytest.raises(ValueError, match="may not be named 'train'"):
         _fit(tmp_path / "x", 1, evaluators={"train": probe})

@@ -11,7 +11,7 @@ import functools
 import ml_collections
 import numpy as np
 
-from gp_jax import configs
+from configs import base as base_config
 from gp_jax.pddl import Pddl
 from gp_jax.pddl.combos import Layout
 
@@ -48,7 +48,7 @@ def tiny_layout() -> Layout:
 
 def tiny_config(**overrides) -> ml_collections.ConfigDict:
     """The tiny model, quiet, a learning rate that moves the head within a few steps."""
-    config = configs.get_config("tiny")
+    config = base_config.get_config("tiny")
     config.learning_rate = 3e-3
     config.log_every_steps = 1
     config.progress = False

@@ -141,13 +141,17 @@ def num_batches(num_examples: int, batch_size: int) -> int:
     return math.ceil(num_examples / batch_size)
 
 
+def eval_batch_size(config: Any) -> int:
+    """The evaluation batch size: ``config.data.eval_batch_size``, 0 meaning ``batch_size``."""
+    return int(config.data.eval_batch_size) or int(config.batch_size)
+
+
 def from_config(
     config: Any, batch_size: int, *, shuffle: bool, with_state: bool | None = None
 ) -> PipelineConfig:
     """The pipeline settings of an experiment config: ``config.input`` (frame size),
-    ``config.seed``, ``config.data.num_workers`` (0 when the config has none),
-    ``config.data.eval_frames`` ("first" when it has none) and ``config.data.train_frames``
-    ("uniform" when it has none)."""
+    ``config.seed`` and ``config.data`` (``num_workers``, ``eval_frames``, ``train_frames``;
+    ``configs/base.py``). Every key is required: a config without one is not of the schema."""
     size = config.input
     return PipelineConfig(
         batch_size=int(batch_size),
@@ -156,10 +160,10 @@ def from_config(
         target_height=int(size.target_height) or None,
         seed=int(config.seed),
         shuffle=bool(shuffle),
-        num_workers=int(config.data.get("num_workers", 0)),
+        num_workers=int(config.data.num_workers),
         with_state=with_state,
-        eval_frames=str(config.data.get("eval_frames", "first")),
-        train_frames=str(config.data.get("train_frames", "uniform")),
+        eval_frames=str(config.data.eval_frames),
+        train_frames=str(config.data.train_frames),
     )
 
 

@@ -16,14 +16,16 @@ Usage::
     state, m = steps.train_step(state, batch)     # one jitted function, state donated
     m = steps.eval_step(state, batch)             # one jitted function
     # or all of it, with checkpoints, logs and resume:
-    state = fit(config, workdir, lambda epoch: ..., {"val": lambda _: ...}, layout,
-                steps_per_epoch=S, evaluators={"test": lambda state: {...}})
+    result = fit(config, workdir, lambda epoch: ..., {"val": lambda _: ...}, layout,
+                 steps_per_epoch=S, final_sources={"test": lambda _: ...})
+    result.state, result.steps, result.history, result.final["test"]
 """
 
 from gp_jax.train.loop import (
     METADATA_FORMAT,
     BatchSource,
     Evaluator,
+    FitResult,
     NonFiniteLossError,
     checkpoint_metadata,
     evaluate,
@@ -50,6 +52,7 @@ __all__ = [
     "Batch",
     "BatchSource",
     "Evaluator",
+    "FitResult",
     "NonFiniteLossError",
     "OptimizerSpec",
     "StepSpec",

@@ -14,6 +14,8 @@ checkpoint yet) starts a new ``metrics.jsonl``. :func:`read_metrics` reads it ba
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 import math
 import os
@@ -46,6 +48,7 @@ __all__ = [
     "METADATA_FORMAT",
     "BatchSource",
     "Evaluator",
+    "FitResult",
     "NonFiniteLossError",
     "checkpoint_metadata",
     "evaluate",
@@ -58,10 +61,38 @@ METADATA_FORMAT = "gp_jax.train/1"
 # The batches of one epoch, called with the epoch (0-based; shuffling, keyframe draws), or
 # with None for a fixed evaluation view (the same batches every epoch).
 BatchSource = Callable[[int | None], Iterable[Batch]]
-# An evaluation run after every epoch on the state: returns a record of the split it
+# An evaluation of the state with the run's compiled steps: returns a record of the split it
 # measures (its float entries go to TensorBoard too).
-Evaluator = Callable[[TrainState], Mapping[str, Any]]
+Evaluator = Callable[[TrainState, Steps], Mapping[str, Any]]
 METRICS_FILE = "metrics.jsonl"
+
+
+@dataclasses.dataclass(frozen=True)
+class FitResult:
+    """What :func:`fit` leaves its caller.
+
+    state: the final TrainState.
+    steps: the run's compiled steps (the same ``make_steps`` the training used).
+    history: every ``metrics.jsonl`` record of the run, in memory (a resumed run's earlier
+      epochs included, as the file holds them).
+    final: ``{split: record}`` of the ``final_sources`` and ``final_evaluators``, each with
+      its evaluation ``seconds``.
+    start_step: the step training started from (0, or the restored checkpoint's).
+    train_seconds: the wall time of the training epochs and their evaluations.
+    """
+
+    state: TrainState
+    steps: Steps
+    history: list[dict[str, Any]]
+    final: dict[str, dict[str, Any]]
+    start_step: int
+    train_seconds: float
+
+    def epochs(self, split: str) -> dict[int, dict[str, Any]]:
+        """``{epoch: record}`` of one split's per-epoch records (the latest of each epoch)."""
+        return {
+            r["epoch"]: r for r in self.history if r.get("kind") == "epoch" and r["split"] == split
+        }
 
 
 class NonFiniteLossError(FloatingPointError):
@@ -93,7 +124,7 @@ def _summary_record(sums: Mapping[str, Any], predicates: tuple[str, ...]) -> dic
     sums = _to_host(sums)
     num = float(sums["num_examples"])
     table = metrics_lib.summarize(sums["counts"], predicates)
-    return {
+    record = {
         "loss": float(sums["loss_sum"]) / max(num, 1.0),
         "num_examples": int(num),
         "overall_f1": table["Overall"]["f1"],
@@ -101,46 +132,56 @@ def _summary_record(sums: Mapping[str, Any], predicates: tuple[str, ...]) -> dic
         "average_f1": table["Average"]["f1"],
         "metrics": table,
     }
+    if "prop_counts" in sums:  # eval_target "state": the confusion of every proposition [N]
+        record["proposition_counts"] = {k: v.tolist() for k, v in sums["prop_counts"].items()}
+    return record
 
 
 def evaluate(
     steps: Steps, state: TrainState, source: Iterable[Batch], predicates: tuple[str, ...]
 ) -> dict[str, Any]:
-    """Runs ``eval_step`` over ``source``; returns the :func:`_summary_record` of the split."""
+    """Runs ``eval_step`` over ``source``; returns the :func:`_summary_record` of the split
+    (with ``proposition_counts``, ``{"tp", "fp", "fn", "tn"}`` lists ``[N]``, when the steps
+    score against full states)."""
     sums = None
     for batch in source:
         m = steps.eval_step(state, batch)
-        sums = _tree_sum(sums, {k: m[k] for k in ("loss_sum", "num_examples", "counts")})
+        keys = ("loss_sum", "num_examples", "counts", "prop_counts")
+        sums = _tree_sum(sums, {k: m[k] for k in keys if k in m})
     if sums is None:
         raise ValueError("evaluate: the evaluation source yielded no batches")
     return _summary_record(sums, predicates)
 
 
 class _MetricsLog:
-    """JSON lines in ``workdir/metrics.jsonl``; on resume, drops records past the restored step.
+    """JSON lines in ``workdir/metrics.jsonl``, also kept in memory (``records``); on
+    resume, drops records past the restored step and the previous ``final`` ones.
 
-    ``enabled=False`` (processes other than 0) writes nothing."""
+    ``enabled=False`` (processes other than 0) writes nothing (but reads and keeps)."""
 
     def __init__(self, path: str, resume_step: int | None, enabled: bool = True) -> None:
         self.path = path
         self.enabled = enabled
-        if not enabled:
-            return
+        self.records: list[dict[str, Any]] = []
         if resume_step is not None and os.path.exists(path):
             kept = []
             with open(path, encoding="utf-8") as f:
                 for line in f:
                     try:
-                        if json.loads(line).get("step", 0) <= resume_step:
-                            kept.append(line)
+                        record = json.loads(line)
                     except json.JSONDecodeError:
                         continue  # a line cut short by the interruption
-            with open(path, "w", encoding="utf-8") as f:
-                f.writelines(kept)
-        elif resume_step is None and os.path.exists(path):
+                    if record.get("step", 0) <= resume_step and record.get("kind") != "final":
+                        kept.append(line if line.endswith("\n") else line + "\n")
+                        self.records.append(record)
+            if enabled:
+                with open(path, "w", encoding="utf-8") as f:
+                    f.writelines(kept)
+        elif resume_step is None and os.path.exists(path) and enabled:
             os.remove(path)
 
     def write(self, record: Mapping[str, Any]) -> None:
+        self.records.append(json.loads(json.dumps(record)))  # as read back from the file
         if not self.enabled:
             return
         with open(self.path, "a", encoding="utf-8") as f:
@@ -248,8 +289,12 @@ def fit(
     example_batch: Batch | None = None,
     mesh: jax.sharding.Mesh | None = None,
     evaluators: Mapping[str, Evaluator] | None = None,
-) -> TrainState:
-    """Trains ``config.num_epochs`` epochs with per-epoch evaluation and checkpoints.
+    final_sources: Mapping[str, BatchSource] | None = None,
+    final_evaluators: Mapping[str, Evaluator] | None = None,
+    train: bool = True,
+) -> FitResult:
+    """Trains ``config.num_epochs`` epochs with per-epoch evaluation and checkpoints, then
+    evaluates the final state once (e.g. on the test split).
 
     Resumes from the latest checkpoint in ``workdir/checkpoints`` if there is one; a run
     interrupted after epoch k and restarted continues exactly as if never stopped (same
@@ -276,11 +321,16 @@ def fit(
         several processes (:mod:`gp_jax.train.distributed`) it is the global mesh, every
         process calls ``fit`` alike with its own rows of each batch, all of them save the
         checkpoints (one shared ``workdir``) and process 0 alone writes the logs.
-      evaluators: ``{split: evaluator(state) -> record}`` run after every epoch (after
-        ``eval_sources``), e.g. scores against full states; the records are logged.
+      evaluators: ``{split: evaluator(state, steps) -> record}`` run after every epoch
+        (after ``eval_sources``), e.g. scores against full states; the records are logged.
+      final_sources, final_evaluators: as ``eval_sources`` and ``evaluators``, run once on
+        the final state (logged as ``{"kind": "final", "split", "step", "seconds", ...}``;
+        a resumed run replaces the earlier final records).
+      train: False evaluates the latest checkpoint without training (a finished run's
+        report); there must be one.
 
     Returns:
-      The final TrainState.
+      A :class:`FitResult`: the state, the steps, the run's metrics and the final records.
 
     Raises:
       NonFiniteLossError: a step produced a non-finite loss or gradient norm.
@@ -295,7 +345,9 @@ def fit(
     loss_weights = resolve_loss_weights(config, label_counts)
     net = build_net(config, layout) if net is None else net
     evaluators = dict(evaluators or {})
-    if "train" in eval_sources or "train" in evaluators:
+    final_sources = dict(final_sources or {})
+    final_evaluators = dict(final_evaluators or {})
+    if "train" in {*eval_sources, *evaluators, *final_sources, *final_evaluators}:
         raise ValueError(
             "fit: eval_sources and evaluators may not be named 'train' (the running training "
             "metrics are); use e.g. 'train_eval'"
@@ -333,6 +385,9 @@ def fit(
         backbone_loaded = bool(saved.get("backbone_weights_loaded", backbone_loaded))
         start_epoch = latest
         resume_step = int(state.step)
+    elif not train:
+        manager.close()
+        raise ValueError(f"fit: no checkpoint in {manager.directory} to evaluate")
     else:
         state = create_train_state(
             config, jax.random.PRNGKey(config.seed), layout, example, steps_per_epoch, net,
@@ -346,6 +401,7 @@ def fit(
         state = distributed.replicate(state, mesh)
         train_source = _sharded_source(mesh, train_source)
         eval_sources = {k: _sharded_source(mesh, v) for k, v in eval_sources.items()}
+        final_sources = {k: _sharded_source(mesh, v) for k, v in final_sources.items()}
         metadata = {
             **dict(metadata or {}),
             "num_devices": int(mesh.size),
@@ -369,8 +425,11 @@ def fit(
         else _NoWriter()
     )
     log_every = max(1, int(config.log_every_steps))
+    start_step = int(state.step)
+    t_start = time.perf_counter()
+    final: dict[str, dict[str, Any]] = {}
     try:
-        for epoch in range(start_epoch, int(config.num_epochs)):
+        for epoch in range(start_epoch, int(config.num_epochs) if train else start_epoch):
             sums = None
             pending: list[tuple[int, Any]] = []
             step = epoch_start_step = int(state.step)
@@ -415,7 +474,7 @@ def fit(
             for name, source in eval_sources.items():
                 records[name] = evaluate(steps, state, source(None), layout.predicates)
             for name, evaluator in evaluators.items():
-                records[name] = dict(evaluator(state))
+                records[name] = dict(evaluator(state, steps))
             for name, rec in records.items():
                 log.write({"kind": "epoch", "split": name, "epoch": epoch + 1, "step": step, **rec})
                 for k, v in rec.items():
@@ -423,7 +482,23 @@ def fit(
                         writer.add_scalar(f"{name}/{k}", float(v), step)
             writer.flush()
             manager.save(epoch + 1, state, {**full_metadata, "epoch": epoch + 1})
+        train_seconds = time.perf_counter() - t_start
+        jobs = {
+            **{k: functools.partial(_evaluate_source, v, layout) for k, v in final_sources.items()},
+            **final_evaluators,
+        }
+        for name, job in jobs.items():
+            t0 = time.perf_counter()
+            rec = dict(job(state, steps))
+            final[name] = {**rec, "seconds": time.perf_counter() - t0}
+            log.write({"kind": "final", "split": name, "step": int(state.step), **final[name]})
     finally:
         writer.close()
         manager.close()
-    return state
+    return FitResult(state, steps, log.records, final, start_step, train_seconds)
+
+
+def _evaluate_source(
+    source: BatchSource, layout: Layout, state: TrainState, steps: Steps
+) -> dict[str, Any]:
+    return evaluate(steps, state, source(None), layout.predicates)

@@ -387,20 +387,20 @@ def _eval_step(state: TrainState, batch: Batch, *, spec: StepSpec):
     value = loss_lib.dnf_cross_entropy(
         props, batch["labels"], _weights(spec), pp, mask=mask, entry_mask=entry_mask
     )
+    out = {"loss": value, "loss_sum": value * jnp.maximum(num, 1.0), "num_examples": num}
     if spec.eval_target == "state":
-        counts = metrics_lib.counts_from_state(
+        out["counts"] = metrics_lib.counts_from_state(
             props, batch["state"], pp, spec.layout.num_predicates, mask, entry_mask
         )
+        # per proposition too: the full-state scores of subsets and the errors per proposition
+        out["prop_counts"] = metrics_lib.proposition_counts_from_state(
+            props, batch["state"], mask, entry_mask
+        )
     else:
-        counts = metrics_lib.counts_from_labels(
+        out["counts"] = metrics_lib.counts_from_labels(
             props, batch["labels"], pp, spec.layout.num_predicates, mask, entry_mask
         )
-    return {
-        "loss": value,
-        "loss_sum": value * jnp.maximum(num, 1.0),
-        "num_examples": num,
-        "counts": counts,
-    }
+    return out
 
 
 def make_steps(

@@ -21,83 +21,38 @@ The three DNF models share static literals across their training examples
 every scene. This uses the action labels only, never the full states or the
 problem's ``:init``; ``dnf_ce_unshared`` measures what it buys.
 
-`run(config, workdir)` generates the data when it is missing, trains each model
-with one `gp_jax.train.fit` call (checkpoints, metrics.jsonl, TensorBoard, resume; the
-F1 curve on the first test actions is its per-epoch evaluator), evaluates the full
-test split, and writes ``report.md`` and ``f1.png`` (`gp_jax.envs.gridworld.report`).
-The config is ``configs/gridworld.py``.
+`GridworldExperiment().run(config, workdir)` generates the data when it is missing, trains
+each model with one `gp_jax.train.fit` call (checkpoints, metrics.jsonl, TensorBoard,
+resume; the F1 curve on the first test actions is its per-epoch evaluator, the full test
+split its final one, both scoring against the full states with the run's own eval step,
+:func:`state_scores`), and writes ``report.md`` and ``f1.png``
+(`gp_jax.envs.gridworld.report`). The values are in ``configs/gridworld.py``.
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import os
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import jax
 import ml_collections
 import numpy as np
 
 from gp_jax import configs, train
 from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
-from gp_jax import model as model_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.gridworld import dataset, load_pddl
 from gp_jax.envs.gridworld.report import format_report, plot_curves
+from gp_jax.experiment import Experiment
 from gp_jax.pddl import Pddl
 from gp_jax.pddl.combos import Layout
 
-MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")
+MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")  # = configs/gridworld.py
 SHARED = ("dnf_ce", "half_dnf", "dnf_wce")  # the models whose static literals are shared
-
-
-def get_config() -> ml_collections.ConfigDict:
-    """The default (full) experiment: 10,000 training and 10,000 test actions, seed 0.
-
-    The model is the ``cpu`` preset of `gp_jax.model`, cut down further so that the five
-    models train in well under an hour on two CPU cores: a 16-wide ResNet-18 to layer 2
-    (stride 8, one block per stage) on 64 x 64 frames, trained from scratch, RoIAlign 4 x 4,
-    one 32-wide bottleneck block in the head.
-    """
-    config = configs.get_config("cpu")
-    config.expect_pretrained = False  # by design: the renderings are not natural images
-    m = config.model
-    m.backbone.width = 16
-    m.backbone.blocks = (1, 1)
-    m.backbone.num_stages = 2
-    m.roi_size = 4
-    m.box_channels = 8
-    m.head_width = 32
-    m.head_blocks = 1
-    config.num_epochs = 5  # test F1 levels off after 2-3 epochs (measured at 10,000 actions)
-    config.batch_size = 32
-    config.learning_rate = 1e-3  # from scratch (the paper's 1e-4 fine-tunes ImageNet weights)
-    config.lr_decay_epochs = 2
-    config.eval_target = "state"
-    config.log_every_steps = 50
-    config.checkpoint_max_to_keep = 2
-    config.models = ",".join(MODELS)
-    config.input = configs.input_config(64, 64)  # square renderings of this side
-    config.data = ml_collections.ConfigDict({"dir": "", "train": 10000, "test": 10000, "seed": 0})
-    config.curve_examples = 2000  # test examples evaluated after every epoch (the F1 curve)
-    config.eval_batch_size = 64
-    return config
-
-
-def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
-    """The ``--quick`` smoke-test version: 1,000 actions, 3 epochs (1.8 min on two idle cores)."""
-    config = ml_collections.ConfigDict(config.to_dict())
-    config.data.train = 1000
-    config.data.test = 256
-    config.num_epochs = 3
-    config.curve_examples = 256
-    config.log_every_steps = 8
-    return config
 
 
 # ---------------------------------------------------------------------------------------
@@ -125,17 +80,18 @@ def image_size(config: ml_collections.ConfigDict) -> int:
 
 
 def data_dir_for(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> Path:
-    d = config.data
-    if d.dir:
-        return Path(d.dir)
-    return Path(workdir) / f"data-{d.train}-{d.test}-{image_size(config)}px-seed{d.seed}"
+    """``config.data_dir``, or the generated data's folder under ``workdir``."""
+    if config.data_dir:
+        return Path(config.data_dir)
+    g = config.generate
+    return Path(workdir) / f"data-{g.train}-{g.test}-{image_size(config)}px-seed{g.seed}"
 
 
-def ensure_data(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[str, Any]:
-    """Metadata of the experiment's data, generating the records first if they are missing."""
-    d = config.data
+def ensure_data(config: ml_collections.ConfigDict, out: Path) -> dict[str, Any]:
+    """Metadata of the experiment's data at ``out``, generating the records first if they are
+    missing; ``generation_seconds`` is the generation's time (None: unknown)."""
+    d = config.generate
     size = image_size(config)
-    out = data_dir_for(config, workdir)
     want = {"train": d.train, "train_extra": d.train, "test": d.test}
     try:
         meta = records.read_metadata(out)
@@ -146,9 +102,11 @@ def ensure_data(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -
             raise ValueError(
                 f"{out} holds other Gridworld data (splits {meta.get('split_sizes')}, "
                 f"{meta.get('image_size')} px); expected {want}, {size} px. "
-                "Remove it or set --config.data.dir elsewhere."
+                "Remove it or set --config.data_dir elsewhere."
             )
-        return meta
+        gen = out / "generation.json"
+        seconds = json.loads(gen.read_text())["seconds"] if gen.is_file() else None
+        return {**meta, "generation_seconds": None if seconds is None else float(seconds)}
     t0 = time.perf_counter()
     meta = dataset.build(out, want, seed=d.seed, size=size, progress=bool(config.progress))
     meta["generation_seconds"] = time.perf_counter() - t0
@@ -237,7 +195,27 @@ def _source(
 def _model_config(config: ml_collections.ConfigDict, mode: str) -> ml_collections.ConfigDict:
     c = ml_collections.ConfigDict(config.to_dict())
     c.loss_weighting = "class_balanced" if mode == "dnf_wce" else "none"
-    return c
+    return configs.lock(c)
+
+
+def state_scores(
+    source: train.BatchSource, layout: Layout, changeable: np.ndarray
+) -> train.Evaluator:
+    """The evaluator of the scores against the full states (``config.eval_target = "state"``):
+    ``evaluate`` with the run's steps over ``source``, summarized over all N propositions
+    (``test``) and over the ``changeable`` ones (bool [N], ``test_changeable``), with the
+    per-proposition ``confusion`` ({"tp", "fp", "fn", "tn"} lists [N])."""
+
+    def evaluator(state: train.TrainState, steps: train.Steps) -> dict[str, Any]:
+        record = train.evaluate(steps, state, source(None), layout.predicates)
+        confusion = {k: np.asarray(v, np.int64) for k, v in record["proposition_counts"].items()}
+        return {
+            "test": summarize_confusion(confusion, layout),
+            "test_changeable": summarize_confusion(confusion, layout, changeable),
+            "confusion": {k: v.tolist() for k, v in confusion.items()},
+        }
+
+    return evaluator
 
 
 def train_model(
@@ -251,8 +229,9 @@ def train_model(
     changeable: np.ndarray,
     metadata: Mapping[str, Any],
 ) -> dict[str, Any]:
-    """Trains one model (resuming if interrupted), evaluating the first ``curve_examples``
-    test actions after each epoch and the whole test split at the end.
+    """Trains one model (resuming if interrupted) with one :func:`gp_jax.train.fit` call,
+    scoring the first ``curve_examples`` test actions after each epoch (the F1 curve) and the
+    whole test split at the end, both with :func:`state_scores`.
 
     Scores are against the full states, over all N propositions and over the ``changeable``
     ones (bool [N]).
@@ -264,16 +243,19 @@ def train_model(
     counts = None
     if c.loss_weighting == "class_balanced":
         counts = loss_lib.label_counts(train_labels, layout.prop_predicate, layout.num_predicates)
-    curve_source = _source(c, test_examples[: int(c.curve_examples)], c.eval_batch_size, False)
+    eval_size = pipeline.eval_batch_size(c)
+    curve_scores = state_scores(
+        _source(c, test_examples[: int(c.curve_examples)], eval_size, False), layout, changeable
+    )
 
-    def curve(state: train.TrainState) -> dict[str, float]:
-        conf = proposition_confusion(c, layout, state, curve_source(None))
+    def curve(state: train.TrainState, steps: train.Steps) -> dict[str, float]:
+        scores = curve_scores(state, steps)
         return {
-            "f1": summarize_confusion(conf, layout)["overall_f1"],
-            "f1_changeable": summarize_confusion(conf, layout, changeable)["overall_f1"],
+            "f1": scores["test"]["overall_f1"],
+            "f1_changeable": scores["test_changeable"]["overall_f1"],
         }
 
-    state = train.fit(
+    result = train.fit(
         c,
         workdir,
         _source(c, view, c.batch_size, shuffle=True),
@@ -283,23 +265,22 @@ def train_model(
         label_counts=counts,
         metadata=dict(metadata),
         evaluators={"curve": curve},
+        final_evaluators={
+            "test": state_scores(_source(c, test_examples, eval_size, False), layout, changeable)
+        },
     )
-    t0 = time.perf_counter()
-    confusion = proposition_confusion(
-        c, layout, state, _source(c, test_examples, c.eval_batch_size, shuffle=False)(None)
-    )
-    eval_seconds = time.perf_counter() - t0
-    epochs = train.read_metrics(workdir, "epoch")
-    train_records = {r["epoch"]: r for r in epochs if r["split"] == "train"}
+    final = result.final["test"]
+    confusion = final["confusion"]
+    train_records = result.epochs("train")
     errors = {
         name: {"fp": int(confusion["fp"][n]), "fn": int(confusion["fn"][n])}
         for n, name in enumerate(layout.propositions)
         if confusion["fp"][n] or confusion["fn"][n]
     }
-    result = {
+    out = {
         "model": mode,
-        "test": summarize_confusion(confusion, layout),
-        "test_changeable": summarize_confusion(confusion, layout, changeable),
+        "test": final["test"],
+        "test_changeable": final["test_changeable"],
         "test_errors": errors,
         "train": train_records[max(train_records)] if train_records else None,
         "curve": [
@@ -309,62 +290,17 @@ def train_model(
                 "f1_changeable": r["f1_changeable"],
                 "train_seconds": train_records[r["epoch"]]["seconds"],
             }
-            for r in epochs
-            if r["split"] == "curve"
+            for r in result.epochs("curve").values()
         ],
         # Training time of every epoch, over all runs that trained it.
         "train_seconds": sum(r["seconds"] for r in train_records.values()),
-        "eval_seconds": eval_seconds,
+        "eval_seconds": final["seconds"],
         "train_actions": len(view) * (2 if mode == "half_dnf" else 1),
         "train_images": 2 * len(view),
         "labels_per_image": float(train_labels.any(axis=2).sum() / max(1, 2 * len(view))),
     }
     with open(workdir / "result.json", "w", encoding="utf-8") as f:
-        json.dump(result, f, indent=1, sort_keys=True)
-    return result
-
-
-@functools.partial(jax.jit, static_argnames=("net", "layout"))
-def _pair_logits(variables, images, boxes, present, *, net, layout):
-    """images [B, 2, H, W, 3], boxes [B, 2, O, 4], present [B, 2, O] -> logits [B, 2, N]."""
-    b = images.shape[0]
-    logits, _, _ = model_lib.proposition_logits(
-        net,
-        variables,
-        images.reshape((2 * b, *images.shape[2:])),
-        boxes.reshape((2 * b, *boxes.shape[2:])),
-        present.reshape((2 * b, *present.shape[2:])),
-        layout,
-    )
-    return logits.reshape((b, 2, logits.shape[-1]))
-
-
-def proposition_confusion(
-    config: ml_collections.ConfigDict,
-    layout: Layout,
-    state: train.TrainState,
-    batches: Iterable[dict],
-) -> dict[str, np.ndarray]:
-    """Confusion counts per proposition against the full states: ``{"tp", "fp", "fn", "tn"}``
-    of int64 ``[N]``, pre and post images pooled; a proposition is predicted true when its
-    logit is > 0 (as in `gp_jax.metrics`)."""
-    net = train.build_net(config, layout)
-    n = layout.num_propositions
-    out = {k: np.zeros(n, np.int64) for k in ("tp", "fp", "fn", "tn")}
-    for batch in batches:
-        logits = np.asarray(
-            _pair_logits(
-                state.variables, batch["images"], batch["boxes"], batch["present"],
-                net=net, layout=layout,
-            )
-        )  # fmt: skip
-        real = np.asarray(batch["mask"]) > 0
-        pred = logits[real] > 0  # [b, 2, N]
-        truth = np.asarray(batch["state"], bool)[real]
-        out["tp"] += (pred & truth).sum(axis=(0, 1))
-        out["fp"] += (pred & ~truth).sum(axis=(0, 1))
-        out["fn"] += (~pred & truth).sum(axis=(0, 1))
-        out["tn"] += (~pred & ~truth).sum(axis=(0, 1))
+        json.dump(out, f, indent=1, sort_keys=True)
     return out
 
 
@@ -393,68 +329,63 @@ def summarize_confusion(
     }
 
 
+class GridworldExperiment(Experiment):
+    """``python -m experiments.gridworld`` (schema ``configs/gridworld.py``): data (generated
+    if missing), every model of ``config.models``, ``report.md``, ``f1.png``,
+    ``results.json``; returns the summary."""
+
+    name = "gridworld"
+
+    def run(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[str, Any]:
+        workdir = Path(workdir)
+        workdir.mkdir(parents=True, exist_ok=True)
+        t_start = time.perf_counter()
+        models = [m.strip() for m in str(config.models).split(",") if m.strip()]
+        for m in models:
+            if m not in MODELS:
+                raise ValueError(f"config.models: unknown model {m!r}; expected some of {MODELS}")
+        data_dir = data_dir_for(config, workdir)
+        meta = ensure_data(config, data_dir)
+        pddl = load_pddl()
+        if meta["propositions"] != list(pddl.propositions):
+            raise ValueError(f"{data_dir}: made with another Gridworld domain; remove it")
+        layout = layout_of(pddl)
+        changeable = np.asarray(meta["changeable"], bool)  # what actions can change: perceived
+        train_examples = load_split(data_dir, "train")
+        extra_examples = load_split(data_dir, "train_extra")
+        test_examples = load_split(data_dir, "test")
+        ckpt_meta = {
+            "domain_hash": meta["domain_hash"],
+            "label_rule": meta.get("label_rule", pddl.label_rule),
+            "env": "gridworld",
+        }
+        results = {}
+        for mode in models:
+            results[mode] = train_model(
+                config, mode, workdir / "models" / mode, train_examples, extra_examples,
+                test_examples, layout, changeable, ckpt_meta,
+            )  # fmt: skip
+        summary = {
+            "models": results,
+            "data": {
+                "dir": str(data_dir),
+                "split_sizes": meta["split_sizes"],
+                "sampler": meta.get("sampler"),
+                "generation_seconds": meta["generation_seconds"],
+                "num_propositions": pddl.num_propositions,
+                "num_changeable": int(changeable.sum()),
+                "num_combinations": layout.num_combinations,
+            },
+            "config": json.loads(config.to_json()),
+            "wall_seconds": time.perf_counter() - t_start,
+        }
+        with open(workdir / "results.json", "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=1, sort_keys=True)
+        plot_curves(results, workdir / "f1.png")
+        (workdir / "report.md").write_text(format_report(summary), encoding="utf-8")
+        return summary
+
+
 def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[str, Any]:
-    """The whole experiment: data (generated if missing), every model, report.md, f1.png."""
-    workdir = Path(workdir)
-    workdir.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    models = [m.strip() for m in str(config.models).split(",") if m.strip()]
-    for m in models:
-        if m not in MODELS:
-            raise ValueError(f"config.models: unknown model {m!r}; expected some of {MODELS}")
-    meta = ensure_data(config, workdir)
-    data_dir = data_dir_for(config, workdir)
-    pddl = load_pddl()
-    if meta["propositions"] != list(pddl.propositions):
-        raise ValueError(f"{data_dir}: made with another Gridworld domain; remove it")
-    layout = layout_of(pddl)
-    changeable = np.asarray(meta["changeable"], bool)  # what actions can change: perceived
-    train_examples = load_split(data_dir, "train")
-    extra_examples = load_split(data_dir, "train_extra")
-    test_examples = load_split(data_dir, "test")
-    ckpt_meta = {
-        "domain_hash": meta["domain_hash"],
-        "label_rule": meta.get("label_rule", pddl.label_rule),
-        "env": "gridworld",
-    }
-    results = {}
-    for mode in models:
-        results[mode] = train_model(
-            config,
-            mode,
-            workdir / "models" / mode,
-            train_examples,
-            extra_examples,
-            test_examples,
-            layout,
-            changeable,
-            ckpt_meta,
-        )
-    summary = {
-        "models": results,
-        "data": {
-            "dir": str(data_dir),
-            "split_sizes": meta["split_sizes"],
-            "sampler": meta.get("sampler"),
-            "generation_seconds": _generation_seconds(data_dir),
-            "num_propositions": pddl.num_propositions,
-            "num_changeable": int(changeable.sum()),
-            "num_combinations": layout.num_combinations,
-        },
-        "config": json.loads(config.to_json()),
-        "wall_seconds": time.perf_counter() - t_start,
-    }
-    with open(workdir / "results.json", "w", encoding="utf-8") as f:
-        json.dump(summary, f, indent=1, sort_keys=True)
-    plot_curves(results, workdir / "f1.png")
-    report = format_report(summary)
-    (workdir / "report.md").write_text(report, encoding="utf-8")
-    return summary
-
-
-def _generation_seconds(data_dir: Path) -> float | None:
-    path = data_dir / "generation.json"
-    if not path.is_file():
-        return None
-    with open(path, encoding="utf-8") as f:
-        return float(json.load(f)["seconds"])
+    """``GridworldExperiment().run(config, workdir)``."""
+    return GridworldExperiment().run(config, workdir)

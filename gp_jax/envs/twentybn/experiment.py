@@ -3,9 +3,9 @@
 The library behind ``python -m experiments.20bn_wce`` and ``python -m experiments.20bn_ce``
 (configs ``configs/20bn_wce.py``, ``configs/20bn_ce.py``)::
 
-    python -m experiments.20bn_wce --data-dir DATA --workdir runs/20bn_wce \\
+    python -m experiments.20bn_wce --config.data_dir=DATA --workdir runs/20bn_wce \\
         --config.backbone_weights=resnet50.safetensors [--config.KEY=VALUE ...]
-    python -m experiments.20bn_wce --data-dir DATA --workdir runs/20bn_wce --mode=predict
+    python -m experiments.20bn_wce --config.data_dir=DATA --workdir runs/20bn_wce --mode=predict
 
 ``--mode=train`` (default) trains with :func:`gp_jax.train.fit` (resuming from the latest
 checkpoint in ``WORKDIR/checkpoints``, evaluating on val after every epoch), then evaluates
@@ -33,59 +33,14 @@ from typing import Any
 import ml_collections
 import numpy as np
 
-from gp_jax import configs
 from gp_jax import experiment as records_experiment
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.twentybn.report import format_report, literals_of
-from gp_jax.experiment import MissingRecordsError, original, presets  # noqa: F401 (its API)
+from gp_jax.experiment import MissingRecordsError  # noqa: F401 (its API)
 from gp_jax.pddl.combos import Layout
 
-LOSSES = ("ce", "wce")
-MODES = ("train", "report", "predict")
 SPLITS = ("train", "val", "test")
-
-
-# ---------------------------------------------------------------------------------------
-# Config
-
-
-def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
-    """The paper's 20BN configuration for ``loss`` ("ce" = DNF CE, "wce" = DNF WCE).
-
-    Model ``paper``: ResNet-50 conv1..layer3 (stride 16), frozen, ImageNet weights from
-    ``backbone_weights`` (a local torchvision export, see ``gp_jax.model.weights``), 2048-wide
-    head. AdamW 1e-4 (weight decay 0.01), step decay x0.5 every 4 epochs, clip norm 1, 20
-    epochs; batch 32 (WCE) or 16 (CE). WCE: class-balanced weights with beta from the
-    geometric mean of the training label counts (``cb_beta = -1``).
-
-    The fields are :func:`gp_jax.experiment.get_config`'s (preset, loss, data.*, sharding,
-    distributed; 20BN's records folder is the command line's ``--data-dir``), with frames
-    padded to 240 x 496 (SSv2: 240 high, <= 494 wide), and:
-      predict.videos: comma-separated test video ids for ``--mode=predict`` ("" = spread
-        ``predict.count`` over the test split); predict.split; predict.step (-1: latest).
-    """
-    config = records_experiment.get_config(loss)
-    del config.data_dir  # given as --data-dir
-    config.input = configs.input_config(240, 496)
-    config.predict = ml_collections.ConfigDict(
-        {"videos": "", "count": 4, "split": "test", "step": -1}
-    )
-    return config
-
-
-def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
-    """The ``--quick`` smoke-run version: the ``tiny`` model on 64 x 128 frames, 2 epochs.
-
-    The tiny backbone is random (no weights file) and frozen, so only the head learns; the
-    numbers of such a run say that the pipeline works, not how well the method does. The
-    backbone's BatchNorm mode is kept (``:original,quick`` adapts it, as the preset does).
-    """
-    config = records_experiment.quick(config)
-    config.input = configs.input_config(64, 128, target_height=64)
-    config.num_epochs = 2
-    config.lr_decay_epochs = 1
-    return config
 
 
 # ---------------------------------------------------------------------------------------
@@ -103,7 +58,7 @@ def missing_records_message(data_dir: str | os.PathLike, why: str) -> str:
         "    python -m data_prep.make_sample --out runs/sample\n"
         "    python -m data_prep.build_shards --ssv2 runs/sample --boxes runs/sample/boxes "
         f"--out {d}\n"
-        "then pass that folder as --data-dir (see BUILD.md)."
+        "then pass that folder as --config.data_dir (see BUILD.md)."
     )
 
 
@@ -131,20 +86,18 @@ def layout_of(pddl: Any) -> Layout:
     return Layout.from_pddl(pddl)
 
 
-class Experiment(records_experiment.Experiment):
+class TwentyBnRecords(records_experiment.Records):
     """The data, domain and config of one 20BN run (shared by the three modes): the
-    records experiment, checked against this code's 20BN domain and reported beside the
-    paper's Table I."""
+    records, checked against this code's 20BN domain and reported beside the paper's
+    Table I."""
 
     env = "twentybn"
 
-    def __init__(
-        self, config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str
-    ) -> None:
+    def __init__(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> None:
         from gp_jax.envs import twentybn
 
         self.pddl = twentybn.load_pddl()
-        super().__init__(config, data_dir, workdir)
+        super().__init__(config, workdir)
 
     def check_records(self) -> dict[str, Any]:
         return check_records(self.data_dir, self.pddl)
@@ -160,20 +113,6 @@ class Experiment(records_experiment.Experiment):
 
     def format_report(self, results: dict[str, Any]) -> str:
         return format_report(results)
-
-
-def train_and_evaluate(
-    config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str | os.PathLike
-) -> dict[str, Any]:
-    """Trains (resuming), evaluates on val every epoch, then test; writes the report."""
-    return records_experiment.train_and_evaluate(Experiment(config, data_dir, os.fspath(workdir)))
-
-
-def report_only(
-    config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str | os.PathLike
-) -> dict[str, Any]:
-    """``--mode=report``: the test evaluation and report of the latest checkpoint."""
-    return records_experiment.report_only(Experiment(config, data_dir, os.fspath(workdir)))
 
 
 # ---------------------------------------------------------------------------------------
@@ -195,9 +134,7 @@ def _choose(source: Sequence, videos: str, count: int) -> list[int]:
     return sorted({int(round(x)) for x in np.linspace(0, len(source) - 1, count)})
 
 
-def predict_figures(
-    config: ml_collections.ConfigDict, data_dir: str | os.PathLike, workdir: str | os.PathLike
-) -> list[Path]:
+def predict_figures(exp: TwentyBnRecords) -> list[Path]:
     """``--mode=predict``: Fig. 1-style PNGs of chosen test videos, in ``WORKDIR/predict/``.
 
     Each figure shows the middle pre and post keyframe (as the training pipeline showed it
@@ -208,7 +145,7 @@ def predict_figures(
     """
     from gp_jax import infer
 
-    exp = Experiment(config, data_dir, os.fspath(workdir))
+    config = exp.config
     ckpt = exp.workdir / "checkpoints"
     step = None if int(config.predict.step) < 0 else int(config.predict.step)
     predictor = infer.Predictor.restore(ckpt, step)
@@ -252,16 +189,20 @@ def predict_figures(
     return written
 
 
-def run(
-    config: ml_collections.ConfigDict,
-    data_dir: str | os.PathLike,
-    workdir: str | os.PathLike,
-    mode: str = "train",
-) -> int:
-    """The command line's one call: ``mode`` "train" (:func:`train_and_evaluate`), "report"
-    (:func:`report_only`) or "predict" (:func:`predict_figures`); prints what it wrote and
-    returns the exit status (2: no records, 1: another error named on stderr)."""
-    if mode not in MODES:
-        raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
-    step = {"train": train_and_evaluate, "report": report_only, "predict": predict_figures}[mode]
-    return records_experiment.run_mode(lambda: step(config, data_dir, workdir), workdir)
+class TwentyBnExperiment(records_experiment.RecordsExperiment):
+    """``python -m experiments.20bn_wce`` / ``20bn_ce``: the records experiment on 20BN records
+    (schema ``configs/twentybn.py``); ``config.mode`` "train", "report" or "predict"
+    (:func:`predict_figures`)."""
+
+    name = "twentybn"
+    records_class = TwentyBnRecords
+    modes = {  # noqa: RUF012 (a fixed table)
+        **records_experiment.RecordsExperiment.modes,
+        "predict": predict_figures,
+    }
+
+
+def run(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> int:
+    """The command line's one call: prints what the run wrote and returns the exit status
+    (2: no records, 1: another error named on stderr)."""
+    return records_experiment.main(TwentyBnExperiment(), config, os.fspath(workdir))
