@@ -39,14 +39,15 @@ def random_predictor(pddl, preset: str, seed: int = 0):
     (``tiny``, ``cpu``, ``paper``) or ``gridworld``, the model of ``experiments.gridworld``."""
     import jax
 
-    from gp_jax import configs, train
+    from configs import base, gridworld
+    from gp_jax import train
     from gp_jax.envs.gridworld import experiment
     from gp_jax.infer import Predictor
 
     # Only the combinations some proposition uses (33 of 585), like experiments.gridworld.
     layout = experiment.layout_of(pddl)
     # "gridworld": the model experiments.gridworld trains
-    config = experiment.get_config() if preset == "gridworld" else configs.get_config(preset)
+    config = gridworld.get_config() if preset == "gridworld" else base.get_config(preset)
     net = train.build_net(config, layout)
     o = len(layout.objects)
     abstract = jax.eval_shape(

@@ -1,6 +1,6 @@
 """Throughput and memory of a 20BN training configuration on real batches.
 
-    python -m benchmarks.experiment_20bn --data-dir DATA [--steps 5] [--warmup 1] \\
+    python -m benchmarks.experiment_20bn --config.data_dir=DATA [--steps 5] [--warmup 1] \\
         [--dtype float32,bfloat16] [--batch-sizes 16,32] [--config=configs/20bn_ce.py] \\
         [--config.KEY=VALUE ...]
 
@@ -45,11 +45,10 @@ def _peak_rss_bytes() -> int:
 
 def benchmark(
     config: ml_collections.ConfigDict,
-    data_dir: str | os.PathLike,
     steps: int = 5,
     warmup: int = 1,
 ) -> dict[str, Any]:
-    """Times the configured training on real batches of ``data_dir``'s train split.
+    """Times the configured training on real batches of ``config.data_dir``'s train split.
 
     Batches are prepared first (host pipeline time measured on its own), then ``warmup``
     steps (compile) and ``steps`` timed steps of the jitted train step, split over all
@@ -60,7 +59,7 @@ def benchmark(
       process, ``data.num_workers`` = 0), compile seconds, peak host RSS and (where the
       backend reports it) peak device memory.
     """
-    exp = experiment.Experiment(config, data_dir, os.devnull)
+    exp = experiment.TwentyBnRecords(config, os.devnull)
     records_experiment.check_weights(config)
     mesh = records_experiment.make_mesh(config)
     b = int(config.batch_size)
@@ -135,7 +134,6 @@ def benchmark(
 
 
 _CONFIG = configs.define_config_flag(Path(__file__).parents[1] / "configs" / "20bn_wce.py")
-_DATA_DIR = flags.DEFINE_string("data-dir", None, "records of data_prep.build_shards")
 _STEPS = flags.DEFINE_integer("steps", 5, "timed steps")
 _WARMUP = flags.DEFINE_integer("warmup", 1, "untimed first steps (compile)")
 _EPOCH = flags.DEFINE_integer("epoch-examples", 100_000, "training videos per epoch (projection)")
@@ -149,14 +147,16 @@ def main(argv: list[str]) -> int:
         raise app.UsageError(f"unexpected arguments {argv[1:]}")
     logging.set_verbosity(logging.WARNING)
     base = configs.check(_CONFIG.value)
+    if not base.data_dir:
+        raise app.UsageError("--config.data_dir=DIR is required")
     base.progress = False
     runs = []
-    for dtype in _DTYPE.value or [str(base.get("dtype", "float32"))]:
+    for dtype in _DTYPE.value or [str(base.dtype)]:
         for b in _BATCHES.value or [str(base.batch_size)]:
             config = ml_collections.ConfigDict(base.to_dict())
             config.dtype, config.batch_size = dtype, int(b)
             try:
-                out = benchmark(config, _DATA_DIR.value, _STEPS.value, _WARMUP.value)
+                out = benchmark(config, _STEPS.value, _WARMUP.value)
             except (FileNotFoundError, ValueError) as e:
                 print(f"error: {e}", file=sys.stderr)
                 return 1
@@ -173,5 +173,4 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    flags.mark_flag_as_required("data-dir")
     app.run(lambda argv: sys.exit(main(argv)))

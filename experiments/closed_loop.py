@@ -1,95 +1,77 @@
 """Closed-loop task planning on Gridworld: closed vs open loop, predicted vs perfect states.
 
 ```
-python -m experiments.closed_loop --checkpoint DIR [--episodes 100 --fail 0.2 \
-    --disturb 0.05 --seed 0] [--workdir DIR]
-python -m experiments.closed_loop --perceiver true     # perfect perceiver only
+python -m experiments.closed_loop --config.checkpoint=DIR [--config.episodes=100 \
+    --config.loop.fail=0.2 --config.loop.disturb=0.05 --config.seed=0] [--workdir DIR]
+python -m experiments.closed_loop --config.perceiver=true     # perfect perceiver only
 ```
 
-Writes ``report.md``, ``episode.png`` and ``episodes.jsonl`` into the workdir
-(see `gp_jax.closed_loop.experiment`).
+Writes ``report.md``, ``episode.png`` and ``episodes.jsonl`` into the workdir; the values
+(and what each means) are in ``configs/closed_loop.py``, the library is
+`gp_jax.closed_loop.experiment`. The flags before this release (``--checkpoint``,
+``--episodes``, ``--fail``, ``--goal`` ...) still work, with a warning.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
-from collections.abc import Sequence
+from pathlib import Path
 
-from gp_jax.closed_loop.experiment import ExperimentConfig, ExperimentError, run_experiment
+from absl import app, flags
+
+from gp_jax import configs
+from gp_jax.closed_loop.experiment import ClosedLoopExperiment, ExperimentError
+
+# the flags before the config file: old spelling -> its config key (one release)
+_ALIASES = {
+    "--checkpoint": "--config.checkpoint",
+    "--perceiver": "--config.perceiver",
+    "--episodes": "--config.episodes",
+    "--fail": "--config.loop.fail",
+    "--disturb": "--config.loop.disturb",
+    "--seed": "--config.seed",
+    "--max-steps": "--config.loop.max_steps",
+    "--start": "--config.start",
+    "--retries": "--config.loop.max_retries",
+    "--strategy": "--config.loop.strategy",
+    "--threshold": "--config.loop.threshold",
+    "--image-size": "--config.image_size",
+    "--goal": "--config.goals",
+}
+_SWITCHES = {
+    "--perceive-static": "--config.fill_static=false",
+    "--project": "--config.project=true",
+}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.closed_loop",
-        description="Closed- vs open-loop planning on Gridworld with action failures and "
-        "disturbances, from a trained classifier's predictions and from the true state.",
-    )
-    parser.add_argument("--checkpoint", default=None, help="Gridworld checkpoint folder")
-    parser.add_argument(
-        "--perceiver",
-        choices=("auto", "true"),
-        default="auto",
-        help="auto: the checkpoint's classifier (if given) and the perfect perceiver; "
-        "true: the perfect perceiver only",
-    )
-    parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--fail", type=float, default=0.2, help="action failure probability p")
-    parser.add_argument("--disturb", type=float, default=0.05, help="disturbance probability q")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--max-steps", type=int, default=60, help="step budget per episode")
-    parser.add_argument(
-        "--goal", action="append", default=None, help="goal formula (repeatable); default :goal"
-    )
-    parser.add_argument(
-        "--start",
-        choices=("random", "init"),
-        default="random",
-        help="episode starts: random consistent states, or the problem's :init",
-    )
-    parser.add_argument(
-        "--retries",
-        type=int,
-        default=None,
-        help="closed loop: give an action up after this many futile tries in a row "
-        "(default: never)",
-    )
-    parser.add_argument("--strategy", choices=("bfs", "astar", "greedy"), default="bfs")
-    parser.add_argument("--threshold", type=float, default=0.5)
-    parser.add_argument("--image-size", type=int, default=None)
-    parser.add_argument(
-        "--perceive-static",
-        action="store_true",
-        help="perceive static propositions too (default: take them from the problem's :init)",
-    )
-    parser.add_argument(
-        "--project",
-        action="store_true",
-        help="also run the classifier snapped to the most likely consistent Gridworld state",
-    )
-    parser.add_argument("--workdir", default="runs/closed_loop")
-    parser.add_argument("--no-progress", action="store_true")
-    args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error("--episodes must be >= 1")
-    config = ExperimentConfig(
-        episodes=args.episodes,
-        fail=args.fail,
-        disturb=args.disturb,
-        seed=args.seed,
-        max_steps=args.max_steps,
-        goals=tuple(args.goal or ()),
-        checkpoint=None if args.perceiver == "true" else args.checkpoint,
-        strategy=args.strategy,
-        threshold=args.threshold,
-        image_size=args.image_size,
-        fill_static=not args.perceive_static,
-        project=args.project,
-        start=args.start,
-        max_retries=args.retries,
-    )
+def _join_goals(argv: list[str]) -> list[str]:
+    """Old repeated ``--goal G``: one ``--config.goals=G1;G2``."""
+    goals, rest, i = [], [], 0
+    while i < len(argv):
+        if argv[i] == "--goal" and i + 1 < len(argv):
+            goals.append(argv[i + 1])
+            i += 2
+            continue
+        if argv[i].startswith("--goal="):
+            goals.append(argv[i].partition("=")[2])
+        else:
+            rest.append(argv[i])
+        i += 1
+    return rest + ([f"--goal={';'.join(goals)}"] if goals else [])
+
+
+sys.argv[1:] = _join_goals(sys.argv[1:])
+_CONFIG = configs.define_config_flag(
+    Path(__file__).parents[1] / "configs" / "closed_loop.py", _ALIASES, _SWITCHES
+)
+_WORKDIR = flags.DEFINE_string("workdir", "runs/closed_loop", "output folder")
+_NO_PROGRESS = flags.DEFINE_bool("no-progress", False, "hide progress bars")
+
+
+def main(argv: list[str]) -> int:
+    config = configs.command_config(_CONFIG, argv, _NO_PROGRESS.value)
     try:
-        out = run_experiment(config, args.workdir, progress=not args.no_progress)
+        out = ClosedLoopExperiment().run(config, _WORKDIR.value)
     except (ExperimentError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -104,4 +86,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    app.run(lambda argv: sys.exit(main(argv)))

@@ -142,20 +142,34 @@ def check_overrides(config: ml_collections.ConfigDict, argv: Sequence[str], wher
                 raise unknown_key(key, valid, f"--config.{key} ({where})")
 
 
-def replace_deprecated(argv: Sequence[str]) -> list[str]:
-    """``argv`` with :data:`DEPRECATED_FLAGS` spelled the current way (a warning for each);
-    ``--data-dir DIR`` becomes ``--config.data_dir=DIR`` (absl's config overrides take their
-    value in the same argument)."""
+def replace_deprecated(
+    argv: Sequence[str],
+    aliases: Mapping[str, str] | None = None,
+    switches: Mapping[str, str] | None = None,
+) -> list[str]:
+    """``argv`` with :data:`DEPRECATED_FLAGS` and a command's own old ``aliases`` (flag ->
+    ``--config.KEY``) spelled the current way (a warning for each); ``--data-dir DIR``
+    becomes ``--config.data_dir=DIR`` (absl's config overrides take their value in the same
+    argument). ``switches`` are old value-less flags (flag -> ``--config.KEY=VALUE``)."""
+    table = {**DEPRECATED_FLAGS, **dict(aliases or {})}
+    switches = dict(switches or {})
     out: list[str] = []
     args = list(argv)
     i = 0
     while i < len(args):
         name, eq, value = args[i].partition("=")
         i += 1
-        if name not in DEPRECATED_FLAGS:
+        if name in switches and not eq:
+            new = switches[name]
+            message = f"{name} is deprecated and will be removed in the next release; use {new}"
+            warnings.warn(message, FutureWarning, stacklevel=2)
+            print(f"warning: {message}", file=sys.stderr)
+            out.append(new)
+            continue
+        if name not in table:
             out.append(args[i - 1])
             continue
-        new = DEPRECATED_FLAGS[name]
+        new = table[name]
         message = f"{name} is deprecated and will be removed in the next release; use {new}"
         warnings.warn(message, FutureWarning, stacklevel=2)
         print(f"warning: {message}", file=sys.stderr)
@@ -165,19 +179,24 @@ def replace_deprecated(argv: Sequence[str]) -> list[str]:
     return out
 
 
-def define_config_flag(path: str | os.PathLike[str]) -> Any:
+def define_config_flag(
+    path: str | os.PathLike[str],
+    aliases: Mapping[str, str] | None = None,
+    switches: Mapping[str, str] | None = None,
+) -> Any:
     """``--config=FILE[:ARG]`` (``ml_collections.config_flags``) with default ``path`` (a
     ``configs/*.py`` file), every value overridable as ``--config.KEY=VALUE``; and
     ``--quick``, shorthand for ``--config=path:quick``. Returns the flag holder (``.value``).
 
     Call it at import time of a ``__main__`` module, before absl parses the command line.
-    Deprecated flag spellings are rewritten (with a warning); an unknown ``--config.KEY``
+    Deprecated flag spellings (and the command's own old ``aliases`` / ``switches``,
+    :func:`replace_deprecated`) are rewritten with a warning; an unknown ``--config.KEY``
     stops the command with a usage error naming the nearest valid key.
     """
     from absl import flags
     from ml_collections import config_flags
 
-    sys.argv[1:] = replace_deprecated(sys.argv[1:])
+    sys.argv[1:] = replace_deprecated(sys.argv[1:], aliases, switches)
     # --quick picks the config file's argument, which absl parses before any flag's value is
     # known: read it from the command line itself.
     quick = "--quick" in sys.argv[1:]

@@ -3,12 +3,11 @@ consistent and seeded, the report and the figure are written."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from PIL import Image
 
+from configs import closed_loop as closed_loop_config
 from gp_jax.closed_loop import (
     EpisodeSpec,
     Executor,
@@ -20,7 +19,7 @@ from gp_jax.closed_loop import (
     sample_episodes,
     summarize,
 )
-from gp_jax.closed_loop.experiment import ExperimentConfig, run_experiment
+from gp_jax.closed_loop.experiment import run_experiment
 from gp_jax.closed_loop.report import frequent_errors
 from gp_jax.envs.gridworld import load_pddl
 from gp_jax.pddl.planner import Planner
@@ -283,7 +282,8 @@ def test_a_bad_goal_gives_a_clear_error(tmp_path):
 
 
 def test_experiment_writes_the_report_and_a_valid_png(tmp_path):
-    config = ExperimentConfig(episodes=12, fail=0.3, disturb=0.05, seed=0)
+    config = closed_loop_config.get_config()
+    config.episodes, config.loop.fail, config.loop.disturb, config.progress = 12, 0.3, 0.05, False
     out = run_experiment(config, tmp_path)
     report = (tmp_path / "report.md").read_text()
     assert "| closed | perfect | 12 |" in report and "| open | perfect | 12 |" in report
@@ -295,7 +295,7 @@ def test_experiment_writes_the_report_and_a_valid_png(tmp_path):
     lines = (tmp_path / "episodes.jsonl").read_text().splitlines()
     assert len(lines) == 24
     # Same config, same figures (timings aside).
-    again = run_experiment(dataclasses.replace(config), tmp_path / "again")
+    again = run_experiment(config.copy_and_resolve_references(), tmp_path / "again")
     for key, summary in out["summaries"].items():
         untimed = {k: v for k, v in summary.items() if not k.startswith("seconds")}
         np.testing.assert_equal(untimed, {k: again["summaries"][key][k] for k in untimed})

@@ -12,7 +12,6 @@ from gp_jax import checkpoint as ckpt_lib
 from gp_jax import train
 from gp_jax.closed_loop import GridworldWorld, PredictorPerceiver
 from gp_jax.closed_loop.experiment import (
-    ExperimentConfig,
     ExperimentError,
     run_experiment,
 )
@@ -27,6 +26,17 @@ IMAGE_SIZE = 64
 @pytest.fixture(scope="module")
 def pddl():
     return load_pddl()
+
+
+def closed_loop_config(**values):
+    """``configs/closed_loop.py`` with ``values`` (one episode unless given), quiet."""
+    from configs import closed_loop
+
+    config = closed_loop.get_config()
+    config.episodes, config.progress = 1, False
+    for k, v in values.items():
+        config[k] = v
+    return config
 
 
 def make_checkpoint(folder, pddl, extra):
@@ -84,15 +94,8 @@ def test_perceived_probabilities_follow_the_domain_order_and_fill_statics(pddl, 
 
 
 def test_experiment_with_a_checkpoint_reports_both_perceivers(tmp_path, checkpoint):
-    config = ExperimentConfig(
-        episodes=2,
-        fail=0.2,
-        disturb=0.0,
-        max_steps=2,
-        checkpoint=str(checkpoint),
-        max_nodes=500,
-        project=True,
-    )
+    config = closed_loop_config(episodes=2, checkpoint=str(checkpoint), project=True)
+    config.loop.disturb, config.loop.max_steps, config.loop.max_nodes = 0.0, 2, 500
     out = run_experiment(config, tmp_path)
     report = (tmp_path / "report.md").read_text()
     for row in (
@@ -112,7 +115,7 @@ def test_a_missing_or_invalid_checkpoint_gives_a_clear_error(tmp_path, pddl):
     from pathlib import Path
 
     with pytest.raises(ExperimentError, match="no such folder"):
-        run_experiment(ExperimentConfig(episodes=1, checkpoint=str(tmp_path / "nope")), tmp_path)
+        run_experiment(closed_loop_config(checkpoint=str(tmp_path / "nope")), tmp_path)
     (tmp_path / "empty").mkdir()
     out = subprocess.run(
         [sys.executable, "-m", "experiments.closed_loop", "--checkpoint", str(tmp_path / "empty"),
@@ -123,4 +126,4 @@ def test_a_missing_or_invalid_checkpoint_gives_a_clear_error(tmp_path, pddl):
     assert "error: --checkpoint" in out.stderr and "empty" in out.stderr
     other = make_checkpoint(tmp_path / "other", pddl, {"env": "twentybn"})
     with pytest.raises(ExperimentError, match="'twentybn' environment, not Gridworld"):
-        run_experiment(ExperimentConfig(episodes=1, checkpoint=str(other)), tmp_path)
+        run_experiment(closed_loop_config(checkpoint=str(other)), tmp_path)

@@ -16,6 +16,7 @@ import pytest
 from absl import flags
 from ml_collections import config_flags
 
+from configs import twentybn as twentybn_config
 from gp_jax import configs
 from gp_jax.data import build as bd
 from gp_jax.data import ssv2
@@ -48,6 +49,13 @@ def parse_config(loss: str, *args: str):
     config_flags.DEFINE_config_file("config", path, flag_values=values, sys_argv=argv)
     values(argv)
     return configs.check(values.config)
+
+
+def run_config(config, data_dir: Path, mode: str = "train"):
+    """``config`` for the records at ``data_dir`` in ``mode``, locked as a command line's."""
+    config.data_dir = str(data_dir)
+    config.mode = mode
+    return configs.lock(config)
 
 
 def small_config(loss: str, *overrides: str, preset: str = "paper"):
@@ -97,6 +105,7 @@ def _start_original(data_dir: Path, work: Path, devices: int) -> subprocess.Pope
         flag = f" --xla_force_host_platform_device_count={devices}"
         env["XLA_FLAGS"] = env.get("XLA_FLAGS", "") + flag
     env["JAX_PLATFORMS"] = "cpu"
+    # the deprecated spelling of --config.data_dir, still accepted (with a warning)
     args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL]
     return subprocess.Popen(
         [sys.executable, "-m", "experiments.20bn_wce", *args],
@@ -143,7 +152,7 @@ def two_process_run(data_dir, tmp_path_factory):
     env["JAX_PLATFORMS"] = "cpu"
     group = ["--config.distributed.num_processes=2",
              f"--config.distributed.coordinator_address=127.0.0.1:{_free_port()}"]  # fmt: skip
-    args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL]
+    args = [f"--config.data_dir={data_dir}", "--workdir", str(work), *ORIGINAL_SMALL]
     procs = [
         subprocess.Popen(
             [
@@ -172,8 +181,9 @@ def two_process_run(data_dir, tmp_path_factory):
 
 def _finished(run: tuple[Path, subprocess.Popen]) -> Path:
     work, proc = run
-    out, _ = proc.communicate(timeout=600)
-    assert proc.returncode == 0, out[-3000:]
+    if not hasattr(proc, "output"):
+        proc.output, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, proc.output[-3000:]
     return work
 
 
@@ -181,7 +191,9 @@ def _run(
     loss: str, data_dir: Path, workdir: Path, *overrides: str, mode: str = "train",
     preset: str = "paper",
 ) -> int:  # fmt: skip
-    return tb.run(small_config(loss, *overrides, preset=preset), data_dir, workdir, mode)
+    return tb.run(
+        run_config(small_config(loss, *overrides, preset=preset), data_dir, mode), workdir
+    )
 
 
 @pytest.fixture(scope="module")
@@ -196,7 +208,10 @@ def smoke(data_dir, tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def original(background_runs) -> Path:
     """The smoke run of the original preset (``:original,quick``), two epochs, one device."""
-    return _finished(background_runs["single"])
+    work = _finished(background_runs["single"])
+    # started with the deprecated --data-dir: it ran, and said what to write instead
+    assert "--data-dir is deprecated" in background_runs["single"][1].output
+    return work
 
 
 def _restore_params(workdir: Path, step: int | None = None):
@@ -219,7 +234,7 @@ def test_missing_records_stop_with_build_instructions(tmp_path, capsys, missing)
     if missing == "empty":
         data.mkdir()
     work = tmp_path / "work"
-    rc = tb.run(tb.quick(tb.get_config("wce")), data, work)
+    rc = tb.run(run_config(twentybn_config.quick(twentybn_config.get_config("wce")), data), work)
     err = capsys.readouterr().err
     assert rc == 2
     assert f"no 20BN records at {data}" in err
@@ -301,6 +316,21 @@ def test_config_overrides_are_typed_and_checked():
     assert quick.model.preset == "tiny" and quick.num_epochs == 2 and quick.input.height == 64
     with pytest.raises(AttributeError, match='Did you mean "num_epochs"'):
         parse_config("ce", "--config.num_epoch=3")
+    # the command line's check: the key and its nearest valid spelling
+    with pytest.raises(configs.ConfigError, match="'num_epoch'; did you mean 'num_epochs'"):
+        configs.check_overrides(parse_config("ce"), ["--config.num_epoch=3"], "20bn_ce.py")
+    with pytest.raises(configs.ConfigError, match="did you mean 'predict.videos'"):
+        configs.check_overrides(parse_config("ce"), ["--config.predict.video=a"], "20bn_ce.py")
+    # locked: values change, a mistyped key is never added
+    locked = configs.lock(parse_config("ce"))
+    locked.num_epochs = 4
+    with pytest.raises(AttributeError, match="num_epoch"):
+        locked.num_epoch = 3
+    with pytest.warns(FutureWarning, match="--data-dir is deprecated"):
+        assert configs.replace_deprecated(["--data-dir", "D", "--quick"]) == [
+            "--config.data_dir=D",
+            "--quick",
+        ]
     for bad in ("--config.num_epochs=three", "--config.progress=maybe"):
         with pytest.raises(flags.IllegalFlagValueError):
             parse_config("ce", bad)
@@ -311,14 +341,16 @@ def test_config_overrides_are_typed_and_checked():
 def test_command_line_rejects_bad_values_and_unknown_flags(data_dir):
     cases = {"--config.num_epochs=x": "num_epochs", "--epochs=3": "epochs"}
     cases[f"--config={REPO / 'configs' / '20bn_ce.py'}:original"] = "--quick with --config="
+    # an unknown key is a usage error naming the nearest valid one, no traceback
+    cases["--config.num_epoch=3"] = "unknown key 'num_epoch'; did you mean 'num_epochs'?"
+    cases["--config.data.eval_frame=all"] = "did you mean 'data.eval_frames'?"
     procs = {  # side by side: each is mostly start-up
         bad: subprocess.Popen(
             [
                 sys.executable,
                 "-m",
                 "experiments.20bn_ce",
-                "--data-dir",
-                str(data_dir),
+                f"--config.data_dir={data_dir}",
                 bad,
                 *(["--quick"] if why.startswith("--quick") else []),
             ],
@@ -332,6 +364,7 @@ def test_command_line_rejects_bad_values_and_unknown_flags(data_dir):
     for bad, proc in procs.items():
         _, err = proc.communicate(timeout=120)
         assert proc.returncode != 0 and cases[bad] in err, (bad, err[-2000:])
+        assert "Traceback" not in err, (bad, err[-2000:])
 
 
 def test_missing_backbone_weights_file_is_named(data_dir, tmp_path, capsys):

@@ -8,23 +8,25 @@ import jax
 import numpy as np
 import pytest
 
+from configs import base as base_config
+from configs import gridworld as gridworld_config
 from gp_jax import configs, train
 from gp_jax.envs.gridworld import experiment, load_pddl
 from gp_jax.envs.gridworld import report as report_lib
 
 
 def tiny_config():
-    config = experiment.get_config()
+    config = gridworld_config.get_config()
     m = config.model
     m.backbone.width = 4
     m.box_channels = 2
     m.head_width = 8
-    config.data.train = 16
-    config.data.test = 12
-    config.input = configs.input_config(32, 32)
+    config.generate.train = 16
+    config.generate.test = 12
+    config.input = base_config.input_config(32, 32)
     config.num_epochs = 1
     config.batch_size = 8
-    config.eval_batch_size = 8
+    config.data.eval_batch_size = 8
     config.curve_examples = 8
     config.log_every_steps = 1
     config.progress = False
@@ -61,11 +63,15 @@ def test_run_writes_report_plot_and_scores_for_every_model(finished):
 
 
 def test_a_second_run_resumes_instead_of_retraining(finished):
+    """One model again (every model resumes through the same fit call): nothing retrained,
+    the same test scores and curve."""
     workdir, summary = finished
-    again = experiment.run(tiny_config(), workdir)
-    for mode in experiment.MODELS:
-        assert again["models"][mode]["test"] == summary["models"][mode]["test"]
-        assert again["models"][mode]["curve"] == summary["models"][mode]["curve"]
+    config = tiny_config()
+    config.models = "dnf_wce"
+    again = experiment.run(config, workdir)
+    assert set(again["models"]) == {"dnf_wce"}
+    for key in ("test", "test_changeable", "test_errors", "curve", "train_seconds"):
+        assert again["models"]["dnf_wce"][key] == summary["models"]["dnf_wce"][key], key
 
 
 def test_label_views(finished):
@@ -115,7 +121,12 @@ def test_label_views(finished):
         experiment.LabelledView(train_ex, "half_dnf", None)
 
 
-def test_proposition_counts_agree_with_the_training_eval_step(finished):
+def test_state_scores_count_every_proposition_against_the_full_states(finished):
+    """The evaluator's per-proposition confusion (the eval step's, eval_target "state") equals
+    a brute-force count from the network's logits, and its per-predicate scores the eval
+    step's own."""
+    from gp_jax import model as model_lib
+
     workdir, _ = finished
     config = tiny_config()
     layout = experiment.layout_of(load_pddl())
@@ -124,11 +135,27 @@ def test_proposition_counts_agree_with_the_training_eval_step(finished):
     state = train.create_train_state(config, jax.random.PRNGKey(1), layout, batches[0], 4)
     steps = train.make_steps(config, layout, 4)
     want = train.evaluate(steps, state, batches, layout.predicates)
-    conf = experiment.proposition_confusion(config, layout, state, iter(batches))
-    got = experiment.summarize_confusion(conf, layout)
-    assert got["metrics"]["Overall"] == pytest.approx(want["metrics"]["Overall"])
+    changeable = np.ones(layout.num_propositions, bool)
+    got = experiment.state_scores(lambda _: iter(batches), layout, changeable)(state, steps)
+    assert got["test"]["metrics"]["Overall"] == pytest.approx(want["metrics"]["Overall"])
     for p in layout.predicates:
-        assert got["metrics"][p] == pytest.approx(want["metrics"][p])
+        assert got["test"]["metrics"][p] == pytest.approx(want["metrics"][p])
+    net = train.build_net(config, layout)
+    brute = {k: np.zeros(layout.num_propositions, np.int64) for k in ("tp", "fp", "fn", "tn")}
+    for batch in batches:
+        b = batch["images"].shape[0]
+        logits, _, _ = model_lib.proposition_logits(
+            net, state.variables, batch["images"].reshape((2 * b, 32, 32, 3)),
+            batch["boxes"].reshape((2 * b, *batch["boxes"].shape[2:])),
+            batch["present"].reshape((2 * b, *batch["present"].shape[2:])), layout,
+        )  # fmt: skip
+        real = np.asarray(batch["mask"]) > 0
+        pred = np.asarray(logits).reshape((b, 2, -1))[real] > 0
+        truth = np.asarray(batch["state"], bool)[real]
+        for k, cell in (("tp", pred & truth), ("fp", pred & ~truth), ("fn", ~pred & truth),
+                        ("tn", ~pred & ~truth)):  # fmt: skip
+            brute[k] += cell.sum(axis=(0, 1))
+    assert {k: list(v) for k, v in brute.items()} == got["confusion"]
 
 
 def test_layout_keeps_only_the_combinations_propositions_use():
@@ -156,15 +183,24 @@ def test_config_file_and_its_overrides():
         values(argv)
         return configs.check(values.config)
 
-    config = parse("--config.num_epochs=3", "--config.data.train=50", "--config.progress=false")
-    assert config.num_epochs == 3 and config.data.train == 50 and config.progress is False
-    assert config.to_dict() == {**experiment.get_config().to_dict(), **{
-        "num_epochs": 3, "progress": False, "data": {**config.data.to_dict(), "train": 50}}}  # fmt: skip
+    config = parse("--config.num_epochs=3", "--config.generate.train=50", "--config.progress=false")
+    assert config.num_epochs == 3 and config.generate.train == 50 and config.progress is False
+    assert config.to_dict() == {**gridworld_config.get_config().to_dict(), **{
+        "num_epochs": 3, "progress": False,
+        "generate": {**config.generate.to_dict(), "train": 50}}}  # fmt: skip
     with pytest.raises(AttributeError, match="nope"):
         parse("--config.data.nope=1")
-    full, quick = experiment.get_config(), parse(f"--config={path}:quick")
-    assert quick.data.train < full.data.train and quick.num_epochs < full.num_epochs
-    assert quick.to_dict() == experiment.quick(full).to_dict()
+    with pytest.raises(configs.ConfigError, match="did you mean 'generate.train'"):
+        configs.check_overrides(gridworld_config.get_config(), ["--config.generate.trian=1"], path)
+    # "data" is the input pipeline here as everywhere; the old generation keys still work
+    assert set(config.data) == {"num_workers", "eval_batch_size", "eval_frames", "train_frames"}
+    with pytest.warns(FutureWarning, match="use --config.generate.train"):
+        assert configs.replace_deprecated(["--config.data.train=9"]) == [
+            "--config.generate.train=9"
+        ]
+    full, quick = gridworld_config.get_config(), parse(f"--config={path}:quick")
+    assert quick.generate.train < full.generate.train and quick.num_epochs < full.num_epochs
+    assert quick.to_dict() == gridworld_config.quick(full).to_dict()
 
 
 def test_predictor_on_a_raw_rendering_sees_what_the_training_pipeline_saw(finished):

@@ -6,7 +6,6 @@ the tiny model on 48 px frames, one training step.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -14,17 +13,14 @@ import numpy as np
 import pytest
 
 from data_prep import build_shards, make_example
-from gp_jax import experiment, infer
+from gp_jax import configs, experiment, infer
 from gp_jax.data import example, records
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _config(data_dir: Path):
-    spec = importlib.util.spec_from_file_location("dnf_wce", REPO / "configs" / "dnf_wce.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    config = module.get_config("quick")
+    config = configs.load(REPO / "configs" / "dnf_wce.py", "quick")
     config.data_dir = str(data_dir)
     config.num_epochs = 1
     config.batch_size = 4
@@ -112,3 +108,17 @@ def test_records_without_a_train_split_stop_with_build_instructions(tmp_path, ca
     err = capsys.readouterr().err
     assert "python -m data_prep.build_shards --manifest" in err
     assert "python -m data_prep.make_example" in err
+
+
+def test_report_mode_evaluates_the_latest_checkpoint_again(trained):
+    """``--mode=report`` (``config.mode``): fit restores the latest checkpoint, trains nothing,
+    and its final test evaluation rewrites the report with the same figures."""
+    _, data, work = trained
+    before = json.loads((work / experiment.RESULTS_FILE).read_text())
+    config = _config(data)
+    config.mode = "report"
+    assert experiment.run(configs.lock(config), work) == 0
+    after = json.loads((work / experiment.RESULTS_FILE).read_text())
+    assert after["test"]["metrics"] == before["test"]["metrics"]
+    assert after["step"] == before["step"]
+    assert after["timing"]["train_seconds"] == before["timing"]["train_seconds"]

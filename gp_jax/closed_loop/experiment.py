@@ -1,6 +1,7 @@
 """The Gridworld closed-loop experiment: closed vs open loop, predicted vs perfect perception.
 
-`run_experiment(config, workdir)` samples the episode starts, runs every episode in
+`ClosedLoopExperiment().run(config, workdir)` (:func:`run_experiment`; the config is
+``configs/closed_loop.py``) samples the episode starts, runs every episode in
 closed and open loop with each perceiver (the checkpoint's `PredictorPerceiver` when
 a checkpoint is given, and always the perfect `TruePerceiver` as the upper bound),
 and writes ``report.md``, ``episode.png`` and ``episodes.jsonl`` (one line per episode:
@@ -15,6 +16,7 @@ import json
 import os
 from typing import Any
 
+import ml_collections
 import numpy as np
 
 from gp_jax.closed_loop.executor import (
@@ -40,43 +42,23 @@ from gp_jax.closed_loop.report import (
     errors_table,
     format_report,
 )
+from gp_jax.experiment import Experiment
 from gp_jax.pddl import Pddl, PddlError
 from gp_jax.pddl.planner import Planner
 
 DEFAULT_IMAGE_SIZE = 128  # the Gridworld records' (gp_jax.envs.gridworld.dataset.IMAGE_SIZE)
 
 
-@dataclasses.dataclass(frozen=True)
-class ExperimentConfig:
-    """Settings of one closed-loop experiment.
+def loop_config(config: ml_collections.ConfigDict) -> LoopConfig:
+    """The executor's settings: ``config.loop`` as they are (``max_retries`` 0: never)."""
+    loop = config.loop.to_dict()
+    loop["max_retries"] = int(loop["max_retries"]) or None
+    return LoopConfig(**loop)
 
-    checkpoint: a Gridworld checkpoint folder (or fit workdir); None = perfect only.
-    goals: goal formulas drawn per episode; empty = the problem's ``:goal``.
-    image_size: rendered image side; None = the checkpoint's training frame size or 128.
-    fill_static: `PredictorPerceiver.fill_static`.
-    max_nodes, time_limit: the planner's bounds per search.
-    max_retries: `LoopConfig.max_retries` (None: retry forever).
-    start: "random" (uniform over the consistent states) or "init" (the problem's :init).
-    project: also run the classifier snapped to the most likely consistent state
-      (`ProjectedPerceiver`, rows "predictor+projection").
-    """
 
-    episodes: int = 100
-    fail: float = 0.2
-    disturb: float = 0.05
-    seed: int = 0
-    max_steps: int = 60
-    goals: tuple[str, ...] = ()
-    checkpoint: str | None = None
-    strategy: str = "bfs"
-    threshold: float = 0.5
-    image_size: int | None = None
-    fill_static: bool = True
-    max_nodes: int = 50_000
-    time_limit: float = 5.0
-    project: bool = False
-    start: str = "random"
-    max_retries: int | None = None
+def goals_of(config: ml_collections.ConfigDict) -> tuple[str, ...]:
+    """``config.goals``: the ";"-separated goal formulas (empty: the problem's :goal)."""
+    return tuple(g.strip() for g in str(config.goals).split(";") if g.strip())
 
 
 class ExperimentError(ValueError):
@@ -127,20 +109,29 @@ def load_predictor_perceiver(
 
 
 def run_experiment(
-    config: ExperimentConfig, workdir: str | os.PathLike[str], progress: bool = False
+    config: ml_collections.ConfigDict, workdir: str | os.PathLike[str]
 ) -> dict[str, Any]:
-    """Runs the experiment and writes its report; returns summaries and file paths."""
+    """Runs the experiment (``configs/closed_loop.py``) and writes its report; returns
+    summaries and file paths."""
     from gp_jax.envs.gridworld import load_pddl
 
+    if config.perceiver not in ("auto", "true"):
+        raise ValueError(f"config.perceiver: expected 'auto' or 'true', got {config.perceiver!r}")
+    if int(config.episodes) < 1:
+        raise ValueError(f"config.episodes: expected >= 1, got {config.episodes}")
+    checkpoint = str(config.checkpoint) if config.perceiver == "auto" else ""
+    image_size = int(config.image_size) or None
+    goals = goals_of(config)
+    loop = loop_config(config)
     workdir = os.fspath(workdir)
     pddl = load_pddl()
     planner = Planner(pddl)
     perceivers: list[Perceiver] = []
     notes: list[str] = []
-    world = GridworldWorld(pddl, config.image_size or DEFAULT_IMAGE_SIZE)
-    if config.checkpoint is not None:
+    world = GridworldWorld(pddl, image_size or DEFAULT_IMAGE_SIZE)
+    if checkpoint:
         predicted, world = load_predictor_perceiver(
-            config.checkpoint, pddl, config.image_size, config.fill_static
+            checkpoint, pddl, image_size, config.fill_static
         )
         perceivers.append(predicted)
         if config.project:
@@ -151,18 +142,8 @@ def run_experiment(
             "pass --checkpoint DIR for the trained classifier."
         )
     perceivers.append(TruePerceiver(pddl))
-    loop = LoopConfig(
-        fail=config.fail,
-        disturb=config.disturb,
-        max_steps=config.max_steps,
-        threshold=config.threshold,
-        strategy=config.strategy,
-        max_nodes=config.max_nodes,
-        time_limit=config.time_limit,
-        max_retries=config.max_retries,
-    )
     executor = Executor(planner, loop, disturber=world)
-    for goal in config.goals:
+    for goal in goals:
         try:
             planner.goal_terms(goal)
         except PddlError as e:
@@ -171,10 +152,10 @@ def run_experiment(
         raise ValueError(f"start: expected 'random' or 'init', got {config.start!r}")
     sample_state = world.sample_state if config.start == "random" else _initial(pddl)
     specs, skipped = sample_episodes(
-        planner, sample_state, config.episodes, config.seed, config.goals or None
+        planner, sample_state, int(config.episodes), config.seed, goals or None
     )
     bar = None
-    if progress:
+    if config.progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(specs) * len(perceivers) * len(MODES), desc="episodes")
@@ -191,15 +172,15 @@ def run_experiment(
         planner,
         world.render,
         os.path.join(workdir, "episode.png"),
-        config.threshold,
+        loop.threshold,
         hidden=world.fixed,
     )
     settings = {
         "episodes": len(specs),
-        "action failure probability p": config.fail,
-        "disturbance probability q per step": config.disturb,
+        "action failure probability p": loop.fail,
+        "disturbance probability q per step": loop.disturb,
         "seed": config.seed,
-        "step budget": config.max_steps,
+        "step budget": loop.max_steps,
         "goals": ", ".join(sorted({s.goal for s in specs})),
         "starts": (
             "uniform over the consistent Gridworld states"
@@ -211,17 +192,17 @@ def run_experiment(
         "mean shortest plan from the true start": (
             f"{sum(s.optimal for s in specs) / len(specs):.2f}"
         ),
-        "planner": f"{config.strategy}, threshold {config.threshold}",
+        "planner": f"{loop.strategy}, threshold {loop.threshold}",
         "give up an action after": (
-            f"{config.max_retries} futile tries in a row (closed loop)"
-            if config.max_retries
+            f"{loop.max_retries} futile tries in a row (closed loop)"
+            if loop.max_retries
             else "never (retries forever)"
         ),
-        "checkpoint": config.checkpoint or "none",
+        "checkpoint": checkpoint or "none",
         "static propositions": (
             "from the problem's :init (the known map)"
-            if config.fill_static and config.checkpoint
-            else ("perceived" if config.checkpoint else "exact (perfect perceiver)")
+            if config.fill_static and checkpoint
+            else ("perceived" if checkpoint else "exact (perfect perceiver)")
         ),
         "episode.png": f"episode {shown.index}, {shown.mode} loop, {shown.perceiver} perceiver",
     }
@@ -230,7 +211,7 @@ def run_experiment(
         settings,
         notes,
         figure=os.path.basename(figure),
-        errors=errors_table(results, pddl, config.threshold),
+        errors=errors_table(results, pddl, loop.threshold),
     )
     report_path = os.path.join(workdir, "report.md")
     with open(report_path, "w", encoding="utf-8") as f:
@@ -239,7 +220,7 @@ def run_experiment(
     with open(episodes_path, "w", encoding="utf-8") as f:
         for eps in results.values():
             for ep in eps:
-                f.write(json.dumps(_episode_json(ep, pddl, config.threshold)) + "\n")
+                f.write(json.dumps(_episode_json(ep, pddl, loop.threshold)) + "\n")
     return {
         "report": report_path,
         "figure": figure,
@@ -247,6 +228,16 @@ def run_experiment(
         "summaries": {f"{m}/{p}": dict(summarize(eps)) for (m, p), eps in results.items()},
         "skipped": dataclasses.asdict(skipped),
     }
+
+
+class ClosedLoopExperiment(Experiment):
+    """``python -m experiments.closed_loop`` (schema ``configs/closed_loop.py``):
+    :func:`run_experiment`."""
+
+    name = "closed_loop"
+
+    def run(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[str, Any]:
+        return run_experiment(config, workdir)
 
 
 def _initial(pddl: Pddl):
