@@ -1,7 +1,8 @@
 """The 20BN experiments: missing data, the config files and their overrides, the smoke run
-(train -> report -> predict figures) of both presets (paper, original), resume after an
-interruption, sharded == unsharded and two processes == one (through the command line) under
-the original preset, and the comparison of runs."""
+(train -> report -> predict figures) of both presets (paper, original), sharded ==
+unsharded and two processes == one (through the command line, resumed in one process) under
+the original preset, and the comparison of runs. (Resume after an interruption under the
+original preset's choices: tests/test_train_fit.py, on the synthetic source.)"""
 
 from __future__ import annotations
 
@@ -476,44 +477,6 @@ def test_predict_rejects_unknown_video_ids(smoke, data_dir, capsys):
     assert rc == 1 and "'nope'" in capsys.readouterr().err
 
 
-def test_resume_after_interruption_continues_as_if_never_stopped(
-    original, data_dir, tmp_path, monkeypatch
-):
-    """Interrupted in the middle of epoch 2 (Ctrl-C while a batch is read), then restarted,
-    under the original preset: the adapted BatchNorm statistics, the skewed frame draws and
-    the summed loss resume exactly too (the paper preset's resume: tests/test_train_fit.py)."""
-    real = tb.pipeline.epoch_batches
-
-    def interrupted(source, epoch, cfg):
-        for i, batch in enumerate(real(source, epoch, cfg)):
-            if cfg.shuffle and epoch == 1 and i == 1:
-                raise KeyboardInterrupt
-            yield batch
-
-    work = tmp_path / "resumed"
-    monkeypatch.setattr(tb.pipeline, "epoch_batches", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        _run("wce", data_dir, work, preset="original")
-    monkeypatch.setattr(tb.pipeline, "epoch_batches", real)
-    assert [r["epoch"] for r in _epoch_rows(work)] == [1, 1]  # train and val of epoch 1
-    assert _run("wce", data_dir, work, preset="original") == 0
-    a, b = _restore_params(original), _restore_params(work)
-    import jax
-
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    ra, rb = _epoch_rows(original), _epoch_rows(work)
-    assert [(r["split"], r["epoch"], r["step"]) for r in ra] == [
-        (r["split"], r["epoch"], r["step"]) for r in rb
-    ]
-    for x, y in zip(ra, rb, strict=True):
-        assert x["loss"] == pytest.approx(y["loss"], rel=1e-6)
-        assert x["metrics"] == y["metrics"]
-    ta = json.loads((original / "results.json").read_text())["test"]
-    tb_ = json.loads((work / "results.json").read_text())["test"]
-    assert ta["metrics"] == tb_["metrics"]
-
-
 def test_compare_writes_the_side_by_side_table(smoke, tmp_path):
     import shutil
 
@@ -624,7 +587,9 @@ def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
     assert final["num_examples"] == single_test["num_examples"]
 
 
-def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, data_dir, tmp_path):
+def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(
+    smoke, data_dir, tmp_path, capsys
+):
     """Item of the user promise "restore for inference": a raw SSv2-size frame given to the
     restored predictor (and to ``python -m gp_jax.infer``) is resized and padded as the
     training pipeline did, boxes included."""
@@ -656,16 +621,16 @@ def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, dat
     for n, prop in enumerate(predictor.layout.propositions):
         if prop in got:
             assert got[prop] == pytest.approx(float(want[n]), abs=1e-5), prop
-    # The command line, on the raw frame as a file (PNG: the same pixels).
+    # The command line's main, on the raw frame as a file (PNG: the same pixels); in this
+    # process: a subprocess would add only its start-up (tests/test_records_experiment.py
+    # runs the same main on the worked example).
     Image.fromarray(raw).save(tmp_path / "frame.png")
     (tmp_path / "boxes.json").write_text(json.dumps(boxes))
-    out = subprocess.run(
-        [sys.executable, "-m", "gp_jax.infer", "--checkpoint", str(smoke), "--image",
-         str(tmp_path / "frame.png"), "--boxes", str(tmp_path / "boxes.json")],
-        cwd=REPO, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr[-2000:]
-    rows = [r.split("|") for r in out.stdout.splitlines()[2:] if r.startswith("|")]
+    capsys.readouterr()
+    rc = infer.main(["--checkpoint", str(smoke), "--image", str(tmp_path / "frame.png"),
+                     "--boxes", str(tmp_path / "boxes.json")])  # fmt: skip
+    assert rc == 0
+    rows = [r.split("|") for r in capsys.readouterr().out.splitlines()[2:] if r.startswith("|")]
     printed = {r[1].strip(): float(r[2]) for r in rows}
     assert set(printed) == set(got)
     for prop, p in printed.items():

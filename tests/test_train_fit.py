@@ -119,6 +119,46 @@ def test_resuming_after_an_epoch_ends_where_the_uninterrupted_run_ends(uninterru
         assert x["loss"] == pytest.approx(y["loss"], rel=TOL, abs=TOL)
 
 
+def _original_preset_fit(workdir, source):
+    """fit under the original preset's training choices (adapted BatchNorm statistics,
+    absent objects scored, the summed loss) on the synthetic source."""
+    config = tiny_config(num_epochs=EPOCHS, absent_objects="score", loss_reduction="sum")
+    config.model.backbone.batch_norm = "adapted"
+    with pytest.warns(UserWarning, match="NO PRETRAINED"):
+        return train.fit(
+            config, workdir, source, {"val": make_source(1)}, tiny_layout(), steps_per_epoch=STEPS
+        )
+
+
+def test_an_interrupted_original_preset_run_resumes_as_if_never_stopped(tmp_path):
+    """Ctrl-C in the middle of epoch 2 (while a batch is read), then restarted: the adapted
+    BatchNorm statistics and the summed loss resume exactly too (was the 20BN module's
+    resume test, on generated records; the pipeline's per-epoch draws are checked in
+    tests/test_data_records.py)."""
+    whole = _original_preset_fit(tmp_path / "whole", make_source(STEPS))
+    full = make_source(STEPS)
+
+    def interrupted(epoch):
+        for i, batch in enumerate(full(epoch)):
+            if epoch == 1 and i == 1:
+                raise KeyboardInterrupt
+            yield batch
+
+    with pytest.raises(KeyboardInterrupt):
+        _original_preset_fit(tmp_path / "resumed", interrupted)
+    rows = train.read_metrics(tmp_path / "resumed", "epoch")
+    assert [r["epoch"] for r in rows] == [1, 1]  # train and val of epoch 1
+    resumed = _original_preset_fit(tmp_path / "resumed", full)
+    assert resumed.start_step == STEPS
+    for a, b in zip(jax.tree.leaves(whole.state), jax.tree.leaves(resumed.state), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=TOL, atol=TOL)
+    ra, rb = whole.epochs("val"), resumed.epochs("val")
+    assert ra.keys() == rb.keys() == {1, 2}
+    for e in ra:
+        assert ra[e]["loss"] == pytest.approx(rb[e]["loss"], rel=1e-6)
+        assert ra[e]["metrics"] == rb[e]["metrics"]
+
+
 def test_fit_stops_on_a_non_finite_loss_naming_the_step(tmp_path):
     def source(seed):
         rng = np.random.default_rng(seed)
