@@ -148,12 +148,14 @@ def replace_deprecated(
     switches: Mapping[str, str] | None = None,
 ) -> list[str]:
     """``argv`` with :data:`DEPRECATED_FLAGS` and a command's own old ``aliases`` (flag ->
-    ``--config.KEY``) spelled the current way (a warning for each); ``--data-dir DIR``
+    ``--config.KEY``) spelled the current way (a FutureWarning for each); ``--data-dir DIR``
     becomes ``--config.data_dir=DIR`` (absl's config overrides take their value in the same
-    argument). ``switches`` are old value-less flags (flag -> ``--config.KEY=VALUE``)."""
+    argument, and come after ``--config=FILE``: the rewritten ones go last). ``switches``
+    are old value-less flags (flag -> ``--config.KEY=VALUE``)."""
     table = {**DEPRECATED_FLAGS, **dict(aliases or {})}
     switches = dict(switches or {})
-    out: list[str] = []
+    kept: list[str] = []
+    rewritten: list[str] = []
     args = list(argv)
     i = 0
     while i < len(args):
@@ -161,22 +163,22 @@ def replace_deprecated(
         i += 1
         if name in switches and not eq:
             new = switches[name]
-            message = f"{name} is deprecated and will be removed in the next release; use {new}"
-            warnings.warn(message, FutureWarning, stacklevel=2)
-            print(f"warning: {message}", file=sys.stderr)
-            out.append(new)
+        elif name in table:
+            new = table[name]
+            if not eq and i < len(args):
+                value, i = args[i], i + 1
+            new = f"{new}={value}"
+        else:
+            kept.append(args[i - 1])
             continue
-        if name not in table:
-            out.append(args[i - 1])
-            continue
-        new = table[name]
-        message = f"{name} is deprecated and will be removed in the next release; use {new}"
-        warnings.warn(message, FutureWarning, stacklevel=2)
-        print(f"warning: {message}", file=sys.stderr)
-        if not eq and i < len(args):
-            value, i = args[i], i + 1
-        out.append(f"{new}={value}")
-    return out
+        warnings.warn(
+            f"{name} is deprecated and will be removed in the next release; use "
+            f"{new.partition('=')[0]}",
+            FutureWarning,
+            stacklevel=2,
+        )
+        rewritten.append(new)
+    return kept + rewritten
 
 
 def define_config_flag(

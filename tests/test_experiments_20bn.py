@@ -328,9 +328,11 @@ def test_config_overrides_are_typed_and_checked():
     with pytest.raises(AttributeError, match="num_epoch"):
         locked.num_epoch = 3
     with pytest.warns(FutureWarning, match="--data-dir is deprecated"):
-        assert configs.replace_deprecated(["--data-dir", "D", "--quick"]) == [
-            "--config.data_dir=D",
+        # the rewritten override goes last: absl takes --config.KEY only after --config=FILE
+        assert configs.replace_deprecated(["--data-dir", "D", "--config=F", "--quick"]) == [
+            "--config=F",
             "--quick",
+            "--config.data_dir=D",
         ]
     for bad in ("--config.num_epochs=three", "--config.progress=maybe"):
         with pytest.raises(flags.IllegalFlagValueError):
