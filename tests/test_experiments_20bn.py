@@ -153,7 +153,7 @@ def two_process_run(data_dir, tmp_path_factory):
     env["JAX_PLATFORMS"] = "cpu"
     group = ["--config.distributed.num_processes=2",
              f"--config.distributed.coordinator_address=127.0.0.1:{_free_port()}"]  # fmt: skip
-    args = [f"--config.data_dir={data_dir}", "--workdir", str(work), *ORIGINAL_SMALL]
+    args = ["--workdir", str(work), *ORIGINAL_SMALL, f"--config.data_dir={data_dir}"]
     procs = [
         subprocess.Popen(
             [
@@ -353,8 +353,8 @@ def test_command_line_rejects_bad_values_and_unknown_flags(data_dir):
                 sys.executable,
                 "-m",
                 "experiments.20bn_ce",
-                f"--config.data_dir={data_dir}",
                 bad,
+                f"--config.data_dir={data_dir}",
                 *(["--quick"] if why.startswith("--quick") else []),
             ],
             cwd=REPO,
