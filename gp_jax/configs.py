@@ -198,7 +198,10 @@ def define_config_flag(
     from absl import flags
     from ml_collections import config_flags
 
-    sys.argv[1:] = replace_deprecated(sys.argv[1:], aliases, switches)
+    argv = replace_deprecated(sys.argv[1:], aliases, switches)
+    # absl takes --config.KEY=VALUE only after --config=FILE: the file goes first
+    files = [a for a in argv if a.startswith("--config=")]
+    sys.argv[1:] = files + [a for a in argv if not a.startswith("--config=")]
     # --quick picks the config file's argument, which absl parses before any flag's value is
     # known: read it from the command line itself.
     quick = "--quick" in sys.argv[1:]
