@@ -5,6 +5,7 @@ from __future__ import annotations
 import glob
 import json
 import os
+import warnings
 
 import jax
 import numpy as np
@@ -124,7 +125,8 @@ def _original_preset_fit(workdir, source):
     absent objects scored, the summed loss) on the synthetic source."""
     config = tiny_config(num_epochs=EPOCHS, absent_objects="score", loss_reduction="sum")
     config.model.backbone.batch_norm = "adapted"
-    with pytest.warns(UserWarning, match="NO PRETRAINED"):
+    with warnings.catch_warnings():  # NO PRETRAINED WEIGHTS, once per fresh run
+        warnings.simplefilter("ignore", UserWarning)
         return train.fit(
             config, workdir, source, {"val": make_source(1)}, tiny_layout(), steps_per_epoch=STEPS
         )
