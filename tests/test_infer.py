@@ -171,7 +171,7 @@ def test_checkpoints_with_the_older_size_keys_predict_like_new_ones(trained, tmp
     as the network does on the pipeline's view of it."""
     from test_train_support import network_on
 
-    from gp_jax import configs
+    from configs import base as base_config
     from gp_jax.data import images
 
     _, state, image = trained
@@ -179,7 +179,7 @@ def test_checkpoints_with_the_older_size_keys_predict_like_new_ones(trained, tmp
     raw = np.asarray(Image.fromarray(image).resize((2 * W, 2 * H)))  # [2H, 2W, 3]
     raw_boxes = {k: [2 * v for v in b] for k, b in BOXES.items()}
     config = tiny_config()
-    config.input = configs.input_config(H, W)
+    config.input = base_config.input_config(H, W)
     metas = {
         "input": train.checkpoint_metadata(config, layout, steps_per_epoch=2),
         "data": train.checkpoint_metadata(
