@@ -1,7 +1,8 @@
 """The 20BN experiments: missing data, the config files and their overrides, the smoke run
-(train -> report -> predict figures) of both presets (paper, original), resume after an
-interruption, sharded == unsharded and two processes == one (through the command line) under
-the original preset, and the comparison of runs."""
+(train -> report -> predict figures) of both presets (paper, original), sharded ==
+unsharded and two processes == one (through the command line, resumed in one process) under
+the original preset, and the comparison of runs. (Resume after an interruption under the
+original preset's choices: tests/test_train_fit.py, on the synthetic source.)"""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import pytest
 from absl import flags
 from ml_collections import config_flags
 
+from configs import twentybn as twentybn_config
 from gp_jax import configs
 from gp_jax.data import build as bd
 from gp_jax.data import ssv2
@@ -48,6 +50,13 @@ def parse_config(loss: str, *args: str):
     config_flags.DEFINE_config_file("config", path, flag_values=values, sys_argv=argv)
     values(argv)
     return configs.check(values.config)
+
+
+def run_config(config, data_dir: Path, mode: str = "train"):
+    """``config`` for the records at ``data_dir`` in ``mode``, locked as a command line's."""
+    config.data_dir = str(data_dir)
+    config.mode = mode
+    return configs.lock(config)
 
 
 def small_config(loss: str, *overrides: str, preset: str = "paper"):
@@ -93,6 +102,7 @@ def _start_original(data_dir: Path, work: Path, devices: int) -> subprocess.Pope
         flag = f" --xla_force_host_platform_device_count={devices}"
         env["XLA_FLAGS"] = env.get("XLA_FLAGS", "") + flag
     env["JAX_PLATFORMS"] = "cpu"
+    # the deprecated spelling of --config.data_dir, still accepted (with a warning)
     args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL]
     return subprocess.Popen(
         [sys.executable, "-m", "experiments.20bn_wce", *args],
@@ -139,7 +149,7 @@ def two_process_run(data_dir, tmp_path_factory):
     env["JAX_PLATFORMS"] = "cpu"
     group = ["--config.distributed.num_processes=2",
              f"--config.distributed.coordinator_address=127.0.0.1:{_free_port()}"]  # fmt: skip
-    args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL]
+    args = ["--workdir", str(work), *ORIGINAL_SMALL, f"--config.data_dir={data_dir}"]
     procs = [
         subprocess.Popen(
             [
@@ -168,8 +178,9 @@ def two_process_run(data_dir, tmp_path_factory):
 
 def _finished(run: tuple[Path, subprocess.Popen]) -> Path:
     work, proc = run
-    out, _ = proc.communicate(timeout=600)
-    assert proc.returncode == 0, out[-3000:]
+    if not hasattr(proc, "output"):
+        proc.output, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, proc.output[-3000:]
     return work
 
 
@@ -177,7 +188,9 @@ def _run(
     loss: str, data_dir: Path, workdir: Path, *overrides: str, mode: str = "train",
     preset: str = "paper",
 ) -> int:  # fmt: skip
-    return tb.run(small_config(loss, *overrides, preset=preset), data_dir, workdir, mode)
+    return tb.run(
+        run_config(small_config(loss, *overrides, preset=preset), data_dir, mode), workdir
+    )
 
 
 @pytest.fixture(scope="module")
@@ -192,7 +205,10 @@ def smoke(data_dir, tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def original(background_runs) -> Path:
     """The smoke run of the original preset (``:original,quick``), two epochs, one device."""
-    return _finished(background_runs["single"])
+    work = _finished(background_runs["single"])
+    # started with the deprecated --data-dir: it ran, and said what to write instead
+    assert "--data-dir is deprecated" in background_runs["single"][1].output
+    return work
 
 
 def _restore_params(workdir: Path, step: int | None = None):
@@ -215,7 +231,7 @@ def test_missing_records_stop_with_build_instructions(tmp_path, capsys, missing)
     if missing == "empty":
         data.mkdir()
     work = tmp_path / "work"
-    rc = tb.run(tb.quick(tb.get_config("wce")), data, work)
+    rc = tb.run(run_config(twentybn_config.quick(twentybn_config.get_config("wce")), data), work)
     err = capsys.readouterr().err
     assert rc == 2
     assert f"no 20BN records at {data}" in err
@@ -297,6 +313,23 @@ def test_config_overrides_are_typed_and_checked():
     assert quick.model.preset == "tiny" and quick.num_epochs == 2 and quick.input.height == 64
     with pytest.raises(AttributeError, match='Did you mean "num_epochs"'):
         parse_config("ce", "--config.num_epoch=3")
+    # the command line's check: the key and its nearest valid spelling
+    with pytest.raises(configs.ConfigError, match="'num_epoch'; did you mean 'num_epochs'"):
+        configs.check_overrides(parse_config("ce"), ["--config.num_epoch=3"], "20bn_ce.py")
+    with pytest.raises(configs.ConfigError, match="did you mean 'predict.videos'"):
+        configs.check_overrides(parse_config("ce"), ["--config.predict.video=a"], "20bn_ce.py")
+    # locked: values change, a mistyped key is never added
+    locked = configs.lock(parse_config("ce"))
+    locked.num_epochs = 4
+    with pytest.raises(AttributeError, match="num_epoch"):
+        locked.num_epoch = 3
+    with pytest.warns(FutureWarning, match="--data-dir is deprecated"):
+        # the rewritten override goes last: absl takes --config.KEY only after --config=FILE
+        assert configs.replace_deprecated(["--data-dir", "D", "--config=F", "--quick"]) == [
+            "--config=F",
+            "--quick",
+            "--config.data_dir=D",
+        ]
     for bad in ("--config.num_epochs=three", "--config.progress=maybe"):
         with pytest.raises(flags.IllegalFlagValueError):
             parse_config("ce", bad)
@@ -307,15 +340,17 @@ def test_config_overrides_are_typed_and_checked():
 def test_command_line_rejects_bad_values_and_unknown_flags(data_dir):
     cases = {"--config.num_epochs=x": "num_epochs", "--epochs=3": "epochs"}
     cases[f"--config={REPO / 'configs' / '20bn_ce.py'}:original"] = "--quick with --config="
+    # an unknown key is a usage error naming the nearest valid one, no traceback
+    cases["--config.num_epoch=3"] = "unknown key 'num_epoch'; did you mean 'num_epochs'?"
+    cases["--config.data.eval_frame=all"] = "did you mean 'data.eval_frames'?"
     procs = {  # side by side: each is mostly start-up
         bad: subprocess.Popen(
             [
                 sys.executable,
                 "-m",
                 "experiments.20bn_ce",
-                "--data-dir",
-                str(data_dir),
                 bad,
+                f"--config.data_dir={data_dir}",
                 *(["--quick"] if why.startswith("--quick") else []),
             ],
             cwd=REPO,
@@ -328,6 +363,7 @@ def test_command_line_rejects_bad_values_and_unknown_flags(data_dir):
     for bad, proc in procs.items():
         _, err = proc.communicate(timeout=120)
         assert proc.returncode != 0 and cases[bad] in err, (bad, err[-2000:])
+        assert "Traceback" not in err, (bad, err[-2000:])
 
 
 def test_missing_backbone_weights_file_is_named(data_dir, tmp_path, capsys):
@@ -437,44 +473,6 @@ def test_original_smoke_run_states_its_setup_and_scores_absent_objects(original,
 def test_predict_rejects_unknown_video_ids(smoke, data_dir, capsys):
     rc = _run("wce", data_dir, smoke, "--config.predict.videos=nope", mode="predict")
     assert rc == 1 and "'nope'" in capsys.readouterr().err
-
-
-def test_resume_after_interruption_continues_as_if_never_stopped(
-    original, data_dir, tmp_path, monkeypatch
-):
-    """Interrupted in the middle of epoch 2 (Ctrl-C while a batch is read), then restarted,
-    under the original preset: the adapted BatchNorm statistics, the skewed frame draws and
-    the summed loss resume exactly too (the paper preset's resume: tests/test_train_fit.py)."""
-    real = tb.pipeline.epoch_batches
-
-    def interrupted(source, epoch, cfg):
-        for i, batch in enumerate(real(source, epoch, cfg)):
-            if cfg.shuffle and epoch == 1 and i == 1:
-                raise KeyboardInterrupt
-            yield batch
-
-    work = tmp_path / "resumed"
-    monkeypatch.setattr(tb.pipeline, "epoch_batches", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        _run("wce", data_dir, work, preset="original")
-    monkeypatch.setattr(tb.pipeline, "epoch_batches", real)
-    assert [r["epoch"] for r in _epoch_rows(work)] == [1, 1]  # train and val of epoch 1
-    assert _run("wce", data_dir, work, preset="original") == 0
-    a, b = _restore_params(original), _restore_params(work)
-    import jax
-
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    ra, rb = _epoch_rows(original), _epoch_rows(work)
-    assert [(r["split"], r["epoch"], r["step"]) for r in ra] == [
-        (r["split"], r["epoch"], r["step"]) for r in rb
-    ]
-    for x, y in zip(ra, rb, strict=True):
-        assert x["loss"] == pytest.approx(y["loss"], rel=1e-6)
-        assert x["metrics"] == y["metrics"]
-    ta = json.loads((original / "results.json").read_text())["test"]
-    tb_ = json.loads((work / "results.json").read_text())["test"]
-    assert ta["metrics"] == tb_["metrics"]
 
 
 def test_compare_writes_the_side_by_side_table(smoke, tmp_path):
@@ -587,7 +585,9 @@ def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
     assert final["num_examples"] == single_test["num_examples"]
 
 
-def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, data_dir, tmp_path):
+def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(
+    smoke, data_dir, tmp_path, capsys
+):
     """Item of the user promise "restore for inference": a raw SSv2-size frame given to the
     restored predictor (and to ``python -m gp_jax.infer``) is resized and padded as the
     training pipeline did, boxes included."""
@@ -619,16 +619,16 @@ def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(smoke, dat
     for n, prop in enumerate(predictor.layout.propositions):
         if prop in got:
             assert got[prop] == pytest.approx(float(want[n]), abs=1e-5), prop
-    # The command line, on the raw frame as a file (PNG: the same pixels).
+    # The command line's main, on the raw frame as a file (PNG: the same pixels); in this
+    # process: a subprocess would add only its start-up (tests/test_records_experiment.py
+    # runs the same main on the worked example).
     Image.fromarray(raw).save(tmp_path / "frame.png")
     (tmp_path / "boxes.json").write_text(json.dumps(boxes))
-    out = subprocess.run(
-        [sys.executable, "-m", "gp_jax.infer", "--checkpoint", str(smoke), "--image",
-         str(tmp_path / "frame.png"), "--boxes", str(tmp_path / "boxes.json")],
-        cwd=REPO, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr[-2000:]
-    rows = [r.split("|") for r in out.stdout.splitlines()[2:] if r.startswith("|")]
+    capsys.readouterr()
+    rc = infer.main(["--checkpoint", str(smoke), "--image", str(tmp_path / "frame.png"),
+                     "--boxes", str(tmp_path / "boxes.json")])  # fmt: skip
+    assert rc == 0
+    rows = [r.split("|") for r in capsys.readouterr().out.splitlines()[2:] if r.startswith("|")]
     printed = {r[1].strip(): float(r[2]) for r in rows}
     assert set(printed) == set(got)
     for prop, p in printed.items():
