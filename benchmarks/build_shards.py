@@ -26,8 +26,9 @@ import time
 from pathlib import Path
 
 from gp_jax.data import build as bd
-from gp_jax.data.ssv2_sample import make_sample
 from gp_jax.envs import twentybn
+from gp_jax.envs.twentybn import source
+from gp_jax.envs.twentybn.sample import make_sample
 
 PAPER_VIDEOS = 132_853
 ORIGINAL_BYTES = 773e9
@@ -92,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
                 videos_per_shard=args.videos_per_shard,
             )  # fmt: skip
             t_read = time.perf_counter()
-            listing = bd.ssv2_listing(
+            listing = source.ssv2_listing(
                 sample / "labels", sample / "videos", [sample / "boxes"], domain,
                 with_boxes=name == "local",
             )  # fmt: skip

@@ -7,7 +7,7 @@ Writes a generated part (45,000 videos of 40 frame records with 3 boxes each, in
 files' layout: about 0.96 GB) unless `--part` names one, then reads it in a fresh process per
 reader and prints wall time and the peak resident memory of that whole process:
 
-    stream  `gp_jax.data.ssv2.read_boxes` (one video's JSON at a time)
+    stream  `gp_jax.envs.twentybn.ssv2.read_boxes` (one video's JSON at a time)
     whole   `json.load` of the whole file, then the same per-video conversion (the reader
             before streaming)
 
@@ -67,7 +67,7 @@ def write_part(path: Path, videos: int, frames: int, boxes: int, seed: int = 0) 
 def _keep_ids(path: Path, share: float) -> set[str] | None:
     if share >= 1:
         return None
-    from gp_jax.data import ssv2
+    from gp_jax.envs.twentybn import ssv2
 
     seen: set[str] = set()
     for _ in ssv2.iter_boxes([path], OBJECTS, keep=(), seen=seen):
@@ -79,7 +79,7 @@ def _keep_ids(path: Path, share: float) -> set[str] | None:
 
 def measure(path: Path, impl: str, share: float) -> dict:
     """Reads `path` with `impl` in this process; wall seconds and this process's peak RSS."""
-    from gp_jax.data import ssv2
+    from gp_jax.envs.twentybn import ssv2
 
     keep = _keep_ids(path, share)  # before timing: what the plan knows from the label files
     t = time.perf_counter()

@@ -22,7 +22,9 @@ import time
 
 from gp_jax.data import build as bd
 from gp_jax.data import keyframes as kf
-from gp_jax.data import manifest, ssv2
+from gp_jax.data import manifest
+from gp_jax.envs import twentybn
+from gp_jax.envs.twentybn import source, ssv2
 from gp_jax.pddl import PddlError
 
 
@@ -93,14 +95,11 @@ def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
             )  # fmt: skip
             listing = manifest.listing(args.manifest, domain.pddl)
         else:
-            if domain is None:
-                from gp_jax.envs import twentybn
-
-                domain = twentybn.build_domain()
+            domain = domain or twentybn.build_domain()
             labels = args.labels or ssv2.resolve_labels_dir(args.ssv2)
             videos = args.videos or ssv2.resolve_videos_dir(args.ssv2)
             with_boxes = runner.name == "local" or bool(args.write_manifest)
-            listing = bd.ssv2_listing(labels, videos, args.boxes, domain, with_boxes)
+            listing = source.ssv2_listing(labels, videos, args.boxes, domain, with_boxes)
             if args.write_manifest:
                 n = manifest.write_manifest(listing, domain.pddl.objects, args.write_manifest)
                 left = {r: len(v) for r, v in listing.skipped.items() if v}

@@ -3,7 +3,7 @@
     python -m data_prep.make_sample --out DIR [--videos 60] [--defects] [--seed 0]
         [--naming long|short] [--seconds 3] [--width W]
 
-See gp_jax/data/ssv2_sample.py for what is generated.
+See gp_jax/envs/twentybn/sample.py for what is generated.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import argparse
 import collections
 import sys
 
-from gp_jax.data.ssv2_sample import make_sample
+from gp_jax.envs.twentybn.sample import make_sample
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,11 +20,12 @@ import pytest
 
 from data_prep import build_shards
 from gp_jax.data import build as bd
-from gp_jax.data import images, records, ssv2
+from gp_jax.data import images, records
 from gp_jax.data import keyframes as kf
 from gp_jax.data.keyframes import parse_proposition
-from gp_jax.data.ssv2_sample import make_sample
 from gp_jax.data.video import read_frames
+from gp_jax.envs.twentybn import source, ssv2
+from gp_jax.envs.twentybn.sample import make_sample
 from gp_jax.pddl import Pddl
 
 DOMAIN = """
@@ -98,7 +99,7 @@ CONFIG = bd.BuildConfig(frames_per_phase=3, videos_per_shard=3)
 
 def _listing_of(sample: Path, domain: bd.Domain | None = None, with_boxes: bool = True):
     domain = domain or toy_domain()
-    return bd.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"], domain,
+    return source.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"], domain,
                            with_boxes)  # fmt: skip
 
 
@@ -591,7 +592,7 @@ def test_the_ssv2_sample_through_a_manifest_gives_the_same_records(sample, built
     )
     assert rc == 0
     lines = [json.loads(x) for x in path.read_text().splitlines()]
-    listing = bd.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"],
+    listing = source.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"],
                               toy_domain())  # fmt: skip
     assert [e["id"] for e in lines] == [c.id for c in listing.candidates]
     assert not set(manifest.schema()["required"]) - set(lines[0])
@@ -712,7 +713,7 @@ def test_the_first_keyframe_rule_by_name_picks_what_it_always_picked(sample, bui
     report = _build(sample, tmp_path / "overlap", config)
     assert records.read_metadata(tmp_path / "overlap")["keyframe_rule"] == {"name": "overlap"}
     dom = toy_domain()
-    listing = bd.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"], dom)
+    listing = source.ssv2_listing(sample / "labels", sample / "videos", [sample / "boxes"], dom)
     cands = {c.id: c for c in listing.candidates}
     checked = 0
     for split in ("train", "val", "test"):

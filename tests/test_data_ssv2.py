@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gp_jax.data import ssv2
+from gp_jax.envs.twentybn import ssv2
 
 OBJECTS = ("hand", "a", "b", "c")
 

@@ -18,11 +18,11 @@ from ml_collections import config_flags
 
 from gp_jax import configs
 from gp_jax.data import build as bd
-from gp_jax.data import ssv2
-from gp_jax.data import ssv2_sample as smp
 from gp_jax.envs import twentybn
 from gp_jax.envs.twentybn import experiment as tb
 from gp_jax.envs.twentybn import report as tb_report
+from gp_jax.envs.twentybn import sample as smp
+from gp_jax.envs.twentybn import source, ssv2
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -78,7 +78,7 @@ def data_dir(tmp_path_factory) -> Path:
     sample, out = root / "sample", root / "records"
     smp.make_sample(sample, videos=20, seed=1, seconds=1.0, width=160)
     domain = twentybn.build_domain()
-    listing = bd.ssv2_listing(
+    listing = source.ssv2_listing(
         ssv2.resolve_labels_dir(sample), ssv2.resolve_videos_dir(sample), [sample / "boxes"], domain
     )
     bd.build(listing, out, domain, bd.BuildConfig(frames_per_phase=2), progress=False)

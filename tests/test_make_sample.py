@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from data_prep import make_sample as cli
-from gp_jax.data import ssv2
-from gp_jax.data import ssv2_sample as smp
 from gp_jax.data.video import VideoError, read_frames
+from gp_jax.envs.twentybn import sample as smp
+from gp_jax.envs.twentybn import ssv2
 
 CATS = {"hand", "0000", "0001", "0002"}
 

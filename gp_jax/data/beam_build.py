@@ -1,9 +1,10 @@
 """The build as an Apache Beam pipeline: the same records and report as the local build.
 
-`run` is what `build.build` calls for every runner but the local one: SSv2 + Something-Else
-from a listing made without boxes (`build.ssv2_listing(..., with_boxes=False)`: the boxes
-are joined by video id in the pipeline), a manifest (or any listing with boxes) with each
-chunk's task file carrying its videos' boxes (no join).
+`run` is what `build.build` calls for every runner but the local one: a listing made without
+boxes (its `box_source` names the box files and how to read them, e.g. 20BN's
+`source.ssv2_listing(..., with_boxes=False)`: the boxes are joined by video id in the
+pipeline), or a manifest (or any listing with boxes) with each chunk's task file carrying
+its videos' boxes (no join).
 
     pip install -e '.[beam]'
 
@@ -54,8 +55,8 @@ from typing import Any
 
 from gp_jax.data import build as bd
 from gp_jax.data import build_files as files
-from gp_jax.data import ssv2, storage
-from gp_jax.data.listing import Listing, VideoBoxes
+from gp_jax.data import storage
+from gp_jax.data.listing import BoxSource, Listing, VideoBoxes
 
 try:
     import apache_beam as beam
@@ -98,35 +99,37 @@ def _read_tasks(path: str) -> Iterator[tuple[str, tuple[int, bd._Task]]]:
 
 
 class _ReadPart(beam.DoFn):
-    """One part file -> (video id, (part index, VideoBoxes)) for the kept ids, streamed."""
+    """One box file -> (video id, (file index, VideoBoxes)) for the kept ids, streamed by
+    the listing's `BoxSource`."""
 
-    def __init__(self, objects: Sequence[str], categories: Mapping[str, str]):
-        self.objects, self.categories = tuple(objects), dict(categories)
+    def __init__(self, source: BoxSource):
+        self.source = source
 
     def process(
         self, part: tuple[int, str], keep: Iterable[str]
     ) -> Iterator[tuple[str, tuple[int, VideoBoxes]]]:
         index, path = part
         keep = set(keep)
-        for _, vid, vb in ssv2.iter_boxes([path], self.objects, self.categories, keep):
+        for vid, vb in self.source.read(path, keep):
             yield vid, (index, vb)
 
 
 class _ProcessVideo(beam.DoFn):
     """(video id, {task, boxes}) -> ((split, chunk), (position, _Result)): one video's work."""
 
-    def __init__(self, per_call: Mapping[str, tuple[Any, Any]]):
+    def __init__(self, per_call: Mapping[str, tuple[Any, Any]], source: BoxSource | None):
         self.per_call = dict(per_call)  # action call -> (labels [2, 2, N], box literals)
+        self.source = source  # merges a video's boxes from several files (None: no join)
 
     def process(
         self, element: tuple[str, Mapping[str, Iterable]]
     ) -> Iterator[tuple[tuple[str, int], tuple[int, Any]]]:
         _vid, joined = element
-        parts = sorted(joined["boxes"], key=lambda x: x[0])  # file order, as read_boxes
+        parts = sorted(joined["boxes"], key=lambda x: x[0])  # file order, as the source reads
         for pos, task in joined["task"]:
-            boxes = task.boxes  # carried by the task, or joined from the part files
-            for _, vb in parts:  # a video in two parts: merged as the local build does
-                boxes = vb if boxes is None else ssv2.merge_boxes(boxes, vb)
+            boxes = task.boxes  # carried by the task, or joined from the box files
+            for _, vb in parts:  # a video in two files: merged as the local build does
+                boxes = vb if boxes is None else self.source.merge(boxes, vb)
             if boxes is None:  # the box files changed since planning
                 res = bd._Result(task.id, task.split, task.shard, None, "no_boxes")
             else:
@@ -256,9 +259,10 @@ def run(
 ) -> dict[str, Any]:
     """Runs the build of a listing as a Beam pipeline on `runner`; returns the report (as
     the local build's, also written to `out/build_report.json`); `timing.workers` names the
-    runner. A listing with `box_files` has its boxes joined by video id in the pipeline.
+    runner. A listing with a `box_source` has its boxes joined by video id in the pipeline.
     """
-    parts = list(enumerate(listing.box_files)) if listing.box_files else None
+    source = listing.box_source
+    parts = list(enumerate(source.files)) if source is not None and source.files else None
     st = bd.start_build(listing, out, domain, config, resume)
     if t_start is not None:  # the report's total includes reading the source
         st.t_start = t_start
@@ -299,14 +303,14 @@ def run(
                         | "SpreadParts" >> beam.Reshuffle()
                         | "ReadParts"
                         >> beam.ParDo(
-                            _ReadPart(domain.pddl.objects, domain.categories),
+                            _ReadPart(source),
                             keep=beam.pvalue.AsList(ids),
                         )
                     )
                     joined = {"task": keyed, "boxes": boxes} | "Join" >> beam.CoGroupByKey()
                 _ = (
                     joined
-                    | "Process" >> beam.ParDo(_ProcessVideo(per_call))
+                    | "Process" >> beam.ParDo(_ProcessVideo(per_call, source))
                     | "ByChunk" >> beam.GroupByKey()
                     | "Write" >> beam.ParDo(_WriteShard(st.out, n, o))
                 )

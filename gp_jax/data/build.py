@@ -5,9 +5,8 @@ video with its ground call and boxes) -> splits and chunks -> keyframes chosen f
 box-decidable literals (`gp_jax.data.keyframes`) or the action's given boundaries -> decode
 only the frames needed (PyAV) -> JPEG -> ArrayRecord shards (`gp_jax.data.records`), one
 shard per fixed chunk of candidate videos. Sources: a JSON Lines manifest over any domain
-(`gp_jax.data.manifest.listing`) and SSv2 + Something-Else through an
-environment's template map (`ssv2_listing`); everything after the
-listing is the same code. One entry point, `build(listing, out, domain, options, runner)`:
+(`gp_jax.data.manifest.listing`) and an environment's reader of a published collection
+(20BN's: `gp_jax.envs.twentybn.source`); everything after the listing is the same code. One entry point, `build(listing, out, domain, options, runner)`:
 the local runner processes the videos in `options.workers` local processes; every other
 runner (`Runner.name`: direct, dask, dataflow, flink, spark) runs the same per-video work
 (`process_video`, `write_chunk`) as an Apache Beam pipeline (`gp_jax.data.beam_build`).
@@ -23,9 +22,9 @@ place of `build_report.json`: `written[split]` or `skipped[reason]`. Reasons:
     unknown_template        template not in the labels file
     excluded_template       the domain's template table does not model it
     bad_record              the template table rejects the record (ValueError, e.g. slots)
-    no_boxes                no boxes (SSv2: no Something-Else boxes)
+    no_boxes                no boxes for the video in the source's box files
     not_in_labels           boxes for a video no label file lists
-    missing_file            no video file (SSv2: <id>.webm)
+    missing_file            no video file (or frame folder) where the listing says
     corrupt_video           PyAV cannot decode it, or it ends before its announced length
     no_usable_keyframes     no pre and post frame consistent with the box literals
     over_limit              left out by --limit
@@ -36,8 +35,8 @@ the shard) exist. A resumed build redoes only unfinished chunks; the configurati
 in `build_config.json` and must match.
 
 Splits: a manifest line's own split, else the train pool, of which `val_fraction` (15%)
-goes to val by a seeded permutation. SSv2 as in the paper: test = the official validation
-split; the official train split is the train pool.
+goes to val by a seeded permutation. A source may set splits itself (20BN as in the paper:
+test = the official validation split; the official train split is the train pool).
 """
 
 from __future__ import annotations
@@ -57,7 +56,7 @@ import numpy as np
 from gp_jax.data import build_files as files
 from gp_jax.data import keyframe_audit as kfa
 from gp_jax.data import keyframes as kf
-from gp_jax.data import pool, records, ssv2, storage
+from gp_jax.data import pool, records, storage
 from gp_jax.data.images import clip_boxes, encode_jpeg
 from gp_jax.data.listing import Candidate, Listing, VideoBoxes, sorted_ids
 from gp_jax.data.video import VideoError, read_frames
@@ -93,20 +92,18 @@ class Domain:
 
     Attributes:
       pddl: a `gp_jax.pddl.Pddl` (objects, propositions, predicates, partial_states, hash).
-      call_for: the SSv2 template map: SSv2 record dict (id, label, template, placeholders)
-        -> ground action call, or None when the template is not modelled (None: no SSv2
-        builds; a manifest names its calls itself).
+      call_for: the environment's template map for a source whose records name their
+        action by a template: record dict -> ground action call, or None when the template
+        is not modelled (None: a manifest names its calls itself).
       name: a short name stored in the metadata.
-      categories: Something-Else standard_category -> object name.
+      categories: a box source's category names -> object names (empty: the source's own).
       visible_predicate, touching_predicate: the predicates boxes can decide.
     """
 
     pddl: Any
     call_for: Callable[[Mapping[str, Any]], str | None] | None = None
     name: str = "custom"
-    categories: Mapping[str, str] = dataclasses.field(
-        default_factory=lambda: dict(ssv2.DEFAULT_CATEGORIES)
-    )
+    categories: Mapping[str, str] = dataclasses.field(default_factory=dict)
     visible_predicate: str = "visible"
     touching_predicate: str = "touching"
 
@@ -288,29 +285,6 @@ class _Plan:
     chunks: dict[str, list[list[_Task]]]  # split -> chunk -> tasks
     duplicate_listings: int = 0  # entries naming a video listed before (first one counts)
     source: str = "manifest"
-
-
-def ssv2_listing(
-    labels_dir: str | os.PathLike,
-    videos_dir: str | os.PathLike,
-    box_paths: Sequence[str | os.PathLike],
-    domain: Domain,
-    with_boxes: bool = True,
-) -> Listing:
-    """SSv2 + Something-Else through the domain's template map, in the internal form.
-
-    `with_boxes=False` (for a Beam runner): the candidates carry no boxes, and
-    `Listing.box_files` names the box files the pipeline joins by video id.
-    """
-    if domain.call_for is None:
-        raise BuildError(f"domain {domain.name!r} has no SSv2 template map (call_for)")
-    listing = ssv2.listing(
-        ssv2.read_labels(labels_dir), box_paths, Path(videos_dir), tuple(domain.pddl.objects),
-        domain.call_for, domain.categories, with_boxes=with_boxes,
-    )  # fmt: skip
-    if not with_boxes:
-        listing.box_files = tuple(str(p) for p in ssv2.box_files(box_paths))
-    return listing
 
 
 def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan:
@@ -528,7 +502,7 @@ def build(
     progress: bool = True,
     t_start: float | None = None,
 ) -> dict[str, Any]:
-    """Builds a source's listing (`manifest.listing`, `ssv2_listing`) on `runner`; returns
+    """Builds a source's listing (`manifest.listing`, an environment's) on `runner`; returns
     the report (also written to `out/build_report.json`). `t_start`: when reading the
     source began (the report's total includes it).
     """
@@ -538,7 +512,7 @@ def build(
         except ImportError as e:  # Beam not installed: say how to get it
             raise BuildError(str(e)) from e
         return beam_build.run(listing, out, domain, options, runner, resume, progress, t_start)
-    if listing.box_files:
+    if listing.box_source is not None:
         raise BuildError("a listing made without boxes (with_boxes=False) is for a Beam runner")
     st = start_build(listing, out, domain, options, resume)
     if t_start is not None:

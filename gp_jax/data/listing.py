@@ -1,16 +1,17 @@
 """The internal form every video collection is converted to before a build.
 
-A source (`gp_jax.data.ssv2.listing` for SSv2 + Something-Else, `gp_jax.data.manifest.listing`
-for a JSON Lines manifest) reads its own files and yields one `Candidate` per video it can
-build, plus the videos it already rejects, by reason. Everything after that (splits, chunks,
+A source (`gp_jax.data.manifest.listing` for a JSON Lines manifest, or an environment's own
+reader of a published collection) reads its own files and yields one `Candidate` per video it
+can build, plus the videos it already rejects, by reason. Everything after that (splits, chunks,
 keyframes, decoding, shards, report) is the same code for every source (`gp_jax.data.build`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator, Set
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -58,14 +59,33 @@ class Candidate:
     span: tuple[int, int] | None = None
 
 
+class BoxSource(Protocol):
+    """Where a distributed build finds the boxes of candidates listed without them.
+
+    The source's box files are read by the workers, one file each, and joined to the
+    candidates by video id. An implementation must pickle (it travels to the workers):
+    a module-level class whose fields are plain data.
+    """
+
+    files: tuple[str, ...]  # the box files, in the order their records take precedence
+
+    def read(self, path: str, keep: Set[str]) -> Iterator[tuple[str, VideoBoxes]]:
+        """One of `files`: (video id, boxes) for the videos in `keep`, in file order."""
+        ...
+
+    def merge(self, a: VideoBoxes, b: VideoBoxes) -> VideoBoxes:
+        """The boxes of a video listed twice (`a` from the earlier file or listing)."""
+        ...
+
+
 @dataclasses.dataclass
 class Listing:
     """A source's videos before planning: candidates in listing order and early skips.
 
     `skipped` maps a reason of `gp_jax.data.build.REASONS` to ids, `details` an id to why.
     `duplicates` counts listings of an id seen before (the first one counts).
-    `box_files`: when the candidates carry no boxes (`boxes` None), the files a distributed
-    build reads them from, joined by video id (SSv2's Something-Else parts).
+    `box_source`: when the candidates carry no boxes (`boxes` None), where a distributed
+    build reads them from, joined by video id.
     """
 
     candidates: list[Candidate]
@@ -73,7 +93,7 @@ class Listing:
     details: dict[str, str]
     duplicates: int = 0
     source: str = "manifest"
-    box_files: tuple[str, ...] = ()
+    box_source: BoxSource | None = None
 
     def skip(self, reason: str, vid: str, detail: str = "") -> None:
         self.skipped.setdefault(reason, []).append(vid)

@@ -91,7 +91,7 @@ class PipelineConfig:
 
     Attributes:
       batch_size: B.
-      height, width: static padded image size H, W (SSv2 frames are 240 high, <= 494 wide).
+      height, width: static padded image size H, W (20BN's frames: 240 high, <= 494 wide).
       target_height: resize every frame to this height first (None: keep the size).
       seed: base seed of the shuffling and keyframe draws.
       shuffle: shuffle the order every epoch (off for evaluation).

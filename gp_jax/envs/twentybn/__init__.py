@@ -2,6 +2,11 @@
 
 `load_pddl()` reads the packaged `domain.pddl` and `problem.pddl` (objects hand,
 a, b, c) with `visible` volatile and `empty`, `under`, `infront` derived; `templates` maps SSv2 records to ground calls.
+
+The data: `ssv2` reads the Something-Something v2 label files and the Something-Else boxes,
+`source` makes them a build's listing (`ssv2_listing`), `sample` generates a small data set
+in their layouts; `paper` holds the paper's Table I figures, `report` the run's report and
+its keyframe figures.
 """
 
 from __future__ import annotations
@@ -69,6 +74,9 @@ def build_domain() -> Any:
     """The 20BN domain and its template map, as `gp_jax.data.build.build` takes them
     (``python -m data_prep.build_shards`` hands them over: the build knows no environment)."""
     from gp_jax.data.build import Domain
-    from gp_jax.envs.twentybn import templates
+    from gp_jax.envs.twentybn import ssv2, templates
 
-    return Domain(pddl=load_pddl(), call_for=templates.call_for, name="twentybn")
+    return Domain(
+        pddl=load_pddl(), call_for=templates.call_for, name="twentybn",
+        categories=dict(ssv2.DEFAULT_CATEGORIES),
+    )  # fmt: skip

@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from gp_jax.data.ssv2 import LABEL_SCHEMES, template_key
 from gp_jax.data.video import write_webm
+from gp_jax.envs.twentybn.ssv2 import LABEL_SCHEMES, template_key
 
 FPS = 12
 HEIGHT = 240
