@@ -1,5 +1,5 @@
-"""Reports of a predicate classifier: the paper's Table I, per-predicate F1 bars, training curves
-and Fig. 1-style keyframe figures.
+"""Reports of a predicate classifier: the paper's Table I, per-predicate F1 bars and training
+curves (an environment's own figures, such as 20BN's keyframes, live with the environment).
 
 Everything here works on host data: a *summary* is the output of
 :func:`gp_jax.metrics.summarize` (``{predicate: {"precision", "recall", "f1", "accuracy",
@@ -31,14 +31,11 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "PAPER_20BN",
-    "Literal",
     "format_comparison",
     "format_run_report",
     "format_table_i",
     "label_share",
     "plot_curves",
-    "plot_keyframes",
     "plot_per_predicate_f1",
     "predicate_names",
     "random_baseline",
@@ -47,56 +44,6 @@ __all__ = [
 ]
 
 RESERVED = ("Overall", "Average")
-
-# Per-predicate test F1 of the paper's Table I (DNF CE, DNF WCE), from the paper.
-_PAPER_F1_PAIRS = {
-    "is-bendable": (0.93, 0.89),
-    "is-fluid": (0.13, 0.28),
-    "is-holdable": (1.00, 1.00),
-    "is-rigid": (0.90, 0.89),
-    "is-tearable": (0.87, 0.86),
-    "above": (0.68, 0.68),
-    "attached": (0.35, 0.16),
-    "behind": (0.58, 0.60),
-    "broken": (0.35, 0.53),
-    "close": (0.93, 0.91),
-    "closed": (0.70, 0.71),
-    "deformed": (0.09, 0.34),
-    "empty": (0.52, 0.56),
-    "far": (0.05, 0.16),
-    "fits": (0.99, 0.97),
-    "folded": (0.37, 0.48),
-    "has-hole": (0.60, 0.55),
-    "high": (0.43, 0.50),
-    "in": (0.89, 0.89),
-    "infront": (0.57, 0.58),
-    "left": (0.64, 0.65),
-    "low": (0.64, 0.64),
-    "nextto": (0.63, 0.64),
-    "on": (0.63, 0.62),
-    "onsurface": (0.90, 0.90),
-    "open": (0.56, 0.58),
-    "right": (0.58, 0.58),
-    "stacked": (0.75, 0.80),
-    "stretched": (0.35, 0.37),
-    "torn": (0.47, 0.57),
-    "touching": (0.90, 0.89),
-    "twisted": (0.19, 0.46),
-    "under": (0.69, 0.69),
-    "upright": (0.74, 0.71),
-    "visible": (1.00, 1.00),
-}
-
-#: The paper's 20BN test results per loss ("ce", "wce"): per-predicate F1 and the
-#: Overall / Average F1 rows.
-PAPER_20BN: dict[str, dict[str, Any]] = {
-    loss: {
-        "f1": {name: pair[i] for name, pair in _PAPER_F1_PAIRS.items()},
-        "Overall": 0.92,
-        "Average": avg,
-    }
-    for i, (loss, avg) in enumerate((("ce", 0.60), ("wce", 0.65)))
-}
 
 
 def predicate_names(summary: Mapping[str, Mapping[str, float]]) -> list[str]:
@@ -330,7 +277,8 @@ def format_run_report(
     Args:
       results: the run's ``results.json`` (``gp_jax.experiment.evaluate_and_report``).
       heading: what the report is of (the domain, e.g. "20BN").
-      paper: the paper's figures for this loss (``PAPER_20BN[loss]``), shown beside ours.
+      paper: published figures to show beside ours (``{"f1": {predicate: F1}, "Overall",
+        "Average"}``, e.g. ``gp_jax.envs.twentybn.paper.PAPER_20BN[loss]``), or None.
     """
     test, cfg, sizes = results["test"], results["config"], results["split_sizes"]
     timing = results.get("timing", {})
@@ -522,71 +470,6 @@ def plot_curves(
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(os.fspath(path))
-    plt.close(fig)
-
-
-Literal = tuple[str, float, bool | None]
-"""(text, predicted probability that the literal holds, satisfied?); None = no prediction."""
-
-
-def plot_keyframes(
-    path: str | os.PathLike,
-    images: np.ndarray,
-    boxes: np.ndarray,
-    present: np.ndarray,
-    objects: Sequence[str],
-    literals: Sequence[Sequence[Literal]],
-    title: str = "",
-    phase_titles: Sequence[str] = ("pre", "post"),
-) -> None:
-    """A Fig. 1-style figure: each keyframe with its boxes, above its literals' probabilities.
-
-    Args:
-      path: the PNG to write.
-      images: ``[2, H, W, 3]`` uint8 (pre, post) keyframes.
-      boxes: ``[2, O, 4]`` x1 y1 x2 y2 pixels of ``images``.
-      present: ``[2, O]`` bool; absent objects get no box.
-      objects: O object names.
-      literals: per keyframe, the literals to list, green when satisfied, red when not, grey
-        without a prediction (an argument without a box).
-      title: the figure's title (e.g. the action and the video id).
-    """
-    plt = _pyplot()
-    from matplotlib.patches import Rectangle
-
-    images = np.asarray(images)
-    n = len(images)
-    rows = max([len(lits) for lits in literals] + [1])
-    h, w = images.shape[1:3]
-    img_height = 3.2 * h / w
-    text_height = 0.16 * rows + 0.3
-    fig = plt.figure(figsize=(4.2 * n, img_height + text_height + 0.5), dpi=110)
-    grid = fig.add_gridspec(2, n, height_ratios=[img_height, text_height])
-    palette = plt.get_cmap("tab10")
-    for i in range(n):
-        ax = fig.add_subplot(grid[0, i])
-        ax.imshow(images[i])
-        for o, name in enumerate(objects):
-            if not present[i][o]:
-                continue
-            x1, y1, x2, y2 = (float(v) for v in boxes[i][o])
-            color = palette(o % 10)
-            ax.add_patch(Rectangle((x1, y1), x2 - x1, y2 - y1, fill=False, lw=1.5, ec=color))
-            ax.text(x1, y1, name, color="white", fontsize=7, va="bottom",
-                    bbox={"facecolor": color, "pad": 1, "lw": 0})  # fmt: skip
-        ax.set_title(phase_titles[i] if i < len(phase_titles) else f"frame {i}", fontsize=9)
-        ax.axis("off")
-        tax = fig.add_subplot(grid[1, i])
-        tax.axis("off")
-        for j, (text, prob, ok) in enumerate(literals[i]):
-            color = "0.5" if ok is None else ("tab:green" if ok else "tab:red")
-            value = "  -  " if ok is None or math.isnan(prob) else f"{prob:.2f}"
-            tax.text(0.0, 1.0 - (j + 0.5) / rows, f"{value}  {text}", color=color,
-                     fontsize=7, family="monospace", va="center", transform=tax.transAxes)  # fmt: skip
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()

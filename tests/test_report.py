@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from gp_jax import report, train
+from gp_jax.envs.twentybn import paper
+from gp_jax.envs.twentybn import report as tb_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -177,9 +179,9 @@ def test_comparison_puts_runs_side_by_side(summary):
 
 def test_paper_numbers_cover_the_35_predicates():
     for loss in ("ce", "wce"):
-        assert len(report.PAPER_20BN[loss]["f1"]) == 35
-    assert report.PAPER_20BN["wce"]["f1"]["twisted"] == 0.46
-    assert (report.PAPER_20BN["ce"]["Average"], report.PAPER_20BN["wce"]["Average"]) == (0.6, 0.65)
+        assert len(paper.PAPER_20BN[loss]["f1"]) == 35
+    assert paper.PAPER_20BN["wce"]["f1"]["twisted"] == 0.46
+    assert (paper.PAPER_20BN["ce"]["Average"], paper.PAPER_20BN["wce"]["Average"]) == (0.6, 0.65)
 
 
 def _assert_png(path: Path) -> None:
@@ -206,7 +208,7 @@ def test_figures_are_valid_pngs(summary, tmp_path):
     boxes = np.array([[[2, 2, 20, 20], [30, 10, 60, 40]]] * 2, np.float32)
     present = np.array([[True, True], [True, False]])
     lits = [[("on(a, b)", 0.8, True), ("not open(a)", 0.3, False)], [("on(b, a)", np.nan, None)]]
-    report.plot_keyframes(tmp_path / "fig.png", images, boxes, present, ("a", "b"), lits, "x")
+    tb_report.plot_keyframes(tmp_path / "fig.png", images, boxes, present, ("a", "b"), lits, "x")
     for name in ("f1.png", "curves.png", "fig.png"):
         _assert_png(tmp_path / name)
 

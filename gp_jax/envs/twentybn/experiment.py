@@ -35,9 +35,8 @@ import numpy as np
 
 from gp_jax import configs
 from gp_jax import experiment as records_experiment
-from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
-from gp_jax.envs.twentybn.report import format_report, literals_of
+from gp_jax.envs.twentybn.report import format_report, literals_of, plot_keyframes
 from gp_jax.experiment import MissingRecordsError, original, presets  # noqa: F401 (its API)
 from gp_jax.pddl.combos import Layout
 
@@ -238,7 +237,7 @@ def predict_figures(
         lits = literals_of(np.asarray(ex["labels"], bool), probs, exp.layout.propositions)
         vid = str(ex["id"])
         path = out / f"{vid}.png"
-        report_lib.plot_keyframes(
+        plot_keyframes(
             path, images, boxes, present, exp.layout.objects, lits,
             title=f"video {vid}: {ex['action']} (template {int(ex['action_id'])})",
         )  # fmt: skip
