@@ -4,6 +4,7 @@ environment, gp_jax.pddl never imports JAX, and module-level imports form no cir
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -83,3 +84,24 @@ def test_no_pddl_module_is_over_700_lines(module):
     # Small modules with one job each: a room that outgrows this is split, not stretched.
     lines = MODULES[module].read_text(encoding="utf-8").count("\n")
     assert lines <= 700, f"{MODULES[module].relative_to(ROOT)} has {lines} lines"
+
+
+# Names of the 20BN collection (Something-Something v2, its Something-Else boxes): the core
+# reads any source through `gp_jax.data.listing`, and only gp_jax.envs.twentybn knows these.
+_TWENTYBN_NAMES = re.compile(r"ssv2|something[-_ ]?else|something[-_ ]?something|smthsmth", re.I)
+OUTSIDE_ENVS = [m for m in MODULES if not _is(m, "gp_jax.envs")]
+
+
+@pytest.mark.parametrize("module", OUTSIDE_ENVS)
+def test_no_module_outside_the_environments_knows_ssv2(module):
+    found = _imports(MODULES[module], top_level_only=False)
+    if any(_is(module, c) for c in CORE):
+        assert not [m for m in found if _is(m, "gp_jax.envs")], module
+    text = MODULES[module].read_text(encoding="utf-8")
+    named = sorted({m[0] for m in _TWENTYBN_NAMES.finditer(text)})
+    assert not named, f"{MODULES[module].relative_to(ROOT)} names {named}"
+
+
+def test_the_data_package_has_no_ssv2_module():
+    assert not [m for m in MODULES if _is(m, "gp_jax.data") and "ssv2" in m]
+    assert "gp_jax.envs.twentybn.ssv2" in MODULES and "gp_jax.envs.twentybn.sample" in MODULES

@@ -1,9 +1,8 @@
 """The build as an Apache Beam pipeline: the same records and report as the local build.
 
 `run` is what `build.build` calls for every runner but the local one: a listing made without
-boxes (its `box_source` names the box files and how to read them, e.g. 20BN's
-`source.ssv2_listing(..., with_boxes=False)`: the boxes are joined by video id in the
-pipeline), or a manifest (or any listing with boxes) with each chunk's task file carrying
+boxes (its `box_source` names the box files and how to read them, as 20BN's source does
+with `with_boxes=False`: the boxes are joined by video id in the pipeline), or a manifest (or any listing with boxes) with each chunk's task file carrying
 its videos' boxes (no join).
 
     pip install -e '.[beam]'

@@ -6,7 +6,8 @@ box-decidable literals (`gp_jax.data.keyframes`) or the action's given boundarie
 only the frames needed (PyAV) -> JPEG -> ArrayRecord shards (`gp_jax.data.records`), one
 shard per fixed chunk of candidate videos. Sources: a JSON Lines manifest over any domain
 (`gp_jax.data.manifest.listing`) and an environment's reader of a published collection
-(20BN's: `gp_jax.envs.twentybn.source`); everything after the listing is the same code. One entry point, `build(listing, out, domain, options, runner)`:
+(20BN's: `gp_jax.envs.twentybn.source`); everything after the
+listing is the same code. One entry point, `build(listing, out, domain, options, runner)`:
 the local runner processes the videos in `options.workers` local processes; every other
 runner (`Runner.name`: direct, dask, dataflow, flink, spark) runs the same per-video work
 (`process_video`, `write_chunk`) as an Apache Beam pipeline (`gp_jax.data.beam_build`).
