@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gp_jax.envs.twentybn import ssv2
+from gp_jax.envs.twentybn.source import SomethingElseBoxes
 
 OBJECTS = ("hand", "a", "b", "c")
 
@@ -206,3 +208,27 @@ def test_a_video_in_two_parts_is_merged_and_a_top_level_list_is_refused(tmp_path
     _write(tmp_path / "bounding_box_smthsmth_part3.json", [{"5": []}])
     with pytest.raises(ssv2.Ssv2FormatError, match=r"part3\.json:1:1 \(char 0\).*expected '\{'"):
         ssv2.read_boxes([tmp_path], OBJECTS)
+
+
+def test_the_box_source_of_a_beam_build_reads_and_merges_as_read_boxes(tmp_path):
+    """What a distributed build's workers get (`Listing.box_source`): it survives pickling,
+    reads one file at a time only the kept videos, and merging a video's files in file
+    order gives the local reader's boxes."""
+    _write(
+        tmp_path / "bounding_box_smthsmth_part1.json",
+        {"5": [_frame("5", 1, [("hand", (0, 0, 1, 1))]), _frame("5", 3, [])],
+         "6": [_frame("6", 1, [("0000", (0, 0, 2, 2))])]},
+    )  # fmt: skip
+    _write(
+        tmp_path / "bounding_box_smthsmth_part2.json",
+        {"5": [_frame("5", 2, [("0000", (1, 1, 2, 2))]), _frame("5", 3, [("0001", (0, 0, 4, 4))])]},
+    )
+    files = tuple(str(p) for p in ssv2.box_files([tmp_path]))
+    src = pickle.loads(pickle.dumps(SomethingElseBoxes(files, OBJECTS, ssv2.DEFAULT_CATEGORIES)))
+    per_file = [dict(src.read(f, {"5"})) for f in src.files]
+    assert [list(d) for d in per_file] == [["5"], ["5"]]  # "6" is not kept
+    merged = src.merge(per_file[0]["5"], per_file[1]["5"])
+    local = ssv2.read_boxes([tmp_path], OBJECTS)["5"]
+    for field in ("frames", "boxes", "present"):
+        np.testing.assert_array_equal(getattr(merged, field), getattr(local, field))
+    assert merged.frames.tolist() == [0, 1, 2]
