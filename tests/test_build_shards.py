@@ -481,6 +481,10 @@ def test_boxes_past_the_end_of_the_video_are_dropped(sample, tmp_path, monkeypat
     report = _build(extra, tmp_path / "o", bd.BuildConfig(frames_per_phase=2))
     again = [v for v in vids if decodes.get(v) == 2]  # chose a frame past the end at first
     assert again
+    # dropped, but not silently: a warning class of the report lists them
+    assert set(again) <= set(report["warnings"]["boxes_past_end"])
+    for vid in again:
+        assert "past the video's last frame" in report["warning_details"]["boxes_past_end"][vid]
     written = {v: s for s, ids in report["written"].items() for v in ids}
     for vid in again:
         assert vid in written

@@ -178,3 +178,66 @@ def test_a_manifest_build_on_beam_equals_the_local_build(collection, tmp_path):
         assert report[key] == local[key], key
     assert sum(len(v) for v in report["written"].values()) == 5
     _assert_same_records(tmp_path / "beam", tmp_path / "local")
+
+
+def _link_media(collection: Path, root: Path) -> None:
+    for sub in ("videos", "boxes", "frames"):  # paths are relative to the manifest's folder
+        (root / sub).symlink_to(collection / sub)
+
+
+def test_a_bom_and_a_line_of_invalid_utf8_cost_only_that_line(collection, tmp_path):
+    good = (collection / "manifest.jsonl").read_bytes().split(b"\n")
+    good = [x for x in good if x.strip()]
+    bad = good[1].replace(b'"put-down', b'"put-\xff-down')  # one byte that is not UTF-8
+    path = tmp_path / "manifest.jsonl"
+    path.write_bytes(b"\xef\xbb\xbf" + b"\n".join([good[0], bad, *good[2:]]) + b"\n")
+    _link_media(collection, tmp_path)
+    report = bd.build_manifest(path, tmp_path / "out", _domain(collection), CONFIG, progress=False)
+    assert report["skipped"]["malformed_line"] == ["manifest.jsonl:2"]
+    detail = report["details"]["manifest.jsonl:2"]
+    assert detail.startswith(f"{path}:2: not valid UTF-8") and "0xff" in detail
+    written = {v for ids in report["written"].values() for v in ids}
+    expected = {json.loads(x)["id"] for x in good} - {json.loads(good[1])["id"]}
+    assert written == expected  # line 1 (after the BOM) and every other line are built
+
+
+def test_video_defects_and_warnings_name_the_manifest_line(collection, tmp_path):
+    lines = _lines(collection)
+    ex0 = next(e for e in lines if e["id"] == "ex000")
+    video = collection / ex0["video"]
+    data = video.read_bytes()
+    (tmp_path / "cut.webm").write_bytes(data[: len(data) // 2])
+    (tmp_path / "empty.webm").write_bytes(b"")
+    last = max(ex0["boxes"], key=int)
+    renamed = {
+        t: {
+            {"cube-1": "cube", "bowl-1": "bowl"}.get(k, k): b
+            for k, b in fb.items()
+            if k != "cube-1"
+        }
+        for t, fb in ex0["boxes"].items()
+    }  # no "objects": tracks are object names, and the cube has no box anywhere
+    entries = [
+        {**ex0, "id": "past", "boxes": {**ex0["boxes"], "40": ex0["boxes"][last]}},
+        {**ex0, "id": "cut", "video": "cut.webm"},
+        {**ex0, "id": "empty", "video": "empty.webm"},
+        {k: v for k, v in {**ex0, "id": "nocube", "boxes": renamed}.items() if k != "objects"},
+    ]
+    path = tmp_path / "manifest.jsonl"
+    path.write_text("".join(json.dumps(e) + "\n" for e in entries))
+    _link_media(collection, tmp_path)
+    report = bd.build_manifest(path, tmp_path / "out", _domain(collection), CONFIG, progress=False)
+    skipped = {v: r for r, ids in report["skipped"].items() for v in ids}
+    assert skipped == {"cut": "corrupt_video", "empty": "corrupt_video",
+                       "nocube": "no_usable_keyframes"}  # fmt: skip
+    for n, vid in enumerate(("cut", "empty", "nocube"), 2):
+        assert report["details"][vid].startswith(f"{path}:{n} (id {vid!r}): "), report["details"]
+    assert "no frame shows visible(cube) (pre label)" in report["details"]["nocube"]
+    # the box on frame 40 of a 6-frame video: dropped, the video built, the warning listed
+    assert "past" in {v for ids in report["written"].values() for v in ids}
+    assert report["warnings"]["boxes_past_end"] == ["past"]
+    warning = report["warning_details"]["boxes_past_end"]["past"]
+    assert warning.startswith(f"{path}:1 (id 'past'): ") and "[40]" in warning
+    assert report["counts"]["warnings_by_class"] == {"boxes_past_end": 1}
+    on_disk = json.loads((tmp_path / "out" / bd.REPORT_FILE).read_text())
+    assert on_disk["warnings"] == report["warnings"]

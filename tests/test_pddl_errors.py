@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import random
 import re
 
 import pddl_domains
@@ -287,3 +288,87 @@ def test_fuzz_token_soup_raises_only_pddl_error(tokens):
     soup = " ".join(tokens)
     _exercise("(define (domain d) " + soup + ")", "(define (problem p) (:domain d))")
     _exercise(soup, soup)
+
+
+# -- token-level mutations: drop, duplicate, repeat a variable; errors are located -----------
+
+_TOKEN = re.compile(r"\(|\)|[^\s()]+")
+
+
+def _mutations(text: str, rng: random.Random, n: int) -> str:
+    """`text` with `n` token edits: drop a token, duplicate it, or repeat a variable."""
+    spans = [m.span() for m in _TOKEN.finditer(text)]
+    for _ in range(n):
+        if not spans:
+            break
+        i = rng.randrange(len(spans))
+        s, e = spans[i]
+        kind = rng.randrange(3)
+        if kind == 0:
+            text = text[:s] + text[e:]
+        elif kind == 1:
+            text = text[:e] + " " + text[s:e] + text[e:]
+        else:
+            # Repeat a variable: another ?variable of the text takes this one's place.
+            names = sorted(set(re.findall(r"\?[\w-]+", text)))
+            if len(names) < 2:
+                continue
+            old, new = rng.sample(names, 2)
+            text = re.sub(re.escape(old) + r"(?![\w-])", new, text)
+        spans = [m.span() for m in _TOKEN.finditer(text)]
+    return text
+
+
+def test_fuzz_token_edits_raise_only_located_pddl_error():
+    rng = random.Random(23)
+    seen = 0
+    for trial in range(300):
+        domain_text, problem_text = VALID[trial % len(VALID)]
+        mutate_problem = trial % 5 == 4
+        n = 1 + trial % 3
+        if mutate_problem:
+            problem_text = _mutations(problem_text, rng, n)
+        else:
+            domain_text = _mutations(domain_text, rng, n)
+        try:
+            pddl = Pddl.from_text(
+                domain_text, problem_text, domain_file="d.pddl", problem_file="p.pddl"
+            )
+            for call in pddl.action_calls()[:10]:
+                pddl.partial_states(call)
+        except PddlError as e:
+            seen += 1
+            assert e.file in ("d.pddl", "p.pddl") and e.line >= 1, (str(e), domain_text)
+    # The mutations must actually break domains, or the test checks nothing.
+    assert seen > 50
+
+
+REPEATED_OBJECT = (
+    """
+(define (domain rep)
+  (:requirements :strips :typing :negative-preconditions :domain-axioms)
+  (:types sth)
+  (:predicates (above ?x ?y - sth) (red ?x - sth))
+  (:action stack :parameters (?x ?y - sth)
+    :precondition (not (above ?x ?y)) :effect (above ?x ?y))
+  (:axiom :vars (?x ?y - sth) :context (above ?x ?y) :implies (not (above ?y ?x))))
+""",
+    "(define (problem p) (:domain rep) (:objects a b - sth) (:init) (:goal (and)))",
+)
+
+
+def test_axiom_over_a_repeated_object_is_a_unit_clause():
+    # With ?x = ?y the first axiom grounds to `not above(a, a) or not above(a, a)`:
+    # one literal twice, which the loader must read as the unit `not above(a, a)`.
+    pddl = Pddl.from_text(*REPEATED_OBJECT)
+    assert pddl.num_propositions == 6
+    a_on_a = pddl.index("above(a, a)")
+    # Brute force: no complete state with above(a, a) satisfies the axioms.
+    for bits in range(1 << pddl.num_propositions):
+        state = [(bits >> i) & 1 == 1 for i in range(pddl.num_propositions)]
+        if state[a_on_a]:
+            assert not pddl.satisfies_axioms(state)
+    # And the closure knows it without being told: every label says not above(a, a).
+    assert ~a_on_a in pddl.closure.close(())
+    labels = pddl.partial_states("stack(a, b)")  # [pre | post, pos | neg, N]
+    assert labels[0, 1, a_on_a] and labels[1, 1, a_on_a]

@@ -28,6 +28,12 @@ place of `build_report.json`: `written[split]` or `skipped[reason]`. Reasons:
     no_usable_keyframes     no pre and post frame consistent with the box literals
     over_limit              left out by --limit
 
+Warnings (the video is still built; `warnings[class]` lists the ids, `warning_details` says
+what happened, with the manifest line):
+
+    boxes_past_end          boxes on frames past the video's end: dropped, keyframes chosen
+                            without them
+
 Resuming: the candidates of each split are cut into fixed chunks of `videos_per_shard`; a
 chunk is done when its shard and its summary (`parts/<split>-<index>.json`, written after
 the shard) exist. A resumed build redoes only unfinished chunks; the configuration is stored
@@ -78,6 +84,8 @@ REASONS = (
     "no_usable_keyframes",
     "over_limit",
 )
+WARNING_PAST_END = "boxes_past_end"
+WARNINGS = (WARNING_PAST_END,)
 
 
 class BuildError(RuntimeError):
@@ -172,6 +180,7 @@ class _Task:
     k: int
     quality: int
     span: tuple[int, int] | None = None  # the action's (start, end) frames, when known
+    where: str = ""  # the video's place in its source (`Candidate.where`)
 
 
 @dataclasses.dataclass
@@ -185,6 +194,7 @@ class _Result:
     decode_s: float = 0.0
     encode_s: float = 0.0
     total_s: float = 0.0
+    warnings: dict[str, str] = dataclasses.field(default_factory=dict)  # class -> detail
 
 
 def _select(task: _Task, vb: VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None:
@@ -196,7 +206,16 @@ def _select(task: _Task, vb: VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None
 
 
 def process_video(task: _Task) -> _Result:
-    """Keyframes of one video -> a record example, or a skip reason."""
+    """Keyframes of one video -> a record example, or a skip reason (details and warnings
+    start with the video's place in its source)."""
+    res = _process_video(task)
+    if task.where:
+        res.detail = res.detail and f"{task.where}: {res.detail}"
+        res.warnings = {k: f"{task.where}: {v}" for k, v in res.warnings.items()}
+    return res
+
+
+def _process_video(task: _Task) -> _Result:
     t0 = time.perf_counter()
     res = _Result(task.id, task.split, task.shard, None)
     vb = task.boxes
@@ -218,6 +237,10 @@ def process_video(task: _Task) -> _Result:
                 break
             # boxes for frames past the end of an intact video: drop them and choose again
             keep = vb.frames < n
+            res.warnings[WARNING_PAST_END] = (
+                f"{task.path}: boxes on frames {vb.frames[~keep].tolist()} past the video's "
+                f"last frame {n - 1}: dropped, keyframes chosen without them"
+            )
             vb = VideoBoxes(vb.frames[keep], vb.boxes[keep], vb.present[keep])
             sel = _select(task, vb)
             if sel is None:
@@ -229,7 +252,9 @@ def process_video(task: _Task) -> _Result:
             return res
     if sel is None:
         res.reason = "no_usable_keyframes"
-        res.detail = "no pre and post frame consistent with the box literals"
+        res.detail = "no pre and post keyframes: " + kf.why_no_keyframes(
+            task.lits, vb.boxes, vb.present, vb.frames, task.objects, task.span
+        )
         res.total_s = time.perf_counter() - t0
         return res
     te = time.perf_counter()
@@ -302,7 +327,7 @@ def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan
             skipped["no_boxes"].append(c.id)
         elif not c.path.exists():
             skipped["missing_file"].append(c.id)
-            details[c.id] = f"{c.path} does not exist"
+            details[c.id] = (f"{c.where}: " if c.where else "") + f"{c.path} does not exist"
         else:
             ready[c.split].append(c.id)
             cands[c.id] = c
@@ -344,7 +369,7 @@ def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan
                 _Task(
                     vid, s, i // config.videos_per_shard, str(c.path), c.call, c.action_id,
                     objects, lab, lits, c.boxes, config.frames_per_phase, config.jpeg_quality,
-                    c.span,
+                    c.span, c.where,
                 )
             )  # fmt: skip
         n = config.videos_per_shard
@@ -392,6 +417,8 @@ class _Started:
     details: dict[str, str]
     pending: list[tuple[str, int, list[_Task]]]  # (split, chunk index, tasks) to process
     t_start: float
+    # warning class -> id -> detail (videos built anyway, `WARNINGS`)
+    warnings: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)
 
     @property
     def num_pending(self) -> int:
@@ -403,6 +430,8 @@ class _Started:
         for r, ids in summary["skipped"].items():
             self.skipped[r].extend(ids)
         self.details.update(summary.get("details", {}))
+        for w, found in summary.get("warnings", {}).items():
+            self.warnings.setdefault(w, {}).update(found)
 
 
 def start_build(
@@ -467,12 +496,14 @@ def write_chunk(
     `results` are in chunk order. Returns the summary: written ids, skipped ids per reason,
     details, and the seconds spent (decode, encode, per video, writing).
     """
-    exs, chunk_skips, chunk_details = [], {}, {}
+    exs, chunk_skips, chunk_details, chunk_warnings = [], {}, {}, {}
     timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
     for r in results:
         timing["decode_s"] += r.decode_s
         timing["encode_s"] += r.encode_s
         timing["video_s"] += r.total_s
+        for w, detail in r.warnings.items():
+            chunk_warnings.setdefault(w, {})[r.id] = detail
         if r.example is not None:
             exs.append(r.example)
         else:
@@ -486,6 +517,7 @@ def write_chunk(
         "written": [e["id"] for e in exs],
         "skipped": chunk_skips,
         "details": chunk_details,
+        "warnings": chunk_warnings,
         "timing": timing,
     }
     _write_json(_summary_path(out, split, index), summary)
@@ -622,6 +654,7 @@ def finish_build(
         "bytes": bytes_written,
         "bytes_per_written_video": bytes_written / total_written if total_written else 0.0,
         "duplicate_listings": plan.duplicate_listings,
+        "warnings_by_class": {w: len(st.warnings.get(w, {})) for w in WARNINGS},
         "action_calls": len({t.call for cs in plan.chunks.values() for c in cs for t in c}),
     }
     report = {
@@ -631,6 +664,9 @@ def finish_build(
         "skipped": skipped,
         "counts": counts,
         "details": details,
+        # videos built (or skipped) anyway, with something the user should know
+        "warnings": {w: sorted_ids(st.warnings.get(w, {})) for w in WARNINGS},
+        "warning_details": {w: dict(sorted(st.warnings.get(w, {}).items())) for w in WARNINGS},
         "timing": {
             **{k: round(v, 4) for k, v in timing.items()},
             "process_s": round(process_s, 4),
@@ -693,4 +729,10 @@ def format_summary(report: Mapping[str, Any]) -> str:
         + (", ".join(f"{k} {v}" for k, v in c["skipped_by_reason"].items() if v) or "none"),
         f"size: {c['bytes'] / 1e6:.2f} MB, {c['bytes_per_written_video'] / 1e3:.1f} kB per video",
     ]
+    warned = {k: v for k, v in c.get("warnings_by_class", {}).items() if v}
+    if warned:
+        lines.append(
+            "warnings (built anyway, see build_report.json): "
+            + ", ".join(f"{k} {v}" for k, v in warned.items())
+        )
     return "\n".join(lines)

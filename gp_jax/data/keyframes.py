@@ -44,6 +44,7 @@ class BoxLiterals:
     visible: np.ndarray
     invisible: np.ndarray
     touching: np.ndarray
+    names: tuple[str, str] = ("visible", "touching")  # the visible and touching predicates
 
 
 def box_literals(
@@ -71,6 +72,7 @@ def box_literals(
         np.asarray(vis, np.int32),
         np.asarray(invis, np.int32),
         np.asarray(touch, np.int32).reshape(-1, 2),
+        (visible_predicate, touching_predicate),
     )
 
 
@@ -155,3 +157,59 @@ def select_in_span(
     if not pre.size or not post.size:
         return None
     return pre.astype(np.int64), post.astype(np.int64)
+
+
+def unmet_literals(
+    lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray, objects: Sequence[str]
+) -> list[str]:
+    """The literals of `lits` that no frame satisfies, as text (`visible(hand)`).
+
+    Args:
+      boxes: float32 [F, O, 4]; present: bool [F, O]; objects: the O object names.
+    """
+    vis, touch = lits.names
+    out = [f"{vis}({objects[i]})" for i in lits.visible if not present[:, i].any()]
+    out += [f"not {vis}({objects[i]})" for i in lits.invisible if present[:, i].all()]
+    for x, y in lits.touching:
+        if (present[:, x] & present[:, y] & disjoint(boxes[:, x], boxes[:, y])).all():
+            out.append(f"{touch}({objects[x]}, {objects[y]})")
+    return out
+
+
+def why_no_keyframes(
+    lits: tuple[BoxLiterals, BoxLiterals],
+    boxes: np.ndarray,
+    present: np.ndarray,
+    frames: np.ndarray,
+    objects: Sequence[str],
+    span: tuple[int, int] | None = None,
+) -> str:
+    """Why no pre and post keyframes exist: which literal no frame satisfied, or else why.
+
+    Args:
+      boxes: float32 [F, O, 4]; present: bool [F, O]; frames: int [F] video frame indices.
+    """
+    if not len(frames):
+        return "no annotated frame"
+    oks = [consistent_frames(lit, boxes, present) for lit in lits]
+    parts = []
+    for phase, lit, ok in zip(("pre", "post"), lits, oks, strict=True):
+        if ok.any():
+            continue
+        unmet = unmet_literals(lit, boxes, present, objects)
+        if unmet:
+            parts.append(f"no frame shows {' or '.join(unmet)} ({phase} label)")
+        else:
+            parts.append(f"no frame shows the {phase} label's box literals together")
+    if parts:
+        return "; ".join(parts)
+    pre_at, post_at = (np.asarray(frames)[ok] for ok in oks)
+    if span is not None:
+        return (
+            f"no pre frame at or before start {span[0]} (pre frames: {pre_at.tolist()}) or "
+            f"no post frame at or after end {span[1]} (post frames: {post_at.tolist()})"
+        )
+    return (
+        f"every frame consistent with the pre label ({pre_at.tolist()}) comes at or after every "
+        f"frame consistent with the post label ({post_at.tolist()})"
+    )

@@ -46,6 +46,8 @@ class Candidate:
       has_boxes: whether any frame has a box (what the plan needs when `boxes` is None).
       span: (start, end) frames of the action when known: pre keyframes come from frames
         <= start, post keyframes from frames >= end; None = the box literals decide.
+      where: the candidate's place in its source (a manifest's `file:line (id ...)`),
+        which every skip or warning detail of the build starts with; "" = none.
     """
 
     id: str
@@ -56,6 +58,7 @@ class Candidate:
     boxes: VideoBoxes | None
     has_boxes: bool
     span: tuple[int, int] | None = None
+    where: str = ""
 
 
 @dataclasses.dataclass

@@ -21,7 +21,7 @@ One video per line (the JSON Schema ships as `gp_jax/data/schemas/manifest.schem
 that breaks the format is skipped, counted under a reason and described in the build
 report with its place (`file:line` and what was expected), never fatal to the other lines:
 
-    malformed_line        not JSON, against the schema, a box with x2 < x1 or not finite,
+    malformed_line        not UTF-8, not JSON, against the schema, a box with x2 < x1 or not finite,
                           start > end, an unreadable boxes file, an id already used,
                           two objects mapped to one track
                           (skipped as `<manifest name>:<line>` when the id is not usable)
@@ -154,7 +154,7 @@ def _read_side_file(path: Path, where: str) -> Mapping[str, Any]:
     if not path.is_file():
         raise _LineError("no_boxes", f"{where}: boxes file {path} does not exist")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(path.read_text(encoding="utf-8-sig"))
     except (OSError, UnicodeDecodeError) as e:
         raise _LineError(
             "malformed_line", f"{where}: boxes file {path}: cannot read: {e}"
@@ -218,7 +218,7 @@ def _candidate(entry: Mapping[str, Any], pddl: Any, root: Path, where: str) -> C
         raise _LineError("missing_file", f"{where}: video {video} does not exist")
     return Candidate(
         str(entry["id"]), entry.get("split"), video, call, action_id, vb, bool(vb.frames.size),
-        span,
+        span, where,
     )  # fmt: skip
 
 
@@ -231,19 +231,27 @@ def listing(path: str | os.PathLike, pddl: Any) -> Listing:
     path = Path(path)
     line_validator, _ = _validators()
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
+        data = path.read_bytes()
+    except OSError as e:
         raise ManifestError(f"{path}: cannot read the manifest: {e}") from None
+    # Files from common Windows tools start with a UTF-8 byte-order mark.
+    data = data.removeprefix(b"\xef\xbb\xbf")
     out = Listing([], {}, {}, source="manifest")
     first_line: dict[str, int] = {}
     root = path.parent
-    # "\n" only: str.splitlines would also split at U+2028, which JSON strings may hold
-    for lineno, line in enumerate(text.split("\n"), 1):
-        line = line.removesuffix("\r")
-        if not line.strip():
-            continue  # blank lines carry nothing
+    # Split the bytes, so that a line of invalid UTF-8 costs only that line; b"\n" only:
+    # splitting text at U+2028 too would cut JSON strings that hold it.
+    for lineno, raw in enumerate(data.split(b"\n"), 1):
         where = f"{path}:{lineno}"
         key = f"{path.name}:{lineno}"
+        try:
+            line = raw.decode("utf-8").removesuffix("\r")
+        except UnicodeDecodeError as e:
+            out.skip("malformed_line", key, f"{where}: not valid UTF-8 at byte {e.start + 1} "
+                     f"of the line (0x{raw[e.start]:02x}; expected UTF-8 encoded JSON)")  # fmt: skip
+            continue
+        if not line.strip():
+            continue  # blank lines carry nothing
         try:
             entry = json.loads(line)
         except json.JSONDecodeError as e:

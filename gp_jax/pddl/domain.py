@@ -210,7 +210,11 @@ class Pddl:
         `above`, so copying it would label the pre image with the post's relation.
         """
         static = set(self.static_predicates)
-        binary = {frozenset(c.literals): c for c in self.closure.clauses if len(c.literals) == 2}
+        # A clause over a repeated object can name one literal twice (`a or a`): as
+        # a set it has one element and is a unit clause, not an equivalence.
+        binary = {
+            frozenset(c.literals): c for c in self.closure.clauses if len(set(c.literals)) == 2
+        }
         for pair, clause in binary.items():
             a, b = tuple(pair)
             flipped = frozenset((~a, ~b))
@@ -593,6 +597,9 @@ class Pddl:
                     if value is True:
                         continue
                     clause = body if value is False else (*body, value)
+                    # A repeated object can make two literals one (`not above(a, a)`
+                    # twice): the clause is then a unit, and must be seen as one.
+                    clause = tuple(dict.fromkeys(clause))
                     if not clause:
                         raise ax.pos.error(
                             f"{origin} can never be satisfied: its context always holds and its conclusion never does"

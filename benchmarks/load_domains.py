@@ -1,0 +1,124 @@
+"""Load every PDDL domain under some folders, in both modes: each loads or gives a located PddlError.
+
+    python -m benchmarks.load_domains FOLDER ... [DOMAIN:PROBLEM ...] [--time-limit 20]
+
+Walks the folders (e.g. a checkout of an IPC benchmark collection) for files
+named `domain*.pddl` and pairs each with one problem: `instances/instance-N.pddl`
+beside a `domains/domain-N.pddl`, else `problem.pddl` in the same folder, else
+the smallest `*.pddl` of the `instances/` folder beside it (beside its
+folder, for `domains/` and `additional-notes/`), else the smallest other
+`.pddl` file of the folder. An argument `DOMAIN:PROBLEM` names a pair directly
+(e.g. the original authors' 20BN domain with this project's 20BN problem).
+
+Every pair is loaded twice, in standard mode and with `distinct_arguments=True`.
+Per mode it prints how many pairs loaded, how many gave a `PddlError` that names
+a file and a line, how many gave an unlocated `PddlError`, how many raised
+anything else (a loader defect: each is listed with its traceback's last line),
+and how many ran past the time limit (large groundings; listed, not failures).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import re
+import time
+import traceback
+from pathlib import Path
+
+from gp_jax.pddl import Pddl, PddlError
+
+MODES = {"standard": False, "distinct": True}
+
+
+def _natural(path: Path) -> tuple:
+    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name))
+
+
+def problem_for(domain: Path) -> Path | None:
+    """The problem file paired with a domain file (see the module docstring)."""
+    m = re.fullmatch(r"domain[-_]?(.*)\.pddl", domain.name)
+    suffix = m.group(1) if m else ""
+    if suffix and domain.parent.name == "domains":
+        twin = domain.parent.parent / "instances" / f"instance-{suffix}.pddl"
+        if twin.exists():
+            return twin
+    if (domain.parent / "problem.pddl").exists():
+        return domain.parent / "problem.pddl"
+    instances = domain.parent / "instances"
+    if domain.parent.name in ("domains", "additional-notes"):
+        instances = domain.parent.parent / "instances"
+    if instances.is_dir():
+        files = sorted(instances.glob("*.pddl"), key=lambda p: (p.stat().st_size, _natural(p)))
+        if files:
+            return files[0]
+    others = [p for p in domain.parent.glob("*.pddl") if not p.name.startswith("domain")]
+    return min(others, key=lambda p: p.stat().st_size) if others else None
+
+
+def pairs(args: list[str]) -> list[tuple[Path, Path | None]]:
+    out = []
+    for arg in args:
+        if ":" in arg and not Path(arg).exists():
+            d, p = arg.split(":", 1)
+            out.append((Path(d), Path(p)))
+            continue
+        for domain in sorted(Path(arg).rglob("domain*.pddl")):
+            out.append((domain, problem_for(domain)))
+    return out
+
+
+def _load(domain: str, problem: str, distinct: bool, queue: mp.Queue) -> None:
+    try:
+        Pddl.load(domain, problem, distinct_arguments=distinct)
+        queue.put(("loaded", ""))
+    except PddlError as e:
+        located = e.file in (domain, problem) and e.line >= 1
+        queue.put(("located" if located else "unlocated", str(e)))
+    except BaseException as e:  # noqa: BLE001 - a loader defect is what we count
+        queue.put(("other", f"{type(e).__name__}: {e} | {traceback.format_exc().splitlines()[-3]}"))
+
+
+def run_one(domain: Path, problem: Path, distinct: bool, limit: float) -> tuple[str, str]:
+    """Load in a child process so that a grounding past `limit` seconds can be stopped."""
+    queue: mp.Queue = mp.Queue()
+    proc = mp.Process(target=_load, args=(str(domain), str(problem), distinct, queue))
+    proc.start()
+    proc.join(limit)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+        return "timeout", f"over {limit:g} s"
+    return queue.get() if not queue.empty() else ("other", f"exit code {proc.exitcode}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("paths", nargs="+", help="folders to walk, or DOMAIN:PROBLEM pairs")
+    ap.add_argument("--time-limit", type=float, default=20.0, help="seconds per load")
+    ap.add_argument("--show", default="other,unlocated,timeout", help="outcomes to list")
+    args = ap.parse_args()
+    found = pairs(args.paths)
+    show = set(args.show.split(","))
+    print(f"{len(found)} domain files")
+    for mode, distinct in MODES.items():
+        counts = dict.fromkeys(
+            ("loaded", "located", "unlocated", "other", "timeout", "no problem"), 0
+        )
+        start = time.perf_counter()
+        for domain, problem in found:
+            if problem is None:
+                counts["no problem"] += 1
+                continue
+            outcome, detail = run_one(domain, problem, distinct, args.time_limit)
+            counts[outcome] += 1
+            if outcome in show:
+                print(f"  [{mode}] {outcome}: {domain} + {problem.name}: {detail[:300]}")
+        took = time.perf_counter() - start
+        print(
+            f"{mode:>9}: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + f" ({took:.0f} s)"
+        )
+
+
+if __name__ == "__main__":
+    main()
