@@ -591,3 +591,46 @@ def test_the_ssv2_sample_through_a_manifest_gives_the_same_records(sample, built
     assert (
         not report["skipped"]["excluded_template"] and report_ssv2["skipped"]["excluded_template"]
     )
+
+
+def test_a_truncated_shard_is_named_listed_and_repaired_by_resume(sample, built, tmp_path, capsys):
+    import filecmp
+
+    from data_prep import check_records
+
+    out_full, _ = built
+    out = tmp_path / "copy"
+    shutil.copytree(out_full, out)
+    parts = [p for ps in records.list_parts(out).values() for _, p in ps]
+    for final in out.glob(f"{records.DATASET_NAME}-*"):  # links again, as the build made them
+        part = next(p for p in parts if filecmp.cmp(p, final, shallow=False))
+        final.unlink()
+        os.link(part, final)
+    assert check_records.main([str(out)]) == 0
+    assert f"{len(parts)} shards checked, 0 broken" in capsys.readouterr().out
+    shard = records.part_path(out, "train", 1)
+    os.truncate(shard, shard.stat().st_size // 2)
+    summary = json.loads(shard.with_suffix(".json").read_text())
+    assert summary["written"]
+    chunk = len(summary["written"]) + sum(len(v) for v in summary["skipped"].values())
+    before = len(
+        json.loads(records.part_path(out, "train", 0).with_suffix(".json").read_text())["written"]
+    )
+    src = records.open_split(out, "train")
+    with pytest.raises(records.RecordError) as err:
+        for i in range(len(src)):
+            src[i]
+    message = str(err.value)
+    assert message.startswith(f"{shard}: record 0 (example {before} of split 'train')")
+    assert f"delete {shard}" in message and "--resume" in message
+    # the check lists that shard, and only it
+    assert check_records.main([str(out)]) == 1
+    listed = [x for x in capsys.readouterr().out.splitlines() if x.startswith("broken: ")]
+    assert len(listed) == 1 and listed[0].startswith(f"broken: {shard}: ")
+    # the repair the message gives: delete the shard, resume; the dataset is whole again
+    shard.unlink()
+    report = _build(sample, out, resume=True)
+    assert report["counts"]["processed_this_run"] == chunk
+    _assert_same_records(out, out_full)
+    assert check_records.main([str(out)]) == 0
+    assert shard.read_bytes() == records.part_path(out_full, "train", 1).read_bytes()

@@ -412,3 +412,47 @@ def test_shards_must_split_the_batch():
         pipeline.PipelineConfig(batch_size=5, shard_count=2)
     with pytest.raises(ValueError, match="shard_index 2 is not in 0..1"):
         pipeline.PipelineConfig(batch_size=4, shard_index=2, shard_count=2)
+
+
+_WRITE_SHARD = """
+import sys
+import numpy as np
+from test_data_records import _example, N, O
+from gp_jax.data import records
+rng = np.random.default_rng(0)
+feats = records.features(num_propositions=N, num_objects=O)
+records.write_shard(sys.argv[1], "train", 0, [_example(i, rng) for i in range(3)], feats)
+"""
+
+
+def test_a_shard_has_the_same_bytes_in_every_process(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from array_record.python import array_record_module
+
+    tests = str(Path(__file__).parent)
+    shards = []
+    for seed in ("1", "2"):  # the proto map's order followed the process's hash seed
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        env["PYTHONPATH"] = os.pathsep.join([tests, env.get("PYTHONPATH", "")])
+        out = tmp_path / seed
+        subprocess.run([sys.executable, "-c", _WRITE_SHARD, str(out)], env=env, check=True)
+        shards.append(records.part_path(out, "train", 0).read_bytes())
+    assert shards[0] == shards[1]
+    # the same records as tfds's own serialisation, only in a fixed order
+    rng = np.random.default_rng(0)
+    feats = records.features(num_propositions=N, num_objects=O)
+    reader = array_record_module.ArrayRecordReader(
+        str(records.part_path(tmp_path / "1", "train", 0))
+    )
+    got = reader.read_all()
+    reader.close()
+    from tensorflow_datasets.core import example_serializer
+
+    proto = example_serializer.ExampleSerializer(feats.get_serialized_info())
+    for i, raw in enumerate(got):
+        want = proto.get_tf_example(feats.encode_example(_example(i, rng)))
+        assert type(want).FromString(raw) == want

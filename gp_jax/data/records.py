@@ -29,6 +29,8 @@ hand-made `SplitInfo`s; `compute_split_info` would need Apache Beam).
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import hashlib
 import json
 import os
@@ -171,6 +173,23 @@ def part_path(out_dir: str | os.PathLike, split: str, index: int) -> Path:
     return _parts_dir(out_dir) / f"{split}-{int(index):05d}.array_record"
 
 
+def _deterministic_serializer(features) -> Any:
+    """example dict -> `tf.train.Example` bytes, the same bytes in every process.
+
+    `features.serialize_example` writes the proto's feature map in hash order, which
+    changes from process to process: equal records, different shard bytes.
+    """
+    from tensorflow_datasets.core import example_serializer
+
+    serializer = example_serializer.ExampleSerializer(features.get_serialized_info())
+
+    def serialize(example: Mapping[str, Any]) -> bytes:
+        proto = serializer.get_tf_example(features.encode_example(example))
+        return proto.SerializeToString(deterministic=True)
+
+    return serialize
+
+
 def write_shard(
     out_dir: str | os.PathLike,
     split: str,
@@ -189,11 +208,12 @@ def write_shard(
     path = part_path(out_dir, split, index)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    serialize = _deterministic_serializer(features)
     writer = array_record_module.ArrayRecordWriter(str(tmp), _WRITER_OPTIONS)
     count = 0
     try:
         for example in examples:
-            writer.write(features.serialize_example(_check_example(example, n, o, with_state)))
+            writer.write(serialize(_check_example(example, n, o, with_state)))
             count += 1
     except BaseException:
         writer.close()
@@ -445,7 +465,10 @@ class SplitSource(Sequence):
             i += self._len
         if not 0 <= i < self._len:
             raise IndexError(f"index {index} out of range for split {self.split!r} ({self._len})")
-        ex = dict(self._src()[i])
+        try:
+            ex = dict(self._src()[i])
+        except (RuntimeError, OSError) as e:  # array_record's error names no file
+            raise _unreadable(self.data_dir, self.split, i, e) from e
         ex["id"] = _to_str(ex["id"])
         ex["action"] = _to_str(ex["action"])
         ex["action_id"] = np.int32(ex["action_id"])
@@ -460,6 +483,119 @@ class SplitSource(Sequence):
 
     def __repr__(self) -> str:
         return f"SplitSource({self.data_dir!r}, {self.split!r}, len={self._len})"
+
+
+def _final_shards(data_dir: str | os.PathLike, split: str) -> list[tuple[Path, int]]:
+    """The finalized shard files of a split with their record counts, in order."""
+    tfds = _tfds()
+    lengths = list(tfds.builder_from_directory(str(data_dir)).info.splits[split].shard_lengths)
+    n = len(lengths)
+    out = Path(data_dir)
+    return [
+        (out / f"{DATASET_NAME}-{split}.array_record-{j:05d}-of-{n:05d}", c)
+        for j, c in enumerate(lengths)
+    ]
+
+
+def _part_of(data_dir: str | os.PathLike, final: Path) -> Path:
+    """The `parts/` shard a finalized file links to (itself when it is not a link of one)."""
+    for shards in list_parts(data_dir).values():
+        for _, p in shards:
+            with contextlib.suppress(OSError):
+                if os.path.samefile(p, final):
+                    return p
+    return final
+
+
+def repair_hint(data_dir: str | os.PathLike, shard: Path) -> str:
+    """How to repair a broken shard: the build rewrites the shards that are missing."""
+    return (
+        f"to repair it, delete {shard} and run the same build_shards command again with "
+        f"--resume, which rewrites missing shards (python -m data_prep.check_records {data_dir} "
+        "lists every broken shard)"
+    )
+
+
+def _unreadable(data_dir: str, split: str, index: int, error: Exception) -> RecordError:
+    start = 0
+    for final, count in _final_shards(data_dir, split):
+        if index < start + count:
+            part = _part_of(data_dir, final)
+            return RecordError(
+                f"{part}: record {index - start} (example {index} of split {split!r}) cannot "
+                f"be read: the shard is truncated or corrupt ({type(error).__name__}: "
+                f"{str(error) or 'no message'}); {repair_hint(data_dir, part)}"
+            )
+        start += count
+    return RecordError(f"{data_dir}: example {index} of split {split!r} cannot be read: {error}")
+
+
+@dataclasses.dataclass(frozen=True)
+class BrokenShard:
+    """A shard that cannot be read whole: its file, the first bad record, and why."""
+
+    path: Path
+    record: int
+    why: str
+
+
+def _check_shard(path: Path, expected: int | None) -> BrokenShard | None:
+    from array_record.python import array_record_module
+
+    try:
+        reader = array_record_module.ArrayRecordReader(str(path))
+    except (RuntimeError, OSError, ValueError) as e:
+        return BrokenShard(path, 0, f"cannot be opened: {e}")
+    try:
+        n = int(reader.num_records())
+        want = n if expected is None else expected
+        for j in range(want):
+            try:
+                got = reader.read([j]) if j < n else []
+            except (RuntimeError, OSError, ValueError) as e:
+                return BrokenShard(path, j, f"record {j} cannot be read: {e}")
+            if len(got) != 1 or not got[0]:
+                return BrokenShard(path, j, f"record {j} is missing ({n} of {want} readable)")
+        if not reader.ok():
+            return BrokenShard(path, n, "the reader reports a corrupt file")
+        if n != want:
+            return BrokenShard(path, min(n, want), f"holds {n} records, expected {want}")
+    finally:
+        with contextlib.suppress(RuntimeError):  # closing a corrupt file raises too
+            reader.close()
+    return None
+
+
+def check_shards(data_dir: str | os.PathLike) -> tuple[int, list[BrokenShard]]:
+    """Reads every record of every shard of a data directory.
+
+    The record counts to expect come from `dataset_info.json` and from the build's chunk
+    summaries (`parts/<split>-<index>.json`). Returns the number of shard files checked
+    and the broken ones.
+    """
+    out = Path(data_dir)
+    finals: list[tuple[Path, int]] = []
+    if (out / "dataset_info.json").is_file():
+        for split in read_metadata(out).get("split_sizes", {}):
+            with contextlib.suppress(KeyError, ValueError):
+                finals.extend(_final_shards(out, split))
+
+    def same(a: Path, b: Path) -> bool:
+        with contextlib.suppress(OSError):
+            return os.path.samefile(a, b)
+        return False
+
+    checked: list[tuple[Path, int | None]] = []
+    for shards in list_parts(out).values():
+        for _, p in shards:
+            count = next((c for f, c in finals if same(f, p)), None)
+            with contextlib.suppress(OSError, ValueError, KeyError):
+                count = len(json.loads(p.with_suffix(".json").read_text())["written"])
+            checked.append((p, count))
+    # finalized files that are no link of a part (copies, or missing)
+    checked += [(f, c) for f, c in finals if not any(same(f, p) for p, _ in checked)]
+    broken = [b for p, c in checked if (b := _check_shard(p, c)) is not None]
+    return len(checked), broken
 
 
 def open_split(data_dir: str | os.PathLike, split: str, decode_frames: bool = False) -> SplitSource:
