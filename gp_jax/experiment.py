@@ -393,10 +393,11 @@ def train_and_evaluate(exp: Experiment) -> dict[str, Any]:
     source = batch_source(config, exp.split("train"), int(config.batch_size), True)
     t0 = time.perf_counter()
     start_step = ckpt_lib.latest_step(exp.workdir / "checkpoints") * exp.steps_per_epoch
-    state = train.fit(
-        config, exp.workdir, source, evals, exp.layout, mesh=mesh,
-        steps_per_epoch=exp.steps_per_epoch, label_counts=counts, metadata=exp.ckpt_metadata(),
-    )  # fmt: skip
+    with distributed.exit_when_a_peer_is_lost(exp.workdir / "checkpoints"):
+        state = train.fit(
+            config, exp.workdir, source, evals, exp.layout, mesh=mesh,
+            steps_per_epoch=exp.steps_per_epoch, label_counts=counts, metadata=exp.ckpt_metadata(),
+        )  # fmt: skip
     seconds = time.perf_counter() - t0
     trained = int(state.step) - start_step
     timing = {
@@ -406,7 +407,8 @@ def train_and_evaluate(exp: Experiment) -> dict[str, Any]:
         "processes": jax.process_count(),
         "examples_per_second": trained * int(config.batch_size) / seconds if trained else None,
     }
-    return evaluate_and_report(exp, state, counts, mesh, timing)
+    with distributed.exit_when_a_peer_is_lost(exp.workdir / "checkpoints"):
+        return evaluate_and_report(exp, state, counts, mesh, timing)
 
 
 def evaluate_and_report(

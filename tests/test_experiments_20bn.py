@@ -74,7 +74,11 @@ def _assert_png(path: Path) -> None:
 @pytest.fixture(scope="module")
 def data_dir(tmp_path_factory) -> Path:
     """make_sample -> build_shards: 20 videos, 12 train, 2 val, 4 test."""
-    root = tmp_path_factory.mktemp("20bn")
+    return make_records(tmp_path_factory.mktemp("20bn"))
+
+
+def make_records(root: Path) -> Path:
+    """The records of `data_dir`, built under ``root``."""
     sample, out = root / "sample", root / "records"
     smp.make_sample(sample, videos=20, seed=1, seconds=1.0, width=160)
     bd.build(

@@ -27,9 +27,12 @@ Usage::
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
-from collections.abc import Mapping
+import sys
+from collections.abc import Iterator, Mapping
+from pathlib import Path
 from typing import Any
 
 import jax
@@ -37,8 +40,10 @@ import ml_collections
 import numpy as np
 
 __all__ = [
+    "LOST_PEER_EXIT",
     "ProcessGroup",
     "config",
+    "exit_when_a_peer_is_lost",
     "global_batch",
     "global_mesh",
     "initialize",
@@ -51,6 +56,11 @@ __all__ = [
 
 # Variables that give the number of processes, in the order they are read.
 NUM_PROCESSES_ENV = ("JAX_NUM_PROCESSES", "SLURM_NTASKS", "OMPI_COMM_WORLD_SIZE")
+#: The exit status of a process whose peer was lost (EX_TEMPFAIL: rerunning resumes).
+LOST_PEER_EXIT = 75
+# Seconds without a heartbeat before the coordination service declares a process dead
+# (jax's default is 100): a backstop for a survivor that is not in a collective.
+HEARTBEAT_TIMEOUT_S = 20
 
 
 def config() -> ml_collections.ConfigDict:
@@ -121,8 +131,64 @@ def initialize(cfg: ml_collections.ConfigDict | Mapping[str, Any] | None) -> Pro
         coordinator_address=group.coordinator_address,
         num_processes=group.num_processes,
         process_id=group.process_id,
+        heartbeat_timeout_seconds=HEARTBEAT_TIMEOUT_S,
     )
     return group
+
+
+def last_complete_step(checkpoints: str | os.PathLike) -> int:
+    """The newest finished checkpoint step in ``checkpoints`` (0: none), read from the folder
+    names alone: orbax writes a step under a temporary name and renames it when complete
+    (no orbax call, which would wait for the lost process at a barrier)."""
+    path = Path(checkpoints)
+    steps = [int(p.name) for p in path.iterdir() if p.name.isdigit()] if path.is_dir() else []
+    return max(steps, default=0)
+
+
+def lost_peer_message(checkpoints: str | os.PathLike, error: BaseException) -> str:
+    """What a survivor says: which process was lost, where the run stands, how to go on."""
+    n, me = jax.process_count(), jax.process_index()
+    others = [i for i in range(n) if i != me]
+    # The failed collective names an address, not a process; with two, it is the other one.
+    who = f"process {others[0]}" if len(others) == 1 else f"one of processes {others}"
+    step = last_complete_step(checkpoints)
+    where = f"step {step}" if step else "none yet (the run starts from scratch)"
+    first = str(error).strip().splitlines()[0][:300] if str(error).strip() else type(error).__name__
+    return (
+        f"error: process {me} of {n}: {who} was lost (a cross-process collective failed: "
+        f"{first}). Last complete checkpoint: {where} in {checkpoints}. Rerunning the same "
+        "command on every process resumes from it."
+    )
+
+
+@contextlib.contextmanager
+def exit_when_a_peer_is_lost(checkpoints: str | os.PathLike) -> Iterator[None]:
+    """In a multi-process run, a runtime error of a collective whose peer is gone ends
+    this process at once with `LOST_PEER_EXIT` and one message (`lost_peer_message`).
+
+    Exiting at once skips ``jax.distributed.shutdown``, which would wait for the lost
+    process until the heartbeat timeout and then abort. One process: errors pass through.
+    """
+    try:
+        yield
+    except Exception as e:
+        if jax.process_count() == 1 or not _is_lost_peer(e):
+            raise
+        print(lost_peer_message(checkpoints, e), file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(LOST_PEER_EXIT)
+
+
+# Words of the runtime's errors when a peer is gone (Gloo on CPU, NCCL on GPU, the
+# coordination service); an out-of-memory error, say, is not a lost peer.
+_LOST_PEER_MARKS = ("Gloo", "NCCL", "Connection reset", "Connection closed", "heartbeat",
+                    "UNAVAILABLE", "DEADLINE_EXCEEDED", "coordination service")  # fmt: skip
+
+
+def _is_lost_peer(e: BaseException) -> bool:
+    """A runtime error of a collective or of the coordination service (the runtime raises it
+    as `jax.errors.JaxRuntimeError` or, from some calls, as ValueError)."""
+    return isinstance(e, RuntimeError | ValueError) and any(m in str(e) for m in _LOST_PEER_MARKS)
 
 
 def is_main_process() -> bool:
