@@ -206,3 +206,24 @@ def test_a_video_in_two_parts_is_merged_and_a_top_level_list_is_refused(tmp_path
     _write(tmp_path / "bounding_box_smthsmth_part3.json", [{"5": []}])
     with pytest.raises(ssv2.Ssv2FormatError, match=r"part3\.json:1:1 \(char 0\).*expected '\{'"):
         ssv2.read_boxes([tmp_path], OBJECTS)
+
+
+def test_an_id_that_is_not_a_file_name_never_becomes_a_path(tmp_path):
+    from gp_jax.data.listing import id_file_name
+
+    _labels(tmp_path, 0)
+    names = ssv2.LABEL_SCHEMES[0]
+    train = json.loads((tmp_path / names["train"]).read_text())
+    train.append({**train[0], "id": "../x"})
+    _write(tmp_path / names["train"], train)
+    listing = ssv2.listing(ssv2.read_labels(tmp_path), [], tmp_path / "videos", OBJECTS,
+                           lambda record: "put-into(a, b)")  # fmt: skip
+    assert [c.id for c in listing.candidates] == ["5"]
+    assert listing.skipped["bad_record"] == ["../x"]
+    assert "not a plain file name" in listing.details["../x"]
+    # a file written per id stays in its folder, and distinct ids get distinct files
+    names_of = {v: id_file_name(v, ".png") for v in ("123", "../x", "a/x", "..", "x y")}
+    assert names_of["123"] == "123.png"
+    for v, name in names_of.items():
+        assert "/" not in name and not name.startswith(".") and name.endswith(".png"), (v, name)
+    assert len(set(names_of.values())) == len(names_of)

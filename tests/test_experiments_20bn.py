@@ -447,6 +447,34 @@ def test_predict_rejects_unknown_video_ids(smoke, data_dir, capsys):
     assert rc == 1 and "'nope'" in capsys.readouterr().err
 
 
+def test_predict_writes_an_id_that_is_a_path_inside_its_folder(
+    smoke, data_dir, tmp_path, monkeypatch
+):
+    import shutil
+
+    from gp_jax.data import records
+
+    work = tmp_path / "odd_ids"
+    shutil.copytree(smoke, work)
+    shutil.rmtree(work / "predict")
+    real = records.SplitSource.__getitem__
+
+    def path_like_ids(self, index):
+        ex = real(self, index)
+        if isinstance(ex, dict):
+            ex["id"] = "../" + ex["id"]  # an id such as '../x' must not write outside
+        return ex
+
+    monkeypatch.setattr(records.SplitSource, "__getitem__", path_like_ids)
+    assert _run("wce", data_dir, work, "--config.predict.count=2", mode="predict") == 0
+    assert not list(work.glob("*.png"))  # nothing beside predict/
+    preds = json.loads((work / "predict" / "predictions.json").read_text())
+    assert len(preds) == 2
+    for vid, entry in preds.items():
+        assert vid.startswith("../") and "/" not in entry["figure"]
+        _assert_png(work / "predict" / entry["figure"])
+
+
 def test_resume_after_interruption_continues_as_if_never_stopped(
     original, data_dir, tmp_path, monkeypatch
 ):

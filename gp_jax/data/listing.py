@@ -9,6 +9,8 @@ keyframes, decoding, shards, report) is the same code for every source (`gp_jax.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import re
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -92,3 +94,24 @@ def empty_boxes(num_objects: int) -> VideoBoxes:
 def sorted_ids(ids: Iterable[str]) -> list[str]:
     """Numeric order for digit ids, then by text."""
     return sorted(ids, key=lambda s: (len(s), s))
+
+
+# A video id that is a file name as it stands: no separator, no "..", nothing odd.
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,199}")
+
+
+def is_plain_file_name(vid: str) -> bool:
+    """Whether an id can name a file as it stands (no folder part, no '..', no odd byte)."""
+    return bool(_PLAIN_NAME.fullmatch(vid)) and ".." not in vid
+
+
+def id_file_name(vid: str, suffix: str) -> str:
+    """A file name for something written per video id, never a path out of its folder.
+
+    A plain id is kept (`123.png`); any other (`../x`, `a/b`) becomes its plain characters
+    plus a digest of the whole id, so that distinct ids never share a file.
+    """
+    if is_plain_file_name(vid):
+        return vid + suffix
+    plain = re.sub(r"[^A-Za-z0-9_-]+", "_", vid).strip("_")[:80] or "id"
+    return f"{plain}-{hashlib.sha256(vid.encode()).hexdigest()[:12]}{suffix}"

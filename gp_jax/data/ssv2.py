@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from gp_jax.data.listing import Candidate, Listing, VideoBoxes
+from gp_jax.data.listing import Candidate, Listing, VideoBoxes, is_plain_file_name
 
 LABEL_SCHEMES = (
     {
@@ -512,6 +512,10 @@ def listing(
             listed.add(e.id)
             if split == "test":
                 out.skip("test_split_unlabelled", e.id)
+                continue
+            if not is_plain_file_name(e.id):  # `<id>.webm` must not reach out of videos_dir
+                out.skip("bad_record", e.id, f"id {e.id!r} is not a plain file name (expected "
+                         "letters, digits, '.', '_' or '-', no '..'): no video is read for it")  # fmt: skip
                 continue
             cid = labels.class_id(e.template or "")
             if cid is None:

@@ -37,6 +37,7 @@ from gp_jax import configs
 from gp_jax import experiment as records_experiment
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
+from gp_jax.data.listing import id_file_name
 from gp_jax.envs.twentybn.report import format_report, literals_of
 from gp_jax.experiment import MissingRecordsError, original, presets  # noqa: F401 (its API)
 from gp_jax.pddl.combos import Layout
@@ -237,13 +238,14 @@ def predict_figures(
         probs = predictor.predict_batch(images, boxes, present)  # [2, N]
         lits = literals_of(np.asarray(ex["labels"], bool), probs, exp.layout.propositions)
         vid = str(ex["id"])
-        path = out / f"{vid}.png"
+        path = out / id_file_name(vid, ".png")  # an id is no path: `../x` stays in predict/
         report_lib.plot_keyframes(
             path, images, boxes, present, exp.layout.objects, lits,
             title=f"video {vid}: {ex['action']} (template {int(ex['action_id'])})",
         )  # fmt: skip
         written.append(path)
         dump[vid] = {
+            "figure": path.name,
             "action": str(ex["action"]),
             "pre": [[t, p, ok] for t, p, ok in lits[0]],
             "post": [[t, p, ok] for t, p, ok in lits[1]],
