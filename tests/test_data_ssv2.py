@@ -209,8 +209,6 @@ def test_a_video_in_two_parts_is_merged_and_a_top_level_list_is_refused(tmp_path
 
 
 def test_an_id_that_is_not_a_file_name_never_becomes_a_path(tmp_path):
-    from gp_jax.data.listing import id_file_name
-
     _labels(tmp_path, 0)
     names = ssv2.LABEL_SCHEMES[0]
     train = json.loads((tmp_path / names["train"]).read_text())
@@ -222,6 +220,8 @@ def test_an_id_that_is_not_a_file_name_never_becomes_a_path(tmp_path):
     assert listing.skipped["bad_record"] == ["../x"]
     assert "not a plain file name" in listing.details["../x"]
     # a file written per id stays in its folder, and distinct ids get distinct files
+    from gp_jax.data.listing import id_file_name
+
     names_of = {v: id_file_name(v, ".png") for v in ("123", "../x", "a/x", "..", "x y")}
     assert names_of["123"] == "123.png"
     for v, name in names_of.items():

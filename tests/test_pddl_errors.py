@@ -290,6 +290,20 @@ def test_fuzz_token_soup_raises_only_pddl_error(tokens):
     _exercise(soup, soup)
 
 
+REPEATED_OBJECT = (
+    """
+(define (domain rep)
+  (:requirements :strips :typing :negative-preconditions :domain-axioms)
+  (:types sth)
+  (:predicates (above ?x ?y - sth) (red ?x - sth))
+  (:action stack :parameters (?x ?y - sth)
+    :precondition (not (above ?x ?y)) :effect (above ?x ?y))
+  (:axiom :vars (?x ?y - sth) :context (above ?x ?y) :implies (not (above ?y ?x))))
+""",
+    "(define (problem p) (:domain rep) (:objects a b - sth) (:init) (:goal (and)))",
+)
+
+
 # -- token-level mutations: drop, duplicate, repeat a variable; errors are located -----------
 
 _TOKEN = re.compile(r"\(|\)|[^\s()]+")
@@ -322,8 +336,9 @@ def _mutations(text: str, rng: random.Random, n: int) -> str:
 def test_fuzz_token_edits_raise_only_located_pddl_error():
     rng = random.Random(23)
     seen = 0
+    domains = [*VALID, REPEATED_OBJECT]
     for trial in range(300):
-        domain_text, problem_text = VALID[trial % len(VALID)]
+        domain_text, problem_text = domains[trial % len(domains)]
         mutate_problem = trial % 5 == 4
         n = 1 + trial % 3
         if mutate_problem:
@@ -341,20 +356,6 @@ def test_fuzz_token_edits_raise_only_located_pddl_error():
             assert e.file in ("d.pddl", "p.pddl") and e.line >= 1, (str(e), domain_text)
     # The mutations must actually break domains, or the test checks nothing.
     assert seen > 50
-
-
-REPEATED_OBJECT = (
-    """
-(define (domain rep)
-  (:requirements :strips :typing :negative-preconditions :domain-axioms)
-  (:types sth)
-  (:predicates (above ?x ?y - sth) (red ?x - sth))
-  (:action stack :parameters (?x ?y - sth)
-    :precondition (not (above ?x ?y)) :effect (above ?x ?y))
-  (:axiom :vars (?x ?y - sth) :context (above ?x ?y) :implies (not (above ?y ?x))))
-""",
-    "(define (problem p) (:domain rep) (:objects a b - sth) (:init) (:goal (and)))",
-)
 
 
 def test_axiom_over_a_repeated_object_is_a_unit_clause():

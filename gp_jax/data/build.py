@@ -20,7 +20,8 @@ place of `build_report.json`: `written[split]` or `skipped[reason]`. Reasons:
     test_split_unlabelled   official test split (no labels, no boxes)
     unknown_template        template not in the labels file
     excluded_template       the domain's template table does not model it
-    bad_record              the template table rejects the record (ValueError, e.g. slots)
+    bad_record              the template table rejects the record (ValueError, e.g. slots),
+                            or its id is not a plain file name (`../x`)
     no_boxes                no boxes (SSv2: no Something-Else boxes)
     not_in_labels           boxes for a video no label file lists
     missing_file            no video file (SSv2: <id>.webm)
