@@ -1,6 +1,6 @@
 """Load every PDDL domain under some folders, in both modes: each loads or gives a located PddlError.
 
-    python -m benchmarks.load_domains FOLDER ... [DOMAIN:PROBLEM ...] [--time-limit 20]
+    python -m benchmarks.load_domains FOLDER ... [DOMAIN:PROBLEM ...] [--cpu-limit 5] [--jobs 2]
 
 Walks the folders (e.g. a checkout of an IPC benchmark collection) for files
 named `domain*.pddl` and pairs each with one problem: `instances/instance-N.pddl`
@@ -14,7 +14,9 @@ Every pair is loaded twice, in standard mode and with `distinct_arguments=True`.
 Per mode it prints how many pairs loaded, how many gave a `PddlError` that names
 a file and a line, how many gave an unlocated `PddlError`, how many raised
 anything else (a loader defect: each is listed with its traceback's last line),
-and how many ran past the time limit (large groundings; listed, not failures).
+and how many ran past the CPU-time limit per load (large groundings: neither loaded nor
+refused, listed; a limit in CPU seconds, so that the counts do not depend on the machine's
+load). `--jobs` loads run side by side, each in its own process.
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import re
+import resource
 import time
 import traceback
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from gp_jax.pddl import Pddl, PddlError
@@ -68,7 +72,9 @@ def pairs(args: list[str]) -> list[tuple[Path, Path | None]]:
     return out
 
 
-def _load(domain: str, problem: str, distinct: bool, queue: mp.Queue) -> None:
+def _load(domain: str, problem: str, distinct: bool, limit: float, queue: mp.Queue) -> None:
+    cpu = max(1, round(limit))
+    resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 1))  # SIGXCPU past the limit
     try:
         Pddl.load(domain, problem, distinct_arguments=distinct)
         queue.put(("loaded", ""))
@@ -80,22 +86,27 @@ def _load(domain: str, problem: str, distinct: bool, queue: mp.Queue) -> None:
 
 
 def run_one(domain: Path, problem: Path, distinct: bool, limit: float) -> tuple[str, str]:
-    """Load in a child process so that a grounding past `limit` seconds can be stopped."""
+    """Load in a child process so that a grounding past `limit` CPU seconds is stopped."""
     queue: mp.Queue = mp.Queue()
-    proc = mp.Process(target=_load, args=(str(domain), str(problem), distinct, queue))
+    proc = mp.Process(target=_load, args=(str(domain), str(problem), distinct, limit, queue))
     proc.start()
-    proc.join(limit)
+    proc.join(60 * limit)  # wall clock: a generous backstop
     if proc.is_alive():
         proc.kill()
         proc.join()
-        return "timeout", f"over {limit:g} s"
-    return queue.get() if not queue.empty() else ("other", f"exit code {proc.exitcode}")
+    try:
+        return queue.get(timeout=1)
+    except Exception:  # noqa: BLE001 - no answer: stopped by the limit (or died)
+        if proc.exitcode in (-24, -9):  # SIGXCPU, or the backstop's SIGKILL
+            return "timeout", f"over {limit:g} CPU s"
+        return "other", f"exit code {proc.exitcode}"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("paths", nargs="+", help="folders to walk, or DOMAIN:PROBLEM pairs")
-    ap.add_argument("--time-limit", type=float, default=20.0, help="seconds per load")
+    ap.add_argument("--cpu-limit", type=float, default=5.0, help="CPU seconds per load")
+    ap.add_argument("--jobs", type=int, default=2, help="loads side by side")
     ap.add_argument("--show", default="other,unlocated,timeout", help="outcomes to list")
     args = ap.parse_args()
     found = pairs(args.paths)
@@ -106,14 +117,20 @@ def main() -> None:
             ("loaded", "located", "unlocated", "other", "timeout", "no problem"), 0
         )
         start = time.perf_counter()
-        for domain, problem in found:
-            if problem is None:
-                counts["no problem"] += 1
-                continue
-            outcome, detail = run_one(domain, problem, distinct, args.time_limit)
-            counts[outcome] += 1
-            if outcome in show:
-                print(f"  [{mode}] {outcome}: {domain} + {problem.name}: {detail[:300]}")
+        todo = [(d, p) for d, p in found if p is not None]
+        counts["no problem"] = len(found) - len(todo)
+
+        def one(pair: tuple[Path, Path], distinct: bool = distinct) -> tuple[str, str]:
+            return run_one(pair[0], pair[1], distinct, args.cpu_limit)
+
+        with ThreadPoolExecutor(args.jobs) as pool:
+            for (domain, problem), (outcome, detail) in zip(todo, pool.map(one, todo), strict=True):
+                counts[outcome] += 1
+                if outcome in show:
+                    print(
+                        f"  [{mode}] {outcome}: {domain} + {problem.name}: {detail[:300]}",
+                        flush=True,
+                    )
         took = time.perf_counter() - start
         print(
             f"{mode:>9}: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + f" ({took:.0f} s)"

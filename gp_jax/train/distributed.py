@@ -155,7 +155,7 @@ def lost_peer_message(checkpoints: str | os.PathLike, error: BaseException) -> s
     where = f"step {step}" if step else "none yet (the run starts from scratch)"
     first = str(error).strip().splitlines()[0][:300] if str(error).strip() else type(error).__name__
     return (
-        f"error: process {me} of {n}: {who} was lost (a cross-process collective failed: "
+        f"error: process {me} of {n}: {who} was lost (the runtime reported: "
         f"{first}). Last complete checkpoint: {where} in {checkpoints}. Rerunning the same "
         "command on every process resumes from it."
     )
