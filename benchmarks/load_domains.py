@@ -1,6 +1,7 @@
 """Load every PDDL domain under some folders, in both modes: each loads or gives a located PddlError.
 
     python -m benchmarks.load_domains FOLDER ... [DOMAIN:PROBLEM ...] [--cpu-limit 5] [--jobs 2]
+        [--per-folder N]
 
 Walks the folders (e.g. a checkout of an IPC benchmark collection) for files
 named `domain*.pddl` and pairs each with one problem: `instances/instance-N.pddl`
@@ -8,7 +9,9 @@ beside a `domains/domain-N.pddl`, else `problem.pddl` in the same folder, else
 the smallest `*.pddl` of the `instances/` folder beside it (beside its
 folder, for `domains/` and `additional-notes/`), else the smallest other
 `.pddl` file of the folder. An argument `DOMAIN:PROBLEM` names a pair directly
-(e.g. the original authors' 20BN domain with this project's 20BN problem).
+(e.g. the original authors' 20BN domain with this project's 20BN problem). `--per-folder N`
+keeps the first N domain files of each folder (natural order: a collection's per-instance
+`domains/domain-1.pddl ...` start with the smallest instances).
 
 Every pair is loaded twice, in standard mode and with `distinct_arguments=True`.
 Per mode it prints how many pairs loaded, how many gave a `PddlError` that names
@@ -60,15 +63,21 @@ def problem_for(domain: Path) -> Path | None:
     return min(others, key=lambda p: p.stat().st_size) if others else None
 
 
-def pairs(args: list[str]) -> list[tuple[Path, Path | None]]:
+def pairs(args: list[str], per_folder: int = 0) -> list[tuple[Path, Path | None]]:
+    """(domain, problem) pairs of the arguments; `per_folder` > 0 keeps that many a folder."""
     out = []
     for arg in args:
         if ":" in arg and not Path(arg).exists():
             d, p = arg.split(":", 1)
             out.append((Path(d), Path(p)))
             continue
-        for domain in sorted(Path(arg).rglob("domain*.pddl")):
-            out.append((domain, problem_for(domain)))
+        taken: dict[Path, int] = {}
+        for domain in sorted(
+            Path(arg).rglob("domain*.pddl"), key=lambda p: (p.parent, _natural(p))
+        ):
+            taken[domain.parent] = taken.get(domain.parent, 0) + 1
+            if per_folder <= 0 or taken[domain.parent] <= per_folder:
+                out.append((domain, problem_for(domain)))
     return out
 
 
@@ -107,9 +116,10 @@ def main() -> None:
     ap.add_argument("paths", nargs="+", help="folders to walk, or DOMAIN:PROBLEM pairs")
     ap.add_argument("--cpu-limit", type=float, default=5.0, help="CPU seconds per load")
     ap.add_argument("--jobs", type=int, default=2, help="loads side by side")
+    ap.add_argument("--per-folder", type=int, default=0, help="domain files a folder (0: all)")
     ap.add_argument("--show", default="other,unlocated,timeout", help="outcomes to list")
     args = ap.parse_args()
-    found = pairs(args.paths)
+    found = pairs(args.paths, args.per_folder)
     show = set(args.show.split(","))
     print(f"{len(found)} domain files")
     for mode, distinct in MODES.items():
@@ -124,8 +134,13 @@ def main() -> None:
             return run_one(pair[0], pair[1], distinct, args.cpu_limit)
 
         with ThreadPoolExecutor(args.jobs) as pool:
-            for (domain, problem), (outcome, detail) in zip(todo, pool.map(one, todo), strict=True):
+            results = pool.map(one, todo)
+            for k, ((domain, problem), (outcome, detail)) in enumerate(
+                zip(todo, results, strict=True)
+            ):
                 counts[outcome] += 1
+                if (k + 1) % 50 == 0:
+                    print(f"  [{mode}] {k + 1}/{len(todo)}: {counts}", flush=True)
                 if outcome in show:
                     print(
                         f"  [{mode}] {outcome}: {domain} + {problem.name}: {detail[:300]}",
