@@ -469,7 +469,7 @@ def test_predict_writes_an_id_that_is_a_path_inside_its_folder(
     before = sorted(work.rglob("*"))
     assert _run("wce", data_dir, work, "--config.predict.count=2", mode="predict") == 0
     new = [p for p in sorted(work.rglob("*")) if p not in before]
-    assert new and all(p.parent == work / "predict" for p in new), new  # nothing beside it
+    assert new and all(work / "predict" in (p, p.parent) for p in new), new  # nothing beside
     preds = json.loads((work / "predict" / "predictions.json").read_text())
     assert len(preds) == 2
     for vid, entry in preds.items():
