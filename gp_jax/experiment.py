@@ -307,12 +307,13 @@ def fit_records(recs: Records, train_now: bool = True) -> tuple[train.FitResult,
         )
     test = batch_source(config, recs.split("test"), eval_batch_size(config), False)
     mesh = make_mesh(config)
-    result = train.fit(
-        config, recs.workdir, batch_source(config, recs.split("train"), int(config.batch_size), True),
-        evals, recs.layout, mesh=mesh, steps_per_epoch=recs.steps_per_epoch,
-        label_counts=recs.label_counts(), metadata=recs.ckpt_metadata(),
-        final_sources={"test": test}, train=train_now,
-    )  # fmt: skip
+    with distributed.exit_when_a_peer_is_lost(recs.workdir / "checkpoints"):
+        result = train.fit(
+            config, recs.workdir, batch_source(config, recs.split("train"), int(config.batch_size), True),
+            evals, recs.layout, mesh=mesh, steps_per_epoch=recs.steps_per_epoch,
+            label_counts=recs.label_counts(), metadata=recs.ckpt_metadata(),
+            final_sources={"test": test}, train=train_now,
+        )  # fmt: skip
     trained = int(result.state.step) - result.start_step
     timing = {
         "train_seconds": result.train_seconds,

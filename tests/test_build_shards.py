@@ -495,6 +495,10 @@ def test_boxes_past_the_end_of_the_video_are_dropped(sample, tmp_path, monkeypat
     report = _build(extra, tmp_path / "o", bd.BuildConfig(frames_per_phase=2))
     again = [v for v in vids if decodes.get(v) == 2]  # chose a frame past the end at first
     assert again
+    # dropped, but not silently: a warning class of the report lists them
+    assert set(again) <= set(report["warnings"]["boxes_past_end"])
+    for vid in again:
+        assert "past the video's last frame" in report["warning_details"]["boxes_past_end"][vid]
     written = {v: s for s, ids in report["written"].items() for v in ids}
     for vid in again:
         assert vid in written
@@ -732,3 +736,46 @@ def test_the_first_keyframe_rule_by_name_picks_what_it_always_picked(sample, bui
             np.testing.assert_array_equal(ex["post_frame_index"], c.boxes.frames[post])
             checked += 1
     assert checked >= 10 and report["counts"]["written"] >= checked
+
+
+def test_a_truncated_shard_is_named_listed_and_repaired_by_resume(sample, built, tmp_path, capsys):
+    import filecmp
+
+    from data_prep import check_records
+
+    out_full, _ = built
+    out = tmp_path / "copy"
+    shutil.copytree(out_full, out)
+    parts = [p for ps in records.list_parts(out).values() for _, p in ps]
+    for final in out.glob(f"{records.DATASET_NAME}-*"):  # links again, as the build made them
+        part = next(p for p in parts if filecmp.cmp(p, final, shallow=False))
+        final.unlink()
+        os.link(part, final)
+    assert check_records.main([str(out)]) == 0
+    assert f"{len(parts)} shards checked, 0 broken" in capsys.readouterr().out
+    shard = records.part_path(out, "train", 1)
+    os.truncate(shard, shard.stat().st_size // 2)
+    summary = json.loads(shard.with_suffix(".json").read_text())
+    assert summary["written"]
+    chunk = len(summary["written"]) + sum(len(v) for v in summary["skipped"].values())
+    before = len(
+        json.loads(records.part_path(out, "train", 0).with_suffix(".json").read_text())["written"]
+    )
+    src = records.open_split(out, "train")
+    with pytest.raises(records.RecordError) as err:
+        for i in range(len(src)):
+            src[i]
+    message = str(err.value)
+    assert message.startswith(f"{shard}: record 0 (example {before} of split 'train')")
+    assert f"delete {shard}" in message and "--resume" in message
+    # the check lists that shard, and only it
+    assert check_records.main([str(out)]) == 1
+    listed = [x for x in capsys.readouterr().out.splitlines() if x.startswith("broken: ")]
+    assert len(listed) == 1 and listed[0].startswith(f"broken: {shard}: ")
+    # the repair the message gives: delete the shard, resume; the dataset is whole again
+    shard.unlink()
+    report = _build(sample, out, resume=True)
+    assert report["counts"]["processed_this_run"] == chunk
+    _assert_same_records(out, out_full)
+    assert check_records.main([str(out)]) == 0
+    assert shard.read_bytes() == records.part_path(out_full, "train", 1).read_bytes()

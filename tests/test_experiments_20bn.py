@@ -83,7 +83,11 @@ def _assert_png(path: Path) -> None:
 @pytest.fixture(scope="module")
 def data_dir(tmp_path_factory) -> Path:
     """make_sample -> build_shards: 20 videos, 12 train, 2 val, 4 test."""
-    root = tmp_path_factory.mktemp("20bn")
+    return make_records(tmp_path_factory.mktemp("20bn"))
+
+
+def make_records(root: Path) -> Path:
+    """The records of `data_dir`, built under ``root``."""
     sample, out = root / "sample", root / "records"
     smp.make_sample(sample, videos=20, seed=1, seconds=1.0, width=160)
     domain = twentybn.build_domain()
@@ -473,6 +477,36 @@ def test_original_smoke_run_states_its_setup_and_scores_absent_objects(original,
 def test_predict_rejects_unknown_video_ids(smoke, data_dir, capsys):
     rc = _run("wce", data_dir, smoke, "--config.predict.videos=nope", mode="predict")
     assert rc == 1 and "'nope'" in capsys.readouterr().err
+
+
+def test_predict_writes_an_id_that_is_a_path_inside_its_folder(
+    smoke, data_dir, tmp_path, monkeypatch
+):
+    import shutil
+
+    from gp_jax.data import records
+
+    work = tmp_path / "odd_ids"
+    shutil.copytree(smoke, work)
+    shutil.rmtree(work / "predict")
+    real = records.SplitSource.__getitem__
+
+    def path_like_ids(self, index):
+        ex = real(self, index)
+        if isinstance(ex, dict):
+            ex["id"] = "../" + ex["id"]  # an id such as '../x' must not write outside
+        return ex
+
+    monkeypatch.setattr(records.SplitSource, "__getitem__", path_like_ids)
+    before = sorted(work.rglob("*"))
+    assert _run("wce", data_dir, work, "--config.predict.count=2", mode="predict") == 0
+    new = [p for p in sorted(work.rglob("*")) if p not in before]
+    assert new and all(work / "predict" in (p, p.parent) for p in new), new  # nothing beside
+    preds = json.loads((work / "predict" / "predictions.json").read_text())
+    assert len(preds) == 2
+    for vid, entry in preds.items():
+        assert vid.startswith("../") and "/" not in entry["figure"]
+        _assert_png(work / "predict" / entry["figure"])
 
 
 def test_compare_writes_the_side_by_side_table(smoke, tmp_path):

@@ -35,6 +35,7 @@ import numpy as np
 
 from gp_jax import experiment as records_experiment
 from gp_jax.data import pipeline, records
+from gp_jax.data.listing import id_file_name
 from gp_jax.envs.twentybn.report import format_report, literals_of, plot_keyframes
 from gp_jax.experiment import MissingRecordsError  # noqa: F401 (its API)
 from gp_jax.pddl import stored as stored_pddl
@@ -176,13 +177,14 @@ def predict_figures(exp: TwentyBnRecords) -> list[Path]:
         probs = predictor.predict_batch(images, boxes, present)  # [2, N]
         lits = literals_of(np.asarray(ex["labels"], bool), probs, exp.layout.propositions)
         vid = str(ex["id"])
-        path = out / f"{vid}.png"
+        path = out / id_file_name(vid, ".png")  # an id is no path: `../x` stays in predict/
         plot_keyframes(
             path, images, boxes, present, exp.layout.objects, lits,
             title=f"video {vid}: {ex['action']} (template {int(ex['action_id'])})",
         )  # fmt: skip
         written.append(path)
         dump[vid] = {
+            "figure": path.name,
             "action": str(ex["action"]),
             "pre": [[t, p, ok] for t, p, ok in lits[0]],
             "post": [[t, p, ok] for t, p, ok in lits[1]],
