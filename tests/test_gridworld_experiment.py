@@ -62,13 +62,18 @@ def test_run_writes_report_plot_and_scores_for_every_model(finished):
     assert saved["models"]["oracle"]["test"] == summary["models"]["oracle"]["test"]
 
 
-def test_a_second_run_resumes_instead_of_retraining(finished):
+def test_a_second_run_resumes_instead_of_retraining(finished, tmp_path):
     """One model again (every model resumes through the same fit call): nothing retrained,
-    the same test scores and curve."""
+    the same test scores and curve. On a copy: the rerun rewrites report.md for its model."""
+    import shutil
+
     workdir, summary = finished
+    copy = tmp_path / "again"
+    shutil.copytree(workdir, copy)
     config = tiny_config()
     config.models = "dnf_wce"
-    again = experiment.run(config, workdir)
+    config.data_dir = str(experiment.data_dir_for(tiny_config(), workdir))
+    again = experiment.run(config, copy)
     assert set(again["models"]) == {"dnf_wce"}
     for key in ("test", "test_changeable", "test_errors", "curve", "train_seconds"):
         assert again["models"]["dnf_wce"][key] == summary["models"]["dnf_wce"][key], key
