@@ -18,6 +18,11 @@ Fields beyond :mod:`configs.base`:
   data.*: the input pipeline (:func:`configs.base.data_config`); ``data.eval_frames``
     "first" is the original's protocol (the first pre keyframe and the earliest stored post
     keyframe).
+  box_evidence: what an image's boxes decide for sure, given to the state decoder
+    (``gp_jax.pddl.evidence.BoxEvidence``, docs/design.md section 8): ``visible``, a unary
+    predicate that holds iff the object has a box, and ``contact``, comma-separated binary
+    predicates that are false between objects whose boxes are more than ``margin`` pixels
+    apart ("" for none). A user's domain names its own; the default decides nothing.
   sharding: "auto" (split batches over all devices when there are several) or "none".
   distributed: the process group of a multi-host run (``coordinator_address``,
     ``num_processes``, ``process_id``; empty / 0 / -1 read the cluster's environment, see
@@ -50,6 +55,7 @@ def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     config.log_every_steps = 50
     config.input = base.input_config(240, 432, target_height=240)
     config.data = base.data_config()
+    config.box_evidence = ml_collections.ConfigDict({"visible": "", "contact": "", "margin": 10.0})
     config.sharding = "auto"
     config.distributed = ml_collections.ConfigDict(
         {"coordinator_address": "", "num_processes": 0, "process_id": -1}

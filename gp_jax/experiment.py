@@ -42,6 +42,7 @@ from gp_jax import loss as loss_lib
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
 from gp_jax.pddl.combos import Layout
+from gp_jax.pddl.evidence import BoxEvidence
 from gp_jax.train import distributed
 
 LOSSES = ("ce", "wce")
@@ -227,7 +228,6 @@ class Records:
     """
 
     env = "records"  # the checkpoints' metadata "env"
-    box_evidence: Any = None  # a gp_jax.pddl.evidence.BoxEvidence: what boxes decide
 
     def __init__(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> None:
         data_dir = os.fspath(config.data_dir)
@@ -238,6 +238,8 @@ class Records:
         self.workdir = Path(workdir)
         self.meta = self.check_records()
         self.layout = self.make_layout()
+        # what an image's boxes decide for the state decoder (None: nothing)
+        self.box_evidence = box_evidence_of(config, self.layout.predicates)
         self.sizes = dict(self.meta["split_sizes"])
 
     def missing_records_message(self, why: str) -> str:
@@ -287,6 +289,25 @@ class Records:
 
     def format_report(self, results: Mapping[str, Any]) -> str:
         return report_lib.format_run_report(results, self.heading())
+
+
+def box_evidence_of(
+    config: ml_collections.ConfigDict, predicates: Sequence[str]
+) -> BoxEvidence | None:
+    """``config.box_evidence`` as a :class:`gp_jax.pddl.evidence.BoxEvidence` (None when it
+    names no predicate), checked against the records' ``predicates``."""
+    be = config.box_evidence
+    contact = tuple(p.strip() for p in str(be.contact).split(",") if p.strip())
+    visible = str(be.visible).strip() or None
+    unknown = [p for p in (visible, *contact) if p is not None and p not in predicates]
+    if unknown:
+        raise ValueError(
+            f"config.box_evidence: {', '.join(map(repr, unknown))} not predicates of the records "
+            f"(expected some of {', '.join(predicates)}, or '' for none)"
+        )
+    if visible is None and not contact:
+        return None
+    return BoxEvidence(visible, contact, float(be.margin))
 
 
 def fit_records(recs: Records, train_now: bool = True) -> tuple[train.FitResult, dict[str, Any]]:

@@ -148,3 +148,26 @@ def test_report_mode_evaluates_the_latest_checkpoint_again(trained):
     assert after["test"]["metrics"] == before["test"]["metrics"]
     assert after["step"] == before["step"]
     assert after["timing"]["train_seconds"] == before["timing"]["train_seconds"]
+
+
+def test_box_evidence_comes_from_the_config_and_names_the_records_predicates():
+    """``config.box_evidence``: a user's domain names its own (default: nothing); 20BN's
+    config gives the 20BN mapping; a predicate the records lack is refused by name."""
+    from configs import records as records_config
+    from configs import twentybn as twentybn_config
+    from gp_jax.envs import twentybn
+    from gp_jax.pddl.evidence import BoxEvidence
+
+    pddl = twentybn.load_pddl()
+    got = experiment.box_evidence_of(twentybn_config.get_config("wce"), pddl.predicates)
+    assert got == twentybn.BOX_EVIDENCE
+    config = records_config.get_config("wce")
+    assert experiment.box_evidence_of(config, ("on", "visible")) is None
+    config.box_evidence.contact = "on, nope"
+    with pytest.raises(ValueError, match=r"'nope' not predicates of the records"):
+        experiment.box_evidence_of(config, ("on", "visible"))
+    config.box_evidence.contact = "on"
+    config.box_evidence.visible = "visible"
+    assert experiment.box_evidence_of(config, ("on", "visible")) == BoxEvidence(
+        "visible", ("on",), 10.0
+    )

@@ -98,7 +98,6 @@ class TwentyBnRecords(records_experiment.Records):
         from gp_jax.envs import twentybn
 
         self.pddl = twentybn.load_pddl()
-        self.box_evidence = twentybn.BOX_EVIDENCE
         super().__init__(config, workdir)
 
     def check_records(self) -> dict[str, Any]:
