@@ -29,7 +29,7 @@ import numpy as np
 from flax import traverse_util
 from flax.core import unfreeze
 
-from gp_jax.model.weights import BACKBONE, WeightsError, load_state_dict
+from gp_jax.model.weights import BACKBONE, WeightsError, load_state_dict, raise_problems
 
 _EMBEDDINGS = {
     "embeddings.cls_token": ("cls_token",),
@@ -132,12 +132,7 @@ def dinov2_to_flax(
         key = inverse.get(rel, "/".join(rel))
         if key not in state:
             problems.append(f"missing key {key} (for params/{'/'.join(prefix + rel)})")
-    if problems:
-        shown = "\n  ".join(problems[:20])
-        more = f"\n  ... and {len(problems) - 20} more" if len(problems) > 20 else ""
-        raise WeightsError(
-            f"{source}: does not fit the DINOv2 backbone ({len(problems)} problems):\n  {shown}{more}"
-        )
+    raise_problems(source, "the DINOv2 backbone", problems)
     return {k: traverse_util.unflatten_dict(v) for k, v in out.items()}
 
 

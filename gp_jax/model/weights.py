@@ -171,13 +171,18 @@ def torchvision_to_flax(
         f"unexpected key {k} {tuple(np.shape(state[k]))} (architecture mismatch?)"
         for k in unexpected
     ]
+    raise_problems(source, "the backbone", problems)
+    return {k: traverse_util.unflatten_dict(v) for k, v in out.items()}
+
+
+def raise_problems(source: str, what: str, problems: Sequence[str]) -> None:
+    """A `WeightsError` listing (the first 20 of) `problems` of `source` for `what`, if any."""
     if problems:
         shown = "\n  ".join(problems[:20])
         more = f"\n  ... and {len(problems) - 20} more" if len(problems) > 20 else ""
         raise WeightsError(
-            f"{source}: does not fit the backbone ({len(problems)} problems):\n  {shown}{more}"
+            f"{source}: does not fit {what} ({len(problems)} problems):\n  {shown}{more}"
         )
-    return {k: traverse_util.unflatten_dict(v) for k, v in out.items()}
 
 
 def load_torchvision(
