@@ -454,5 +454,7 @@ def test_a_shard_has_the_same_bytes_in_every_process(tmp_path):
 
     proto = example_serializer.ExampleSerializer(feats.get_serialized_info())
     for i, raw in enumerate(got):
-        want = proto.get_tf_example(feats.encode_example(_example(i, rng)))
+        # as the writer checks and completes it (source frame indices -1 when not given)
+        ex = records._check_example(_example(i, rng), N, O, with_state=False)
+        want = proto.get_tf_example(feats.encode_example(ex))
         assert type(want).FromString(raw) == want
