@@ -5,7 +5,7 @@
 DIR holds the clips where a user has them: `annotated_videos/<clip>/*.jpg` and
 `annotations.json` of the public repository `joaanna/something_else` (never in this
 repository). The script writes a manifest with one frame folder per clip and the
-Something-Else boxes, builds it through `gp_jax.data.build.build_manifest` with the 20BN
+Something-Else boxes, builds it through `gp_jax.data.build.build` with the 20BN
 domain once per keyframe rule (`overlap`, the first rule, and `contact`), reads the records'
 source frame indices back and prints, per clip, the picked pre and post frames. Then, for each
 hand literal the labels state (`touching(hand, x)`, `in(x, hand)`, positive and negative), the
@@ -132,7 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     by_rule, reports = {}, {}
     for name, rule in RULES.items():
         cfg = bd.BuildConfig(frames_per_phase=args.k, keyframe_rule=rule, val_fraction=0.0)
-        reports[name] = bd.build_manifest(path, scratch / name, domain, cfg, progress=False)
+        listing = manifest.listing(path, domain.pddl)
+        reports[name] = bd.build(listing, scratch / name, domain, cfg, progress=False)
         by_rule[name] = picked(scratch / name)
     print(f"picked source frames per clip (K = {args.k}), pre | post")
     for c in clips:

@@ -199,7 +199,10 @@ def test_a_bom_and_a_line_of_invalid_utf8_cost_only_that_line(collection, tmp_pa
     path = tmp_path / "manifest.jsonl"
     path.write_bytes(b"\xef\xbb\xbf" + b"\n".join([good[0], bad, *good[2:]]) + b"\n")
     _link_media(collection, tmp_path)
-    report = bd.build_manifest(path, tmp_path / "out", _domain(collection), CONFIG, progress=False)
+    dom = _domain(collection)
+    report = bd.build(
+        manifest.listing(path, dom.pddl), tmp_path / "out", dom, CONFIG, progress=False
+    )
     assert report["skipped"]["malformed_line"] == ["manifest.jsonl:2"]
     detail = report["details"]["manifest.jsonl:2"]
     assert detail.startswith(f"{path}:2: not valid UTF-8") and "0xff" in detail
@@ -233,7 +236,10 @@ def test_video_defects_and_warnings_name_the_manifest_line(collection, tmp_path)
     path = tmp_path / "manifest.jsonl"
     path.write_text("".join(json.dumps(e) + "\n" for e in entries))
     _link_media(collection, tmp_path)
-    report = bd.build_manifest(path, tmp_path / "out", _domain(collection), CONFIG, progress=False)
+    dom = _domain(collection)
+    report = bd.build(
+        manifest.listing(path, dom.pddl), tmp_path / "out", dom, CONFIG, progress=False
+    )
     skipped = {v: r for r, ids in report["skipped"].items() for v in ids}
     assert skipped == {"cut": "corrupt_video", "empty": "corrupt_video",
                        "nocube": "no_usable_keyframes"}  # fmt: skip
