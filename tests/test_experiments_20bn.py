@@ -142,26 +142,21 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def two_process_run(data_dir, tmp_path_factory):
-    """The sharded run's first epoch again as two processes with one CPU device each (jax's
-    multi-process runtime, a coordinator on 127.0.0.1); yields (workdir, [Popen]). Started
-    when its test starts, not with the module: overlapping the in-process runs on 2 cores
-    gains nothing and slows the fixtures that time out."""
-    work = tmp_path_factory.mktemp("two_processes")
+def start_two_processes(data_dir: Path, work: Path, *extra: str) -> list[subprocess.Popen]:
+    """The original preset's smoke run as two processes with one CPU device each (a
+    coordinator on 127.0.0.1) with ``extra`` flags, started in the background."""
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     env["JAX_PLATFORMS"] = "cpu"
     group = ["--config.distributed.num_processes=2",
              f"--config.distributed.coordinator_address=127.0.0.1:{_free_port()}"]  # fmt: skip
-    args = ["--workdir", str(work), *ORIGINAL_SMALL, f"--config.data_dir={data_dir}"]
-    procs = [
+    args = ["--workdir", str(work), *ORIGINAL_SMALL, f"--config.data_dir={data_dir}", *extra]
+    return [
         subprocess.Popen(
             [
                 sys.executable,
                 "-m",
                 "experiments.20bn_wce",
                 *args,
-                "--config.num_epochs=1",
                 *group,
                 f"--config.distributed.process_id={i}",
             ],
@@ -173,6 +168,16 @@ def two_process_run(data_dir, tmp_path_factory):
         )  # fmt: skip
         for i in range(2)
     ]
+
+
+@pytest.fixture(scope="module")
+def two_process_run(data_dir, tmp_path_factory):
+    """The sharded run's first epoch again as two processes with one CPU device each (jax's
+    multi-process runtime, a coordinator on 127.0.0.1); yields (workdir, [Popen]). Started
+    when its test starts, not with the module: overlapping the in-process runs on 2 cores
+    gains nothing and slows the fixtures that time out."""
+    work = tmp_path_factory.mktemp("two_processes")
+    procs = start_two_processes(data_dir, work, "--config.num_epochs=1")
     yield work, procs
     for proc in procs:
         if proc.poll() is None:

@@ -4,10 +4,8 @@ test_experiments_20bn.py)."""
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -49,35 +47,6 @@ def test_bad_values_name_their_source():
 # -- a lost process: the survivor's exit ----------------------------------------------------
 
 
-def start_two_processes(data_dir: Path, work: Path, *extra: str) -> list[subprocess.Popen]:
-    """The two-process smoke run of test_experiments_20bn (original preset, one CPU device
-    each, a coordinator on 127.0.0.1) with ``extra`` flags, started in the background."""
-    from test_experiments_20bn import ORIGINAL_SMALL, REPO, _free_port
-
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    env["JAX_PLATFORMS"] = "cpu"
-    group = ["--config.distributed.num_processes=2",
-             f"--config.distributed.coordinator_address=127.0.0.1:{_free_port()}"]  # fmt: skip
-    args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL, *group, *extra]
-    return [
-        subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "experiments.20bn_wce",
-                *args,
-                f"--config.distributed.process_id={i}",
-            ],
-            cwd=REPO,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )  # fmt: skip
-        for i in range(2)
-    ]
-
-
 def kill_after_first_checkpoint(
     procs: list[subprocess.Popen], work: Path, victim: int, timeout: float = 500
 ) -> tuple[float, str, int]:
@@ -106,6 +75,8 @@ def data_dir(tmp_path_factory) -> Path:
 
 def test_a_lost_process_ends_its_peer_at_once_with_one_clear_message(data_dir, tmp_path):
     work = tmp_path / "run"
+    from test_experiments_20bn import start_two_processes
+
     procs = start_two_processes(data_dir, work, "--config.num_epochs=100")
     try:
         seconds, out, rc = kill_after_first_checkpoint(procs, work, victim=1)
