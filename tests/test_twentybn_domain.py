@@ -301,10 +301,13 @@ def test_labels_over_own_objects_are_counted_per_action(pddl):
     assert all("c" not in lit.split("(", 1)[1] for lit in move.own_pre + move.own_post)
 
 
-# Classes E and F of docs/twentybn-label-judgement.md: a camera turn moves the thing toward
-# one side of the frame (where it was is not carried over), and a thing that falls lands on
-# the floor or a table (onsurface is not known false).
-TURNS_AND_FALLS = [
+# Classes D, E and F of docs/twentybn-label-judgement.md: after pulling a onto b the hand may
+# still grip a (a held thing is on nothing), a camera turn moves the thing toward one side of
+# the frame (where it was is not carried over), and a thing that falls lands on the floor or a
+# table (onsurface is not known false).
+LEFT_OPEN = [
+    (88, "in(a, hand)"),
+    (88, "on(a, b)"),
     (165, "high(a)"),
     (166, "right(a)"),
     (167, "left(a)"),
@@ -314,9 +317,11 @@ TURNS_AND_FALLS = [
 ]
 
 
-@pytest.mark.parametrize("tid, prop", TURNS_AND_FALLS)
-def test_turns_and_falls_leave_the_place_they_change_unknown(pddl, tid, prop):
+@pytest.mark.parametrize("tid, prop", LEFT_OPEN)
+def test_pull_onto_turns_and_falls_leave_what_they_leave_open_unknown(pddl, tid, prop):
     pre, post = _labels(pddl, templates.call_of(tid))
     assert not {prop, f"not {prop}"} & post
+    if tid == 88:  # released or still held, a is over b and touches it
+        assert {"above(a, b)", "touching(a, b)", "not in(a, b)", "touching(hand, a)"} <= post
     if tid >= 165:  # before the turn it is not on that side; no hand in view (it holds the camera)
         assert f"not {prop}" in pre and "visible(a)" in post and "not visible(hand)" in post

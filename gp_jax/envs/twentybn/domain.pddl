@@ -803,7 +803,10 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (touching ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
+    ; the post frames show the hand still on a: it may have let a rest on b or still
+    ; grip it there (a held thing is on nothing), so only what is true either way holds
+    :effect (and (above ?a ?b) (touching ?a ?b) (oneof (on ?a ?b) (in ?a hand))
+                 (visible ?a) (visible ?b)))
 
   ; 89 Pulling [something] out of [something]
   (:action pull-out-of

@@ -36,10 +36,14 @@ keyframe rule (`docs/keyframes.md`) and the real-clip benchmark (`benchmarks/rea
   Mended in the rule that caused it, the keyframe rule: the last frames of the overlap run
   (the hand's box lingering after the release) are no contact evidence, so the picked post
   frames are the latest contact frames. The labels stay.
-* **`not in(a, hand)` after 88 (class D).** Not mended. The post label also says
-  `touching(hand, a)`, so the picked post frames are contact frames, and pulls mostly grip
-  a. Unlabelling it would take the axiom that a held thing is on nothing, which costs 0.13
-  labels per action over each template's own objects (30.03 to 29.90), below the floor of 30.
+* **`not in(a, hand)` after 88 (class D).** Mended in the domain, in the effect that caused
+  it: the post label says `touching(hand, a)`, so the picked post frames are contact frames,
+  and there the hand has either let a rest on b or still grips it. The effect says so
+  (`oneof`: `on(a, b)` or `in(a, hand)`) instead of stating `on(a, b)`, from which the axiom
+  that a held thing is on nothing derived `not in(a, hand)`. What holds either way stays
+  labelled: a is over b and touches it (`above(a, b)`, `touching(a, b)`), is not in it, and
+  the spatial relations that `above` excludes. The axiom stays (dropping it cost 0.13 labels
+  per action over each template's own objects); this costs `on(a, b)` and `not in(a, hand)`.
 * **Camera turns (class E: 165-168).** Mended in the domain: the turn moves the thing
   toward one side of the frame, and the effect says it may get there (`oneof`), instead of
   carrying its place from before. No hand is in view (the other holds the camera); boxes
