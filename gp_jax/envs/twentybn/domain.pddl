@@ -1093,7 +1093,8 @@
   ; 129 Showing that [something] is empty
   (:action show-empty
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (empty ?a) (not (closed ?a)) (visible ?a))
+    ; a box or a jar is often opened first: open only when it is shown (the effect)
+    :precondition (and (not (far ?a)) (empty ?a) (visible ?a))
     :effect (and (empty ?a) (not (closed ?a)) (visible ?a)))
 
   ; 130 Showing that [something] is inside [something]
@@ -1273,9 +1274,10 @@
   (:action tilt-fall-off
     :parameters (?a - sth ?b - sth)
     :precondition (and (in ?a hand) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
+    ; not (upright a) is left out: after b falls off, the hand lowers a back, and the post
+    ; frames (a still moving with the hand) show that, not the tilt
     :effect (and (onsurface ?b) (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a))
-                 (touching ?a hand) (touching hand ?a)
-                 (not (upright ?a)) (visible ?a)))
+                 (touching ?a hand) (touching hand ?a) (visible ?a)))
 
   ; 158 Tipping [something] over
   (:action tip-over
