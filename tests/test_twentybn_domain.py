@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gp_jax.envs import twentybn
-from gp_jax.envs.twentybn import audit, templates
+from gp_jax.envs.twentybn import audit, doubtful, templates
 from gp_jax.pddl import PddlError
 
 PAPER_PREDICATES = [
@@ -60,6 +60,7 @@ BINARY = {
     "under",
 }
 DOC = Path(__file__).resolve().parents[1] / "docs" / "twentybn-labels.md"
+JUDGEMENT = Path(__file__).resolve().parents[1] / "docs" / "twentybn-label-judgement.md"
 
 
 @pytest.fixture(scope="module")
@@ -325,3 +326,39 @@ def test_pull_onto_turns_and_falls_leave_what_they_leave_open_unknown(pddl, tid,
         assert {"above(a, b)", "touching(a, b)", "not in(a, b)", "touching(hand, a)"} <= post
     if tid >= 165:  # before the turn it is not on that side; no hand in view (it holds the camera)
         assert f"not {prop}" in pre and "visible(a)" in post and "not visible(hand)" in post
+
+
+# The doubtful "other" literals of docs/twentybn-label-judgement.md (classes G-P): each has an
+# argument, and the arguments hold against the domain's labels.
+def test_every_judged_doubtful_other_literal_has_an_argument():
+    judged = doubtful.judged_other(JUDGEMENT.read_text(encoding="utf-8"))
+    assert len(judged) == 46  # the Totals row "other": 46 doubtful
+    argued = [lit for lit, _ in doubtful.load().literals]
+    assert sorted(argued) == sorted(judged)
+
+
+def _own_labels(pddl) -> dict[int, tuple[set[str], set[str]]]:
+    return {a.template_id: (set(a.own_pre), set(a.own_post)) for a in audit.audit(pddl).actions}
+
+
+def test_arguments_of_the_doubtful_other_literals_hold(pddl):
+    args = doubtful.load()
+    assert {c.verdict for c in args.classes} == {doubtful.KEPT, doubtful.MENDED}
+    assert doubtful.problems(args, _own_labels(pddl)) == []
+    text = audit.render_markdown(audit.audit(pddl))
+    assert (
+        "| 157 | Tilting [something] with [something] on it until it falls off | after | " in text
+    )
+
+
+def test_the_check_fails_where_a_kept_literal_is_gone_or_a_mended_one_is_back(pddl):
+    args = doubtful.load()
+    labels = _own_labels(pddl)
+    labels[10][0].discard("above(a, b)")  # kept (class G)
+    labels[157][1].add("upright(a)")  # mended (class O): labelled the other way
+    found = doubtful.problems(args, labels)
+    assert len(found) == 2
+    assert "10 before above(a, b): argued as kept" in found[0]
+    assert "157 after not upright(a): mended" in found[1]
+    unknown = doubtful.Arguments(args.classes, (((10, "before", "above(a, b)"), "Z"),))
+    assert any("no class 'Z'" in p for p in doubtful.problems(unknown, labels))

@@ -8,8 +8,10 @@ number of labelled propositions per image and per action. Averages are given ove
 each template's own objects (`hand` and its slots: what training sees, since the
 objects a template does not have are absent from its videos) and over all objects. It fails (exit status
 1) when an action labels nothing in its pre or post image, when a precondition
-conjunction conflicts with the axioms, or when the label engine reports an
-under-specified effect.
+conjunction conflicts with the axioms, when the label engine reports an
+under-specified effect, or when the arguments of the doubtful "other" literals
+(`doubtful_other.json`) no longer match the labels: a kept literal unlabelled, a
+mended one still labelled.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from gp_jax.envs import twentybn
-from gp_jax.envs.twentybn import frame_audit, templates
+from gp_jax.envs.twentybn import doubtful, frame_audit, templates
 from gp_jax.pddl import Pddl
 from gp_jax.pddl.domain import parse_call
 
@@ -119,7 +121,8 @@ class Audit:
                     f"{a.template_id} {a.call}: {a.dropped_pre_terms} precondition conjunction(s) "
                     "conflict with the axioms"
                 )
-        return out
+        own = {a.template_id: (a.own_pre, a.own_post) for a in self.actions}
+        return out + doubtful.problems(doubtful.load(), own)
 
 
 def _predicate_of(literal: str) -> str:

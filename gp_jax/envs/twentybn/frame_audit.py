@@ -17,7 +17,7 @@ import numpy as np
 
 from gp_jax.data import keyframes as kf
 from gp_jax.data.keyframe_audit import evidence_of
-from gp_jax.envs.twentybn import templates
+from gp_jax.envs.twentybn import doubtful, templates
 from gp_jax.pddl import Pddl
 
 DOUBTFUL = """\
@@ -58,8 +58,9 @@ keyframe rule (`docs/keyframes.md`) and the real-clip benchmark (`benchmarks/rea
   (grains and powder pour), a thing bent until it breaks bends first; `is-holdable` follows
   the template's words (the hand moves or holds the slot's thing).
 * **Other (46 doubtful: spatial relations, `onsurface`, image positions, `far`, `closed`,
-  `deformed`, `has-hole`, `upright`).** Not box-decidable; not mended here. They stay as the
-  judgement lists them.
+  `deformed`, `has-hole`, `upright`).** Not box-decidable, so the keyframe rule cannot mend
+  them. Grouped by cause in the next section (classes G-P): each class mended in the domain
+  or argued and kept, doubtful, every literal listed with its class.
 """
 
 
@@ -85,13 +86,15 @@ def evidence_rows(
 
 
 def render_sections(pddl: Pddl) -> list[str]:
-    """The Markdown lines of the doubtful classes and the per-template evidence table."""
+    """The Markdown lines of the doubtful classes (the "other" ones from
+    `doubtful_other.json`) and the per-template evidence table."""
     rows = evidence_rows(pddl)
     counts = {
         k: sum(any(e.startswith(k) for e in pre + post) for _, _, pre, post in rows)
         for k in ("contact(", "moves-with(", "free(")
     }
-    lines = [DOUBTFUL, "## Keyframe evidence per template", ""]
+    lines = [DOUBTFUL, *doubtful.render_section(doubtful.load())]
+    lines += ["## Keyframe evidence per template", ""]
     lines += [
         "What a frame must show to stand for each phase under the `contact` keyframe rule "
         f"(`gp_jax/data/keyframes.py`). Of {len(rows)} templates, {counts['contact(']} ask "
