@@ -8,7 +8,7 @@ import pytest
 
 from gp_jax.envs import twentybn
 from gp_jax.envs.twentybn import audit, doubtful, templates
-from gp_jax.pddl import PddlError
+from gp_jax.pddl import Pddl, PddlError
 
 PAPER_PREDICATES = [
     "is-bendable",
@@ -337,7 +337,7 @@ def test_every_judged_doubtful_other_literal_has_an_argument():
     assert sorted(argued) == sorted(judged)
 
 
-def _own_labels(pddl) -> dict[int, tuple[set[str], set[str]]]:
+def _own_labels(pddl: Pddl) -> dict[int, tuple[set[str], set[str]]]:
     return {a.template_id: (set(a.own_pre), set(a.own_post)) for a in audit.audit(pddl).actions}
 
 

@@ -44,6 +44,8 @@ keyframe rule (`docs/keyframes.md`) and the real-clip benchmark (`benchmarks/rea
   labelled: a is over b and touches it (`above(a, b)`, `touching(a, b)`), is not in it, and
   the spatial relations that `above` excludes. The axiom stays (dropping it cost 0.13 labels
   per action over each template's own objects); this costs `on(a, b)` and `not in(a, hand)`.
+  The post frames no longer prefer frames with the hand away from a, which the contact
+  evidence for `touching(hand, a)` ruled out anyway.
 * **Camera turns (class E: 165-168).** Mended in the domain: the turn moves the thing
   toward one side of the frame, and the effect says it may get there (`oneof`), instead of
   carrying its place from before. No hand is in view (the other holds the camera); boxes
