@@ -58,7 +58,8 @@ class Arguments:
         return [lit for lit, c in self.literals if c == class_id]
 
     def verdict_of(self, class_id: str) -> str:
-        return next(c.verdict for c in self.classes if c.id == class_id)
+        # an unknown class is reported by `problems`; rendering still goes through
+        return next((c.verdict for c in self.classes if c.id == class_id), "no such class")
 
 
 def load(text: str | None = None) -> Arguments:
