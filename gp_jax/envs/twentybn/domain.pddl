@@ -803,7 +803,10 @@
     :parameters (?a - sth ?b - sth)
     :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (not (far ?b)) (not (= ?a ?b))
       (touching ?a hand) (not (on ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
-    :effect (and (on ?a ?b) (visible ?a) (visible ?b)))
+    ; the post frames show the hand still on a: it may have let a rest on b or still
+    ; grip it there (a held thing is on nothing), so only what is true either way holds
+    :effect (and (above ?a ?b) (touching ?a ?b) (oneof (on ?a ?b) (in ?a hand))
+                 (visible ?a) (visible ?b)))
 
   ; 89 Pulling [something] out of [something]
   (:action pull-out-of
@@ -1090,7 +1093,8 @@
   ; 129 Showing that [something] is empty
   (:action show-empty
     :parameters (?a - sth)
-    :precondition (and (not (far ?a)) (empty ?a) (not (closed ?a)) (visible ?a))
+    ; a box or a jar is often opened first: open only when it is shown (the effect)
+    :precondition (and (not (far ?a)) (empty ?a) (visible ?a))
     :effect (and (empty ?a) (not (closed ?a)) (visible ?a)))
 
   ; 130 Showing that [something] is inside [something]
@@ -1270,9 +1274,10 @@
   (:action tilt-fall-off
     :parameters (?a - sth ?b - sth)
     :precondition (and (in ?a hand) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (on ?b ?a) (touching ?a hand) (visible ?a) (visible ?b))
+    ; not (upright a) is left out: after b falls off, the hand lowers a back, and the post
+    ; frames (a still moving with the hand) show that, not the tilt
     :effect (and (onsurface ?b) (not (on ?b ?a)) (not (above ?b ?a)) (not (touching ?b ?a))
-                 (touching ?a hand) (touching hand ?a)
-                 (not (upright ?a)) (visible ?a)))
+                 (touching ?a hand) (touching hand ?a) (visible ?a)))
 
   ; 158 Tipping [something] over
   (:action tip-over

@@ -17,7 +17,7 @@ import numpy as np
 
 from gp_jax.data import keyframes as kf
 from gp_jax.data.keyframe_audit import evidence_of
-from gp_jax.envs.twentybn import templates
+from gp_jax.envs.twentybn import doubtful, templates
 from gp_jax.pddl import Pddl
 
 DOUBTFUL = """\
@@ -36,10 +36,16 @@ keyframe rule (`docs/keyframes.md`) and the real-clip benchmark (`benchmarks/rea
   Mended in the rule that caused it, the keyframe rule: the last frames of the overlap run
   (the hand's box lingering after the release) are no contact evidence, so the picked post
   frames are the latest contact frames. The labels stay.
-* **`not in(a, hand)` after 88 (class D).** Not mended. The post label also says
-  `touching(hand, a)`, so the picked post frames are contact frames, and pulls mostly grip
-  a. Unlabelling it would take the axiom that a held thing is on nothing, which costs 0.13
-  labels per action over each template's own objects (30.03 to 29.90), below the floor of 30.
+* **`not in(a, hand)` after 88 (class D).** Mended in the domain, in the effect that caused
+  it: the post label says `touching(hand, a)`, so the picked post frames are contact frames,
+  and there the hand has either let a rest on b or still grips it. The effect says so
+  (`oneof`: `on(a, b)` or `in(a, hand)`) instead of stating `on(a, b)`, from which the axiom
+  that a held thing is on nothing derived `not in(a, hand)`. What holds either way stays
+  labelled: a is over b and touches it (`above(a, b)`, `touching(a, b)`), is not in it, and
+  the spatial relations that `above` excludes. The axiom stays (dropping it cost 0.13 labels
+  per action over each template's own objects); this costs `on(a, b)` and `not in(a, hand)`.
+  The post frames no longer prefer frames with the hand away from a, which the contact
+  evidence for `touching(hand, a)` ruled out anyway.
 * **Camera turns (class E: 165-168).** Mended in the domain: the turn moves the thing
   toward one side of the frame, and the effect says it may get there (`oneof`), instead of
   carrying its place from before. No hand is in view (the other holds the camera); boxes
@@ -54,8 +60,9 @@ keyframe rule (`docs/keyframes.md`) and the real-clip benchmark (`benchmarks/rea
   (grains and powder pour), a thing bent until it breaks bends first; `is-holdable` follows
   the template's words (the hand moves or holds the slot's thing).
 * **Other (46 doubtful: spatial relations, `onsurface`, image positions, `far`, `closed`,
-  `deformed`, `has-hole`, `upright`).** Not box-decidable; not mended here. They stay as the
-  judgement lists them.
+  `deformed`, `has-hole`, `upright`).** Not box-decidable, so the keyframe rule cannot mend
+  them. Grouped by cause in the next section (classes G-P): each class mended in the domain
+  or argued and kept, doubtful, every literal listed with its class.
 """
 
 
@@ -81,13 +88,15 @@ def evidence_rows(
 
 
 def render_sections(pddl: Pddl) -> list[str]:
-    """The Markdown lines of the doubtful classes and the per-template evidence table."""
+    """The Markdown lines of the doubtful classes (the "other" ones from
+    `doubtful_other.json`) and the per-template evidence table."""
     rows = evidence_rows(pddl)
     counts = {
         k: sum(any(e.startswith(k) for e in pre + post) for _, _, pre, post in rows)
         for k in ("contact(", "moves-with(", "free(")
     }
-    lines = [DOUBTFUL, "## Keyframe evidence per template", ""]
+    lines = [DOUBTFUL, *doubtful.render_section(doubtful.load())]
+    lines += ["## Keyframe evidence per template", ""]
     lines += [
         "What a frame must show to stand for each phase under the `contact` keyframe rule "
         f"(`gp_jax/data/keyframes.py`). Of {len(rows)} templates, {counts['contact(']} ask "
