@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from flax import traverse_util
 from safetensors.numpy import save_file
 
 from gp_jax import model
@@ -131,9 +132,29 @@ def reference(state: dict, images: np.ndarray, heads: int = TINY["num_heads"]) -
     return _layer_norm(x, s["layernorm.weight"], s["layernorm.bias"])
 
 
+def _template(module, *inputs):
+    """The module's variables as shapes only: the import replaces every array, and tracing
+    instead of running init spares one compilation per initialiser."""
+    return jax.eval_shape(module.init, jax.random.PRNGKey(0), *inputs)
+
+
+def _random_variables(template, seed: int = 4):
+    """Random float32 arrays of ``template``'s shapes (norm scales and variances near 1)."""
+    rng = np.random.default_rng(seed)
+
+    def value(path: tuple[str, ...], shape: tuple[int, ...]) -> jax.Array:
+        noise = 0.1 * rng.standard_normal(shape)
+        if path[-1] == "var":
+            return jnp.asarray(1 + np.abs(noise), jnp.float32)
+        return jnp.asarray((path[-1] == "scale") + noise, jnp.float32)
+
+    flat = traverse_util.flatten_dict(template)
+    return traverse_util.unflatten_dict({p: value(p, leaf.shape) for p, leaf in flat.items()})
+
+
 def _flax_vit(state: dict, height: int, width: int, dtype=jnp.float32):
     vit = dinov2.Dinov2(**TINY_FIELDS, frozen=True, dtype=dtype)
-    variables = vit.init(jax.random.PRNGKey(0), jnp.zeros((1, height, width, 3)))
+    variables = _template(vit, jnp.zeros((1, height, width, 3)))
     return vit, dinov2_weights.dinov2_to_flax(state, variables, prefix=())
 
 
@@ -152,7 +173,7 @@ def test_last_hidden_state_equals_the_reference(height, width):
     state = random_state()
     images = np.random.default_rng(1).standard_normal((2, height, width, 3)).astype(np.float32)
     vit, variables = _flax_vit(state, height, width)
-    out = vit.apply(variables, jnp.asarray(images))
+    out = jax.jit(vit.apply)(variables, jnp.asarray(images))
     want = reference(state, images)
     got = np.asarray(out["last_hidden_state"], np.float64)
     assert got.shape == want.shape == (2, 1 + (height // P) * (width // P), C)
@@ -193,7 +214,7 @@ def test_interpolation_matrix_equals_torch_where_installed():
 def test_every_tensor_is_mapped_and_bad_files_name_the_key(tmp_path):
     state = random_state()
     vit = dinov2.Dinov2(**TINY_FIELDS)
-    variables = vit.init(jax.random.PRNGKey(0), jnp.zeros((1, 56, 56, 3)))
+    variables = _template(vit, jnp.zeros((1, 56, 56, 3)))
     flat = jax.tree_util.tree_leaves(variables)
     assert len(flat) == len(state) == len(dinov2_weights.key_map(TINY["num_layers"]))
     loaded = dinov2_weights.dinov2_to_flax(state, variables, prefix=())
@@ -217,7 +238,7 @@ def test_every_tensor_is_mapped_and_bad_files_name_the_key(tmp_path):
     # through the file, as --config.backbone_weights reads it
     cfg = model.dinov2_model_config(model.model_config("tiny"), tiny=True)
     net = model.build_model(cfg, 2)
-    net_vars = net.init(jax.random.PRNGKey(0), *_net_inputs(56, 56))
+    net_vars = _template(net, *_net_inputs(56, 56))
     path = tmp_path / "model.safetensors"
     save_file(missing, str(path))
     with pytest.raises(
@@ -246,20 +267,26 @@ def test_the_heads_read_the_patch_map_once_per_image_and_bfloat16_follows_float3
     }  # fmt: skip
     net = model.build_model(cfg, 3)
     inputs = _net_inputs(64, 128)
-    variables = net.init(jax.random.PRNGKey(0), *inputs)
-    feats = net.apply(variables, inputs[0], method=net.features)
+    # random values on init's shapes: compiling init (one threefry per variable) takes 15 s
+    # on 2 cores, and op by op the ViT compiles each of its ops apart
+    variables = _random_variables(_template(net, *inputs))
+    feats, vit_out = jax.jit(
+        lambda v, x: (
+            net.apply(v, x, method=net.features),
+            net.apply(v, x, method=lambda m, x: m.backbone(x)),
+        )
+    )(variables, inputs[0])
     assert feats.shape == (2, 64 // P, 128 // P, C)
-    vit_out = net.apply(variables, inputs[0], method=lambda m, x: m.backbone(x))
     np.testing.assert_array_equal(np.asarray(feats), np.asarray(vit_out["patch_map"]))
-    logits, valid = net.apply(variables, *inputs)
+    logits, valid = jax.jit(net.apply)(variables, *inputs)
     assert logits.shape == (2, 3, 3) and bool(valid.all())
     low = model.build_model(cfg, 3, dtype=jnp.bfloat16)
-    lo_logits, _ = low.apply(variables, *inputs)
+    lo_logits, _ = jax.jit(low.apply)(variables, *inputs)
     assert lo_logits.dtype == jnp.float32 and bool(jnp.isfinite(lo_logits).all())
     scale = float(jnp.abs(logits).max())
     assert float(jnp.abs(lo_logits - logits).max()) < 0.05 * scale + 1e-3
     # frozen: no gradient reaches the backbone
-    grads = jax.grad(lambda p: net.apply({**variables, "params": p}, *inputs)[0].sum())(
+    grads = jax.jit(jax.grad(lambda p: net.apply({**variables, "params": p}, *inputs)[0].sum()))(
         variables["params"]
     )
     assert all(float(jnp.abs(g).max()) == 0 for g in jax.tree_util.tree_leaves(grads["backbone"]))
