@@ -1,4 +1,5 @@
-"""The test session: one XLA compilation cache shared by every test and subprocess."""
+"""The test session: one XLA compilation cache and one XLA optimisation level shared by every
+test and subprocess."""
 
 from __future__ import annotations
 
@@ -11,6 +12,10 @@ import pytest
 
 _CACHE_ENV = "JAX_COMPILATION_CACHE_DIR"
 _made_cache: str | None = None
+# LLVM at -O0: the tests' networks are tiny, so compiling them costs far more than running
+# them (a tiny ResNet's init: 24 s to compile at the default level, 2.4 s at 0, on 2 cores).
+# Every test and subprocess of the session compiles alike, so runs they compare agree.
+FAST_COMPILE = "--xla_backend_optimization_level=0"
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -19,6 +24,8 @@ def pytest_configure(config: pytest.Config) -> None:
     # time on CPU. A cache that lives for this session only compiles each program once and
     # cannot hand a test a program of another version of the code.
     global _made_cache
+    if FAST_COMPILE not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE}".strip()
     if os.environ.get(_CACHE_ENV):
         return  # the caller chose a cache
     _made_cache = tempfile.mkdtemp(prefix="gp_jax_test_xla_cache_")

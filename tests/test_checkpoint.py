@@ -82,7 +82,8 @@ def test_a_checkpoint_saved_on_two_devices_restores_on_one(tmp_path):
     import subprocess
     import sys
 
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
+    env = dict(os.environ, XLA_FLAGS=flags)
     env["JAX_PLATFORMS"] = "cpu"
     subprocess.run(
         [sys.executable, "-c", _SAVE_ON_TWO_DEVICES, str(tmp_path / "c")],

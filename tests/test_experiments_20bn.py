@@ -1,15 +1,18 @@
 """The 20BN experiments: missing data, the config files and their overrides, the smoke run
 (train -> report -> predict figures) of both presets (paper, original), sharded ==
 unsharded and two processes == one (through the command line, resumed in one process) under
-the original preset, and the comparison of runs. (Resume after an interruption under the
+the original preset, the survivor's exit when one of the two processes is killed, and the
+comparison of runs. (Resume after an interruption under the
 original preset's choices: tests/test_train_fit.py, on the synthetic source.)"""
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +28,7 @@ from gp_jax.envs.twentybn import experiment as tb
 from gp_jax.envs.twentybn import report as tb_report
 from gp_jax.envs.twentybn import sample as smp
 from gp_jax.envs.twentybn import source, ssv2
+from gp_jax.train import distributed
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -145,7 +149,11 @@ def _free_port() -> int:
 def start_two_processes(data_dir: Path, work: Path, *extra: str) -> list[subprocess.Popen]:
     """The original preset's smoke run as two processes with one CPU device each (a
     coordinator on 127.0.0.1) with ``extra`` flags, started in the background."""
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env = dict(os.environ)
+    # one CPU device each: no forced host device count (the session's other flags stay)
+    env["XLA_FLAGS"] = " ".join(
+        f for f in env.get("XLA_FLAGS", "").split() if "device_count" not in f
+    )
     env["JAX_PLATFORMS"] = "cpu"
     group = ["--config.distributed.num_processes=2",
              f"--config.distributed.coordinator_address=127.0.0.1:{_free_port()}"]  # fmt: skip
@@ -170,19 +178,43 @@ def start_two_processes(data_dir: Path, work: Path, *extra: str) -> list[subproc
     ]
 
 
+def kill_after_first_checkpoint(
+    procs: list[subprocess.Popen], work: Path, victim: int, timeout: float = 500
+) -> tuple[float, str, int]:
+    """SIGKILLs process ``victim`` once a checkpoint is complete; returns the survivor's
+    seconds from the kill to its exit, its output and its exit status."""
+    deadline = time.monotonic() + timeout
+    while distributed.last_complete_step(work / "checkpoints") < 1:
+        assert all(p.poll() is None for p in procs), [p.communicate()[0][-3000:] for p in procs]
+        assert time.monotonic() < deadline, "no checkpoint in time"
+        time.sleep(0.2)
+    procs[victim].send_signal(signal.SIGKILL)
+    t0 = time.monotonic()
+    survivor = procs[1 - victim]
+    out, _ = survivor.communicate(timeout=120)
+    seconds = time.monotonic() - t0
+    procs[victim].communicate()
+    return seconds, out, survivor.returncode
+
+
 @pytest.fixture(scope="module")
 def two_process_run(data_dir, tmp_path_factory):
-    """The sharded run's first epoch again as two processes with one CPU device each (jax's
-    multi-process runtime, a coordinator on 127.0.0.1); yields (workdir, [Popen]). Started
-    when its test starts, not with the module: overlapping the in-process runs on 2 cores
-    gains nothing and slows the fixtures that time out."""
+    """The sharded run again as two processes with one CPU device each (jax's multi-process
+    runtime, a coordinator on 127.0.0.1), process 1 killed once the epoch 1 checkpoint is
+    complete; returns (workdir, the survivor's seconds from the kill to its exit, its
+    output, its exit status). Started when its test starts, not with the module:
+    overlapping the in-process runs on 2 cores gains nothing and slows the fixtures that
+    time out."""
     work = tmp_path_factory.mktemp("two_processes")
-    procs = start_two_processes(data_dir, work, "--config.num_epochs=1")
-    yield work, procs
-    for proc in procs:
-        if proc.poll() is None:
-            proc.kill()
-        proc.communicate()
+    procs = start_two_processes(data_dir, work, "--config.num_epochs=100")
+    try:
+        seconds, out, rc = kill_after_first_checkpoint(procs, work, victim=1)
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return work, seconds, out, rc
 
 
 def _finished(run: tuple[Path, subprocess.Popen]) -> Path:
@@ -220,10 +252,14 @@ def original(background_runs) -> Path:
     return work
 
 
-def _restore_params(workdir: Path, step: int | None = None):
+def _restore(workdir: Path, step: int | None = None):
     from gp_jax.infer import Predictor
 
-    return Predictor.restore(workdir / "checkpoints", step).variables
+    return Predictor.restore(workdir / "checkpoints", step)
+
+
+def _restore_params(workdir: Path, step: int | None = None):
+    return _restore(workdir, step).variables
 
 
 def _epoch_rows(workdir: Path) -> list[dict]:
@@ -579,28 +615,25 @@ def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
     """Under the original preset: two processes (one device each) give the parameters of one
     process with two devices after epoch 1 (the same global batches, the same SPMD program,
     the adapted BatchNorm's statistics over both; only the all-reduce differs), process 0
-    alone writes the logs and the report, and their checkpoint resumes in one process on one
-    device to the run that was never split."""
+    alone writes the logs, and their checkpoint resumes in one process on one device to the
+    run that was never split."""
     import shutil
 
     import jax
 
-    work, procs = two_process_run
-    for i, proc in enumerate(procs):
-        out, _ = proc.communicate(timeout=240)
-        assert proc.returncode == 0, f"process {i}:\n{out[-3000:]}"
+    work = two_process_run[0]
     sharded = _finished(background_runs["sharded"])
-    results = json.loads((work / "results.json").read_text())
-    assert (results["timing"]["processes"], results["timing"]["devices"]) == (2, 2)
-    a, b = _restore_params(sharded, 1), _restore_params(work)
+    meta = _restore(work, 1).metadata
+    assert (meta["num_processes"], meta["num_devices"]) == (2, 2)
+    a, b = _restore_params(sharded, 1), _restore_params(work, 1)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
         # rtol 1e-5 of each tensor's scale: the all-reduce sums in another order across
         # processes, and the summed loss and adapted BatchNorm carry that to ~1e-8 in every
         # entry, which elementwise is 2e-5 of a bias entry at 5e-4 (measured)
         x, y = np.asarray(x), np.asarray(y)
         np.testing.assert_allclose(y, x, rtol=1e-5, atol=1e-5 * float(np.abs(x).max()))
-    # one writer: the log has each record once, as the one-process run's first epoch
-    rows = _epoch_rows(work)
+    # one writer: the log has each record of epoch 1 once, as the one-process run's
+    rows = [r for r in _epoch_rows(work) if r["epoch"] == 1]
     want = [r for r in _epoch_rows(sharded) if r["epoch"] == 1]
     assert [(r["split"], r["step"]) for r in rows] == [(r["split"], r["step"]) for r in want]
     for x, y in zip(rows, want, strict=True):
@@ -610,6 +643,10 @@ def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
     # epoch 2 in one process on one device, from the checkpoint the two processes saved
     resumed = tmp_path / "resumed"
     shutil.copytree(work, resumed)
+    for later in (resumed / "checkpoints").iterdir():  # the survivor may have begun more
+        head = later.name.split(".")[0]
+        if head.isdigit() and int(head) > 1:
+            shutil.rmtree(later)
     assert _run("wce", data_dir, resumed, "--config.num_epochs=2", preset="original") == 0
     a, b = _restore_params(original), _restore_params(resumed)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
@@ -622,6 +659,21 @@ def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
     single_test = json.loads((original / "results.json").read_text())["test"]
     assert final["loss"] == pytest.approx(single_test["loss"], rel=1e-4)
     assert final["num_examples"] == single_test["num_examples"]
+
+
+def test_a_lost_process_ends_its_peer_at_once_with_one_clear_message(two_process_run):
+    """Process 1 of the two-process run was SIGKILLed after its first checkpoint: process 0
+    exits within seconds, with one error line that names the checkpoint to resume from."""
+    work, seconds, out, rc = two_process_run
+    step = distributed.last_complete_step(work / "checkpoints")
+    assert rc == distributed.LOST_PEER_EXIT, out[-3000:]
+    assert seconds < 30, (seconds, out[-3000:])
+    lines = [x for x in out.splitlines() if x.startswith("error: ")]
+    assert len(lines) == 1, out[-3000:]
+    assert lines[0].startswith("error: process 0 of 2: process 1 was lost")
+    assert f"Last complete checkpoint: step {step} in {work / 'checkpoints'}" in lines[0]
+    assert "Rerunning the same command on every process resumes from it" in lines[0]
+    assert "Traceback" not in out, out[-3000:]
 
 
 def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(
