@@ -41,3 +41,27 @@ def pytest_configure(config: pytest.Config) -> None:
 def pytest_unconfigure(config: pytest.Config) -> None:
     if _made_cache is not None:
         shutil.rmtree(_made_cache, ignore_errors=True)
+
+
+# The modules that take longest, in the order two workers should start them (each worker
+# starts with two modules; the third here is short so the first worker's second module
+# does not stack onto the longest one). Measured with --durations on 2 cores.
+LONGEST_FIRST = (
+    "test_experiments_20bn.py",
+    "test_gridworld_experiment.py",
+    "test_imports.py",
+    "test_records_experiment.py",
+    "test_build_shards.py",
+    "test_model_dinov2.py",
+    "test_checkpoint.py",
+    "test_infer.py",
+    "test_train_fit.py",
+    "test_closed_loop_predictor.py",
+)
+
+
+def pytest_collection_modifyitems(
+    session: pytest.Session, config: pytest.Config, items: list[pytest.Item]
+) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep order

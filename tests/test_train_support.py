@@ -112,9 +112,10 @@ def network_on(predictor, image: np.ndarray, boxes: np.ndarray, present: np.ndar
 
     from gp_jax import model
 
-    logits, valid, _ = model.proposition_logits(
-        predictor.net, predictor.variables, image[None], boxes[None], present[None],
-        predictor.layout,
-    )  # fmt: skip
+    # jitted: op by op, every op of the network compiles apart (seconds per test)
+    run = jax.jit(
+        lambda v, i, b, p: model.proposition_logits(predictor.net, v, i, b, p, predictor.layout)
+    )
+    logits, valid, _ = run(predictor.variables, image[None], boxes[None], present[None])
     probs = np.asarray(jax.nn.sigmoid(logits * predictor.inverse_temperature()))[0]
     return np.where(np.asarray(valid)[0], probs, np.nan)

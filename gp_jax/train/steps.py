@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
@@ -147,10 +148,24 @@ def _split_images(batch: Batch) -> tuple[jax.Array, jax.Array, jax.Array]:
     )
 
 
-@functools.partial(jax.jit, static_argnums=0)
-def _init_variables(net: nn.Module, rng, images, boxes, present, table):
-    # Jitted and cached per (equal) module: eager init of a ResNet is far slower to run.
+def _init(net: nn.Module, rng, images, boxes, present, table):
     return net.init(rng, images, boxes, present, table, train=False)
+
+
+# Jitted and cached per (equal) module: eager init of a ResNet is far slower to run. Init
+# runs once, so on CPU it compiles at LLVM level 1: a tiny ResNet's init compiles in 5.5 s
+# instead of 27 s (2 cores), to bitwise the same variables (checked for the tiny ResNet and
+# DINOv2), unless XLA_FLAGS sets a level.
+_init_jit = jax.jit(_init, static_argnums=0)
+_init_jit_cpu = jax.jit(
+    _init, static_argnums=0, compiler_options={"xla_backend_optimization_level": 1}
+)
+
+
+def _init_variables(net: nn.Module, rng, images, boxes, present, table):
+    chosen = "xla_backend_optimization_level" in os.environ.get("XLA_FLAGS", "")
+    init = _init_jit_cpu if jax.default_backend() == "cpu" and not chosen else _init_jit
+    return init(net, rng, images, boxes, present, table)
 
 
 def create_train_state(
