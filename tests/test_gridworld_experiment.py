@@ -146,13 +146,16 @@ def test_state_scores_count_every_proposition_against_the_full_states(finished):
     for p in layout.predicates:
         assert got["test"]["metrics"][p] == pytest.approx(want["metrics"][p])
     net = train.build_net(config, layout)
+    logits_of = jax.jit(  # one compilation, not one per op
+        lambda v, i, bx, p: model_lib.proposition_logits(net, v, i, bx, p, layout)
+    )
     brute = {k: np.zeros(layout.num_propositions, np.int64) for k in ("tp", "fp", "fn", "tn")}
     for batch in batches:
         b = batch["images"].shape[0]
-        logits, _, _ = model_lib.proposition_logits(
-            net, state.variables, batch["images"].reshape((2 * b, 32, 32, 3)),
+        logits, _, _ = logits_of(
+            state.variables, batch["images"].reshape((2 * b, 32, 32, 3)),
             batch["boxes"].reshape((2 * b, *batch["boxes"].shape[2:])),
-            batch["present"].reshape((2 * b, *batch["present"].shape[2:])), layout,
+            batch["present"].reshape((2 * b, *batch["present"].shape[2:])),
         )  # fmt: skip
         real = np.asarray(batch["mask"]) > 0
         pred = np.asarray(logits).reshape((b, 2, -1))[real] > 0

@@ -101,7 +101,9 @@ def test_imported_conv1_output_equals_numpy_convolution(tiny_resnet):
     np.testing.assert_array_equal(
         loaded["params"]["layer1"]["1"]["bn2"]["scale"], state["layer1.1.bn2.weight"]
     )
-    _, inter = net.apply(loaded, x, capture_intermediates=True, mutable=["intermediates"])
+    _, inter = jax.jit(
+        lambda v, x: net.apply(v, x, capture_intermediates=True, mutable=["intermediates"])
+    )(loaded, x)
     got = np.asarray(inter["intermediates"]["conv1"]["__call__"][0])[0]  # [10, 12, 4]
 
     # torch Conv2d(3, 4, 7, stride=2, padding=3, bias=False): cross-correlation, weight OIHW.
@@ -127,7 +129,7 @@ def test_imported_conv1_output_equals_numpy_convolution(tiny_resnet):
             for i in range(5)
         ]
     )
-    stem = np.asarray(net.apply(loaded, x)["stem"])[0]
+    stem = np.asarray(inter["intermediates"]["__call__"][0]["stem"])[0]
     np.testing.assert_allclose(stem, pooled, rtol=1e-4, atol=1e-4)
 
 
