@@ -9,6 +9,7 @@ import sys
 import tempfile
 
 import pytest
+from shared_data import shared, twentybn_records
 
 _CACHE_ENV = "JAX_COMPILATION_CACHE_DIR"
 _made_cache: str | None = None
@@ -48,15 +49,18 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 # does not stack onto the longest one). Measured with --durations on 2 cores.
 LONGEST_FIRST = (
     "test_experiments_20bn.py",
-    "test_gridworld_experiment.py",
+    "test_experiments_20bn_devices.py",
     "test_imports.py",
-    "test_records_experiment.py",
+    "test_gridworld_experiment.py",
     "test_build_shards.py",
-    "test_model_dinov2.py",
+    "test_records_experiment.py",
     "test_checkpoint.py",
-    "test_infer.py",
+    "test_data_records.py",
     "test_train_fit.py",
+    "test_infer.py",
+    "test_model_dinov2.py",
     "test_closed_loop_predictor.py",
+    "test_closed_loop.py",
 )
 
 
@@ -65,3 +69,9 @@ def pytest_collection_modifyitems(
 ) -> None:
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep order
+
+
+@pytest.fixture(scope="session")
+def twentybn_data(tmp_path_factory: pytest.TempPathFactory):
+    """The 20BN sample's records (`shared_data.twentybn_records`), once per run."""
+    return shared(tmp_path_factory, "20bn", twentybn_records)

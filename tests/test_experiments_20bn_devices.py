@@ -1,0 +1,305 @@
+"""The 20BN smoke run under the original preset, on one device, on two (forced host)
+devices and as two processes (jax's multi-process runtime), all through the command line:
+sharded == unsharded, two processes == one process on two devices, their checkpoint
+resumed in one process, the survivor's exit when one of the two processes is killed, and
+the original preset's report and comparison. Apart from tests/test_experiments_20bn.py so
+that two test workers run the two halves side by side; the records are shared
+(tests/shared_data.py)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_experiments_20bn import (
+    ORIGINAL_SMALL,
+    REPO,
+    _epoch_rows,
+    _labelled_entries,
+    _restore,
+    _restore_params,
+    _run,
+    run_config,
+    small_config,
+)
+
+from gp_jax.envs.twentybn import report as tb_report
+from gp_jax.train import distributed
+
+
+@pytest.fixture(scope="module")
+def data_dir(twentybn_data) -> Path:
+    return twentybn_data
+
+
+def _start_original(data_dir: Path, work: Path, devices: int) -> subprocess.Popen:
+    """``python -m experiments.20bn_wce`` of the original preset's smoke run (BUILD.md's
+    command) on ``devices`` host devices, started in the background."""
+    env = dict(os.environ)
+    if devices > 1:
+        flag = f" --xla_force_host_platform_device_count={devices}"
+        env["XLA_FLAGS"] = env.get("XLA_FLAGS", "") + flag
+    env["JAX_PLATFORMS"] = "cpu"
+    # the deprecated spelling of --config.data_dir, still accepted (with a warning)
+    args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL]
+    return subprocess.Popen(
+        [sys.executable, "-m", "experiments.20bn_wce", *args],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+@pytest.fixture(scope="module", autouse=True)
+def background_runs(data_dir, tmp_path_factory):
+    """The original preset's smoke run on one device and on 2 (forced host) devices, in
+    subprocesses started first so that they use the core the in-process runs leave idle;
+    yields {"single" | "sharded": (workdir, Popen)}."""
+    runs = {}
+    for name, devices in (("single", 1), ("sharded", 2)):
+        work = tmp_path_factory.mktemp(name)
+        runs[name] = (work, _start_original(data_dir, work, devices))
+    yield runs
+    for _, proc in runs.values():
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_two_processes(data_dir: Path, work: Path, *extra: str) -> list[subprocess.Popen]:
+    """The original preset's smoke run as two processes with one CPU device each (a
+    coordinator on 127.0.0.1) with ``extra`` flags, started in the background."""
+    env = dict(os.environ)
+    # one CPU device each: no forced host device count (the session's other flags stay)
+    env["XLA_FLAGS"] = " ".join(
+        f for f in env.get("XLA_FLAGS", "").split() if "device_count" not in f
+    )
+    env["JAX_PLATFORMS"] = "cpu"
+    group = ["--config.distributed.num_processes=2",
+             f"--config.distributed.coordinator_address=127.0.0.1:{_free_port()}"]  # fmt: skip
+    args = ["--workdir", str(work), *ORIGINAL_SMALL, f"--config.data_dir={data_dir}", *extra]
+    return [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "experiments.20bn_wce",
+                *args,
+                *group,
+                f"--config.distributed.process_id={i}",
+            ],
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )  # fmt: skip
+        for i in range(2)
+    ]
+
+
+def kill_after_first_checkpoint(
+    procs: list[subprocess.Popen], work: Path, victim: int, timeout: float = 500
+) -> tuple[float, str, int]:
+    """SIGKILLs process ``victim`` once a checkpoint is complete; returns the survivor's
+    seconds from the kill to its exit, its output and its exit status."""
+    deadline = time.monotonic() + timeout
+    while distributed.last_complete_step(work / "checkpoints") < 1:
+        assert all(p.poll() is None for p in procs), [p.communicate()[0][-3000:] for p in procs]
+        assert time.monotonic() < deadline, "no checkpoint in time"
+        time.sleep(0.2)
+    procs[victim].send_signal(signal.SIGKILL)
+    t0 = time.monotonic()
+    survivor = procs[1 - victim]
+    out, _ = survivor.communicate(timeout=120)
+    seconds = time.monotonic() - t0
+    procs[victim].communicate()
+    return seconds, out, survivor.returncode
+
+
+@pytest.fixture(scope="module")
+def two_process_run(data_dir, tmp_path_factory):
+    """The sharded run again as two processes with one CPU device each (jax's multi-process
+    runtime, a coordinator on 127.0.0.1), process 1 killed once the epoch 1 checkpoint is
+    complete; returns (workdir, the survivor's seconds from the kill to its exit, its
+    output, its exit status). Started when its test starts, not with the module:
+    overlapping the in-process runs on 2 cores gains nothing and slows the fixtures that
+    time out."""
+    work = tmp_path_factory.mktemp("two_processes")
+    procs = start_two_processes(data_dir, work, "--config.num_epochs=100")
+    try:
+        seconds, out, rc = kill_after_first_checkpoint(procs, work, victim=1)
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return work, seconds, out, rc
+
+
+def _finished(run: tuple[Path, subprocess.Popen]) -> Path:
+    work, proc = run
+    if not hasattr(proc, "output"):
+        proc.output, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, proc.output[-3000:]
+    return work
+
+
+@pytest.fixture(scope="module")
+def original(background_runs) -> Path:
+    """The smoke run of the original preset (``:original,quick``), two epochs, one device."""
+    work = _finished(background_runs["single"])
+    # started with the deprecated --data-dir: it ran, and said what to write instead
+    assert "--data-dir is deprecated" in background_runs["single"][1].output
+    return work
+
+
+# ---------------------------------------------------------------------------------------
+
+
+def test_original_smoke_run_states_its_setup_and_scores_absent_objects(original, data_dir):
+    report = (original / "report.md").read_text()
+    head = report.split("\nRecords ")[0]
+    for line in (
+        "- preset: original",
+        "- absent objects: score",
+        "- backbone BatchNorm: adapted",
+        "- training frames: skewed",
+        "- loss reduction: sum",
+        "- evaluation frames: first",
+    ):
+        assert line + "\n" in head, line
+    # Table I counts every labelled entry under "score" (the paper preset's "mask" counts
+    # those of boxed objects only: tests/test_experiments_20bn.py)
+    total, boxed = _labelled_entries(data_dir, "test")
+    got = json.loads((original / "results.json").read_text())["test"]["metrics"]["Overall"]
+    assert got["count"] == total and total > boxed
+    assert "of every combination, those with an object without a box" in report
+
+
+def test_compare_shows_the_original_presets_differences(original, data_dir, tmp_path):
+    """Beside the paper preset's config (its results are the original run's, edited): the
+    setup rows name every choice the presets differ in."""
+    import shutil
+
+    paper = tmp_path / "paper"
+    shutil.copytree(original, paper, ignore=shutil.ignore_patterns("checkpoints", "predict"))
+    r = json.loads((paper / "results.json").read_text())
+    r["config"] = json.loads(run_config(small_config("wce"), data_dir).to_json())
+    (paper / "results.json").write_text(json.dumps(r))
+    text = tb_report.compare([paper, original], tmp_path / "cmp")
+    for row in (
+        "| preset (differs) | paper | original |",
+        "| absent objects (differs) | mask | score |",
+        "| backbone BatchNorm (differs) | frozen | adapted |",
+        "| training frames (differs) | uniform | skewed |",
+        "| loss reduction (differs) | mean | sum |",
+        "| evaluation frames | first | first |",
+    ):
+        assert row in text, row
+    assert (
+        "**The runs differ in: preset, absent objects, backbone BatchNorm, training frames, "
+        "loss reduction.**" in text
+    )
+
+
+def test_sharded_run_equals_the_single_device_run(original, background_runs):
+    """Under the original preset: the adapted backbone's batch statistics span both devices."""
+    single, sharded = original, _finished(background_runs["sharded"])
+    results = json.loads((sharded / "results.json").read_text())
+    assert results["timing"]["devices"] == 2
+    a, b = _restore_params(single), _restore_params(sharded)
+    import jax
+
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-4, atol=1e-5)
+    for x, y in zip(_epoch_rows(single), _epoch_rows(sharded), strict=True):
+        assert (x["split"], x["step"]) == (y["split"], y["step"])
+        assert x["loss"] == pytest.approx(y["loss"], rel=1e-4)
+    ta = json.loads((single / "results.json").read_text())["test"]
+    assert results["test"]["loss"] == pytest.approx(ta["loss"], rel=1e-4)
+    assert results["test"]["num_examples"] == ta["num_examples"]
+
+
+def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
+    background_runs, two_process_run, original, data_dir, tmp_path
+):
+    """Under the original preset: two processes (one device each) give the parameters of one
+    process with two devices after epoch 1 (the same global batches, the same SPMD program,
+    the adapted BatchNorm's statistics over both; only the all-reduce differs), process 0
+    alone writes the logs, and their checkpoint resumes in one process on one device to the
+    run that was never split."""
+    import shutil
+
+    import jax
+
+    work = two_process_run[0]
+    sharded = _finished(background_runs["sharded"])
+    meta = _restore(work, 1).metadata
+    assert (meta["num_processes"], meta["num_devices"]) == (2, 2)
+    a, b = _restore_params(sharded, 1), _restore_params(work, 1)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        # rtol 1e-5 of each tensor's scale: the all-reduce sums in another order across
+        # processes, and the summed loss and adapted BatchNorm carry that to ~1e-8 in every
+        # entry, which elementwise is 2e-5 of a bias entry at 5e-4 (measured)
+        x, y = np.asarray(x), np.asarray(y)
+        np.testing.assert_allclose(y, x, rtol=1e-5, atol=1e-5 * float(np.abs(x).max()))
+    # one writer: the log has each record of epoch 1 once, as the one-process run's
+    rows = [r for r in _epoch_rows(work) if r["epoch"] == 1]
+    want = [r for r in _epoch_rows(sharded) if r["epoch"] == 1]
+    assert [(r["split"], r["step"]) for r in rows] == [(r["split"], r["step"]) for r in want]
+    for x, y in zip(rows, want, strict=True):
+        assert x["loss"] == pytest.approx(y["loss"], rel=1e-5)
+    assert len(list((work / "tensorboard").iterdir())) == 1
+
+    # epoch 2 in one process on one device, from the checkpoint the two processes saved
+    resumed = tmp_path / "resumed"
+    shutil.copytree(work, resumed)
+    for later in (resumed / "checkpoints").iterdir():  # the survivor may have begun more
+        head = later.name.split(".")[0]
+        if head.isdigit() and int(head) > 1:
+            shutil.rmtree(later)
+    assert _run("wce", data_dir, resumed, "--config.num_epochs=2", preset="original") == 0
+    a, b = _restore_params(original), _restore_params(resumed)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        # 1 device vs 2 in epoch 1: the tolerance of test_sharded_run_equals_the_single_device_run
+        np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-4, atol=1e-5)
+    assert [(r["split"], r["epoch"]) for r in _epoch_rows(resumed)] == [
+        (r["split"], r["epoch"]) for r in _epoch_rows(original)
+    ]
+    final = json.loads((resumed / "results.json").read_text())["test"]
+    single_test = json.loads((original / "results.json").read_text())["test"]
+    assert final["loss"] == pytest.approx(single_test["loss"], rel=1e-4)
+    assert final["num_examples"] == single_test["num_examples"]
+
+
+def test_a_lost_process_ends_its_peer_at_once_with_one_clear_message(two_process_run):
+    """Process 1 of the two-process run was SIGKILLed after its first checkpoint: process 0
+    exits within seconds, with one error line that names the checkpoint to resume from."""
+    work, seconds, out, rc = two_process_run
+    step = distributed.last_complete_step(work / "checkpoints")
+    assert rc == distributed.LOST_PEER_EXIT, out[-3000:]
+    assert seconds < 30, (seconds, out[-3000:])
+    lines = [x for x in out.splitlines() if x.startswith("error: ")]
+    assert len(lines) == 1, out[-3000:]
+    assert lines[0].startswith("error: process 0 of 2: process 1 was lost")
+    assert f"Last complete checkpoint: step {step} in {work / 'checkpoints'}" in lines[0]
+    assert "Rerunning the same command on every process resumes from it" in lines[0]
+    assert "Traceback" not in out, out[-3000:]
