@@ -137,11 +137,15 @@ def dinov2_to_flax(
 
 
 def load_dinov2(
-    path: str | os.PathLike, variables: Mapping[str, Any], cfg: Any = None
+    path: str | os.PathLike,
+    variables: Mapping[str, Any],
+    cfg: Any = None,
+    *,
+    arch: str | None = None,
 ) -> dict[str, Any]:
     """Load a ``Dinov2Model`` ``model.safetensors`` onto a ``PredicateNet``'s DINOv2 backbone
-    (``cfg``: the model config, naming the architecture in errors)."""
-    arch = None if cfg is None else cfg.backbone.arch
+    (``cfg``: the model config, or ``arch`` alone, naming the architecture in errors)."""
+    arch = (arch or None) if cfg is None else cfg.backbone.arch
     state = load_state_dict(path)
     source = os.fspath(path) + (f" (model backbone {arch})" if arch else "")
     return dinov2_to_flax(state, variables, (BACKBONE,), source)

@@ -186,7 +186,11 @@ def raise_problems(source: str, what: str, problems: Sequence[str]) -> None:
 
 
 def load_torchvision(
-    path: str | os.PathLike, variables: Mapping[str, Any], cfg: Any = None
+    path: str | os.PathLike,
+    variables: Mapping[str, Any],
+    cfg: Any = None,
+    *,
+    arch: str | None = None,
 ) -> dict[str, Any]:
     """Load a torchvision ResNet state dict file onto a ``PredicateNet``'s backbone.
 
@@ -194,11 +198,12 @@ def load_torchvision(
       path: ``.safetensors`` / ``.npz`` (or ``.pth`` with torch installed).
       variables: output of ``net.init``.
       cfg: the model config (used to name the architecture in errors).
+      arch: the architecture's name instead of ``cfg``'s.
 
     Returns:
       New variables with the backbone replaced.
     """
-    arch = None if cfg is None else cfg.backbone.arch
+    arch = (arch or None) if cfg is None else cfg.backbone.arch
     state = load_state_dict(path)
     exported = _file_arch(path)
     if arch is not None and exported is not None and exported != arch:
@@ -220,10 +225,14 @@ def _file_arch(path: str | os.PathLike) -> str | None:
     return None
 
 
-def missing_weights_warning(cfg: Any = None) -> str:
-    """The loud warning text for training without an ImageNet weights file."""
-    arch = "resnet50" if cfg is None else cfg.backbone.arch
-    frozen = cfg is not None and bool(cfg.backbone.frozen)
+def missing_weights_warning(
+    cfg: Any = None, *, arch: str | None = None, frozen: bool = False
+) -> str:
+    """The loud warning text for training without an ImageNet weights file (the model config
+    ``cfg``, or its ``arch`` and ``frozen`` alone, name the backbone)."""
+    if cfg is not None:
+        arch, frozen = cfg.backbone.arch, bool(cfg.backbone.frozen)
+    arch = arch or "resnet50"
     state = "FROZEN at random initialisation" if frozen else "trained from random initialisation"
     if arch.startswith("dinov2"):
         return (
@@ -238,9 +247,9 @@ def missing_weights_warning(cfg: Any = None) -> str:
     )
 
 
-def warn_missing_weights(cfg: Any = None) -> str:
+def warn_missing_weights(cfg: Any = None, *, arch: str | None = None, frozen: bool = False) -> str:
     """Emit :func:`missing_weights_warning` as a ``UserWarning`` and a log error; return the text."""
-    text = missing_weights_warning(cfg)
+    text = missing_weights_warning(cfg, arch=arch, frozen=frozen)
     logger.error(text)
     warnings.warn(text, UserWarning, stacklevel=2)
     return text

@@ -1,7 +1,9 @@
 """Training (docs/design.md section 4): state and steps, the optimizer, the fit loop.
 
-* :mod:`gp_jax.train.steps`: ``TrainState``, ``create_train_state``, the jitted
-  ``train_step`` / ``eval_step`` (:func:`make_steps`);
+* :mod:`gp_jax.train.steps`: ``TrainState``, the jitted ``train_step`` / ``eval_step``;
+  :func:`setup` reads a config once into a ``TrainSetup`` (net, loss weights, optimizer
+  spec, weights file) that makes the state and the steps (``create_train_state``,
+  ``make_steps``, ... do the same from a config);
 * :mod:`gp_jax.train.optimizer`: AdamW with step decay and clipping;
 * :mod:`gp_jax.train.loop`: :func:`fit` (epochs, evaluation, checkpoints, metrics.jsonl,
   TensorBoard, resume) and the checkpoint metadata;
@@ -11,8 +13,8 @@
 Usage::
 
     layout = Layout.from_pddl(pddl)                      # gp_jax.pddl.combos
-    steps = make_steps(config, layout, steps_per_epoch, loss_weights)
-    state = create_train_state(config, rng, layout, example_batch, steps_per_epoch)
+    run = setup(config, layout, steps_per_epoch, label_counts)
+    steps, state = run.steps(), run.init_state(rng, example_batch)
     state, m = steps.train_step(state, batch)     # one jitted function, state donated
     m = steps.eval_step(state, batch)             # one jitted function
     # or all of it, with checkpoints, logs and resume:
@@ -23,12 +25,14 @@ Usage::
 
 from gp_jax.train.loop import (
     METADATA_FORMAT,
+    OUTPUTS,
     BatchSource,
     Evaluator,
     FitResult,
     NonFiniteLossError,
     checkpoint_metadata,
     evaluate,
+    evaluate_outputs,
     fit,
     read_metrics,
     shard_batches,
@@ -38,6 +42,7 @@ from gp_jax.train.steps import (
     Batch,
     Steps,
     StepSpec,
+    TrainSetup,
     TrainState,
     abstract_train_state,
     build_net,
@@ -45,10 +50,12 @@ from gp_jax.train.steps import (
     make_steps,
     resolve_loss_weights,
     restore_template,
+    setup,
 )
 
 __all__ = [
     "METADATA_FORMAT",
+    "OUTPUTS",
     "Batch",
     "BatchSource",
     "Evaluator",
@@ -57,12 +64,14 @@ __all__ = [
     "OptimizerSpec",
     "StepSpec",
     "Steps",
+    "TrainSetup",
     "TrainState",
     "abstract_train_state",
     "build_net",
     "checkpoint_metadata",
     "create_train_state",
     "evaluate",
+    "evaluate_outputs",
     "fit",
     "learning_rate_schedule",
     "make_optimizer",
@@ -70,5 +79,6 @@ __all__ = [
     "read_metrics",
     "resolve_loss_weights",
     "restore_template",
+    "setup",
     "shard_batches",
 ]

@@ -21,7 +21,7 @@ import math
 import os
 import time
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
 import flax.linen as nn
@@ -34,16 +34,7 @@ from gp_jax import metrics as metrics_lib
 from gp_jax import model as model_lib
 from gp_jax.pddl.combos import Layout
 from gp_jax.train import distributed
-from gp_jax.train.steps import (
-    Batch,
-    Steps,
-    TrainState,
-    abstract_train_state,
-    build_net,
-    create_train_state,
-    make_steps,
-    resolve_loss_weights,
-)
+from gp_jax.train.steps import Batch, Steps, TrainState, setup
 
 __all__ = [
     "METADATA_FORMAT",
@@ -51,8 +42,10 @@ __all__ = [
     "Evaluator",
     "FitResult",
     "NonFiniteLossError",
+    "OUTPUTS",
     "checkpoint_metadata",
     "evaluate",
+    "evaluate_outputs",
     "fit",
     "read_metrics",
     "shard_batches",
@@ -66,6 +59,9 @@ BatchSource = Callable[[int | None], Iterable[Batch]]
 # measures (its float entries go to TensorBoard too).
 Evaluator = Callable[[TrainState, Steps], Mapping[str, Any]]
 METRICS_FILE = "metrics.jsonl"
+# The key of an evaluator record's arrays (per-row outputs, :func:`evaluate_outputs`): kept in
+# FitResult.final, never logged.
+OUTPUTS = "outputs"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,11 +69,11 @@ class FitResult:
     """What :func:`fit` leaves its caller.
 
     state: the final TrainState.
-    steps: the run's compiled steps (the same ``make_steps`` the training used).
+    steps: the run's compiled steps (the ones the training used).
     history: every ``metrics.jsonl`` record of the run, in memory (a resumed run's earlier
       epochs included, as the file holds them).
     final: ``{split: record}`` of the ``final_sources`` and ``final_evaluators``, each with
-      its evaluation ``seconds``.
+      its evaluation ``seconds`` (and the :data:`OUTPUTS` an evaluator returned).
     start_step: the step training started from (0, or the restored checkpoint's).
     train_seconds: the wall time of the training epochs and their evaluations.
     """
@@ -144,14 +140,43 @@ def evaluate(
     """Runs ``eval_step`` over ``source``; returns the :func:`_summary_record` of the split
     (with ``proposition_counts``, ``{"tp", "fp", "fn", "tn"}`` lists ``[N]``, when the steps
     score against full states)."""
+    return _evaluate(steps, state, source, predicates, keep_rows=False)[0]
+
+
+def evaluate_outputs(
+    steps: Steps, state: TrainState, source: Iterable[Batch], predicates: tuple[str, ...]
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """:func:`evaluate`, and what the same pass computed for every real row (E of them), on
+    the host: ``logits float32 [E, 2, N]``, ``valid bool [E, 2, N]`` (scored: no absent
+    argument), ``labels bool [E, 2, 2, N]``, ``boxes [E, 2, O, 4]``, ``present [E, 2, O]``
+    and, when the batches carry it, ``state bool [E, 2, N]``. One process only (the rows of
+    a multi-process batch are not all on this host)."""
+    return _evaluate(steps, state, source, predicates, keep_rows=True)
+
+
+def _evaluate(
+    steps: Steps,
+    state: TrainState,
+    source: Iterable[Batch],
+    predicates: tuple[str, ...],
+    keep_rows: bool,
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     sums = None
+    rows: dict[str, list[np.ndarray]] = {}
     for batch in source:
         m = steps.eval_step(state, batch)
         keys = ("loss_sum", "num_examples", "counts", "prop_counts")
         sums = _tree_sum(sums, {k: m[k] for k in keys if k in m})
+        if keep_rows:
+            real = np.asarray(batch["mask"]) > 0
+            for k in ("logits", "valid"):
+                rows.setdefault(k, []).append(np.asarray(m[k])[real])
+            for k in ("labels", "boxes", "present", "state"):
+                if k in batch:
+                    rows.setdefault(k, []).append(np.asarray(batch[k])[real])
     if sums is None:
         raise ValueError("evaluate: the evaluation source yielded no batches")
-    return _summary_record(sums, predicates)
+    return _summary_record(sums, predicates), {k: np.concatenate(v) for k, v in rows.items()}
 
 
 class _MetricsLog:
@@ -242,12 +267,17 @@ def checkpoint_metadata(
     loss_weights: np.ndarray | None = None,
     backbone_weights_loaded: bool = False,
     extra: Mapping[str, Any] | None = None,
+    normalization: Mapping[str, Sequence[float]] | None = None,
 ) -> dict[str, Any]:
     """The JSON metadata saved beside each checkpoint (see :mod:`gp_jax.checkpoint`), the one
     place it is put together: the config, the layout, ``input`` (``config.input``), ...
 
     ``extra`` (e.g. ``{"domain_hash": ...}``) is merged in last and may override keys.
+    ``normalization``: the net's pixel normalisation (:attr:`TrainSetup.normalization`;
+    default: ``config.model``'s).
     """
+    if normalization is None:
+        normalization = model_lib.normalization(config.model)
     weights_path = str(config.get("backbone_weights", "") or "")
     size = config.get("input", None)
     out = {
@@ -263,7 +293,7 @@ def checkpoint_metadata(
             "target_height": int(size.target_height) or None,
         },
         # the pixel normalisation of the backbone's weights, which inference applies too
-        "normalization": model_lib.normalization(config.model),
+        "normalization": {k: [float(v) for v in vs] for k, vs in normalization.items()},
         "backbone_weights": weights_path or None,
         "backbone_weights_loaded": bool(backbone_weights_loaded),
         "loss_weights": None if loss_weights is None else np.asarray(loss_weights).tolist(),
@@ -315,8 +345,9 @@ def fit(
       label_counts: ``[2, P]`` training label counts (:func:`gp_jax.loss.label_counts`),
         needed for ``config.loss_weighting = "class_balanced"``.
       metadata: extra JSON metadata for the checkpoints (e.g. ``domain_hash``).
-      net, variables: a model and initial variables instead of :func:`build_net` and
-        random init; without variables, ``config.backbone_weights`` is imported if set.
+      net, variables: a model and initial variables instead of
+        :func:`gp_jax.train.build_net` and random init; without variables,
+        ``config.backbone_weights`` is imported if set.
       example_batch: a batch of the training shapes (only shapes are used); default: the
         first batch of ``train_source(0)``.
       mesh: a 1-D ``jax.sharding.Mesh`` (axis "batch") to split every batch over its
@@ -325,7 +356,10 @@ def fit(
         process calls ``fit`` alike with its own rows of each batch, all of them save the
         checkpoints (one shared ``workdir``) and process 0 alone writes the logs.
       evaluators: ``{split: evaluator(state, steps) -> record}`` run after every epoch
-        (after ``eval_sources``), e.g. scores against full states; the records are logged.
+        (after ``eval_sources``), e.g. scores against full states; the records are logged
+        (all but their :data:`OUTPUTS`, which a final evaluator leaves in ``FitResult.final``,
+        e.g. the per-row outputs of :func:`evaluate_outputs` that calibration and decoding
+        score).
       final_sources, final_evaluators: as ``eval_sources`` and ``evaluators``, run once on
         the final state (logged as ``{"kind": "final", "split", "step", "seconds", ...}``;
         a resumed run replaces the earlier final records).
@@ -345,8 +379,8 @@ def fit(
 
     workdir = os.fspath(workdir)
     os.makedirs(workdir, exist_ok=True)
-    loss_weights = resolve_loss_weights(config, label_counts)
-    net = build_net(config, layout) if net is None else net
+    # the config's one entry into the steps: net, loss weights, optimizer spec, weights file
+    run = setup(config, layout, steps_per_epoch, label_counts, net)
     evaluators = dict(evaluators or {})
     final_sources = dict(final_sources or {})
     final_evaluators = dict(final_evaluators or {})
@@ -374,7 +408,7 @@ def fit(
     resume_step = None
     if latest is not None:
         # Resume: the abstract target gives optax's state back as its own pytree types.
-        template = abstract_train_state(config, layout, example, steps_per_epoch, net)
+        template = run.abstract_state(example)
         if mesh is not None:
             # restored straight onto the mesh: any process count restores any checkpoint
             template = distributed.replicated_target(template, mesh)
@@ -392,10 +426,7 @@ def fit(
         manager.close()
         raise ValueError(f"fit: no checkpoint in {manager.directory} to evaluate")
     else:
-        state = create_train_state(
-            config, jax.random.PRNGKey(config.seed), layout, example, steps_per_epoch, net,
-            variables, pretrained=True,
-        )  # fmt: skip
+        state = run.init_state(jax.random.PRNGKey(config.seed), example, variables, pretrained=True)
     # Restored arrays come back committed to a device, as create_train_state's; jit keys its
     # cache on that, so a resumed run reuses the compiled steps.
     if mesh is None:
@@ -410,15 +441,16 @@ def fit(
             "num_devices": int(mesh.size),
             "num_processes": jax.process_count(),
         }
-    steps = make_steps(config, layout, steps_per_epoch, loss_weights, net)
+    steps = run.steps()
 
     full_metadata = checkpoint_metadata(
         config,
         layout,
         steps_per_epoch=steps_per_epoch,
-        loss_weights=loss_weights,
+        loss_weights=run.loss_weights,
         backbone_weights_loaded=backbone_loaded,
         extra=metadata,
+        normalization=run.normalization,
     )
     main = distributed.is_main_process()
     log = _MetricsLog(os.path.join(workdir, METRICS_FILE), resume_step, enabled=main)
@@ -477,7 +509,7 @@ def fit(
             for name, source in eval_sources.items():
                 records[name] = evaluate(steps, state, source(None), layout.predicates)
             for name, evaluator in evaluators.items():
-                records[name] = dict(evaluator(state, steps))
+                records[name] = {k: v for k, v in evaluator(state, steps).items() if k != OUTPUTS}
             for name, rec in records.items():
                 log.write({"kind": "epoch", "split": name, "epoch": epoch + 1, "step": step, **rec})
                 for k, v in rec.items():
@@ -494,7 +526,8 @@ def fit(
             t0 = time.perf_counter()
             rec = dict(job(state, steps))
             final[name] = {**rec, "seconds": time.perf_counter() - t0}
-            log.write({"kind": "final", "split": name, "step": int(state.step), **final[name]})
+            logged = {k: v for k, v in final[name].items() if k != OUTPUTS}
+            log.write({"kind": "final", "split": name, "step": int(state.step), **logged})
     finally:
         writer.close()
         manager.close()

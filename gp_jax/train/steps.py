@@ -32,11 +32,18 @@ either way.
 
 Step metrics are device values: ``loss`` (mean over real examples), ``loss_sum``,
 ``num_examples``, ``grad_norm``, ``learning_rate`` (train only) and ``counts``
-(:data:`gp_jax.metrics.Counts`, summed over the batch).
+(:data:`gp_jax.metrics.Counts`, summed over the batch); the eval step's also hold the rows'
+``logits`` and ``valid`` ``[B, 2, N]`` (:func:`gp_jax.train.evaluate_outputs`).
 
 Compiled code is shared: steps are module-level ``jax.jit`` functions whose static part
 is a hashable :class:`StepSpec`, so equal configs (e.g. an interrupted and a resumed
 run, or several experiments in one process) compile once per batch shape.
+
+The config enters here once: :func:`setup` reads it (the net, the loss weights, the
+optimizer spec, the backbone's weights file) into a :class:`TrainSetup`, which holds only
+derived values; the state, its abstract twin and the steps are made from that object
+(``create_train_state``, ``make_steps``, ... are the same from a config, for callers that
+need one of them alone).
 """
 
 from __future__ import annotations
@@ -57,12 +64,13 @@ from flax import struct
 from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
 from gp_jax.pddl.combos import Layout
-from gp_jax.train.optimizer import OptimizerSpec, make_optimizer
+from gp_jax.train.optimizer import OptimizerSpec
 
 __all__ = [
     "Batch",
     "StepSpec",
     "Steps",
+    "TrainSetup",
     "TrainState",
     "abstract_train_state",
     "build_net",
@@ -70,6 +78,7 @@ __all__ = [
     "make_steps",
     "resolve_loss_weights",
     "restore_template",
+    "setup",
 ]
 
 Batch = Mapping[str, Any]
@@ -153,6 +162,219 @@ def _init_variables(net: nn.Module, rng, images, boxes, present, table):
     return net.init(rng, images, boxes, present, table, train=False)
 
 
+@dataclasses.dataclass(frozen=True)
+class BackboneWeights:
+    """The weights file a fresh state's backbone starts from, read from the config.
+
+    Attributes:
+      path: ``config.backbone_weights`` ("" for none).
+      arch: ``config.model.backbone.arch`` (which importer; named in errors).
+      frozen: ``config.model.backbone.frozen`` (named in the missing-weights warning).
+      expect: ``config.expect_pretrained``: without a file, warn loudly.
+    """
+
+    path: str
+    arch: str
+    frozen: bool
+    expect: bool
+
+    @classmethod
+    def from_config(cls, config: ml_collections.ConfigDict) -> BackboneWeights:
+        model = config.get("model", None)  # None: a net given in its place
+        return cls(
+            path=str(config.get("backbone_weights", "") or ""),
+            arch="" if model is None else str(model.backbone.arch),
+            frozen=model is not None and bool(model.backbone.get("frozen", False)),
+            expect=bool(config.get("expect_pretrained", True)),
+        )
+
+    def load(self, variables: Any) -> Any:
+        """``variables`` with the file's backbone imported, or a loud warning without one."""
+        from gp_jax.model import dinov2
+        from gp_jax.model import weights as weights_lib
+
+        if self.path and dinov2.is_dinov2(self.arch):
+            from gp_jax.model import dinov2_weights
+
+            return dinov2_weights.load_dinov2(self.path, variables, arch=self.arch)
+        if self.path:
+            return weights_lib.load_torchvision(self.path, variables, arch=self.arch)
+        if self.expect:
+            weights_lib.warn_missing_weights(arch=self.arch, frozen=self.frozen)
+        return variables
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TrainSetup:
+    """A run's model, optimizer and steps, read from its config once (:func:`setup`): the
+    state, its abstract twin and the steps are made from it, never from the config again.
+
+    Attributes:
+      spec: the steps' static part (net, optimizer spec, layout, loss weights, modes).
+      loss_weights: ``[2, P]`` as resolved (unrounded, for the checkpoint metadata) or None.
+      backbone: the weights file a fresh state's backbone starts from.
+    """
+
+    spec: StepSpec
+    loss_weights: np.ndarray | None
+    backbone: BackboneWeights
+
+    @property
+    def net(self) -> nn.Module:
+        return self.spec.net
+
+    @property
+    def layout(self) -> Layout:
+        return self.spec.layout
+
+    @property
+    def normalization(self) -> dict[str, list[float]]:
+        """``{"mean", "std"}`` per RGB channel the net normalises pixels with (the checkpoint
+        metadata's, which inference applies too)."""
+        from gp_jax import model as model_lib
+
+        net = self.spec.net
+        return {
+            "mean": [float(v) for v in getattr(net, "pixel_mean", model_lib.IMAGENET_MEAN)],
+            "std": [float(v) for v in getattr(net, "pixel_std", model_lib.IMAGENET_STD)],
+        }
+
+    def init_state(
+        self,
+        rng: jax.Array,
+        example_batch: Batch,
+        variables: Mapping[str, Any] | None = None,
+        *,
+        pretrained: bool = False,
+    ) -> TrainState:
+        """Initialises the model and optimizer.
+
+        Args:
+          rng: a PRNG key (raw uint32 ``[2]`` or typed).
+          example_batch: a batch (or arrays of the same shapes); only shapes are used.
+          variables: initial variables; default ``net.init``.
+          pretrained: without ``variables``, import the backbone's weights file into the
+            initialised ones (or warn when the config expects weights and names none).
+        """
+        layout = self.spec.layout
+        if jax.dtypes.issubdtype(rng.dtype, jax.dtypes.prng_key):
+            rng = jax.random.key_data(rng)  # raw uint32 keys checkpoint as plain arrays
+        init_rng, state_rng = jax.random.split(rng)
+        if variables is None:
+            images, boxes, present = _split_images(example_batch)
+            variables = _init_variables(
+                self.spec.net,
+                init_rng,
+                jnp.zeros((1, *images.shape[1:]), jnp.float32),
+                boxes[:1],
+                present[:1],
+                jnp.asarray(layout.table),
+            )
+            if pretrained:
+                variables = self.backbone.load(variables)
+        variables = dict(variables)
+        params = variables["params"]
+        tx = self.spec.optimizer.build(params)
+        state = TrainState(
+            step=jnp.zeros((), jnp.int32),
+            params=params,
+            batch_stats=variables.get("batch_stats", {}),
+            opt_state=tx.init(params),
+            rng=state_rng,
+        )
+        # Committed like a restored state, so fresh and resumed runs share the compiled steps.
+        return jax.device_put(state, jax.local_devices()[0])
+
+    def abstract_state(self, example_batch: Batch) -> TrainState:
+        """The TrainState's structure with ``jax.ShapeDtypeStruct`` leaves, computed without
+        running (or compiling) the initialisers: the target for restoring a checkpoint."""
+        shapes = {
+            k: jax.ShapeDtypeStruct(np.shape(v), np.asarray(v).dtype)
+            for k, v in example_batch.items()
+            if k in ("images", "boxes", "present")
+        }
+        return jax.eval_shape(
+            lambda rng, b: self.init_state(rng, b),
+            jax.ShapeDtypeStruct((2,), jnp.uint32),
+            shapes,
+        )
+
+    def restore_template(self) -> TrainState:
+        """The abstract TrainState to restore a checkpoint into, for any image size (parameter
+        shapes do not depend on it)."""
+        o = len(self.spec.layout.objects)
+        shapes = {
+            "images": np.zeros((1, 2, 32, 32, 3), np.uint8),
+            "boxes": np.zeros((1, 2, o, 4), np.float32),
+            "present": np.ones((1, 2, o), bool),
+        }
+        return self.abstract_state(shapes)
+
+    def steps(self) -> Steps:
+        """``train_step(state, batch) -> (state, metrics)`` and ``eval_step(state, batch) ->
+        metrics`` (:func:`make_steps`)."""
+        spec = self.spec
+        eval_keys = _TRAIN_KEYS + (("state",) if spec.eval_target == "state" else ())
+
+        def train_step(state: TrainState, batch: Batch) -> tuple[TrainState, dict[str, Any]]:
+            return _train_step(state, _select(batch, _TRAIN_KEYS), spec=spec)
+
+        def eval_step(state: TrainState, batch: Batch) -> dict[str, Any]:
+            return _eval_step(state, _select(batch, eval_keys), spec=spec)
+
+        return Steps(train_step=train_step, eval_step=eval_step)
+
+
+def setup(
+    config: ml_collections.ConfigDict,
+    layout: Layout,
+    steps_per_epoch: int,
+    label_counts: np.ndarray | None = None,
+    net: nn.Module | None = None,
+) -> TrainSetup:
+    """The one reading of a training config: the net (:func:`build_net`, unless given), the
+    loss weights of ``config.loss_weighting`` from the training split's ``label_counts``
+    ``[2, P]`` (:func:`resolve_loss_weights`), the optimizer spec, the modes and the
+    backbone's weights file, checked."""
+    return _setup(config, layout, steps_per_epoch, resolve_loss_weights(config, label_counts), net)
+
+
+def _setup(
+    config: ml_collections.ConfigDict,
+    layout: Layout,
+    steps_per_epoch: int,
+    loss_weights: np.ndarray | None,
+    net: nn.Module | None,
+) -> TrainSetup:
+    """:func:`setup` with the loss weights given (``[2, P]`` or None)."""
+    if config.eval_target not in ("labels", "state"):
+        raise ValueError(
+            f"config.eval_target: expected 'labels' or 'state', got {config.eval_target!r}"
+        )
+    reduction = str(config.get("loss_reduction", "mean"))
+    if reduction not in LOSS_REDUCTIONS:
+        raise ValueError(
+            f"config.loss_reduction: expected one of {LOSS_REDUCTIONS}, got {reduction!r}"
+        )
+    p = layout.num_predicates
+    weights = None
+    if loss_weights is not None:
+        w = np.asarray(loss_weights, np.float32)
+        if w.shape != (2, p):
+            raise ValueError(f"loss_weights: expected shape [2, {p}], got {w.shape}")
+        weights = tuple(tuple(float(v) for v in row) for row in w)
+    spec = StepSpec(
+        net=build_net(config, layout) if net is None else net,
+        optimizer=OptimizerSpec.from_config(config, steps_per_epoch),
+        layout=layout,
+        loss_weights=weights,
+        absent_objects=absent_objects(config),
+        loss_reduction=reduction,
+        eval_target=str(config.eval_target),
+    )
+    return TrainSetup(spec, loss_weights, BackboneWeights.from_config(config))
+
+
 def create_train_state(
     config: ml_collections.ConfigDict,
     rng: jax.Array,
@@ -164,7 +386,7 @@ def create_train_state(
     *,
     pretrained: bool = False,
 ) -> TrainState:
-    """Initialises the model and optimizer.
+    """Initialises the model and optimizer (:meth:`TrainSetup.init_state` of the config).
 
     Args:
       config: training config (:func:`gp_jax.configs.get_config`).
@@ -177,51 +399,9 @@ def create_train_state(
       pretrained: without ``variables``, import ``config.backbone_weights`` into the
         initialised ones (or warn when the config expects weights and names none).
     """
-    net = build_net(config, layout) if net is None else net
-    if jax.dtypes.issubdtype(rng.dtype, jax.dtypes.prng_key):
-        rng = jax.random.key_data(rng)  # raw uint32 keys checkpoint as plain arrays
-    init_rng, state_rng = jax.random.split(rng)
-    if variables is None:
-        images, boxes, present = _split_images(example_batch)
-        variables = _init_variables(
-            net,
-            init_rng,
-            jnp.zeros((1, *images.shape[1:]), jnp.float32),
-            boxes[:1],
-            present[:1],
-            jnp.asarray(layout.table),
-        )
-        if pretrained:
-            variables = _pretrained(config, variables)
-    variables = dict(variables)
-    params = variables["params"]
-    tx = make_optimizer(config, steps_per_epoch, params)
-    state = TrainState(
-        step=jnp.zeros((), jnp.int32),
-        params=params,
-        batch_stats=variables.get("batch_stats", {}),
-        opt_state=tx.init(params),
-        rng=state_rng,
+    return _setup(config, layout, steps_per_epoch, None, net).init_state(
+        rng, example_batch, variables, pretrained=pretrained
     )
-    # Committed like a restored state, so fresh and resumed runs share the compiled steps.
-    return jax.device_put(state, jax.local_devices()[0])
-
-
-def _pretrained(config: ml_collections.ConfigDict, variables: Any) -> Any:
-    """``variables`` with ``config.backbone_weights`` imported, or a loud warning without."""
-    from gp_jax.model import dinov2
-    from gp_jax.model import weights as weights_lib
-
-    path = str(config.get("backbone_weights", "") or "")
-    if path and dinov2.is_dinov2(config.model.backbone.arch):
-        from gp_jax.model import dinov2_weights
-
-        return dinov2_weights.load_dinov2(path, variables, config.model)
-    if path:
-        return weights_lib.load_torchvision(path, variables, config.model)
-    if config.get("expect_pretrained", True):
-        weights_lib.warn_missing_weights(config.model)
-    return variables
 
 
 def abstract_train_state(
@@ -231,18 +411,8 @@ def abstract_train_state(
     steps_per_epoch: int,
     net: nn.Module | None = None,
 ) -> TrainState:
-    """The TrainState's structure with ``jax.ShapeDtypeStruct`` leaves, computed without
-    running (or compiling) the initialisers: the target for restoring a checkpoint."""
-    shapes = {
-        k: jax.ShapeDtypeStruct(np.shape(v), np.asarray(v).dtype)
-        for k, v in example_batch.items()
-        if k in ("images", "boxes", "present")
-    }
-    return jax.eval_shape(
-        lambda rng, b: create_train_state(config, rng, layout, b, steps_per_epoch, net),
-        jax.ShapeDtypeStruct((2,), jnp.uint32),
-        shapes,
-    )
+    """:meth:`TrainSetup.abstract_state` of the config: the restore target of a checkpoint."""
+    return _setup(config, layout, steps_per_epoch, None, net).abstract_state(example_batch)
 
 
 def restore_template(
@@ -251,15 +421,9 @@ def restore_template(
     steps_per_epoch: int,
     net: nn.Module | None = None,
 ) -> TrainState:
-    """The abstract TrainState to restore a checkpoint into, for any image size (parameter
-    shapes do not depend on it)."""
-    o = len(layout.objects)
-    shapes = {
-        "images": np.zeros((1, 2, 32, 32, 3), np.uint8),
-        "boxes": np.zeros((1, 2, o, 4), np.float32),
-        "present": np.ones((1, 2, o), bool),
-    }
-    return abstract_train_state(config, layout, shapes, steps_per_epoch, net)
+    """:meth:`TrainSetup.restore_template` of the config: the abstract TrainState to restore a
+    checkpoint into, for any image size (parameter shapes do not depend on it)."""
+    return _setup(config, layout, steps_per_epoch, None, net).restore_template()
 
 
 # ---------------------------------------------------------------------------------------
@@ -316,7 +480,8 @@ class StepSpec:
 
 
 def _forward(spec: StepSpec, variables, batch: Batch, rng, train: bool):
-    """-> logits_props [B, 2, N], entry_mask [B, 2, N] | None, new batch_stats."""
+    """-> logits_props [B, 2, N], entry_mask [B, 2, N] | None, valid [B, 2, N] (scored: no
+    absent argument), new batch_stats."""
     from gp_jax import model as model_lib
 
     images, boxes, present = _split_images(batch)
@@ -327,10 +492,9 @@ def _forward(spec: StepSpec, variables, batch: Batch, rng, train: bool):
         image_mask=image_mask,
     )  # fmt: skip
     props = props.reshape((b, 2, props.shape[-1]))  # [B, 2, N]
-    entry_mask = None
-    if spec.absent_objects == "mask":
-        entry_mask = valid.reshape((b, 2, valid.shape[-1]))
-    return props, entry_mask, batch_stats
+    valid = jnp.broadcast_to(valid, (2 * b, props.shape[-1])).reshape(props.shape)
+    entry_mask = valid if spec.absent_objects == "mask" else None
+    return props, entry_mask, valid, batch_stats
 
 
 def _batch_mask(batch: Batch) -> jax.Array:
@@ -350,7 +514,7 @@ def _train_step(state: TrainState, batch: Batch, *, spec: StepSpec):
 
     def loss_fn(params):
         variables = {**state.variables, "params": params}
-        props, entry_mask, new_stats = _forward(spec, variables, batch, step_rng, train=True)
+        props, entry_mask, _, new_stats = _forward(spec, variables, batch, step_rng, train=True)
         objective = loss_lib.dnf_cross_entropy(
             props, batch["labels"], _weights(spec), pp, mask=mask, entry_mask=entry_mask,
             reduction=spec.loss_reduction,
@@ -387,12 +551,14 @@ def _train_step(state: TrainState, batch: Batch, *, spec: StepSpec):
 def _eval_step(state: TrainState, batch: Batch, *, spec: StepSpec):
     mask = _batch_mask(batch)
     pp = spec.layout.prop_predicate
-    props, entry_mask, _ = _forward(spec, state.variables, batch, state.rng, train=False)
+    props, entry_mask, valid, _ = _forward(spec, state.variables, batch, state.rng, train=False)
     num = mask.sum()
     value = loss_lib.dnf_cross_entropy(
         props, batch["labels"], _weights(spec), pp, mask=mask, entry_mask=entry_mask
     )
     out = {"loss": value, "loss_sum": value * jnp.maximum(num, 1.0), "num_examples": num}
+    # per row too, for what scores the final state beyond the counts (calibration, decoding)
+    out["logits"], out["valid"] = props, valid
     if spec.eval_target == "state":
         out["counts"] = metrics_lib.counts_from_state(
             props, batch["state"], pp, spec.layout.num_predicates, mask, entry_mask
@@ -430,40 +596,7 @@ def make_steps(
       loss_weights: ``[2, P]`` (pos row, neg row) or None (:func:`resolve_loss_weights`).
       net: the model; default :func:`build_net`.
     """
-    if config.eval_target not in ("labels", "state"):
-        raise ValueError(
-            f"config.eval_target: expected 'labels' or 'state', got {config.eval_target!r}"
-        )
-    reduction = str(config.get("loss_reduction", "mean"))
-    if reduction not in LOSS_REDUCTIONS:
-        raise ValueError(
-            f"config.loss_reduction: expected one of {LOSS_REDUCTIONS}, got {reduction!r}"
-        )
-    p = layout.num_predicates
-    weights = None
-    if loss_weights is not None:
-        w = np.asarray(loss_weights, np.float32)
-        if w.shape != (2, p):
-            raise ValueError(f"loss_weights: expected shape [2, {p}], got {w.shape}")
-        weights = tuple(tuple(float(v) for v in row) for row in w)
-    spec = StepSpec(
-        net=build_net(config, layout) if net is None else net,
-        optimizer=OptimizerSpec.from_config(config, steps_per_epoch),
-        layout=layout,
-        loss_weights=weights,
-        absent_objects=absent_objects(config),
-        loss_reduction=reduction,
-        eval_target=str(config.eval_target),
-    )
-    eval_keys = _TRAIN_KEYS + (("state",) if spec.eval_target == "state" else ())
-
-    def train_step(state: TrainState, batch: Batch) -> tuple[TrainState, dict[str, Any]]:
-        return _train_step(state, _select(batch, _TRAIN_KEYS), spec=spec)
-
-    def eval_step(state: TrainState, batch: Batch) -> dict[str, Any]:
-        return _eval_step(state, _select(batch, eval_keys), spec=spec)
-
-    return Steps(train_step=train_step, eval_step=eval_step)
+    return _setup(config, layout, steps_per_epoch, loss_weights, net).steps()
 
 
 _TRAIN_KEYS = ("images", "boxes", "present", "labels", "mask")
