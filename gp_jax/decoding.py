@@ -1,7 +1,8 @@
 """Test-time figures of a trained model beyond Table I: calibration and consistent states.
 
-After training, :func:`evaluate_run` runs the network once over the validation and test
-splits and
+After training, :func:`score_outputs` takes the network's outputs on the validation and test
+splits (those of the final evaluation, :func:`gp_jax.train.evaluate_outputs`; for a
+restored checkpoint, :func:`evaluate_run` runs the network to get them) and
 
 * fits one temperature per predicate on the validation split (:mod:`gp_jax.calibration`),
   stores them in the checkpoint's metadata (:func:`gp_jax.checkpoint.update_metadata`, so
@@ -44,7 +45,9 @@ __all__ = [
     "compare",
     "decode",
     "evaluate_run",
+    "records_extras",
     "report_section",
+    "score_outputs",
     "split_outputs",
     "threshold",
 ]
@@ -227,30 +230,48 @@ def evaluate_run(
     title: str,
     evidence_fn: Any = None,
 ) -> dict[str, Any]:
-    """Calibration (fit on ``val``, stored in the latest checkpoint of ``ckpt_dir``, ECE on
-    ``test``) and thresholded vs decoded test states (:func:`compare` on the labels).
+    """:func:`score_outputs` of the network's outputs on ``val`` and ``test`` (batches of the
+    splits, ``val`` None: no calibration), run here on this process's first device: for a
+    restored checkpoint (a training run scores its final evaluation's outputs instead)."""
+    variables = jax.device_put(jax.device_get(dict(variables)), jax.local_devices()[0])
+    test_out = split_outputs(net, variables, layout, test)
+    val_out = None if val is None else split_outputs(net, variables, layout, val)
+    return score_outputs(pddl, layout, val_out, test_out, ckpt_dir, plot_path, title, evidence_fn)
+
+
+def score_outputs(
+    pddl: Pddl | None,
+    layout: Layout,
+    val_out: Mapping[str, np.ndarray] | None,
+    test_out: Mapping[str, np.ndarray],
+    ckpt_dir: str | os.PathLike[str] | None,
+    plot_path: str | os.PathLike[str] | None,
+    title: str,
+    evidence_fn: Any = None,
+) -> dict[str, Any]:
+    """Calibration (fit on ``val_out``, stored in the latest checkpoint of ``ckpt_dir``, ECE
+    on ``test_out``) and thresholded vs decoded test states (:func:`compare` on the labels).
 
     Args:
       pddl: the domain (None: no decoded states, the report says so).
-      val, test: batches of the splits (``val`` None: no calibration, the report says so).
+      val_out, test_out: the network's outputs on every row of the splits (as
+        :func:`split_outputs` returns them: ``logits``, ``valid``, ``labels`` ``[E, 2, ...]``,
+        ``boxes``, ``present``); ``val_out`` None: no calibration, the report says so.
       evidence_fn: ``(boxes [B, O, 4], present [B, O]) -> bool [B, 2, N] | None``, the box
         evidence of each image (None: no evidence).
 
     Returns:
       ``{"calibration": {...}, "decoded": compare(...)}`` (JSON-ready).
     """
-    variables = jax.device_put(jax.device_get(dict(variables)), jax.local_devices()[0])
-    test_out = split_outputs(net, variables, layout, test)
     z, t, props = calibration.labelled_entries(
         test_out["logits"], test_out["labels"], test_out["valid"]
     )
     before = calibration.ece_table(z, t, props, layout.prop_predicate, layout.predicates)
     temps = None
     cal: dict[str, Any] = {"ece_before": before}
-    if val is None:
+    if val_out is None:
         cal["note"] = "no validation split: the checkpoint stays uncalibrated"
     else:
-        val_out = split_outputs(net, variables, layout, val)
         vz, vt, vprops = calibration.labelled_entries(
             val_out["logits"], val_out["labels"], val_out["valid"]
         )
@@ -275,7 +296,7 @@ def evaluate_run(
         return {"calibration": cal, "decoded": None}
     # [E, 2, ...] -> [2E, ...]: pre and post images are scored alike
     probs = probabilities(test_out["logits"], test_out["valid"], layout.prop_predicate, temps)
-    flat = {k: v.reshape((-1, *v.shape[2:])) for k, v in test_out.items()}
+    flat = {k: np.reshape(v, (-1, *np.shape(v)[2:])) for k, v in test_out.items()}
     evidence = None
     if evidence_fn is not None:
         evidence = evidence_fn(flat["boxes"], flat["present"])
@@ -387,48 +408,46 @@ def box_evidence_fn(pddl: Pddl, layout: Layout, spec: Any) -> Any:
     return fn
 
 
-def records_extras(exp: Any, state: Any) -> dict[str, Any]:
-    """:func:`evaluate_run` of a records experiment (``exp``: its ``config``, ``layout``,
-    ``split``, ``sizes``, ``workdir``, ``meta``, and optionally ``pddl`` and
-    ``box_evidence``): calibration on its val split, decoded test states with the domain
-    its records (or its environment) carry, ``calibration.png`` in the workdir.
+def records_extras(
+    outputs: Mapping[str, Mapping[str, np.ndarray]] | None,
+    layout: Layout,
+    meta: Mapping[str, Any],
+    workdir: Path,
+    heading: str,
+    pddl: Pddl | None = None,
+    box_evidence: Any = None,
+) -> dict[str, Any]:
+    """:func:`score_outputs` of a records run: calibration on its val split, decoded test
+    states with the domain its records (``meta``, the records' metadata) or its environment
+    (``pddl``) carry and its :class:`gp_jax.pddl.evidence.BoxEvidence`, ``calibration.png``
+    in ``workdir``.
 
-    One process only: the network runs on this process's first device over every row (in
-    a multi-process run nothing is measured; ``--mode=report`` in one process measures it).
+    ``outputs``: ``{"test": rows, "val"?: rows}``, the final evaluation's outputs
+    (:func:`gp_jax.train.evaluate_outputs`); None in a multi-process run, where nothing is
+    measured (``--mode=report`` in one process measures it).
     """
-    from gp_jax import train
-    from gp_jax.data import pipeline
     from gp_jax.pddl import stored
 
-    if jax.process_count() > 1:
+    if outputs is None:
         note = "a multi-process run; run --mode=report in one process to measure it"
         return {"calibration": {"note": note}, "decoded": {"note": note}}
-    config = exp.config
-    size = int(config.data.get("eval_batch_size", 0) or 0) or int(config.batch_size)
-    cfg = pipeline.from_config(config, size, shuffle=False, with_state=False)
-
-    def batches(split: str) -> Iterable[Mapping]:
-        return pipeline.epoch_batches(exp.split(split), None, cfg)
-
-    pddl = getattr(exp, "pddl", None)
     note = None
     if pddl is None:
         try:
-            pddl = stored.pddl_from_metadata(exp.meta, exp.layout.propositions, "records metadata")
+            pddl = stored.pddl_from_metadata(meta, layout.propositions, "records metadata")
         except ValueError:
             note = "the records carry no domain text (built before they did): rebuild them"
-    spec = getattr(exp, "box_evidence", None)
-    out = evaluate_run(
+    out = score_outputs(
         pddl,
-        exp.layout,
-        train.build_net(config, exp.layout),
-        state.variables,
-        batches("val") if exp.sizes.get("val") else None,
-        batches("test"),
-        exp.workdir / "checkpoints",
-        exp.workdir / CALIBRATION_PLOT,
-        f"{exp.heading()}: reliability on the test split",
-        None if (pddl is None or spec is None) else box_evidence_fn(pddl, exp.layout, spec),
+        layout,
+        outputs.get("val"),
+        outputs["test"],
+        workdir / "checkpoints",
+        workdir / CALIBRATION_PLOT,
+        f"{heading}: reliability on the test split",
+        None
+        if (pddl is None or box_evidence is None)
+        else box_evidence_fn(pddl, layout, box_evidence),
     )
     if note is not None:
         out["note"] = note

@@ -126,8 +126,20 @@ def batch_source(
     """A :data:`gp_jax.train.BatchSource`: ``epoch -> its batches`` (None: a fixed view);
     with several processes, this process's rows of each batch of ``batch_size``."""
     cfg = pipeline.from_config(config, batch_size, shuffle=shuffle, with_state=False)
-    cfg = distributed.process_shard(cfg)
+    return batches_of(distributed.process_shard(cfg), source)
+
+
+def batches_of(cfg: pipeline.PipelineConfig, source: Sequence) -> train.BatchSource:
+    """``epoch -> its batches`` of ``source`` under ``cfg`` (the run's pipeline settings,
+    read once: :func:`run_pipeline`)."""
     return lambda epoch: pipeline.epoch_batches(source, epoch, cfg)
+
+
+def run_pipeline(config: ml_collections.ConfigDict) -> pipeline.PipelineConfig:
+    """The run's pipeline settings, read from the config once: the training view (records
+    without full states), this process's rows of each batch; ``.evaluation()`` is the view
+    of val and test."""
+    return distributed.process_shard(pipeline.from_config(config, with_state=False))
 
 
 eval_batch_size = pipeline.eval_batch_size
@@ -160,9 +172,12 @@ def train_label_counts(
 # Devices, weights, restore
 
 
-def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
+def make_mesh(
+    config: ml_collections.ConfigDict, pipe: pipeline.PipelineConfig | None = None
+) -> jax.sharding.Mesh | None:
     """A 1-D mesh ("batch") over every device (of every process), or None for one device /
-    sharding off."""
+    sharding off (``pipe``: the run's pipeline settings, whose batch sizes must split over
+    the devices; default: read from ``config``)."""
     if config.sharding not in ("auto", "none"):
         raise ValueError(f"config.sharding: expected 'auto' or 'none', got {config.sharding!r}")
     devices = jax.devices()
@@ -173,7 +188,8 @@ def make_mesh(config: ml_collections.ConfigDict) -> jax.sharding.Mesh | None:
         )
     if config.sharding == "none" or len(devices) < 2:
         return None
-    for name, size in (("batch_size", config.batch_size), ("eval", eval_batch_size(config))):
+    pipe = pipeline.from_config(config) if pipe is None else pipe
+    for name, size in (("batch_size", pipe.batch_size), ("eval", pipe.evaluation().batch_size)):
         if int(size) % len(devices):
             raise ValueError(
                 f"config.{'data.eval_batch_size' if name == 'eval' else name}={size} does not "
@@ -310,30 +326,58 @@ def box_evidence_of(
     return BoxEvidence(visible, contact, float(be.margin))
 
 
+def outputs_evaluator(
+    source: train.BatchSource, layout: Layout, mesh: jax.sharding.Mesh | None
+) -> train.Evaluator:
+    """A final evaluator of one split: its record (as a final source's) with the rows' outputs
+    of the same pass (:func:`gp_jax.train.evaluate_outputs`) under :data:`train.OUTPUTS`, what
+    calibration and decoding score (one process only)."""
+
+    def evaluator(state: train.TrainState, steps: train.Steps) -> dict[str, Any]:
+        batches = source(None) if mesh is None else train.shard_batches(mesh, source(None))
+        record, rows = train.evaluate_outputs(steps, state, batches, layout.predicates)
+        return {**record, train.OUTPUTS: rows}
+
+    return evaluator
+
+
 def fit_records(recs: Records, train_now: bool = True) -> tuple[train.FitResult, dict[str, Any]]:
     """Trains (resuming; ``train_now=False``: only restores the latest checkpoint), evaluating
     on val every epoch and on test once at the end, all through :func:`gp_jax.train.fit`
     (joins the process group of ``config.distributed`` first, when it names several
-    processes). Returns fit's result and the run's timing."""
+    processes). One process keeps the final pass's outputs of test and val (their
+    :data:`train.OUTPUTS`), which calibration and decoding score without running the network
+    again. Returns fit's result and the run's timing."""
     config = recs.config
     distributed.initialize(config.distributed)
     check_weights(config)
     recs.workdir.mkdir(parents=True, exist_ok=True)
+    pipe = run_pipeline(config)  # read once: train, val and test views
+    evaluation = pipe.evaluation()
+    mesh = make_mesh(config, pipe)
     evals = {}
-    if recs.sizes.get("val"):
-        evals["val"] = batch_source(config, recs.split("val"), eval_batch_size(config), False)
+    val = batches_of(evaluation, recs.split("val")) if recs.sizes.get("val") else None
+    if val is not None:
+        evals["val"] = val
     elif train_now:
         print(
             f"note: {recs.data_dir} has no val examples; no per-epoch validation", file=sys.stderr
         )
-    test = batch_source(config, recs.split("test"), eval_batch_size(config), False)
-    mesh = make_mesh(config)
+    test = batches_of(evaluation, recs.split("test"))
+    final_sources: dict[str, train.BatchSource] = {}
+    final_evaluators: dict[str, train.Evaluator] = {}
+    if jax.process_count() > 1:  # the rows are spread over the hosts: no decoding
+        final_sources["test"] = test
+    else:
+        final_evaluators["test"] = outputs_evaluator(test, recs.layout, mesh)
+        if val is not None:  # the calibration's split, at the final state
+            final_evaluators["val"] = outputs_evaluator(val, recs.layout, mesh)
     with distributed.exit_when_a_peer_is_lost(recs.workdir / "checkpoints"):
         result = train.fit(
-            config, recs.workdir, batch_source(config, recs.split("train"), int(config.batch_size), True),
-            evals, recs.layout, mesh=mesh, steps_per_epoch=recs.steps_per_epoch,
-            label_counts=recs.label_counts(), metadata=recs.ckpt_metadata(),
-            final_sources={"test": test}, train=train_now,
+            config, recs.workdir, batches_of(pipe, recs.split("train")), evals, recs.layout,
+            mesh=mesh, steps_per_epoch=recs.steps_per_epoch, label_counts=recs.label_counts(),
+            metadata=recs.ckpt_metadata(), final_sources=final_sources,
+            final_evaluators=final_evaluators, train=train_now,
         )  # fmt: skip
     trained = int(result.state.step) - result.start_step
     timing = {
@@ -355,7 +399,7 @@ def write_report(
     """``results.json``, ``report.md``, ``per_predicate_f1.png``, ``curves.png`` from fit's
     result (every process evaluated its rows; process 0 writes the files)."""
     config = recs.config
-    test = {k: v for k, v in result.final["test"].items() if k != "seconds"}
+    test = {k: v for k, v in result.final["test"].items() if k not in ("seconds", train.OUTPUTS)}
     last = {r["split"]: r for r in result.history if r.get("kind") == "epoch"}
     results = {
         "loss": str(config.loss),
@@ -376,7 +420,13 @@ def write_report(
     }
     if not distributed.is_main_process():
         return results
-    results.update(decoding.records_extras(recs, result.state))  # calibration, consistent states
+    outputs = {k: r[train.OUTPUTS] for k, r in result.final.items() if train.OUTPUTS in r}
+    results.update(  # calibration, consistent states: from the final pass's outputs
+        decoding.records_extras(
+            outputs if "test" in outputs else None, recs.layout, recs.meta, recs.workdir,
+            recs.heading(), getattr(recs, "pddl", None), recs.box_evidence,
+        )
+    )  # fmt: skip
     # not sort_keys: the metrics keep the predicate order of Table I
     (recs.workdir / RESULTS_FILE).write_text(json.dumps(results, indent=1))
     report = recs.format_report(results) + decoding.report_section(results)

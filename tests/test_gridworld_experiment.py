@@ -11,6 +11,7 @@ import pytest
 from configs import base as base_config
 from configs import gridworld as gridworld_config
 from gp_jax import configs, train
+from gp_jax.data import pipeline
 from gp_jax.envs.gridworld import experiment, load_pddl
 from gp_jax.envs.gridworld import report as report_lib
 
@@ -136,7 +137,8 @@ def test_state_scores_count_every_proposition_against_the_full_states(finished):
     config = tiny_config()
     layout = experiment.layout_of(load_pddl())
     test = experiment.load_split(experiment.data_dir_for(config, workdir), "test")
-    batches = list(experiment._source(config, test, 8, shuffle=False)(None))
+    cfg = pipeline.from_config(config, 8, shuffle=False, with_state=True)
+    batches = list(experiment._source(cfg, test)(None))
     state = train.create_train_state(config, jax.random.PRNGKey(1), layout, batches[0], 4)
     steps = train.make_steps(config, layout, 4)
     want = train.evaluate(steps, state, batches, layout.predicates)

@@ -103,6 +103,7 @@ class PipelineConfig:
         (``batch_size / shard_count`` of them; `gp_jax.train.distributed.process_shard`):
         each process of a multi-process run reads its own part, and the shards' rows of
         batch i together are the rows of batch i of the unsharded epoch.
+      eval_batch_size: the batch size of `evaluation`'s view (0: ``batch_size``).
     """
 
     batch_size: int = 32
@@ -117,6 +118,7 @@ class PipelineConfig:
     train_frames: str = "uniform"
     shard_index: int = 0
     shard_count: int = 1
+    eval_batch_size: int = 0
 
     def __post_init__(self) -> None:
         if self.eval_frames not in EVAL_FRAMES:
@@ -135,6 +137,13 @@ class PipelineConfig:
                 f"(processes); use a multiple of {self.shard_count}"
             )
 
+    def evaluation(self) -> PipelineConfig:
+        """The settings of a fixed view (validation, test): batches of ``eval_batch_size``,
+        in order."""
+        return dataclasses.replace(
+            self, batch_size=self.eval_batch_size or self.batch_size, shuffle=False
+        )
+
 
 def num_batches(num_examples: int, batch_size: int) -> int:
     """Batches per epoch (the last one padded)."""
@@ -147,14 +156,20 @@ def eval_batch_size(config: Any) -> int:
 
 
 def from_config(
-    config: Any, batch_size: int, *, shuffle: bool, with_state: bool | None = None
+    config: Any,
+    batch_size: int | None = None,
+    *,
+    shuffle: bool = True,
+    with_state: bool | None = None,
 ) -> PipelineConfig:
     """The pipeline settings of an experiment config: ``config.input`` (frame size),
-    ``config.seed`` and ``config.data`` (``num_workers``, ``eval_frames``, ``train_frames``;
-    ``configs/base.py``). Every key is required: a config without one is not of the schema."""
+    ``config.seed`` and ``config.data`` (``num_workers``, ``eval_frames``, ``train_frames``,
+    ``eval_batch_size``; ``configs/base.py``); ``batch_size`` default ``config.batch_size``.
+    Every key is required: a config without one is not of the schema. Read once per run:
+    `PipelineConfig.evaluation` is the view of the validation and test splits."""
     size = config.input
     return PipelineConfig(
-        batch_size=int(batch_size),
+        batch_size=int(config.batch_size if batch_size is None else batch_size),
         height=int(size.height),
         width=int(size.width),
         target_height=int(size.target_height) or None,
@@ -164,6 +179,7 @@ def from_config(
         with_state=with_state,
         eval_frames=str(config.data.eval_frames),
         train_frames=str(config.data.train_frames),
+        eval_batch_size=eval_batch_size(config),
     )
 
 

@@ -16,7 +16,7 @@ state breaks an axiom, and the share whose changeable propositions are all right
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -45,15 +45,18 @@ def enumeration_states(states: np.ndarray, probs: np.ndarray, eps: float = EPS) 
 def evaluate(
     pddl: Pddl,
     layout: Layout,
-    net: Any,
-    variables: Mapping[str, Any],
-    batches: Iterable[Mapping],
+    outputs: Mapping[str, np.ndarray],
     changeable: np.ndarray,
 ) -> dict[str, Any]:
-    """:func:`gp_jax.decoding.compare` of threshold, enumeration and decoded test states
-    (``batches`` carry ``state``; ``changeable bool [N]``)."""
-    out = decoding.split_outputs(net, variables, layout, batches)
-    flat = {k: v.reshape((-1, *v.shape[2:])) for k, v in out.items()}
+    """:func:`gp_jax.decoding.compare` of threshold, enumeration and decoded test states.
+
+    Args:
+      outputs: the network's outputs on every test row (the final evaluation's,
+        :func:`gp_jax.train.evaluate_outputs`): ``logits``, ``valid``, ``state`` ``[E, 2, N]``,
+        ``boxes [E, 2, O, 4]``, ``present [E, 2, O]``.
+      changeable: ``bool [N]``, the propositions scored.
+    """
+    flat = {k: np.reshape(v, (-1, *np.shape(v)[2:])) for k, v in outputs.items()}
     probs = decoding.probabilities(flat["logits"], flat["valid"], layout.prop_predicate)
     changeable = np.asarray(changeable, bool)
     init = np.asarray(pddl.initial_state, bool)

@@ -25,8 +25,10 @@ problem's ``:init``; ``dnf_ce_unshared`` measures what it buys.
 each model with one `gp_jax.train.fit` call (checkpoints, metrics.jsonl, TensorBoard,
 resume; the F1 curve on the first test actions is its per-epoch evaluator, the full test
 split its final one, both scoring against the full states with the run's own eval step,
-:func:`state_scores`), and writes ``report.md`` and ``f1.png``
-(`gp_jax.envs.gridworld.report`). The values are in ``configs/gridworld.py``.
+:func:`state_scores`; the final one also keeps the rows' outputs, which the thresholded,
+enumerated and decoded states are scored from, `gp_jax.envs.gridworld.decoded`), and writes
+``report.md`` and ``f1.png`` (`gp_jax.envs.gridworld.report`). The values are in
+``configs/gridworld.py``; the pipeline's settings are read from them once per run.
 """
 
 from __future__ import annotations
@@ -41,9 +43,9 @@ from typing import Any
 import ml_collections
 import numpy as np
 
-from gp_jax import configs, train
 from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
+from gp_jax import train
 from gp_jax.data import pipeline, records
 from gp_jax.envs.gridworld import BOX_EVIDENCE, dataset, load_pddl
 from gp_jax.envs.gridworld import decoded as decoded_lib
@@ -182,11 +184,9 @@ class LabelledView(Sequence):
         return np.stack([self[i]["labels"] for i in range(len(self))])
 
 
-def _source(
-    config: ml_collections.ConfigDict, examples: Sequence[dict], batch_size: int, shuffle: bool
-) -> train.BatchSource:
-    """A `train.BatchSource`: epoch -> its batches, decoded in a thread ahead of the steps."""
-    cfg = pipeline.from_config(config, batch_size, shuffle=shuffle, with_state=True)
+def _source(cfg: pipeline.PipelineConfig, examples: Sequence[dict]) -> train.BatchSource:
+    """A `train.BatchSource`: epoch -> its batches under ``cfg``, decoded in a thread ahead
+    of the steps."""
     return lambda epoch: pipeline.prefetch(pipeline.epoch_batches(examples, epoch, cfg))
 
 
@@ -195,27 +195,37 @@ def _source(
 
 
 def _model_config(config: ml_collections.ConfigDict, mode: str) -> ml_collections.ConfigDict:
+    """A locked copy of ``config`` with the loss weighting of ``mode``."""
     c = ml_collections.ConfigDict(config.to_dict())
     c.loss_weighting = "class_balanced" if mode == "dnf_wce" else "none"
-    return configs.lock(c)
+    c.lock()
+    return c
 
 
 def state_scores(
-    source: train.BatchSource, layout: Layout, changeable: np.ndarray
+    source: train.BatchSource, layout: Layout, changeable: np.ndarray, outputs: bool = False
 ) -> train.Evaluator:
     """The evaluator of the scores against the full states (``config.eval_target = "state"``):
     ``evaluate`` with the run's steps over ``source``, summarized over all N propositions
     (``test``) and over the ``changeable`` ones (bool [N], ``test_changeable``), with the
-    per-proposition ``confusion`` ({"tp", "fp", "fn", "tn"} lists [N])."""
+    per-proposition ``confusion`` ({"tp", "fp", "fn", "tn"} lists [N]); ``outputs``: with
+    the rows' outputs of the same pass too (:func:`gp_jax.train.evaluate_outputs`, under
+    ``train.OUTPUTS``: kept by fit, not logged)."""
 
     def evaluator(state: train.TrainState, steps: train.Steps) -> dict[str, Any]:
-        record = train.evaluate(steps, state, source(None), layout.predicates)
+        if outputs:
+            record, rows = train.evaluate_outputs(steps, state, source(None), layout.predicates)
+        else:
+            record, rows = train.evaluate(steps, state, source(None), layout.predicates), None
         confusion = {k: np.asarray(v, np.int64) for k, v in record["proposition_counts"].items()}
-        return {
+        out = {
             "test": summarize_confusion(confusion, layout),
             "test_changeable": summarize_confusion(confusion, layout, changeable),
             "confusion": {k: v.tolist() for k, v in confusion.items()},
         }
+        if rows is not None:
+            out[train.OUTPUTS] = rows
+        return out
 
     return evaluator
 
@@ -230,24 +240,28 @@ def train_model(
     layout: Layout,
     changeable: np.ndarray,
     metadata: Mapping[str, Any],
+    pipe: pipeline.PipelineConfig | None = None,
 ) -> dict[str, Any]:
     """Trains one model (resuming if interrupted) with one :func:`gp_jax.train.fit` call,
     scoring the first ``curve_examples`` test actions after each epoch (the F1 curve) and the
-    whole test split at the end, both with :func:`state_scores`.
+    whole test split at the end, both with :func:`state_scores`; the thresholded, enumerated
+    and decoded states are scored from the final pass's outputs.
 
     Scores are against the full states, over all N propositions and over the ``changeable``
-    ones (bool [N]).
+    ones (bool [N]). ``pipe``: the run's pipeline settings (default: read from ``config``).
     """
     c = _model_config(config, mode)
+    if pipe is None:
+        pipe = pipeline.from_config(c, shuffle=True, with_state=True)
     view = LabelledView(train_examples, mode, extra_examples)
-    steps_per_epoch = pipeline.num_batches(len(view), c.batch_size)
+    steps_per_epoch = pipeline.num_batches(len(view), pipe.batch_size)
     train_labels = view.labels()  # [E, 2, 2, N]
     counts = None
     if c.loss_weighting == "class_balanced":
         counts = loss_lib.label_counts(train_labels, layout.prop_predicate, layout.num_predicates)
-    eval_size = pipeline.eval_batch_size(c)
+    evaluation = pipe.evaluation()
     curve_scores = state_scores(
-        _source(c, test_examples[: int(c.curve_examples)], eval_size, False), layout, changeable
+        _source(evaluation, test_examples[: int(c.curve_examples)]), layout, changeable
     )
 
     def curve(state: train.TrainState, steps: train.Steps) -> dict[str, float]:
@@ -260,7 +274,7 @@ def train_model(
     result = train.fit(
         c,
         workdir,
-        _source(c, view, c.batch_size, shuffle=True),
+        _source(pipe, view),
         {},
         layout,
         steps_per_epoch=steps_per_epoch,
@@ -268,18 +282,16 @@ def train_model(
         metadata=dict(metadata),
         evaluators={"curve": curve},
         final_evaluators={
-            "test": state_scores(_source(c, test_examples, eval_size, False), layout, changeable)
+            "test": state_scores(_source(evaluation, test_examples), layout, changeable, True)
         },
     )
     final = result.final["test"]
     confusion = final["confusion"]
     train_records = result.epochs("train")
-    # thresholded, enumerated and decoded states (docs/design.md section 8)
+    # thresholded, enumerated and decoded states (docs/design.md section 8), from the outputs
+    # of the final test pass
     t0 = time.perf_counter()
-    decoded = decoded_lib.evaluate(
-        load_pddl(), layout, train.build_net(c, layout), result.state.variables,
-        _source(c, test_examples, eval_size, shuffle=False)(None), changeable,
-    )  # fmt: skip
+    decoded = decoded_lib.evaluate(load_pddl(), layout, final[train.OUTPUTS], changeable)
     decode_seconds = time.perf_counter() - t0
     errors = {
         name: {"fp": int(confusion["fp"][n]), "fn": int(confusion["fn"][n])}
@@ -373,11 +385,13 @@ class GridworldExperiment(Experiment):
             **stored_pddl.pddl_metadata(pddl),
             "box_evidence": BOX_EVIDENCE.to_dict(),
         }
+        # the pipeline's settings, read once: the models differ only in their loss weighting
+        pipe = pipeline.from_config(config, shuffle=True, with_state=True)
         results = {}
         for mode in models:
             results[mode] = train_model(
                 config, mode, workdir / "models" / mode, train_examples, extra_examples,
-                test_examples, layout, changeable, ckpt_meta,
+                test_examples, layout, changeable, ckpt_meta, pipe,
             )  # fmt: skip
         summary = {
             "models": results,
