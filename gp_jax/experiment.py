@@ -18,8 +18,9 @@ report. The checkpoints restore with ``gp_jax.infer.Predictor.restore(WORKDIR)``
 Every experiment is an :class:`Experiment` with one ``run(config, workdir)``. The 20BN
 experiment (``gp_jax.envs.twentybn.experiment``) is this one: its :class:`Records`
 subclass checks the records against the 20BN domain and reports beside the paper's Table I;
-training, evaluation (test included, through ``fit``'s final sources) and the report format
-are the ones here. The values are in ``configs/records.py``.
+training, evaluation (test included, through ``fit``'s final evaluators, whose outputs the
+calibration and decoded states are scored from) and the report format are the ones here. The
+values are in ``configs/records.py``.
 """
 
 from __future__ import annotations
