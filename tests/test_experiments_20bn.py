@@ -462,8 +462,11 @@ def test_predictor_on_a_raw_frame_sees_what_the_training_pipeline_saw(
 
 @pytest.mark.timeout(600)  # two compilations of a new model (train, predict) on a busy CPU
 def test_dinov2_preset_trains_and_predicts_on_the_smoke_data(data_dir, tmp_path):
-    """``:dinov2,quick``: a tiny random DINOv2 under the same heads; one epoch, then
-    --mode=predict; the checkpoint records the ViT and its normalisation for the Predictor."""
+    """``:dinov2,quick``: a tiny random DINOv2 under the same heads; one epoch; the
+    checkpoint records the ViT and its normalisation, and the restored Predictor scores a raw
+    test frame (the paper smoke run tests --mode=predict, which is the same for every
+    backbone)."""
+    from gp_jax.data import images, records
     from gp_jax.infer import Predictor
 
     full = parse_config("wce", f"--config={REPO / 'configs' / '20bn_wce.py'}:dinov2")
@@ -472,10 +475,6 @@ def test_dinov2_preset_trains_and_predicts_on_the_smoke_data(data_dir, tmp_path)
     assert full.input.height == 240  # the paper's frames, patch grid 17 x 35
     work = tmp_path / "dinov2"
     assert _run("wce", data_dir, work, "--config.num_epochs=1", preset="dinov2") == 0
-    assert (
-        _run("wce", data_dir, work, "--config.predict.count=1", mode="predict", preset="dinov2")
-        == 0
-    )
     predictor = Predictor.restore(work / "checkpoints")
     meta = predictor.metadata
     assert meta["config"]["model"]["backbone"]["arch"] == "dinov2_vits14"
@@ -487,12 +486,18 @@ def test_dinov2_preset_trains_and_predicts_on_the_smoke_data(data_dir, tmp_path)
     )
     results = json.loads((work / "results.json").read_text())
     assert results["step"] == 3 and np.isfinite(results["test"]["overall_f1"])
-    preds = json.loads((work / "predict" / "predictions.json").read_text())
-    assert len(preds) == 1
-    scored = [(p, ok) for entry in preds.values() for _, p, ok in entry["pre"] + entry["post"]]
-    assert any(ok is not None for _, ok in scored)  # NaN only where an object has no box
-    for p, ok in scored:
-        assert ok is None or (0.0 <= p <= 1.0 and ok == (p > 0.5)), (p, ok)
+    ex = records.open_split(data_dir, "test")[0]
+    boxes = {
+        o: [float(v) for v in ex["pre_boxes"][0][i]]
+        for i, o in enumerate(predictor.layout.objects)
+        if ex["pre_present"][0][i]
+    }
+    probs = predictor.predict(images.decode_jpeg(ex["pre_frames"][0]), boxes)
+    assert probs and all(0.0 <= p <= 1.0 for p in probs.values())
+    # every scored proposition names only boxed objects
+    for prop in probs:
+        args = prop[prop.index("(") + 1 : -1].split(", ") if "(" in prop else []
+        assert set(args) <= set(boxes), prop
 
 
 def test_smoke_run_calibrates_and_decodes_states_that_obey_the_domain(smoke, data_dir):
