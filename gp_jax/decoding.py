@@ -1,8 +1,7 @@
 """Test-time figures of a trained model beyond Table I: calibration and consistent states.
 
 After training, :func:`score_outputs` takes the network's outputs on the validation and test
-splits (those of the final evaluation, :func:`gp_jax.train.evaluate_outputs`; for a
-restored checkpoint, :func:`evaluate_run` runs the network to get them) and
+splits (those of the final evaluation, :func:`gp_jax.train.evaluate_outputs`) and
 
 * fits one temperature per predicate on the validation split (:mod:`gp_jax.calibration`),
   stores them in the checkpoint's metadata (:func:`gp_jax.checkpoint.update_metadata`, so
@@ -23,20 +22,16 @@ without a box) as false, as the planner does; the decoder chooses those freely.
 
 from __future__ import annotations
 
-import functools
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from gp_jax import calibration
 from gp_jax import checkpoint as ckpt_lib
 from gp_jax import metrics as metrics_lib
-from gp_jax import model as model_lib
 from gp_jax.pddl import Pddl
 from gp_jax.pddl.combos import Layout
 
@@ -44,11 +39,9 @@ __all__ = [
     "CALIBRATION_PLOT",
     "compare",
     "decode",
-    "evaluate_run",
     "records_extras",
     "report_section",
     "score_outputs",
-    "split_outputs",
     "threshold",
 ]
 
@@ -59,49 +52,6 @@ TITLES = {
     "enumeration": "most likely enumerated state",
     "decoded": "most likely consistent state",
 }
-
-
-@functools.partial(jax.jit, static_argnames=("net", "layout"))
-def _pair_outputs(variables, images, boxes, present, *, net, layout):
-    """images [B, 2, H, W, 3], boxes [B, 2, O, 4], present [B, 2, O] -> logits, valid
-    [B, 2, N] (pre, post)."""
-    b = images.shape[0]
-
-    def flat(x: jax.Array) -> jax.Array:
-        return x.reshape((2 * b, *x.shape[2:]))
-
-    logits, valid, _ = model_lib.proposition_logits(
-        net, variables, flat(images), flat(boxes), flat(present), layout
-    )
-    n = logits.shape[-1]
-    return logits.reshape((b, 2, n)), jnp.broadcast_to(valid, logits.shape).reshape((b, 2, n))
-
-
-def split_outputs(
-    net: Any, variables: Mapping[str, Any], layout: Layout, batches: Iterable[Mapping]
-) -> dict[str, np.ndarray]:
-    """The network's outputs on every real row of a split's batches.
-
-    Returns:
-      ``logits float32 [E, 2, N]``, ``valid bool [E, 2, N]`` (scored: no absent argument),
-      ``labels bool [E, 2, 2, N]``, ``boxes [E, 2, O, 4]``, ``present [E, 2, O]`` and, when
-      the batches carry it, ``state bool [E, 2, N]``.
-    """
-    out: dict[str, list[np.ndarray]] = {}
-    for batch in batches:
-        logits, valid = _pair_outputs(
-            variables, batch["images"], batch["boxes"], batch["present"], net=net, layout=layout
-        )
-        real = np.asarray(batch["mask"]) > 0
-        rows = {"logits": np.asarray(logits), "valid": np.asarray(valid)}
-        for key in ("labels", "boxes", "present", "state"):
-            if key in batch:
-                rows[key] = np.asarray(batch[key])
-        for key, value in rows.items():
-            out.setdefault(key, []).append(value[real])
-    if not out:
-        raise ValueError("split_outputs: the source yielded no batches")
-    return {k: np.concatenate(v) for k, v in out.items()}
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
@@ -218,27 +168,6 @@ def compare(
     return out
 
 
-def evaluate_run(
-    pddl: Pddl | None,
-    layout: Layout,
-    net: Any,
-    variables: Mapping[str, Any],
-    val: Iterable[Mapping] | None,
-    test: Iterable[Mapping],
-    ckpt_dir: str | os.PathLike[str] | None,
-    plot_path: str | os.PathLike[str] | None,
-    title: str,
-    evidence_fn: Any = None,
-) -> dict[str, Any]:
-    """:func:`score_outputs` of the network's outputs on ``val`` and ``test`` (batches of the
-    splits, ``val`` None: no calibration), run here on this process's first device: for a
-    restored checkpoint (a training run scores its final evaluation's outputs instead)."""
-    variables = jax.device_put(jax.device_get(dict(variables)), jax.local_devices()[0])
-    test_out = split_outputs(net, variables, layout, test)
-    val_out = None if val is None else split_outputs(net, variables, layout, val)
-    return score_outputs(pddl, layout, val_out, test_out, ckpt_dir, plot_path, title, evidence_fn)
-
-
 def score_outputs(
     pddl: Pddl | None,
     layout: Layout,
@@ -255,7 +184,7 @@ def score_outputs(
     Args:
       pddl: the domain (None: no decoded states, the report says so).
       val_out, test_out: the network's outputs on every row of the splits (as
-        :func:`split_outputs` returns them: ``logits``, ``valid``, ``labels`` ``[E, 2, ...]``,
+        :func:`gp_jax.train.evaluate_outputs` keeps them: ``logits``, ``valid``, ``labels`` ``[E, 2, ...]``,
         ``boxes``, ``present``); ``val_out`` None: no calibration, the report says so.
       evidence_fn: ``(boxes [B, O, 4], present [B, O]) -> bool [B, 2, N] | None``, the box
         evidence of each image (None: no evidence).
@@ -342,7 +271,7 @@ def decoded_table(decoded: Mapping[str, Any]) -> list[str]:
 
 
 def report_section(extra: Mapping[str, Any]) -> str:
-    """The report's "Consistent states" and "Calibration" sections of :func:`evaluate_run`."""
+    """The report's "Consistent states" and "Calibration" sections of :func:`score_outputs`."""
     lines = ["", "## Consistent states", ""]
     decoded = extra["decoded"]
     if decoded is None:
