@@ -282,7 +282,8 @@ def test_smoke_run_writes_the_report_and_figures(smoke, data_dir):
     for row in ("| **Average** |", "| **Overall** |", "| *Random* |", "| visible |"):
         assert row in report
     rows = [line.strip("|").split("|") for line in report.splitlines() if line.startswith("| ")]
-    dist = [float(r[1]) for r in rows if r[0].strip() in twentybn.load_pddl().predicates]
+    predicates = twentybn.load_pddl().predicates
+    dist = [float(r[1]) for r in rows if r[0].strip() in predicates]
     assert len(dist) == 35 and sum(dist) == pytest.approx(1.0, abs=35 * 0.005)  # 2 digits
     results = json.loads((smoke / "results.json").read_text())
     assert results["loss"] == "wce" and results["step"] == 2 * 3  # 12 videos, batches of 4

@@ -120,8 +120,12 @@ def _check_parens(text: str, file: str) -> None:
         )
 
 
+@functools.lru_cache(maxsize=16)
 def parse_sexprs(text: str, file: str = "<string>") -> tuple[SExpr, ...]:
-    """Parse text into top-level S-expressions; symbols are lower-cased."""
+    """Parse text into top-level S-expressions; symbols are lower-cased.
+
+    Cached: the nodes are immutable, and a process reads the same domain text many times
+    (the 20BN domain, 73 kB, takes 0.2 s to parse)."""
     _check_parens(text, file)
     try:
         return _lark(file).parse(text)
