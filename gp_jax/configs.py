@@ -185,6 +185,7 @@ def define_config_flag(
     path: str | os.PathLike[str],
     aliases: Mapping[str, str] | None = None,
     switches: Mapping[str, str] | None = None,
+    flag_values: Any = None,
 ) -> Any:
     """``--config=FILE[:ARG]`` (``ml_collections.config_flags``) with default ``path`` (a
     ``configs/*.py`` file), every value overridable as ``--config.KEY=VALUE``; and
@@ -193,10 +194,14 @@ def define_config_flag(
     Call it at import time of a ``__main__`` module, before absl parses the command line.
     Deprecated flag spellings (and the command's own old ``aliases`` / ``switches``,
     :func:`replace_deprecated`) are rewritten with a warning; an unknown ``--config.KEY``
-    stops the command with a usage error naming the nearest valid key.
+    stops the command with a usage error naming the nearest valid key. ``flag_values``:
+    where the flags go (default absl's global ``FLAGS``; a fresh ``FlagValues`` lets a test
+    call this more than once in one process).
     """
     from absl import flags
     from ml_collections import config_flags
+
+    flag_values = flags.FLAGS if flag_values is None else flag_values
 
     argv = replace_deprecated(sys.argv[1:], aliases, switches)
     # absl takes --config.KEY=VALUE only after --config=FILE: the file goes first
@@ -214,13 +219,16 @@ def define_config_flag(
         )
     file_arg = explicit[-1].partition("=")[2] if explicit and "=" in explicit[-1] else None
     chosen = file_arg or (os.fspath(path) + (":quick" if quick else ""))
-    flags.DEFINE_bool("quick", False, f"shorthand for --config={os.fspath(path)}:quick")
+    flags.DEFINE_bool(
+        "quick", False, f"shorthand for --config={os.fspath(path)}:quick", flag_values=flag_values
+    )
     try:
         return config_flags.DEFINE_config_file(
             "config",
             os.fspath(path) + (":quick" if quick else ""),
             "a configs/*.py file, FILE:ARG passes ARG to its get_config; --config.KEY=VALUE "
             "overrides one value",
+            flag_values=flag_values,
         )
     except (AttributeError, KeyError) as e:  # an override of a key the file lacks
         file, _, arg = chosen.partition(":")

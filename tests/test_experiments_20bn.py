@@ -230,29 +230,37 @@ def test_config_overrides_are_typed_and_checked():
         parse_config("ce", "--config.model_name=tiny")
 
 
-def test_command_line_rejects_bad_values_and_unknown_flags(data_dir):
-    cases = {"--config.num_epochs=x": "num_epochs", "--epochs=3": "epochs"}
-    cases[f"--config={REPO / 'configs' / '20bn_ce.py'}:original"] = "--quick with --config="
-    # an unknown key is a usage error naming the nearest valid one, no traceback
+def test_command_line_rejects_bad_values_and_unknown_flags(data_dir, monkeypatch):
+    # two command lines: absl's usage error and ours, each a message and no traceback
+    cases = {"--config.num_epochs=x": "num_epochs"}
     cases["--config.num_epoch=3"] = "unknown key 'num_epoch'; did you mean 'num_epochs'?"
-    cases["--config.data.eval_frame=all"] = "did you mean 'data.eval_frames'?"
     procs = {  # side by side: each is mostly start-up
         bad: subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "experiments.20bn_ce",
-                bad,
-                f"--config.data_dir={data_dir}",
-                *(["--quick"] if why.startswith("--quick") else []),
-            ],
+            [sys.executable, "-m", "experiments.20bn_ce", bad, f"--config.data_dir={data_dir}"],
             cwd=REPO,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
         )
-        for bad, why in cases.items()
+        for bad in cases
     }
+    # the rest in this process, through the same flag definition as the command line's
+    path = REPO / "configs" / "20bn_ce.py"
+    in_process = {
+        (f"--config={path}:original", "--quick"): "--quick with --config=",
+        ("--config.data.eval_frame=all",): "did you mean 'data.eval_frames'?",
+        ("--config.num_epoch=3",): "unknown key 'num_epoch'; did you mean 'num_epochs'?",
+    }
+    for args, why in in_process.items():
+        monkeypatch.setattr(sys, "argv", ["prog", *args, f"--config.data_dir={data_dir}"])
+        with pytest.raises(SystemExit) as stop:
+            configs.define_config_flag(path, flag_values=flags.FlagValues())
+        assert why in str(stop.value.code), (args, stop.value.code)
+    values = flags.FlagValues()
+    monkeypatch.setattr(sys, "argv", ["prog", "--epochs=3"])
+    configs.define_config_flag(path, flag_values=values)
+    with pytest.raises(flags.UnrecognizedFlagError, match="epochs"):
+        values(sys.argv)
     for bad, proc in procs.items():
         _, err = proc.communicate(timeout=120)
         assert proc.returncode != 0 and cases[bad] in err, (bad, err[-2000:])

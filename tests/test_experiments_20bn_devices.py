@@ -1,10 +1,10 @@
-"""The 20BN smoke run under the original preset, on one device, on two (forced host)
-devices and as two processes (jax's multi-process runtime), all through the command line:
-sharded == unsharded, two processes == one process on two devices, their checkpoint
-resumed in one process, the survivor's exit when one of the two processes is killed, and
-the original preset's report and comparison. Apart from tests/test_experiments_20bn.py so
-that two test workers run the two halves side by side; the records are shared
-(tests/shared_data.py)."""
+"""The 20BN smoke run under the original preset, on one device (in this process), on two
+(forced host) devices and as two processes (jax's multi-process runtime), the last two
+through the command line: sharded == unsharded, two processes == one process on two
+devices, their checkpoint resumed in one process, the survivor's exit when one of the two
+processes is killed, and the original preset's report and comparison. Apart from
+tests/test_experiments_20bn.py so that two test workers run the two halves side by side;
+the records are shared (tests/shared_data.py)."""
 
 from __future__ import annotations
 
@@ -39,13 +39,11 @@ def data_dir(twentybn_data) -> Path:
     return twentybn_data
 
 
-def _start_original(data_dir: Path, work: Path, devices: int) -> subprocess.Popen:
+def _start_sharded(data_dir: Path, work: Path) -> subprocess.Popen:
     """``python -m experiments.20bn_wce`` of the original preset's smoke run (BUILD.md's
-    command) on ``devices`` host devices, started in the background."""
+    command) on 2 (forced host) devices, started in the background."""
     env = dict(os.environ)
-    if devices > 1:
-        flag = f" --xla_force_host_platform_device_count={devices}"
-        env["XLA_FLAGS"] = env.get("XLA_FLAGS", "") + flag
+    env["XLA_FLAGS"] = env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
     env["JAX_PLATFORMS"] = "cpu"
     # the deprecated spelling of --config.data_dir, still accepted (with a warning)
     args = ["--data-dir", str(data_dir), "--workdir", str(work), *ORIGINAL_SMALL]
@@ -60,19 +58,15 @@ def _start_original(data_dir: Path, work: Path, devices: int) -> subprocess.Pope
 
 
 @pytest.fixture(scope="module", autouse=True)
-def background_runs(data_dir, tmp_path_factory):
-    """The original preset's smoke run on one device and on 2 (forced host) devices, in
-    subprocesses started first so that they use the core the in-process runs leave idle;
-    yields {"single" | "sharded": (workdir, Popen)}."""
-    runs = {}
-    for name, devices in (("single", 1), ("sharded", 2)):
-        work = tmp_path_factory.mktemp(name)
-        runs[name] = (work, _start_original(data_dir, work, devices))
-    yield runs
-    for _, proc in runs.values():
-        if proc.poll() is None:
-            proc.kill()
-        proc.communicate()
+def sharded_run(data_dir, tmp_path_factory):
+    """The original preset's smoke run on 2 (forced host) devices, in a subprocess started
+    first so that it uses the core the in-process runs leave idle; yields (workdir, Popen)."""
+    work = tmp_path_factory.mktemp("sharded")
+    proc = _start_sharded(data_dir, work)
+    yield work, proc
+    if proc.poll() is None:
+        proc.kill()
+    proc.communicate()
 
 
 def _free_port() -> int:
@@ -163,11 +157,20 @@ def _finished(run: tuple[Path, subprocess.Popen]) -> Path:
 
 
 @pytest.fixture(scope="module")
-def original(background_runs) -> Path:
-    """The smoke run of the original preset (``:original,quick``), two epochs, one device."""
-    work = _finished(background_runs["single"])
-    # started with the deprecated --data-dir: it ran, and said what to write instead
-    assert "--data-dir is deprecated" in background_runs["single"][1].output
+def sharded(sharded_run) -> Path:
+    """The sharded run, finished; started with the deprecated --data-dir: it ran, and said
+    what to write instead."""
+    work = _finished(sharded_run)
+    assert "--data-dir is deprecated" in sharded_run[1].output
+    return work
+
+
+@pytest.fixture(scope="module")
+def original(data_dir, tmp_path_factory) -> Path:
+    """The smoke run of the original preset (``:original,quick``), two epochs, one device, in
+    this process (the resume below reuses its compiled steps)."""
+    work = tmp_path_factory.mktemp("single")
+    assert _run("wce", data_dir, work, preset="original") == 0
     return work
 
 
@@ -220,9 +223,9 @@ def test_compare_shows_the_original_presets_differences(original, data_dir, tmp_
     )
 
 
-def test_sharded_run_equals_the_single_device_run(original, background_runs):
+def test_sharded_run_equals_the_single_device_run(original, sharded):
     """Under the original preset: the adapted backbone's batch statistics span both devices."""
-    single, sharded = original, _finished(background_runs["sharded"])
+    single = original
     results = json.loads((sharded / "results.json").read_text())
     assert results["timing"]["devices"] == 2
     a, b = _restore_params(single), _restore_params(sharded)
@@ -239,7 +242,7 @@ def test_sharded_run_equals_the_single_device_run(original, background_runs):
 
 
 def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
-    background_runs, two_process_run, original, data_dir, tmp_path
+    sharded, two_process_run, original, data_dir, tmp_path
 ):
     """Under the original preset: two processes (one device each) give the parameters of one
     process with two devices after epoch 1 (the same global batches, the same SPMD program,
@@ -251,7 +254,6 @@ def test_two_processes_train_like_one_process_on_two_devices_and_resume_in_one(
     import jax
 
     work = two_process_run[0]
-    sharded = _finished(background_runs["sharded"])
     meta = _restore(work, 1).metadata
     assert (meta["num_processes"], meta["num_devices"]) == (2, 2)
     a, b = _restore_params(sharded, 1), _restore_params(work, 1)
