@@ -13,10 +13,12 @@ from shared_data import shared, twentybn_records
 
 _CACHE_ENV = "JAX_COMPILATION_CACHE_DIR"
 _made_cache: str | None = None
-# LLVM at -O0: the tests' networks are tiny, so compiling them costs far more than running
-# them (a tiny ResNet's init: 24 s to compile at the default level, 2.4 s at 0, on 2 cores).
-# Every test and subprocess of the session compiles alike, so runs they compare agree.
-FAST_COMPILE = "--xla_backend_optimization_level=0"
+# LLVM at -O0 and XLA's older CPU fusion emitters: the tests' networks are tiny, so compiling
+# them costs far more than running them (a tiny ResNet's init: 24 s to compile at the default
+# level, 2.4 s at 0, on 2 cores; the Gridworld run's train step 3.1 s with the MLIR fusion
+# emitters, 1.9 s without). Every test and subprocess of the session compiles alike, so runs
+# they compare agree.
+FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -25,8 +27,10 @@ def pytest_configure(config: pytest.Config) -> None:
     # time on CPU. A cache that lives for this session only compiles each program once and
     # cannot hand a test a program of another version of the code.
     global _made_cache
-    if FAST_COMPILE not in os.environ.get("XLA_FLAGS", ""):
-        os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE}".strip()
+    flags = os.environ.get("XLA_FLAGS", "").split()
+    named = {f.split("=")[0] for f in flags}  # a caller's own setting of one stays
+    flags += [f for f in FAST_COMPILE.split() if f.split("=")[0] not in named]
+    os.environ["XLA_FLAGS"] = " ".join(flags)
     if os.environ.get(_CACHE_ENV):
         return  # the caller chose a cache
     _made_cache = tempfile.mkdtemp(prefix="gp_jax_test_xla_cache_")
