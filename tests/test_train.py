@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -229,3 +231,37 @@ def test_label_modes_are_just_different_labels(setup):
     assert sum(int(np.sum(v)) for v in m_oracle["counts"].values()) == int(valid.sum())
     labelled_pre = (half["labels"].any(axis=2) & valid)[:, 0]
     assert sum(int(np.sum(v)) for v in m_half["counts"].values()) == int(labelled_pre.sum())
+
+
+def test_a_users_cpu_init_compiles_at_level_1_and_the_restore_template_still_works(
+    setup, monkeypatch
+):
+    """Without an LLVM level in XLA_FLAGS (a user's default; this suite sets 0), init on CPU
+    compiles at level 1; the restore template (``abstract_state``: init under eval_shape,
+    where jax refuses compiler options on a nested jit) takes the plain jit. Both give
+    the variables of the plain jit's init."""
+    from gp_jax.train import steps as steps_lib
+
+    config, layout, batch, _ = setup
+    run = steps_lib.setup(config, layout, STEPS_PER_EPOCH)
+    rng = jax.random.PRNGKey(3)
+    want = _host(run.init_state(rng, batch))  # the suite's level: the plain jit
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "optimization_level" not in f]
+    monkeypatch.setenv("XLA_FLAGS", " ".join(flags))
+    calls = []
+    level_1 = steps_lib._init_jit_cpu
+
+    def counted(*args):
+        calls.append(args)
+        return level_1(*args)
+
+    monkeypatch.setattr(steps_lib, "_init_jit_cpu", counted)
+    abstract = run.abstract_state(batch)
+    assert not calls  # eval_shape: nothing compiles, no compiler options
+    got = _host(run.init_state(rng, batch))
+    assert len(calls) == 1
+    assert jax.tree.structure(abstract) == jax.tree.structure(got)
+    for a, g, w in zip(jax.tree.leaves(abstract), jax.tree.leaves(got), jax.tree.leaves(want),
+                       strict=True):  # fmt: skip
+        assert (a.shape, a.dtype) == (g.shape, g.dtype)
+        np.testing.assert_allclose(g, w, rtol=1e-6, atol=1e-7)

@@ -164,7 +164,8 @@ def _init(net: nn.Module, rng, images, boxes, present, table):
 # Jitted and cached per (equal) module: eager init of a ResNet is far slower to run. Init
 # runs once, so on CPU it compiles at LLVM level 1: a tiny ResNet's init compiles in 5.5 s
 # instead of 27 s (2 cores), to bitwise the same variables (checked for the tiny ResNet and
-# DINOv2), unless XLA_FLAGS sets a level.
+# DINOv2), unless XLA_FLAGS sets a level. Under a trace (`abstract_state`'s eval_shape)
+# nothing compiles, and jax refuses compiler options on a nested jit.
 _init_jit = jax.jit(_init, static_argnums=0)
 _init_jit_cpu = jax.jit(
     _init, static_argnums=0, compiler_options={"xla_backend_optimization_level": 1}
@@ -173,8 +174,10 @@ _init_jit_cpu = jax.jit(
 
 def _init_variables(net: nn.Module, rng, images, boxes, present, table):
     chosen = "xla_backend_optimization_level" in os.environ.get("XLA_FLAGS", "")
-    init = _init_jit_cpu if jax.default_backend() == "cpu" and not chosen else _init_jit
-    return init(net, rng, images, boxes, present, table)
+    traced = any(isinstance(x, jax.core.Tracer) for x in (rng, images, boxes, present, table))
+    if jax.default_backend() == "cpu" and not chosen and not traced:
+        return _init_jit_cpu(net, rng, images, boxes, present, table)
+    return _init_jit(net, rng, images, boxes, present, table)
 
 
 @dataclasses.dataclass(frozen=True)
