@@ -19,9 +19,12 @@ import os
 import sys
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import ml_collections
+
+if TYPE_CHECKING:
+    from absl.flags import FlagValues
 
 # old spelling -> the one flag every command line uses now
 DEPRECATED_FLAGS = {
@@ -185,7 +188,7 @@ def define_config_flag(
     path: str | os.PathLike[str],
     aliases: Mapping[str, str] | None = None,
     switches: Mapping[str, str] | None = None,
-    flag_values: Any = None,
+    flag_values: FlagValues | None = None,
 ) -> Any:
     """``--config=FILE[:ARG]`` (``ml_collections.config_flags``) with default ``path`` (a
     ``configs/*.py`` file), every value overridable as ``--config.KEY=VALUE``; and
