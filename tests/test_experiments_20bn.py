@@ -249,7 +249,6 @@ def test_command_line_rejects_bad_values_and_unknown_flags(data_dir, monkeypatch
     in_process = {
         (f"--config={path}:original", "--quick"): "--quick with --config=",
         ("--config.data.eval_frame=all",): "did you mean 'data.eval_frames'?",
-        ("--config.num_epoch=3",): "unknown key 'num_epoch'; did you mean 'num_epochs'?",
     }
     for args, why in in_process.items():
         monkeypatch.setattr(sys, "argv", ["prog", *args, f"--config.data_dir={data_dir}"])

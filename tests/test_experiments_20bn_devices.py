@@ -148,20 +148,14 @@ def two_process_run(data_dir, tmp_path_factory):
     return work, seconds, out, rc
 
 
-def _finished(run: tuple[Path, subprocess.Popen]) -> Path:
-    work, proc = run
-    if not hasattr(proc, "output"):
-        proc.output, _ = proc.communicate(timeout=600)
-    assert proc.returncode == 0, proc.output[-3000:]
-    return work
-
-
 @pytest.fixture(scope="module")
 def sharded(sharded_run) -> Path:
     """The sharded run, finished; started with the deprecated --data-dir: it ran, and said
     what to write instead."""
-    work = _finished(sharded_run)
-    assert "--data-dir is deprecated" in sharded_run[1].output
+    work, proc = sharded_run
+    output, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, output[-3000:]
+    assert "--data-dir is deprecated" in output
     return work
 
 
