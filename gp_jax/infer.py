@@ -10,7 +10,9 @@ probs = pred.predict(image, {"hand": [10, 20, 80, 120], "a": [50, 40, 200, 180]}
 # {"in(a, hand)": 0.93, "visible(a)": 0.99, ...}
 ```
 
-Images of any size are resized and padded exactly as the training pipeline did
+Boxes are checked and clipped to the image as the build does for the records
+(:mod:`gp_jax.data.boxes`: a box with x2 < x1 or beyond float32's range is refused), and
+images of any size are resized and padded exactly as the training pipeline did
 (`gp_jax.data.images.prepare_frame`), boxes included, to the frame size the checkpoint's
 metadata holds (``"input": {"height", "width", "target_height"}``, from ``config.input``;
 checkpoints written before that hold 20BN's ``"data"`` or Gridworld's ``"image_size"``).
@@ -53,6 +55,7 @@ import numpy as np
 from gp_jax import calibration, train
 from gp_jax import checkpoint as ckpt_lib
 from gp_jax import model as model_lib
+from gp_jax.data.boxes import check_box, frame_boxes
 from gp_jax.data.images import prepare_frame
 from gp_jax.pddl import Pddl, PddlError
 from gp_jax.pddl import stored as stored_pddl
@@ -208,12 +211,7 @@ class Predictor:
                 raise ValueError(
                     f"boxes: unknown object {name!r}; the model knows {list(self.layout.objects)}"
                 )
-            b = np.asarray(box, np.float64)
-            if b.shape != (4,) or not np.all(np.isfinite(b)):
-                raise ValueError(
-                    f"boxes[{name!r}]: expected 4 finite numbers x1 y1 x2 y2, got {box}"
-                )
-            arr[self._object_index[name]] = b
+            arr[self._object_index[name]] = check_box(box, f"boxes[{name!r}]")
             present[self._object_index[name]] = True
         return arr, present
 
@@ -226,8 +224,9 @@ class Predictor:
     ) -> np.ndarray:
         """Probabilities of every proposition for many images at once.
 
-        Images are first resized and padded as in training (boxes scaled alike, zero where
-        absent; :attr:`input_size`), so any camera size works and compiles once.
+        Boxes are checked and clipped to the image as the build does (:meth:`prepare`),
+        images resized and padded as in training (boxes scaled alike, zero where absent;
+        :attr:`input_size`), so any camera size works and compiles once.
 
         Args:
           images: ``[B, H, W, 3]`` uint8 RGB.
@@ -239,22 +238,37 @@ class Predictor:
         Returns:
           ``[B, N]`` float32 probabilities (N of ``layout``); NaN for propositions naming an
           absent object.
+
+        Raises:
+          ValueError (:class:`gp_jax.data.boxes.BoxError` for a box): images or boxes that
+            are not as above, an empty image, an unknown object, a box that is not finite
+            as float32 or has x2 < x1 or y2 < y1.
         """
         images = np.asarray(images)
         if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
             raise ValueError(
                 f"images: expected uint8 [B, H, W, 3], got {images.dtype} {images.shape}"
             )
-        if isinstance(boxes, np.ndarray):
-            box_arr = np.asarray(boxes, np.float32)
-            o = len(self.layout.objects)
-            if box_arr.shape != (images.shape[0], o, 4):
-                raise ValueError(
-                    f"boxes: expected [{images.shape[0]}, {o}, 4], got {box_arr.shape}"
-                )
-            pres = (
-                np.ones(box_arr.shape[:2], bool) if present is None else np.asarray(present, bool)
+        if images.shape[1] == 0 or images.shape[2] == 0:
+            raise ValueError(
+                f"images: {images.shape[2]} x {images.shape[1]} pixels, expected a non-empty image"
             )
+        if isinstance(boxes, np.ndarray):
+            o = len(self.layout.objects)
+            if boxes.shape != (images.shape[0], o, 4) or boxes.dtype.kind not in "iuf":
+                raise ValueError(
+                    f"boxes: expected numbers [{images.shape[0]}, {o}, 4], got {boxes.dtype} "
+                    f"{boxes.shape}"
+                )
+            pres = np.ones(boxes.shape[:2], bool) if present is None else np.asarray(present)
+            if pres.shape != boxes.shape[:2] or pres.dtype != bool:
+                raise ValueError(
+                    f"present: expected bool {list(boxes.shape[:2])}, got {pres.dtype} {pres.shape}"
+                )
+            for b, i in zip(*np.nonzero(pres), strict=True):
+                check_box(boxes[b, i], f"boxes[{b}, {i}] ({self.layout.objects[i]})")
+            # absent rows may hold anything: zero before the cast
+            box_arr = np.where(pres[..., None], boxes, 0).astype(np.float32)
         else:
             if len(boxes) != images.shape[0]:
                 raise ValueError(f"boxes: {len(boxes)} dicts for {images.shape[0]} images")
@@ -274,8 +288,11 @@ class Predictor:
         self, images: np.ndarray, boxes: np.ndarray, present: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """The training pipeline's view of raw frames: uint8 [B, H, W, 3], boxes [B, O, 4]
-        in pixels of ``images``, present [B, O] -> the frames and boxes resized and padded
-        to :attr:`input_size` (unchanged without one)."""
+        in pixels of ``images`` (checked, :func:`gp_jax.data.boxes.check_box`), present
+        [B, O] -> the boxes clipped to the frames and zero where absent, as the records hold
+        them (:func:`gp_jax.data.boxes.frame_boxes`), then frames and boxes resized and
+        padded to :attr:`input_size` as the pipeline does (not resized without one)."""
+        boxes = frame_boxes(boxes, present, images.shape[2], images.shape[1])
         if self.input_size is None:
             return images, boxes
         size = self.input_size
@@ -328,6 +345,8 @@ class Predictor:
         if image.ndim != 3:
             raise ValueError(f"image: expected uint8 [H, W, 3], got shape {image.shape}")
         box_arr, present = self._boxes_array(boxes)
+        # the evidence sees the boxes the records hold: clipped to the frame
+        box_arr = frame_boxes(box_arr, present, image.shape[1], image.shape[0])
         probs = self.predict_batch(image[None], box_arr[None], present[None])[0]
         probs = probs.astype(np.float64)
         state = consistent.most_likely_state(
@@ -359,49 +378,87 @@ class Predictor:
         }
 
 
+#: Pillow modes of 16 bits per pixel (grey): scaled to 8 bits as Pillow reads 16-bit RGB.
+_GREY16 = ("I;16", "I;16L", "I;16B", "I;16N")
+
+
 def load_image(path: str | os.PathLike[str]) -> np.ndarray:
-    """uint8 ``[H, W, 3]`` RGB of an image file; ValueError naming the file otherwise."""
+    """uint8 ``[H, W, 3]`` RGB of an image file; ValueError naming the file otherwise.
+
+    8-bit images of any mode become RGB as Pillow converts them (palette, grey, 1-bit,
+    CMYK; an alpha channel is dropped). 16-bit grey keeps its high byte, as Pillow reads
+    16-bit RGB and as a 16-bit frame decoded to 8-bit video would look. 32-bit integer and
+    float pixels (mode ``I`` of TIFF, ``F``) have no range to scale from: refused. So are
+    images beyond Pillow's decompression-bomb limit.
+    """
     from PIL import Image, UnidentifiedImageError
 
     try:
         with Image.open(path) as im:
-            return np.asarray(im.convert("RGB"), np.uint8)
+            mode = im.mode
+            # PNG holds at most 16 bits; Pillow before 10.4 opened 16-bit grey PNGs as I
+            if mode in _GREY16 or (mode == "I" and im.format == "PNG"):
+                grey = (np.asarray(im).astype(np.uint16) >> 8).astype(np.uint8)
+                return np.repeat(grey[..., None], 3, axis=-1)
+            if mode in ("I", "F"):
+                kind = "32-bit integer" if mode == "I" else "floating-point"
+                raise ValueError(
+                    f"{path}: {kind} pixels (mode {mode}) have no fixed range to read as "
+                    "8-bit RGB; save the image with 8 (or 16) bits per channel"
+                )
+            try:
+                return np.asarray(im.convert("RGB"), np.uint8)
+            except ValueError as e:  # Pillow's "conversion not supported"
+                raise ValueError(f"{path}: cannot read mode {mode} as RGB ({e})") from None
     except FileNotFoundError:
         raise ValueError(f"{path}: image file not found") from None
+    except Image.DecompressionBombError as e:
+        raise ValueError(f"{path}: image too large ({e})") from None
     except (UnidentifiedImageError, OSError) as e:
         raise ValueError(f"{path}: not a readable image ({e})") from None
 
 
 def load_boxes(spec: str) -> dict[str, list[float]]:
-    """Boxes from a JSON file path (or an inline JSON object): ``{object: [x1, y1, x2, y2]}``."""
+    """Boxes from a JSON file path (or an inline JSON object): ``{object: [x1, y1, x2, y2]}``,
+    each box as :func:`gp_jax.data.boxes.check_box` accepts it; ValueError naming the file
+    (or ``--boxes``) otherwise."""
     if os.path.exists(spec):
         where = spec
         try:
-            with open(spec, encoding="utf-8") as f:
+            with open(spec, encoding="utf-8-sig") as f:
                 text = f.read()
-        except OSError as e:
+        except (OSError, UnicodeDecodeError) as e:
             raise ValueError(f"{spec}: cannot read boxes file ({e})") from None
     elif spec.lstrip().startswith("{"):
         where, text = "--boxes", spec
     else:
         raise ValueError(f"{spec}: boxes file not found (expected a JSON file or an inline object)")
-    try:
-        data = json.loads(text)
+    try:  # integers as floats: no digit limit, and a huge one is an infinite coordinate
+        data = json.loads(text, parse_int=float, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as e:
         raise ValueError(f"{where}:{e.lineno}:{e.colno}: invalid JSON: {e.msg}") from None
+    except RecursionError:
+        raise ValueError(f"{where}: JSON nested too deeply (expected {{object: box}})") from None
+    except _DuplicateKey as e:
+        raise ValueError(f"{where}: key {e.args[0]!r} appears twice in one object") from None
     if not isinstance(data, dict):
         raise ValueError(f"{where}: expected a JSON object {{object: [x1, y1, x2, y2]}}")
-    out = {}
-    for name, box in data.items():
-        if not (
-            isinstance(box, list)
-            and len(box) == 4
-            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in box)
-        ):
-            raise ValueError(
-                f"{where}: box of {name!r} must be [x1, y1, x2, y2] numbers, got {box}"
-            )
-        out[str(name)] = [float(v) for v in box]
+    return {
+        str(name): list(check_box(box, f"{where}: box of {name!r}")) for name, box in data.items()
+    }
+
+
+class _DuplicateKey(Exception):
+    """A JSON object with one key twice (its name the argument)."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object's dict, refusing a key given twice (json would keep the last)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
     return out
 
 

@@ -279,3 +279,189 @@ def test_predict_state_decodes_with_the_stored_domain_and_box_evidence(trained, 
     assert {r[1].strip(): r[2].strip() == "yes" for r in rows} == predictor.predict_state(
         image, far
     )
+
+
+def test_boxes_past_the_frame_edge_predict_as_their_clipped_boxes(trained):
+    """A box partly outside the frame predicts as its part inside, one wholly outside as the
+    empty box on the nearest edge: the records clip boxes so, and the network trained on them."""
+    workdir, _, image = trained  # [H, W] = [32, 32]
+    predictor = infer.Predictor.restore(workdir)
+    outside = {"hand": [-6.0, 3.0, 20.0, 45.0], "a": [40.0, -30.0, 70.0, -2.0]}
+    clipped = {"hand": [0.0, 3.0, 20.0, 32.0], "a": [32.0, 0.0, 32.0, 0.0]}
+    assert predictor.predict(image, outside) == predictor.predict(image, clipped)
+    order = list(predictor.layout.objects)
+    arrays = [np.zeros((1, len(order), 4), np.float64) for _ in range(2)]
+    for arr, boxes in zip(arrays, (outside, clipped), strict=True):
+        for name, box in boxes.items():
+            arr[0, order.index(name)] = box
+    present = np.array([[o in outside for o in order]])
+    np.testing.assert_array_equal(
+        predictor.predict_batch(image[None], arrays[0], present),
+        predictor.predict_batch(image[None], arrays[1], present),
+    )
+
+
+def test_raw_boxes_are_prepared_as_the_pipeline_prepares_their_records(trained, twentybn_data):
+    """The 20BN sample's boxes past the frame edge, given raw to the Predictor, reach the
+    network as the training pipeline's view of the records the build wrote from them."""
+    from gp_jax.data import images, pipeline, records
+    from gp_jax.envs.twentybn import ssv2
+
+    plain = infer.Predictor.restore(trained[0])
+    size = {"height": 48, "width": 96, "target_height": 48}
+    predictor = infer.Predictor(plain.net, plain.variables, plain.layout, {"input": size})
+    view = pipeline.PipelineConfig(batch_size=1, **size)
+    raw: dict = {}
+    checked = 0
+    for split in ("train", "val", "test"):
+        for ex in records.open_split(twentybn_data, split):
+            objects = [str(o) for o in ex["objects"]]
+            raw = raw or ssv2.read_boxes([twentybn_data.parent / "sample" / "boxes"], objects)
+            vb = raw[str(ex["id"])]
+            for phase in ("pre", "post"):
+                for k, t in enumerate(ex[f"{phase}_frame_index"]):
+                    frame = images.decode_jpeg(ex[f"{phase}_frames"][k])
+                    h, w = frame.shape[:2]
+                    f = int(np.flatnonzero(vb.frames == t)[0])
+                    boxes, present = vb.boxes[f], vb.present[f]
+                    b = boxes[present]
+                    if not (
+                        b.min(initial=0) < 0 or (b[:, 0::2] > w).any() or (b[:, 1::2] > h).any()
+                    ):
+                        continue  # inside the frame: nothing to clip
+                    want_image, want_boxes, want_present = pipeline.phase_view(ex, phase, k, view)
+                    np.testing.assert_array_equal(want_present, present)
+                    got_image, got_boxes = predictor.prepare(
+                        frame[None], boxes[None], present[None]
+                    )
+                    np.testing.assert_array_equal(got_boxes[0], want_boxes)
+                    np.testing.assert_array_equal(got_image[0], want_image)
+                    checked += 1
+    assert checked > 0  # the sample has boxes past the frame edge
+
+
+def test_a_flipped_or_overflowing_box_is_refused_as_the_build_refuses_it(trained):
+    """A box the build skips as malformed (x2 < x1, y2 < y1, not finite as float32) is a
+    ValueError naming the object, never a prediction or an overflow warning."""
+    import warnings
+
+    workdir, _, image = trained
+    predictor = infer.Predictor.restore(workdir)
+    hand = predictor.layout.objects.index("hand")
+    cases = [
+        ([30.0, 2.0, 10.0, 25.0], "x2 < x1"),
+        ([1.0, 25.0, 10.0, 2.0], "y2 < y1"),
+        ([1e308, 2.0, 1e308, 25.0], "not finite as float32"),
+        ([float("nan"), 2.0, 10.0, 25.0], "not finite as float32"),
+        ([1.0, 2.0, 10, "25"], "4 numbers"),
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow in a cast either
+        for box, message in cases:
+            with pytest.raises(ValueError, match=rf"boxes\['hand'\]: .*{message}"):
+                predictor.predict(image, {**BOXES, "hand": box})
+            if isinstance(box[-1], str):
+                continue
+            arr = np.zeros((1, len(predictor.layout.objects), 4))
+            arr[0, hand] = box
+            with pytest.raises(ValueError, match=rf"boxes\[0, {hand}\] \(hand\): .*{message}"):
+                predictor.predict_batch(image[None], arr)
+            # a bad row of an absent object is not looked at
+            present = np.ones((1, len(predictor.layout.objects)), bool)
+            present[0, hand] = False
+            probs = predictor.predict_batch(image[None], arr, present)
+            assert np.isnan(probs[0, predictor.layout.propositions.index("visible(hand)")])
+
+
+def _png_rgb16(path, rgb: np.ndarray) -> None:
+    """Writes uint16 [h, w, 3] as a 16-bit RGB PNG (Pillow cannot write one)."""
+    import struct
+    import zlib
+
+    h, w, _ = rgb.shape
+    rows = b"".join(b"\0" + row.astype(">u2").tobytes() for row in rgb)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
+
+    header = struct.pack(">IIBBBBB", w, h, 16, 2, 0, 0, 0)
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(rows))
+        + chunk(b"IEND", b"")
+    )  # fmt: skip
+
+
+def test_images_of_every_mode_read_as_8_bit_rgb_or_are_refused(tmp_path):
+    """16-bit grey reads as its high byte, as Pillow reads the same grey in 16-bit RGB; the
+    8-bit modes read as Pillow converts them; 32-bit and float pixels are refused."""
+    grey = (np.arange(24 * 40, dtype=np.uint32).reshape(24, 40) * 68).astype(np.uint16)
+    Image.fromarray(grey).save(tmp_path / "grey16.png")
+    assert Image.open(tmp_path / "grey16.png").mode.startswith("I")
+    _png_rgb16(tmp_path / "rgb16.png", np.repeat(grey[..., None], 3, axis=-1))
+    got = infer.load_image(tmp_path / "grey16.png")
+    assert got.dtype == np.uint8 and got.shape == (24, 40, 3)
+    np.testing.assert_array_equal(got, infer.load_image(tmp_path / "rgb16.png"))
+    np.testing.assert_array_equal(got[..., 1], grey >> 8)
+    rgb = np.random.default_rng(0).integers(0, 256, (24, 40, 3), dtype=np.uint8)
+    pictures = {
+        "palette.png": Image.fromarray(rgb).quantize(16),
+        "bits.png": Image.fromarray(rgb).convert("1"),
+        "grey_alpha.png": Image.fromarray(rgb).convert("LA"),
+        "rgba.png": Image.fromarray(rgb).convert("RGBA"),
+        "cmyk.tif": Image.fromarray(rgb).convert("CMYK"),
+    }
+    for name, picture in pictures.items():
+        picture.save(tmp_path / name)
+        with Image.open(tmp_path / name) as im:
+            want = np.asarray(im.convert("RGB"))
+        np.testing.assert_array_equal(infer.load_image(tmp_path / name), want, err_msg=name)
+    Image.fromarray(grey.astype(np.int32) * 1000).save(tmp_path / "int32.tif")
+    Image.fromarray(grey.astype(np.float32)).save(tmp_path / "float.tif")
+    with pytest.raises(ValueError, match=r"int32\.tif: 32-bit integer pixels \(mode I\)"):
+        infer.load_image(tmp_path / "int32.tif")
+    with pytest.raises(ValueError, match=r"float\.tif: floating-point pixels \(mode F\)"):
+        infer.load_image(tmp_path / "float.tif")
+
+
+def test_an_image_too_large_or_empty_is_a_clear_error(trained, tmp_path, capsys, monkeypatch):
+    """Past Pillow's decompression-bomb limit (a 20000 x 20000 PNG; here the limit made small):
+    one error line naming the file; a 0 x 0 image: a ValueError, not a division by zero."""
+    workdir, _, image = trained
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 100)
+    Image.fromarray(image).save(tmp_path / "huge.png")  # 32 x 32 > twice the limit
+    argv = ["--checkpoint", str(workdir), "--image", str(tmp_path / "huge.png"), "--boxes", "{}"]
+    assert infer.main(argv) == 2
+    err = capsys.readouterr().err
+    assert (
+        err.startswith(f"error: {tmp_path / 'huge.png'}: image too large") and err.count("\n") == 1
+    )
+    monkeypatch.undo()
+    plain = infer.Predictor.restore(workdir)
+    sized = infer.Predictor(
+        plain.net, plain.variables, plain.layout, {"input": {"height": H, "width": W}}
+    )
+    for predictor in (plain, sized):
+        with pytest.raises(ValueError, match="0 x 0 pixels, expected a non-empty image"):
+            predictor.predict(np.zeros((0, 0, 3), np.uint8), BOXES)
+
+
+def test_hostile_boxes_arguments_are_one_line_usage_errors(trained, tmp_path, capsys):
+    workdir, _, image = trained
+    Image.fromarray(image).save(tmp_path / "frame.png")
+    (tmp_path / "latin1.json").write_bytes('{"h\xe4nd": [1, 2, 3, 4]}'.encode("latin-1"))
+    cases = [
+        ('{"hand": ' + "[" * 10_000 + "]" * 10_000 + "}", "--boxes: JSON nested too deeply"),
+        ('{"hand": [1, 2, 3, 4], "hand": [1, 2, 3, 5]}', "key 'hand' appears twice"),
+        ('{"hand": [1, 2, 3, 1' + "0" * 5000 + "]}", "not finite as float32"),
+        ('{"hand": [1e308, 2, 1e308, 4]}', "not finite as float32"),
+        ('{"hand": [30, 2, 10, 40]}', "box of 'hand': box [30.0, 2.0, 10.0, 40.0] has x2 < x1"),
+        (str(tmp_path / "latin1.json"), "latin1.json: cannot read boxes file"),
+    ]
+    for boxes, message in cases:
+        argv = ["--checkpoint", str(workdir), "--image", str(tmp_path / "frame.png"),
+                "--boxes", boxes]  # fmt: skip
+        assert infer.main(argv) == 2, message
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and message in err and err.count("\n") == 1, err

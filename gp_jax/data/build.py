@@ -65,7 +65,8 @@ from gp_jax.data import build_files as files
 from gp_jax.data import keyframe_audit as kfa
 from gp_jax.data import keyframes as kf
 from gp_jax.data import pool, records, storage
-from gp_jax.data.images import clip_boxes, encode_jpeg
+from gp_jax.data.boxes import frame_boxes
+from gp_jax.data.images import encode_jpeg
 from gp_jax.data.listing import Candidate, Listing, VideoBoxes, sorted_ids
 from gp_jax.data.video import VideoError, read_frames
 from gp_jax.pddl.combos import Layout
@@ -293,8 +294,7 @@ def _process_video(task: _Task) -> _Result:
         h, w = imgs[0].shape[:2]
         ex[f"{phase}_frames"] = [encode_jpeg(im, task.quality) for im in imgs]
         present = vb.present[pos]
-        boxes = np.where(present[..., None], clip_boxes(vb.boxes[pos], w, h), 0.0)
-        ex[f"{phase}_boxes"] = boxes.astype(np.float32)
+        ex[f"{phase}_boxes"] = frame_boxes(vb.boxes[pos], present, w, h)
         ex[f"{phase}_present"] = present
         ex[f"{phase}_frame_index"] = vb.frames[pos].astype(np.int32)  # source frames
     res.encode_s = time.perf_counter() - te

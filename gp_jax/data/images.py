@@ -1,4 +1,5 @@
-"""Host-side image operations: JPEG coding, resizing with boxes, padding, box clipping."""
+"""Host-side image operations: JPEG coding, resizing with boxes, padding (boxes are clipped
+to their frame before, `gp_jax.data.boxes`)."""
 
 from __future__ import annotations
 
@@ -22,14 +23,6 @@ def decode_jpeg(data: bytes) -> np.ndarray:
     """JPEG bytes -> uint8 [h, w, 3]."""
     with Image.open(io.BytesIO(data)) as im:
         return np.asarray(im.convert("RGB"), dtype=np.uint8)
-
-
-def clip_boxes(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Clips boxes [..., 4] (x1 y1 x2 y2 pixels) to the frame [0, width] x [0, height]."""
-    b = np.asarray(boxes, dtype=np.float32).copy()
-    b[..., 0::2] = np.clip(b[..., 0::2], 0.0, float(width))
-    b[..., 1::2] = np.clip(b[..., 1::2], 0.0, float(height))
-    return b
 
 
 def fit_scale(h: int, w: int, target_height: int | None, max_height: int, max_width: int) -> float:

@@ -44,13 +44,13 @@ from typing import Any
 
 import numpy as np
 
+from gp_jax.data.boxes import BoxError, check_box
 from gp_jax.data.listing import Candidate, Listing, VideoBoxes, empty_boxes
 from gp_jax.pddl import PddlError
 from gp_jax.pddl.domain import normalize_call, parse_call
 from gp_jax.pddl.labels import pre_terms
 
 SCHEMA_FILE = "manifest.schema.json"
-_F32_MAX = float(np.finfo(np.float32).max)
 
 
 class ManifestError(ValueError):
@@ -131,17 +131,10 @@ def _frames_boxes(
     present = np.zeros((len(ts), len(objects)), bool)
     for f, t in enumerate(ts):
         for track, box in frames[str(t)].items():
-            x1, y1, x2, y2 = (float(v) for v in box)
-            if not all(abs(v) <= _F32_MAX for v in (x1, y1, x2, y2)):
-                raise _LineError(
-                    "malformed_line", f"{where} frame {t} track {track!r}: non-finite box {box}"
-                )
-            if x2 < x1 or y2 < y1:
-                raise _LineError(
-                    "malformed_line",
-                    f"{where} frame {t} track {track!r}: box {box} has x2 < x1 or y2 < y1 "
-                    "(expected [x1, y1, x2, y2] with x1 <= x2 and y1 <= y2)",
-                )
+            try:
+                x1, y1, x2, y2 = check_box(box, f"{where} frame {t} track {track!r}")
+            except BoxError as e:
+                raise _LineError("malformed_line", str(e)) from None
             i = col.get(track)
             if i is not None:  # tracks no object maps to are other things in the scene
                 boxes[f, i] = (x1, y1, x2, y2)

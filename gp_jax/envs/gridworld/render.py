@@ -36,6 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 from PIL import Image, ImageDraw
 
+from gp_jax.data.boxes import clip_boxes
+
 GRID = 16  # layout cells per image side
 ROOMS = ("room_a", "room_b")
 LOCKABLES = ("door", "chest")
@@ -293,5 +295,4 @@ def render(
         if o not in scene.boxes:
             raise ValueError(f"gridworld render: no object named {o!r}; drawn: {DRAWN}")
         boxes.append(_px(scene.boxes[o], s))
-    out = np.clip(np.asarray(boxes, dtype=np.float32), 0.0, float(size))
-    return image, out
+    return image, clip_boxes(boxes, size, size)

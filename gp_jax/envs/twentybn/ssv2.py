@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from gp_jax.data.boxes import F32_MAX
 from gp_jax.data.listing import Candidate, Listing, VideoBoxes, is_plain_file_name
 
 LABEL_SCHEMES = (
@@ -44,7 +45,6 @@ BOX_FILE_GLOB = "bounding_box_smthsmth_part*.json"
 DEFAULT_CATEGORIES = {"hand": "hand", "0000": "a", "0001": "b", "0002": "c"}
 _SLOT = re.compile(r"\[[^\[\]]*\]")
 _FRAME_NAME = re.compile(r"(?:.*/)?(\d+)\.jpg")
-_F32_MAX = float(np.finfo(np.float32).max)  # larger boxes would not be finite in the records
 _WS = re.compile(r"[ \t\n\r]*")
 _MARGIN = 64  # characters the JSON scanner may need past a token to decide it
 
@@ -233,7 +233,7 @@ def parse_video_boxes(
         raise Ssv2FormatError(f"{where}: expected a list of frame records")
     # frame index -> per object (x1, y1, x2, y2) or None; plain floats until the end (fast)
     by_frame: dict[int, list[tuple[float, float, float, float] | None]] = {}
-    lim = _F32_MAX
+    lim = F32_MAX  # check_box's rule, inline: this loop reads millions of boxes
     for j, rec in enumerate(records):
         if not isinstance(rec, Mapping) or "name" not in rec or "labels" not in rec:
             raise Ssv2FormatError(f"{where}: frame record {j} lacks 'name' or 'labels'")
