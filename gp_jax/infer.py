@@ -386,7 +386,8 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
     """uint8 ``[H, W, 3]`` RGB of an image file; ValueError naming the file otherwise.
 
     8-bit images of any mode become RGB as Pillow converts them (palette, grey, 1-bit,
-    CMYK; an alpha channel is dropped). 16-bit grey keeps its high byte, as Pillow reads
+    CMYK; an alpha channel is dropped), pixels as stored (EXIF orientation is not applied:
+    boxes are in the stored pixels, as for video frames; an animation gives its first frame). 16-bit grey keeps its high byte, as Pillow reads
     16-bit RGB and as a 16-bit frame decoded to 8-bit video would look. 32-bit integer and
     float pixels (mode ``I`` of TIFF, ``F``) have no range to scale from: refused. So are
     images beyond Pillow's decompression-bomb limit.
@@ -525,6 +526,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not predictor.calibrated:
         print(
             "note: this checkpoint has no temperatures: probabilities uncalibrated", file=sys.stderr
+        )
+    if not (state if args.state else probs):
+        print(
+            f"note: no proposition has a box for each of its objects (boxes for: "
+            f"{', '.join(boxes) or 'none'}; objects: {', '.join(predictor.layout.objects)})",
+            file=sys.stderr,
         )
     print(format_state(state) if args.state else format_predictions(probs))
     return 0

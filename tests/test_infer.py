@@ -465,3 +465,7 @@ def test_hostile_boxes_arguments_are_one_line_usage_errors(trained, tmp_path, ca
         assert infer.main(argv) == 2, message
         err = capsys.readouterr().err
         assert err.startswith("error: ") and message in err and err.count("\n") == 1, err
+    # no boxes: an empty table, and a line that says why
+    argv = ["--checkpoint", str(workdir), "--image", str(tmp_path / "frame.png"), "--boxes", "{}"]
+    assert infer.main(argv) == 0
+    assert "note: no proposition has a box for each of its objects" in capsys.readouterr().err

@@ -48,7 +48,7 @@ def check_box(box: Any, where: str) -> tuple[float, float, float, float]:
     if not all(abs(v) <= F32_MAX for v in (x1, y1, x2, y2)):  # NaN fails too
         raise BoxError(
             f"{where}: box {_shown(values)} is not finite as float32 "
-            f"(expected coordinates within +-{F32_MAX:.4g})"
+            f"(expected coordinates of magnitude <= {F32_MAX!r}, the largest float32)"
         )
     if x2 < x1 or y2 < y1:
         raise BoxError(
