@@ -260,11 +260,9 @@ class Predictor:
                     f"boxes: expected numbers [{images.shape[0]}, {o}, 4], got {boxes.dtype} "
                     f"{boxes.shape}"
                 )
-            pres = np.ones(boxes.shape[:2], bool) if present is None else np.asarray(present)
-            if pres.shape != boxes.shape[:2] or pres.dtype != bool:
-                raise ValueError(
-                    f"present: expected bool {list(boxes.shape[:2])}, got {pres.dtype} {pres.shape}"
-                )
+            pres = np.ones(boxes.shape[:2], bool) if present is None else np.asarray(present, bool)
+            if pres.shape != boxes.shape[:2]:
+                raise ValueError(f"present: expected [{images.shape[0]}, {o}], got {pres.shape}")
             for b, i in zip(*np.nonzero(pres), strict=True):
                 check_box(boxes[b, i], f"boxes[{b}, {i}] ({self.layout.objects[i]})")
             # absent rows may hold anything: zero before the cast
@@ -386,11 +384,11 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
     """uint8 ``[H, W, 3]`` RGB of an image file; ValueError naming the file otherwise.
 
     8-bit images of any mode become RGB as Pillow converts them (palette, grey, 1-bit,
-    CMYK; an alpha channel is dropped), pixels as stored (EXIF orientation is not applied:
-    boxes are in the stored pixels, as for video frames; an animation gives its first frame). 16-bit grey keeps its high byte, as Pillow reads
-    16-bit RGB and as a 16-bit frame decoded to 8-bit video would look. 32-bit integer and
-    float pixels (mode ``I`` of TIFF, ``F``) have no range to scale from: refused. So are
-    images beyond Pillow's decompression-bomb limit.
+    CMYK; an alpha channel is dropped); 16-bit grey keeps its high byte, as Pillow reads
+    16-bit RGB. 32-bit integer and float pixels (modes ``I`` of TIFF and ``F``) have no
+    range to scale from: refused, as are images past Pillow's decompression-bomb limit.
+    Pixels are as stored: EXIF orientation is not applied (boxes are in the stored pixels,
+    as in video frames); an animation gives its first frame.
     """
     from PIL import Image, UnidentifiedImageError
 
