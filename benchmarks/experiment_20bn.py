@@ -146,7 +146,7 @@ def main(argv: list[str]) -> int:
     if len(argv) > 1:
         raise app.UsageError(f"unexpected arguments {argv[1:]}")
     logging.set_verbosity(logging.WARNING)
-    base = configs.check(_CONFIG.value)
+    base = configs.validate(_CONFIG.value, "twentybn")
     if not base.data_dir:
         raise app.UsageError("--config.data_dir=DIR is required")
     base.progress = False

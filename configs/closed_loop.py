@@ -33,8 +33,10 @@ import ml_collections
 
 def get_config(arg: str = "") -> ml_collections.ConfigDict:
     """The settings of the measured runs in BUILD.md (100 episodes, p = 0.2, q = 0.05)."""
+    from gp_jax import configs
+
     if arg:
-        raise ValueError(f"config argument {arg!r}: the closed-loop config takes none")
+        raise configs.ConfigError(f"config argument {arg!r}: the closed-loop config takes none")
     config = ml_collections.ConfigDict()
     config.checkpoint = ""
     config.perceiver = "auto"

@@ -69,7 +69,7 @@ _NO_PROGRESS = flags.DEFINE_bool("no-progress", False, "hide progress bars")
 
 
 def main(argv: list[str]) -> int:
-    config = configs.command_config(_CONFIG, argv, _NO_PROGRESS.value)
+    config = configs.command_config(_CONFIG, argv, _NO_PROGRESS.value, ClosedLoopExperiment.name)
     try:
         out = ClosedLoopExperiment().run(config, _WORKDIR.value)
     except (ExperimentError, ValueError) as e:

@@ -28,7 +28,9 @@ _NO_PROGRESS = flags.DEFINE_bool("no-progress", False, "hide progress bars")
 
 
 def main(argv: list[str]) -> int:
-    cfg = configs.command_config(_CONFIG, argv, _NO_PROGRESS.value, required=("data_dir",))
+    cfg = configs.command_config(
+        _CONFIG, argv, _NO_PROGRESS.value, experiment.RecordsExperiment.name, ("data_dir",)
+    )
     if _MODE.value:
         cfg.mode = _MODE.value
     return experiment.main(experiment.RecordsExperiment(), cfg, _WORKDIR.value)

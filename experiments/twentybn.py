@@ -33,7 +33,9 @@ def main(loss: str) -> None:
     no_progress = flags.DEFINE_bool("no-progress", False, "hide progress bars")
 
     def run(argv: list[str]) -> int:
-        cfg = configs.command_config(config, argv, no_progress.value, required=("data_dir",))
+        cfg = configs.command_config(
+            config, argv, no_progress.value, experiment.TwentyBnExperiment.name, ("data_dir",)
+        )
         if mode.value:
             cfg.mode = mode.value
         return records_experiment.main(experiment.TwentyBnExperiment(), cfg, workdir.value)

@@ -38,7 +38,7 @@ import jax
 import ml_collections
 import numpy as np
 
-from gp_jax import decoding, train
+from gp_jax import configs, decoding, train
 from gp_jax import loss as loss_lib
 from gp_jax import report as report_lib
 from gp_jax.data import pipeline, records
@@ -471,22 +471,21 @@ class RecordsExperiment(Experiment):
     }
 
     def run(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> Any:
-        mode = str(config.mode)
-        if mode not in self.modes:
-            raise ValueError(f"config.mode: expected one of {tuple(self.modes)}, got {mode!r}")
-        return self.modes[mode](self.records_class(config, workdir))
+        configs.validate(config, self.name)  # before anything is read or written
+        return self.modes[str(config.mode)](self.records_class(config, workdir))
 
 
 def main(experiment: Experiment, config: ml_collections.ConfigDict, workdir: str) -> int:
     """A records command line's one call: runs ``experiment``, prints what it wrote and
-    returns the exit status (2: no records, 1: another error named on stderr). A run's result
-    is its results (its test figures are printed) or a list of the files it wrote."""
+    returns the exit status (2: no records or a config value out of its range, 1: another
+    error named on stderr, a diverged training run included). A run's result is its results
+    (its test figures are printed) or a list of the files it wrote."""
     try:
         result = experiment.run(config, workdir)
-    except MissingRecordsError as e:
+    except (MissingRecordsError, configs.ConfigError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    except (FileNotFoundError, ValueError) as e:
+    except (FileNotFoundError, ValueError, train.NonFiniteLossError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     if isinstance(result, list):

@@ -45,7 +45,7 @@ def parse_config(loss: str, *args: str):
     path = str(REPO / "configs" / f"20bn_{loss}.py")
     config_flags.DEFINE_config_file("config", path, flag_values=values, sys_argv=argv)
     values(argv)
-    return configs.check(values.config)
+    return configs.validate(values.config, "twentybn")
 
 
 def run_config(config, data_dir: Path, mode: str = "train"):
@@ -230,13 +230,19 @@ def test_config_overrides_are_typed_and_checked():
         parse_config("ce", "--config.model_name=tiny")
 
 
-def test_command_line_rejects_bad_values_and_unknown_flags(data_dir, monkeypatch):
-    # two command lines: absl's usage error and ours, each a message and no traceback
-    cases = {"--config.num_epochs=x": "num_epochs"}
-    cases["--config.num_epoch=3"] = "unknown key 'num_epoch'; did you mean 'num_epochs'?"
+def test_command_line_rejects_bad_values_and_unknown_flags(data_dir, monkeypatch, capsys, tmp_path):
+    # three command lines: absl's usage error and ours (a key, a value), each a message and no
+    # traceback, before anything is written
+    path = REPO / "configs" / "20bn_ce.py"
+    workdir = tmp_path / "run"
+    cases = {("--config.num_epochs=x",): "num_epochs"}
+    cases[("--config.num_epoch=3",)] = "unknown key 'num_epoch'; did you mean 'num_epochs'?"
+    cases[(f"--config={path}:quick", "--config.learning_rate=-1", f"--workdir={workdir}")] = (
+        "error: config.learning_rate=-1.0: expected a finite number > 0\n"
+    )
     procs = {  # side by side: each is mostly start-up
         bad: subprocess.Popen(
-            [sys.executable, "-m", "experiments.20bn_ce", bad, f"--config.data_dir={data_dir}"],
+            [sys.executable, "-m", "experiments.20bn_ce", *bad, f"--config.data_dir={data_dir}"],
             cwd=REPO,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
@@ -245,16 +251,25 @@ def test_command_line_rejects_bad_values_and_unknown_flags(data_dir, monkeypatch
         for bad in cases
     }
     # the rest in this process, through the same flag definition as the command line's
-    path = REPO / "configs" / "20bn_ce.py"
     in_process = {
         (f"--config={path}:original", "--quick"): "--quick with --config=",
         ("--config.data.eval_frame=all",): "did you mean 'data.eval_frames'?",
+        # with the config file named, as the worked example always does
+        (f"--config={path}", "--config.num_epoch=3"): "did you mean 'num_epochs'?",
+        ("--config", str(path), "--config.data.num_workrs=2"): "did you mean 'data.num_workers'?",
+        (f"--config={path}:quick", "--noconfig.progres"): "did you mean 'progress'?",
+        (f"--config={path}:bogus",): "config argument 'bogus': expected none or",
+        (f"--config={tmp_path / 'nope.py'}",): "nope.py: no such config file",
     }
     for args, why in in_process.items():
         monkeypatch.setattr(sys, "argv", ["prog", *args, f"--config.data_dir={data_dir}"])
+        values = flags.FlagValues()
         with pytest.raises(SystemExit) as stop:
-            configs.define_config_flag(path, flag_values=flags.FlagValues())
-        assert why in str(stop.value.code), (args, stop.value.code)
+            configs.define_config_flag(path, flag_values=values)
+            values(sys.argv)
+        err = capsys.readouterr().err
+        assert stop.value.code == 2 and err.startswith("error: ") and why in err, (args, err)
+        assert err.count("\n") == 1, err
     values = flags.FlagValues()
     monkeypatch.setattr(sys, "argv", ["prog", "--epochs=3"])
     configs.define_config_flag(path, flag_values=values)
@@ -264,6 +279,7 @@ def test_command_line_rejects_bad_values_and_unknown_flags(data_dir, monkeypatch
         _, err = proc.communicate(timeout=120)
         assert proc.returncode != 0 and cases[bad] in err, (bad, err[-2000:])
         assert "Traceback" not in err, (bad, err[-2000:])
+    assert not workdir.exists()
 
 
 def test_missing_backbone_weights_file_is_named(data_dir, tmp_path, capsys):

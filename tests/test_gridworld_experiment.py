@@ -191,7 +191,7 @@ def test_config_file_and_its_overrides():
         values, argv = flags.FlagValues(), ["prog", *args]
         config_flags.DEFINE_config_file("config", path, flag_values=values, sys_argv=argv)
         values(argv)
-        return configs.check(values.config)
+        return configs.validate(values.config, "gridworld")
 
     config = parse("--config.num_epochs=3", "--config.generate.train=50", "--config.progress=false")
     assert config.num_epochs == 3 and config.generate.train == 50 and config.progress is False

@@ -19,6 +19,7 @@ from typing import Any
 import ml_collections
 import numpy as np
 
+from gp_jax import configs
 from gp_jax.closed_loop.executor import (
     MODES,
     Episode,
@@ -115,10 +116,7 @@ def run_experiment(
     summaries and file paths."""
     from gp_jax.envs.gridworld import load_pddl
 
-    if config.perceiver not in ("auto", "true"):
-        raise ValueError(f"config.perceiver: expected 'auto' or 'true', got {config.perceiver!r}")
-    if int(config.episodes) < 1:
-        raise ValueError(f"config.episodes: expected >= 1, got {config.episodes}")
+    configs.validate(config, ClosedLoopExperiment.name)
     checkpoint = str(config.checkpoint) if config.perceiver == "auto" else ""
     image_size = int(config.image_size) or None
     goals = goals_of(config)
@@ -148,8 +146,6 @@ def run_experiment(
             planner.goal_terms(goal)
         except PddlError as e:
             raise ExperimentError(f"--goal {goal!r}: {e}") from None
-    if config.start not in ("random", "init"):
-        raise ValueError(f"start: expected 'random' or 'init', got {config.start!r}")
     sample_state = world.sample_state if config.start == "random" else _initial(pddl)
     specs, skipped = sample_episodes(
         planner, sample_state, int(config.episodes), config.seed, goals or None

@@ -43,9 +43,9 @@ from typing import Any
 import ml_collections
 import numpy as np
 
+from gp_jax import configs, train
 from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
-from gp_jax import train
 from gp_jax.data import pipeline, records
 from gp_jax.envs.gridworld import BOX_EVIDENCE, dataset, load_pddl
 from gp_jax.envs.gridworld import decoded as decoded_lib
@@ -73,14 +73,9 @@ def layout_of(pddl: Pddl) -> Layout:
 
 
 def image_size(config: ml_collections.ConfigDict) -> int:
-    """The side of the square renderings, ``config.input.height`` (= ``input.width``)."""
-    size = config.input
-    if int(size.height) != int(size.width) or int(size.target_height) not in (0, int(size.height)):
-        raise ValueError(
-            f"config.input: Gridworld frames are square renderings; got height {size.height}, "
-            f"width {size.width}, target_height {size.target_height} (set height = width)"
-        )
-    return int(size.height)
+    """The side of the square renderings, ``config.input.height`` (= ``input.width``, as
+    the Gridworld schema requires: :func:`gp_jax.configs.validate`)."""
+    return int(config.input.height)
 
 
 def data_dir_for(config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> Path:
@@ -195,11 +190,11 @@ def _source(cfg: pipeline.PipelineConfig, examples: Sequence[dict]) -> train.Bat
 
 
 def _model_config(config: ml_collections.ConfigDict, mode: str) -> ml_collections.ConfigDict:
-    """A locked copy of ``config`` with the loss weighting of ``mode``."""
+    """A locked copy of ``config`` with the loss weighting of ``mode``, validated (a caller
+    of :func:`train_model` may pass any config)."""
     c = ml_collections.ConfigDict(config.to_dict())
     c.loss_weighting = "class_balanced" if mode == "dnf_wce" else "none"
-    c.lock()
-    return c
+    return configs.lock(configs.validate(c, GridworldExperiment.name))
 
 
 def state_scores(
@@ -360,13 +355,11 @@ class GridworldExperiment(Experiment):
     name = "gridworld"
 
     def run(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[str, Any]:
+        configs.validate(config, self.name)  # before anything is written
         workdir = Path(workdir)
         workdir.mkdir(parents=True, exist_ok=True)
         t_start = time.perf_counter()
         models = [m.strip() for m in str(config.models).split(",") if m.strip()]
-        for m in models:
-            if m not in MODELS:
-                raise ValueError(f"config.models: unknown model {m!r}; expected some of {MODELS}")
         data_dir = data_dir_for(config, workdir)
         meta = ensure_data(config, data_dir)
         pddl = load_pddl()
