@@ -128,11 +128,13 @@ def lock(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
 @dataclasses.dataclass(frozen=True)
 class Rule:
     """What one config value may be: ``accepts(value)``; ``expected`` says it in an error;
-    ``words``: the allowed words of an enumeration (empty otherwise)."""
+    ``words``: the allowed words of an enumeration (empty otherwise); ``optional``: a key
+    only some presets have (a config may lack it)."""
 
     expected: str
     accepts: Callable[[Any], bool]
     words: tuple[str, ...] = ()
+    optional: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,13 +154,14 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _bounds(low: float | None, high: float | None, above: float | None) -> str:
-    def text(x: float) -> str:
-        return str(int(x)) if float(x).is_integer() else repr(x)
+def _text(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() else repr(x)
 
-    parts = [f"> {text(above)}"] if above is not None else []
-    parts += [f">= {text(low)}"] if low is not None else []
-    parts += [f"<= {text(high)}"] if high is not None else []
+
+def _bounds(low: float | None, high: float | None, above: float | None) -> str:
+    parts = [f"> {_text(above)}"] if above is not None else []
+    parts += [f">= {_text(low)}"] if low is not None else []
+    parts += [f"<= {_text(high)}"] if high is not None else []
     return " and ".join(parts)
 
 
@@ -216,13 +219,18 @@ def counts(low: int = 1) -> Rule:
 def numbers_of(length: int, above: float | None = None) -> Rule:
     """A tuple of ``length`` finite numbers (> ``above``)."""
     return Rule(
-        f"a tuple of {length} finite numbers" + (f" > {above}" if above is not None else ""),
+        f"a tuple of {length} finite numbers" + (f" > {_text(above)}" if above is not None else ""),
         lambda v: (
             isinstance(v, tuple | list)
             and len(v) == length
             and all(_is_number(x) and (above is None or x > above) for x in v)
         ),
     )
+
+
+def optional(rule: Rule) -> Rule:
+    """``rule`` of a key only some presets have."""
+    return dataclasses.replace(rule, optional=True)
 
 
 BOOLEAN = Rule("true or false", lambda v: isinstance(v, bool))
@@ -234,8 +242,8 @@ FRACTION = number(0.0, 1.0)
 @dataclasses.dataclass(frozen=True)
 class Schema:
     """The keys of one experiment kind's config, each with its :class:`Rule`, and the
-    :class:`Constraint` s between them. A key the config lacks is not checked here (the
-    library reads every key it needs and fails there); a key the schema lacks is an error."""
+    :class:`Constraint` s between them: a key the schema lacks is an error, and so is one
+    it has that the config lacks (unless ``optional``)."""
 
     kind: str
     rules: Mapping[str, Rule]
@@ -252,21 +260,27 @@ class Schema:
         """``config`` after checking every key and value of it.
 
         Raises:
-          ConfigError: the first unknown key, value out of its rule or broken constraint, as
-            ``config.KEY=VALUE: expected ...``.
+          ConfigError: the first unknown or missing key, value out of its rule or broken
+            constraint, as ``config.KEY=VALUE: expected ...``.
         """
         groups = {k.rpartition(".")[0] for k in self.rules} - {""}
         groups |= {g.rsplit(".", i)[0] for g in groups for i in range(g.count(".") + 1)}
         values = leaf_values(config)
+        where = f"config of the {self.kind} experiment"
         for key, value in values.items():
             rule = self.rules.get(key)
             if rule is None and key in groups:
                 raise ConfigError(f"config.{key}={value!r}: expected a group of values")
             if rule is None:
-                where = f"config of the {self.kind} experiment"
                 raise unknown_key(key, [*self.rules, *groups], where)
             if not rule.accepts(value):
                 raise ConfigError(f"config.{key}={value!r}: expected {rule.expected}")
+        for key, rule in self.rules.items():
+            if key not in values and not rule.optional:
+                raise ConfigError(
+                    f"{where}: no key {key!r} ({rule.expected}); a config of another "
+                    "experiment, or a group replaced whole?"
+                )
         for c in self.constraints:
             if all(k in values for k in c.keys) and not c.holds(*(values[k] for k in c.keys)):
                 got = ", ".join(f"config.{k}={values[k]!r}" for k in c.keys)
@@ -297,15 +311,16 @@ def _schemas() -> dict[str, Schema]:
             "model.backbone.blocks": counts(1),
             "model.backbone.frozen": BOOLEAN,
             "model.backbone.batch_norm": one_of(*resnet.BATCH_NORM_MODES),
-            **{f"model.backbone.vit.{k}": integer(1) for k in predicate_net.TINY_VIT},
+            # DINOv2 presets only: sizes that override the arch's
+            **{f"model.backbone.vit.{k}": optional(integer(1)) for k in predicate_net.TINY_VIT},
             "model.roi_size": integer(1),
             "model.sampling_ratio": integer(-1),  # <= 0: adaptive
             "model.aligned": BOOLEAN,
             "model.box_channels": integer(1),
             "model.head_width": integer(4),  # a bottleneck of head_width // 4 channels
             "model.head_blocks": integer(1),
-            "model.pixel_mean": numbers_of(3),
-            "model.pixel_std": numbers_of(3, above=0.0),
+            "model.pixel_mean": optional(numbers_of(3)),  # DINOv2 presets only
+            "model.pixel_std": optional(numbers_of(3, above=0.0)),
             "backbone_weights": TEXT,
             "dtype": one_of(*model.DTYPES),
             "expect_pretrained": BOOLEAN,

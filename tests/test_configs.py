@@ -120,11 +120,15 @@ def test_a_key_the_schema_lacks_is_refused_at_every_depth():
     # another kind's file is not this command's config
     with pytest.raises(configs.ConfigError, match="config of the records experiment"):
         configs.validate(configs.load(CONFIGS / "gridworld.py"), "records")
-    # a value where the schema has a group
+    # a value where the schema has a group; a group replaced whole, a key short
     config = _config("records")
     del config["data"]
     config.data = 3
     with pytest.raises(configs.ConfigError, match=r"config.data=3: expected a group"):
+        configs.validate(config, "records")
+    config = _config("records")
+    config.data = {"num_workers": 1}
+    with pytest.raises(configs.ConfigError, match=r"no key 'data.eval_batch_size'"):
         configs.validate(config, "records")
 
 
