@@ -146,7 +146,10 @@ def main(argv: list[str]) -> int:
     if len(argv) > 1:
         raise app.UsageError(f"unexpected arguments {argv[1:]}")
     logging.set_verbosity(logging.WARNING)
-    base = configs.validate(_CONFIG.value, "twentybn")
+    try:
+        base = configs.validate(_CONFIG.value, "twentybn")
+    except configs.ConfigError as e:
+        configs.usage_error(e)
     if not base.data_dir:
         raise app.UsageError("--config.data_dir=DIR is required")
     base.progress = False

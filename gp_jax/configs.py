@@ -25,6 +25,7 @@ import numbers
 import os
 import re
 import sys
+import types
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -248,6 +249,9 @@ class Schema:
     kind: str
     rules: Mapping[str, Rule]
     constraints: tuple[Constraint, ...] = ()
+
+    def __post_init__(self) -> None:  # read-only: one schema serves every caller
+        object.__setattr__(self, "rules", types.MappingProxyType(dict(self.rules)))
 
     def extend(
         self, kind: str, rules: Mapping[str, Rule], constraints: Sequence[Constraint] = ()
@@ -484,7 +488,7 @@ def validate(config: ml_collections.ConfigDict, kind: str) -> ml_collections.Con
     """``config`` after checking it against the schema of ``kind`` (:func:`schema`).
 
     Raises:
-      ConfigError: an unknown key, a value out of its range, or values that do not go
+      ConfigError: an unknown or missing key, a value out of its range, or values that do not go
         together, named as ``config.KEY=VALUE: expected ...``.
     """
     return schema(kind).validate(config)
