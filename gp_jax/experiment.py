@@ -84,18 +84,23 @@ def check_records(
 
     Raises:
       MissingRecordsError: no finalized records, or an empty train or test split.
+      records.RecordError: a metadata file is unreadable, wrong, or of an earlier record
+        format (:func:`gp_jax.data.records.check_metadata`; the message names it and the
+        repair). The shards are checked when their splits open.
     """
     path = Path(data_dir)
     message = message or functools.partial(missing_records_message, path)
     if not path.is_dir():
         raise MissingRecordsError(message("the folder does not exist"))
-    try:
-        meta = records.read_metadata(path)
-    except records.RecordError:
+    if not (path / records.METADATA_FILE).is_file():
         what = "no metadata.json (not a finalized build_shards output)"
         if (path / "build_report.json").is_file():
             what = "build_shards wrote no examples (see build_report.json there)"
-        raise MissingRecordsError(message(what)) from None
+        raise MissingRecordsError(message(what))
+    broken = records.check_metadata(path)
+    if broken:
+        raise records.RecordError(str(broken[0]))
+    meta = records.read_metadata(path)
     sizes = meta.get("split_sizes", {})
     for split in ("train", "test"):
         if not sizes.get(split):

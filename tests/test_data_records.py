@@ -10,6 +10,7 @@ import pytest
 from gp_jax.data import images, pipeline, records
 
 N, O = 7, 3  # noqa: E741  (axis names of STYLE.md)
+HASH = records.domain_hash("a test domain")  # what every record of these folders carries
 
 
 def _example(i: int, rng: np.random.Generator, with_state: bool = False) -> dict:
@@ -49,9 +50,15 @@ def dataset(tmp_path_factory):
     train = [_example(i, rng) for i in range(11)]
     test = [_example(100 + i, rng) for i in range(2)]
     feats = records.features(N, O)
-    assert records.write_split(out, "train", train, feats, examples_per_shard=4) == 11
-    assert records.write_split(out, "test", test, feats, examples_per_shard=4) == 2
+    assert (
+        records.write_split(out, "train", train, feats, examples_per_shard=4, domain_hash=HASH)
+        == 11
+    )
+    assert (
+        records.write_split(out, "test", test, feats, examples_per_shard=4, domain_hash=HASH) == 2
+    )
     meta = {"propositions": [f"p{i}" for i in range(N)], "objects": ["hand", "a", "b"]}
+    meta["domain_hash"] = HASH
     counts = records.finalize(out, feats, meta)
     return out, train, test, counts
 
@@ -89,11 +96,13 @@ def test_metadata_round_trips_with_sizes(dataset):
 def test_finalize_is_repeatable_after_more_shards(tmp_path):
     rng = np.random.default_rng(1)
     feats = records.features(N, O)
-    records.write_shard(tmp_path, "train", 0, [_example(0, rng)], feats)
-    records.write_shard(tmp_path, "train", 1, [], feats)  # an all-skipped chunk
-    records.finalize(tmp_path, feats, {})
-    records.write_shard(tmp_path, "train", 2, [_example(1, rng), _example(2, rng)], feats)
-    assert records.finalize(tmp_path, feats, {}) == {"train": 3}
+    records.write_shard(tmp_path, "train", 0, [_example(0, rng)], feats, domain_hash=HASH)
+    records.write_shard(tmp_path, "train", 1, [], feats, domain_hash=HASH)  # an all-skipped chunk
+    records.finalize(tmp_path, feats, {"domain_hash": HASH})
+    records.write_shard(
+        tmp_path, "train", 2, [_example(1, rng), _example(2, rng)], feats, domain_hash=HASH
+    )
+    assert records.finalize(tmp_path, feats, {"domain_hash": HASH}) == {"train": 3}
     assert [e["id"] for e in records.open_split(tmp_path, "train")] == ["v0", "v1", "v2"]
 
 
@@ -106,7 +115,7 @@ def test_interrupted_shard_leaves_no_shard(tmp_path):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        records.write_shard(tmp_path, "train", 0, examples(), feats)
+        records.write_shard(tmp_path, "train", 0, examples(), feats, domain_hash=HASH)
     assert records.list_parts(tmp_path) == {}
     assert not list((tmp_path / records.PARTS_DIR).iterdir())
 
@@ -117,19 +126,19 @@ def test_bad_example_is_named_with_the_problem(tmp_path):
     ex = _example(0, rng)
     ex["pre_boxes"] = ex["pre_boxes"][:, :2]
     with pytest.raises(records.RecordError, match=r"'v0'.*pre_boxes.*expected"):
-        records.write_shard(tmp_path, "train", 0, [ex], feats)
+        records.write_shard(tmp_path, "train", 0, [ex], feats, domain_hash=HASH)
     ex = _example(1, rng)
     ex["post_frames"] = [np.zeros((4, 4, 3), np.uint8)]
     with pytest.raises(records.RecordError, match="JPEG bytes"):
-        records.write_shard(tmp_path, "train", 0, [ex], feats)
+        records.write_shard(tmp_path, "train", 0, [ex], feats, domain_hash=HASH)
 
 
 def test_state_feature_round_trips(tmp_path):
     rng = np.random.default_rng(4)
     feats = records.features(N, O, with_state=True)
     exs = [_example(i, rng, with_state=True) for i in range(3)]
-    records.write_split(tmp_path, "train", exs, feats)
-    records.finalize(tmp_path, feats, {})
+    records.write_split(tmp_path, "train", exs, feats, domain_hash=HASH)
+    records.finalize(tmp_path, feats, {"domain_hash": HASH})
     src = records.open_split(tmp_path, "train")
     for ex, got in zip(exs, src, strict=True):
         np.testing.assert_array_equal(got["state"], ex["state"])
@@ -233,9 +242,9 @@ def test_worker_processes_give_the_same_epoch(dataset):
 def test_empty_split_reads_as_empty(tmp_path):
     rng = np.random.default_rng(5)
     feats = records.features(N, O)
-    records.write_split(tmp_path, "train", [_example(0, rng)], feats)
-    records.write_split(tmp_path, "test", [], feats)
-    assert records.finalize(tmp_path, feats, {}) == {"test": 0, "train": 1}
+    records.write_split(tmp_path, "train", [_example(0, rng)], feats, domain_hash=HASH)
+    records.write_split(tmp_path, "test", [], feats, domain_hash=HASH)
+    assert records.finalize(tmp_path, feats, {"domain_hash": HASH}) == {"test": 0, "train": 1}
     assert len(records.open_split(tmp_path, "test")) == 0
     with pytest.raises(records.RecordError, match="no split 'val'"):
         records.open_split(tmp_path, "val")
@@ -417,11 +426,11 @@ def test_shards_must_split_the_batch():
 _WRITE_SHARD = """
 import sys
 import numpy as np
-from test_data_records import _example, N, O
+from test_data_records import _example, HASH, N, O
 from gp_jax.data import records
 rng = np.random.default_rng(0)
 feats = records.features(num_propositions=N, num_objects=O)
-records.write_shard(sys.argv[1], "train", 0, [_example(i, rng) for i in range(3)], feats)
+records.write_shard(sys.argv[1], "train", 0, [_example(i, rng) for i in range(3)], feats, domain_hash=HASH)
 """
 
 
@@ -455,6 +464,6 @@ def test_a_shard_has_the_same_bytes_in_every_process(tmp_path):
     proto = example_serializer.ExampleSerializer(feats.get_serialized_info())
     for i, raw in enumerate(got):
         # as the writer checks and completes it (source frame indices -1 when not given)
-        ex = records._check_example(_example(i, rng), N, O, with_state=False)
+        ex = records._check_example(_example(i, rng), N, O, False, HASH)
         want = proto.get_tf_example(feats.encode_example(ex))
         assert type(want).FromString(raw) == want

@@ -144,8 +144,9 @@ class _ProcessVideo(beam.DoFn):
 class _WriteShard(beam.DoFn):
     """((split, chunk), [(position, _Result)]) -> the chunk's shard and summary, written."""
 
-    def __init__(self, out: str, num_propositions: int, num_objects: int):
+    def __init__(self, out: str, num_propositions: int, num_objects: int, domain_hash: str):
         self.out, self.n, self.o = out, num_propositions, num_objects
+        self.domain_hash = domain_hash
 
     def setup(self) -> None:
         from gp_jax.data import records  # tfds: imported on the worker, once
@@ -155,7 +156,7 @@ class _WriteShard(beam.DoFn):
     def process(self, element: tuple[tuple[str, int], Iterable]) -> Iterator[tuple[str, int, int]]:
         (split, index), items = element
         results = [r for _, r in sorted(items, key=lambda x: x[0])]  # chunk order
-        summary = bd.write_chunk(self.out, split, index, results, self.feats)
+        summary = bd.write_chunk(self.out, split, index, results, self.feats, self.domain_hash)
         Metrics.counter(_METRICS, "shards").inc()
         yield split, index, len(summary["written"])
 
@@ -311,7 +312,7 @@ def run(
                     joined
                     | "Process" >> beam.ParDo(_ProcessVideo(per_call, source))
                     | "ByChunk" >> beam.GroupByKey()
-                    | "Write" >> beam.ParDo(_WriteShard(st.out, n, o))
+                    | "Write" >> beam.ParDo(_WriteShard(st.out, n, o, domain.hash))
                 )
                 result = p.run()
                 try:

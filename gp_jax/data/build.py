@@ -400,6 +400,7 @@ def _fingerprint(plan: _Plan, domain: Domain, config: BuildConfig) -> dict[str, 
         "limit": config.limit,
         "keyframe_rule": config.keyframe_rule.to_json(),
         "chunks_sha256": digest,
+        "record_format": records.RECORD_FORMAT,  # shards of another format cannot be mixed in
     }
 
 
@@ -491,9 +492,15 @@ def start_build(
 
 
 def write_chunk(
-    out: str | os.PathLike, split: str, index: int, results: Sequence[_Result], feats: Any
+    out: str | os.PathLike,
+    split: str,
+    index: int,
+    results: Sequence[_Result],
+    feats: Any,
+    domain_hash: str,
 ) -> dict[str, Any]:
-    """Writes one chunk's shard, then its summary (the mark that the chunk is done).
+    """Writes one chunk's shard (its records stamped with `domain_hash`), then its summary
+    (the mark that the chunk is done).
 
     `results` are in chunk order. Returns the summary: written ids, skipped ids per reason,
     details, and the seconds spent (decode, encode, per video, writing).
@@ -513,7 +520,7 @@ def write_chunk(
             if r.detail:
                 chunk_details[r.id] = r.detail
     tw = time.perf_counter()
-    files.write_shard(out, split, index, exs, feats)
+    files.write_shard(out, split, index, exs, feats, domain_hash)
     timing["write_s"] = time.perf_counter() - tw
     summary = {
         "written": [e["id"] for e in exs],
@@ -558,7 +565,7 @@ def build(
     for res_chunk, (s, i, _chunk) in zip(
         pool.map_chunks(process_video, chunks, options.workers, progress), st.pending, strict=True
     ):
-        summary = write_chunk(st.out, s, i, res_chunk, st.feats)
+        summary = write_chunk(st.out, s, i, res_chunk, st.feats, domain.hash)
         for k, v in summary["timing"].items():
             timing[k] += v
         st.add_chunk(s, i, summary)
@@ -581,7 +588,7 @@ def finish_build(
     # a split without candidates still gets an (empty) shard, so every split is readable
     for s in SPLITS:
         if not plan.chunks[s] and not storage.exists(files.part_path(out, s, 0)):
-            files.write_shard(out, s, 0, [], feats)
+            files.write_shard(out, s, 0, [], feats, domain.hash)
     p = domain.pddl
     metadata = {
         "source": plan.source,

@@ -55,14 +55,20 @@ def done_summaries(out: storage.PathLike) -> set[str]:
 
 
 def write_shard(
-    out: storage.PathLike, split: str, index: int, examples: Iterable[Mapping], feats: Any
+    out: storage.PathLike,
+    split: str,
+    index: int,
+    examples: Iterable[Mapping],
+    feats: Any,
+    domain_hash: str,
 ) -> None:
-    """One shard: written in place on a local disk, else to local scratch and copied."""
+    """One shard (`records.write_shard`, every record stamped with `domain_hash`): written
+    in place on a local disk, else to local scratch and copied."""
     if not storage.is_remote(out):
-        records.write_shard(out, split, index, examples, feats)
+        records.write_shard(out, split, index, examples, feats, domain_hash=domain_hash)
         return
     with tempfile.TemporaryDirectory(prefix="gp_jax_shard_") as scratch:
-        records.write_shard(scratch, split, index, examples, feats)
+        records.write_shard(scratch, split, index, examples, feats, domain_hash=domain_hash)
         storage.put_file(records.part_path(scratch, split, index), part_path(out, split, index))
 
 

@@ -16,12 +16,21 @@ One example is one action instance (one video, one Gridworld sample):
     post_frame_index [K'] int32          a rendered scene; optional when writing)
     labels        [2, 2, N] bool         (pre | post, pos | neg, proposition)
     state         [2, N] bool            full (pre, post) state, only `with_state=True`
+    domain_hash   str                    the domain the labels were computed from (stamped by
+                                         `write_shard`; every record of a folder carries the
+                                         `domain_hash` of its metadata.json)
 
 Layout of a data directory (tfds ArrayRecord, readable with `tfds.builder_from_directory`):
 
     <out>/parts/<split>-<index:05d>.array_record   shards as written (atomic: temp + rename)
     <out>/gp_jax-<split>.array_record-XXXXX-of-YYYYY  hard links made by `finalize`
     <out>/dataset_info.json, features.json, metadata.json
+
+Every record carries its domain hash, so a shard of another domain in a folder (same shape,
+other labels) is refused by the reader (`SplitSource` checks the first record of every shard
+when it opens a split, and every record it reads) and listed by `check_folder`, which also
+checks the three metadata files. Records of the earlier format without `domain_hash`
+(`RECORD_FORMAT` 1) are refused with a message to rebuild them.
 
 Shards are written under `parts/` because their final tfds names carry the total shard count,
 which a streaming or resumable build only knows at the end. `finalize` links the non-empty
@@ -32,13 +41,14 @@ hand-made `SplitInfo`s; `compute_split_info` would need Apache Beam).
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import hashlib
 import json
 import os
 import re
 import shutil
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +66,10 @@ _WRITER_OPTIONS = "group_size:1,uncompressed"  # JPEG bytes do not compress
 
 FRAME_KEYS = ("pre_frames", "post_frames")
 FRAME_INDEX_KEYS = ("pre_frame_index", "post_frame_index")
+DOMAIN_HASH_KEY = "domain_hash"
+#: The record format: 2 stamps every record with its domain hash (1, without it, is refused).
+RECORD_FORMAT = 2
+METADATA_FILES = ("dataset_info.json", "features.json", METADATA_FILE)
 
 
 class RecordError(ValueError):
@@ -97,6 +111,7 @@ def features(num_propositions: int, num_objects: int, with_state: bool = False):
         spec[f"{phase}_frame_index"] = tf.Tensor(shape=(None,), dtype=np.int32)
     if with_state:
         spec["state"] = tf.Tensor(shape=(2, n), dtype=np.bool_)
+    spec[DOMAIN_HASH_KEY] = tf.Text()
     return tf.FeaturesDict(spec)
 
 
@@ -107,8 +122,17 @@ def feature_sizes(feats) -> tuple[int, int, bool]:
     return n, o, "state" in feats
 
 
-def _check_example(example: Mapping[str, Any], n: int, o: int, with_state: bool) -> dict:
-    """Validates one example dict and returns it with numpy dtypes fixed."""
+def _check_domain_hash(value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise RecordError(f"domain_hash must be a non-empty string, got {value!r}")
+    return value
+
+
+def _check_example(
+    example: Mapping[str, Any], n: int, o: int, with_state: bool, domain_hash: str
+) -> dict:
+    """Validates one example dict and returns it with numpy dtypes fixed, stamped with
+    `domain_hash` (an example may carry it already, e.g. one read back, but not another)."""
     eid = example.get("id", "<no id>")
 
     def fail(msg: str) -> None:
@@ -121,10 +145,13 @@ def _check_example(example: Mapping[str, Any], n: int, o: int, with_state: bool)
     missing = keys - set(example)
     if missing:
         fail(f"missing keys {sorted(missing)}")
-    extra = set(example) - keys - set(FRAME_INDEX_KEYS)
+    extra = set(example) - keys - set(FRAME_INDEX_KEYS) - {DOMAIN_HASH_KEY}
     if extra:
         fail(f"unexpected keys {sorted(extra)} (with_state={with_state})")
+    if example.get(DOMAIN_HASH_KEY, domain_hash) != domain_hash:
+        fail(f"domain_hash is {example[DOMAIN_HASH_KEY]!r}, the shard's is {domain_hash!r}")
     out: dict[str, Any] = {
+        DOMAIN_HASH_KEY: domain_hash,
         "id": str(example["id"]),
         "action": str(example["action"]),
         "action_id": np.int32(example["action_id"]),
@@ -206,15 +233,20 @@ def write_shard(
     index: int,
     examples: Iterable[Mapping[str, Any]],
     features,
+    *,
+    domain_hash: str,
 ) -> int:
     """Writes one shard atomically: to a temporary name, renamed when complete.
 
     A shard that exists is complete; an interrupted write leaves only a `*.tmp` file, which
-    the next write of the same shard replaces. Returns the number of examples written.
+    the next write of the same shard replaces. Every record is stamped with `domain_hash`
+    (the `domain_hash` that `finalize` will write to metadata.json). Returns the number of
+    examples written.
     """
     from array_record.python import array_record_module
 
     n, o, with_state = feature_sizes(features)
+    domain_hash = _check_domain_hash(domain_hash)
     path = part_path(out_dir, split, index)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
@@ -223,7 +255,7 @@ def write_shard(
     count = 0
     try:
         for example in examples:
-            writer.write(serialize(_check_example(example, n, o, with_state)))
+            writer.write(serialize(_check_example(example, n, o, with_state, domain_hash)))
             count += 1
     except BaseException:
         writer.close()
@@ -259,8 +291,11 @@ def write_split(
     examples: Iterable[Mapping[str, Any]],
     features,
     examples_per_shard: int = 512,
+    *,
+    domain_hash: str,
 ) -> int:
-    """Writes a whole split as shards of `examples_per_shard` examples (each atomic).
+    """Writes a whole split as shards of `examples_per_shard` examples (each atomic), every
+    record stamped with `domain_hash`.
 
     Shards left from an earlier write of this split are removed first. Call `finalize`
     once every split is written. Returns the number of examples written.
@@ -278,7 +313,7 @@ def write_split(
                 break
         if not chunk and index > 0:
             break
-        total += write_shard(out_dir, split, index, chunk, features)
+        total += write_shard(out_dir, split, index, chunk, features, domain_hash=domain_hash)
         index += 1
         if len(chunk) < examples_per_shard:
             break
@@ -317,11 +352,13 @@ def finalize(
 
     Links each split's non-empty shards under their tfds names (replacing links of an
     earlier `finalize`), writes `dataset_info.json`, `features.json` and `metadata.json`
-    (the given `metadata`, which should hold `propositions`, `objects`, `predicates` and
-    `domain_hash`). Returns split -> number of examples.
+    (the given `metadata`, which must hold the `domain_hash` the shards were written with and
+    should hold `propositions`, `objects` and `predicates`). Returns split -> number of
+    examples.
     """
     tfds = _tfds()
     out = Path(out_dir)
+    _check_domain_hash(metadata.get(DOMAIN_HASH_KEY))  # the hash the records carry
     parts = list_parts(out)
     if not parts:
         raise RecordError(f"{out}: no shards under {PARTS_DIR}/ to finalize")
@@ -372,12 +409,45 @@ def finalize(
 
 
 def read_metadata(data_dir: str | os.PathLike) -> dict[str, Any]:
-    """The metadata given to `finalize` (plus num_propositions, num_objects, split_sizes)."""
+    """The metadata given to `finalize` (plus num_propositions, num_objects, split_sizes).
+
+    Raises:
+      RecordError: metadata.json is missing, unreadable, or not a JSON object.
+    """
     path = Path(data_dir) / METADATA_FILE
     if not path.is_file():
         raise RecordError(f"{path}: not found; is {data_dir} a finalized gp_jax data directory?")
-    with open(path) as f:
-        return json.load(f)
+    return _read_json_object(path)
+
+
+def _short(error: BaseException) -> str:
+    """An exception as one short line (the libraries' messages may span many lines)."""
+    text = " ".join(str(error).split()) or "no message"
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def _read_json_object(path: Path) -> dict[str, Any]:
+    """The JSON object in `path`; RecordError naming the file and what is wrong with it."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise RecordError(f"{path}: not found") from None
+    except OSError as e:
+        raise RecordError(f"{path}: cannot be read ({e.strerror or e})") from e
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise RecordError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        where = f"line {e.lineno}, column {e.colno}: {e.msg}"
+        raise RecordError(f"{path}: not valid JSON ({where})") from None
+    except RecursionError:
+        raise RecordError(f"{path}: JSON nested too deeply to read") from None
+    if not isinstance(value, dict):
+        raise RecordError(f"{path}: expected a JSON object, found {type(value).__name__}")
+    return value
 
 
 def domain_hash(*texts: str) -> str:
@@ -411,51 +481,297 @@ def _to_str(x: Any) -> str:
     return x.decode() if isinstance(x, (bytes, np.bytes_)) else str(x)
 
 
+def _features_json(feats) -> dict[str, Any]:
+    """The content `finalize` writes to features.json for `feats` (tfds's `save_config`)."""
+    from google.protobuf import json_format
+
+    return json_format.MessageToDict(feats.to_proto())
+
+
+def _first_difference(got: Any, want: Any, where: str = "") -> str:
+    """Where two JSON values first differ, e.g. `/featuresDict/features/labels/... is [2, 9]`."""
+    if isinstance(got, dict) and isinstance(want, dict):
+        for k in sorted(set(got) | set(want)):
+            if k not in got:
+                return f"{where}/{k} is missing"
+            if k not in want:
+                return f"{where}/{k} is not expected"
+            if got[k] != want[k]:
+                return _first_difference(got[k], want[k], f"{where}/{k}")
+    if isinstance(got, list) and isinstance(want, list) and len(got) == len(want):
+        for j, (a, b) in enumerate(zip(got, want, strict=True)):
+            if a != b:
+                return _first_difference(a, b, f"{where}/{j}")
+    shown = json.dumps(got)
+    shown = shown if len(shown) <= 80 else shown[:77] + "..."
+    return f"{where or '/'} is {shown}, expected {json.dumps(want)}"
+
+
+@dataclasses.dataclass(frozen=True)
+class BrokenFile:
+    """A metadata file of a data directory that is missing or wrong: why, and the repair
+    (what to do, e.g. "run the same build_shards command again with --resume ...")."""
+
+    path: Path
+    why: str
+    repair: str
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.why}; to repair it, {self.repair}"
+
+
+_FINALIZE_AGAIN = (
+    "run the same build_shards command again with --resume, which writes dataset_info.json, "
+    "features.json and metadata.json again"
+)
+_REBUILD = (
+    "rebuild the records with this version: run the build_shards command again with a new "
+    "--out (a --resume of this folder is refused)"
+)
+
+
+def _is_count(value: Any, least: int = 0) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= least
+
+
+def _check_meta(meta: Mapping[str, Any]) -> None:
+    """The entries of metadata.json the reader relies on; RecordError says which is wrong."""
+    _check_domain_hash(meta.get(DOMAIN_HASH_KEY))
+    for key in ("num_propositions", "num_objects"):
+        if not _is_count(meta.get(key), least=1):
+            raise RecordError(f"{key} must be a positive integer, got {meta.get(key)!r}")
+    if not isinstance(meta.get("with_state"), bool):
+        raise RecordError(f"with_state must be true or false, got {meta.get('with_state')!r}")
+    sizes = meta.get("split_sizes")
+    if not isinstance(sizes, dict) or not all(_is_count(v) for v in sizes.values()):
+        raise RecordError(f"split_sizes must map split names to counts, got {sizes!r}")
+    for key, size in (("propositions", "num_propositions"), ("objects", "num_objects")):
+        if key not in meta:  # optional: `finalize` stores what its caller gives
+            continue
+        if not isinstance(meta[key], list) or len(meta[key]) != meta[size]:
+            raise RecordError(f"{key} must be a list of {size}={meta[size]} names")
+
+
+def _shard_lengths(info: Mapping[str, Any]) -> dict[str, list[int]]:
+    """split -> records per shard of a dataset_info.json's content, checked as tfds reads it."""
+    from google.protobuf import json_format
+    from tensorflow_datasets.core.proto import dataset_info_pb2
+
+    try:
+        proto = json_format.ParseDict(info, dataset_info_pb2.DatasetInfo())
+    except json_format.ParseError as e:
+        raise RecordError(f"not a tfds dataset info ({_short(e)})") from None
+    if proto.name != DATASET_NAME or proto.file_format != "array_record":
+        raise RecordError(
+            f"describes dataset {proto.name!r} in format {proto.file_format!r}, expected "
+            f"{DATASET_NAME!r} in 'array_record'"
+        )
+    lengths: dict[str, list[int]] = {}
+    for split in proto.splits:
+        if split.name in lengths or not re.fullmatch(r"[A-Za-z0-9_]+", split.name):
+            raise RecordError(f"split name {split.name!r} is repeated or not letters, digits, '_'")
+        if any(c < 0 for c in split.shard_lengths):
+            raise RecordError(f"split {split.name!r} has negative shard lengths")
+        lengths[split.name] = [int(c) for c in split.shard_lengths]
+    return lengths
+
+
+@dataclasses.dataclass
+class _Folder:
+    """What the metadata files of a data directory say, where they are valid."""
+
+    meta: dict[str, Any] | None = None  # metadata.json
+    shard_lengths: dict[str, list[int]] | None = None  # dataset_info.json: split -> [records]
+    features: Any = None  # the FeaturesDict of features.json, when it is this version's
+    broken: list[BrokenFile] = dataclasses.field(default_factory=list)
+
+
+def _read_folder(data_dir: str | os.PathLike) -> _Folder:
+    """Reads and checks dataset_info.json, features.json and metadata.json of a data
+    directory against each other; every problem becomes a `BrokenFile`."""
+    out = Path(data_dir)
+    folder = _Folder()
+    contents: dict[str, dict[str, Any]] = {}
+    for name in METADATA_FILES:
+        try:
+            contents[name] = _read_json_object(out / name)
+        except RecordError as e:
+            why = str(e).removeprefix(f"{out / name}: ")
+            folder.broken.append(BrokenFile(out / name, why, _FINALIZE_AGAIN))
+
+    def broken(name: str, why: str, repair: str = _FINALIZE_AGAIN) -> None:
+        folder.broken.append(BrokenFile(out / name, why, repair))
+
+    if METADATA_FILE in contents:
+        try:
+            _check_meta(contents[METADATA_FILE])
+            folder.meta = contents[METADATA_FILE]
+        except RecordError as e:
+            broken(METADATA_FILE, str(e))
+    if "dataset_info.json" in contents:
+        try:
+            folder.shard_lengths = _shard_lengths(contents["dataset_info.json"])
+        except RecordError as e:
+            broken("dataset_info.json", str(e))
+    meta, lengths = folder.meta, folder.shard_lengths
+    if meta is not None and lengths is not None:
+        sizes = meta["split_sizes"]
+        found = {s: sum(c) for s, c in lengths.items()}
+        if {s: n for s, n in found.items() if n} != {s: n for s, n in sizes.items() if n}:
+            broken("dataset_info.json", f"its splits hold {found}, metadata.json says {sizes}")
+            folder.shard_lengths = None
+    if meta is not None and "features.json" in contents:
+        n, o, with_state = meta["num_propositions"], meta["num_objects"], meta["with_state"]
+        feats = features(n, o, with_state)
+        want, got = _features_json(feats), contents["features.json"]
+        old = copy.deepcopy(want)  # the earlier format: no domain hash
+        old.get("featuresDict", {}).get("features", {}).pop(DOMAIN_HASH_KEY, None)
+        if got == want:
+            folder.features = feats
+        elif got == old:
+            broken(
+                "features.json",
+                f"records of an earlier gp_jax format, without a per-record {DOMAIN_HASH_KEY}",
+                _REBUILD,
+            )
+        else:
+            broken(
+                "features.json",
+                f"does not describe the records of metadata.json (N={n}, O={o}, "
+                f"with_state={with_state}): {_first_difference(got, want)}",
+            )
+    return folder
+
+
+def check_metadata(data_dir: str | os.PathLike) -> list[BrokenFile]:
+    """The problems of a data directory's dataset_info.json, features.json and metadata.json:
+    missing, unreadable, not UTF-8 JSON objects, wrong entries, or not describing each other
+    (split sizes, N, O, the record format). Empty when the reader can rely on them."""
+    return _read_folder(data_dir).broken
+
+
+class _BadRecord(Exception):
+    """A record that does not parse or carries another domain hash (`why` says which)."""
+
+    def __init__(self, why: str):
+        super().__init__(why)
+        self.why = why
+
+
+# What tfds's NumPy parser raises for bytes of another schema (a shape that does not
+# reshape, a missing or mistyped feature; it rewraps some as RuntimeError), and protobuf
+# for bytes that are no tf.train.Example.
+def _parse_errors() -> tuple[type[BaseException], ...]:
+    from google.protobuf.message import DecodeError
+
+    return (DecodeError, ValueError, KeyError, TypeError, AttributeError, RuntimeError)
+
+
+def _decode_record(feats, decoders: Any, raw: bytes, domain_hash: str) -> dict[str, Any]:
+    """A record's bytes -> its numpy example; `_BadRecord` when they do not parse with
+    `feats` or carry another domain hash than `domain_hash`."""
+    try:
+        ex = dict(feats.deserialize_example_np(raw, decoders=decoders))
+    except _parse_errors() as e:
+        raise _BadRecord(
+            f"does not parse with the folder's features.json ({_short(e)}): it was written for "
+            "another domain or schema"
+        ) from e
+    got = _to_str(ex.get(DOMAIN_HASH_KEY, ""))
+    if got != domain_hash:
+        raise _BadRecord(
+            f"was built from another domain: its domain_hash is {got or 'empty'}, "
+            f"metadata.json's is {domain_hash}"
+        )
+    ex[DOMAIN_HASH_KEY] = got
+    return ex
+
+
+def _final_path(data_dir: str | os.PathLike, split: str, j: int, n: int) -> Path:
+    """The tfds name of shard `j` of `n` of a split (as `finalize` links it)."""
+    return Path(data_dir) / f"{DATASET_NAME}-{split}.array_record-{j:05d}-of-{n:05d}"
+
+
+class ShardError(RecordError):
+    """A record of a shard cannot be used: the shard file, the record in it, and why."""
+
+    def __init__(self, message: str, shard: Path, record: int, why: str):
+        super().__init__(message)
+        self.shard, self.record, self.why = shard, record, why
+
+
 class SplitSource(Sequence):
     """Random access to one split: `len(src)`, `src[i]` -> numpy example dict.
 
     Strings come back as `str` (`objects` as a `[O]` str array), frames as lists of JPEG
     bytes (or `[h, w, 3]` uint8 arrays with `decode_frames=True`). Picklable, so grain
     workers can hold it.
+
+    Opening checks the metadata files (`check_metadata`) and the first record of every
+    shard of the split; every record read is checked too. A record that cannot be read, does
+    not parse or carries another domain hash than metadata.json's raises `ShardError`,
+    which names the shard file and the repair; shards of another domain found on opening
+    are named all in one `RecordError`.
     """
 
     def __init__(self, data_dir: str | os.PathLike, split: str, decode_frames: bool = False):
         self.data_dir = str(data_dir)
         self.split = split
         self.decode_frames = decode_frames
-        self._source = None
-        self._len = self._open_len()
-
-    def _open_len(self) -> int:
-        tfds = _tfds()
-        path = Path(self.data_dir)
-        if not (path / "dataset_info.json").is_file():
-            raise RecordError(f"{path}: no dataset_info.json; run records.finalize first")
-        builder = tfds.builder_from_directory(self.data_dir)
-        if (
-            self.split not in builder.info.splits
-            and read_metadata(path).get("split_sizes", {}).get(self.split) == 0
-        ):
-            return 0  # an empty split (tfds cannot describe a split without files)
-        if self.split not in builder.info.splits:
+        self._source = self._features = self._decoders = None
+        folder = _read_folder(self.data_dir)
+        if folder.broken:
+            raise RecordError(str(folder.broken[0]))
+        assert folder.meta is not None and folder.shard_lengths is not None  # none broken
+        self.domain_hash: str = folder.meta[DOMAIN_HASH_KEY]
+        lengths = folder.shard_lengths.get(split)
+        if lengths is None and folder.meta["split_sizes"].get(split) != 0:
             raise RecordError(
-                f"{path}: no split {self.split!r}; splits are {sorted(builder.info.splits)}"
+                f"{self.data_dir}: no split {split!r}; splits are {sorted(folder.shard_lengths)}"
             )
-        return int(builder.info.splits[self.split].num_examples)
+        lengths = lengths or []  # an empty split (tfds cannot describe a split without files)
+        self._shards = [
+            (_final_path(self.data_dir, split, j, len(lengths)), c) for j, c in enumerate(lengths)
+        ]
+        self._len = sum(lengths)
+        self._check_first_records()
+
+    def _check_first_records(self) -> None:
+        """Reads record 0 of every shard: a shard of another domain or schema is refused
+        when the split opens, not when an epoch reaches it."""
+        bad, start = [], 0
+        for _, count in self._shards:
+            if count:
+                try:
+                    self._read(start)
+                except ShardError as e:
+                    bad.append(e)
+            start += count
+        if len(bad) == 1:
+            raise bad[0]
+        if bad:
+            raise RecordError(
+                f"{self.data_dir}: {len(bad)} shards of split {self.split!r} cannot be used: "
+                + "; ".join(f"{e.shard}: record {e.record} {e.why}" for e in bad)
+                + "; to repair them, delete those shards and run the same build_shards command "
+                "again with --resume, which rewrites missing shards"
+            )
 
     def _src(self):
         if self._source is None and self._len > 0:
             tfds = _tfds()
             builder = tfds.builder_from_directory(self.data_dir)
-            decoders = None
+            self._features = builder.info.features
             if not self.decode_frames:
-                decoders = {k: _keep_jpeg_decoder() for k in FRAME_KEYS}
-            self._source = builder.as_data_source(self.split, decoders=decoders)
+                self._decoders = {k: _keep_jpeg_decoder() for k in FRAME_KEYS}
+            self._source = builder.as_data_source(
+                self.split, deserialize_method=tfds.decode.DeserializeMethod.RAW_BYTES
+            )
         return self._source
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        state["_source"] = None  # reopened in each process
+        state["_source"] = state["_features"] = state["_decoders"] = None  # reopened
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -467,6 +783,36 @@ class SplitSource(Sequence):
     def __len__(self) -> int:
         return self._len
 
+    def _shard_error(self, index: int, why: str) -> ShardError:
+        """`why` record `index` cannot be used, naming its shard (the `parts/` file the
+        finalized file links to) and the repair."""
+        start = 0
+        for final, count in self._shards:
+            if index < start + count:
+                part, record = _part_of(self.data_dir, final), index - start
+                return ShardError(
+                    f"{part}: record {record} (example {index} of split {self.split!r}) {why}; "
+                    f"{repair_hint(self.data_dir, part)}",
+                    part, record, why,
+                )  # fmt: skip
+            start += count
+        raise IndexError(index)
+
+    def _read(self, i: int) -> dict[str, Any]:
+        src = self._src()
+        try:
+            raw = src[i]
+        except (RuntimeError, OSError) as e:  # array_record's error names no file
+            why = (
+                f"cannot be read: the shard is truncated or corrupt ({type(e).__name__}: "
+                f"{str(e) or 'no message'})"
+            )
+            raise self._shard_error(i, why) from e
+        try:
+            return _decode_record(self._features, self._decoders, raw, self.domain_hash)
+        except _BadRecord as e:
+            raise self._shard_error(i, e.why) from e
+
     def __getitem__(self, index):  # type: ignore[override]
         if isinstance(index, slice):
             return [self[i] for i in range(*index.indices(self._len))]
@@ -475,10 +821,7 @@ class SplitSource(Sequence):
             i += self._len
         if not 0 <= i < self._len:
             raise IndexError(f"index {index} out of range for split {self.split!r} ({self._len})")
-        try:
-            ex = dict(self._src()[i])
-        except (RuntimeError, OSError) as e:  # array_record's error names no file
-            raise _unreadable(self.data_dir, self.split, i, e) from e
+        ex = self._read(i)
         ex["id"] = _to_str(ex["id"])
         ex["action"] = _to_str(ex["action"])
         ex["action_id"] = np.int32(ex["action_id"])
@@ -493,18 +836,6 @@ class SplitSource(Sequence):
 
     def __repr__(self) -> str:
         return f"SplitSource({self.data_dir!r}, {self.split!r}, len={self._len})"
-
-
-def _final_shards(data_dir: str | os.PathLike, split: str) -> list[tuple[Path, int]]:
-    """The finalized shard files of a split with their record counts, in order."""
-    tfds = _tfds()
-    lengths = list(tfds.builder_from_directory(str(data_dir)).info.splits[split].shard_lengths)
-    n = len(lengths)
-    out = Path(data_dir)
-    return [
-        (out / f"{DATASET_NAME}-{split}.array_record-{j:05d}-of-{n:05d}", c)
-        for j, c in enumerate(lengths)
-    ]
 
 
 def _part_of(data_dir: str | os.PathLike, final: Path) -> Path:
@@ -526,20 +857,6 @@ def repair_hint(data_dir: str | os.PathLike, shard: Path) -> str:
     )
 
 
-def _unreadable(data_dir: str, split: str, index: int, error: Exception) -> RecordError:
-    start = 0
-    for final, count in _final_shards(data_dir, split):
-        if index < start + count:
-            part = _part_of(data_dir, final)
-            return RecordError(
-                f"{part}: record {index - start} (example {index} of split {split!r}) cannot "
-                f"be read: the shard is truncated or corrupt ({type(error).__name__}: "
-                f"{str(error) or 'no message'}); {repair_hint(data_dir, part)}"
-            )
-        start += count
-    return RecordError(f"{data_dir}: example {index} of split {split!r} cannot be read: {error}")
-
-
 @dataclasses.dataclass(frozen=True)
 class BrokenShard:
     """A shard that cannot be read whole: its file, the first bad record, and why."""
@@ -549,13 +866,18 @@ class BrokenShard:
     why: str
 
 
-def _check_shard(path: Path, expected: int | None) -> BrokenShard | None:
+def _check_shard(
+    path: Path, expected: int | None, decode: Callable[[bytes], Any] | None
+) -> tuple[int, BrokenShard | None]:
+    """(records in the shard, the first problem): every record read, and decoded with
+    `decode` (which raises `_BadRecord`) when given."""
     from array_record.python import array_record_module
 
     try:
         reader = array_record_module.ArrayRecordReader(str(path))
     except (RuntimeError, OSError, ValueError) as e:
-        return BrokenShard(path, 0, f"cannot be opened: {e}")
+        return 0, BrokenShard(path, 0, f"cannot be opened: {_short(e)}")
+    n = 0
     try:
         n = int(reader.num_records())
         want = n if expected is None else expected
@@ -563,32 +885,57 @@ def _check_shard(path: Path, expected: int | None) -> BrokenShard | None:
             try:
                 got = reader.read([j]) if j < n else []
             except (RuntimeError, OSError, ValueError) as e:
-                return BrokenShard(path, j, f"record {j} cannot be read: {e}")
+                return n, BrokenShard(path, j, f"record {j} cannot be read: {_short(e)}")
             if len(got) != 1 or not got[0]:
-                return BrokenShard(path, j, f"record {j} is missing ({n} of {want} readable)")
+                return n, BrokenShard(path, j, f"record {j} is missing ({n} of {want} readable)")
+            if decode is not None:
+                try:
+                    decode(got[0])
+                except _BadRecord as e:
+                    return n, BrokenShard(path, j, f"record {j} {e.why}")
         if not reader.ok():
-            return BrokenShard(path, n, "the reader reports a corrupt file")
+            return n, BrokenShard(path, n, "the reader reports a corrupt file")
         if n != want:
-            return BrokenShard(path, min(n, want), f"holds {n} records, expected {want}")
+            return n, BrokenShard(path, min(n, want), f"holds {n} records, expected {want}")
     finally:
         with contextlib.suppress(RuntimeError):  # closing a corrupt file raises too
             reader.close()
-    return None
+    return n, None
 
 
-def check_shards(data_dir: str | os.PathLike) -> tuple[int, list[BrokenShard]]:
-    """Reads every record of every shard of a data directory.
+@dataclasses.dataclass(frozen=True)
+class FolderCheck:
+    """What `check_folder` found: the shard files and records it read, and the problems."""
+
+    shards: int
+    records: int
+    broken_files: list[BrokenFile]
+    broken_shards: list[BrokenShard]
+
+
+def check_folder(data_dir: str | os.PathLike) -> FolderCheck:
+    """Checks a data directory whole: its metadata files (`check_metadata`), and every record
+    of every shard, read and (when features.json and metadata.json are valid) parsed and
+    compared with metadata.json's domain hash.
 
     The record counts to expect come from `dataset_info.json` and from the build's chunk
-    summaries (`parts/<split>-<index>.json`). Returns the number of shard files checked
-    and the broken ones.
+    summaries (`parts/<split>-<index>.json`). Both the shards under `parts/` and finalized
+    files that are no link of one are read.
     """
     out = Path(data_dir)
-    finals: list[tuple[Path, int]] = []
-    if (out / "dataset_info.json").is_file():
-        for split in read_metadata(out).get("split_sizes", {}):
-            with contextlib.suppress(KeyError, ValueError):
-                finals.extend(_final_shards(out, split))
+    folder = _read_folder(out)
+    finals = [
+        (_final_path(out, split, j, len(lengths)), c)
+        for split, lengths in (folder.shard_lengths or {}).items()
+        for j, c in enumerate(lengths)
+    ]
+    decode = None
+    if folder.features is not None and folder.meta is not None:
+        decoders = {k: _keep_jpeg_decoder() for k in FRAME_KEYS}
+        want_hash, feats = folder.meta[DOMAIN_HASH_KEY], folder.features
+
+        def decode(raw: bytes) -> Any:
+            return _decode_record(feats, decoders, raw, want_hash)
 
     def same(a: Path, b: Path) -> bool:
         with contextlib.suppress(OSError):
@@ -599,13 +946,18 @@ def check_shards(data_dir: str | os.PathLike) -> tuple[int, list[BrokenShard]]:
     for shards in list_parts(out).values():
         for _, p in shards:
             count = next((c for f, c in finals if same(f, p)), None)
-            with contextlib.suppress(OSError, ValueError, KeyError):
+            with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
                 count = len(json.loads(p.with_suffix(".json").read_text())["written"])
             checked.append((p, count))
     # finalized files that are no link of a part (copies, or missing)
     checked += [(f, c) for f, c in finals if not any(same(f, p) for p, _ in checked)]
-    broken = [b for p, c in checked if (b := _check_shard(p, c)) is not None]
-    return len(checked), broken
+    total, broken = 0, []
+    for p, c in checked:
+        n, problem = _check_shard(p, c, decode)
+        total += n
+        if problem is not None:
+            broken.append(problem)
+    return FolderCheck(len(checked), total, folder.broken, broken)
 
 
 def open_split(data_dir: str | os.PathLike, split: str, decode_frames: bool = False) -> SplitSource:

@@ -84,9 +84,15 @@ def examples(
             progress.update(1)
 
 
+def domain_hash() -> str:
+    """The hash of Gridworld's domain and problem text, which its records carry."""
+    return records.domain_hash(
+        *(p.read_text(encoding="utf-8") for p in (DOMAIN_PATH, PROBLEM_PATH))
+    )
+
+
 def metadata(pddl: Pddl, sampler: StateSampler, size: int, seed: int) -> dict[str, Any]:
     """What `records.finalize` stores beside the shards."""
-    texts = [p.read_text(encoding="utf-8") for p in (DOMAIN_PATH, PROBLEM_PATH)]
     return {
         "env": "gridworld",
         "propositions": list(pddl.propositions),
@@ -96,7 +102,7 @@ def metadata(pddl: Pddl, sampler: StateSampler, size: int, seed: int) -> dict[st
         "static": pddl.static.tolist(),
         "changeable": sampler.changeable.tolist(),
         "actions": list(sampler.calls),
-        "domain_hash": records.domain_hash(*texts),
+        "domain_hash": domain_hash(),
         "label_rule": pddl.label_rule,
         "image_size": int(size),
         "seed": int(seed),
@@ -122,12 +128,13 @@ def build(
     pddl = load_pddl()
     sampler = StateSampler(pddl)
     feats = records.features(pddl.num_propositions, len(pddl.objects), with_state=True)
+    stamp = domain_hash()
     for split, n in sizes.items():
         if n <= 0:
             continue
         with tqdm(total=n, desc=f"gridworld {split}", disable=not progress, unit="ex") as bar:
             gen = examples(pddl, sampler, split, n, split_rng(seed, split), size, bar)
-            records.write_split(out_dir, split, gen, feats, examples_per_shard=examples_per_shard)
+            records.write_split(out_dir, split, gen, feats, examples_per_shard, domain_hash=stamp)
     meta = metadata(pddl, sampler, size, seed)
     records.finalize(out_dir, feats, meta, description="gp_jax Gridworld: sampled actions")
     return records.read_metadata(out_dir)
