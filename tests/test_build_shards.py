@@ -761,8 +761,8 @@ def test_a_truncated_shard_is_named_listed_and_repaired_by_resume(sample, built,
     before = len(
         json.loads(records.part_path(out, "train", 0).with_suffix(".json").read_text())["written"]
     )
-    src = records.open_split(out, "train")
-    with pytest.raises(records.RecordError) as err:
+    with pytest.raises(records.RecordError) as err:  # its first record: refused on opening
+        src = records.open_split(out, "train")
         for i in range(len(src)):
             src[i]
     message = str(err.value)
@@ -779,3 +779,16 @@ def test_a_truncated_shard_is_named_listed_and_repaired_by_resume(sample, built,
     _assert_same_records(out, out_full)
     assert check_records.main([str(out)]) == 0
     assert shard.read_bytes() == records.part_path(out_full, "train", 1).read_bytes()
+
+
+def test_a_build_of_the_earlier_record_format_is_not_resumed(sample, built, tmp_path):
+    """Its shards carry no domain hash: a resume would mix two record formats in one folder."""
+    out = tmp_path / "old"
+    shutil.copytree(built[0], out)
+    cfg = out / bd.CONFIG_FILE
+    fingerprint = json.loads(cfg.read_text())
+    del fingerprint["record_format"]  # as the earlier version wrote it
+    cfg.write_text(json.dumps(fingerprint))
+    records.part_path(out, "train", 1).unlink()
+    with pytest.raises(bd.BuildError, match=f"record_format was None, now {records.RECORD_FORMAT}"):
+        _build(sample, out, resume=True)

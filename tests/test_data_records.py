@@ -467,3 +467,218 @@ def test_a_shard_has_the_same_bytes_in_every_process(tmp_path):
         ex = records._check_example(_example(i, rng), N, O, False, HASH)
         want = proto.get_tf_example(feats.encode_example(ex))
         assert type(want).FromString(raw) == want
+
+
+# ---------------------------------------------------------------------------------------
+# Folders of mixed domains, broken metadata, the earlier format
+
+OTHER = records.domain_hash("another domain")
+
+
+def _copy(dataset, dst):
+    """A copy of the module's records folder, finalized again (its tfds names hard links
+    of its parts, as a build leaves them; copytree copies each link as a file)."""
+    import shutil
+
+    out = dataset[0]
+    shutil.copytree(out, dst)
+    meta = records.read_metadata(dst)
+    records.finalize(dst, records.features(N, O), meta)
+    return dst
+
+
+def _swap_in(part, examples, feats, domain_hash: str, scratch) -> None:
+    """Overwrites shard file `part` in place (as `cp` would, so its hard links see it) with
+    a shard of `examples` written under `feats` and `domain_hash`."""
+    import shutil
+
+    exs = [{k: v for k, v in e.items() if k != records.DOMAIN_HASH_KEY} for e in examples]
+    records.write_shard(scratch, "train", 0, exs, feats, domain_hash=domain_hash)
+    shutil.copyfile(records.part_path(scratch, "train", 0), part)
+
+
+def _check_records(out, capsys) -> tuple[int, list[str]]:
+    from data_prep import check_records
+
+    rc = check_records.main([str(out)])
+    return rc, [x for x in capsys.readouterr().out.splitlines() if x.startswith("broken: ")]
+
+
+def test_a_shard_of_another_domain_is_refused_naming_it_and_both_hashes(dataset, tmp_path, capsys):
+    out = _copy(dataset, tmp_path / "mixed")
+    part = records.part_path(out, "train", 1)
+    same_shape = list(records.open_split(out, "train"))[4:8]
+    _swap_in(part, same_shape, records.features(N, O), OTHER, tmp_path / "other")
+    with pytest.raises(records.RecordError) as err:
+        records.open_split(out, "train")  # refused on opening, before any epoch
+    message = str(err.value)
+    assert message.startswith(f"{part}: record 0 (example 4 of split 'train')")
+    assert f"domain_hash is {OTHER}" in message and f"metadata.json's is {HASH}" in message
+    assert "\n" not in message and "--resume" in message
+    rc, listed = _check_records(out, capsys)
+    assert rc == 1 and len(listed) == 1 and listed[0].startswith(f"broken: {part}: record 0 ")
+    assert OTHER in listed[0] and HASH in listed[0]
+
+
+def test_every_record_read_is_checked_not_only_the_first_of_its_shard(dataset, tmp_path):
+    out = _copy(dataset, tmp_path / "mixed")
+    part = records.part_path(out, "train", 2)  # examples 8, 9, 10
+    exs = list(records.open_split(out, "train"))[8:11]
+    writer_feats = records.features(N, O)
+    _swap_in(part, exs, writer_feats, HASH, tmp_path / "a")  # the same shard, rewritten
+    from array_record.python import array_record_module
+
+    serialize = records._deterministic_serializer(writer_feats)
+    reader = array_record_module.ArrayRecordReader(str(part))
+    good = reader.read_all()
+    reader.close()
+    other = records._check_example(exs[1] | {"domain_hash": OTHER}, N, O, False, OTHER)
+    writer = array_record_module.ArrayRecordWriter(str(part), "group_size:1,uncompressed")
+    for raw in (good[0], serialize(other), good[2]):  # record 1 of another domain
+        writer.write(raw)
+    writer.close()
+    src = records.open_split(out, "train")  # record 0 of every shard is right
+    assert src[8]["id"] == exs[0]["id"] and src[10]["id"] == exs[2]["id"]
+    with pytest.raises(records.ShardError, match=rf"^{part}: record 1 \(example 9 .*{OTHER}"):
+        src[9]
+
+
+def test_a_shard_of_another_shape_is_named_where_it_does_not_parse(dataset, tmp_path, capsys):
+    out = _copy(dataset, tmp_path / "mixed")
+    part = records.part_path(out, "train", 0)
+    rng = np.random.default_rng(9)
+    wider = [_example(i, rng) | {"labels": np.zeros((2, 2, N + 2), bool)} for i in range(4)]
+    _swap_in(part, wider, records.features(N + 2, O), HASH, tmp_path / "wide")
+    with pytest.raises(records.RecordError) as err:
+        records.open_split(out, "train")
+    message = str(err.value)
+    assert message.startswith(f"{part}: record 0 (example 0 of split 'train') does not parse")
+    assert "labels" in message and "\n" not in message
+    rc, listed = _check_records(out, capsys)
+    assert rc == 1 and len(listed) == 1 and listed[0].startswith(f"broken: {part}: record 0 ")
+
+
+def test_several_foreign_shards_are_named_in_one_line(dataset, tmp_path):
+    out = _copy(dataset, tmp_path / "mixed")
+    exs = list(records.open_split(out, "train"))
+    for i in (0, 2):
+        part = records.part_path(out, "train", i)
+        _swap_in(part, exs[4 * i : 4 * i + 4], records.features(N, O), OTHER, tmp_path / str(i))
+    with pytest.raises(records.RecordError) as err:
+        records.open_split(out, "train")
+    message = str(err.value)
+    assert "2 shards of split 'train'" in message and "\n" not in message
+    for i in (0, 2):
+        assert f"{records.part_path(out, 'train', i)}: record 0 was built from" in message
+
+
+def _without(out, name):
+    (out / name).unlink()
+
+
+def _write(name: str, data: bytes):
+    return lambda out: (out / name).write_bytes(data)
+
+
+def _edit(name: str, change):
+    import json
+
+    def apply(out):
+        content = json.loads((out / name).read_text())
+        change(content)
+        (out / name).write_text(json.dumps(content))
+
+    return apply
+
+
+def _widen_labels(features_json: dict) -> None:
+    labels = features_json["featuresDict"]["features"]["labels"]["tensor"]["shape"]
+    labels["dimensions"][-1] = str(N + 1)
+
+
+@pytest.mark.parametrize(
+    "name, spoil, why",
+    [
+        ("dataset_info.json", lambda out: _without(out, "dataset_info.json"), "not found"),
+        ("features.json", _write("features.json", b'{"featuresDict": '), "not valid JSON"),
+        ("metadata.json", _write("metadata.json", b'{"domain_hash": "\xff"}'), "not UTF-8"),
+        ("metadata.json", _write("metadata.json", b"[1, 2]"), "expected a JSON object"),
+        ("metadata.json", _edit("metadata.json", lambda m: m.pop("domain_hash")), "domain_hash"),
+        ("metadata.json", _edit("metadata.json", lambda m: m.update(num_objects="3")), "num_obj"),
+        ("features.json", _edit("features.json", _widen_labels), "/labels/"),
+        ("dataset_info.json", _edit("dataset_info.json", lambda d: d.pop("splits")), "splits"),
+        ("dataset_info.json", _edit("dataset_info.json", lambda d: d.update(x=1)), "no field"),
+    ],
+)
+def test_check_records_lists_a_broken_metadata_file_that_training_refuses(
+    dataset, tmp_path, capsys, name, spoil, why
+):
+    out = _copy(dataset, tmp_path / "spoilt")
+    spoil(out)
+    rc, listed = _check_records(out, capsys)
+    assert rc == 1 and len(listed) == 1, listed
+    assert listed[0].startswith(f"broken: {out / name}: ") and why in listed[0]
+    with pytest.raises(records.RecordError, match=f"^{out / name}: .*{why}.*--resume"):
+        records.open_split(out, "train")
+
+
+def test_check_records_passes_a_whole_folder_and_checks_its_metadata(dataset, capsys):
+    from data_prep import check_records
+
+    shards = sum(len(v) for v in records.list_parts(dataset[0]).values())
+    assert check_records.main([str(dataset[0])]) == 0
+    out = capsys.readouterr().out
+    assert f"{shards} shards checked, 0 broken; 3 metadata files checked, 0 broken" in out
+
+
+def test_records_of_the_earlier_format_are_refused_with_how_to_rebuild(tmp_path, capsys):
+    """Records without the per-record domain hash (written before it existed)."""
+    from array_record.python import array_record_module
+
+    tfds = records._tfds()
+    feats = records.features(N, O)
+    old = tfds.features.FeaturesDict(
+        {k: v for k, v in feats.items() if k != records.DOMAIN_HASH_KEY}
+    )
+    serialize = records._deterministic_serializer(old)
+    part = records.part_path(tmp_path, "train", 0)
+    part.parent.mkdir(parents=True)
+    writer = array_record_module.ArrayRecordWriter(str(part), "group_size:1,uncompressed")
+    rng = np.random.default_rng(6)
+    for i in range(2):
+        ex = records._check_example(_example(i, rng), N, O, False, HASH)
+        writer.write(serialize({k: v for k, v in ex.items() if k != records.DOMAIN_HASH_KEY}))
+    writer.close()
+    records.finalize(tmp_path, old, {"domain_hash": HASH})
+    with pytest.raises(records.RecordError, match="earlier gp_jax format.*new --out"):
+        records.open_split(tmp_path, "train")
+    rc, listed = _check_records(tmp_path, capsys)
+    assert rc == 1 and listed == [
+        f"broken: {tmp_path / 'features.json'}: records of an earlier gp_jax format, without "
+        "a per-record domain_hash"
+    ]
+
+
+def test_training_refuses_a_mixed_folder_in_one_error_line(twentybn_data, tmp_path, capsys):
+    """A build's train shard swapped for one of the same shape from another domain."""
+    import shutil
+    from pathlib import Path
+
+    from gp_jax import configs, experiment
+
+    out = tmp_path / "mixed"
+    shutil.copytree(twentybn_data, out)
+    meta = records.read_metadata(out)
+    feats = records.features(meta["num_propositions"], meta["num_objects"])
+    records.finalize(out, feats, meta)  # links again, as the build left them
+    part = records.part_path(out, "train", 0)
+    _swap_in(part, list(records.open_split(out, "train")), feats, OTHER, tmp_path / "other")
+    repo = Path(__file__).resolve().parents[1]
+    config = configs.load(repo / "configs" / "dnf_wce.py", "quick")
+    config.data_dir, config.progress = str(out), False
+    work = tmp_path / "run"
+    assert experiment.run(config, work) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {part}: record 0 ")
+    assert OTHER in err[0] and meta["domain_hash"] in err[0]
+    assert not (work / "checkpoints").exists()  # refused before training
