@@ -122,9 +122,15 @@ def feature_sizes(feats) -> tuple[int, int, bool]:
     return n, o, "state" in feats
 
 
+def _shown(value: Any, limit: int = 80) -> str:
+    """`repr(value)`, cut to `limit` characters (a hostile file may hold anything)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _check_domain_hash(value: Any) -> str:
     if not isinstance(value, str) or not value:
-        raise RecordError(f"domain_hash must be a non-empty string, got {value!r}")
+        raise RecordError(f"domain_hash must be a non-empty string, got {_shown(value)}")
     return value
 
 
@@ -539,17 +545,12 @@ def _check_meta(meta: Mapping[str, Any]) -> None:
     _check_domain_hash(meta.get(DOMAIN_HASH_KEY))
     for key in ("num_propositions", "num_objects"):
         if not _is_count(meta.get(key), least=1):
-            raise RecordError(f"{key} must be a positive integer, got {meta.get(key)!r}")
+            raise RecordError(f"{key} must be a positive integer, got {_shown(meta.get(key))}")
     if not isinstance(meta.get("with_state"), bool):
-        raise RecordError(f"with_state must be true or false, got {meta.get('with_state')!r}")
+        raise RecordError(f"with_state must be true or false, got {_shown(meta.get('with_state'))}")
     sizes = meta.get("split_sizes")
     if not isinstance(sizes, dict) or not all(_is_count(v) for v in sizes.values()):
-        raise RecordError(f"split_sizes must map split names to counts, got {sizes!r}")
-    for key, size in (("propositions", "num_propositions"), ("objects", "num_objects")):
-        if key not in meta:  # optional: `finalize` stores what its caller gives
-            continue
-        if not isinstance(meta[key], list) or len(meta[key]) != meta[size]:
-            raise RecordError(f"{key} must be a list of {size}={meta[size]} names")
+        raise RecordError(f"split_sizes must map split names to counts, got {_shown(sizes)}")
 
 
 def _shard_lengths(info: Mapping[str, Any]) -> dict[str, list[int]]:
@@ -618,7 +619,8 @@ def _read_folder(data_dir: str | os.PathLike) -> _Folder:
         sizes = meta["split_sizes"]
         found = {s: sum(c) for s, c in lengths.items()}
         if {s: n for s, n in found.items() if n} != {s: n for s, n in sizes.items() if n}:
-            broken("dataset_info.json", f"its splits hold {found}, metadata.json says {sizes}")
+            why = f"its splits hold {_shown(found)}, metadata.json says {_shown(sizes)}"
+            broken("dataset_info.json", why)
             folder.shard_lengths = None
     if meta is not None and "features.json" in contents:
         n, o, with_state = meta["num_propositions"], meta["num_objects"], meta["with_state"]
@@ -873,6 +875,8 @@ def _check_shard(
     `decode` (which raises `_BadRecord`) when given."""
     from array_record.python import array_record_module
 
+    if not path.is_file():
+        return 0, BrokenShard(path, 0, "the file is missing (or not a file)")
     try:
         reader = array_record_module.ArrayRecordReader(str(path))
     except (RuntimeError, OSError, ValueError) as e:
