@@ -539,8 +539,15 @@ def test_every_record_read_is_checked_not_only_the_first_of_its_shard(dataset, t
     writer.close()
     src = records.open_split(out, "train")  # record 0 of every shard is right
     assert src[8]["id"] == exs[0]["id"] and src[10]["id"] == exs[2]["id"]
-    with pytest.raises(records.ShardError, match=rf"^{part}: record 1 \(example 9 .*{OTHER}"):
+    with pytest.raises(
+        records.ShardError, match=rf"^{part}: record 1 \(example 9 .*{OTHER}"
+    ) as err:
         src[9]
+    # raised in a grain worker, it reaches the trainer whole
+    import pickle
+
+    again = pickle.loads(pickle.dumps(err.value))
+    assert str(again) == str(err.value) and (again.shard, again.record) == (part, 1)
 
 
 def test_a_shard_of_another_shape_is_named_where_it_does_not_parse(dataset, tmp_path, capsys):

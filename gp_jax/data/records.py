@@ -701,6 +701,9 @@ class ShardError(RecordError):
         super().__init__(message)
         self.shard, self.record, self.why = shard, record, why
 
+    def __reduce__(self) -> tuple:  # raised in a grain worker, unpickled in the trainer
+        return type(self), (str(self), self.shard, self.record, self.why)
+
 
 class SplitSource(Sequence):
     """Random access to one split: `len(src)`, `src[i]` -> numpy example dict.
