@@ -508,9 +508,12 @@ def _first_difference(got: Any, want: Any, where: str = "") -> str:
         for j, (a, b) in enumerate(zip(got, want, strict=True)):
             if a != b:
                 return _first_difference(a, b, f"{where}/{j}")
-    shown = json.dumps(got)
-    shown = shown if len(shown) <= 80 else shown[:77] + "..."
-    return f"{where or '/'} is {shown}, expected {json.dumps(want)}"
+
+    def shown(value: Any) -> str:
+        text = json.dumps(value)
+        return text if len(text) <= 80 else text[:77] + "..."
+
+    return f"{where or '/'} is {shown(got)}, expected {shown(want)}"
 
 
 @dataclasses.dataclass(frozen=True)
