@@ -534,8 +534,9 @@ _FINALIZE_AGAIN = (
     "features.json and metadata.json again"
 )
 _REBUILD = (
-    "rebuild the records with this version: run the build_shards command again with a new "
-    "--out (a --resume of this folder is refused)"
+    "rebuild the records with this version into a new folder: the build_shards command with "
+    "a new --out (a --resume of this folder is refused); Gridworld's: delete the folder, the "
+    "experiment writes it again"
 )
 
 
