@@ -23,6 +23,7 @@ from gp_jax.data import build as bd
 from gp_jax.data import images, records
 from gp_jax.data import keyframes as kf
 from gp_jax.data.keyframes import parse_proposition
+from gp_jax.data.listing import sorted_ids
 from gp_jax.data.video import read_frames
 from gp_jax.envs.twentybn import source, ssv2
 from gp_jax.envs.twentybn.sample import make_sample
@@ -472,42 +473,27 @@ def test_a_video_listed_twice_is_accounted_for_once(sample, tmp_path):
     assert report["counts"]["duplicate_listings"] == 1
 
 
-def test_boxes_past_the_end_of_the_video_are_dropped(sample, tmp_path, monkeypatch):
+def test_videos_with_boxes_past_their_end_are_skipped_as_misaligned(sample, built, tmp_path):
     extra = tmp_path / "extra"
     shutil.copytree(sample, extra)
-    manifest = _manifest(sample)
-    n = manifest["num_frames"]
+    n = _manifest(sample)["num_frames"]
     part = extra / "boxes" / "bounding_box_smthsmth_part1.json"
     data = json.loads(part.read_text())
-    vids = [v for v in data if not manifest["videos"][v]["defects"]]
+    written = {v for ids in built[1]["written"].values() for v in ids}
+    vids = [v for v in data if v in written]
     for vid in vids:  # annotations for 4 frames the videos do not have
         last = data[vid][-1]
         data[vid] += [{**last, "name": f"{vid}/{j + 1:04d}.jpg"} for j in range(n, n + 4)]
     part.write_text(json.dumps(data))
-    decodes: dict[str, int] = {}
-    real = bd.read_frames
-
-    def counting(path, indices):
-        decodes[Path(path).stem] = decodes.get(Path(path).stem, 0) + 1
-        return real(path, indices)
-
-    monkeypatch.setattr(bd, "read_frames", counting)
     report = _build(extra, tmp_path / "o", bd.BuildConfig(frames_per_phase=2))
-    again = [v for v in vids if decodes.get(v) == 2]  # chose a frame past the end at first
-    assert again
-    # dropped, but not silently: a warning class of the report lists them
-    assert set(again) <= set(report["warnings"]["boxes_past_end"])
-    for vid in again:
-        assert "past the video's last frame" in report["warning_details"]["boxes_past_end"][vid]
-    written = {v: s for s, ids in report["written"].items() for v in ids}
-    for vid in again:
-        assert vid in written
-        ex = next(e for e in records.open_split(tmp_path / "o", written[vid]) if e["id"] == vid)
-        decoded, count = real(extra / "videos" / f"{vid}.webm", range(n + 4))
-        assert count == n  # the video really ends before the extra annotations
-        for jpeg in ex["pre_frames"] + ex["post_frames"]:  # every keyframe is a real frame
-            got = images.decode_jpeg(jpeg).astype(float)
-            assert min(np.abs(got - decoded[t]).mean() for t in range(n)) < 4.0
+    assert vids and report["skipped"]["boxes_past_end"] == sorted_ids(vids)
+    for vid in vids:  # each named, with the frames its video lacks
+        detail = report["details"][vid]
+        assert (
+            f"frames {n}, {n + 1}, {n + 2}, {n + 3} past the video's last frame {n - 1}" in detail
+        )
+    # the other videos are built as before
+    assert {v for ids in report["written"].values() for v in ids} == written - set(vids)
 
 
 def _beam_build(sample: Path, out: Path, **kw) -> dict:
@@ -527,8 +513,10 @@ def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
     report = _beam_build(sample, out)
     assert report["timing"]["workers"] == "beam:direct"
     assert not (out / "beam_tasks").exists()  # the driver's task files are gone
-    for key in ("written", "skipped", "details", "counts"):
+    for key in ("written", "skipped", "details", "counts", "keyframes"):
         assert report[key] == report_local[key], key
+    # the keyframe audit too, though the driver never holds the boxes (joined by workers)
+    assert report["keyframes"]["total"]["videos"] > 0
     ids = [v for s in report["written"].values() for v in s]
     ids += [v for s in report["skipped"].values() for v in s]
     assert len(ids) == len(set(ids)) and set(ids) == set(_manifest(sample)["videos"])
@@ -637,7 +625,7 @@ def test_a_dask_cluster_build_equals_the_local_build(sample, built, tmp_path):
         # both worker processes ran tasks of the pipeline
         assert len({t["worker"] for t in stream.data}) == 2
     assert report["timing"]["workers"] == "beam:dask"
-    for key in ("written", "skipped", "details", "counts"):
+    for key in ("written", "skipped", "details", "counts", "keyframes"):
         assert report[key] == report_local[key], key
     assert records.read_metadata(out) == records.read_metadata(out_local)
     _assert_same_records(out, out_local)
@@ -674,7 +662,7 @@ def test_a_build_to_a_beam_filesystem_equals_the_local_build(sample, built, tmp_
     url = "memtest://bucket/records"
     memory_fs.FILES.clear()
     report = _build(sample, url)
-    for key in ("written", "skipped", "details", "counts"):
+    for key in ("written", "skipped", "details", "counts", "keyframes"):
         assert report[key] == report_local[key], key
     assert not Path("memtest:").exists()  # nothing went to a local path of that name
 

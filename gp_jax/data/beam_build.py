@@ -80,11 +80,13 @@ TASKS_DIR = "beam_tasks"  # under the output folder while a Beam build runs
 def _write_tasks(
     task_dir: str, split: str, index: int, chunk: Sequence[bd._Task], keep_boxes: bool = False
 ) -> str:
-    """Pickles a chunk's tasks, without their per-call labels (and boxes, unless
-    `keep_boxes`: no join will bring them); returns the path."""
+    """Pickles a chunk's tasks, without their per-call labels and literals (and boxes,
+    unless `keep_boxes`: no join will bring them); returns the path."""
     path = storage.join(task_dir, f"{split}-{index:05d}.pkl")
     slim = [
-        dataclasses.replace(t, labels=None, lits=None, boxes=t.boxes if keep_boxes else None)
+        dataclasses.replace(
+            t, labels=None, lits=None, contact_lits=None, boxes=t.boxes if keep_boxes else None
+        )
         for t in chunk
     ]
     storage.write_bytes(path, pickle.dumps(slim, protocol=pickle.HIGHEST_PROTOCOL))
@@ -116,8 +118,9 @@ class _ReadPart(beam.DoFn):
 class _ProcessVideo(beam.DoFn):
     """(video id, {task, boxes}) -> ((split, chunk), (position, _Result)): one video's work."""
 
-    def __init__(self, per_call: Mapping[str, tuple[Any, Any]], source: BoxSource | None):
-        self.per_call = dict(per_call)  # action call -> (labels [2, 2, N], box literals)
+    def __init__(self, per_call: Mapping[str, tuple[Any, Any, Any]], source: BoxSource | None):
+        # action call -> (labels [2, 2, N], box literals, those under `contact`)
+        self.per_call = dict(per_call)
         self.source = source  # merges a video's boxes from several files (None: no join)
 
     def process(
@@ -132,8 +135,10 @@ class _ProcessVideo(beam.DoFn):
             if boxes is None:  # the box files changed since planning
                 res = bd._Result(task.id, task.split, task.shard, None, "no_boxes")
             else:
-                labels, lits = self.per_call[task.call]
-                full = dataclasses.replace(task, labels=labels, lits=lits, boxes=boxes)
+                labels, lits, strict = self.per_call[task.call]
+                full = dataclasses.replace(
+                    task, labels=labels, lits=lits, contact_lits=strict, boxes=boxes
+                )
                 res = bd.process_video(full)
             Metrics.counter(_METRICS, "videos").inc()
             if res.reason:
@@ -265,7 +270,7 @@ def run(
     st = bd.start_build(listing, out, domain, config, resume)
     if t_start is not None:  # the report's total includes reading the source
         st.t_start = t_start
-    per_call = {t.call: (t.labels, t.lits) for _, _, c in st.pending for t in c}
+    per_call = {t.call: (t.labels, t.lits, t.contact_lits) for _, _, c in st.pending for t in c}
     # the tasks of each chunk go to a file beside the shards, so that the pipeline itself
     # carries only chunk names (a graph of 130,000 tasks is too big for a job submission)
     task_dir = storage.join(st.out, TASKS_DIR)

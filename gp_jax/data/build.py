@@ -28,14 +28,10 @@ place of `build_report.json`: `written[split]` or `skipped[reason]`. Reasons:
     not_in_labels           boxes for a video no label file lists
     missing_file            no video file (or frame folder) where the listing says
     corrupt_video           PyAV cannot decode it, or it ends before its announced length
+    boxes_past_end          boxes on frames past the video's last frame: the annotations and
+                            the decoded frames do not line up, so no frame's boxes can be trusted
     no_usable_keyframes     no pre and post frame consistent with the box literals
     over_limit              left out by --limit
-
-Warnings (the video is still built; `warnings[class]` lists the ids, `warning_details` says
-what happened, with the manifest line):
-
-    boxes_past_end          boxes on frames past the video's end: dropped, keyframes chosen
-                            without them
 
 Resuming: the candidates of each split are cut into fixed chunks of `videos_per_shard`; a
 chunk is done when its shard and its summary (`parts/<split>-<index>.json`, written after
@@ -85,11 +81,10 @@ REASONS = (
     "not_in_labels",
     "missing_file",
     "corrupt_video",
+    "boxes_past_end",
     "no_usable_keyframes",
     "over_limit",
 )
-WARNING_PAST_END = "boxes_past_end"
-WARNINGS = (WARNING_PAST_END,)
 
 
 class BuildError(RuntimeError):
@@ -208,6 +203,8 @@ class _Task:
     quality: int
     span: tuple[int, int] | None = None  # the action's (start, end) frames, when known
     where: str = ""  # the video's place in its source (`Candidate.where`)
+    # the literals under the `contact` rule, for the keyframe audit (`keyframe_audit`)
+    contact_lits: tuple[kf.BoxLiterals, kf.BoxLiterals] | None = None
 
 
 @dataclasses.dataclass
@@ -221,7 +218,7 @@ class _Result:
     decode_s: float = 0.0
     encode_s: float = 0.0
     total_s: float = 0.0
-    warnings: dict[str, str] = dataclasses.field(default_factory=dict)  # class -> detail
+    audit: kfa.Audit | None = None  # the keyframe audit of its boxes (None: no boxes)
 
 
 def _select(task: _Task, vb: VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None:
@@ -229,12 +226,11 @@ def _select(task: _Task, vb: VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None
 
 
 def process_video(task: _Task) -> _Result:
-    """Keyframes of one video -> a record example, or a skip reason (details and warnings
-    start with the video's place in its source)."""
+    """Keyframes of one video -> a record example, or a skip reason (its detail starts with
+    the video's place in its source)."""
     res = _process_video(task)
     if task.where:
         res.detail = res.detail and f"{task.where}: {res.detail}"
-        res.warnings = {k: f"{task.where}: {v}" for k, v in res.warnings.items()}
     return res
 
 
@@ -243,41 +239,36 @@ def _process_video(task: _Task) -> _Result:
     res = _Result(task.id, task.split, task.shard, None)
     vb = task.boxes
     sel = _select(task, vb)
-    frames: dict[int, np.ndarray] = {}
-    if sel is not None:
-        for _attempt in range(2):
-            wanted = vb.frames[np.concatenate(sel)]
-            td = time.perf_counter()
-            try:
-                frames, n = read_frames(task.path, wanted.tolist())
-            except VideoError as e:
-                res.decode_s += time.perf_counter() - td
-                res.reason, res.detail = "corrupt_video", str(e)
-                res.total_s = time.perf_counter() - t0
-                return res
-            res.decode_s += time.perf_counter() - td
-            if len(frames) == len(set(wanted.tolist())):
-                break
-            # boxes for frames past the end of an intact video: drop them and choose again
-            keep = vb.frames < n
-            res.warnings[WARNING_PAST_END] = (
-                f"{task.path}: boxes on frames {vb.frames[~keep].tolist()} past the video's "
-                f"last frame {n - 1}: dropped, keyframes chosen without them"
-            )
-            vb = VideoBoxes(vb.frames[keep], vb.boxes[keep], vb.present[keep])
-            sel = _select(task, vb)
-            if sel is None:
-                break
-        if sel is not None and not set(vb.frames[np.concatenate(sel)].tolist()) <= set(frames):
-            res.reason = "corrupt_video"
-            res.detail = f"{task.path}: frames with boxes could not be decoded twice in a row"
-            res.total_s = time.perf_counter() - t0
-            return res
-    if sel is None:
+    strict = task.contact_lits or task.lits
+    res.audit = kfa.audit_video(
+        task.call, task.lits, strict, vb.boxes, vb.present, task.objects, sel
+    )
+    wanted = [] if sel is None else vb.frames[np.concatenate(sel)].tolist()
+    # decoded through the last annotated frame, whatever the keyframes: a box past the
+    # video's end means the annotations do not line up with the frames anywhere
+    last = int(vb.frames[-1]) if vb.frames.size else -1
+    td = time.perf_counter()
+    try:
+        frames, n = read_frames(task.path, wanted, through=last)
+    except VideoError as e:
+        res.reason, res.detail = "corrupt_video", str(e)
+        frames, n = {}, last + 1
+    res.decode_s = time.perf_counter() - td
+    if res.reason is None and n <= last:
+        past = vb.frames[vb.frames >= n].tolist()
+        shown = ", ".join(map(str, past[:5])) + (f", ... ({len(past)} frames)" * (len(past) > 5))
+        res.reason = "boxes_past_end"
+        res.detail = (
+            f"{task.path}: boxes on frames {shown} past the video's last frame {n - 1}: the "
+            "annotations and the decoded frames do not line up (frames extracted at another "
+            f"rate?); expected boxes on frames 0 to {n - 1} only"
+        )
+    elif res.reason is None and sel is None:
         res.reason = "no_usable_keyframes"
         res.detail = "no pre and post keyframes: " + kf.why_no_keyframes(
             task.lits, vb.boxes, vb.present, vb.frames, task.objects, task.span
         )
+    if res.reason is not None:
         res.total_s = time.perf_counter() - t0
         return res
     te = time.perf_counter()
@@ -355,8 +346,20 @@ def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan
             skipped["over_limit"].extend(split_ids[s][len(take) :])
             split_ids[s] = take
             budget -= len(take)
-    # labels and box literals once per action call
-    per_call: dict[str, tuple[np.ndarray, tuple[kf.BoxLiterals, kf.BoxLiterals]]] = {}
+    # labels and box literals (under the build's rule and under `contact`, for the keyframe
+    # audit) once per action call
+    Lits = tuple[kf.BoxLiterals, kf.BoxLiterals]
+    per_call: dict[str, tuple[np.ndarray, Lits, Lits]] = {}
+
+    def literals(lab: np.ndarray, rule: kf.Rule) -> Lits:
+        return tuple(
+            kf.box_literals(
+                p.propositions, lab[j], objects, domain.visible_predicate,
+                domain.touching_predicate, rule,
+            )
+            for j in (0, 1)
+        )  # fmt: skip
+
     chunks: dict[str, list[list[_Task]]] = {}
     for s in SPLITS:
         tasks = []
@@ -364,20 +367,15 @@ def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan
             c = cands[vid]
             if c.call not in per_call:
                 lab = np.asarray(p.partial_states(c.call), bool)
-                lits = tuple(
-                    kf.box_literals(
-                        p.propositions, lab[j], objects, domain.visible_predicate,
-                        domain.touching_predicate, config.keyframe_rule,
-                    )
-                    for j in (0, 1)
-                )  # fmt: skip
-                per_call[c.call] = (lab, lits)
-            lab, lits = per_call[c.call]
+                lits = literals(lab, config.keyframe_rule)
+                strict = lits if config.keyframe_rule == kf.CONTACT else literals(lab, kf.CONTACT)
+                per_call[c.call] = (lab, lits, strict)
+            lab, lits, strict = per_call[c.call]
             tasks.append(
                 _Task(
                     vid, s, i // config.videos_per_shard, str(c.path), c.call, c.action_id,
                     objects, lab, lits, c.boxes, config.frames_per_phase, config.jpeg_quality,
-                    c.span, c.where,
+                    c.span, c.where, strict,
                 )
             )  # fmt: skip
         n = config.videos_per_shard
@@ -416,22 +414,20 @@ class _Started:
     pending: list[tuple[str, int, list[_Task]]]  # (split, chunk index, tasks) to process
     t_start: float
     shard_counts: dict[str, dict[int, int]] = dataclasses.field(default_factory=dict)
-    # warning class -> id -> detail (videos built anyway, `WARNINGS`)
-    warnings: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)
+    keyframes: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)  # per action
 
     @property
     def num_pending(self) -> int:
         return sum(len(c) for _, _, c in self.pending)
 
     def add_chunk(self, split: str, index: int, summary: Mapping[str, Any]) -> None:
-        """Counts a finished chunk's summary (written ids, skips, details)."""
+        """Counts a finished chunk's summary (written ids, skips, details, keyframe audit)."""
         self.shard_counts.setdefault(split, {})[index] = len(summary["written"])
         self.written[split].extend(summary["written"])
         for r, ids in summary["skipped"].items():
             self.skipped[r].extend(ids)
         self.details.update(summary.get("details", {}))
-        for w, found in summary.get("warnings", {}).items():
-            self.warnings.setdefault(w, {}).update(found)
+        kfa.merge(self.keyframes, summary.get("keyframes", {}))
 
 
 def start_build(
@@ -498,14 +494,14 @@ def write_chunk(
     `results` are in chunk order. Returns the summary: written ids, skipped ids per reason,
     details, and the seconds spent (decode, encode, per video, writing).
     """
-    exs, chunk_skips, chunk_details, chunk_warnings = [], {}, {}, {}
+    exs, chunk_skips, chunk_details, chunk_keyframes = [], {}, {}, {}
     timing = {"decode_s": 0.0, "encode_s": 0.0, "video_s": 0.0, "write_s": 0.0}
     for r in results:
         timing["decode_s"] += r.decode_s
         timing["encode_s"] += r.encode_s
         timing["video_s"] += r.total_s
-        for w, detail in r.warnings.items():
-            chunk_warnings.setdefault(w, {})[r.id] = detail
+        if r.audit is not None:
+            kfa.add(chunk_keyframes, r.audit)
         if r.example is not None:
             exs.append(r.example)
         else:
@@ -519,7 +515,7 @@ def write_chunk(
         "written": [e["id"] for e in exs],
         "skipped": chunk_skips,
         "details": chunk_details,
-        "warnings": chunk_warnings,
+        "keyframes": chunk_keyframes,
         "timing": timing,
     }
     files.write_json(files.summary_path(out, split, index), summary)
@@ -637,7 +633,6 @@ def finish_build(
         "bytes": bytes_written,
         "bytes_per_written_video": bytes_written / total_written if total_written else 0.0,
         "duplicate_listings": plan.duplicate_listings,
-        "warnings_by_class": {w: len(st.warnings.get(w, {})) for w in WARNINGS},
         "action_calls": len({t.call for cs in plan.chunks.values() for c in cs for t in c}),
     }
     report = {
@@ -647,10 +642,7 @@ def finish_build(
         "skipped": skipped,
         "counts": counts,
         "details": details,
-        "keyframes": kfa.summarise(plan.chunks, config.keyframe_rule, p.propositions),
-        # videos built (or skipped) anyway, with something the user should know
-        "warnings": {w: sorted_ids(st.warnings.get(w, {})) for w in WARNINGS},
-        "warning_details": {w: dict(sorted(st.warnings.get(w, {}).items())) for w in WARNINGS},
+        "keyframes": kfa.summarise(st.keyframes, config.keyframe_rule),
         "timing": {
             **{k: round(v, 4) for k, v in timing.items()},
             "process_s": round(process_s, 4),
@@ -685,10 +677,4 @@ def format_summary(report: Mapping[str, Any]) -> str:
         + (", ".join(f"{k} {v}" for k, v in c["skipped_by_reason"].items() if v) or "none"),
         f"size: {c['bytes'] / 1e6:.2f} MB, {c['bytes_per_written_video'] / 1e3:.1f} kB per video",
     ]
-    warned = {k: v for k, v in c.get("warnings_by_class", {}).items() if v}
-    if warned:
-        lines.append(
-            "warnings (built anyway, see build_report.json): "
-            + ", ".join(f"{k} {v}" for k, v in warned.items())
-        )
     return "\n".join(lines)

@@ -1,18 +1,20 @@
 """Which box evidence picks each video's keyframes, from the boxes alone (no decoding).
 
-`summarise` goes over a build's planned videos and reports, per action: how many videos it
-has, how many the build's keyframe rule can pick frames for, the share of those whose picked
-frames also satisfy the `contact` rule's evidence (1.0 by construction under `contact`; the
-measure of the first rule's picks under `overlap`), and, for the videos with no usable
-keyframes, why: the first piece of evidence no frame shows (`explain`). The build report
-stores it under `keyframes`.
+Each video is audited where it is processed (`audit_video`, in the worker of a local or a
+Beam build, so that both see the same boxes); its chunk's summary counts the entries per
+action (`add`) and the report sums the chunks (`merge`, `summarise`): per action, how many
+videos it has, how many the build's keyframe rule can pick frames for, the share of those
+whose picked frames also satisfy the `contact` rule's evidence (1.0 by construction under
+`contact`; the measure of the first rule's picks under `overlap`), and, for the videos with
+no usable keyframes, why: the first piece of evidence no frame shows (`explain`). The build
+report stores it under `keyframes`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -64,43 +66,68 @@ def explain(
     return "pre frames all come after the post frames"
 
 
-def summarise(
-    chunks: Mapping[str, Sequence[Sequence[Any]]],
-    rule: kf.Rule,
-    propositions: Sequence[str],
-    contact: kf.Rule = kf.CONTACT,
-) -> dict[str, Any]:
-    """Per action (task.call's action name) and in total: videos, picked, satisfied (picked
-    frames with the evidence of the `contact` rule), skipped reasons. `chunks`: split ->
-    chunks -> tasks with `call`, `objects`, `labels` [2, 2, N], `lits` (under `rule`),
-    `boxes` (a `VideoBoxes`), `k` and `span`; tasks without boxes or literals (a distributed
-    build's) are left out."""
-    per: dict[str, dict[str, Any]] = {}
-    strict: dict[str, tuple[kf.BoxLiterals, ...]] = {}
-    for t in (t for cs in chunks.values() for c in cs for t in c):
-        if t.boxes is None or t.lits is None:
-            continue
-        vb = t.boxes
-        row = per.setdefault(
-            t.call.split("(")[0], {"videos": 0, "picked": 0, "satisfied": 0, "skipped": {}}
-        )
-        row["videos"] += 1
-        sel = kf.select(t.lits, vb.boxes, vb.present, vb.frames, t.k, t.span)
-        if sel is None:
-            why = explain(t.lits, vb.boxes, vb.present, t.objects)
-            row["skipped"][why] = row["skipped"].get(why, 0) + 1
-            continue
-        row["picked"] += 1
-        if t.call not in strict:
-            strict[t.call] = tuple(
-                kf.box_literals(propositions, t.labels[j], t.objects, rule=contact) for j in (0, 1)
-            )
-        lits = strict[t.call]
-        ok = all(
-            kf.consistent_frames(lt, vb.boxes, vb.present)[pos].all()
-            for lt, pos in zip(lits, sel, strict=True)
-        )
-        row["satisfied"] += int(ok)
+class Audit(NamedTuple):
+    """One video's audit: its action (the call's name), whether the build's rule picked
+    frames, whether those show the `contact` rule's evidence, and why nothing was picked
+    ("" when picked)."""
+
+    action: str
+    picked: bool
+    satisfied: bool
+    why: str = ""
+
+
+def audit_video(
+    call: str,
+    lits: tuple[kf.BoxLiterals, kf.BoxLiterals],
+    contact_lits: tuple[kf.BoxLiterals, kf.BoxLiterals],
+    boxes: np.ndarray,
+    present: np.ndarray,
+    objects: Sequence[str],
+    sel: tuple[np.ndarray, np.ndarray] | None,
+) -> Audit:
+    """Audits one video of `call` by its picked frames `sel` (positions into its F annotated frames, from
+    `kf.select` under the build's rule, `lits`) against the `contact` rule's literals
+    `contact_lits`. boxes [F, O, 4], present [F, O]."""
+    action = call.split("(")[0]
+    if sel is None:
+        return Audit(action, False, False, explain(lits, boxes, present, objects))
+    ok = all(
+        kf.consistent_frames(lt, boxes, present)[pos].all()
+        for lt, pos in zip(contact_lits, sel, strict=True)
+    )
+    return Audit(action, True, ok)
+
+
+def _row(per_action: dict[str, dict[str, Any]], name: str) -> dict[str, Any]:
+    return per_action.setdefault(name, {"videos": 0, "picked": 0, "satisfied": 0, "skipped": {}})
+
+
+def add(per_action: dict[str, dict[str, Any]], audit: Audit) -> None:
+    """Counts one video's audit under its action."""
+    row = _row(per_action, audit.action)
+    row["videos"] += 1
+    row["picked"] += int(audit.picked)
+    row["satisfied"] += int(audit.satisfied)
+    if not audit.picked:
+        row["skipped"][audit.why] = row["skipped"].get(audit.why, 0) + 1
+
+
+def merge(into: dict[str, dict[str, Any]], other: Mapping[str, Mapping[str, Any]]) -> None:
+    """Adds the per-action counts `other` (of another chunk) to `into`."""
+    for name, r in other.items():
+        row = _row(into, name)
+        for k in ("videos", "picked", "satisfied"):
+            row[k] += r[k]
+        for why, n in r["skipped"].items():
+            row["skipped"][why] = row["skipped"].get(why, 0) + n
+
+
+def summarise(per_action: Mapping[str, Mapping[str, Any]], rule: kf.Rule) -> dict[str, Any]:
+    """The report's section from the per-action counts of every chunk (`add`, `merge`): per
+    action and in total, videos, picked, satisfied (picked frames with the evidence of the
+    `contact` rule), the satisfied share and why the rest were skipped."""
+    per = {name: {**r, "skipped": dict(r["skipped"])} for name, r in per_action.items()}
     total = {k: sum(r[k] for r in per.values()) for k in ("videos", "picked", "satisfied")}
     for r in per.values():
         r["satisfied_share"] = round(r["satisfied"] / r["picked"], 4) if r["picked"] else None

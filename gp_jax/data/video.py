@@ -17,23 +17,25 @@ class VideoError(Exception):
 
 
 def read_frames(
-    path: str | os.PathLike, indices: Iterable[int], tolerance: int = 2
+    path: str | os.PathLike, indices: Iterable[int], tolerance: int = 2, through: int = -1
 ) -> tuple[dict[int, np.ndarray], int]:
     """Decodes the frames `indices` (0-based) of a video (or of a folder of frame images).
 
-    Decoding stops after the largest requested index. Returns the frames found,
-    index -> uint8 [h, w, 3], and the number of frames decoded. A request past the end of
-    an intact video returns fewer frames; a video that ends more than `tolerance` frames
-    before the duration in its header, or that fails to decode, raises `VideoError`.
+    Decoding stops after the largest requested index, or after frame `through` if that
+    comes later (to learn whether the video has it). Returns the frames found,
+    index -> uint8 [h, w, 3], and the number of frames decoded (a folder: its number of
+    images). A request past the end of an intact video returns fewer frames; a video that
+    ends more than `tolerance` frames before the duration in its header, or that fails to
+    decode, raises `VideoError`.
     """
     if os.path.isdir(path):
         return _read_image_folder(path, indices)
     import av
 
     wanted = sorted(set(int(i) for i in indices))
-    if not wanted:
+    last = max(wanted[-1] if wanted else -1, int(through))
+    if last < 0:
         return {}, 0
-    last = wanted[-1]
     want = set(wanted)
     out: dict[int, np.ndarray] = {}
     n = 0
