@@ -25,7 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--videos", type=int, default=40, help="number of videos (>= 4)")
-    ap.add_argument("--seconds", type=float, default=1.0, help="length of each video")
+    ap.add_argument(
+        "--seconds", type=float, default=1.0, help="length of each video (at least 6 frames)"
+    )
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     try:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from data_prep import build_shards
+from data_prep import build_shards, make_example
 from gp_jax.data import build as bd
 from gp_jax.data import example, images, manifest, records
 from gp_jax.data.keyframes import OVERLAP, select_in_span
@@ -40,6 +40,21 @@ def test_the_shipped_schema_is_valid_and_accepts_the_example(collection):
     for entry in _lines(collection):
         assert not list(validator.iter_errors(entry))
     assert list(validator.iter_errors({"id": "x", "video": "v.webm", "call": "pick-up(cube)"}))
+
+
+def test_the_default_build_writes_every_video_of_the_default_example(tmp_path, capsys):
+    """BUILD.md's first two commands, as a newcomer runs them: nothing is lost."""
+    src, out = tmp_path / "example", tmp_path / "records"
+    assert make_example.main(["--out", str(src)]) == 0
+    rc = build_shards.main(
+        ["--manifest", str(src / "manifest.jsonl"), "--domain", str(src / "domain.pddl"),
+         "--problem", str(src / "problem.pddl"), "--volatile", "visible", "--out", str(out),
+         "--no-progress"]
+    )  # fmt: skip
+    assert rc == 0
+    report = json.loads((out / bd.REPORT_FILE).read_text())
+    assert report["counts"]["skipped"] == 0, report["details"]
+    assert report["counts"]["written"] == len(_lines(src)) == 40
 
 
 def test_each_malformed_line_is_skipped_with_its_place(collection, tmp_path):
@@ -181,8 +196,9 @@ def test_a_manifest_build_on_beam_equals_the_local_build(collection, tmp_path):
         bd.Runner("direct", ("--direct_running_mode=in_memory",)), progress=False,
     )  # fmt: skip
     assert report["timing"]["workers"] == "beam:direct"
-    for key in ("written", "skipped", "details", "counts"):
+    for key in ("written", "skipped", "details", "counts", "keyframes"):
         assert report[key] == local[key], key
+    assert report["keyframes"]["total"]["videos"] == 5  # every video audited, on Beam too
     assert sum(len(v) for v in report["written"].values()) == 5
     _assert_same_records(tmp_path / "beam", tmp_path / "local")
 
@@ -211,7 +227,7 @@ def test_a_bom_and_a_line_of_invalid_utf8_cost_only_that_line(collection, tmp_pa
     assert written == expected  # line 1 (after the BOM) and every other line are built
 
 
-def test_video_defects_and_warnings_name_the_manifest_line(collection, tmp_path):
+def test_video_defects_name_the_manifest_line(collection, tmp_path):
     lines = _lines(collection)
     ex0 = next(e for e in lines if e["id"] == "ex000")
     video = collection / ex0["video"]
@@ -229,6 +245,8 @@ def test_video_defects_and_warnings_name_the_manifest_line(collection, tmp_path)
     }  # no "objects": tracks are object names, and the cube has no box anywhere
     entries = [
         {**ex0, "id": "past", "boxes": {**ex0["boxes"], "40": ex0["boxes"][last]}},
+        # frame 40 shows only a track no object maps to: no keyframe would ever need it
+        {**ex0, "id": "past_unused", "boxes": {**ex0["boxes"], "40": {"lamp": [0, 0, 9, 9]}}},
         {**ex0, "id": "cut", "video": "cut.webm"},
         {**ex0, "id": "empty", "video": "empty.webm"},
         {k: v for k, v in {**ex0, "id": "nocube", "boxes": renamed}.items() if k != "objects"},
@@ -241,16 +259,16 @@ def test_video_defects_and_warnings_name_the_manifest_line(collection, tmp_path)
         manifest.listing(path, dom.pddl), tmp_path / "out", dom, CONFIG, progress=False
     )
     skipped = {v: r for r, ids in report["skipped"].items() for v in ids}
-    assert skipped == {"cut": "corrupt_video", "empty": "corrupt_video",
+    assert skipped == {"past": "boxes_past_end", "past_unused": "boxes_past_end",
+                       "cut": "corrupt_video", "empty": "corrupt_video",
                        "nocube": "no_usable_keyframes"}  # fmt: skip
-    for n, vid in enumerate(("cut", "empty", "nocube"), 2):
+    for n, vid in enumerate(("past", "past_unused", "cut", "empty", "nocube"), 1):
         assert report["details"][vid].startswith(f"{path}:{n} (id {vid!r}): "), report["details"]
     assert "no frame shows visible(cube) (pre label)" in report["details"]["nocube"]
-    # the box on frame 40 of a 6-frame video: dropped, the video built, the warning listed
-    assert "past" in {v for ids in report["written"].values() for v in ids}
-    assert report["warnings"]["boxes_past_end"] == ["past"]
-    warning = report["warning_details"]["boxes_past_end"]["past"]
-    assert warning.startswith(f"{path}:1 (id 'past'): ") and "[40]" in warning
-    assert report["counts"]["warnings_by_class"] == {"boxes_past_end": 1}
-    on_disk = json.loads((tmp_path / "out" / bd.REPORT_FILE).read_text())
-    assert on_disk["warnings"] == report["warnings"]
+    # a box on frame 40 of a 6-frame video: the annotations do not line up with the frames,
+    # so the video is skipped whichever frames its keyframes would be
+    last_frame = len(ex0["boxes"]) - 1
+    for vid in ("past", "past_unused"):
+        detail = report["details"][vid]
+        assert f"frames 40 past the video's last frame {last_frame}" in detail
+    assert report["counts"]["skipped_by_reason"]["boxes_past_end"] == 2

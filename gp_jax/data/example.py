@@ -67,6 +67,7 @@ TRACKS = {"hand": "hand", "cube": "cube-1", "bowl": "bowl-1"}
 CALLS = ("pick-up(cube)", "put-down(cube)", "put-into(cube, bowl)", "take-out(cube, bowl)")
 HEIGHT, WIDTH = 96, 128
 FPS = 12
+MIN_FRAMES = 6  # the fewest with pre and post keyframes for every action and span
 COLORS = {"hand": (224, 172, 140), "cube": (200, 40, 40), "bowl": (40, 70, 200)}
 
 Box = tuple[float, float, float, float]  # x1 y1 x2 y2
@@ -92,7 +93,11 @@ def _scene(call: str, t: float, rng_pos: dict[str, tuple[float, float]]) -> Scen
     scene: Scene = {TRACKS["bowl"]: bowl}
 
     def hand_on(p: tuple[float, float]) -> Box:
-        return _at(p[0] + 4, p[1] - 10, 18, 22)  # overlaps the cube it holds
+        # covers 70% of the cube it holds: the contact rule's evidence of touching
+        return _at(p[0] + 2, p[1] - 8, 18, 22)
+
+    # a cube held before the action is carried in, moving with the hand (more evidence)
+    carried = _lerp((lifted[0] + 12, lifted[1] - 6), lifted, t / 0.3)
 
     if call == "pick-up(cube)":
         cube = _lerp(cube_c, lifted, s) if t > 0.3 else cube_c
@@ -102,7 +107,7 @@ def _scene(call: str, t: float, rng_pos: dict[str, tuple[float, float]]) -> Scen
         scene[TRACKS["cube"]] = _at(*cube, 14, 14)
         scene[TRACKS["hand"]] = hand
     elif call == "put-down(cube)":
-        cube = _lerp(lifted, cube_c, s)
+        cube = _lerp(lifted, cube_c, s) if t > 0.3 else carried
         scene[TRACKS["cube"]] = _at(*cube, 14, 14)
         if t < 0.7:
             scene[TRACKS["hand"]] = hand_on(cube)
@@ -111,7 +116,7 @@ def _scene(call: str, t: float, rng_pos: dict[str, tuple[float, float]]) -> Scen
                 *_lerp((cube_c[0] + 30, 20), hand_0, (t - 0.7) / 0.3), 18, 22
             )
     elif call == "put-into(cube, bowl)":
-        cube = _lerp(lifted, over_bowl, s)
+        cube = _lerp(lifted, over_bowl, s) if t > 0.3 else carried
         if t < 0.7:
             scene[TRACKS["cube"]] = _at(*cube, 14, 14)
             scene[TRACKS["hand"]] = hand_on(cube)
@@ -187,7 +192,7 @@ def make_example(
     (out / "domain.pddl").write_text(DOMAIN)
     (out / "problem.pddl").write_text(PROBLEM)
     rng = np.random.default_rng(seed)
-    num_frames = max(4, int(round(seconds * FPS)))
+    num_frames = max(MIN_FRAMES, int(round(seconds * FPS)))
     start, end = int(0.3 * (num_frames - 1)), int(np.ceil(0.7 * (num_frames - 1)))
     made: dict[str, Any] = {"videos": {}, "num_frames": num_frames}
     with open(out / "manifest.jsonl", "w", encoding="utf-8") as f:
