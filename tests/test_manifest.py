@@ -227,6 +227,72 @@ def test_a_bom_and_a_line_of_invalid_utf8_cost_only_that_line(collection, tmp_pa
     assert written == expected  # line 1 (after the BOM) and every other line are built
 
 
+def test_values_past_any_limit_cost_only_their_line(collection, tmp_path):
+    """Nesting the JSON reader cannot follow, in a line or in a side file, and numbers no
+    field can hold: each is its line's error, every other line is read."""
+    good = _lines(collection)
+    inline = next(e for e in good if isinstance(e["boxes"], dict))
+    side = next(e for e in good if isinstance(e["boxes"], str))
+    deep = "[" * 10_000 + "]" * 10_000
+    (tmp_path / "deep.json").write_text('{"0": {"hand": ' + deep + "}}")
+    bad = [
+        json.dumps({**inline, "id": "deep"})[:-1] + f', "x": {deep}}}',
+        json.dumps({**side, "id": "deep_side", "boxes": "deep.json"}),
+        json.dumps({**inline, "id": "digits"})[:-1] + ', "action_id": ' + "7" * 5000 + "}",
+        json.dumps({**inline, "id": "far", "boxes": {"99999999999": inline["boxes"]["0"]}}),
+        json.dumps({**inline, "id": "big_id", "action_id": 2**40}),
+    ]
+    path = tmp_path / "manifest.jsonl"
+    path.write_text("\n".join(bad + [json.dumps(e) for e in good]) + "\n")
+    _link_media(collection, tmp_path)
+    got = manifest.listing(path, _domain(collection).pddl)
+    assert [c.id for c in got.candidates] == [e["id"] for e in good]
+    keys = ["manifest.jsonl:1", "deep_side", "manifest.jsonl:3", "far", "manifest.jsonl:5"]
+    assert sorted(got.skipped["malformed_line"]) == sorted(keys)
+    for n, key in enumerate(keys, 1):
+        assert got.details[key].startswith(f"{path}:{n}"), got.details[key]
+    assert "nested more than" in got.details["manifest.jsonl:1"]
+    assert f"{tmp_path / 'deep.json'}: a value nested more than" in got.details["deep_side"]
+    assert "an integer of 5000 digits" in got.details["manifest.jsonl:3"]
+    assert "frame 99999999999 (expected a frame index below 2**31)" in got.details["far"]
+    assert "$.action_id" in got.details["manifest.jsonl:5"]
+
+
+def test_a_side_file_shared_by_many_lines_is_read_and_checked_once(
+    collection, tmp_path, monkeypatch
+):
+    side = next(e for e in _lines(collection) if isinstance(e["boxes"], str))
+    frames = json.loads((collection / side["boxes"]).read_text())
+    first = min(frames, key=int)
+    (tmp_path / "flipped.json").write_text(json.dumps({**frames, first: {"hand": [30, 2, 10, 40]}}))
+    lines = [{**side, "id": f"v{i}"} for i in range(6)]
+    lines += [{**side, "id": f"bad{i}", "boxes": "flipped.json"} for i in range(3)]
+    path = tmp_path / "manifest.jsonl"
+    path.write_text("".join(json.dumps(e) + "\n" for e in lines))
+    _link_media(collection, tmp_path)
+    frames_validator = manifest._validators()[1]
+    checked = []
+    real = manifest._schema_error
+
+    def counting(validator, value):
+        if validator is frames_validator:
+            checked.append(value)
+        return real(validator, value)
+
+    monkeypatch.setattr(manifest, "_schema_error", counting)
+    got = manifest.listing(path, _domain(collection).pddl)
+    assert len(checked) == 2  # one check per file, not per line
+    assert [c.id for c in got.candidates] == [f"v{i}" for i in range(6)]
+    first_boxes = got.candidates[0].boxes
+    for c in got.candidates:  # every line gets the file's boxes
+        np.testing.assert_array_equal(c.boxes.boxes, first_boxes.boxes)
+        np.testing.assert_array_equal(c.boxes.present, first_boxes.present)
+    assert got.skipped["malformed_line"] == ["bad0", "bad1", "bad2"]
+    for n in range(3):  # each line that names the bad file is skipped with its own place
+        detail = got.details[f"bad{n}"]
+        assert detail.startswith(f"{path}:{7 + n} (id 'bad{n}'): ") and "x2 < x1" in detail
+
+
 def test_video_defects_name_the_manifest_line(collection, tmp_path):
     lines = _lines(collection)
     ex0 = next(e for e in lines if e["id"] == "ex000")

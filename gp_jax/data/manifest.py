@@ -12,8 +12,8 @@ One video per line (the JSON Schema ships as `gp_jax/data/schemas/manifest.schem
   manifest's folder.
 * `call`: the ground action call in the user's domain.
 * `objects`: domain object -> box track; left out, each object's track is its own name.
-* `boxes`: frame index -> track -> `[x1, y1, x2, y2]` pixels, inline or a JSON side file.
-  Several frames may be left out; an object without a box in a frame is absent there.
+* `boxes`: frame index -> track -> `[x1, y1, x2, y2]` pixels, inline or a JSON side file
+  (read and checked once, however many lines name it). Several frames may be left out; an object without a box in a frame is absent there.
 * `split` ("train", "val", "test"; left out: the train pool), `start`/`end` (the action's
   frames, when known), `action_id` (left out: the action's index in the domain).
 
@@ -22,7 +22,8 @@ that breaks the format is skipped, counted under a reason and described in the b
 report with its place (`file:line` and what was expected), never fatal to the other lines:
 
     malformed_line        not UTF-8, not JSON, against the schema, a box with x2 < x1 or not finite,
-                          start > end, an unreadable boxes file, an id already used,
+                          start > end, a frame index >= 2**31, nesting deeper than `MAX_DEPTH`,
+                          an unreadable boxes file, an id already used,
                           two objects mapped to one track
                           (skipped as `<manifest name>:<line>` when the id is not usable)
     not_in_domain         a call the domain does not have (unknown action, object, type,
@@ -51,6 +52,13 @@ from gp_jax.pddl.labels import pre_terms
 
 SCHEMA_FILE = "manifest.schema.json"
 _F32_MAX = float(np.finfo(np.float32).max)
+_I32_MAX = int(np.iinfo(np.int32).max)
+#: The deepest nesting of arrays and objects read from a line or a side file. A valid line
+#: nests 5 (line, boxes, frame, track, box); a deeper value is skipped before the schema is
+#: checked, since checking and describing it recurse once per level.
+MAX_DEPTH = 32
+_MAX_DIGITS = 100  # an integer literal longer than this is no frame, id or coordinate
+_MESSAGE_CHARS = 300  # a schema message quotes the value: a long one is cut
 
 
 class ManifestError(ValueError):
@@ -85,7 +93,10 @@ def _schema_error(validator: Any, value: Any) -> str | None:
     if err.validator == "required":  # say what the missing field is, not what a line is
         missing = [k for k in err.validator_value if k not in err.instance]
         expected = err.schema["properties"][missing[0]].get("description") if missing else None
-    text = f"at {err.json_path}: {err.message}"
+    message = err.message
+    if len(message) > _MESSAGE_CHARS:
+        message = message[: _MESSAGE_CHARS - 5] + " ... " + message[-40:]
+    text = f"at {err.json_path}: {message}"
     return f"{text} (expected: {expected})" if expected else text
 
 
@@ -93,6 +104,46 @@ class _LineError(Exception):
     def __init__(self, reason: str, message: str):
         super().__init__(message)
         self.reason, self.message = reason, message
+
+
+def _parse_int(text: str) -> int:
+    if len(text.lstrip("-")) > _MAX_DIGITS:
+        raise _LineError("malformed_line", f"an integer of {len(text)} digits")
+    return int(text)
+
+
+def _too_deep(value: Any) -> bool:
+    """Whether a parsed JSON value nests arrays and objects more than `MAX_DEPTH` deep
+    (iterative: the value may be as deep as the JSON reader allows)."""
+    stack = [(value, 1)]
+    while stack:
+        v, depth = stack.pop()
+        items = v.values() if isinstance(v, dict) else v
+        if depth > MAX_DEPTH:
+            return True
+        stack.extend((x, depth + 1) for x in items if isinstance(x, (dict, list)))
+    return False
+
+
+_LINE_LEVELS = "5: line, boxes, frame, track, box"
+
+
+def _read_json(text: str, levels: str = _LINE_LEVELS) -> Any:
+    """A line's or side file's JSON value; `_LineError` (no place) when it holds an integer
+    too long for any field or nests deeper than `MAX_DEPTH` (`levels`: how deep a valid one
+    nests, for the message).
+
+    Raises:
+      json.JSONDecodeError: not JSON (the caller names the place).
+    """
+    too_deep = f"a value nested more than {MAX_DEPTH} levels deep (expected at most {levels})"
+    try:
+        value = json.loads(text, parse_int=_parse_int)
+    except RecursionError:  # deeper than the JSON reader itself can go
+        raise _LineError("malformed_line", too_deep) from None
+    if isinstance(value, (dict, list)) and _too_deep(value):
+        raise _LineError("malformed_line", too_deep)
+    return value
 
 
 def check_call(pddl: Any, call: str) -> str:
@@ -122,11 +173,17 @@ def _frames_boxes(
     frames: Mapping[str, Mapping[str, Sequence[float]]],
     tracks: Mapping[str, str],
     objects: Sequence[str],
-    where: str,
+    what: str,
 ) -> VideoBoxes:
-    """Validated frames object -> `VideoBoxes` over `objects` (tracks: object -> track)."""
+    """Validated frames object -> `VideoBoxes` over `objects` (tracks: object -> track), its
+    arrays read-only (lines with one side file share them); `_LineError` messages start
+    with `what` ("boxes", "boxes file F")."""
     col = {tracks[o]: i for i, o in enumerate(objects) if o in tracks}
     ts = sorted(int(t) for t in frames)
+    if ts and ts[-1] > _I32_MAX:
+        raise _LineError(
+            "malformed_line", f"{what}: frame {ts[-1]} (expected a frame index below 2**31)"
+        )
     boxes = np.zeros((len(ts), len(objects), 4), np.float32)
     present = np.zeros((len(ts), len(objects)), bool)
     for f, t in enumerate(ts):
@@ -134,92 +191,145 @@ def _frames_boxes(
             x1, y1, x2, y2 = (float(v) for v in box)
             if not all(abs(v) <= _F32_MAX for v in (x1, y1, x2, y2)):
                 raise _LineError(
-                    "malformed_line", f"{where} frame {t} track {track!r}: non-finite box {box}"
+                    "malformed_line", f"{what} frame {t} track {track!r}: non-finite box {box}"
                 )
             if x2 < x1 or y2 < y1:
                 raise _LineError(
                     "malformed_line",
-                    f"{where} frame {t} track {track!r}: box {box} has x2 < x1 or y2 < y1 "
+                    f"{what} frame {t} track {track!r}: box {box} has x2 < x1 or y2 < y1 "
                     "(expected [x1, y1, x2, y2] with x1 <= x2 and y1 <= y2)",
                 )
             i = col.get(track)
             if i is not None:  # tracks no object maps to are other things in the scene
                 boxes[f, i] = (x1, y1, x2, y2)
                 present[f, i] = True
-    return VideoBoxes(np.asarray(ts, np.int32), boxes, present)
+    vb = VideoBoxes(np.asarray(ts, np.int32), boxes, present)
+    for a in (vb.frames, vb.boxes, vb.present):
+        a.flags.writeable = False
+    return vb
 
 
-def _read_side_file(path: Path, where: str) -> Mapping[str, Any]:
+def _read_side_file(path: Path) -> Mapping[str, Any]:
+    """A side box file's frames object, checked against the schema; `_LineError` whose
+    message names the file (the line that points to it is added by the caller)."""
     _, frames_validator = _validators()
-    if not path.is_file():
-        raise _LineError("no_boxes", f"{where}: boxes file {path} does not exist")
     try:
-        data = json.loads(path.read_text(encoding="utf-8-sig"))
+        exists = path.is_file()
+        text = path.read_text(encoding="utf-8-sig") if exists else ""
     except (OSError, UnicodeDecodeError) as e:
-        raise _LineError(
-            "malformed_line", f"{where}: boxes file {path}: cannot read: {e}"
-        ) from None
+        raise _LineError("malformed_line", f"boxes file {path}: cannot read: {e}") from None
+    if not exists:
+        raise _LineError("no_boxes", f"boxes file {path} does not exist")
+    try:
+        data = _read_json(text, "4: boxes, frame, track, box")
     except json.JSONDecodeError as e:
         raise _LineError(
-            "malformed_line", f"{path}:{e.lineno}:{e.colno}: malformed JSON: {e.msg} ({where})"
+            "malformed_line", f"{path}:{e.lineno}:{e.colno}: malformed JSON: {e.msg}"
         ) from None
+    except _LineError as e:
+        raise _LineError(e.reason, f"{path}: {e.message}") from None
     problem = _schema_error(frames_validator, data)
     if problem:
-        raise _LineError("malformed_line", f"{path}: {problem} ({where})")
+        raise _LineError("malformed_line", f"{path}: {problem}")
     return data
 
 
-def _candidate(entry: Mapping[str, Any], pddl: Any, root: Path, where: str) -> Candidate:
-    """A schema-valid line -> its candidate, or `_LineError`."""
-    try:
-        call = check_call(pddl, entry["call"])
-    except _LineError as e:
-        raise _LineError(e.reason, f"{where}: {e.message}") from None
-    objects = tuple(pddl.objects)
-    tracks = dict(entry.get("objects", {o: o for o in objects}))
-    shared = [t for t in set(tracks.values()) if list(tracks.values()).count(t) > 1]
-    if shared:
-        raise _LineError(
-            "malformed_line",
-            f"{where}: objects {sorted(o for o, t in tracks.items() if t == shared[0])} all map "
-            f"to track {shared[0]!r} (expected one track per object)",
-        )
-    unknown = [o for o in tracks if o not in objects]
-    if unknown:
-        raise _LineError(
-            "not_in_domain",
-            f"{where}: 'objects' maps {unknown[0]!r}, which is not an object of the domain "
-            f"(objects: {', '.join(objects)})",
-        )
-    raw = entry["boxes"]
-    boxes_where = f"{where}: boxes"
-    if isinstance(raw, str):
-        side = root / raw
-        raw = _read_side_file(side, where)
-        boxes_where = f"{where}: boxes file {side}"
-    vb = _frames_boxes(raw, tracks, objects, boxes_where)
-    if "objects" in entry:  # a track named on purpose must exist
-        for i, o in enumerate(objects):
-            if o in tracks and not vb.present[:, i].any():
-                raise _LineError(
-                    "object_without_boxes",
-                    f"{where}: object {o!r} is mapped to track {tracks[o]!r}, but no frame "
-                    f"has a box for {tracks[o]!r}",
-                )
-    span = None
-    if "start" in entry:
-        span = (int(entry["start"]), int(entry["end"]))
-        if span[0] > span[1]:
-            raise _LineError("malformed_line", f"{where}: start {span[0]} is after end {span[1]}")
-    action = parse_call(call)[0]
-    action_id = int(entry.get("action_id", list(pddl.actions).index(action)))
-    video = root / entry["video"]
-    if not video.exists():
-        raise _LineError("missing_file", f"{where}: video {video} does not exist")
-    return Candidate(
-        str(entry["id"]), entry.get("split"), video, call, action_id, vb, bool(vb.frames.size),
-        span, where,
-    )  # fmt: skip
+class _Reader:
+    """Turns one manifest's schema-valid lines into candidates. Each side box file and each
+    call is read and checked once, however many lines name it (large manifests share them)."""
+
+    def __init__(self, pddl: Any, root: Path):
+        self.pddl, self.root = pddl, root
+        self.objects = tuple(pddl.objects)
+        self._side: dict[Path, Mapping[str, Any] | _LineError] = {}
+        self._side_boxes: dict[tuple[Path, tuple[tuple[str, str], ...]], VideoBoxes] = {}
+        self._calls: dict[str, str | _LineError] = {}
+
+    def call(self, call: str) -> str:
+        """`check_call` of the domain, once per call text."""
+        if call not in self._calls:
+            try:
+                self._calls[call] = check_call(self.pddl, call)
+            except _LineError as e:
+                self._calls[call] = e
+        found = self._calls[call]
+        if isinstance(found, _LineError):
+            raise found
+        return found
+
+    def side_boxes(self, path: Path, tracks: Mapping[str, str]) -> VideoBoxes:
+        """A side file's boxes over the objects, read and checked once per file (and
+        converted once per track map)."""
+        if path not in self._side:
+            try:
+                self._side[path] = _read_side_file(path)
+            except _LineError as e:
+                self._side[path] = e
+        frames = self._side[path]
+        if isinstance(frames, _LineError):
+            raise frames
+        key = (path, tuple(sorted(tracks.items())))
+        if key not in self._side_boxes:
+            self._side_boxes[key] = _frames_boxes(
+                frames, tracks, self.objects, f"boxes file {path}"
+            )
+        return self._side_boxes[key]
+
+    def candidate(self, entry: Mapping[str, Any], where: str) -> Candidate:
+        """A schema-valid line -> its candidate, or `_LineError` naming its place `where`."""
+        try:
+            return self._candidate(entry, where)
+        except _LineError as e:
+            raise _LineError(e.reason, f"{where}: {e.message}") from None
+
+    def _candidate(self, entry: Mapping[str, Any], where: str) -> Candidate:
+        call, objects, root = self.call(entry["call"]), self.objects, self.root
+        tracks = dict(entry.get("objects", {o: o for o in objects}))
+        shared = [t for t in set(tracks.values()) if list(tracks.values()).count(t) > 1]
+        if shared:
+            raise _LineError(
+                "malformed_line",
+                f"objects {sorted(o for o, t in tracks.items() if t == shared[0])} all map "
+                f"to track {shared[0]!r} (expected one track per object)",
+            )
+        unknown = [o for o in tracks if o not in objects]
+        if unknown:
+            raise _LineError(
+                "not_in_domain",
+                f"'objects' maps {unknown[0]!r}, which is not an object of the domain "
+                f"(objects: {', '.join(objects)})",
+            )
+        raw = entry["boxes"]
+        if isinstance(raw, str):
+            vb = self.side_boxes(Path(os.path.normpath(root / raw)), tracks)
+        else:
+            vb = _frames_boxes(raw, tracks, objects, "boxes")
+        if "objects" in entry:  # a track named on purpose must exist
+            for i, o in enumerate(objects):
+                if o in tracks and not vb.present[:, i].any():
+                    raise _LineError(
+                        "object_without_boxes",
+                        f"object {o!r} is mapped to track {tracks[o]!r}, but no frame "
+                        f"has a box for {tracks[o]!r}",
+                    )
+        span = None
+        if "start" in entry:
+            span = (int(entry["start"]), int(entry["end"]))
+            if span[0] > span[1]:
+                raise _LineError("malformed_line", f"start {span[0]} is after end {span[1]}")
+        action = parse_call(call)[0]
+        action_id = int(entry.get("action_id", list(self.pddl.actions).index(action)))
+        video = root / entry["video"]
+        try:
+            found = video.exists()
+        except OSError as e:  # e.g. a name longer than the filesystem allows
+            raise _LineError("missing_file", f"video {video}: cannot be opened: {e}") from None
+        if not found:
+            raise _LineError("missing_file", f"video {video} does not exist")
+        return Candidate(
+            str(entry["id"]), entry.get("split"), video, call, action_id, vb,
+            bool(vb.frames.size), span, where,
+        )  # fmt: skip
 
 
 def listing(path: str | os.PathLike, pddl: Any) -> Listing:
@@ -238,7 +348,7 @@ def listing(path: str | os.PathLike, pddl: Any) -> Listing:
     data = data.removeprefix(b"\xef\xbb\xbf")
     out = Listing([], {}, {}, source="manifest")
     first_line: dict[str, int] = {}
-    root = path.parent
+    reader = _Reader(pddl, path.parent)
     # Split the bytes, so that a line of invalid UTF-8 costs only that line; b"\n" only:
     # splitting text at U+2028 too would cut JSON strings that hold it.
     for lineno, raw in enumerate(data.split(b"\n"), 1):
@@ -253,9 +363,12 @@ def listing(path: str | os.PathLike, pddl: Any) -> Listing:
         if not line.strip():
             continue  # blank lines carry nothing
         try:
-            entry = json.loads(line)
+            entry = _read_json(line)
         except json.JSONDecodeError as e:
             out.skip("malformed_line", key, f"{where}:{e.colno}: malformed JSON: {e.msg}")
+            continue
+        except _LineError as e:
+            out.skip(e.reason, key, f"{where}: {e.message}")
             continue
         problem = _schema_error(line_validator, entry)
         if problem:
@@ -268,7 +381,7 @@ def listing(path: str | os.PathLike, pddl: Any) -> Listing:
             continue
         first_line[vid] = lineno
         try:
-            cand = _candidate(entry, pddl, root, f"{where} (id {vid!r})")
+            cand = reader.candidate(entry, f"{where} (id {vid!r})")
         except _LineError as e:
             out.skip(e.reason, vid, e.message)
             continue
