@@ -400,6 +400,21 @@ def test_malformed_json_stops_with_file_and_position(sample, tmp_path, capsys):
     assert f"part2.json:7:{col}" in capsys.readouterr().err
 
 
+def test_an_output_path_through_a_file_is_one_error_line_and_the_file_is_kept(
+    sample, tmp_path, capsys
+):
+    blocker = tmp_path / "records"
+    blocker.write_text("not a build")
+    src = ["--ssv2", str(sample), "--boxes", str(sample / "boxes"), "--no-progress"]
+    for flags in (["--out", str(blocker)], ["--out", str(blocker / "sub")],
+                  ["--write-manifest", str(blocker / "m.jsonl")]):  # fmt: skip
+        assert build_shards.main(src + flags, domain=toy_domain()) == 1, flags
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and len(err.splitlines()) == 1, err
+        assert str(blocker) in err
+    assert blocker.read_text() == "not a build"
+
+
 def test_cli_finds_layouts_and_short_label_names(tmp_path, capsys):
     root = tmp_path / "ssv2"
     make_sample(root, videos=4, seed=5, seconds=1.0, naming="short")

@@ -430,6 +430,19 @@ class _Started:
         kfa.merge(self.keyframes, summary.get("keyframes", {}))
 
 
+def _check_output_folder(out: Path) -> None:
+    """`BuildError` when a file stands where the output folder or one of its parents should
+    be (the file is left as it is)."""
+    for p in (out, *out.parents):
+        if p.exists():
+            if not p.is_dir():
+                what = "is a file" if p == out else f"is inside {p}, which is a file"
+                raise BuildError(
+                    f"--out {out} {what}, not a folder (left as it is); give a folder to build into"
+                )
+            return
+
+
 def start_build(
     listing: Listing,
     out: str | os.PathLike,
@@ -443,6 +456,8 @@ def start_build(
     """
     t_start = time.perf_counter()
     out = str(out)
+    if not storage.is_remote(out):
+        _check_output_folder(Path(out))
     plan = plan_listing(listing, domain, config)
     fp = _fingerprint(plan, domain, config)
     cfg_path = storage.join(out, CONFIG_FILE)
@@ -461,7 +476,10 @@ def start_build(
                     + ", ".join(f"{k} was {a!r}, now {b!r}" for k, (a, b) in diff.items())
                 )
     if not storage.is_remote(out):
-        Path(out).mkdir(parents=True, exist_ok=True)
+        try:
+            Path(out).mkdir(parents=True, exist_ok=True)
+        except OSError as e:  # e.g. no permission
+            raise BuildError(f"--out {out}: cannot create the output folder: {e}") from None
         for stale in (Path(out) / records.PARTS_DIR).glob("*.tmp"):  # an interrupted write
             stale.unlink()
     files.write_json(cfg_path, fp)

@@ -426,12 +426,21 @@ def write_manifest(listing_: Listing, objects: Sequence[str], path: str | os.Pat
     Every candidate with boxes needs them read (a listing made with boxes). Track names are the object
     names; video paths are written relative to the manifest's folder where they lie below
     it. The listing's early skips have no call and are not written.
+
+    Raises:
+      ManifestError: the file cannot be written (a folder or a file stands in the way, ...).
     """
     path = Path(path)
     root = path.parent.resolve()
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
+    if path.is_dir():
+        raise ManifestError(f"{path}: is a folder; give the manifest file to write")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        f = open(tmp, "w", encoding="utf-8")  # noqa: SIM115 (closed below)
+    except OSError as e:  # a file where a folder should be, no permission, ...
+        raise ManifestError(f"{path}: cannot write the manifest: {e}") from None
+    with f:
         for c in listing_.candidates:
             if c.boxes is None and c.has_boxes:
                 raise ManifestError(f"candidate {c.id!r}: its boxes were not read")
