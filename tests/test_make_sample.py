@@ -245,3 +245,15 @@ def test_cli_writes_a_sample(tmp_path, capsys):
 def test_cli_refuses_too_few_videos_for_the_defects(tmp_path, capsys):
     assert cli.main(["--out", str(tmp_path), "--videos", "5", "--defects"]) == 2
     assert "videos must be >= 10" in capsys.readouterr().err
+
+
+def test_pyav_is_a_core_dependency_and_no_document_asks_for_an_extra():
+    """make_sample, make_example and every build decode videos: `pip install -e .` must
+    bring PyAV, and no install line may send a user to the old `video` extra for it."""
+    tomllib = pytest.importorskip("tomllib")
+    root = Path(__file__).resolve().parents[1]
+    project = tomllib.loads((root / "pyproject.toml").read_text())["project"]
+    assert any(re.fullmatch(r"av\s*(>=.*)?", d) for d in project["dependencies"])
+    assert not project["optional-dependencies"].get("video")  # empty, kept as an alias
+    for doc in ("README.md", "BUILD.md", "docs/design.md"):
+        assert "[video]" not in (root / doc).read_text(), doc
