@@ -241,13 +241,15 @@ def test_values_past_any_limit_cost_only_their_line(collection, tmp_path):
         json.dumps({**inline, "id": "digits"})[:-1] + ', "action_id": ' + "7" * 5000 + "}",
         json.dumps({**inline, "id": "far", "boxes": {"99999999999": inline["boxes"]["0"]}}),
         json.dumps({**inline, "id": "big_id", "action_id": 2**40}),
+        json.dumps({**inline, "id": [0] * 10_000}),  # the schema's message quotes it: cut
     ]
     path = tmp_path / "manifest.jsonl"
     path.write_text("\n".join(bad + [json.dumps(e) for e in good]) + "\n")
     _link_media(collection, tmp_path)
     got = manifest.listing(path, _domain(collection).pddl)
     assert [c.id for c in got.candidates] == [e["id"] for e in good]
-    keys = ["manifest.jsonl:1", "deep_side", "manifest.jsonl:3", "far", "manifest.jsonl:5"]
+    keys = ["manifest.jsonl:1", "deep_side", "manifest.jsonl:3", "far", "manifest.jsonl:5",
+            "manifest.jsonl:6"]  # fmt: skip
     assert sorted(got.skipped["malformed_line"]) == sorted(keys)
     for n, key in enumerate(keys, 1):
         assert got.details[key].startswith(f"{path}:{n}"), got.details[key]
@@ -256,6 +258,8 @@ def test_values_past_any_limit_cost_only_their_line(collection, tmp_path):
     assert "an integer of 5000 digits" in got.details["manifest.jsonl:3"]
     assert "frame 99999999999 (expected a frame index below 2**31)" in got.details["far"]
     assert "$.action_id" in got.details["manifest.jsonl:5"]
+    long_id = got.details["manifest.jsonl:6"]
+    assert "at $.id: [0, 0" in long_id and " ... " in long_id and len(long_id) < 600
 
 
 def test_a_side_file_shared_by_many_lines_is_read_and_checked_once(
