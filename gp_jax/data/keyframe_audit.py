@@ -86,9 +86,9 @@ def audit_video(
     objects: Sequence[str],
     sel: tuple[np.ndarray, np.ndarray] | None,
 ) -> Audit:
-    """Audits one video of `call` by its picked frames `sel` (positions into its F annotated frames, from
-    `kf.select` under the build's rule, `lits`) against the `contact` rule's literals
-    `contact_lits`. boxes [F, O, 4], present [F, O]."""
+    """Audits one video of `call` by its picked frames `sel` (positions into its F annotated
+    frames, from `kf.select` under the build's rule, `lits`) against the `contact` rule's
+    literals `contact_lits`. boxes [F, O, 4], present [F, O]."""
     action = call.split("(")[0]
     if sel is None:
         return Audit(action, False, False, explain(lits, boxes, present, objects))

@@ -13,7 +13,8 @@ One video per line (the JSON Schema ships as `gp_jax/data/schemas/manifest.schem
 * `call`: the ground action call in the user's domain.
 * `objects`: domain object -> box track; left out, each object's track is its own name.
 * `boxes`: frame index -> track -> `[x1, y1, x2, y2]` pixels, inline or a JSON side file
-  (read and checked once, however many lines name it). Several frames may be left out; an object without a box in a frame is absent there.
+  (read and checked once, however many lines name it). Several frames may be left out; an
+  object without a box in a frame is absent there.
 * `split` ("train", "val", "test"; left out: the train pool), `start`/`end` (the action's
   frames, when known), `action_id` (left out: the action's index in the domain).
 
@@ -107,8 +108,11 @@ class _LineError(Exception):
 
 
 def _parse_int(text: str) -> int:
-    if len(text.lstrip("-")) > _MAX_DIGITS:
-        raise _LineError("malformed_line", f"an integer of {len(text)} digits")
+    digits = len(text.lstrip("-"))
+    if digits > _MAX_DIGITS:
+        raise _LineError(
+            "malformed_line", f"an integer of {digits} digits (expected at most {_MAX_DIGITS})"
+        )
     return int(text)
 
 
@@ -253,8 +257,8 @@ class _Reader:
             except _LineError as e:
                 self._calls[call] = e
         found = self._calls[call]
-        if isinstance(found, _LineError):
-            raise found
+        if isinstance(found, _LineError):  # a fresh error: a raised one collects tracebacks
+            raise _LineError(found.reason, found.message)
         return found
 
     def side_boxes(self, path: Path, tracks: Mapping[str, str]) -> VideoBoxes:
@@ -267,7 +271,7 @@ class _Reader:
                 self._side[path] = e
         frames = self._side[path]
         if isinstance(frames, _LineError):
-            raise frames
+            raise _LineError(frames.reason, frames.message)
         key = (path, tuple(sorted(tracks.items())))
         if key not in self._side_boxes:
             self._side_boxes[key] = _frames_boxes(
