@@ -3,7 +3,7 @@
 Flow: a source -> its videos in the internal form (`gp_jax.data.listing`: one candidate per
 video with its ground call and boxes) -> splits and chunks -> keyframes chosen from
 box-decidable literals (`gp_jax.data.keyframes`) or the action's given boundaries -> decode
-only the frames needed (PyAV) -> JPEG -> ArrayRecord shards (`gp_jax.data.records`), one
+through the last annotated frame, converting only the keyframes (PyAV) -> JPEG -> ArrayRecord shards (`gp_jax.data.records`), one
 shard per fixed chunk of candidate videos. Sources: a JSON Lines manifest over any domain
 (`gp_jax.data.manifest.listing`) and an environment's reader of a published collection
 (20BN's: `gp_jax.envs.twentybn.source`); everything after the
