@@ -27,11 +27,15 @@ def test_a_manifest_box_no_float_holds_costs_only_its_line(tmp_path):
     pddl = bd.domain_from_files(tmp_path / "domain.pddl", tmp_path / "problem.pddl").pddl
     out = manifest.listing(path, pddl)
     assert {c.id for c in out.candidates} == {e["id"] for e in good}
-    assert out.skipped["malformed_line"] == list(bad)
+    # the 400-digit integer is refused as JSON text, before the line's id is read
+    huge = f"{path.name}:{len(good) + 1}"
+    assert out.skipped["malformed_line"] == [huge, "past_f32", "flipped"]
     where = {vid: f"{path}:{len(good) + i + 1} (id {vid!r}): boxes frame {first} track 'hand'"
              for i, vid in enumerate(bad)}  # fmt: skip
-    assert out.details["huge"].startswith(where["huge"] + ": box [1, 2, 3, 100000000000...")
-    assert "not finite as float32" in out.details["huge"]
+    assert (
+        out.details[huge]
+        == f"{path}:{len(good) + 1}: an integer of 401 digits (expected at most 100)"
+    )
     assert out.details["past_f32"] == (
         f"{where['past_f32']}: box [1, 2, 3, 3.5e+38] is not finite as float32 (expected "
         "coordinates of magnitude <= 3.4028234663852886e+38, the largest float32)"
