@@ -26,6 +26,18 @@ the dataset or the PDDL files:
 * ``temperatures`` (``{predicate: T}``), added after training by :func:`update_metadata`
   (:mod:`gp_jax.calibration`); checkpoints without them restore uncalibrated.
 
+Damaged steps: after orbax has finished a step, :meth:`Checkpointer.save` writes
+``DIR/<step>/files.json``, the size of every file under ``state/``. :func:`step_damage` checks a
+step from its files alone, whatever template restores it: both item folders, the metadata and
+the state's tree structure (``state/_METADATA``) as JSON, and, when the step has
+``files.json``, every state file at its written size (a step written before it had one is
+checked for the rest). :meth:`Checkpointer.latest_step`, and so every restore without a
+step, resumes, ``Predictor.restore`` and the calibration's :func:`update_metadata` alike, is
+the newest complete step: each newer damaged one is skipped with one warning line on stderr.
+A damaged step asked for by number, or damaged steps and no complete one, are a
+:class:`CheckpointError` that names the step and the repair. A resumed run that saves a
+damaged step's number again first moves the damaged folder aside to ``DIR/<step>.damaged``.
+
 Restoring a TrainState needs an abstract target (``jax.ShapeDtypeStruct`` leaves of the
 same pytree): without one, orbax returns optax's NamedTuple states as plain lists.
 :meth:`Checkpointer.restore` builds it from a template state.
@@ -33,18 +45,86 @@ same pytree): without one, orbax returns optax's NamedTuple states as plain list
 
 from __future__ import annotations
 
+import json
 import os
+import sys
+from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-__all__ = ["CheckpointError", "Checkpointer", "read_metadata", "update_metadata"]
+__all__ = [
+    "CheckpointError",
+    "Checkpointer",
+    "read_metadata",
+    "step_damage",
+    "update_metadata",
+]
+
+ITEMS = ("state", "metadata")
+FILES = "files.json"  # DIR/<step>/files.json: {path under state/: size in bytes}
+DAMAGED_SUFFIX = ".damaged"
 
 
 class CheckpointError(FileNotFoundError):
-    """A checkpoint folder is missing, empty or incomplete."""
+    """A checkpoint folder is missing, empty or incomplete, or a step in it is damaged."""
+
+
+def _json_file(path: Path, what: str) -> tuple[Any, str | None]:
+    """(the JSON value of ``path``, None), or (None, why it is unusable)."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8")), None
+    except FileNotFoundError:
+        return None, f"{what} is missing"
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        return None, f"{what} is unreadable or not JSON ({e})"
+
+
+def _state_files(state: Path) -> dict[str, int]:
+    """``{path relative to state/: size}`` of every file under ``state``."""
+    return {
+        p.relative_to(state).as_posix(): p.stat().st_size
+        for p in sorted(state.rglob("*"))
+        if p.is_file()
+    }
+
+
+def step_damage(step_dir: str | os.PathLike[str]) -> str | None:
+    """Why the checkpoint step folder ``step_dir`` (``DIR/<step>``) cannot be restored, from
+    its files alone; None when it is complete (module docstring)."""
+    step = Path(step_dir)
+    if not step.is_dir():
+        return "it is not a folder"
+    for item in ITEMS:
+        if not (step / item).is_dir():
+            return f"its {item}/ folder is missing"
+    meta, why = _json_file(step / "metadata" / "metadata", "metadata/metadata")
+    if why is None and not isinstance(meta, dict):
+        why = "metadata/metadata is not a JSON object"
+    if why is None:
+        _, why = _json_file(step / "state" / "_METADATA", "state/_METADATA (the tree structure)")
+    if why is not None:
+        return why
+    if not (step / FILES).exists():
+        return None  # written before steps listed their files: nothing more to compare
+    written, why = _json_file(step / FILES, FILES)
+    if why is not None:
+        return why
+    if not isinstance(written, dict):
+        return f"{FILES} is not a JSON object"
+    present = _state_files(step / "state")
+    wrong = []
+    for name, size in written.items():
+        if name not in present:
+            wrong.append(f"state/{name} is missing")
+        elif present[name] != size:
+            wrong.append(f"state/{name} is {present[name]} bytes, {size} were written")
+    if not wrong:
+        return None
+    more = f", and {len(wrong) - 1} more state files differ" if len(wrong) > 1 else ""
+    return wrong[0] + more
 
 
 def _abstract(tree: Any) -> Any:
@@ -91,20 +171,57 @@ class Checkpointer:
             # Synchronous: fit donates the state buffers to the next step right after saving.
             enable_async_checkpointing=False,
         )
-        self._manager = ocp.CheckpointManager(
-            self.directory, options=options, item_names=("state", "metadata")
-        )
+        self._manager = ocp.CheckpointManager(self.directory, options=options, item_names=ITEMS)
+        # {step: why} of the damaged steps latest_step skipped (warned about once each)
+        self.damaged: dict[int, str] = {}
+
+    def _step_dir(self, step: int) -> Path:
+        return Path(self.directory) / str(int(step))
 
     def latest_step(self) -> int | None:
-        """The newest complete checkpoint's step, None if there is none."""
-        return self._manager.latest_step()
+        """The newest complete step, None if there is no step at all.
+
+        Newer damaged steps (:func:`step_damage`) are skipped, each with one warning line on
+        stderr, and kept in :attr:`damaged`.
+
+        Raises:
+          CheckpointError: there are steps, and every one is damaged.
+        """
+        found: dict[int, str] = {}
+        for step in reversed(self.all_steps()):
+            why = step_damage(self._step_dir(step))
+            if why is None:
+                for bad, reason in found.items():
+                    if bad not in self.damaged:
+                        print(
+                            f"warning: checkpoint step {bad} in {self.directory} is damaged "
+                            f"({reason}): skipped, step {step} is used instead",
+                            file=sys.stderr,
+                        )
+                self.damaged.update(found)
+                return step
+            found[step] = why
+        if not found:
+            return None
+        self.damaged.update(found)
+        listed = "; ".join(f"step {s} is damaged ({why})" for s, why in found.items())
+        folders = ", ".join(str(self._step_dir(s)) for s in found)
+        raise CheckpointError(
+            f"no complete checkpoint in {self.directory}: {listed}. Delete {folders} and "
+            "rerun the training that wrote it (it starts again from the first epoch)"
+        )
 
     def all_steps(self) -> list[int]:
-        """Steps of the complete checkpoints, ascending."""
+        """Steps of the checkpoints orbax finished writing (damaged ones included), ascending."""
         return sorted(self._manager.all_steps())
 
     def save(self, step: int, state: Any, metadata: dict[str, Any]) -> None:
-        """Saves ``state`` (any pytree, e.g. a TrainState) and JSON ``metadata`` at ``step``."""
+        """Saves ``state`` (any pytree, e.g. a TrainState) and JSON ``metadata`` at ``step``,
+        then the sizes of its state files (``files.json``). A damaged folder of that step
+        (:attr:`damaged`, e.g. the step a resumed run skipped) is first moved aside."""
+        step = int(step)
+        if step in self.damaged:
+            self._set_aside(step)
         self._manager.save(
             int(step),
             args=ocp.args.Composite(
@@ -114,17 +231,52 @@ class Checkpointer:
             force=True,
         )
         self._manager.wait_until_finished()
+        if jax.process_index() == 0:  # the process that finished the step, as orbax has it
+            folder = self._step_dir(step)
+            tmp = folder / f"{FILES}.tmp"
+            tmp.write_text(json.dumps(_state_files(folder / "state")), encoding="utf-8")
+            os.replace(tmp, folder / FILES)
+
+    def _set_aside(self, step: int) -> None:
+        """Moves the damaged ``DIR/<step>`` to ``DIR/<step>.damaged`` (process 0; every
+        process of a group calls it alike, from the same :attr:`damaged`)."""
+        folder = self._step_dir(step)
+        if jax.process_index() == 0 and folder.is_dir():
+            target, n = Path(f"{folder}{DAMAGED_SUFFIX}"), 1
+            while target.exists():
+                target, n = Path(f"{folder}{DAMAGED_SUFFIX}.{n}"), n + 1
+            folder.rename(target)
+            print(
+                f"warning: moved the damaged checkpoint step {folder} to {target} to save "
+                f"step {step} again",
+                file=sys.stderr,
+            )
+        if jax.process_count() > 1:
+            from jax.experimental import multihost_utils
+
+            multihost_utils.sync_global_devices(f"gp_jax checkpoint set aside {step}")
+        self._manager.reload()
+        del self.damaged[step]
 
     def _step_or_latest(self, step: int | None) -> int:
         if step is None:
             step = self.latest_step()
             if step is None:
                 raise CheckpointError(f"no checkpoint in {self.directory}")
-        elif int(step) not in self._manager.all_steps():
+            return step
+        step = int(step)
+        if step not in self._manager.all_steps():
             raise CheckpointError(
                 f"no checkpoint for step {step} in {self.directory} (available: {self.all_steps()})"
             )
-        return int(step)
+        why = step_damage(self._step_dir(step))
+        if why is not None:
+            raise CheckpointError(
+                f"checkpoint step {step} in {self.directory} is damaged ({why}); delete "
+                f"{self._step_dir(step)}, or restore another step (available: "
+                f"{self.all_steps()})"
+            )
+        return step
 
     def restore(self, template: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
         """Restores (state, metadata) at ``step`` (default: latest).
@@ -181,8 +333,6 @@ def update_metadata(
     Raises:
       CheckpointError: no such checkpoint, or its metadata is not where orbax writes it.
     """
-    import json
-
     with Checkpointer(directory, max_to_keep=None, create=False) as ckpt:
         step = ckpt._step_or_latest(step)
         meta = ckpt.restore_metadata(step)

@@ -137,12 +137,15 @@ def initialize(cfg: ml_collections.ConfigDict | Mapping[str, Any] | None) -> Pro
 
 
 def last_complete_step(checkpoints: str | os.PathLike) -> int:
-    """The newest finished checkpoint step in ``checkpoints`` (0: none), read from the folder
-    names alone: orbax writes a step under a temporary name and renames it when complete
-    (no orbax call, which would wait for the lost process at a barrier)."""
+    """The newest complete checkpoint step in ``checkpoints`` (0: none), read from the files
+    alone: orbax writes a step under a temporary name and renames it when finished, and
+    :func:`gp_jax.checkpoint.step_damage` finds the finished steps damaged since (no orbax
+    call, which would wait for the lost process at a barrier)."""
+    from gp_jax.checkpoint import step_damage
+
     path = Path(checkpoints)
     steps = [int(p.name) for p in path.iterdir() if p.name.isdigit()] if path.is_dir() else []
-    return max(steps, default=0)
+    return next((s for s in sorted(steps, reverse=True) if step_damage(path / str(s)) is None), 0)
 
 
 def lost_peer_message(checkpoints: str | os.PathLike, error: BaseException) -> str:

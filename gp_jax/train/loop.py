@@ -9,7 +9,9 @@ per split and epoch: "train" the running counts of the epoch's steps (with ``los
 ``seconds``), each ``eval_sources`` split likewise, and each ``evaluators`` entry with what
 it returns) and ``tensorboard/`` (tensorboardX events of the same scalars). On resume, log
 records past the restored step are dropped, so the log reads as one run; a fresh run (no
-checkpoint yet) starts a new ``metrics.jsonl``. :func:`read_metrics` reads it back.
+checkpoint yet) starts a new ``metrics.jsonl``. :func:`read_metrics` reads it back. While it
+runs, ``fit`` holds the workdir (``run.lock``, :mod:`gp_jax.workdir`): a second run into it
+is refused before it writes anything.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import numpy as np
 
 from gp_jax import metrics as metrics_lib
 from gp_jax import model as model_lib
+from gp_jax import workdir as workdir_lib
 from gp_jax.pddl.combos import Layout
 from gp_jax.train import distributed
 from gp_jax.train.steps import Batch, Steps, TrainState, setup
@@ -307,6 +310,21 @@ def checkpoint_metadata(
     return out
 
 
+def _holding_workdir(fn: Callable[..., FitResult]) -> Callable[..., FitResult]:
+    """``fn(config, workdir, ...)`` run while this run holds ``workdir``
+    (:func:`gp_jax.workdir.lock`, which also makes the folder)."""
+
+    @functools.wraps(fn)
+    def held(
+        config: ml_collections.ConfigDict, workdir: str | os.PathLike[str], *args: Any, **kw: Any
+    ) -> FitResult:
+        with workdir_lib.lock(workdir):
+            return fn(config, workdir, *args, **kw)
+
+    return held
+
+
+@_holding_workdir
 def fit(
     config: ml_collections.ConfigDict,
     workdir: str | os.PathLike[str],
@@ -329,9 +347,12 @@ def fit(
     """Trains ``config.num_epochs`` epochs with per-epoch evaluation and checkpoints, then
     evaluates the final state once (e.g. on the test split).
 
-    Resumes from the latest checkpoint in ``workdir/checkpoints`` if there is one; a run
+    Resumes from the latest complete checkpoint in ``workdir/checkpoints`` if there is one
+    (newer damaged steps are skipped with a warning, :mod:`gp_jax.checkpoint`); a run
     interrupted after epoch k and restarted continues exactly as if never stopped (same
-    seeds per epoch, same step rng, same optimizer state).
+    seeds per epoch, same step rng, same optimizer state). The run holds ``workdir`` while
+    it lasts (:func:`gp_jax.workdir.lock`; with several processes, process 0 holds it for
+    all).
 
     Args:
       config: training config (:func:`gp_jax.configs.get_config`).
@@ -371,6 +392,8 @@ def fit(
 
     Raises:
       NonFiniteLossError: a step produced a non-finite loss or gradient norm.
+      WorkdirError: ``workdir`` is a file, or another run holds it.
+      CheckpointError: there are checkpoints, and every one is damaged.
     """
     import tensorboardX
     from tqdm.auto import tqdm
@@ -378,7 +401,6 @@ def fit(
     from gp_jax import checkpoint as ckpt_lib
 
     workdir = os.fspath(workdir)
-    os.makedirs(workdir, exist_ok=True)
     # the config's one entry into the steps: net, loss weights, optimizer spec, weights file
     run = setup(config, layout, steps_per_epoch, label_counts, net)
     evaluators = dict(evaluators or {})
