@@ -14,24 +14,32 @@ and prints the headline table. See `gp_jax.envs.gridworld.experiment`.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from absl import app, flags
 
 from gp_jax import configs
+from gp_jax.checkpoint import CheckpointError
 from gp_jax.envs.gridworld import experiment, report
+from gp_jax.workdir import WorkdirError
 
 _CONFIG = configs.define_config_flag(Path(__file__).parents[1] / "configs" / "gridworld.py")
 _WORKDIR = flags.DEFINE_string("workdir", None, "default: runs/gridworld[-quick]")
 _NO_PROGRESS = flags.DEFINE_bool("no-progress", False, "hide progress bars")
 
 
-def main(argv: list[str]) -> None:
+def main(argv: list[str]) -> int:
     config = configs.command_config(_CONFIG, argv, _NO_PROGRESS.value)
     workdir = _WORKDIR.value or ("runs/gridworld-quick" if flags.FLAGS.quick else "runs/gridworld")
-    summary = experiment.GridworldExperiment().run(config, workdir)
+    try:
+        summary = experiment.GridworldExperiment().run(config, workdir)
+    except (WorkdirError, CheckpointError) as e:  # a file, another run's, damaged checkpoints
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     print(report.format_table(summary))
     print(f"report: {workdir}/report.md, plot: {workdir}/f1.png")
+    return 0
 
 
 if __name__ == "__main__":

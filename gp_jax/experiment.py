@@ -26,6 +26,7 @@ values are in ``configs/records.py``.
 from __future__ import annotations
 
 import abc
+import contextlib
 import functools
 import json
 import os
@@ -41,6 +42,7 @@ import numpy as np
 from gp_jax import decoding, train
 from gp_jax import loss as loss_lib
 from gp_jax import report as report_lib
+from gp_jax import workdir as workdir_lib
 from gp_jax.data import pipeline, records
 from gp_jax.pddl.combos import Layout
 from gp_jax.pddl.evidence import BoxEvidence
@@ -352,7 +354,7 @@ def fit_records(recs: Records, train_now: bool = True) -> tuple[train.FitResult,
     config = recs.config
     distributed.initialize(config.distributed)
     check_weights(config)
-    recs.workdir.mkdir(parents=True, exist_ok=True)
+    workdir_lib.prepare(recs.workdir)
     pipe = run_pipeline(config)  # read once: train, val and test views
     evaluation = pipe.evaluation()
     mesh = make_mesh(config, pipe)
@@ -440,22 +442,31 @@ def write_report(
     return results
 
 
+def hold_workdir(recs: Records) -> contextlib.AbstractContextManager:
+    """The run's hold on its workdir (:func:`gp_jax.workdir.lock`) from training to report,
+    taken after joining the process group, so that process 0 holds it for all."""
+    distributed.initialize(recs.config.distributed)
+    return workdir_lib.lock(recs.workdir)
+
+
 def train_and_evaluate(recs: Records) -> dict[str, Any]:
     """``mode=train``: trains (resuming), evaluates on val every epoch, then test; writes the
     report."""
-    result, timing = fit_records(recs)
-    return write_report(recs, result, timing)
+    with hold_workdir(recs):
+        result, timing = fit_records(recs)
+        return write_report(recs, result, timing)
 
 
 def report_only(recs: Records) -> dict[str, Any]:
     """``mode=report``: the test evaluation and report of the latest checkpoint (the training
     run's timing is kept from its ``results.json``)."""
-    result, timing = fit_records(recs, train_now=False)
-    if (recs.workdir / RESULTS_FILE).is_file():  # a file of the earlier training run
-        trained = json.loads((recs.workdir / RESULTS_FILE).read_text()).get("timing")
-        if trained:
-            timing = {**trained, "test_eval_seconds": timing["test_eval_seconds"]}
-    return write_report(recs, result, timing)
+    with hold_workdir(recs):
+        result, timing = fit_records(recs, train_now=False)
+        if (recs.workdir / RESULTS_FILE).is_file():  # a file of the earlier training run
+            trained = json.loads((recs.workdir / RESULTS_FILE).read_text()).get("timing")
+            if trained:
+                timing = {**trained, "test_eval_seconds": timing["test_eval_seconds"]}
+        return write_report(recs, result, timing)
 
 
 class RecordsExperiment(Experiment):

@@ -169,6 +169,14 @@ def _try_lock(path: Path) -> TextIO | None:
 _GOT, _BUSY, _FAILED = 1, 0, 2
 
 
+def _broadcast(code: int) -> int:
+    """Process 0's ``code`` in every process of the group (a collective: all call it)."""
+    import numpy as np
+    from jax.experimental import multihost_utils
+
+    return int(multihost_utils.broadcast_one_to_all(np.int32(code)))
+
+
 def _acquire(path: Path) -> TextIO | None:
     """Takes the lock file ``path`` for this process's group: the open file (process 0, or
     the only process) or None (another process of the group).
@@ -182,17 +190,13 @@ def _acquire(path: Path) -> TextIO | None:
         if f is None:
             raise _busy(path, _holder(path))
         return f
-    import numpy as np
-    from jax.experimental import multihost_utils
-
     f, failure = None, None
     if index == 0:
         try:
             f = _try_lock(path)
         except WorkdirError as e:
             failure = e
-    code = _FAILED if failure else (_GOT if f is not None else _BUSY)
-    code = int(multihost_utils.broadcast_one_to_all(np.int32(code if index == 0 else 0)))
+    code = _broadcast(_FAILED if failure else (_GOT if f is not None else _BUSY))
     if failure is not None:
         raise failure
     if code == _FAILED:

@@ -284,3 +284,99 @@ def test_fit_runs_each_evaluator_after_every_epoch_and_logs_it(tmp_path):
         _fit(tmp_path / "none", 1, train=False)
     with pytest.raises(ValueError, match="may not be named 'train'"):
         _fit(tmp_path / "x", 1, evaluators={"train": probe})
+
+
+def test_fit_into_a_workdir_another_run_holds_is_refused_before_writing(tmp_path):
+    from test_workdir import hold
+
+    from gp_jax import workdir
+
+    proc, _ = hold(tmp_path)
+    try:
+        with pytest.raises(workdir.WorkdirError, match=f"in use by another run \\(pid {proc.pid}"):
+            _fit(tmp_path, 1)
+    finally:
+        proc.communicate("")
+    assert sorted(os.listdir(tmp_path)) == [workdir.LOCK_FILE]
+
+
+def _damage_newest(ckpt_dir, how: str) -> None:
+    """Damages the newest step of ``ckpt_dir`` as a full disk or a half-copied folder does."""
+    import shutil
+
+    step = os.path.join(ckpt_dir, str(max(int(d) for d in os.listdir(ckpt_dir) if d.isdigit())))
+    if how == "truncated":
+        biggest = max(glob.glob(f"{step}/state/**/d/*", recursive=True), key=os.path.getsize)
+        with open(biggest, "r+b") as f:
+            f.truncate(os.path.getsize(biggest) // 2)
+    elif how == "no metadata":
+        os.remove(os.path.join(step, "metadata", "metadata"))
+    elif how == "no state":
+        shutil.rmtree(os.path.join(step, "state"))
+
+
+@pytest.mark.parametrize("how", ["truncated", "no metadata", "no state"])
+def test_resume_skips_a_damaged_newest_checkpoint_and_ends_as_if_never_damaged(
+    uninterrupted, tmp_path, capsys, how
+):
+    """The newest of two steps damaged: the resume says so in one line, restarts from the
+    step before it, moves the damaged folder aside when it saves that step again, and ends
+    where the undamaged run ended."""
+    import shutil
+
+    workdir_a, state_a, _ = uninterrupted
+    shutil.copytree(workdir_a, tmp_path, dirs_exist_ok=True)
+    ckpt_dir = os.path.join(tmp_path, "checkpoints")
+    _damage_newest(ckpt_dir, how)
+    result = _fit(tmp_path, EPOCHS)
+    assert result.start_step == STEPS  # from step 1
+    warned = [x for x in capsys.readouterr().err.splitlines() if x.startswith("warning: ")]
+    assert len(warned) == 2, warned
+    assert warned[0].startswith(f"warning: checkpoint step 2 in {ckpt_dir} is damaged (")
+    assert warned[0].endswith("skipped, step 1 is used instead")
+    assert f"moved the damaged checkpoint step {ckpt_dir}/2 to {ckpt_dir}/2.damaged" in warned[1]
+    assert sorted(os.listdir(ckpt_dir)) == ["1", "2", "2.damaged"]
+    for a, b in zip(jax.tree.leaves(state_a), jax.tree.leaves(result.state), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=TOL, atol=TOL)
+    assert [(r["kind"], r["step"]) for r in _records(tmp_path)] == [
+        (r["kind"], r["step"]) for r in _records(workdir_a)
+    ]
+
+
+def test_a_damaged_only_checkpoint_stops_fit_and_predictor_naming_it(tmp_path):
+    """One step, damaged: no silent fresh start over it, no traceback from orbax; the error
+    names the step folder and the repair."""
+    from gp_jax import infer
+
+    with pytest.warns(UserWarning, match="NO PRETRAINED"):
+        _fit(tmp_path, 1)
+    ckpt_dir = os.path.join(tmp_path, "checkpoints")
+    _damage_newest(ckpt_dir, "no metadata")
+    want = (
+        f"no complete checkpoint in {ckpt_dir}: step 1 is damaged \\(metadata/metadata is "
+        f"missing\\). Delete {ckpt_dir}/1 and rerun"
+    )
+    with pytest.raises(checkpoint.CheckpointError, match=want):
+        _fit(tmp_path, 2)
+    with pytest.raises(checkpoint.CheckpointError, match=want):
+        infer.Predictor.restore(tmp_path)
+    assert sorted(os.listdir(ckpt_dir)) == ["1"]
+
+
+def test_predictor_restores_the_newest_complete_checkpoint(uninterrupted, tmp_path, capsys):
+    import shutil
+
+    from gp_jax import infer
+
+    shutil.copytree(uninterrupted[0], tmp_path, dirs_exist_ok=True)
+    _damage_newest(os.path.join(tmp_path, "checkpoints"), "truncated")
+    predictor = infer.Predictor.restore(tmp_path)
+    assert predictor.metadata["epoch"] == 1
+    assert "step 2 " in capsys.readouterr().err
+    first = infer.Predictor.restore(uninterrupted[0], step=1)
+    for a, b in zip(
+        jax.tree.leaves(first.variables), jax.tree.leaves(predictor.variables), strict=True
+    ):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(checkpoint.CheckpointError, match="step 2 in .* is damaged"):
+        infer.Predictor.restore(tmp_path, step=2)

@@ -19,6 +19,7 @@ from typing import Any
 import ml_collections
 import numpy as np
 
+from gp_jax import workdir as workdir_lib
 from gp_jax.closed_loop.executor import (
     MODES,
     Episode,
@@ -237,7 +238,8 @@ class ClosedLoopExperiment(Experiment):
     name = "closed_loop"
 
     def run(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[str, Any]:
-        return run_experiment(config, workdir)
+        with workdir_lib.lock(workdir):  # before the episodes: a bad workdir costs nothing
+            return run_experiment(config, workdir)
 
 
 def _initial(pddl: Pddl):

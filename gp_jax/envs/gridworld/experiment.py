@@ -46,6 +46,7 @@ import numpy as np
 from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
 from gp_jax import train
+from gp_jax import workdir as workdir_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.gridworld import BOX_EVIDENCE, dataset, load_pddl
 from gp_jax.envs.gridworld import decoded as decoded_lib
@@ -360,8 +361,12 @@ class GridworldExperiment(Experiment):
     name = "gridworld"
 
     def run(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[str, Any]:
-        workdir = Path(workdir)
-        workdir.mkdir(parents=True, exist_ok=True)
+        # held for the whole run (data, every model, the report); each model's fit holds
+        # its own models/<name> too
+        with workdir_lib.lock(workdir) as path:
+            return self._run(config, path)
+
+    def _run(self, config: ml_collections.ConfigDict, workdir: Path) -> dict[str, Any]:
         t_start = time.perf_counter()
         models = [m.strip() for m in str(config.models).split(",") if m.strip()]
         for m in models:
