@@ -68,6 +68,11 @@ FILES = "files.json"  # DIR/<step>/files.json: {path under state/: size in bytes
 DAMAGED_SUFFIX = ".damaged"
 
 
+# (folder, step, why) of the damaged steps a warning has named in this process: once each,
+# however many times the folder is opened (a run's resume, then its calibration)
+_warned: set[tuple[str, int, str]] = set()
+
+
 class CheckpointError(FileNotFoundError):
     """A checkpoint folder is missing, empty or incomplete, or a step in it is damaged."""
 
@@ -172,7 +177,7 @@ class Checkpointer:
             enable_async_checkpointing=False,
         )
         self._manager = ocp.CheckpointManager(self.directory, options=options, item_names=ITEMS)
-        # {step: why} of the damaged steps latest_step skipped (warned about once each)
+        # {step: why} of the damaged steps latest_step found (save moves them aside)
         self.damaged: dict[int, str] = {}
 
     def _step_dir(self, step: int) -> Path:
@@ -182,7 +187,7 @@ class Checkpointer:
         """The newest complete step, None if there is no step at all.
 
         Newer damaged steps (:func:`step_damage`) are skipped, each with one warning line on
-        stderr, and kept in :attr:`damaged`.
+        stderr (once per process), and kept in :attr:`damaged`.
 
         Raises:
           CheckpointError: there are steps, and every one is damaged.
@@ -192,7 +197,8 @@ class Checkpointer:
             why = step_damage(self._step_dir(step))
             if why is None:
                 for bad, reason in found.items():
-                    if bad not in self.damaged:
+                    if (self.directory, bad, reason) not in _warned:
+                        _warned.add((self.directory, bad, reason))
                         print(
                             f"warning: checkpoint step {bad} in {self.directory} is damaged "
                             f"({reason}): skipped, step {step} is used instead",
@@ -223,7 +229,7 @@ class Checkpointer:
         if step in self.damaged:
             self._set_aside(step)
         self._manager.save(
-            int(step),
+            step,
             args=ocp.args.Composite(
                 state=ocp.args.StandardSave(state),
                 metadata=ocp.args.JsonSave(metadata),

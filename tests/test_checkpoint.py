@@ -117,3 +117,93 @@ def test_update_metadata_merges_in_place_and_keeps_the_state(state, tmp_path):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     with pytest.raises(checkpoint.CheckpointError, match="no checkpoint for step 7"):
         checkpoint.update_metadata(tmp_path, {}, step=7)
+
+
+@pytest.fixture(scope="module")
+def two_steps(state, tmp_path_factory):
+    """A folder with the TrainState saved at steps 1 and 2 (metadata {"epoch": step})."""
+    path = tmp_path_factory.mktemp("two_steps")
+    with checkpoint.Checkpointer(path) as ckpt:
+        for step in (1, 2):
+            ckpt.save(step, state, {"epoch": step})
+    return path
+
+
+# How a step gets damaged (a full disk, a half-copied or half-deleted folder), and what the
+# warning then says.
+DAMAGE = {
+    "a truncated state file": ("state/d", "bytes, "),
+    "no metadata file": ("metadata/metadata", "metadata/metadata is missing"),
+    "no state folder": ("state", "its state/ folder is missing"),
+    "no tree structure": ("state/_METADATA", "state/_METADATA (the tree structure) is missing"),
+    "garbled metadata": ("metadata/metadata", "metadata/metadata is unreadable or not JSON"),
+}
+
+
+def _damage(step_dir, how: str) -> None:
+    import shutil
+
+    target = step_dir / DAMAGE[how][0]
+    if how == "a truncated state file":
+        biggest = max(target.iterdir(), key=lambda p: p.stat().st_size)
+        with open(biggest, "r+b") as f:
+            f.truncate(biggest.stat().st_size - 1)
+    elif how == "garbled metadata":
+        target.write_text('{"epoch": 2')
+    elif target.is_dir():
+        shutil.rmtree(target)
+    else:
+        target.unlink()
+
+
+@pytest.mark.parametrize("how", list(DAMAGE))
+def test_restore_falls_back_past_a_damaged_newest_step_saying_why(
+    two_steps, state, tmp_path, capsys, how
+):
+    import shutil
+
+    from gp_jax.train import distributed
+
+    shutil.copytree(two_steps, tmp_path, dirs_exist_ok=True)
+    _damage(tmp_path / "2", how)
+    template = train.abstract_train_state(
+        tiny_config(), tiny_layout(), make_batch(np.random.default_rng(1)), 2
+    )
+    with checkpoint.Checkpointer(tmp_path, create=False) as ckpt:
+        assert ckpt.latest_step() == 1
+        restored, meta = ckpt.restore(template)
+        assert meta == {"epoch": 1} and ckpt.damaged.keys() == {2}
+        with pytest.raises(checkpoint.CheckpointError, match=r"step 2 in .* is damaged \("):
+            ckpt.restore(template, step=2)
+    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"warning: checkpoint step 2 in {tmp_path}")
+    assert DAMAGE[how][1] in err[0] and err[0].endswith("skipped, step 1 is used instead")
+    # the calibration's temperatures go into the step that restores, and so does a report
+    assert checkpoint.update_metadata(tmp_path, {"t": 1})["epoch"] == 1
+    assert checkpoint.read_metadata(tmp_path) == {"epoch": 1, "t": 1}
+    assert distributed.last_complete_step(tmp_path) == 1
+
+    shutil.rmtree(tmp_path / "1")  # the damaged step alone
+    with (
+        checkpoint.Checkpointer(tmp_path, create=False) as ckpt,
+        pytest.raises(checkpoint.CheckpointError) as e,
+    ):
+        ckpt.restore(template)
+    assert str(e.value).startswith(f"no complete checkpoint in {tmp_path}: step 2 is damaged (")
+    assert f"Delete {tmp_path / '2'} and rerun the training" in str(e.value)
+    assert distributed.last_complete_step(tmp_path) == 0
+
+
+def test_a_step_without_a_file_list_restores_and_is_checked_for_the_rest(two_steps, tmp_path):
+    """Steps written before steps listed their files' sizes."""
+    import shutil
+
+    shutil.copytree(two_steps, tmp_path, dirs_exist_ok=True)
+    for step in ("1", "2"):
+        (tmp_path / step / checkpoint.FILES).unlink()
+    assert checkpoint.step_damage(tmp_path / "2") is None
+    assert checkpoint.read_metadata(tmp_path) == {"epoch": 2}
+    _damage(tmp_path / "2", "no tree structure")
+    assert checkpoint.read_metadata(tmp_path) == {"epoch": 1}

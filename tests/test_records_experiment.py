@@ -171,3 +171,30 @@ def test_box_evidence_comes_from_the_config_and_names_the_records_predicates():
     assert experiment.box_evidence_of(config, ("on", "visible")) == BoxEvidence(
         "visible", ("on",), 10.0
     )
+
+
+def test_a_workdir_that_is_a_file_or_another_runs_is_one_error_line(trained, tmp_path, capsys):
+    """Refused before anything is written into it, with one line that names the file or
+    the running process."""
+    from test_workdir import hold
+
+    from gp_jax import workdir
+
+    _, data, _ = trained
+    path = tmp_path / "file"
+    path.write_text("mine")
+    assert experiment.run(_config(data), path) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        f"error: workdir {path}: is a file, not a folder (it is kept); give a folder's path"
+    ]
+    assert path.read_text() == "mine"
+    proc, _ = hold(tmp_path / "busy")
+    try:
+        assert experiment.run(_config(data), tmp_path / "busy") == 1
+    finally:
+        proc.communicate("")
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: workdir {tmp_path / 'busy'} is in use")
+    assert f"(pid {proc.pid} on host " in err[0]
+    assert sorted(p.name for p in (tmp_path / "busy").iterdir()) == [workdir.LOCK_FILE]

@@ -136,3 +136,20 @@ def test_in_a_process_group_process_0_alone_takes_the_lock(tmp_path, monkeypatch
             pass
     finally:
         proc.communicate("")
+
+
+def test_gridworld_and_the_closed_loop_refuse_a_file_workdir_before_their_work(tmp_path):
+    """Refused at once (no data generated, no episodes run), the file kept."""
+    from configs import closed_loop, gridworld
+    from gp_jax.closed_loop.experiment import ClosedLoopExperiment
+    from gp_jax.envs.gridworld.experiment import GridworldExperiment
+
+    path = tmp_path / "results"
+    path.write_text("mine")
+    with pytest.raises(workdir.WorkdirError, match="results: is a file"):
+        GridworldExperiment().run(gridworld.get_config(), path)
+    config = closed_loop.get_config()
+    config.perceiver, config.progress = "true", False
+    with pytest.raises(workdir.WorkdirError, match="results: is a file"):
+        ClosedLoopExperiment().run(config, path)
+    assert path.read_text() == "mine" and sorted(os.listdir(tmp_path)) == ["results"]
