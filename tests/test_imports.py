@@ -22,6 +22,7 @@ CORE = (
     "gp_jax.pddl",
     "gp_jax.report",
     "gp_jax.train",
+    "gp_jax.workdir",
 )
 
 
