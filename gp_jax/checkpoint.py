@@ -168,6 +168,8 @@ class Checkpointer:
         self, directory: str | os.PathLike[str], max_to_keep: int | None = 3, create: bool = True
     ) -> None:
         self.directory = os.path.abspath(os.fspath(directory))
+        if os.path.exists(self.directory) and not os.path.isdir(self.directory):
+            raise CheckpointError(f"checkpoint folder {self.directory} is a file, not a folder")
         if not create and not os.path.isdir(self.directory):
             raise CheckpointError(f"checkpoint folder {self.directory} does not exist")
         options = ocp.CheckpointManagerOptions(
@@ -214,7 +216,7 @@ class Checkpointer:
         folders = ", ".join(str(self._step_dir(s)) for s in found)
         raise CheckpointError(
             f"no complete checkpoint in {self.directory}: {listed}. Delete {folders} and "
-            "rerun the training that wrote it (it starts again from the first epoch)"
+            "rerun the training (it starts again from the first epoch)"
         )
 
     def all_steps(self) -> list[int]:

@@ -84,9 +84,8 @@ def prepare(workdir: str | os.PathLike[str]) -> Path:
     """
     path = Path(workdir)
     if path.exists() and not path.is_dir():
-        raise WorkdirError(
-            f"workdir {path}: is a file, not a folder (it is kept); give a folder's path"
-        )
+        what = "is a file, not a folder" if path.is_file() else "is not a folder"
+        raise WorkdirError(f"workdir {path}: {what} (it is kept); give a folder's path")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):

@@ -207,3 +207,13 @@ def test_a_step_without_a_file_list_restores_and_is_checked_for_the_rest(two_ste
     assert checkpoint.read_metadata(tmp_path) == {"epoch": 2}
     _damage(tmp_path / "2", "no tree structure")
     assert checkpoint.read_metadata(tmp_path) == {"epoch": 1}
+
+
+def test_a_checkpoint_folder_that_is_a_file_is_refused_before_training(tmp_path):
+    """Not at the first save, an epoch later (a workdir whose checkpoints/ is a file)."""
+    path = tmp_path / "checkpoints"
+    path.write_text("mine")
+    for create in (True, False):
+        with pytest.raises(checkpoint.CheckpointError, match="checkpoints is a file, not a folder"):
+            checkpoint.Checkpointer(path, create=create)
+    assert path.read_text() == "mine"
