@@ -442,7 +442,7 @@ def write_report(
     return results
 
 
-def hold_workdir(recs: Records) -> contextlib.AbstractContextManager:
+def hold_workdir(recs: Records) -> contextlib.AbstractContextManager[Path]:
     """The run's hold on its workdir (:func:`gp_jax.workdir.lock`) from training to report,
     taken after joining the process group, so that process 0 holds it for all."""
     distributed.initialize(recs.config.distributed)

@@ -32,6 +32,7 @@ Usage::
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime
 import errno
 import fcntl
@@ -56,19 +57,26 @@ class WorkdirError(ValueError):
     """The workdir is a file, cannot be made or opened, or another run holds it."""
 
 
-# real path -> [the open lock file, or None in processes of a group other than 0;
-#               the holding thread; the depth of nested holds]
-_held: dict[str, list] = {}
+@dataclasses.dataclass
+class _Hold:
+    """This process's hold on one workdir."""
+
+    file: TextIO | None  # the open, locked file; None in processes of a group other than 0
+    thread: int  # the holding thread
+    depth: int = 1  # nested holds
+
+
+_held: dict[str, _Hold] = {}  # by the workdir's real path
 _held_guard = threading.Lock()
 
 
 def _close_in_child() -> None:
     # A forked child's copy of the lock file would keep the lock after the parent ends;
     # closing the copy leaves the parent's lock as it is (flock belongs to the open file).
-    for entry in _held.values():
-        if entry[0] is not None:
+    for hold in _held.values():
+        if hold.file is not None:
             with contextlib.suppress(OSError):
-                entry[0].close()
+                hold.file.close()
     _held.clear()
 
 
@@ -219,22 +227,21 @@ def lock(workdir: str | os.PathLike[str]) -> Iterator[Path]:
     key = os.path.realpath(path)
     me = threading.get_ident()
     with _held_guard:
-        entry = _held.get(key)
-        if entry is not None:
-            if entry[1] != me:
+        hold = _held.get(key)
+        if hold is not None:
+            if hold.thread != me:
                 raise _busy(path / LOCK_FILE, f"another thread of this process, pid {os.getpid()}")
-            entry[2] += 1
-    if entry is None:
-        f = _acquire(path / LOCK_FILE)
-        entry = [f, me, 1]
+            hold.depth += 1
+    if hold is None:
+        hold = _Hold(_acquire(path / LOCK_FILE), me)
         with _held_guard:
-            _held[key] = entry
+            _held[key] = hold
     try:
         yield path
     finally:
         with _held_guard:
-            entry[2] -= 1
-            if entry[2] == 0:
+            hold.depth -= 1
+            if hold.depth == 0:
                 _held.pop(key, None)
-                if entry[0] is not None:
-                    entry[0].close()  # closing the file drops the lock
+                if hold.file is not None:
+                    hold.file.close()  # closing the file drops the lock
