@@ -6,7 +6,7 @@ import jax
 import numpy as np
 import optax
 import pytest
-from test_train_support import make_batch, tiny_config, tiny_layout
+from test_train_support import DAMAGE, damage_step, make_batch, tiny_config, tiny_layout
 
 from gp_jax import checkpoint, train
 
@@ -129,33 +129,6 @@ def two_steps(state, tmp_path_factory):
     return path
 
 
-# How a step gets damaged (a full disk, a half-copied or half-deleted folder), and what the
-# warning then says.
-DAMAGE = {
-    "a truncated state file": ("state/d", "bytes, "),
-    "no metadata file": ("metadata/metadata", "metadata/metadata is missing"),
-    "no state folder": ("state", "its state/ folder is missing"),
-    "no tree structure": ("state/_METADATA", "state/_METADATA (the tree structure) is missing"),
-    "garbled metadata": ("metadata/metadata", "metadata/metadata is unreadable or not JSON"),
-}
-
-
-def _damage(step_dir, how: str) -> None:
-    import shutil
-
-    target = step_dir / DAMAGE[how][0]
-    if how == "a truncated state file":
-        biggest = max(target.iterdir(), key=lambda p: p.stat().st_size)
-        with open(biggest, "r+b") as f:
-            f.truncate(biggest.stat().st_size - 1)
-    elif how == "garbled metadata":
-        target.write_text('{"epoch": 2')
-    elif target.is_dir():
-        shutil.rmtree(target)
-    else:
-        target.unlink()
-
-
 @pytest.mark.parametrize("how", list(DAMAGE))
 def test_restore_falls_back_past_a_damaged_newest_step_saying_why(
     two_steps, state, tmp_path, capsys, how
@@ -165,7 +138,7 @@ def test_restore_falls_back_past_a_damaged_newest_step_saying_why(
     from gp_jax.train import distributed
 
     shutil.copytree(two_steps, tmp_path, dirs_exist_ok=True)
-    _damage(tmp_path / "2", how)
+    damage_step(tmp_path / "2", how)
     template = train.abstract_train_state(
         tiny_config(), tiny_layout(), make_batch(np.random.default_rng(1)), 2
     )
@@ -205,7 +178,7 @@ def test_a_step_without_a_file_list_restores_and_is_checked_for_the_rest(two_ste
         (tmp_path / step / checkpoint.FILES).unlink()
     assert checkpoint.step_damage(tmp_path / "2") is None
     assert checkpoint.read_metadata(tmp_path) == {"epoch": 2}
-    _damage(tmp_path / "2", "no tree structure")
+    damage_step(tmp_path / "2", "no tree structure")
     assert checkpoint.read_metadata(tmp_path) == {"epoch": 1}
 
 

@@ -10,7 +10,7 @@ import warnings
 import jax
 import numpy as np
 import pytest
-from test_train_support import make_batch, make_source, tiny_config, tiny_layout
+from test_train_support import damage_step, make_batch, make_source, tiny_config, tiny_layout
 
 from gp_jax import checkpoint, train
 from gp_jax.pddl.combos import Layout
@@ -301,21 +301,11 @@ def test_fit_into_a_workdir_another_run_holds_is_refused_before_writing(tmp_path
 
 
 def _damage_newest(ckpt_dir, how: str) -> None:
-    """Damages the newest step of ``ckpt_dir`` as a full disk or a half-copied folder does."""
-    import shutil
-
-    step = os.path.join(ckpt_dir, str(max(int(d) for d in os.listdir(ckpt_dir) if d.isdigit())))
-    if how == "truncated":
-        biggest = max(glob.glob(f"{step}/state/**/d/*", recursive=True), key=os.path.getsize)
-        with open(biggest, "r+b") as f:
-            f.truncate(os.path.getsize(biggest) // 2)
-    elif how == "no metadata":
-        os.remove(os.path.join(step, "metadata", "metadata"))
-    elif how == "no state":
-        shutil.rmtree(os.path.join(step, "state"))
+    newest = max(int(d) for d in os.listdir(ckpt_dir) if d.isdigit())
+    damage_step(os.path.join(ckpt_dir, str(newest)), how)
 
 
-@pytest.mark.parametrize("how", ["truncated", "no metadata", "no state"])
+@pytest.mark.parametrize("how", ["a truncated state file", "no metadata file", "no state folder"])
 def test_resume_skips_a_damaged_newest_checkpoint_and_ends_as_if_never_damaged(
     uninterrupted, tmp_path, capsys, how
 ):
@@ -351,7 +341,7 @@ def test_a_damaged_only_checkpoint_stops_fit_and_predictor_naming_it(tmp_path):
     with pytest.warns(UserWarning, match="NO PRETRAINED"):
         _fit(tmp_path, 1)
     ckpt_dir = os.path.join(tmp_path, "checkpoints")
-    _damage_newest(ckpt_dir, "no metadata")
+    _damage_newest(ckpt_dir, "no metadata file")
     want = (
         f"no complete checkpoint in {ckpt_dir}: step 1 is damaged \\(metadata/metadata is "
         f"missing\\). Delete {ckpt_dir}/1 and rerun"
@@ -369,7 +359,7 @@ def test_predictor_restores_the_newest_complete_checkpoint(uninterrupted, tmp_pa
     from gp_jax import infer
 
     shutil.copytree(uninterrupted[0], tmp_path, dirs_exist_ok=True)
-    _damage_newest(os.path.join(tmp_path, "checkpoints"), "truncated")
+    _damage_newest(os.path.join(tmp_path, "checkpoints"), "a truncated state file")
     predictor = infer.Predictor.restore(tmp_path)
     assert predictor.metadata["epoch"] == 1
     assert "step 2 " in capsys.readouterr().err

@@ -93,6 +93,35 @@ def make_source(num_batches: int, seen_epochs: list[int | None] | None = None):
     return source
 
 
+# How a checkpoint step gets damaged (a full disk, a copy cut short, a half-deleted folder):
+# {how: (what under DIR/<step> is damaged, what the warning then says)}
+DAMAGE = {
+    "a truncated state file": ("state", "bytes, "),
+    "no metadata file": ("metadata/metadata", "metadata/metadata is missing"),
+    "no state folder": ("state", "its state/ folder is missing"),
+    "no tree structure": ("state/_METADATA", "state/_METADATA (the tree structure) is missing"),
+    "garbled metadata": ("metadata/metadata", "metadata/metadata is unreadable or not JSON"),
+}
+
+
+def damage_step(step_dir, how: str) -> None:
+    """Damages the checkpoint step folder ``step_dir`` (``DIR/<step>``) as ``how`` says."""
+    import shutil
+    from pathlib import Path
+
+    target = Path(step_dir) / DAMAGE[how][0]
+    if how == "a truncated state file":
+        biggest = max(target.glob("**/d/*"), key=lambda p: p.stat().st_size)
+        with open(biggest, "r+b") as f:
+            f.truncate(biggest.stat().st_size // 2)
+    elif how == "garbled metadata":
+        target.write_text('{"epoch": 2')
+    elif target.is_dir():
+        shutil.rmtree(target)
+    else:
+        target.unlink()
+
+
 def test_tiny_layout_follows_the_combination_order():
     layout = tiny_layout()
     assert layout.objects == ("hand", "a", "b")
