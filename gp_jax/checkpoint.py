@@ -28,10 +28,9 @@ the dataset or the PDDL files:
 
 Damaged steps: after orbax has finished a step, :meth:`Checkpointer.save` writes
 ``DIR/<step>/files.json``, the size of every file under ``state/``. :func:`step_damage` checks a
-step from its files alone, whatever template restores it: both item folders, the metadata and
-the state's tree structure (``state/_METADATA``) as JSON, and, when the step has
-``files.json``, every state file at its written size (a step written before it had one is
-checked for the rest). :meth:`Checkpointer.latest_step`, and so every restore without a
+step from its files alone, whatever template restores it: both item folders, the metadata as
+a JSON object, and every state file at its written size (a step written before steps had
+``files.json``: orbax's tree structure file ``state/_METADATA`` as JSON). :meth:`Checkpointer.latest_step`, and so every restore without a
 step, resumes, ``Predictor.restore`` and the calibration's :func:`update_metadata` alike, is
 the newest complete step: each newer damaged one is skipped with one warning line on stderr.
 A damaged step asked for by number, or damaged steps and no complete one, are a
@@ -108,12 +107,11 @@ def step_damage(step_dir: str | os.PathLike[str]) -> str | None:
     meta, why = _json_file(step / "metadata" / "metadata", "metadata/metadata")
     if why is None and not isinstance(meta, dict):
         why = "metadata/metadata is not a JSON object"
-    if why is None:
-        _, why = _json_file(step / "state" / "_METADATA", "state/_METADATA (the tree structure)")
     if why is not None:
         return why
     if not (step / FILES).exists():
-        return None  # written before steps listed their files: nothing more to compare
+        # written before steps listed their files: orbax's tree structure file, at least
+        return _json_file(step / "state" / "_METADATA", "state/_METADATA")[1]
     written, why = _json_file(step / FILES, FILES)
     if why is not None:
         return why
@@ -287,12 +285,12 @@ class Checkpointer:
         return step
 
     def restore(self, template: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
-        """Restores (state, metadata) at ``step`` (default: latest).
+        """Restores (state, metadata) at ``step`` (default: the newest complete, :meth:`latest_step`).
 
         Args:
           template: a pytree of the saved structure (concrete arrays or ShapeDtypeStructs),
-            e.g. a freshly created TrainState; its non-pytree fields (apply_fn, tx) are
-            kept, its array values are replaced.
+            e.g. :meth:`gp_jax.train.TrainSetup.abstract_state`; only its structure, shapes,
+            dtypes and shardings are used.
         """
         step = self._step_or_latest(step)
         restored = self._manager.restore(
@@ -305,7 +303,7 @@ class Checkpointer:
         return restored["state"], dict(restored["metadata"])
 
     def restore_metadata(self, step: int | None = None) -> dict[str, Any]:
-        """Only the JSON metadata at ``step`` (default: latest)."""
+        """Only the JSON metadata at ``step`` (default: the newest complete)."""
         step = self._step_or_latest(step)
         restored = self._manager.restore(
             step, args=ocp.args.Composite(metadata=ocp.args.JsonRestore())
@@ -324,7 +322,7 @@ class Checkpointer:
 
 
 def read_metadata(directory: str | os.PathLike[str], step: int | None = None) -> dict[str, Any]:
-    """The metadata of the checkpoint at ``step`` (default: latest) in ``directory``."""
+    """The metadata of the checkpoint at ``step`` (default: the newest complete) in ``directory``."""
     with Checkpointer(directory, max_to_keep=None, create=False) as ckpt:
         return ckpt.restore_metadata(step)
 

@@ -99,7 +99,7 @@ DAMAGE = {
     "a truncated state file": ("state", "bytes, "),
     "no metadata file": ("metadata/metadata", "metadata/metadata is missing"),
     "no state folder": ("state", "its state/ folder is missing"),
-    "no tree structure": ("state/_METADATA", "state/_METADATA (the tree structure) is missing"),
+    "no tree structure": ("state/_METADATA", "state/_METADATA is missing"),
     "garbled metadata": ("metadata/metadata", "metadata/metadata is unreadable or not JSON"),
 }
 
