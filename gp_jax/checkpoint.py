@@ -27,15 +27,16 @@ the dataset or the PDDL files:
   (:mod:`gp_jax.calibration`); checkpoints without them restore uncalibrated.
 
 Damaged steps: after orbax has finished a step, :meth:`Checkpointer.save` writes
-``DIR/<step>/files.json``, the size of every file under ``state/``. :func:`step_damage` checks a
-step from its files alone, whatever template restores it: both item folders, the metadata as
-a JSON object, and every state file at its written size (a step written before steps had
-``files.json``: orbax's tree structure file ``state/_METADATA`` as JSON). :meth:`Checkpointer.latest_step`, and so every restore without a
-step, resumes, ``Predictor.restore`` and the calibration's :func:`update_metadata` alike, is
-the newest complete step: each newer damaged one is skipped with one warning line on stderr.
-A damaged step asked for by number, or damaged steps and no complete one, are a
-:class:`CheckpointError` that names the step and the repair. A resumed run that saves a
-damaged step's number again first moves the damaged folder aside to ``DIR/<step>.damaged``.
+``DIR/<step>/files.json``, the size of every file under ``state/``. :func:`step_damage`
+checks a step from its files alone, whatever template restores it: both item folders, the
+metadata as a JSON object, and every state file at its written size (a step written before
+steps had ``files.json``: orbax's tree structure file ``state/_METADATA`` as JSON).
+:meth:`Checkpointer.latest_step`, and so every restore without a step (resumes,
+``Predictor.restore``, the calibration's :func:`update_metadata`), is the newest complete
+step: each newer damaged one is skipped with one warning line on stderr. A damaged step
+asked for by number, or damaged steps and no complete one, are a :class:`CheckpointError`
+that names the step and the repair. A resumed run that saves a damaged step's number again
+first moves the damaged folder aside to ``DIR/<step>.damaged``.
 
 Restoring a TrainState needs an abstract target (``jax.ShapeDtypeStruct`` leaves of the
 same pytree): without one, orbax returns optax's NamedTuple states as plain lists.
@@ -285,7 +286,8 @@ class Checkpointer:
         return step
 
     def restore(self, template: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
-        """Restores (state, metadata) at ``step`` (default: the newest complete, :meth:`latest_step`).
+        """Restores (state, metadata) at ``step`` (default: the newest complete step,
+        :meth:`latest_step`).
 
         Args:
           template: a pytree of the saved structure (concrete arrays or ShapeDtypeStructs),
@@ -322,7 +324,8 @@ class Checkpointer:
 
 
 def read_metadata(directory: str | os.PathLike[str], step: int | None = None) -> dict[str, Any]:
-    """The metadata of the checkpoint at ``step`` (default: the newest complete) in ``directory``."""
+    """The metadata of the checkpoint at ``step`` (default: the newest complete step) in
+    ``directory``."""
     with Checkpointer(directory, max_to_keep=None, create=False) as ckpt:
         return ckpt.restore_metadata(step)
 
@@ -330,8 +333,8 @@ def read_metadata(directory: str | os.PathLike[str], step: int | None = None) ->
 def update_metadata(
     directory: str | os.PathLike[str], updates: dict[str, Any], step: int | None = None
 ) -> dict[str, Any]:
-    """Merges ``updates`` into the JSON metadata of the checkpoint at ``step`` (default:
-    latest) in place and returns the new metadata; the state is untouched.
+    """Merges ``updates`` into the JSON metadata of the checkpoint at ``step`` (default: the
+    newest complete) in place and returns the new metadata; the state is untouched.
 
     Orbax writes ``ocp.args.JsonSave`` as the file ``DIR/<step>/metadata/metadata``; it is
     replaced by write-then-rename, so a reader sees the old or the new metadata, never half.
@@ -361,7 +364,7 @@ def checkpoint_dir(path: str | os.PathLike[str]) -> str:
 
 
 def latest_step(directory: str | os.PathLike[str]) -> int:
-    """The newest checkpoint's step (epochs completed by ``fit``) in ``directory``, 0 if none."""
+    """The newest complete step (epochs completed by ``fit``) in ``directory``, 0 if none."""
     if not os.path.isdir(directory):
         return 0
     with Checkpointer(directory, max_to_keep=None, create=False) as ckpt:
