@@ -20,7 +20,9 @@ from pathlib import Path
 from absl import app, flags
 
 from gp_jax import configs, train
+from gp_jax.checkpoint import CheckpointError
 from gp_jax.envs.gridworld import experiment, report
+from gp_jax.workdir import WorkdirError
 
 _CONFIG = configs.define_config_flag(Path(__file__).parents[1] / "configs" / "gridworld.py")
 _WORKDIR = flags.DEFINE_string("workdir", None, "default: runs/gridworld[-quick]")
@@ -37,6 +39,9 @@ def main(argv: list[str]) -> int:
     except train.NonFiniteLossError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
+    except (WorkdirError, CheckpointError) as e:  # a file, another run's, damaged checkpoints
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     print(report.format_table(summary))
     print(f"report: {workdir}/report.md, plot: {workdir}/f1.png")
     return 0
