@@ -234,6 +234,7 @@ class ClosedLoopExperiment(Experiment):
     name = "closed_loop"
 
     def run(self, config: ml_collections.ConfigDict, workdir: str | os.PathLike) -> dict[str, Any]:
+        configs.validate(config, self.name)  # before the lock makes the workdir
         with workdir_lib.lock(workdir):  # before the episodes: a bad workdir costs nothing
             return run_experiment(config, workdir)
 
