@@ -176,7 +176,8 @@ class Predictor:
         """
         ckpt_dir = os.fspath(ckpt_dir)
         if not os.path.isdir(ckpt_dir):
-            raise ckpt_lib.CheckpointError(f"checkpoint folder {ckpt_dir} does not exist")
+            what = "is not a folder" if os.path.exists(ckpt_dir) else "does not exist"
+            raise ckpt_lib.CheckpointError(f"checkpoint folder {ckpt_dir} {what}")
         with ckpt_lib.Checkpointer(
             ckpt_lib.checkpoint_dir(ckpt_dir), max_to_keep=None, create=False
         ) as ckpt:

@@ -109,7 +109,9 @@ def test_cli_errors_name_the_bad_input(trained, tmp_path, capsys):
     not_image.write_text("hello")
     cases = [
         (["--checkpoint", str(tmp_path / "nope"), "--image", str(image_path), "--boxes", "{}"],
-         "nope"),
+         "nope does not exist"),
+        (["--checkpoint", str(not_image), "--image", str(image_path), "--boxes", "{}"],
+         "notes.txt is not a folder"),
         (["--checkpoint", str(workdir), "--image", str(not_image), "--boxes", "{}"],
          "notes.txt: not a readable image"),
         (["--checkpoint", str(workdir), "--image", str(image_path), "--boxes", str(bad_json)],
