@@ -229,6 +229,13 @@ def _select(task: _Task, vb: VideoBoxes) -> tuple[np.ndarray, np.ndarray] | None
     return kf.select(task.lits, vb.boxes, vb.present, vb.frames, task.k, task.span)
 
 
+def no_keyframes_detail(task: _Task, vb: VideoBoxes) -> str:
+    """Why a video with boxes `vb` has no keyframes (the `no_usable_keyframes` detail)."""
+    return "no pre and post keyframes: " + kf.why_no_keyframes(
+        task.lits, vb.boxes, vb.present, vb.frames, task.objects, task.span
+    )
+
+
 def process_video(task: _Task) -> _Result:
     """Keyframes of one video -> a record example, or a skip reason (details and warnings
     start with the video's place in its source)."""
@@ -275,10 +282,7 @@ def _process_video(task: _Task) -> _Result:
             res.total_s = time.perf_counter() - t0
             return res
     if sel is None:
-        res.reason = "no_usable_keyframes"
-        res.detail = "no pre and post keyframes: " + kf.why_no_keyframes(
-            task.lits, vb.boxes, vb.present, vb.frames, task.objects, task.span
-        )
+        res.reason, res.detail = "no_usable_keyframes", no_keyframes_detail(task, vb)
         res.total_s = time.perf_counter() - t0
         return res
     te = time.perf_counter()
@@ -314,11 +318,14 @@ class _Plan:
     source: str = "manifest"
 
 
-def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan:
+def plan_listing(
+    listing: Listing, domain: Domain, config: BuildConfig, check_files: bool = True
+) -> _Plan:
     """Classifies every candidate, assigns splits and chunks; labels computed once per call.
 
     Splits: a candidate's own split, or for the train pool (split None) train, with
     `val_fraction` of the pool (sorted ids, seeded permutation) held out as val.
+    `check_files=False` (labels without videos): no `missing_file` skips.
     """
     p = domain.pddl
     objects = tuple(p.objects)
@@ -333,7 +340,7 @@ def plan_listing(listing: Listing, domain: Domain, config: BuildConfig) -> _Plan
     for c in listing.candidates:
         if not c.has_boxes:
             skipped["no_boxes"].append(c.id)
-        elif not c.path.exists():
+        elif check_files and not c.path.exists():
             skipped["missing_file"].append(c.id)
             details[c.id] = (f"{c.where}: " if c.where else "") + f"{c.path} does not exist"
         else:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Iterator, Mapping, Sequence, Set
+from collections.abc import Callable, Iterator, Mapping, Sequence, Set
 from pathlib import Path
 
 from gp_jax.data.build import BuildError, Domain
@@ -50,6 +50,7 @@ def ssv2_listing(
     box_paths: Sequence[str | os.PathLike],
     domain: Domain,
     with_boxes: bool = True,
+    progress: Callable[[int], None] | None = None,
 ) -> Listing:
     """SSv2 + Something-Else through the domain's template map, in the internal form.
 
@@ -57,6 +58,7 @@ def ssv2_listing(
     `ssv2.DEFAULT_CATEGORIES`, hand -> hand, 0000 -> a, 0001 -> b, 0002 -> c).
     `with_boxes=False` (for a Beam runner): the candidates carry no boxes, and
     `Listing.box_source` names the box files the pipeline joins by video id.
+    `progress`: called with the bytes of box files read.
     """
     if domain.call_for is None:
         raise BuildError(f"domain {domain.name!r} has no SSv2 template map (call_for)")
@@ -64,7 +66,7 @@ def ssv2_listing(
     categories = dict(domain.categories or ssv2.DEFAULT_CATEGORIES)
     listing = ssv2.listing(
         ssv2.read_labels(labels_dir), box_paths, Path(videos_dir), objects, domain.call_for,
-        categories, with_boxes=with_boxes,
+        categories, with_boxes=with_boxes, progress=progress,
     )  # fmt: skip
     if not with_boxes:
         files = tuple(str(p) for p in ssv2.box_files(box_paths))

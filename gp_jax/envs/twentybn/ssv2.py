@@ -2,7 +2,7 @@
 
 Formats (see docs/data-formats.md): label files under two naming schemes
 (`something-something-v2-{labels,train,validation,test}.json` or `{labels,train,...}.json`);
-box files `bounding_box_smthsmth_part*.json`, each mapping a video id to per-frame records
+box files `bounding_box_smthsmth_part*.json` (or `.json.gz`), each mapping a video id to per-frame records
 whose boxes carry a `standard_category` of `hand`, `0000`, `0001`, `0002`.
 
 `listing` converts both to the build's internal form (`gp_jax.data.listing`) through an
@@ -13,9 +13,12 @@ the line, column and character offset; for structural errors the video id and fr
 from __future__ import annotations
 
 import dataclasses
+import gzip
+import io
 import json
 import os
 import re
+import zlib
 from collections.abc import Callable, Container, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -41,6 +44,9 @@ LABEL_SCHEMES = (
 )
 VIDEO_DIRS = ("videos", "20bn-something-something-v2", ".")
 BOX_FILE_GLOB = "bounding_box_smthsmth_part*.json"
+BOX_FILE_GLOBS = (BOX_FILE_GLOB, BOX_FILE_GLOB + ".gz")
+_BOM = "\ufeff"
+_BOM_MESSAGE = "starts with a byte order mark (BOM); save it as UTF-8 without one"
 # Something-Else standard categories -> PDDL object names of the 20BN problem.
 DEFAULT_CATEGORIES = {"hand": "hand", "0000": "a", "0001": "b", "0002": "c"}
 _SLOT = re.compile(r"\[[^\[\]]*\]")
@@ -61,6 +67,10 @@ def load_json(path: str | os.PathLike) -> Any:
             text = f.read()
     except OSError as e:
         raise Ssv2FormatError(f"{path}: cannot read: {e.strerror}") from e
+    except UnicodeDecodeError as e:
+        raise Ssv2FormatError(f"{path}: not UTF-8 text: {e}") from e
+    if text.startswith(_BOM):
+        raise Ssv2FormatError(f"{path}: {_BOM_MESSAGE}")
     try:
         return json.loads(text)
     except json.JSONDecodeError as e:
@@ -289,13 +299,13 @@ def parse_video_boxes(
 
 
 def box_files(paths: Iterable[str | os.PathLike]) -> list[Path]:
-    """Expands folders to their `bounding_box_smthsmth_part*.json` files."""
+    """Expands folders to their `bounding_box_smthsmth_part*.json` (or `.json.gz`) files."""
     out: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            found = sorted(p.glob(BOX_FILE_GLOB))
+            found = sorted(f for g in BOX_FILE_GLOBS for f in p.glob(g))
             if not found:
-                raise Ssv2FormatError(f"{p}: no {BOX_FILE_GLOB} files")
+                raise Ssv2FormatError(f"{p}: no {' or '.join(BOX_FILE_GLOBS)} files")
             out.extend(found)
         elif p.is_file():
             out.append(p)
@@ -387,6 +397,8 @@ class _JsonObjectStream:
     def members(self) -> Iterator[tuple[str, Any]]:
         """Yields (key, value) of the top-level object in file order."""
         self._fill(self.chunk)
+        if self.buf.startswith(_BOM):
+            raise Ssv2FormatError(f"{self.path}: {_BOM_MESSAGE}")
         c = self._skip_ws()
         if c != "{":
             raise self.error(self.i, "expected '{' (an object video id -> frame records)")
@@ -422,34 +434,49 @@ def iter_boxes(
     categories: Mapping[str, str] = DEFAULT_CATEGORIES,
     keep: Container[str] | None = None,
     seen: set[str] | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> Iterator[tuple[int, str, VideoBoxes]]:
     """Streams Something-Else box files: (file index, video id, `VideoBoxes`) in file order.
 
     One video's JSON is in memory at a time (plus a read-ahead window of a few MB), so the
     memory a part file costs is that of the compact arrays kept, not of its parsed JSON.
     A video listed twice (in two files, or twice in one) is yielded once per listing.
+    A file whose name ends in `.gz` is read through gzip.
 
     Args:
       paths: box files or folders holding them.
       objects: object names in record order (boxes per frame follow it).
       keep: only convert these video ids (the others are checked for JSON syntax only).
       seen: if given, every video id found in the files is added to it.
+      progress: if given, called with the bytes of the files read since its last call.
     """
     for index, path in enumerate(box_files(paths)):
         try:
-            f = open(path, encoding="utf-8")  # noqa: SIM115 (closed by the `with` below)
+            raw = open(path, "rb")  # noqa: SIM115 (closed by the `with` below)
         except OSError as e:
             raise Ssv2FormatError(f"{path}: cannot read: {e.strerror}") from e
-        with f:
+        packed = path.name.endswith(".gz")
+        stream = gzip.GzipFile(fileobj=raw, mode="rb") if packed else raw
+        done = 0
+        with raw, io.TextIOWrapper(stream, encoding="utf-8") as f:
             try:
                 for vid, recs in _JsonObjectStream(path, f).members():
                     if seen is not None:
                         seen.add(vid)
+                    if progress is not None:
+                        progress(raw.tell() - done)
+                        done = raw.tell()
                     if keep is not None and vid not in keep:
                         continue
                     yield index, vid, parse_video_boxes(path, vid, recs, objects, categories)
+                if progress is not None:
+                    progress(raw.tell() - done)
             except UnicodeDecodeError as e:
                 raise Ssv2FormatError(f"{path}: not UTF-8 text: {e}") from e
+            except (EOFError, zlib.error, gzip.BadGzipFile) as e:  # only a .gz file raises these
+                raise Ssv2FormatError(f"{path}: not a complete gzip file: {e}") from e
+            except OSError as e:
+                raise Ssv2FormatError(f"{path}: cannot read: {e}") from e
 
 
 def read_boxes(
@@ -458,13 +485,14 @@ def read_boxes(
     categories: Mapping[str, str] = DEFAULT_CATEGORIES,
     keep: Container[str] | None = None,
     seen: set[str] | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> dict[str, VideoBoxes]:
     """Reads Something-Else box files into video id -> `VideoBoxes` (streaming, see
     `iter_boxes`); a video in two parts gets the frames of both (the first file's record
     where both have a frame).
     """
     out: dict[str, VideoBoxes] = {}
-    for _, vid, vb in iter_boxes(paths, objects, categories, keep, seen):
+    for _, vid, vb in iter_boxes(paths, objects, categories, keep, seen, progress):
         out[vid] = merge_boxes(out[vid], vb) if vid in out else vb
     return out
 
@@ -492,6 +520,7 @@ def listing(
     call_for: Callable[[Mapping[str, Any]], str | None],
     categories: Mapping[str, str] = DEFAULT_CATEGORIES,
     with_boxes: bool = True,
+    progress: Callable[[int], None] | None = None,
 ) -> Listing:
     """SSv2 + Something-Else in the build's internal form (`gp_jax.data.listing`).
 
@@ -500,6 +529,7 @@ def listing(
     form the train pool (the build holds `val_fraction` of it out for val), official
     validation videos are the test split, official test videos are skipped (no labels).
     `with_boxes=False`: the boxes are streamed only to learn which videos have any.
+    `progress`: called with the bytes of box files read (`iter_boxes`).
     """
     out = Listing([], {}, {}, source="ssv2+something-else")
     listed: set[str] = set()
@@ -534,12 +564,12 @@ def listing(
     seen: set[str] = set()
     boxes: dict[str, VideoBoxes] = {}
     if with_boxes:
-        boxes = read_boxes(box_paths, objects, categories, keep=cands, seen=seen)
+        boxes = read_boxes(box_paths, objects, categories, cands, seen, progress)
         boxed = {v for v, vb in boxes.items() if vb.frames.size}
     else:  # a video has frames once merged iff one of its listings has
         boxed = {
             v
-            for _, v, vb in iter_boxes(box_paths, objects, categories, cands, seen)
+            for _, v, vb in iter_boxes(box_paths, objects, categories, cands, seen, progress)
             if vb.frames.size
         }
     for vid in seen - listed:
