@@ -71,17 +71,20 @@ def trimmed(mask: np.ndarray, trim: int) -> np.ndarray:
     """`mask` without the first and last `trim` frames of each run; a run of n frames keeps
     at least its middle frame(s) (trim is cut to (n - 1) // 2). bool [F] -> bool [F]."""
     mask = np.asarray(mask, bool)
-    out = np.zeros_like(mask)
     ids = run_ids(mask)
-    for r in range(int(ids.max(initial=-1)) + 1):
-        idx = np.flatnonzero(ids == r)
-        m = min(int(trim), (len(idx) - 1) // 2)
-        out[idx[m : len(idx) - m]] = True
-    return out
+    if not mask.any():
+        return np.zeros_like(mask)
+    idx = np.arange(mask.shape[0])
+    starts = np.flatnonzero(mask & ~np.concatenate([[False], mask[:-1]]))
+    ends = np.flatnonzero(mask & ~np.concatenate([mask[1:], [False]]))  # last frame of a run
+    run = np.maximum(ids, 0)
+    pos, length = idx - starts[run], (ends - starts + 1)[run]
+    m = np.minimum(int(trim), (length - 1) // 2)
+    return mask & (pos >= m) & (pos < length - m)
 
 
 def _centres(b: np.ndarray) -> np.ndarray:
-    return np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], axis=-1)
+    return (b[:, :2] + b[:, 2:]) / 2
 
 
 def held(
@@ -95,28 +98,68 @@ def held(
     ids = run_ids(ov)
     ch, ct = _centres(np.asarray(hand, float)), _centres(np.asarray(thing, float))
     diag = np.hypot(thing[:, 2] - thing[:, 0], thing[:, 3] - thing[:, 1])
-    f = ov.shape[0]
-    out = np.zeros(f, bool)
-    for t in np.flatnonzero(ov):
-        # only earlier frames: that x moves after t says nothing of t (the reach's end)
-        for s in range(max(0, t - ev.window), t):
-            if ids[s] != ids[t]:
-                continue
-            dt, dh = ct[t] - ct[s], ch[t] - ch[s]
-            # the hand went along: at least half x's displacement, in x's direction
-            if np.hypot(*dt) >= ev.min_motion * max(diag[t], 1e-6) and dt @ dh >= 0.5 * (dt @ dt):
-                out[t] = True
-                break
-    return out
+    need = ev.min_motion * np.maximum(diag, 1e-6)  # [F]: the motion that counts at t
+    f, w = ov.shape[0], min(ev.window, ov.shape[0] - 1)
+    if w < 1:
+        return np.zeros(f, bool)
+    # only earlier frames s = t - d (d = 1..w): that x moves after t says nothing of t
+    t = np.arange(f)
+    s = t - np.arange(1, w + 1)[:, None]  # [W, F]
+    valid = s >= 0
+    s = np.where(valid, s, 0)
+    dt, dh = ct - ct[s], ch - ch[s]  # [W, F, 2]
+    moved = np.hypot(dt[..., 0], dt[..., 1]) >= need
+    # the hand went along: at least half x's displacement, in x's direction
+    along = dt[..., 0] * dh[..., 0] + dt[..., 1] * dh[..., 1] >= 0.5 * (
+        dt[..., 0] * dt[..., 0] + dt[..., 1] * dt[..., 1]
+    )
+    return ov & (valid & (ids[s] == ids) & moved & along).any(axis=0)
 
 
 def contact(
-    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
+    hand: np.ndarray,
+    thing: np.ndarray,
+    hp: np.ndarray,
+    tp: np.ndarray,
+    ev: Evidence = Evidence(),
+    moved_with: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Frames with evidence that the hand touches the thing (module docstring). bool [F]."""
+    """Frames with evidence that the hand touches the thing (module docstring). bool [F].
+    `moved_with`: `held` of the same boxes, if known."""
     ov = overlapping(hand, thing, hp, tp)
     deep = ov & (overlap_ratio(np.asarray(hand, float), np.asarray(thing, float)) >= ev.min_overlap)
-    return (trimmed(ov, ev.trim) & deep) | held(hand, thing, hp, tp, ev)
+    if moved_with is None:
+        moved_with = held(hand, thing, hp, tp, ev)
+    return (trimmed(ov, ev.trim) & deep) | moved_with
+
+
+class HandEvidence:
+    """`contact` and `held` of one video's boxes for each (hand, thing) pair, each computed
+    once (a video's pre and post labels ask for the same pairs).
+
+    Args: boxes float [F, O, 4], present bool [F, O]; pairs are object indices.
+    """
+
+    def __init__(self, boxes: np.ndarray, present: np.ndarray, ev: Evidence = Evidence()):
+        self.boxes, self.present, self.ev = boxes, present, ev
+        self._held: dict[tuple[int, int], np.ndarray] = {}
+        self._contact: dict[tuple[int, int], np.ndarray] = {}
+
+    def _args(self, h: int, x: int) -> tuple[np.ndarray, ...]:
+        b, p = self.boxes, self.present
+        return b[:, h], b[:, x], p[:, h], p[:, x]
+
+    def held(self, h: int, x: int) -> np.ndarray:
+        """`held` of hand h and thing x, bool [F]."""
+        if (h, x) not in self._held:
+            self._held[h, x] = held(*self._args(h, x), self.ev)
+        return self._held[h, x]
+
+    def contact(self, h: int, x: int) -> np.ndarray:
+        """`contact` of hand h and thing x, bool [F]."""
+        if (h, x) not in self._contact:
+            self._contact[h, x] = contact(*self._args(h, x), self.ev, self.held(h, x))
+        return self._contact[h, x]
 
 
 def free(hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray) -> np.ndarray:

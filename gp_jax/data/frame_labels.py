@@ -45,6 +45,7 @@ from gp_jax.data.listing import Listing, sorted_ids
 FORMAT = "gp_jax.frame_labels"
 VERSION = 1
 _CHUNK = 1024  # videos per chunk: lines are written as each chunk is done
+_SEP = (",", ":")
 
 #: What the build learns from the videos and an export from annotations cannot.
 NOT_KNOWN = {
@@ -132,11 +133,12 @@ def export_labels(
     skipped = {r: list(v) for r, v in plan.skipped.items()}
     details = dict(plan.details)
     exported: dict[str, list[str]] = {s: [] for s in bd.SPLITS}
-    names: dict[str, tuple[list[str], list[str]]] = {}  # call -> (pre, post) literal names
+    labels: dict[str, str] = {}  # call -> the end of its lines (the literals), as JSON
+    objects_json = json.dumps(tracks, separators=_SEP)
     tasks = [t for s in bd.SPLITS for c in plan.chunks[s] for t in c]
     out = Path(out)
     tmp = out.with_name(out.name + ".tmp")
-    with gzip.open(tmp, "wt", encoding="utf-8") as f:
+    with gzip.open(tmp, "wt", encoding="utf-8", compresslevel=6) as f:
         f.write(json.dumps(header) + "\n")
         chunks = [tasks[i : i + _CHUNK] for i in range(0, len(tasks), _CHUNK)]
         picked = pool.map_chunks(pick_keyframes, chunks, config.workers, progress, "keyframes")
@@ -145,18 +147,16 @@ def export_labels(
                 skipped["no_usable_keyframes"].append(task.id)
                 details[task.id] = got.detail
                 continue
-            if task.call not in names:
-                names[task.call] = (
-                    literal_names(p.propositions, task.labels[0]),
-                    literal_names(p.propositions, task.labels[1]),
-                )
-            pre, post = names[task.call]
-            line = {
-                "id": task.id, "split": task.split, "action_id": task.action_id,
-                "action": task.call, "objects": tracks, "pre_frames": list(got.pre),
-                "post_frames": list(got.post), "pre": pre, "post": post,
-            }  # fmt: skip
-            f.write(json.dumps(line, separators=(",", ":")) + "\n")
+            if task.call not in labels:  # the same for every video of a call: once
+                pre, post = (literal_names(p.propositions, task.labels[j]) for j in (0, 1))
+                labels[task.call] = json.dumps({"pre": pre, "post": post}, separators=_SEP)[1:]
+            head = {"id": task.id, "split": task.split, "action_id": task.action_id,
+                    "action": task.call}  # fmt: skip
+            f.write(
+                f'{json.dumps(head, separators=_SEP)[:-1]},"objects":{objects_json},'
+                f'"pre_frames":[{",".join(map(str, got.pre))}],'
+                f'"post_frames":[{",".join(map(str, got.post))}],{labels[task.call]}\n'
+            )
             exported[task.split].append(task.id)
     os.replace(tmp, out)
     skipped = {r: sorted_ids(v) for r, v in skipped.items()}

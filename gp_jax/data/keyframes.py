@@ -154,11 +154,17 @@ def disjoint(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def consistent_frames(lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray) -> np.ndarray:
+def consistent_frames(
+    lits: BoxLiterals,
+    boxes: np.ndarray,
+    present: np.ndarray,
+    hand: ct.HandEvidence | None = None,
+) -> np.ndarray:
     """Frames that contradict none of `lits` and show the evidence its hand literals need.
 
     Args:
       boxes: float32 [F, O, 4]; present: bool [F, O].
+      hand: the video's hand evidence, shared by its phases (None: computed here).
     Returns:
       bool [F].
     """
@@ -170,16 +176,17 @@ def consistent_frames(lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray)
     for x, y in lits.touching:
         both = present[:, x] & present[:, y]
         ok &= ~(both & disjoint(boxes[:, x], boxes[:, y]))
-    ev = lits.evidence
+    if lits.contact.size or lits.held.size:
+        hand = hand or ct.HandEvidence(boxes, present, lits.evidence)
     for h, x in lits.contact:
-        ok &= ct.contact(boxes[:, h], boxes[:, x], present[:, h], present[:, x], ev)
+        ok &= hand.contact(h, x)
     for h, x in lits.held:
-        ok &= ct.held(boxes[:, h], boxes[:, x], present[:, h], present[:, x], ev)
+        ok &= hand.held(h, x)
     return ok
 
 
 def preferred_frames(
-    lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray
+    lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray, ok: np.ndarray | None = None
 ) -> np.ndarray | None:
     """The consistent frames that also show evidence for the label's negative hand literals
     (`not touching(hand, x)`, `not in(x, hand)`: the hand has no box, or one disjoint from
@@ -187,21 +194,22 @@ def preferred_frames(
 
     Not a requirement: a hand over a thing it does not touch overlaps it in 2-D, so a label
     whose only such frames overlap is not dropped; the boundary counts them twice and the
-    keyframes are taken from them where a side has any.
+    keyframes are taken from them where a side has any. `ok`: `consistent_frames`, if known.
     """
     if not lits.free.size:
         return None
-    ok = consistent_frames(lits, boxes, present)
+    ok = consistent_frames(lits, boxes, present) if ok is None else ok.copy()
     for h, x in lits.free:
         ok &= ct.free(boxes[:, h], boxes[:, x], present[:, h], present[:, x])
     return ok
 
 
 def frame_masks(
-    lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray
+    lits: BoxLiterals, boxes: np.ndarray, present: np.ndarray, hand: ct.HandEvidence | None = None
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """(`consistent_frames`, `preferred_frames`) of one phase."""
-    return consistent_frames(lits, boxes, present), preferred_frames(lits, boxes, present)
+    ok = consistent_frames(lits, boxes, present, hand)
+    return ok, preferred_frames(lits, boxes, present, ok)
 
 
 def _before_after(pre: np.ndarray, post: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -308,7 +316,8 @@ def select(
     """Keyframe positions of one video from its (pre, post) box literals: `select_keyframes`,
     or `select_in_span` when the action's span is known. boxes [F, O, 4], present [F, O],
     frames int [F] (video frame of each annotated frame)."""
-    (pre_ok, pre_pref), (post_ok, post_pref) = (frame_masks(x, boxes, present) for x in lits)
+    hand = ct.HandEvidence(boxes, present, lits[0].evidence)  # both phases' pairs, once
+    (pre_ok, pre_pref), (post_ok, post_pref) = (frame_masks(x, boxes, present, hand) for x in lits)
     if span is None:
         return select_keyframes(pre_ok, post_ok, k, pre_pref, post_pref)
     return select_in_span(pre_ok, post_ok, frames, span, k, pre_pref, post_pref)
