@@ -170,3 +170,41 @@ def test_a_thing_held_still_has_no_moves_with_evidence_and_the_audit_says_so():
         "contact(hand, a)",
         "moves-with(a, hand)",
     ]
+
+
+def _held_by_definition(hand, thing, hp, tp, ev):
+    """`held` frame by frame as the module docstring states it."""
+    ov = hp & tp & ~kf.disjoint(hand, thing)
+    runs = ct.run_ids(ov)
+    centre = lambda b: np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2], float)  # noqa: E731
+    out = np.zeros(len(ov), bool)
+    for t in np.flatnonzero(ov):
+        diag = np.hypot(thing[t, 2] - thing[t, 0], thing[t, 3] - thing[t, 1])
+        for s in range(max(0, t - ev.window), t):
+            dt, dh = centre(thing[t]) - centre(thing[s]), centre(hand[t]) - centre(hand[s])
+            if runs[s] == runs[t] and np.hypot(*dt) >= ev.min_motion * max(diag, 1e-6):
+                out[t] |= dt @ dh >= 0.5 * (dt @ dt)
+    return out
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 24), st.integers(0, 4), st.integers(0, 2**31 - 1))
+def test_held_and_trimmed_match_their_frame_by_frame_definitions(f, window, seed):
+    rng = np.random.default_rng(seed)
+    centre = np.cumsum(rng.normal(0, 6, (f, 2, 2)), axis=0) + 60  # hand, thing drifting
+    centre[:, 1] += rng.normal(0, 2, (f, 2)) * rng.integers(0, 2)  # thing carried or not
+    size = rng.uniform(5, 40, (1, 2, 2))
+    boxes = np.concatenate([centre - size / 2, centre + size / 2], axis=-1).astype(np.float32)
+    present = rng.random((f, 2)) < 0.9
+    ev = ct.Evidence(window=window)
+    args = (boxes[:, 0], boxes[:, 1], present[:, 0], present[:, 1])
+    np.testing.assert_array_equal(ct.held(*args, ev), _held_by_definition(*args, ev))
+    hand = ct.HandEvidence(boxes, present, ev)
+    np.testing.assert_array_equal(hand.contact(0, 1), ct.contact(*args, ev))
+    mask, trim = rng.random(f) < 0.6, int(rng.integers(0, 4))
+    want = np.zeros(f, bool)
+    for r in range(int(ct.run_ids(mask).max(initial=-1)) + 1):
+        idx = np.flatnonzero(ct.run_ids(mask) == r)
+        m = min(trim, (len(idx) - 1) // 2)
+        want[idx[m : len(idx) - m]] = True
+    np.testing.assert_array_equal(ct.trimmed(mask, trim), want)
