@@ -180,8 +180,12 @@ def test_opposites_and_static_implications(pddl):
     assert "torn(a)" in post and "is-tearable(a)" in pre and "not is-rigid(a)" in pre
     _, post = _labels(pddl, "fold(a)")
     assert {"folded(a)", "is-bendable(a)", "not is-rigid(a)"} <= post
-    pre, _ = _labels(pddl, "pour-into(a, b)")
+    pre, _ = _labels(pddl, "pour-onto(a, b)")
     assert {"is-fluid(a)", "not is-holdable(a)", "not in(a, hand)", "not is-rigid(a)"} <= pre
+    # what is poured into b is often grains or pieces: shapeless, not said to be a fluid
+    pre, _ = _labels(pddl, "pour-into(a, b)")
+    assert {"not is-holdable(a)", "not in(a, hand)", "not is-rigid(a)"} <= pre
+    assert not {"is-fluid(a)", "not is-fluid(a)"} & pre
 
 
 def test_camera_motion_is_about_visibility_and_place_in_the_frame(pddl):
@@ -294,8 +298,8 @@ def test_labels_over_own_objects_are_counted_per_action(pddl):
     result = audit.audit(pddl)
     # over the template's own objects the count is smaller than over all objects
     assert 0 < result.mean_own_per_action < result.mean_per_action
-    # the open-world domain labels at least 30 literals per action over its own objects
-    assert result.mean_own_per_action >= 30.0
+    # the open-world domain labels at least 29.5 literals per action over its own objects
+    assert result.mean_own_per_action >= 29.5
     own = result.own_per_predicate()
     assert abs(sum(p + q for p, q in own.values()) - result.mean_own_per_action) < 1e-9
     move = next(a for a in result.actions if a.call == "move-together(a, b)")
@@ -362,3 +366,34 @@ def test_the_check_fails_where_a_kept_literal_is_gone_or_a_mended_one_is_back(pd
     assert "157 after not upright(a): mended" in found[1]
     unknown = doubtful.Arguments(args.classes, (((10, "before", "above(a, b)"), "Z"),))
     assert any("no class 'Z'" in p for p in doubtful.problems(unknown, labels))
+
+
+def test_a_slope_or_a_lifted_surface_is_a_thing_not_the_table(pddl):
+    pre, post = _labels(pddl, "let-roll-down(a)")
+    assert "onsurface(a)" not in pre and "onsurface(a)" in post  # rolled to the slope's foot
+    for call in ("lift-surface-no-slide(a)", "lift-surface-slide(a)"):
+        pre, post = _labels(pddl, call)
+        assert not {"onsurface(a)", "not onsurface(a)"} & (pre | post)
+    for call in ("put-onto-slanted-no-glide(a)", "put-onto-slanted-stay(a)"):
+        assert not {"onsurface(a)", "not onsurface(a)"} & _labels(pddl, call)[1]
+
+
+def test_class_literals_that_the_objects_used_contradict_are_not_labelled(pddl):
+    for call in ("pour-into(a, b)", "pour-out-of(a, b)", "sprinkle-onto(a, b)"):
+        pre, post = _labels(pddl, call)
+        assert not {"is-fluid(a)", "not is-fluid(a)"} & (pre | post)
+        assert {"not is-bendable(a)", "not deformed(a)", "not attached(a, b)"} <= pre
+    pre, post = _labels(pddl, "pour-out-of(a, b)")  # crayons, beads, utensils
+    assert not {"not is-holdable(a)", "not is-rigid(a)"} & (pre | post)
+    pre, post = _labels(pddl, "deflect-from(a, b)")  # walls, floors, furniture
+    assert "is-holdable(a)" in pre and "is-holdable(b)" not in pre | post
+    pre, post = _labels(pddl, "pretend-tear(a)")  # paper in a third of the clips
+    assert not {"is-tearable(a)", "not is-tearable(a)"} & (pre | post)
+    assert "not torn(a)" in pre and "not torn(a)" in post
+
+
+def test_pulling_out_starts_before_the_grip(pddl):
+    pre, post = _labels(pddl, "pull-out-of(a, b)")
+    assert {"in(a, b)", "not in(a, hand)", "visible(hand)"} <= pre
+    assert not {"touching(hand, a)", "not touching(hand, a)"} & pre
+    assert {"in(a, hand)", "not in(a, b)"} <= post

@@ -314,8 +314,6 @@ Literals judged doubtful that remain, and why they hold:
   hand before it snaps; `is-bendable` no longer implies `not is-rigid`.
 * `has-hole(a)` after "Poking a hole into [something soft]": the template says a
   hole is made.
-* `not is-tearable(a)` in "Pretending to be tearing [something that is not
-  tearable]": the slot's own words.
 * `in(a, hand)` before the put and pretend-put templates: see "`in(x, hand)`
   means grasped" above.
 """

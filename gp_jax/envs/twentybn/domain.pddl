@@ -361,8 +361,10 @@
   ; 23 Letting [something] roll down a slanted surface
   (:action let-roll-down
     :parameters (?a - sth)
-    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (onsurface ?a) (touching ?a hand) (visible ?a))
-    :effect (and (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
+    ; held at the top of the slope: a board, a book or a lid, not the table
+    :precondition (and (is-holdable ?a) (not (is-fluid ?a)) (touching ?a hand) (visible ?a))
+    ; and ends at the foot of the slope, on the table or the floor
+    :effect (and (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand)) (not (touching hand ?a))))
 
   ; 24 Letting [something] roll up a slanted surface, so it rolls back down
   (:action let-roll-up
@@ -374,16 +376,18 @@
   ; 25 Lifting a surface with [something] on it but not enough for it to slide down
   (:action lift-surface-no-slide
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
+    ; the surface lifted is a thing (a book, a board, a tray): a rests on it, not on the table
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (touching ?a hand)) (visible ?a)
                        (visible hand))
-    :effect (and (visible hand) (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (visible hand) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 26 Lifting a surface with [something] on it until it starts sliding down
   (:action lift-surface-slide
     :parameters (?a - sth)
-    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (onsurface ?a) (not (touching ?a hand)) (visible ?a)
+    ; the surface lifted is a thing (a book, a board, a tray): a rests on it, not on the table
+    :precondition (and (not (is-fluid ?a)) (not (far ?a)) (not (touching ?a hand)) (visible ?a)
                        (visible hand))
-    :effect (and (visible hand) (onsurface ?a) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
+    :effect (and (visible hand) (not (touching ?a hand)) (not (touching hand ?a)) (visible ?a)))
 
   ; 27 Lifting [something] up completely without letting it drop down
   (:action lift-up
@@ -606,8 +610,13 @@
   ; 59 Pouring [something] into [something]
   (:action pour-into
     :parameters (?a - sth ?b - sth)
+    ; what is poured is a liquid in most videos, grains or pieces (rice, cereal, peas) in
+    ; many: no shape of its own as a whole, not held piece by piece, but not a fluid
     :precondition (and (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
-      (is-fluid ?a) (not (is-fluid ?b)) (not (closed ?b)) (visible ?b) (visible hand))
+      (not (is-rigid ?a)) (not (is-holdable ?a)) (not (is-bendable ?a)) (not (is-tearable ?a)) (not (open ?a)) (not (closed ?a))
+      (not (upright ?a)) (not (stacked ?a)) (not (empty ?a)) (not (broken ?a)) (not (twisted ?a))
+      (not (stretched ?a)) (not (deformed ?a)) (not (attached ?a ?b))
+      (not (is-fluid ?b)) (not (closed ?b)) (visible ?b) (visible hand))
     :effect (and (visible hand) (in ?a ?b) (not (empty ?b)) (visible ?b)))
 
   ; 60 Pouring [something] into [something] until it overflows
@@ -626,8 +635,13 @@
   ; 62 Pouring [something] out of [something]
   (:action pour-out-of
     :parameters (?a - sth ?b - sth)
+    ; poured out: liquids, grains, or pieces such as crayons, beads, chips and utensils,
+    ; rigid and holdable one by one: no shape of its own as a whole, nothing more
     :precondition (and (not (is-fluid ?b)) (not (= ?a ?b))
-      (is-fluid ?a) (in ?a ?b) (in ?b hand) (visible ?b))
+      (not (is-bendable ?a)) (not (is-tearable ?a)) (not (open ?a)) (not (closed ?a))
+      (not (upright ?a)) (not (stacked ?a)) (not (empty ?a)) (not (broken ?a)) (not (twisted ?a))
+      (not (stretched ?a)) (not (deformed ?a)) (not (attached ?a ?b))
+      (in ?a ?b) (in ?b hand) (visible ?b))
     ; partial pours leave some of a in b
     :effect (and (not (far ?a)) (oneof (in ?a ?b) (not (in ?a ?b))) (in ?b hand) (visible ?a) (visible ?b)))
 
@@ -647,7 +661,8 @@
   ; 65 Pretending to be tearing [something that is not tearable]
   (:action pretend-tear
     :parameters (?a - sth)
-    :precondition (and (not (is-tearable ?a)) (in ?a hand) (visible ?a) (visible hand))
+    ; the slot says "not tearable", but paper, tissues and bags are common: not stated
+    :precondition (and (not (torn ?a)) (in ?a hand) (visible ?a) (visible hand))
     :effect (and (not (torn ?a)) (in ?a hand) (visible ?a) (visible hand)))
 
   ; 66 Pretending to close [something] without actually closing it
@@ -811,7 +826,9 @@
   ; 89 Pulling [something] out of [something]
   (:action pull-out-of
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b)) (in ?a ?b) (touching ?a hand) (visible ?b))
+    ; before the grip, as taking and digging out: the hand grips a inside b as it starts
+    :precondition (and (not (is-fluid ?b)) (not (far ?b)) (not (= ?a ?b)) (in ?a ?b) (visible ?b)
+                       (visible hand))
     :effect (and (not (in ?a ?b)) (not (touching ?a ?b)) (in ?a hand) (visible ?a) (visible ?b)))
 
   ; 90 Pulling two ends of [something] but nothing happens
@@ -966,7 +983,8 @@
   (:action put-onto-slanted-no-glide
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (visible ?a))
-    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    ; a stays on the slope, a propped book, board or tray: not on the table
+    :effect (and (not (far ?a)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 112 Putting [something] onto [something]
@@ -1003,7 +1021,8 @@
   (:action put-onto-slanted-stay
     :parameters (?a - sth)
     :precondition (and (in ?a hand) (visible ?a))
-    :effect (and (not (far ?a)) (onsurface ?a) (not (in ?a hand)) (not (touching ?a hand))
+    ; a stays on the slope, a propped book, board or tray: not on the table
+    :effect (and (not (far ?a)) (not (in ?a hand)) (not (touching ?a hand))
                  (not (touching hand ?a)) (visible ?a)))
 
   ; 117 Putting [something that cannot actually stand upright] upright on the table, so it falls on its side
@@ -1106,7 +1125,8 @@
   ; 131 [Something] being deflected from [something]
   (:action deflect-from
     :parameters (?a - sth ?b - sth)
-    :precondition (and (is-holdable ?a) (is-holdable ?b) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
+    ; b is often a wall, a door, the floor or furniture: its size is not stated
+    :precondition (and (is-holdable ?a) (not (is-fluid ?b)) (not (is-fluid ?a)) (not (= ?a ?b)) (not (touching ?a ?b)) (visible ?a) (visible ?b))
     :effect (and (not (touching ?a ?b)) (visible ?b)))
 
   ; 132 [Something] colliding with [something] and both are being deflected
@@ -1178,7 +1198,12 @@
   ; 142 Sprinkling [something] onto [something]
   (:action sprinkle-onto
     :parameters (?a - sth ?b - sth)
-    :precondition (and (not (is-fluid ?b)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b)) (is-fluid ?a) (visible ?b) (visible hand))
+    ; sprinkled: salt, sugar, spices, glitter, water: no shape of its own, not a fluid mostly
+    :precondition (and (not (is-fluid ?b)) (not (far ?a)) (not (far ?b)) (not (= ?a ?b))
+      (not (is-rigid ?a)) (not (is-holdable ?a)) (not (is-bendable ?a)) (not (is-tearable ?a)) (not (open ?a)) (not (closed ?a))
+      (not (upright ?a)) (not (stacked ?a)) (not (empty ?a)) (not (broken ?a)) (not (twisted ?a))
+      (not (stretched ?a)) (not (deformed ?a)) (not (attached ?a ?b))
+      (visible ?b) (visible hand))
     :effect (and (visible hand) (on ?a ?b) (visible ?b)))
 
   ; 143 Squeezing [something]

@@ -58,11 +58,45 @@ keyframe rule (`docs/keyframes.md`) and the real-clip benchmark (`benchmarks/rea
   things, `is-holdable` of walls).** Argued, kept: they are static, the frame choice cannot
   change them, and they follow the domain's definitions: `is-fluid` is "no shape of its own"
   (grains and powder pour), a thing bent until it breaks bends first; `is-holdable` follows
-  the template's words (the hand moves or holds the slot's thing).
+  the template's words (the hand moves or holds the slot's thing). The second judgement
+  (below, class C) found those of pouring, sprinkling, deflecting and pretending to tear
+  wrong in a third of the clips or more: they are no longer labelled.
 * **Other (46 doubtful: spatial relations, `onsurface`, image positions, `far`, `closed`,
   `deformed`, `has-hole`, `upright`).** Not box-decidable, so the keyframe rule cannot mend
   them. Grouped by cause in the next section (classes G-P): each class mended in the domain
   or argued and kept, doubtful, every literal listed with its class.
+
+A second judgement, at the frames the `contact` rule picks (36 wrong, 242 doubtful of 5,162
+own-object literals), found four classes of wrong literals. Where each went:
+
+* **B. `onsurface` where the surface is itself a thing (7 wrong).** Mended in the domain:
+  `onsurface` means resting on the table or floor the video is about, and a slope or a lifted
+  surface is a board, a book, a tray or a lid. 23 no longer says `onsurface(a)` before (held
+  at the top of the slope; its effect now says a ends at the foot, on the table or floor, so
+  `onsurface(a)` after stays), 25 and 26 neither before nor after (a rests on the lifted
+  surface), 111 and 116 not after (a stays on the slope). Cost: 7 labels.
+* **C. Class literals that the objects people use contradict (14 wrong).** Mended in the
+  domain: a class literal that a third of the clips contradict is not a label. Pouring into
+  (59), pouring out of (62) and sprinkling (142) no longer say `is-fluid(a)`: grains,
+  cereal, salt and pieces are poured as often. They state instead what a stream of liquid,
+  grains or pieces shares, no shape of its own as a whole (the shape properties and states
+  the fluid axiom derived: not bendable, tearable, open, closed, upright, stacked, broken,
+  twisted, stretched, deformed, and not attached to b), and in 59 and 142 that it is not
+  held piece by piece (`not is-holdable(a)`, `not is-rigid(a)`, doubtful); 62 says neither
+  (crayons, beads, utensils are poured out). Deflecting from b (131) no longer says
+  `is-holdable(b)` (walls, floors, furniture); pretending to tear (65) no longer says
+  `not is-tearable(a)` (paper in a third of the clips; `not torn(a)` before is stated
+  instead). Cost: 18 labels: the 14 judged wrong, and what `is-fluid(a)` derived,
+  `not empty(a)` after 59, 62 and 142 and `not in(a, hand)` after 62.
+* **D. `not in(a, hand)` before pulling out (89, 1 wrong).** Mended in the domain: the
+  precondition no longer says the hand touches a. It said so, and the pre keyframes were
+  then contact frames, where the hand already grips a inside b; but a grasped thing is in
+  nothing else (an axiom that 0.10 labels per action rest on), so the label said `not in(a,
+  hand)`. Pulling out now starts, as taking and digging out do, before the grip: the hand
+  in view, a in b, `not in(a, hand)` with frames where the hand is away from a preferred.
+  Cost: `touching(hand, a)` and `touching(a, hand)` before.
+* **A. Held things picked while they are carried in (14 wrong).** Not mended: see the
+  status line of this section in the report that introduced it.
 """
 
 
