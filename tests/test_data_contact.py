@@ -74,13 +74,15 @@ tracks = st.tuples(
 
 @settings(max_examples=150, deadline=None)
 @given(tracks)
-def test_lift_picks_only_carried_frames_before_and_free_frames_after(lengths):
-    """pre: a held (in(a, hand)); post: a let go (not touching, not in)."""
+def test_lift_picks_the_grip_before_the_carry_and_free_frames_after(lengths):
+    """pre: a held (in(a, hand)); post: a let go (not touching, not in). a is in the hand
+    from the grip (fingers on a at rest) to the release, since it is carried in between."""
     boxes, present, phase = _track(*lengths)
     sel = _pick(_label(HOLD, ()), _label(("visible(hand)",), FREE), boxes, present, kf.Rule())
     assert sel is not None
     pre, post = sel
-    assert (phase[pre] == 3).all(), (phase, pre)
+    assert np.isin(phase[pre], (2, 3)).all(), (phase, pre)
+    assert phase[pre[0]] == 2, (phase, pre)  # held still on the table, before the lift
     assert (phase[post] == 0).all(), (phase, post)
     # the first rule takes approach frames for the same labels
     old_pre, _ = _pick(
@@ -208,3 +210,61 @@ def test_held_and_trimmed_match_their_frame_by_frame_definitions(f, window, seed
         m = min(trim, (len(idx) - 1) // 2)
         want[idx[m : len(idx) - m]] = True
     np.testing.assert_array_equal(ct.trimmed(mask, trim), want)
+
+
+def _carry_then_hold(n_still: int, n_carry: int, n_hold: int):
+    """Boxes [F, 3, 4] (hand, a, b): the hand grips a at rest, carries it over b, holds it
+    there still, lets go (a drops onto b) and leaves; and each frame's phase (2 gripped at
+    rest, 3 carried, 4 held still over b, 0 let go)."""
+    a, b = np.array([100.0, 100, 140, 140]), np.array([300.0, 150, 360, 190])
+    hand_on = lambda box: box + [-5, -5, 5, 5]  # noqa: E731
+    boxes, phase = [], []
+    for _ in range(n_still):
+        boxes.append((hand_on(a), a, b))
+        phase.append(2)
+    for i in range(n_carry):
+        d = (i + 1) / n_carry * np.array([210.0, -60, 210, -60])
+        boxes.append((hand_on(a + d), a + d, b))
+        phase.append(3)
+    over = a + [210.0, -60, 210, -60]
+    for _ in range(n_hold):
+        boxes.append((hand_on(over), over, b))
+        phase.append(4)
+    dropped = over + [0, 75, 0, 75]  # on b
+    for i in range(4):
+        boxes.append((hand_on(over) + [0, -80 - 20 * i, 0, -80 - 20 * i], dropped, b))
+        phase.append(0)
+    return np.array(boxes, np.float32), np.ones((len(phase), 3), bool), np.array(phase)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(4, 6), st.integers(3, 6), st.integers(4, 8))
+def test_a_thing_is_in_the_hand_from_the_grip_to_the_release(n_still, n_carry, n_hold):
+    boxes, present, phase = _carry_then_hold(n_still, n_carry, n_hold)
+    args = (boxes[:, 0], boxes[:, 1], present[:, 0], present[:, 1])
+    moved, grip = ct.held(*args), ct.gripped(*args)
+    # held still: no joint motion (past the window that still sees the carry)
+    assert not moved[phase == 2].any() and not moved[np.flatnonzero(phase == 4)[3:]].any()
+    want = np.isin(phase, (2, 3, 4)) & ct.trimmed(np.isin(phase, (2, 3, 4)), 2)
+    assert (grip[want]).all() and not grip[phase == 0].any()
+    # held before and after (stretching, tearing): the post frames are the hold at the end
+    objects, props = ("hand", "a", "b"), (*PROPS, "above(a, b)", "touching(a, b)")
+    held_label = np.zeros((2, len(props)), bool)
+    held_label[0, [props.index(p) for p in HOLD]] = True
+    lits = kf.box_literals(props, held_label, objects, rule=kf.CONTACT)
+    assert not lits.late
+    pre, post = kf.select((lits, lits), boxes, present, np.arange(len(phase)), 2)
+    assert (phase[pre] == 2).all() and (phase[post] == 4).all()
+    # a held thing the label places over b (dropping onto b): the pre frames are the
+    # latest before the release, with a over b, not the grip where it was picked up
+    over = held_label.copy()
+    over[0, props.index("above(a, b)")] = True
+    let_go = np.zeros_like(held_label)
+    let_go[0, props.index("touching(a, b)")] = True
+    let_go[1, [props.index(p) for p in FREE]] = True
+    pre_lits, post_lits = (
+        kf.box_literals(props, x, objects, rule=kf.CONTACT) for x in (over, let_go)
+    )
+    assert pre_lits.late
+    pre, post = kf.select((pre_lits, post_lits), boxes, present, np.arange(len(phase)), 2)
+    assert (phase[pre] == 4).all() and (phase[post] == 0).all()

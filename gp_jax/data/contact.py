@@ -13,6 +13,9 @@ video into per-frame evidence:
   frames earlier in the same overlap run, the thing's centre moved by at least `min_motion`
   of its box diagonal, and the hand's centre moved along (its displacement projected on the
   thing's is at least half the thing's).
+* `gripped`: the contact frames of an overlap run in which the thing's box moves with the
+  hand's at some frame: a thing is in the hand from the grip to the release, held still
+  before and after it is carried as much as while it moves.
 * `free`: the hand has no box, or its box is disjoint from the thing's.
 
 Boxes are `x1 y1 x2 y2`; a box with x2 < x1 never occurs (readers reject it).
@@ -133,9 +136,28 @@ def contact(
     return (trimmed(ov, ev.trim) & deep) | moved_with
 
 
+def gripped(
+    hand: np.ndarray,
+    thing: np.ndarray,
+    hp: np.ndarray,
+    tp: np.ndarray,
+    ev: Evidence = Evidence(),
+    moved_with: np.ndarray | None = None,
+    touch: np.ndarray | None = None,
+) -> np.ndarray:
+    """Frames where the thing is in the hand (module docstring). bool [F].
+    `moved_with`, `touch`: `held` and `contact` of the same boxes, if known."""
+    if moved_with is None:
+        moved_with = held(hand, thing, hp, tp, ev)
+    if touch is None:
+        touch = contact(hand, thing, hp, tp, ev, moved_with)
+    ids = run_ids(overlapping(hand, thing, hp, tp))
+    return touch & np.isin(ids, ids[moved_with])
+
+
 class HandEvidence:
-    """`contact` and `held` of one video's boxes for each (hand, thing) pair, each computed
-    once (a video's pre and post labels ask for the same pairs).
+    """`contact`, `held` and `gripped` of one video's boxes for each (hand, thing) pair, each
+    computed once (a video's pre and post labels ask for the same pairs).
 
     Args: boxes float [F, O, 4], present bool [F, O]; pairs are object indices.
     """
@@ -144,6 +166,7 @@ class HandEvidence:
         self.boxes, self.present, self.ev = boxes, present, ev
         self._held: dict[tuple[int, int], np.ndarray] = {}
         self._contact: dict[tuple[int, int], np.ndarray] = {}
+        self._gripped: dict[tuple[int, int], np.ndarray] = {}
 
     def _args(self, h: int, x: int) -> tuple[np.ndarray, ...]:
         b, p = self.boxes, self.present
@@ -160,6 +183,13 @@ class HandEvidence:
         if (h, x) not in self._contact:
             self._contact[h, x] = contact(*self._args(h, x), self.ev, self.held(h, x))
         return self._contact[h, x]
+
+    def gripped(self, h: int, x: int) -> np.ndarray:
+        """`gripped` of hand h and thing x, bool [F]."""
+        if (h, x) not in self._gripped:
+            moved, touch = self.held(h, x), self.contact(h, x)
+            self._gripped[h, x] = gripped(*self._args(h, x), self.ev, moved, touch)
+        return self._gripped[h, x]
 
 
 def free(hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray) -> np.ndarray:

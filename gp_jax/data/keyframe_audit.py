@@ -54,7 +54,7 @@ def explain(
         ok = kf.consistent_frames(plain, boxes, present)
         for kind, fn, what in (
             ("contact", ct.contact, "contact(hand, {x}) beyond bare overlap"),
-            ("held", ct.held, "{x}'s box moving with the hand's"),
+            ("held", ct.gripped, "{x}'s box moving with the hand's"),
         ):
             for h, x in getattr(lt, kind):
                 m = fn(boxes[:, h], boxes[:, x], present[:, h], present[:, x], lt.evidence)

@@ -16,8 +16,9 @@ Two rules decide what a frame must show (`Rule`, recorded in the records' metada
 * `overlap` (the first rule): only contradictions count; a positive `touching(x, y)` needs
   the boxes not to be disjoint.
 * `contact` (the default): the hand literals need evidence (`gp_jax.data.contact`). A
-  positive `touching(hand, x)` needs a contact frame, a positive `in(x, hand)` a frame where
-  x's box moves with the hand's. For a negative `touching(hand, x)` or `in(x, hand)`, frames
+  positive `touching(hand, x)` needs a contact frame, a positive `in(x, hand)` a frame of a
+  grip in which x's box moves with the hand's (`contact.gripped`); a pre label that places
+  the held thing (`Rule.placed`) takes its latest frames before the boundary. For a negative `touching(hand, x)` or `in(x, hand)`, frames
   where the hand has no box or one disjoint from x's (where the label says `not visible(x)`,
   any frame) are evidence: the boundary counts them twice and a side's keyframes come from
   them where it has any (`preferred_frames`). Touching between two things stays as `overlap`.
@@ -56,6 +57,9 @@ class Rule:
     hand: str = "hand"
     in_predicate: str = "in"
     evidence: ct.Evidence = ct.Evidence()
+    # relations p(x, y) that place a held x at y: brought there, so the pre frames of a label
+    # saying `in(x, hand)` and one of them are the latest before the boundary
+    placed: tuple[str, ...] = ("above", "behind", "infront", "nextto")
 
     def __post_init__(self) -> None:
         if self.name not in RULES:
@@ -66,7 +70,7 @@ class Rule:
         if self.name == "overlap":
             return {"name": "overlap"}
         return {"name": self.name, "hand": self.hand, "in_predicate": self.in_predicate,
-                **dataclasses.asdict(self.evidence)}  # fmt: skip
+                "placed": list(self.placed), **dataclasses.asdict(self.evidence)}  # fmt: skip
 
 
 OVERLAP = Rule("overlap")
@@ -81,9 +85,12 @@ class BoxLiterals:
     invisible:   int32 [V']    objects that must not have a box
     touching:    int32 [T, 2]  pairs whose boxes must not be disjoint (when both are present)
     contact:     int32 [C, 2]  (hand, x): a contact frame (rule `contact`)
-    held:        int32 [H, 2]  (hand, x): x's box moves with the hand's (rule `contact`)
+    held:        int32 [H, 2]  (hand, x): a grip in which x's box moves with the hand's
+                               (rule `contact`)
     free:        int32 [G, 2]  (hand, x): no hand box, or one disjoint from x's, preferred
                                (`contact`; see `preferred_frames`)
+    late:        the label places a held thing (`Rule.placed`): as a pre label, its frames
+                 are the latest before the boundary, not the earliest (`contact`)
     """
 
     visible: np.ndarray
@@ -94,6 +101,7 @@ class BoxLiterals:
     free: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2), np.int32))
     evidence: ct.Evidence = ct.Evidence()
     names: tuple[str, str] = ("visible", "touching")  # the visible and touching predicates
+    late: bool = False
 
 
 def box_literals(
@@ -111,6 +119,7 @@ def box_literals(
     kinds = ("contact", "held", "free")
     hand_lits: dict[str, list[tuple[int, int]]] = {k: [] for k in kinds}
     aware = rule.name == "contact" and rule.hand in col
+    placed: set[str] = set()  # things the label puts in a `rule.placed` relation
     for n, prop in enumerate(propositions):
         if not (pos[n] or neg[n]):
             continue
@@ -121,6 +130,8 @@ def box_literals(
             (vis if pos[n] else invis).append(col[args[0]])
         elif name == touching_predicate and len(args) == 2 and pos[n]:
             touch.append((col[args[0]], col[args[1]]))
+        if pos[n] and name in rule.placed and len(args) == 2 and rule.hand not in args:
+            placed.add(col[args[0]])
         is_hand_touch = name == touching_predicate and len(args) == 2 and rule.hand in args
         is_held = name == rule.in_predicate and len(args) == 2 and args[1] == rule.hand
         if aware and (is_hand_touch or is_held) and args[0] != args[1]:
@@ -134,6 +145,7 @@ def box_literals(
     # a thing the label puts out of sight cannot be seen touched: its absence is the evidence
     hand_lits["free"] = [(h, x) for h, x in hand_lits["free"] if x not in invis]
     pairs = {k: np.asarray(v, np.int32).reshape(-1, 2) for k, v in hand_lits.items()}
+    late = any(x in placed for _, x in hand_lits["held"])
     return BoxLiterals(
         np.asarray(vis, np.int32),
         np.asarray(invis, np.int32),
@@ -141,6 +153,7 @@ def box_literals(
         evidence=rule.evidence,
         **pairs,
         names=(visible_predicate, touching_predicate),
+        late=late,
     )
 
 
@@ -181,7 +194,7 @@ def consistent_frames(
     for h, x in lits.contact:
         ok &= hand.contact(h, x)
     for h, x in lits.held:
-        ok &= hand.held(h, x)
+        ok &= hand.gripped(h, x)
     return ok
 
 
@@ -257,24 +270,30 @@ def _side(ok: np.ndarray, pref: np.ndarray | None, side: np.ndarray) -> np.ndarr
     return mask
 
 
+def _first(idx: np.ndarray, k: int, late: bool) -> np.ndarray:
+    """The first k of `idx`, or its last k when `late`."""
+    return (idx[-k:] if k > 0 else idx[:0]) if late else idx[:k]
+
+
 def select_keyframes(
     pre_ok: np.ndarray,
     post_ok: np.ndarray,
     k: int,
     pre_pref: np.ndarray | None = None,
     post_pref: np.ndarray | None = None,
+    pre_late: bool = False,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Positions (into the F annotated frames) of up to k pre and k post keyframes, or None.
 
     Returns int arrays in time order: the earliest k consistent frames before the boundary
-    and the latest k consistent frames after it (preferred frames only, where a side has
-    any).
+    (the latest k with `pre_late`) and the latest k consistent frames after it (preferred
+    frames only, where a side has any).
     """
     b = choose_boundary(pre_ok, post_ok, pre_pref, post_pref)
     if b is None:
         return None
     f = np.asarray(pre_ok).shape[0]
-    pre = np.flatnonzero(_side(pre_ok, pre_pref, np.arange(f) < b))[:k]
+    pre = _first(np.flatnonzero(_side(pre_ok, pre_pref, np.arange(f) < b)), k, pre_late)
     post = np.flatnonzero(_side(post_ok, post_pref, np.arange(f) >= b))
     post = post[-k:] if k > 0 else post[:0]
     return pre.astype(np.int64), post.astype(np.int64)
@@ -288,6 +307,7 @@ def select_in_span(
     k: int,
     pre_pref: np.ndarray | None = None,
     post_pref: np.ndarray | None = None,
+    pre_late: bool = False,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Like `select_keyframes`, with the action's boundaries given instead of chosen.
 
@@ -297,7 +317,7 @@ def select_in_span(
     """
     frames = np.asarray(frames)
     start, end = span
-    pre = np.flatnonzero(_side(pre_ok, pre_pref, frames <= start))[:k]
+    pre = _first(np.flatnonzero(_side(pre_ok, pre_pref, frames <= start)), k, pre_late)
     post = np.flatnonzero(_side(post_ok, post_pref, frames >= end))
     post = post[-k:] if k > 0 else post[:0]
     if not pre.size or not post.size:
@@ -318,9 +338,10 @@ def select(
     frames int [F] (video frame of each annotated frame)."""
     hand = ct.HandEvidence(boxes, present, lits[0].evidence)  # both phases' pairs, once
     (pre_ok, pre_pref), (post_ok, post_pref) = (frame_masks(x, boxes, present, hand) for x in lits)
+    late = lits[0].late
     if span is None:
-        return select_keyframes(pre_ok, post_ok, k, pre_pref, post_pref)
-    return select_in_span(pre_ok, post_ok, frames, span, k, pre_pref, post_pref)
+        return select_keyframes(pre_ok, post_ok, k, pre_pref, post_pref, late)
+    return select_in_span(pre_ok, post_ok, frames, span, k, pre_pref, post_pref, late)
 
 
 def unmet_literals(

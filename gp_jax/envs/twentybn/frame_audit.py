@@ -5,7 +5,8 @@ keyframes, and the judged classes of doubtful literals argued against the keyfra
 `docs/twentybn-labels.md`. The evidence of a phase is what `gp_jax.data.keyframes` asks of a
 frame under the build's default rule (`contact`): `visible(x)` / `not visible(x)` a box or
 none, `overlap(x, y)` boxes not disjoint, `contact(hand, x)` contact beyond bare overlap,
-`moves-with(x, hand)` x's box moving with the hand's, `free(hand, x) preferred` frames where
+`moves-with(x, hand)` a grip in which x's box moves with the hand's, `free(hand, x) preferred`
+frames where
 the hand is away from x picked where the video has any.
 """
 
@@ -30,8 +31,9 @@ keyframe rule (`docs/keyframes.md`) and the real-clip benchmark (`benchmarks/rea
 * **`touching(hand, x)` / `in(x, hand)` before, reach-first templates (classes A, B).**
   Mended in the rule: a positive `touching(hand, x)` needs a contact frame (the overlap run
   without its first and last frames, at least half of the smaller box covered, or x moving
-  with the hand), a positive `in(x, hand)` a frame where x's box has moved with the hand's.
-  The picked pre frames are no longer the reach's end.
+  with the hand), a positive `in(x, hand)` a frame of a grip in which x's box moves with the
+  hand's (class A of the second judgement, below). The picked pre frames are no longer the
+  reach's end.
 * **`touching(hand, a)` after, clips that end by letting go (class C: 35, 40, 42, 86).**
   Mended in the rule that caused it, the keyframe rule: the last frames of the overlap run
   (the hand's box lingering after the release) are no contact evidence, so the picked post
@@ -95,8 +97,21 @@ own-object literals), found four classes of wrong literals. Where each went:
   hand)`. Pulling out now starts, as taking and digging out do, before the grip: the hand
   in view, a in b, `not in(a, hand)` with frames where the hand is away from a preferred.
   Cost: `touching(hand, a)` and `touching(a, hand)` before.
-* **A. Held things picked while they are carried in (14 wrong).** Not mended: see the
-  status line of this section in the report that introduced it.
+* **A. Held things picked while they are carried in (14 wrong).** Mended in the keyframe
+  rule, by two changes, no label dropped. (1) `in(x, hand)` holds from the grip to the
+  release: the contact frames of an overlap run in which x's box moves with the hand's at
+  some frame, not only the frames where it moves (a thing held still is held once it is seen
+  carried). So the pre frames of a lift (27, 28, 29) or a bend (2) are the grip before the
+  lift or the bend, with a still on the table and not yet bent (`onsurface(a)`, `not
+  deformed(a)`), and the post frames of a stretch (91) or a small tear (150) are the hold at
+  the end, before the release, not the lift before the tear (`stretched(a)`, `torn(a)`).
+  (2) A pre label that says `in(x, hand)` and places x at another thing (`above`, `behind`,
+  `infront`, `nextto`: dropping into or onto b, 10 and 12; holding behind, in front of, next
+  to or over b, 17 to 20) takes its latest frames before the boundary, not its earliest: x is
+  brought there, so the earliest are the pick-up beside b (`above(a, b)`, `under(b, a)`,
+  `behind(a, b)`, `infront(b, a)`). On the real clips the hand literals stay right at every
+  picked frame (`touching` 26/26, `in` 16/16, their negations 36/36 and 77/77), 2 of 13
+  clips skipped as before (`docs/keyframes.md`).
 """
 
 
