@@ -203,6 +203,7 @@ def test_held_and_trimmed_match_their_frame_by_frame_definitions(f, window, seed
     np.testing.assert_array_equal(ct.held(*args, ev), _held_by_definition(*args, ev))
     hand = ct.HandEvidence(boxes, present, ev)
     np.testing.assert_array_equal(hand.contact(0, 1), ct.contact(*args, ev))
+    np.testing.assert_array_equal(hand.held(0, 1), ct.held(*args, ev))
     mask, trim = rng.random(f) < 0.6, int(rng.integers(0, 4))
     want = np.zeros(f, bool)
     for r in range(int(ct.run_ids(mask).max(initial=-1)) + 1):

@@ -74,14 +74,16 @@ def trimmed(mask: np.ndarray, trim: int) -> np.ndarray:
     """`mask` without the first and last `trim` frames of each run; a run of n frames keeps
     at least its middle frame(s) (trim is cut to (n - 1) // 2). bool [F] -> bool [F]."""
     mask = np.asarray(mask, bool)
-    ids = run_ids(mask)
+    return _trimmed(mask, run_ids(mask), trim)
+
+
+def _trimmed(mask: np.ndarray, ids: np.ndarray, trim: int) -> np.ndarray:
     if not mask.any():
         return np.zeros_like(mask)
-    idx = np.arange(mask.shape[0])
     starts = np.flatnonzero(mask & ~np.concatenate([[False], mask[:-1]]))
     ends = np.flatnonzero(mask & ~np.concatenate([mask[1:], [False]]))  # last frame of a run
     run = np.maximum(ids, 0)
-    pos, length = idx - starts[run], (ends - starts + 1)[run]
+    pos, length = np.arange(mask.shape[0]) - starts[run], (ends - starts + 1)[run]
     m = np.minimum(int(trim), (length - 1) // 2)
     return mask & (pos >= m) & (pos < length - m)
 
@@ -90,15 +92,10 @@ def _centres(b: np.ndarray) -> np.ndarray:
     return (b[:, :2] + b[:, 2:]) / 2
 
 
-def held(
-    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
+def _moved_with(
+    ov: np.ndarray, ids: np.ndarray, hand: np.ndarray, thing: np.ndarray, ev: Evidence
 ) -> np.ndarray:
-    """Frames where the thing's box moves with the hand's (module docstring).
-
-    Args: hand, thing float [F, 4]; hp, tp bool [F] (box present). Returns bool [F].
-    """
-    ov = overlapping(hand, thing, hp, tp)
-    ids = run_ids(ov)
+    """`held` from the overlap frames `ov` [F] and their run ids [F]."""
     ch, ct = _centres(np.asarray(hand, float)), _centres(np.asarray(thing, float))
     diag = np.hypot(thing[:, 2] - thing[:, 0], thing[:, 3] - thing[:, 1])
     need = ev.min_motion * np.maximum(diag, 1e-6)  # [F]: the motion that counts at t
@@ -119,77 +116,70 @@ def held(
     return ov & (valid & (ids[s] == ids) & moved & along).any(axis=0)
 
 
-def contact(
-    hand: np.ndarray,
-    thing: np.ndarray,
-    hp: np.ndarray,
-    tp: np.ndarray,
-    ev: Evidence = Evidence(),
-    moved_with: np.ndarray | None = None,
-) -> np.ndarray:
-    """Frames with evidence that the hand touches the thing (module docstring). bool [F].
-    `moved_with`: `held` of the same boxes, if known."""
+def hand_evidence(
+    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(`held`, `contact`, `gripped`) of one hand and thing, each bool [F] (they share the
+    overlap runs). Args: hand, thing float [F, 4]; hp, tp bool [F] (box present)."""
     ov = overlapping(hand, thing, hp, tp)
+    ids = run_ids(ov)
+    moved = _moved_with(ov, ids, hand, thing, ev)
     deep = ov & (overlap_ratio(np.asarray(hand, float), np.asarray(thing, float)) >= ev.min_overlap)
-    if moved_with is None:
-        moved_with = held(hand, thing, hp, tp, ev)
-    return (trimmed(ov, ev.trim) & deep) | moved_with
+    touch = (_trimmed(ov, ids, ev.trim) & deep) | moved
+    carried = np.zeros(int(ids.max(initial=-1)) + 2, bool)  # per run id; the last is id -1
+    carried[ids[moved]] = True
+    return moved, touch, touch & carried[ids]
+
+
+def held(
+    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
+) -> np.ndarray:
+    """Frames where the thing's box moves with the hand's (module docstring). bool [F]."""
+    return hand_evidence(hand, thing, hp, tp, ev)[0]
+
+
+def contact(
+    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
+) -> np.ndarray:
+    """Frames with evidence that the hand touches the thing (module docstring). bool [F]."""
+    return hand_evidence(hand, thing, hp, tp, ev)[1]
 
 
 def gripped(
-    hand: np.ndarray,
-    thing: np.ndarray,
-    hp: np.ndarray,
-    tp: np.ndarray,
-    ev: Evidence = Evidence(),
-    moved_with: np.ndarray | None = None,
-    touch: np.ndarray | None = None,
+    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
 ) -> np.ndarray:
-    """Frames where the thing is in the hand (module docstring). bool [F].
-    `moved_with`, `touch`: `held` and `contact` of the same boxes, if known."""
-    if moved_with is None:
-        moved_with = held(hand, thing, hp, tp, ev)
-    if touch is None:
-        touch = contact(hand, thing, hp, tp, ev, moved_with)
-    ids = run_ids(overlapping(hand, thing, hp, tp))
-    return touch & np.isin(ids, ids[moved_with])
+    """Frames where the thing is in the hand (module docstring). bool [F]."""
+    return hand_evidence(hand, thing, hp, tp, ev)[2]
 
 
 class HandEvidence:
-    """`contact`, `held` and `gripped` of one video's boxes for each (hand, thing) pair, each
-    computed once (a video's pre and post labels ask for the same pairs).
+    """`hand_evidence` of one video's boxes for each (hand, thing) pair, computed once (a
+    video's pre and post labels ask for the same pairs).
 
     Args: boxes float [F, O, 4], present bool [F, O]; pairs are object indices.
     """
 
     def __init__(self, boxes: np.ndarray, present: np.ndarray, ev: Evidence = Evidence()):
         self.boxes, self.present, self.ev = boxes, present, ev
-        self._held: dict[tuple[int, int], np.ndarray] = {}
-        self._contact: dict[tuple[int, int], np.ndarray] = {}
-        self._gripped: dict[tuple[int, int], np.ndarray] = {}
+        self._pairs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def _args(self, h: int, x: int) -> tuple[np.ndarray, ...]:
-        b, p = self.boxes, self.present
-        return b[:, h], b[:, x], p[:, h], p[:, x]
+    def _get(self, h: int, x: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if (h, x) not in self._pairs:
+            b, p = self.boxes, self.present
+            self._pairs[h, x] = hand_evidence(b[:, h], b[:, x], p[:, h], p[:, x], self.ev)
+        return self._pairs[h, x]
 
     def held(self, h: int, x: int) -> np.ndarray:
         """`held` of hand h and thing x, bool [F]."""
-        if (h, x) not in self._held:
-            self._held[h, x] = held(*self._args(h, x), self.ev)
-        return self._held[h, x]
+        return self._get(h, x)[0]
 
     def contact(self, h: int, x: int) -> np.ndarray:
         """`contact` of hand h and thing x, bool [F]."""
-        if (h, x) not in self._contact:
-            self._contact[h, x] = contact(*self._args(h, x), self.ev, self.held(h, x))
-        return self._contact[h, x]
+        return self._get(h, x)[1]
 
     def gripped(self, h: int, x: int) -> np.ndarray:
         """`gripped` of hand h and thing x, bool [F]."""
-        if (h, x) not in self._gripped:
-            moved, touch = self.held(h, x), self.contact(h, x)
-            self._gripped[h, x] = gripped(*self._args(h, x), self.ev, moved, touch)
-        return self._gripped[h, x]
+        return self._get(h, x)[2]
 
 
 def free(hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray) -> np.ndarray:

@@ -186,7 +186,7 @@ def consistent_frames(
         ok &= present[:, lits.visible].all(axis=1)
     if lits.invisible.size:
         ok &= ~present[:, lits.invisible].any(axis=1)
-    for x, y in lits.touching:
+    for x, y in {(min(x, y), max(x, y)) for x, y in lits.touching.tolist()}:  # symmetric
         both = present[:, x] & present[:, y]
         ok &= ~(both & disjoint(boxes[:, x], boxes[:, y]))
     if lits.contact.size or lits.held.size:
