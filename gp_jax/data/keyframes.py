@@ -18,10 +18,11 @@ Two rules decide what a frame must show (`Rule`, recorded in the records' metada
 * `contact` (the default): the hand literals need evidence (`gp_jax.data.contact`). A
   positive `touching(hand, x)` needs a contact frame, a positive `in(x, hand)` a frame of a
   grip in which x's box moves with the hand's (`contact.gripped`); a pre label that places
-  the held thing (`Rule.placed`) takes its latest frames before the boundary. For a negative `touching(hand, x)` or `in(x, hand)`, frames
-  where the hand has no box or one disjoint from x's (where the label says `not visible(x)`,
-  any frame) are evidence: the boundary counts them twice and a side's keyframes come from
-  them where it has any (`preferred_frames`). Touching between two things stays as `overlap`.
+  the held thing (`Rule.placed`) takes its latest frames before the boundary. For a negative
+  `touching(hand, x)` or `in(x, hand)`, frames where the hand has no box or one disjoint
+  from x's (where the label says `not visible(x)`, any frame) are evidence: the boundary
+  counts them twice and a side's keyframes come from them where it has any
+  (`preferred_frames`). Touching between two things stays as `overlap`.
 """
 
 from __future__ import annotations
@@ -119,7 +120,7 @@ def box_literals(
     kinds = ("contact", "held", "free")
     hand_lits: dict[str, list[tuple[int, int]]] = {k: [] for k in kinds}
     aware = rule.name == "contact" and rule.hand in col
-    placed: set[str] = set()  # things the label puts in a `rule.placed` relation
+    placed: set[int] = set()  # things the label puts in a `rule.placed` relation
     for n, prop in enumerate(propositions):
         if not (pos[n] or neg[n]):
             continue
