@@ -13,6 +13,9 @@ video into per-frame evidence:
   frames earlier in the same overlap run, the thing's centre moved by at least `min_motion`
   of its box diagonal, and the hand's centre moved along (its displacement projected on the
   thing's is at least half the thing's).
+* `gripped`: the contact frames of an overlap run in which the thing's box moves with the
+  hand's at some frame: a thing is in the hand from the grip to the release, held still
+  before and after it is carried as much as while it moves.
 * `free`: the hand has no box, or its box is disjoint from the thing's.
 
 Boxes are `x1 y1 x2 y2`; a box with x2 < x1 never occurs (readers reject it).
@@ -71,52 +74,112 @@ def trimmed(mask: np.ndarray, trim: int) -> np.ndarray:
     """`mask` without the first and last `trim` frames of each run; a run of n frames keeps
     at least its middle frame(s) (trim is cut to (n - 1) // 2). bool [F] -> bool [F]."""
     mask = np.asarray(mask, bool)
-    out = np.zeros_like(mask)
-    ids = run_ids(mask)
-    for r in range(int(ids.max(initial=-1)) + 1):
-        idx = np.flatnonzero(ids == r)
-        m = min(int(trim), (len(idx) - 1) // 2)
-        out[idx[m : len(idx) - m]] = True
-    return out
+    return _trimmed(mask, run_ids(mask), trim)
+
+
+def _trimmed(mask: np.ndarray, ids: np.ndarray, trim: int) -> np.ndarray:
+    if not mask.any():
+        return np.zeros_like(mask)
+    starts = np.flatnonzero(mask & ~np.concatenate([[False], mask[:-1]]))
+    ends = np.flatnonzero(mask & ~np.concatenate([mask[1:], [False]]))  # last frame of a run
+    run = np.maximum(ids, 0)
+    pos, length = np.arange(mask.shape[0]) - starts[run], (ends - starts + 1)[run]
+    m = np.minimum(int(trim), (length - 1) // 2)
+    return mask & (pos >= m) & (pos < length - m)
 
 
 def _centres(b: np.ndarray) -> np.ndarray:
-    return np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], axis=-1)
+    return (b[:, :2] + b[:, 2:]) / 2
+
+
+def _moved_with(
+    ov: np.ndarray, ids: np.ndarray, hand: np.ndarray, thing: np.ndarray, ev: Evidence
+) -> np.ndarray:
+    """`held` from the overlap frames `ov` [F] and their run ids [F]."""
+    ch, ct = _centres(np.asarray(hand, float)), _centres(np.asarray(thing, float))
+    diag = np.hypot(thing[:, 2] - thing[:, 0], thing[:, 3] - thing[:, 1])
+    need = ev.min_motion * np.maximum(diag, 1e-6)  # [F]: the motion that counts at t
+    f, w = ov.shape[0], min(ev.window, ov.shape[0] - 1)
+    if w < 1:
+        return np.zeros(f, bool)
+    # only earlier frames s = t - d (d = 1..w): that x moves after t says nothing of t
+    t = np.arange(f)
+    s = t - np.arange(1, w + 1)[:, None]  # [W, F]
+    valid = s >= 0
+    s = np.where(valid, s, 0)
+    dt, dh = ct - ct[s], ch - ch[s]  # [W, F, 2]
+    moved = np.hypot(dt[..., 0], dt[..., 1]) >= need
+    # the hand went along: at least half x's displacement, in x's direction
+    along = dt[..., 0] * dh[..., 0] + dt[..., 1] * dh[..., 1] >= 0.5 * (
+        dt[..., 0] * dt[..., 0] + dt[..., 1] * dt[..., 1]
+    )
+    return ov & (valid & (ids[s] == ids) & moved & along).any(axis=0)
+
+
+def hand_evidence(
+    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(`held`, `contact`, `gripped`) of one hand and thing, each bool [F] (they share the
+    overlap runs). Args: hand, thing float [F, 4]; hp, tp bool [F] (box present)."""
+    ov = overlapping(hand, thing, hp, tp)
+    ids = run_ids(ov)
+    moved = _moved_with(ov, ids, hand, thing, ev)
+    deep = ov & (overlap_ratio(np.asarray(hand, float), np.asarray(thing, float)) >= ev.min_overlap)
+    touch = (_trimmed(ov, ids, ev.trim) & deep) | moved
+    carried = np.zeros(int(ids.max(initial=-1)) + 2, bool)  # per run id; the last is id -1
+    carried[ids[moved]] = True
+    return moved, touch, touch & carried[ids]
 
 
 def held(
     hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
 ) -> np.ndarray:
-    """Frames where the thing's box moves with the hand's (module docstring).
-
-    Args: hand, thing float [F, 4]; hp, tp bool [F] (box present). Returns bool [F].
-    """
-    ov = overlapping(hand, thing, hp, tp)
-    ids = run_ids(ov)
-    ch, ct = _centres(np.asarray(hand, float)), _centres(np.asarray(thing, float))
-    diag = np.hypot(thing[:, 2] - thing[:, 0], thing[:, 3] - thing[:, 1])
-    f = ov.shape[0]
-    out = np.zeros(f, bool)
-    for t in np.flatnonzero(ov):
-        # only earlier frames: that x moves after t says nothing of t (the reach's end)
-        for s in range(max(0, t - ev.window), t):
-            if ids[s] != ids[t]:
-                continue
-            dt, dh = ct[t] - ct[s], ch[t] - ch[s]
-            # the hand went along: at least half x's displacement, in x's direction
-            if np.hypot(*dt) >= ev.min_motion * max(diag[t], 1e-6) and dt @ dh >= 0.5 * (dt @ dt):
-                out[t] = True
-                break
-    return out
+    """Frames where the thing's box moves with the hand's (module docstring). bool [F]."""
+    return hand_evidence(hand, thing, hp, tp, ev)[0]
 
 
 def contact(
     hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
 ) -> np.ndarray:
     """Frames with evidence that the hand touches the thing (module docstring). bool [F]."""
-    ov = overlapping(hand, thing, hp, tp)
-    deep = ov & (overlap_ratio(np.asarray(hand, float), np.asarray(thing, float)) >= ev.min_overlap)
-    return (trimmed(ov, ev.trim) & deep) | held(hand, thing, hp, tp, ev)
+    return hand_evidence(hand, thing, hp, tp, ev)[1]
+
+
+def gripped(
+    hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray, ev: Evidence = Evidence()
+) -> np.ndarray:
+    """Frames where the thing is in the hand (module docstring). bool [F]."""
+    return hand_evidence(hand, thing, hp, tp, ev)[2]
+
+
+class HandEvidence:
+    """`hand_evidence` of one video's boxes for each (hand, thing) pair, computed once (a
+    video's pre and post labels ask for the same pairs).
+
+    Args: boxes float [F, O, 4], present bool [F, O]; pairs are object indices.
+    """
+
+    def __init__(self, boxes: np.ndarray, present: np.ndarray, ev: Evidence = Evidence()):
+        self.boxes, self.present, self.ev = boxes, present, ev
+        self._pairs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def _get(self, h: int, x: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if (h, x) not in self._pairs:
+            b, p = self.boxes, self.present
+            self._pairs[h, x] = hand_evidence(b[:, h], b[:, x], p[:, h], p[:, x], self.ev)
+        return self._pairs[h, x]
+
+    def held(self, h: int, x: int) -> np.ndarray:
+        """`held` of hand h and thing x, bool [F]."""
+        return self._get(h, x)[0]
+
+    def contact(self, h: int, x: int) -> np.ndarray:
+        """`contact` of hand h and thing x, bool [F]."""
+        return self._get(h, x)[1]
+
+    def gripped(self, h: int, x: int) -> np.ndarray:
+        """`gripped` of hand h and thing x, bool [F]."""
+        return self._get(h, x)[2]
 
 
 def free(hand: np.ndarray, thing: np.ndarray, hp: np.ndarray, tp: np.ndarray) -> np.ndarray:
