@@ -1,7 +1,7 @@
 """Load every PDDL domain under some folders, in both modes: each loads or gives a located PddlError.
 
     python -m benchmarks.load_domains FOLDER ... [DOMAIN:PROBLEM ...] [--cpu-limit 5] [--jobs 2]
-        [--per-folder N]
+        [--per-folder N] [--labels N]
 
 Walks the folders (e.g. a checkout of an IPC benchmark collection) for files
 named `domain*.pddl` and pairs each with one problem: `instances/instance-N.pddl`
@@ -15,16 +15,21 @@ keeps the first N domain files of each folder (natural order: a collection's per
 
 Every pair is loaded twice, in standard mode and with `distinct_arguments=True`.
 Per mode it prints how many pairs loaded, how many gave a `PddlError` that names
-a file and a line, how many gave an unlocated `PddlError`, how many raised
-anything else (a loader defect: each is listed with its traceback's last line),
-and how many ran past the CPU-time limit per load (large groundings: neither loaded nor
-refused, listed; a limit in CPU seconds, so that the counts do not depend on the machine's
-load). `--jobs` loads run side by side, each in its own process.
+a file and a line, how many were refused by a grounding limit (`LimitError`, listed:
+the default `PddlLimits` should refuse no real domain), how many gave an unlocated
+`PddlError`, how many raised anything else (a loader defect: each is listed with its
+traceback's last line), and how many ran past the CPU-time limit per load (large
+groundings: neither loaded nor refused, listed; a limit in CPU seconds, so that the counts
+do not depend on the machine's load). `--jobs` loads run side by side, each in its own
+process. `--labels N` also computes the labels of the first N typed calls of each action
+(which grounds every call's effect for the static propositions), so that the limits on
+ground actions and DNF terms are met too.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import multiprocessing as mp
 import re
 import resource
@@ -33,7 +38,7 @@ import traceback
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from gp_jax.pddl import Pddl, PddlError
+from gp_jax.pddl import LimitError, Pddl, PddlError
 
 MODES = {"standard": False, "distinct": True}
 
@@ -81,12 +86,31 @@ def pairs(args: list[str], per_folder: int = 0) -> list[tuple[Path, Path | None]
     return out
 
 
-def _load(domain: str, problem: str, distinct: bool, limit: float, queue: mp.Queue) -> None:
+def _label(pddl: Pddl, per_action: int) -> None:
+    """Labels of the first `per_action` typed calls of each action (a call whose labels are
+    undefined, e.g. an unsatisfiable precondition, is skipped)."""
+    for action in pddl.actions.values():
+        domains = [pddl.objects_of(types) for _, types in action.parameters]
+        for args in itertools.islice(itertools.product(*domains), per_action):
+            try:
+                pddl.labels(f"{action.name}({', '.join(args)})" if args else action.name)
+            except LimitError:
+                raise
+            except PddlError:
+                continue
+
+
+def _load(
+    domain: str, problem: str, distinct: bool, limit: float, labels: int, queue: mp.Queue
+) -> None:
     cpu = max(1, round(limit))
     resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 1))  # SIGXCPU past the limit
     try:
-        Pddl.load(domain, problem, distinct_arguments=distinct)
+        pddl = Pddl.load(domain, problem, distinct_arguments=distinct)
+        _label(pddl, labels)
         queue.put(("loaded", ""))
+    except LimitError as e:
+        queue.put(("limit", str(e)))
     except PddlError as e:
         located = e.file in (domain, problem) and e.line >= 1
         queue.put(("located" if located else "unlocated", str(e)))
@@ -94,10 +118,14 @@ def _load(domain: str, problem: str, distinct: bool, limit: float, queue: mp.Que
         queue.put(("other", f"{type(e).__name__}: {e} | {traceback.format_exc().splitlines()[-3]}"))
 
 
-def run_one(domain: Path, problem: Path, distinct: bool, limit: float) -> tuple[str, str]:
+def run_one(
+    domain: Path, problem: Path, distinct: bool, limit: float, labels: int = 0
+) -> tuple[str, str]:
     """Load in a child process so that a grounding past `limit` CPU seconds is stopped."""
     queue: mp.Queue = mp.Queue()
-    proc = mp.Process(target=_load, args=(str(domain), str(problem), distinct, limit, queue))
+    proc = mp.Process(
+        target=_load, args=(str(domain), str(problem), distinct, limit, labels, queue)
+    )
     proc.start()
     proc.join(60 * limit)  # wall clock: a generous backstop
     if proc.is_alive():
@@ -117,21 +145,22 @@ def main() -> None:
     ap.add_argument("--cpu-limit", type=float, default=5.0, help="CPU seconds per load")
     ap.add_argument("--jobs", type=int, default=2, help="loads side by side")
     ap.add_argument("--per-folder", type=int, default=0, help="domain files a folder (0: all)")
-    ap.add_argument("--show", default="other,unlocated,timeout", help="outcomes to list")
+    ap.add_argument("--labels", type=int, default=0, help="labelled calls an action (0: none)")
+    ap.add_argument("--show", default="limit,other,unlocated,timeout", help="outcomes to list")
     args = ap.parse_args()
     found = pairs(args.paths, args.per_folder)
     show = set(args.show.split(","))
     print(f"{len(found)} domain files")
     for mode, distinct in MODES.items():
         counts = dict.fromkeys(
-            ("loaded", "located", "unlocated", "other", "timeout", "no problem"), 0
+            ("loaded", "located", "limit", "unlocated", "other", "timeout", "no problem"), 0
         )
         start = time.perf_counter()
         todo = [(d, p) for d, p in found if p is not None]
         counts["no problem"] = len(found) - len(todo)
 
         def one(pair: tuple[Path, Path], distinct: bool = distinct) -> tuple[str, str]:
-            return run_one(pair[0], pair[1], distinct, args.cpu_limit)
+            return run_one(pair[0], pair[1], distinct, args.cpu_limit, args.labels)
 
         with ThreadPoolExecutor(args.jobs) as pool:
             results = pool.map(one, todo)

@@ -25,7 +25,7 @@ from gp_jax.data import keyframes as kf
 from gp_jax.data import manifest
 from gp_jax.envs import twentybn
 from gp_jax.envs.twentybn import source, ssv2
-from gp_jax.pddl import PddlError
+from gp_jax.pddl import PddlError, PddlLimits
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -49,6 +49,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ):  # fmt: skip
         add(f"--{name}", nargs=nargs, default=default, help=text)
     add("--frame", choices=("stated", "closure"), default="stated", help="frame rule")
+    add("--pddl-limit", action="append", default=[], metavar="NAME=N",
+        help="raise a grounding limit of the domain (PddlLimits: propositions, ground_actions, "
+        "dnf_terms, formula_size); repeat for several")  # fmt: skip
     add("--resume", action="store_true", help="continue an interrupted build")
     add("--no-progress", action="store_true", help="no progress bar")
     for name, typ, default, text in (
@@ -78,6 +81,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ap.error("give --manifest FILE --domain D --problem P, or --ssv2 DIR --boxes PATH...")
     if args.out is None and args.write_manifest is None:
         ap.error("--out DIR is required")
+    if args.pddl_limit and args.manifest is None:
+        ap.error("--pddl-limit is for a manifest's --domain (the 20BN domain fits the defaults)")
+    try:
+        args.pddl_limits = PddlLimits.from_overrides(args.pddl_limit)
+    except ValueError as e:
+        ap.error(f"--pddl-limit: {e}")
     args.pipeline_args = rest
     return args
 
@@ -91,7 +100,7 @@ def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
         if args.manifest is not None:
             domain = domain or bd.domain_from_files(
                 args.domain, args.problem, args.volatile, args.derived, args.frame,
-                args.visible_predicate, args.touching_predicate,
+                args.visible_predicate, args.touching_predicate, args.pddl_limits,
             )  # fmt: skip
             listing = manifest.listing(args.manifest, domain.pddl)
         else:

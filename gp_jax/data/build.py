@@ -134,17 +134,19 @@ def domain_from_files(
     frame: str = "stated",
     visible_predicate: str = "visible",
     touching_predicate: str = "touching",
+    limits: Any = None,
 ) -> Domain:
     """A user's PDDL domain and problem as the build takes them (for a manifest build).
 
     `distinct_arguments=True`: the network's grid holds distinct objects only. The frame
     rule, volatile and derived predicates become the label rule recorded with the records.
+    `limits`: a `gp_jax.pddl.PddlLimits` (None: the defaults), stored with the text.
     """
     from gp_jax.pddl import Pddl
 
     pddl = Pddl.load(
         domain_path, problem_path, volatile=volatile, derived=derived, frame=frame,
-        distinct_arguments=True,
+        distinct_arguments=True, limits=limits,
     )  # fmt: skip
     return Domain(
         pddl, None, pddl.domain_name, {}, visible_predicate=visible_predicate,
@@ -604,7 +606,9 @@ def finish_build(
     }
     # the PDDL text, so that the models trained on these records can decode states
     if getattr(p, "texts", ("", ""))[0]:
-        metadata["pddl"] = {"domain": p.texts[0], "problem": p.texts[1]}
+        from gp_jax.pddl.stored import stored_text
+
+        metadata["pddl"] = stored_text(p)
     # the network's grid, so that training needs no code of the domain (none for domains
     # with propositions over a repeated object: the grid holds distinct objects)
     with contextlib.suppress(ValueError):

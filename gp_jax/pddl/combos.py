@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -121,6 +122,12 @@ class Layout:
             )
         max_arity = max(arities.values(), default=1)
         n_obj = len(pddl.objects)
+        num_combos = sum(math.perm(n_obj, k) for k in range(1, max_arity + 1))
+        # Each combination is a row of the network's grid: a proposition per predicate.
+        pddl.limits.check(
+            "propositions", num_combos, f"the network's grid of domain '{pddl.domain_name}'",
+            f"as many combinations of its {n_obj} objects taken up to {max_arity} at a time",
+        )  # fmt: skip
         combos = [
             c for k in range(1, max_arity + 1) for c in itertools.permutations(range(n_obj), k)
         ]

@@ -27,6 +27,7 @@ import numpy as np
 from gp_jax.pddl import labels as lb
 from gp_jax.pddl import syntax as sx
 from gp_jax.pddl.calls import format_call, normalize_call, parse_call
+from gp_jax.pddl.limits import PddlLimits
 from gp_jax.pddl.queries import Queries
 from gp_jax.pddl.resolve import ROOT_TYPE, TOTAL_COST, Action, DerivedRule, Tables, effect_literals
 from gp_jax.pddl.simulate import Simulator
@@ -39,6 +40,7 @@ __all__ = [
     "Action",
     "DerivedRule",
     "Pddl",
+    "PddlLimits",
     "format_call",
     "normalize_call",
     "parse_call",
@@ -62,6 +64,10 @@ class Pddl:
     object (`touching(a, a)`): such atoms are then false constants instead of
     propositions, as in the paper's vision domains. The default is standard
     PDDL, where they are propositions like any other.
+    `limits` (`PddlLimits`) bound how far the grounding may grow (propositions,
+    ground actions, DNF terms, ground formula size); each is counted before the
+    work is done, and a domain past one is refused with a `LimitError` (a
+    `PddlError`) that points at the place and says how to raise it.
     """
 
     def __init__(
@@ -73,14 +79,16 @@ class Pddl:
         derived: Iterable[str] = (),
         frame: str = lb.FRAMES[0],
         distinct_arguments: bool = False,
+        limits: PddlLimits | None = None,
     ):
         self.distinct_arguments = bool(distinct_arguments)
+        self.limits: PddlLimits = limits if limits is not None else PddlLimits()
         # the PDDL text, so that a model's checkpoint can rebuild its domain
         self.texts: tuple[str, str] = (str(texts[0]), str(texts[1]))
         self._problem = problem
         self.domain_name = domain.name
         self.problem_name = problem.name
-        t = self._tables = Tables(domain, problem, self.distinct_arguments)
+        t = self._tables = Tables(domain, problem, self.distinct_arguments, self.limits)
         self.objects: tuple[str, ...] = t.objects
         self.predicates: tuple[str, ...] = t.predicates
         self.metric: str | None = t.metric
@@ -136,6 +144,7 @@ class Pddl:
         derived: Iterable[str] = (),
         frame: str = lb.FRAMES[0],
         distinct_arguments: bool = False,
+        limits: PddlLimits | None = None,
     ) -> Pddl:
         domain = sx.parse_domain(domain_text, domain_file)
         problem = sx.parse_problem(problem_text, problem_file)
@@ -147,6 +156,7 @@ class Pddl:
             derived,
             frame,
             distinct_arguments=distinct_arguments,
+            limits=limits,
         )
 
     @classmethod
@@ -158,6 +168,7 @@ class Pddl:
         derived: Iterable[str] = (),
         frame: str = lb.FRAMES[0],
         distinct_arguments: bool = False,
+        limits: PddlLimits | None = None,
     ) -> Pddl:
         texts = []
         for path in (domain_path, problem_path):
@@ -174,6 +185,7 @@ class Pddl:
             derived=derived,
             frame=frame,
             distinct_arguments=distinct_arguments,
+            limits=limits,
         )
 
     # -- tables (gp_jax.pddl.resolve) ----------------------------------------
@@ -273,7 +285,11 @@ class Pddl:
         return self._queries.ground(call)
 
     def action_calls(self) -> list[str]:
-        """Every typed ground call whose precondition is satisfiable with the axioms."""
+        """Every typed ground call whose precondition is satisfiable with the axioms.
+
+        Raises `LimitError` before enumerating more typed calls than
+        `limits.ground_actions`.
+        """
         return self._queries.action_calls()
 
     def labels(self, call: str) -> lb.Labels:

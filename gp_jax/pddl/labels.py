@@ -36,6 +36,7 @@ from collections.abc import Hashable, Iterable, Sequence
 import numpy as np
 
 from gp_jax.pddl import logic
+from gp_jax.pddl.limits import PddlLimits
 from gp_jax.pddl.logic import Conjunction, Dnf, Outcome
 from gp_jax.pddl.syntax import PddlError
 
@@ -205,12 +206,15 @@ def compute(
     static: Sequence[bool],
     never_carried: Sequence[bool],
     frame: str = FRAMES[0],
+    limits: PddlLimits | None = None,
 ) -> Labels:
     """Pre and post labels of one ground action as literal sets.
 
     Args:
       never_carried: bool [N], propositions of volatile or derived predicates.
       frame: the frame rule, one of `FRAMES`.
+      limits: bound the cases of one pre conjunction (`dnf_terms`): each unknown
+        `when` condition multiplies them; past it a `LimitError` (unlocated).
     """
     if frame not in FRAMES:
         raise ValueError(f"unknown frame rule {frame!r}: expected one of {', '.join(FRAMES)}")
@@ -233,17 +237,29 @@ def compute(
         outcomes.append(groups)
     always = frozenset({frozenset()})
     conditions = list(dict.fromkeys(c for g in outcomes for c in g if c != always))
-    splits = [(list(c), list(c) + logic.dnf_not(list(c))) for c in conditions]
+    negation = f"the negated 'when' condition of {action.call}"
+    splits = [
+        (list(c), list(c) + logic.dnf_not(list(c), limits, subject=negation)) for c in conditions
+    ]
 
     posts: list[Conjunction] = []
     for said, term in kept:
         cases = [(term, said)]
-        for cond, alternatives in splits:
+        for k, (cond, alternatives) in enumerate(splits):
             split: list[tuple[Conjunction, Conjunction]] = []
-            for q, s in cases:
+            for i, (q, s) in enumerate(cases):
                 if _known(cond, q) is not None:
                     split.append((q, s))
                     continue
+                if limits is not None and len(split) + len(alternatives) > limits.dnf_terms:
+                    rest = [_known(cond, r) is None for r, _ in cases[i:]]
+                    bound = len(split) + len(rest) + sum(rest) * (len(alternatives) - 1)
+                    limits.check(
+                        "dnf_terms", bound, f"the post label of {action.call}",
+                        f"cases of one precondition conjunction, split on {k + 1} of the "
+                        f"{len(splits)} 'when' conditions; state in the precondition what "
+                        "decides them, or split the action",
+                    )  # fmt: skip
                 for extra in alternatives:
                     with contextlib.suppress(Conflict):
                         split.append((closure.close(extra - q, base=q), s | extra))

@@ -11,9 +11,11 @@ conjunction is a superset of another).
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable, Container, Iterable, Iterator, Mapping, Sequence
 
 from gp_jax.pddl import syntax as sx
+from gp_jax.pddl.limits import PddlLimits
 
 Conjunction = frozenset[int]
 Dnf = list[Conjunction]
@@ -54,22 +56,70 @@ def simplify(terms: Iterable[Conjunction]) -> Dnf:
     return out
 
 
-def dnf_or(parts: Iterable[Dnf]) -> Dnf:
+def dnf_or(
+    parts: Iterable[Dnf], limits: PddlLimits | None = None, pos: sx.Pos | None = None
+) -> Dnf:
+    """Disjunction of DNFs; more distinct terms than `limits.dnf_terms` is a `LimitError` at `pos`.
+
+    The count is taken before absorption, whose cost grows with its square.
+    """
+    parts = list(parts)
+    if limits is not None:
+        count = len({t for p in parts for t in p})
+        limits.check("dnf_terms", count, "this formula", f"a disjunction of {len(parts)}", pos)
     return simplify(t for p in parts for t in p)
 
 
-def dnf_and(parts: Iterable[Dnf]) -> Dnf:
+def dnf_and(
+    parts: Iterable[Dnf],
+    limits: PddlLimits | None = None,
+    pos: sx.Pos | None = None,
+    subject: str = "this formula",
+) -> Dnf:
+    """Conjunction of DNFs, multiplied out part by part.
+
+    Before each step the product of the terms so far and the next part's is checked
+    against `limits.dnf_terms` (a `LimitError` at `pos`): the work and the memory of the
+    step are bounded by it. A part over propositions the terms so far do not name needs
+    no absorption: nothing in the product can contain another term or contradict itself.
+    """
+    parts = list(parts)
+    if any(not p for p in parts):
+        return FALSE
     result: Dnf = TRUE
-    for part in parts:
-        result = simplify(a | b for a in result for b in part if not any(~lit in a for lit in b))
+    named: set[int] = set()  # the propositions of the terms so far
+    for i, part in enumerate(parts):
+        if limits is not None and len(result) * len(part) > limits.dnf_terms:
+            bound = math.prod(len(p) for p in parts)
+            limits.check(
+                "dnf_terms", len(result) * len(part), subject,
+                f"{len(result):,} terms from its first {i} conjuncts times {len(part):,} from "
+                f"the next, up to {bound:,} from all {len(parts)}; state it with fewer "
+                "disjunctions, or split the action",
+                pos,
+            )  # fmt: skip
+        part_named = {prop_of(lit) for t in part for lit in t}
+        if named.isdisjoint(part_named):
+            # What `simplify` returns when nothing is absorbed, in the same order.
+            result = sorted({a | b for a in result for b in part}, key=len)
+        else:
+            result = simplify(
+                a | b for a in result for b in part if not any(~lit in a for lit in b)
+            )
         if not result:
             return FALSE
+        named |= part_named
     return result
 
 
-def dnf_not(dnf: Dnf) -> Dnf:
+def dnf_not(
+    dnf: Dnf,
+    limits: PddlLimits | None = None,
+    pos: sx.Pos | None = None,
+    subject: str = "this negated formula",
+) -> Dnf:
     """Negation of a DNF, again as a DNF (De Morgan, then distribute)."""
-    return dnf_and([frozenset([~lit]) for lit in term] for term in dnf)
+    return dnf_and(([frozenset([~lit]) for lit in term] for term in dnf), limits, pos, subject)
 
 
 class Grounder:
@@ -79,6 +129,11 @@ class Grounder:
     that is not a proposition (a repeated object under `distinct_arguments`,
     arguments outside the predicate's types) is false. A type name used as a unary predicate tests the
     object's type.
+
+    `limits` bound the groundings: `dnf`, `cnf`, `outcomes` and `effects` refuse a
+    formula or effect of more ground literals than `limits.formula_size` before
+    expanding it (`check_size`), and a DNF that would grow past `limits.dnf_terms`
+    before multiplying it out.
     """
 
     def __init__(
@@ -87,16 +142,72 @@ class Grounder:
         objects_of: Callable[[tuple[str, ...]], tuple[str, ...]],
         is_of_type: Callable[[str, str], bool],
         type_names: Iterable[str],
+        limits: PddlLimits | None = None,
     ):
         self.prop_index = prop_index
         self.objects_of = objects_of
         self.is_of_type = is_of_type
         self.type_names = frozenset(type_names)
+        self.limits = limits if limits is not None else PddlLimits()
+
+    # -- sizes, counted on the lifted tree before anything is grounded ----------
+
+    def count(self, params: Sequence[sx.Param]) -> int:
+        """How many typed assignments `params` have (a product of type domain sizes)."""
+        return math.prod(len(self.objects_of(p.types)) for p in params)
+
+    def size(self, node: sx.Formula | sx.Effect) -> int:
+        """Ground literals of a formula or effect, its quantifiers expanded over the objects.
+
+        Counted on the lifted tree, before anything is grounded.
+        """
+        if isinstance(node, sx.Atom | sx.Equals | sx.Literal | sx.Increase):
+            return 1
+        if isinstance(node, sx.Not):
+            return self.size(node.arg)
+        if isinstance(node, sx.And | sx.Or | sx.EffectAnd | sx.OneOf):
+            return sum(self.size(a) for a in node.args)
+        if isinstance(node, sx.Imply):
+            return self.size(node.left) + self.size(node.right)
+        if isinstance(node, sx.When):
+            return self.size(node.condition) + self.size(node.body)
+        if isinstance(node, sx.Quantified | sx.EffectForall):
+            return self.count(node.params) * self.size(node.body)
+        raise TypeError(f"not a formula or effect: {node!r}")
+
+    def check_size(
+        self,
+        node: sx.Formula | sx.Effect,
+        subject: str,
+        params: Sequence[sx.Param] = (),
+        pos: sx.Pos | None = None,
+    ) -> None:
+        """Refuse `node` grounded once per assignment of `params`, past `limits.formula_size`.
+
+        The error is at `pos` (default the node's) and names the largest quantifier.
+        """
+        total = self.count(params) * self.size(node)
+        if total <= self.limits.formula_size:
+            return
+        detail = []
+        if params:
+            detail.append(f"{self.count(params):,} assignments of its variables")
+        widest = max(_quantifiers(node), key=lambda q: self.size(q), default=None)
+        if widest is not None:
+            sizes = " x ".join(str(len(self.objects_of(p.types))) for p in widest.params)
+            detail.append(
+                f"the quantifier at line {widest.pos.line}:{widest.pos.column} ranges over "
+                f"{self.count(widest.params):,} bindings ({sizes} objects) of "
+                f"{self.size(widest.body):,} literal{'s' * (self.size(widest.body) != 1)} each"
+            )
+        self.limits.check(
+            "formula_size", total, subject, "; ".join(detail), pos if pos is not None else node.pos
+        )
 
     def bindings(
         self, params: Sequence[sx.Param], binding: Mapping[str, str]
     ) -> Iterable[dict[str, str]]:
-        """Every typed assignment of `params`, extending `binding`."""
+        """Every typed assignment of `params`, extending `binding` (`count` of them)."""
         domains = [self.objects_of(p.types) for p in params]
         for values in itertools.product(*domains):
             b = dict(binding)
@@ -129,52 +240,64 @@ class Grounder:
         raise f.pos.error("expected a literal: an atom, '(= a b)' or their negation")
 
     def dnf(self, f: sx.Formula, binding: Mapping[str, str], negated: bool = False) -> Dnf:
-        """DNF of the grounded formula (negation pushed inward on the way)."""
+        """DNF of the grounded formula (negation pushed inward on the way).
+
+        Raises `LimitError` past `limits.formula_size` or `limits.dnf_terms`.
+        """
+        self.check_size(f, "this formula")
+        return self._dnf(f, binding, negated)
+
+    def _dnf(self, f: sx.Formula, binding: Mapping[str, str], negated: bool) -> Dnf:
         if isinstance(f, (sx.Atom, sx.Equals)):
             value = self.literal(f, binding)
             if isinstance(value, bool):
                 return TRUE if value != negated else FALSE
             return [frozenset([~value if negated else value])]
         if isinstance(f, sx.Not):
-            return self.dnf(f.arg, binding, not negated)
+            return self._dnf(f.arg, binding, not negated)
         if isinstance(f, sx.And | sx.Or):
-            parts = [self.dnf(a, binding, negated) for a in f.args]
+            parts = [self._dnf(a, binding, negated) for a in f.args]
             conjunctive = isinstance(f, sx.And) != negated
-            return dnf_and(parts) if conjunctive else dnf_or(parts)
-        if isinstance(f, sx.Imply):
+        elif isinstance(f, sx.Imply):
             # a -> b  ==  (not a) or b
-            left = self.dnf(f.left, binding, not negated)
-            right = self.dnf(f.right, binding, negated)
-            return dnf_and([left, right]) if negated else dnf_or([left, right])
-        if isinstance(f, sx.Quantified):
-            parts = [self.dnf(f.body, b, negated) for b in self.bindings(f.params, binding)]
+            parts = [self._dnf(f.left, binding, not negated), self._dnf(f.right, binding, negated)]
+            conjunctive = negated
+        elif isinstance(f, sx.Quantified):
+            parts = [self._dnf(f.body, b, negated) for b in self.bindings(f.params, binding)]
             conjunctive = f.universal != negated
-            return dnf_and(parts) if conjunctive else dnf_or(parts)
-        raise TypeError(f"not a formula: {f!r}")
+        else:
+            raise TypeError(f"not a formula: {f!r}")
+        combine = dnf_and if conjunctive else dnf_or
+        return combine(parts, self.limits, f.pos)
 
     def cnf(self, f: sx.Formula, binding: Mapping[str, str], negated: bool = False) -> list[Clause]:
         """Clauses of the grounded formula (CNF; `[]` is true, `[()]` false), in formula order.
 
         A conjunction of literals gives one unit clause per literal, in order; a disjunction
         or an `exists` multiplies its parts out (tautologies dropped). More than
-        `MAX_CLAUSES` clauses raises `PddlError` at the formula.
+        `MAX_CLAUSES` clauses raises `PddlError` at the formula, a formula past
+        `limits.formula_size` `LimitError`.
         """
+        self.check_size(f, "this formula")
+        return self._cnf(f, binding, negated)
+
+    def _cnf(self, f: sx.Formula, binding: Mapping[str, str], negated: bool) -> list[Clause]:
         if isinstance(f, (sx.Atom, sx.Equals)):
             value = self.literal(f, binding)
             if isinstance(value, bool):
                 return [] if value != negated else [()]
             return [(~value if negated else value,)]
         if isinstance(f, sx.Not):
-            return self.cnf(f.arg, binding, not negated)
+            return self._cnf(f.arg, binding, not negated)
         if isinstance(f, sx.And | sx.Or):
-            parts = [self.cnf(a, binding, negated) for a in f.args]
+            parts = [self._cnf(a, binding, negated) for a in f.args]
             conjunctive = isinstance(f, sx.And) != negated
         elif isinstance(f, sx.Imply):
             # a -> b  ==  (not a) or b
-            parts = [self.cnf(f.left, binding, not negated), self.cnf(f.right, binding, negated)]
+            parts = [self._cnf(f.left, binding, not negated), self._cnf(f.right, binding, negated)]
             conjunctive = negated
         elif isinstance(f, sx.Quantified):
-            parts = [self.cnf(f.body, b, negated) for b in self.bindings(f.params, binding)]
+            parts = [self._cnf(f.body, b, negated) for b in self.bindings(f.params, binding)]
             conjunctive = f.universal != negated
         else:
             raise TypeError(f"not a formula: {f!r}")
@@ -205,27 +328,32 @@ class Grounder:
         An outcome lists the ground effect literals with the DNF of the condition
         under which each applies. A `oneof` gives one outcome per alternative, and
         several `oneof`s (or one under a `forall`) combine as their product. Effects
-        on atoms that are not propositions are dropped (they can never hold).
+        on atoms that are not propositions are dropped (they can never hold). An effect
+        past `limits.formula_size` is a `LimitError`.
         """
+        self.check_size(e, "this effect")
+        return self._outcomes(e, binding, condition)
+
+    def _outcomes(self, e: sx.Effect, binding: Mapping[str, str], condition: Dnf) -> list[Outcome]:
         if isinstance(e, sx.Literal):
             value = self.atom(e.atom, binding)
             if isinstance(value, bool):
                 return [[]]
             return [[(condition, value if e.positive else ~value)]]
         if isinstance(e, sx.EffectAnd):
-            return self._product([self.outcomes(a, binding, condition) for a in e.args], e.pos)
+            return self._product([self._outcomes(a, binding, condition) for a in e.args], e.pos)
         if isinstance(e, sx.EffectForall):
-            parts = [self.outcomes(e.body, b, condition) for b in self.bindings(e.params, binding)]
+            parts = [self._outcomes(e.body, b, condition) for b in self.bindings(e.params, binding)]
             return self._product(parts, e.pos)
         if isinstance(e, sx.When):
-            cond = dnf_and([condition, self.dnf(e.condition, binding)])
-            return self.outcomes(e.body, binding, cond) if cond else [[]]
+            cond = dnf_and([condition, self._dnf(e.condition, binding, False)], self.limits, e.pos)
+            return self._outcomes(e.body, binding, cond) if cond else [[]]
         if isinstance(e, sx.Increase):
             return [[]]  # action costs change no proposition
         if isinstance(e, sx.OneOf):
             out: list[Outcome] = []
             for a in e.args:
-                for o in self.outcomes(a, binding, condition):
+                for o in self._outcomes(a, binding, condition):
                     if o not in out:
                         out.append(o)
             return out
@@ -254,6 +382,24 @@ class Grounder:
         for o in outcomes:
             out.extend(x for x in o if x not in out)
         return out
+
+
+def _quantifiers(node: sx.Formula | sx.Effect) -> Iterator[sx.Quantified | sx.EffectForall]:
+    """The quantifiers and forall effects of a formula or effect tree."""
+    if isinstance(node, sx.Quantified | sx.EffectForall):
+        yield node
+        yield from _quantifiers(node.body)
+    elif isinstance(node, sx.Not):
+        yield from _quantifiers(node.arg)
+    elif isinstance(node, sx.And | sx.Or | sx.EffectAnd | sx.OneOf):
+        for a in node.args:
+            yield from _quantifiers(a)
+    elif isinstance(node, sx.Imply):
+        yield from _quantifiers(node.left)
+        yield from _quantifiers(node.right)
+    elif isinstance(node, sx.When):
+        yield from _quantifiers(node.condition)
+        yield from _quantifiers(node.body)
 
 
 def atom_polarities(f: sx.Formula, positive: bool = True) -> Iterator[tuple[str, bool]]:

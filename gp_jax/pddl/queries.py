@@ -19,6 +19,7 @@ from gp_jax.pddl import labels as lb
 from gp_jax.pddl import logic
 from gp_jax.pddl import syntax as sx
 from gp_jax.pddl.calls import format_call, normalize_call, parse_call
+from gp_jax.pddl.limits import LimitError
 from gp_jax.pddl.resolve import Tables
 from gp_jax.pddl.syntax import PddlError
 
@@ -53,6 +54,7 @@ class Queries:
         t = self.tables
         # Volatile predicates change without actions; `(:derived ...)` ones with their rules.
         changed = self.volatile_mask | t.rule_derived_mask
+        t.check_ground_actions()  # every typed call's effect is grounded
         for action in t.actions.values():
             if action.effect is None:
                 continue
@@ -99,14 +101,20 @@ class Queries:
         if key not in self.grounded:
             action, b = self.tables.bind(call)
             grounder = self.tables.grounder
-            pre = (
-                logic.TRUE if action.precondition is None else grounder.dnf(action.precondition, b)
-            )
-            outcomes = [[]] if action.effect is None else grounder.outcomes(action.effect, b)
+            try:
+                pre = (
+                    logic.TRUE
+                    if action.precondition is None
+                    else grounder.dnf(action.precondition, b)
+                )
+                outcomes = [[]] if action.effect is None else grounder.outcomes(action.effect, b)
+            except LimitError as e:
+                raise e.located(sx.Pos(e.file, e.line, e.column), f"{key}: ") from None
             self.grounded[key] = lb.GroundAction(key, pre, tuple(outcomes))
         return self.grounded[key]
 
     def action_calls(self) -> list[str]:
+        self.tables.check_ground_actions()
         calls = []
         for action in self.tables.actions.values():
             domains = [self.tables.objects_of(types) for _, types in action.parameters]
@@ -129,9 +137,12 @@ class Queries:
                     self.static,
                     self.never_carried,
                     self.frame,
+                    self.tables.limits,
                 )
-            except PddlError as e:
+            except LimitError as e:
                 # Point at the action's definition in the domain file.
+                raise e.located(self.tables.actions[parse_call(key)[0]].pos) from None
+            except PddlError as e:
                 raise self.tables.actions[parse_call(key)[0]].pos.error(e.message) from None
         return self._labels[key]
 

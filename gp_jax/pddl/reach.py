@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 from collections.abc import Iterable
 
 from gp_jax.pddl import logic
@@ -135,7 +136,11 @@ class Reachability:
         return True
 
     def _bindings(self, schema: _Schema) -> list[tuple[str, ...]]:
-        """Every typed binding whose top-level positive atoms are all reached facts."""
+        """Every typed binding whose top-level positive atoms are all reached facts.
+
+        More of them than `limits.ground_actions` is a `LimitError` at the schema, raised
+        before the free parameters' product that would pass it is enumerated.
+        """
         out: list[tuple[str, ...]] = []
         binding: dict[str, str] = {}
         index = {v: i for i, v in enumerate(schema.params)}
@@ -143,6 +148,9 @@ class Reachability:
         def join(k: int) -> None:
             if k == len(schema.atoms):
                 free = [i for i, v in enumerate(schema.params) if v not in binding]
+                count = len(out) + math.prod(len(schema.domains[i]) for i in free)
+                if count > self.pddl.limits.ground_actions:
+                    self._refuse(schema, count)
                 for values in itertools.product(*(schema.domains[i] for i in free)):
                     b = dict(binding)
                     b.update((schema.params[i], v) for i, v in zip(free, values, strict=True))
@@ -176,6 +184,20 @@ class Reachability:
 
         join(0)
         return out
+
+    def _refuse(self, schema: _Schema, count: int) -> None:
+        """A `LimitError` at the schema's definition: `count` candidates and more."""
+        if schema.rule is None:
+            subject, pos = f"action '{schema.name}'", self.pddl.actions[schema.name].pos
+        else:
+            subject = f"the derived rule of '{schema.name}'"
+            pos = self.pddl.derived_rules[schema.rule].pos
+        self.pddl.limits.check(
+            "ground_actions", count, subject,
+            "candidate bindings of the relaxed reachability grounding (its precondition's "
+            "top-level atoms bind too few of its parameters)",
+            pos,
+        )  # fmt: skip
 
     def extend(self, props: Iterable[int]) -> list[str]:
         """Add facts, close under the relaxed actions and rules; the newly usable calls."""

@@ -24,6 +24,7 @@ from gp_jax.pddl import labels as lb
 from gp_jax.pddl import logic
 from gp_jax.pddl import syntax as sx
 from gp_jax.pddl.calls import format_call, parse_call
+from gp_jax.pddl.limits import PddlLimits
 from gp_jax.pddl.syntax import PddlError
 
 ROOT_TYPE = "object"
@@ -63,11 +64,19 @@ class Tables:
     """A domain and problem resolved into tables; checks formulas against them.
 
     Built once by `Pddl`; read by its label queries (`gp_jax.pddl.queries`) and its
-    simulation of states (`gp_jax.pddl.simulate`).
+    simulation of states (`gp_jax.pddl.simulate`). `limits` bounds every grounding,
+    checked before it is built.
     """
 
-    def __init__(self, domain: sx.DomainDef, problem: sx.ProblemDef, distinct_arguments: bool):
+    def __init__(
+        self,
+        domain: sx.DomainDef,
+        problem: sx.ProblemDef,
+        distinct_arguments: bool,
+        limits: PddlLimits | None = None,
+    ):
         self.distinct_arguments = distinct_arguments
+        self.limits = limits if limits is not None else PddlLimits()
         self.domain = domain
         self.domain_name = domain.name
         if problem.domain.text != domain.name:
@@ -82,7 +91,7 @@ class Tables:
         self._resolve_actions(domain.actions)
         self._build_propositions()
         self.grounder = logic.Grounder(
-            self._prop_key_index, self._objects_of, self.is_of_type, self._parents
+            self._prop_key_index, self._objects_of, self.is_of_type, self._parents, self.limits
         )
         self._resolve_axioms(domain.axioms)
 
@@ -233,6 +242,7 @@ class Tables:
     def _resolve_predicates(self, predicates: Sequence[sx.PredicateDef]) -> None:
         self._arity: dict[str, int] = {}
         self._pred_types: dict[str, tuple[tuple[str, ...], ...]] = {}
+        self._pred_pos: dict[str, sx.Pos] = {}
         for p in predicates:
             if p.name in self._arity:
                 raise p.pos.error(f"duplicate predicate '{p.name}'")
@@ -243,6 +253,7 @@ class Tables:
             self._check_params(p.params, f"predicate '{p.name}'", unique=False)
             self._arity[p.name] = len(p.params)
             self._pred_types[p.name] = tuple(q.types for q in p.params)
+            self._pred_pos[p.name] = p.pos
         self.predicates: tuple[str, ...] = tuple(self._arity)
 
     def _resolve_functions(
@@ -448,7 +459,41 @@ class Tables:
             for a in e.args:
                 self._check_effect(a, scope, False)
 
+    def _check_count(
+        self, name: str, kind: str, signatures: Mapping[str, Sequence[tuple[str, ...]]],
+        pos: Mapping[str, sx.Pos], unit: str,
+    ) -> None:  # fmt: skip
+        """Refuse when the typed tuples of `signatures` (name -> argument types) pass `name`.
+
+        Counted as products of type domain sizes, before a tuple is built; the error
+        points at the schema with the most.
+        """
+        sizes = {s: [len(self._objects_of(t)) for t in types] for s, types in signatures.items()}
+        counts = {s: math.prod(n) for s, n in sizes.items()}
+        total = sum(counts.values())
+        if total <= getattr(self.limits, name):
+            return
+        worst = max(counts, key=counts.__getitem__)
+        over = " x ".join(map(str, sizes[worst]))
+        self.limits.check(
+            name, total, f"domain '{self.domain_name}'",
+            f"{kind} '{worst}' alone has {counts[worst]:,} {unit} ({over} objects of its "
+            "argument types)",
+            pos[worst],
+        )  # fmt: skip
+
+    def check_ground_actions(self) -> None:
+        """Refuse before every typed call is enumerated, past `PddlLimits.ground_actions`."""
+        self._check_count(
+            "ground_actions", "action",
+            {a.name: [types for _, types in a.parameters] for a in self.actions.values()},
+            {a.name: a.pos for a in self.actions.values()}, "typed calls",
+        )  # fmt: skip
+
     def _build_propositions(self) -> None:
+        self._check_count(
+            "propositions", "predicate", self._pred_types, self._pred_pos, "typed argument tuples"
+        )
         props: list[str] = []
         keys: dict[tuple[str, tuple[str, ...]], int] = {}
         pred_names: list[str] = []
@@ -479,6 +524,10 @@ class Tables:
             self.check_formula(ax.implies, scope)
             context = logic.literals_of(ax.context)
             where = f"the axiom at {ax.pos.file}:{ax.pos.line}:{ax.pos.column}"
+            # Grounded once per assignment of its variables, each time in full.
+            self.grounder.check_size(
+                sx.And((ax.context, ax.implies), ax.pos), "this axiom", ax.params, ax.pos
+            )
             for b in self.grounder.bindings(ax.params, {}):
                 ctx = [self.grounder.literal(lit, b) for lit in context]
                 if any(v is False for v in ctx):

@@ -39,6 +39,8 @@ class Simulator:
         strata: dict[int, list[tuple[sx.Formula, dict[str, str], int]]] = {}
         for i, r in enumerate(self.tables.derived_rules):
             params = [sx.Param(var, types, r.pos) for var, types in r.params]
+            # Every derivation evaluates the body once per assignment of the head.
+            self.tables.grounder.check_size(r.body, "this derived rule", params, r.pos)
             for b in self.tables.grounder.bindings(params, {}):
                 head, binding = self.tables.rule_binding(i, [b[var] for var, _ in r.params])
                 if head is not None:
@@ -70,9 +72,10 @@ class Simulator:
     def is_applicable(self, state: Sequence[bool], call: str) -> bool:
         s = self.derive(self.check_state(state))
         action, b = self.tables.bind(call)
-        return action.precondition is None or logic.evaluate(
-            action.precondition, b, self.tables.grounder, s
-        )
+        if action.precondition is None:
+            return True
+        self.tables.grounder.check_size(action.precondition, "this precondition")
+        return logic.evaluate(action.precondition, b, self.tables.grounder, s)
 
     def apply(self, state: Sequence[bool], call: str) -> np.ndarray:
         s = self.derive(self.check_state(state))
@@ -123,4 +126,6 @@ class Simulator:
 
     def holds(self, state: Sequence[bool], formula: str) -> bool:
         s = self.derive(self.check_state(state))
-        return logic.evaluate(self.tables.formula(formula), {}, self.tables.grounder, s)
+        f = self.tables.formula(formula)
+        self.tables.grounder.check_size(f, "this formula")
+        return logic.evaluate(f, {}, self.tables.grounder, s)

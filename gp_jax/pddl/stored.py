@@ -12,15 +12,24 @@ from typing import Any
 
 from gp_jax.pddl.domain import Pddl
 from gp_jax.pddl.labels import FRAMES
+from gp_jax.pddl.limits import PddlLimits
 from gp_jax.pddl.syntax import PddlError
 
-__all__ = ["METADATA_KEY", "pddl_from_metadata", "pddl_metadata"]
+__all__ = ["METADATA_KEY", "pddl_from_metadata", "pddl_metadata", "stored_text"]
 
-METADATA_KEY = "pddl"  # {"domain": text, "problem": text}
+METADATA_KEY = "pddl"  # {"domain": text, "problem": text, "limits"?: {name: N}}
+
+
+def stored_text(pddl: Pddl) -> dict[str, Any]:
+    """``{"domain", "problem"}``, and ``"limits"`` where they were raised (`PddlLimits.to_json`),
+    so that the domain parses again wherever it is read."""
+    domain, problem = pddl.texts
+    limits = pddl.limits.to_json()
+    return {"domain": domain, "problem": problem, **({"limits": limits} if limits else {})}
 
 
 def pddl_metadata(pddl: Pddl) -> dict[str, Any]:
-    """``{"pddl": {"domain", "problem"}, "label_rule": {...}}`` of a parsed domain.
+    """``{"pddl": stored_text(pddl), "label_rule": {...}}`` of a parsed domain.
 
     Raises:
       ValueError: the domain was built from syntax trees without its text.
@@ -31,7 +40,7 @@ def pddl_metadata(pddl: Pddl) -> dict[str, Any]:
             f"domain '{pddl.domain_name}': built without its PDDL text (use Pddl.from_text "
             "or Pddl.load), so it cannot be stored"
         )
-    return {METADATA_KEY: {"domain": domain, "problem": problem}, "label_rule": pddl.label_rule}
+    return {METADATA_KEY: stored_text(pddl), "label_rule": pddl.label_rule}
 
 
 def pddl_from_metadata(
@@ -60,6 +69,13 @@ def pddl_from_metadata(
     rule = metadata.get("label_rule") or {}
     if not isinstance(rule, Mapping):
         raise ValueError(f"{where}: 'label_rule' must be an object, got {rule!r}")
+    limits = stored.get("limits") or {}
+    if not isinstance(limits, Mapping):
+        raise ValueError(f"{where}: 'pddl.limits' must be an object, got {limits!r}")
+    try:
+        pddl_limits = PddlLimits.from_json(limits)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{where}: 'pddl.limits': {e}") from None
     try:
         pddl = Pddl.from_text(
             str(stored["domain"]),
@@ -70,6 +86,7 @@ def pddl_from_metadata(
             derived=rule.get("derived", ()),
             frame=rule.get("frame") or FRAMES[0],
             distinct_arguments=rule.get("arguments") != "standard",
+            limits=pddl_limits,
         )
     except PddlError as e:
         raise ValueError(f"{where}: the stored domain does not parse: {e}") from None
