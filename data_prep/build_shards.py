@@ -51,7 +51,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     add("--frame", choices=("stated", "closure"), default="stated", help="frame rule")
     add("--pddl-limit", action="append", default=[], metavar="NAME=N",
         help="raise a grounding limit of the domain (PddlLimits: propositions, ground_actions, "
-        "dnf_terms, formula_size); repeat for several")  # fmt: skip
+        "dnf_terms, label_cases, formula_size); repeat for several")  # fmt: skip
     add("--resume", action="store_true", help="continue an interrupted build")
     add("--no-progress", action="store_true", help="no progress bar")
     for name, typ, default, text in (

@@ -1,8 +1,7 @@
 """Grounding limits: a domain that would ground past one is refused at once, located, by how much.
 
-Every hostile domain here would take gigabytes or hours to ground; each test measures that the
-refusal comes in well under a second without allocating, and that raising the named limit is
-what lets a domain through.
+Every hostile domain here would take gigabytes or hours to ground; each refusal is timed (well
+under a second) and traced (a few MiB at most), and raising the named limit lets a domain through.
 """
 
 from __future__ import annotations
@@ -48,7 +47,7 @@ def _parser_built() -> None:
     load(domain("", GO))
 
 
-def refusal(build, limit: str, line: int) -> LimitError:
+def refusal(build, limit: str, line: int, value: int | None = None) -> LimitError:
     """The LimitError of `build()`, after checking that it came fast (timed) and small (traced)."""
     start = time.perf_counter()
     with pytest.raises(LimitError):
@@ -66,7 +65,7 @@ def refusal(build, limit: str, line: int) -> LimitError:
     assert peak < 20 * 2**20, f"allocated {peak / 2**20:.0f} MiB before refusing"
     assert (e.name, e.line) == (limit, line), str(e)
     assert e.file == ("d.pddl" if line else "<string>")
-    assert e.count > e.limit == getattr(PddlLimits(), limit)
+    assert e.count > e.limit == (value or getattr(PddlLimits(), limit))
     assert f"{e.count:,}" in e.message and f"{e.limit:,}" in e.message
     assert f"PddlLimits({limit}=N)" in e.message and f"--pddl-limit {limit}=N" in e.message
     return e
@@ -131,10 +130,10 @@ def test_quantifiers_that_expand_past_the_formula_size_are_refused(body, limit, 
     assert "ranges over" in e.message or "assignments of its variables" in e.message
 
 
-def test_a_label_split_on_unknown_when_conditions_is_refused_past_the_dnf_limit():
+def test_a_label_split_on_unknown_when_conditions_is_refused_past_the_case_limit():
     text = domain("", "(:action a :parameters () :effect (forall (?x) (when (p ?x) (q ?x))))")
-    pddl = load(text)
-    e = refusal(lambda: pddl.partial_states("a"), "dnf_terms", 4)
+    pddl = load(text, limits=PddlLimits(label_cases=4096))
+    e = refusal(lambda: pddl.partial_states("a"), "label_cases", 4, 4096)
     assert "the post label of a" in e.message and "'when' conditions" in e.message
 
 

@@ -82,6 +82,8 @@ class Pddl:
         limits: PddlLimits | None = None,
     ):
         self.distinct_arguments = bool(distinct_arguments)
+        if limits is not None and not isinstance(limits, PddlLimits):
+            raise TypeError(f"limits must be a PddlLimits, got {type(limits).__name__}")
         self.limits: PddlLimits = limits if limits is not None else PddlLimits()
         # the PDDL text, so that a model's checkpoint can rebuild its domain
         self.texts: tuple[str, str] = (str(texts[0]), str(texts[1]))

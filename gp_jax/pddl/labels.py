@@ -213,8 +213,9 @@ def compute(
     Args:
       never_carried: bool [N], propositions of volatile or derived predicates.
       frame: the frame rule, one of `FRAMES`.
-      limits: bound the cases of one pre conjunction (`dnf_terms`): each unknown
-        `when` condition multiplies them; past it a `LimitError` (unlocated).
+      limits: `label_cases` bounds the cases (each unknown `when` condition doubles
+        those of a pre conjunction, each `oneof` outcome counts), `dnf_terms` the
+        negated `when` conditions; past one a `LimitError` (unlocated).
     """
     if frame not in FRAMES:
         raise ValueError(f"unknown frame rule {frame!r}: expected one of {', '.join(FRAMES)}")
@@ -251,12 +252,12 @@ def compute(
                 if _known(cond, q) is not None:
                     split.append((q, s))
                     continue
-                if limits is not None and len(split) + len(alternatives) > limits.dnf_terms:
+                if limits is not None and len(split) + len(alternatives) > limits.label_cases:
                     rest = [_known(cond, r) is None for r, _ in cases[i:]]
                     bound = len(split) + len(rest) + sum(rest) * (len(alternatives) - 1)
                     limits.check(
-                        "dnf_terms", bound, f"the post label of {action.call}",
-                        f"cases of one precondition conjunction, split on {k + 1} of the "
+                        "label_cases", bound, f"the post label of {action.call}",
+                        f"one precondition conjunction split on {k + 1} of the "
                         f"{len(splits)} 'when' conditions; state in the precondition what "
                         "decides them, or split the action",
                     )  # fmt: skip
@@ -264,6 +265,13 @@ def compute(
                     with contextlib.suppress(Conflict):
                         split.append((closure.close(extra - q, base=q), s | extra))
             cases = split
+        if limits is not None:
+            limits.check(
+                "label_cases", len(posts) + len(cases) * len(outcomes),
+                f"the post label of {action.call}",
+                f"{len(kept)} precondition conjunctions, their 'when' cases times "
+                f"{len(outcomes)} 'oneof' outcomes",
+            )  # fmt: skip
         for q, s in cases:
             carry = (
                 q if frame == "closure" else s | {lit for lit in q if static[logic.prop_of(lit)]}

@@ -5,8 +5,9 @@ propositions, a precondition of 30 two-way disjunctions 2^30 DNF terms. Each
 count is known before the work is done (a product of type domain sizes, of
 disjunct counts), so `Pddl` refuses a domain past a limit at once with a
 `LimitError` that points at the place in the file, says what grew and how far
-past the limit, and how to raise it. The defaults hold every domain the project
-ships and the IPC domains of `benchmarks/load_domains.py` with room to spare.
+past the limit, and how to raise it. The defaults hold the domains the project
+ships with room to spare, and every IPC domain `benchmarks/load_domains.py`
+loads stays under those a load checks (propositions, formula size).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ _NOUNS = {
     "propositions": "propositions",
     "ground_actions": "ground actions",
     "dnf_terms": "DNF terms",
+    "label_cases": "cases",
     "formula_size": "ground literals",
 }
 
@@ -45,13 +47,14 @@ class LimitError(PddlError):
         self.count = count
         self.limit = limit
 
-    def located(self, pos: Pos, prefix: str = "") -> LimitError:
-        """The same error at `pos`, its message after `prefix`."""
+    def located(self, pos: Pos | None = None, prefix: str = "") -> LimitError:
+        """The same error at `pos` (None: where it is), its message after `prefix`."""
+        file, line, column = pos if pos is not None else (self.file, self.line, self.column)
         return LimitError(
             prefix + self.message,
-            pos.file,
-            pos.line,
-            pos.column,
+            file,
+            line,
+            column,
             name=self.name,
             count=self.count,
             limit=self.limit,
@@ -71,7 +74,9 @@ class PddlLimits:
         static propositions), and the candidate calls of one schema in the planner's
         reachability grounding.
       dnf_terms: the terms of one DNF while it is multiplied out (a precondition, a
-        `when` condition, a goal), and the cases one label splits into on its `when`s.
+        `when` condition, a goal); absorption costs their square.
+      label_cases: the cases one label splits into: each precondition conjunction on
+        the `when` conditions it leaves open, times the `oneof` outcomes.
       formula_size: the ground literals of one formula, effect, axiom or derived rule
         with its quantifiers (and the axiom's or rule's variables) expanded over the
         objects.
@@ -80,6 +85,7 @@ class PddlLimits:
     propositions: int = 4_000_000
     ground_actions: int = 1_000_000
     dnf_terms: int = 4096
+    label_cases: int = 131_072
     formula_size: int = 1_000_000
 
     def __post_init__(self) -> None:

@@ -109,7 +109,7 @@ class Queries:
                 )
                 outcomes = [[]] if action.effect is None else grounder.outcomes(action.effect, b)
             except LimitError as e:
-                raise e.located(sx.Pos(e.file, e.line, e.column), f"{key}: ") from None
+                raise e.located(prefix=f"{key}: ") from None
             self.grounded[key] = lb.GroundAction(key, pre, tuple(outcomes))
         return self.grounded[key]
 
