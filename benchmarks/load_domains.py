@@ -23,7 +23,7 @@ groundings: neither loaded nor refused, listed; a limit in CPU seconds, so that 
 do not depend on the machine's load). `--jobs` loads run side by side, each in its own
 process. `--labels N` also computes the labels of the first N typed calls of each action
 (which grounds every call's effect for the static propositions), so that the limits on
-ground actions and DNF terms are met too.
+ground actions, DNF terms and label cases are met too.
 """
 
 from __future__ import annotations

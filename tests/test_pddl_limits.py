@@ -6,6 +6,7 @@ under a second) and traced (a few MiB at most), and raising the named limit lets
 
 from __future__ import annotations
 
+import pickle
 import random
 import time
 import tracemalloc
@@ -210,6 +211,16 @@ def test_dnf_and_equals_the_absorbing_product_with_or_without_shared_proposition
             for k in range(rng.randint(1, 4))
         ]
         assert logic.dnf_and(parts, PddlLimits()) == reference(parts)
+
+
+def test_a_limit_error_pickles_whole():
+    """A refusal raised in a worker process reaches the parent with its place and counts."""
+    with pytest.raises(LimitError) as info:
+        load(domain("(r ?a ?b ?c ?d ?e ?f)", GO))
+    back = pickle.loads(pickle.dumps(info.value))
+    fields = ("message", "file", "line", "column", "name", "count", "limit")
+    assert [getattr(back, f) for f in fields] == [getattr(info.value, f) for f in fields]
+    assert str(back) == str(info.value)
 
 
 def test_raised_limits_are_stored_with_the_domain_and_the_defaults_add_nothing():

@@ -29,7 +29,10 @@ _NOUNS = {
 
 
 class LimitError(PddlError):
-    """A grounding would pass a `PddlLimits` value: `name`, the `count` against its `limit`."""
+    """A grounding would pass a `PddlLimits` value: `name`, the `count` against its `limit`.
+
+    It pickles whole, so that a refusal in a worker process reaches the parent as it was.
+    """
 
     def __init__(
         self,
@@ -38,14 +41,18 @@ class LimitError(PddlError):
         line: int = 0,
         column: int = 0,
         *,
-        name: str,
-        count: int,
-        limit: int,
+        name: str = "",
+        count: int = 0,
+        limit: int = 0,
     ):
         super().__init__(message, file, line, column)
         self.name = name
         self.count = count
         self.limit = limit
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        state = {"name": self.name, "count": self.count, "limit": self.limit}
+        return type(self), (self.message, self.file, self.line, self.column), state
 
     def located(self, pos: Pos | None = None, prefix: str = "") -> LimitError:
         """The same error at `pos` (None: where it is), its message after `prefix`."""
@@ -68,8 +75,8 @@ class PddlLimits:
     Attributes:
       propositions: the typed argument tuples of all predicates together, i.e. the
         propositions (with `distinct_arguments` those that repeat an object are
-        visited and left out, so they count too); also the cells of the network's
-        (combination, predicate) grid.
+        visited and left out, so they count too); also the rows of the network's
+        grid, its object combinations.
       ground_actions: the typed calls of all actions together (`action_calls`, the
         static propositions), and the candidate calls of one schema in the planner's
         reachability grounding.
