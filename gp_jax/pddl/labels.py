@@ -36,6 +36,7 @@ from collections.abc import Hashable, Iterable, Sequence
 import numpy as np
 
 from gp_jax.pddl import logic
+from gp_jax.pddl.limits import PddlLimits
 from gp_jax.pddl.logic import Conjunction, Dnf, Outcome
 from gp_jax.pddl.syntax import PddlError
 
@@ -205,12 +206,16 @@ def compute(
     static: Sequence[bool],
     never_carried: Sequence[bool],
     frame: str = FRAMES[0],
+    limits: PddlLimits | None = None,
 ) -> Labels:
     """Pre and post labels of one ground action as literal sets.
 
     Args:
       never_carried: bool [N], propositions of volatile or derived predicates.
       frame: the frame rule, one of `FRAMES`.
+      limits: `label_cases` bounds the cases (each unknown `when` condition doubles
+        those of a pre conjunction, each `oneof` outcome counts), `dnf_terms` the
+        negated `when` conditions; past one a `LimitError` (unlocated).
     """
     if frame not in FRAMES:
         raise ValueError(f"unknown frame rule {frame!r}: expected one of {', '.join(FRAMES)}")
@@ -233,21 +238,40 @@ def compute(
         outcomes.append(groups)
     always = frozenset({frozenset()})
     conditions = list(dict.fromkeys(c for g in outcomes for c in g if c != always))
-    splits = [(list(c), list(c) + logic.dnf_not(list(c))) for c in conditions]
+    negation = f"the negated 'when' condition of {action.call}"
+    splits = [
+        (list(c), list(c) + logic.dnf_not(list(c), limits, subject=negation)) for c in conditions
+    ]
 
     posts: list[Conjunction] = []
     for said, term in kept:
         cases = [(term, said)]
-        for cond, alternatives in splits:
+        for k, (cond, alternatives) in enumerate(splits):
             split: list[tuple[Conjunction, Conjunction]] = []
-            for q, s in cases:
+            for i, (q, s) in enumerate(cases):
                 if _known(cond, q) is not None:
                     split.append((q, s))
                     continue
+                if limits is not None and len(split) + len(alternatives) > limits.label_cases:
+                    rest = [_known(cond, r) is None for r, _ in cases[i:]]
+                    bound = len(split) + len(rest) + sum(rest) * (len(alternatives) - 1)
+                    limits.check(
+                        "label_cases", bound, f"the post label of {action.call}",
+                        f"one precondition conjunction split on {k + 1} of the "
+                        f"{len(splits)} 'when' conditions; state in the precondition what "
+                        "decides them, or split the action",
+                    )  # fmt: skip
                 for extra in alternatives:
                     with contextlib.suppress(Conflict):
                         split.append((closure.close(extra - q, base=q), s | extra))
             cases = split
+        if limits is not None:
+            limits.check(
+                "label_cases", len(posts) + len(cases) * len(outcomes),
+                f"the post label of {action.call}",
+                f"{len(kept)} precondition conjunctions, their 'when' cases times "
+                f"{len(outcomes)} 'oneof' outcomes",
+            )  # fmt: skip
         for q, s in cases:
             carry = (
                 q if frame == "closure" else s | {lit for lit in q if static[logic.prop_of(lit)]}
