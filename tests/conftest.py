@@ -13,12 +13,13 @@ from shared_data import shared, twentybn_records
 
 _CACHE_ENV = "JAX_COMPILATION_CACHE_DIR"
 _made_cache: str | None = None
-# LLVM at -O0 and XLA's older CPU fusion emitters: the tests' networks are tiny, so compiling
-# them costs far more than running them (a tiny ResNet's init: 24 s to compile at the default
-# level, 2.4 s at 0, on 2 cores; the Gridworld run's train step 3.1 s with the MLIR fusion
-# emitters, 1.9 s without). Every test and subprocess of the session compiles alike, so runs
-# they compare agree.
-FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+# LLVM at -O0: the tests' networks are tiny, so compiling them costs far more than running
+# them (a tiny ResNet's init: 24 s to compile at the default level, 2.4 s at 0, on 2 cores).
+# Not the legacy CPU fusion emitters (--xla_cpu_use_fusion_emitters=false) beside it, though
+# faster to compile: with jaxlib 0.10.2 the two together compute wrong logits for one row of
+# the original preset's eval batch (test_experiments_20bn_devices.py). Every test and
+# subprocess of the session compiles alike, so runs they compare agree.
+FAST_COMPILE = "--xla_backend_optimization_level=0"
 
 
 def pytest_configure(config: pytest.Config) -> None:

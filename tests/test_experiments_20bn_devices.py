@@ -217,6 +217,50 @@ def test_compare_shows_the_original_presets_differences(original, data_dir, tmp_
     )
 
 
+def test_an_examples_eval_logits_do_not_depend_on_the_examples_batched_beside_it():
+    """The original preset's network (fresh weights, random pixels) in the eval step on a
+    last batch like val's (two examples, two padding rows): each real row gets the logits it
+    gets alone, as one device's share of a sharded batch does, so the sharded run's val loss
+    can equal the single-device run's (below). XLA's CPU backend of jaxlib 0.10.2 at LLVM
+    level 0 with the legacy fusion emitters gives row 0 here logits up to 1.5 away from its
+    own (tests/conftest.py leaves those emitters out); every other row, compile setting
+    and batch size agrees with a float64 forward pass within 1e-6."""
+    import jax
+
+    from gp_jax import train
+    from gp_jax.envs import twentybn
+    from gp_jax.envs.twentybn.experiment import layout_of
+
+    layout = layout_of(twentybn.load_pddl())
+    counts = np.full((2, layout.num_predicates), 5)  # [2, P] training label counts
+    run = train.setup(small_config("wce", preset="original"), layout, 1, label_counts=counts)
+    # [B, 2, O, 4] x1 y1 x2 y2: the float32 boxes of the sample's val videos to the last
+    # digit (their last bits decided whether the miscompiled program went wrong), absent
+    # objects and the padding rows as zeros
+    boxes = np.zeros((4, 2, 4, 4), np.float32)
+    boxes[0, 0, :2] = [[0.0, 0.0, 9.92, 4.874], [2.96, 2.714, 11.12, 10.874]]
+    boxes[0, 1, 1:] = [[2.96, 32.16, 11.12, 40.320004], [6.8800006, 25.920002, 25.12, 40.320004],
+                       [20.880001, 0.0, 29.039999, 5.1419997]]  # fmt: skip
+    boxes[1, 0, :3] = [[3.0540001, 12.174, 13.614, 21.774], [6.6540003, 19.614, 14.814, 27.774],
+                       [13.92, 25.920002, 32.0, 40.320004]]  # fmt: skip
+    boxes[1, 1, :3] = [[5.992, 4.0880003, 16.552, 13.688001], [18.960001, 29.039999, 27.12, 37.2],
+                       [13.92, 25.920002, 32.0, 40.320004]]  # fmt: skip
+    images = np.random.default_rng(0).integers(0, 256, (4, 2, 48, 48, 3), dtype=np.uint8)
+    batch = {
+        "images": images,  # [B, 2, H, W, 3]
+        "boxes": boxes,
+        "present": boxes[..., 2] > 0,  # [B, 2, O]
+        "labels": np.zeros((4, 2, 2, len(layout.propositions)), bool),  # [B, 2, 2, N]
+        "mask": np.asarray([1, 1, 0, 0], np.float32),
+    }
+    state = run.init_state(jax.random.PRNGKey(0), batch)
+    eval_step = run.steps().eval_step
+    together = np.asarray(eval_step(state, batch)["logits"])  # [B, 2, N]
+    for i in range(2):
+        alone = np.asarray(eval_step(state, {k: v[i : i + 1] for k, v in batch.items()})["logits"])
+        np.testing.assert_allclose(together[i], alone[0], atol=1e-5, err_msg=f"row {i}")
+
+
 def test_sharded_run_equals_the_single_device_run(original, sharded):
     """Under the original preset: the adapted backbone's batch statistics span both devices."""
     single = original
