@@ -183,6 +183,16 @@ def test_load_reads_files_and_reports_their_names(tmp_path):
     assert Pddl.load(d, p).objects == ("hand", "a", "b")
 
 
+def test_a_byte_order_mark_is_read_and_a_byte_not_utf8_is_located(tmp_path):
+    d, p = tmp_path / "dom.pddl", tmp_path / "prob.pddl"
+    d.write_bytes(b"\xef\xbb\xbf" + pddl_domains.KITCHEN_DOMAIN.encode())
+    p.write_text(pddl_domains.KITCHEN_PROBLEM)
+    assert Pddl.load(d, p).objects == ("hand", "a", "b")
+    d.write_bytes(b"(define (domain k)\n  ; caf\xe9\n)")
+    with pytest.raises(PddlError, match=re.escape(f"{d}:2:8: byte 0xe9 is not UTF-8")):
+        Pddl.load(d, p)
+
+
 def test_deep_nesting_is_a_pddl_error_not_a_recursion_error():
     with pytest.raises(PddlError, match="nested deeper"):
         Pddl.from_text("(" * 5000 + ")" * 5000, PROBLEM)

@@ -66,6 +66,7 @@ from gp_jax.data.images import encode_jpeg
 from gp_jax.data.listing import Candidate, Listing, VideoBoxes, sorted_ids
 from gp_jax.data.video import VideoError, read_frames
 from gp_jax.pddl.combos import Layout
+from gp_jax.pddl.limits import PddlLimits
 
 REPORT_FILE = "build_report.json"
 CONFIG_FILE = "build_config.json"
@@ -130,7 +131,7 @@ def domain_from_files(
     frame: str = "stated",
     visible_predicate: str = "visible",
     touching_predicate: str = "touching",
-    limits: Any = None,
+    limits: PddlLimits | None = None,
 ) -> Domain:
     """A user's PDDL domain and problem as the build takes them (for a manifest build).
 

@@ -47,6 +47,24 @@ __all__ = [
 ]
 
 
+def read_pddl_file(path: str | Path) -> str:
+    """The text of a PDDL file: UTF-8, a leading byte-order mark dropped (editors on Windows
+    write one); `PddlError` at the line and column of the first byte that is not UTF-8."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as e:
+        raise PddlError(f"cannot read the PDDL file: {e.strerror or e}", str(path), 0, 0) from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        column = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
+        raise PddlError(
+            f"byte 0x{data[e.start]:02x} is not UTF-8 (expected UTF-8 PDDL text)",
+            str(path), line, column,
+        ) from None  # fmt: skip
+
+
 class Pddl:
     """A PDDL domain and problem: propositions, actions, axioms and their labels.
 
@@ -172,15 +190,10 @@ class Pddl:
         distinct_arguments: bool = False,
         limits: PddlLimits | None = None,
     ) -> Pddl:
-        texts = []
-        for path in (domain_path, problem_path):
-            try:
-                texts.append(Path(path).read_text(encoding="utf-8"))
-            except (OSError, UnicodeDecodeError) as e:
-                raise PddlError(f"cannot read the PDDL file: {e}", str(path), 0, 0) from None
+        domain_text, problem_text = (read_pddl_file(p) for p in (domain_path, problem_path))
         return cls.from_text(
-            texts[0],
-            texts[1],
+            domain_text,
+            problem_text,
             volatile,
             str(domain_path),
             str(problem_path),
