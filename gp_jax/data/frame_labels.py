@@ -15,9 +15,9 @@ per video the build would write, after one header line:
      "pre_frames": [3, 4, 6, 7], "post_frames": [30, 31, 33, 34],
      "pre": ["visible(a)", "not in(a, b)", ...], "post": ["in(a, b)", ...]}
 
-`objects` maps each domain object to its box track (20BN: the Something-Else
-`standard_category`); `pre_frames`/`post_frames` are 0-based frame indices of the source
-video (a Something-Else frame `NNNN.jpg` is index NNNN - 1), the records'
+`objects` maps each domain object to its box track (20BN: the box files' category
+ids); `pre_frames`/`post_frames` are 0-based frame indices of the source video (a 20BN
+box file's frame `NNNN.jpg` is index NNNN - 1), the records'
 `pre_frame_index`/`post_frame_index`; `pre`/`post` are the known literals of the records'
 `labels` by name (`p` true, `not p` false; every other proposition unknown).
 
