@@ -116,6 +116,9 @@ def test_a_missing_or_invalid_checkpoint_gives_a_clear_error(tmp_path, pddl):
 
     with pytest.raises(ExperimentError, match="no such folder"):
         run_experiment(closed_loop_config(checkpoint=str(tmp_path / "nope")), tmp_path)
+    (tmp_path / "a-file").write_text("x")
+    with pytest.raises(ExperimentError, match="a-file: not a folder"):
+        run_experiment(closed_loop_config(checkpoint=str(tmp_path / "a-file")), tmp_path)
     (tmp_path / "empty").mkdir()
     out = subprocess.run(
         [sys.executable, "-m", "experiments.closed_loop", "--checkpoint", str(tmp_path / "empty"),

@@ -638,6 +638,15 @@ def test_check_records_passes_a_whole_folder_and_checks_its_metadata(dataset, ca
     assert f"{shards} shards checked, 0 broken; 3 metadata files checked, 0 broken" in out
 
 
+def test_check_records_names_a_path_that_is_no_folder(tmp_path, capsys):
+    from data_prep import check_records
+
+    (tmp_path / "a-file").write_text("x")
+    for path, why in [(tmp_path / "a-file", "not a folder"), (tmp_path / "nope", "no such folder")]:
+        assert check_records.main([str(path)]) == 2
+        assert capsys.readouterr().err == f"error: {path}: {why}\n"
+
+
 def test_records_of_the_earlier_format_are_refused_with_how_to_rebuild(tmp_path, capsys):
     """Records without the per-record domain hash (written before it existed)."""
     from array_record.python import array_record_module

@@ -79,7 +79,8 @@ def load_predictor_perceiver(
     from gp_jax.infer import Predictor
 
     if not os.path.isdir(checkpoint):
-        raise ExperimentError(f"--checkpoint {checkpoint}: no such folder")
+        why = "not a folder" if os.path.exists(checkpoint) else "no such folder"
+        raise ExperimentError(f"--checkpoint {checkpoint}: {why}")
     try:
         predictor = Predictor.restore(checkpoint)
     except (ckpt_lib.CheckpointError, ValueError, KeyError) as e:

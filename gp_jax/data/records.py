@@ -934,6 +934,8 @@ def check_folder(data_dir: str | os.PathLike) -> FolderCheck:
     files that are no link of one are read.
     """
     out = Path(data_dir)
+    if not out.is_dir():
+        raise RecordError(f"{out}: {'not a folder' if out.exists() else 'no such folder'}")
     folder = _read_folder(out)
     finals = [
         (_final_path(out, split, j, len(lengths)), c)
