@@ -21,6 +21,7 @@ import sys
 import time
 
 from gp_jax.data import build as bd
+from gp_jax.data import build_stages as stages
 from gp_jax.data import keyframes as kf
 from gp_jax.data import manifest
 from gp_jax.envs import twentybn
@@ -64,7 +65,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
          "box evidence of contact for hand literals; overlap is the first rule"),
     ):  # fmt: skip
         add(f"--{name}", type=typ, default=default, help=text)
-    add("--runner", choices=bd.RUNNERS[1:], default=None, help="an Apache Beam runner")
+    add("--runner", choices=stages.RUNNERS[1:], default=None, help="an Apache Beam runner")
     args, rest = ap.parse_known_args(argv)
     if rest and args.runner is None:
         ap.error(f"unrecognized arguments: {' '.join(rest)} (Beam options need --runner)")
@@ -98,7 +99,7 @@ def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
     try:
         runner = bd.Runner(args.runner or "local", tuple(args.pipeline_args), args.dask_address)
         if args.manifest is not None:
-            domain = domain or bd.domain_from_files(
+            domain = domain or stages.domain_from_files(
                 args.domain, args.problem, args.volatile, args.derived, args.frame,
                 args.visible_predicate, args.touching_predicate, args.pddl_limits,
             )  # fmt: skip
@@ -119,8 +120,8 @@ def main(argv: list[str] | None = None, domain: bd.Domain | None = None) -> int:
     except (ssv2.Ssv2FormatError, manifest.ManifestError, bd.BuildError, PddlError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    print(bd.format_summary(report))
-    print(f"report: {args.out}/{bd.REPORT_FILE}")
+    print(stages.format_summary(report))
+    print(f"report: {args.out}/{stages.REPORT_FILE}")
     return 0
 
 

@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from gp_jax.data import build as bd
+from gp_jax.data import build_stages as stages
 from gp_jax.data import frame_labels as fl
 from gp_jax.data import keyframes as kf
 from gp_jax.envs import twentybn
@@ -32,7 +32,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         prog="python -m data_prep.export_labels", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )  # fmt: skip
-    d = bd.BuildConfig
+    d = stages.BuildConfig
     ap.add_argument("--labels", default=None, help="folder of the SSv2 label files")
     ap.add_argument("--ssv2", default=None, help="SSv2 root folder (its labels/ or itself)")
     ap.add_argument("--boxes", nargs="+", required=True, help="Something-Else box files/folders")
@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     from tqdm import tqdm
 
     args, t0 = parse_args(argv), time.perf_counter()
-    config = bd.BuildConfig(
+    config = stages.BuildConfig(
         frames_per_phase=args.frames_per_phase, val_fraction=args.val_fraction,
         split_seed=args.split_seed, limit=args.limit, workers=args.workers,
         keyframe_rule=args.keyframe_rule,
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
             listing, domain, config, args.out, tracks, args.videos is not None,
             not args.no_progress,
         )  # fmt: skip
-    except (ssv2.Ssv2FormatError, bd.BuildError, PddlError) as e:
+    except (ssv2.Ssv2FormatError, stages.BuildError, PddlError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     print(fl.format_summary(report))

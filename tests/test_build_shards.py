@@ -20,6 +20,7 @@ import pytest
 
 from data_prep import build_shards
 from gp_jax.data import build as bd
+from gp_jax.data import build_stages as stages
 from gp_jax.data import images, records
 from gp_jax.data import keyframes as kf
 from gp_jax.data.keyframes import parse_proposition
@@ -165,7 +166,7 @@ def test_every_video_is_accounted_for_exactly_once(sample, built):
     assert len(ids) == len(set(ids))
     assert set(ids) == set(manifest["videos"])
     assert report["counts"]["videos"] == len(manifest["videos"])
-    on_disk = json.loads((built[0] / bd.REPORT_FILE).read_text())
+    on_disk = json.loads((built[0] / stages.REPORT_FILE).read_text())
     assert on_disk["written"] == report["written"] and on_disk["skipped"] == report["skipped"]
 
 
@@ -363,7 +364,7 @@ def test_sigkill_then_resume_gives_the_same_dataset(sample, built, tmp_path):
     assert done_before > 0 and not (out / "dataset_info.json").exists()
     assert build_shards.main([*args, "--resume"], domain=toy_domain()) == 0
     assert len(list(parts.glob("*.json"))) > done_before  # the kill came mid-build
-    report = json.loads((out / bd.REPORT_FILE).read_text())
+    report = json.loads((out / stages.REPORT_FILE).read_text())
     assert report["written"] == report_full["written"]
     assert report["skipped"] == report_full["skipped"]
     assert report["details"] == report_full["details"]
@@ -430,7 +431,7 @@ def test_cli_finds_layouts_and_short_label_names(tmp_path, capsys):
     assert rc == 0
     printed = capsys.readouterr().out
     assert "videos: 4" in printed
-    report = json.loads((tmp_path / "o" / bd.REPORT_FILE).read_text())
+    report = json.loads((tmp_path / "o" / stages.REPORT_FILE).read_text())
     assert sum(len(v) for v in report["written"].values()) <= 2
     for split in report["written"]:
         for ex in records.open_split(tmp_path / "o", split):
@@ -535,7 +536,7 @@ def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
     ids = [v for s in report["written"].values() for v in s]
     ids += [v for s in report["skipped"].values() for v in s]
     assert len(ids) == len(set(ids)) and set(ids) == set(_manifest(sample)["videos"])
-    assert json.loads((out / bd.REPORT_FILE).read_text())["skipped"] == report_local["skipped"]
+    assert json.loads((out / stages.REPORT_FILE).read_text())["skipped"] == report_local["skipped"]
     assert records.read_metadata(out) == records.read_metadata(out_local)
     for split in ("train", "val", "test"):
         assert len(list(records.open_split(out, split))) == len(report_local["written"][split])
@@ -551,7 +552,7 @@ def test_a_direct_runner_build_equals_the_local_build(sample, built, tmp_path):
         domain=toy_domain(),
     )  # fmt: skip
     assert rc == 0 and victim.is_file()
-    again = json.loads((out / bd.REPORT_FILE).read_text())
+    again = json.loads((out / stages.REPORT_FILE).read_text())
     assert again["counts"]["processed_this_run"] == CONFIG.videos_per_shard
     assert again["written"] == report_local["written"]
     assert again["skipped"] == report_local["skipped"]
@@ -658,7 +659,7 @@ def test_a_dask_cluster_build_equals_the_local_build(sample, built, tmp_path):
     )  # fmt: skip
     assert rc == 0 and victim.is_file()
     assert {p: p.stat().st_mtime_ns for p in parts.values()} == before
-    again = json.loads((out / bd.REPORT_FILE).read_text())
+    again = json.loads((out / stages.REPORT_FILE).read_text())
     assert again["counts"]["processed_this_run"] == CONFIG.videos_per_shard
     for key in ("written", "skipped", "details"):
         assert again[key] == report_local[key], key
@@ -788,7 +789,7 @@ def test_a_build_of_the_earlier_record_format_is_not_resumed(sample, built, tmp_
     """Its shards carry no domain hash: a resume would mix two record formats in one folder."""
     out = tmp_path / "old"
     shutil.copytree(built[0], out)
-    cfg = out / bd.CONFIG_FILE
+    cfg = out / stages.CONFIG_FILE
     fingerprint = json.loads(cfg.read_text())
     del fingerprint["record_format"]  # as the earlier version wrote it
     cfg.write_text(json.dumps(fingerprint))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from gp_jax.data import build as bd
+from gp_jax.data import build_stages as stages
 from gp_jax.data import example, manifest
 
 
@@ -24,7 +24,7 @@ def test_a_manifest_box_no_float_holds_costs_only_its_line(tmp_path):
         entry = json.dumps({**inline, "id": vid, "boxes": {first: {"hand": "BOX"}}})
         lines.append(entry.replace('"BOX"', box))
     path.write_text("\n".join(lines) + "\n")
-    pddl = bd.domain_from_files(tmp_path / "domain.pddl", tmp_path / "problem.pddl").pddl
+    pddl = stages.domain_from_files(tmp_path / "domain.pddl", tmp_path / "problem.pddl").pddl
     out = manifest.listing(path, pddl)
     assert {c.id for c in out.candidates} == {e["id"] for e in good}
     # the 400-digit integer is refused as JSON text, before the line's id is read

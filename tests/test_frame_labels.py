@@ -12,6 +12,7 @@ import pytest
 
 from data_prep import export_labels
 from gp_jax.data import build as bd
+from gp_jax.data import build_stages as stages
 from gp_jax.data import frame_labels as fl
 from gp_jax.data import records
 from gp_jax.envs import twentybn
@@ -38,7 +39,7 @@ def test_export_equals_the_records_labels_and_frame_indices_of_every_video(
     assert len(by_id) == len(lines)
     props = meta["propositions"]
     seen = set()
-    for split in bd.SPLITS:
+    for split in stages.SPLITS:
         for ex in records.open_split(twentybn_data, split):
             line = by_id[ex["id"]]
             seen.add(ex["id"])
@@ -50,7 +51,7 @@ def test_export_equals_the_records_labels_and_frame_indices_of_every_video(
             assert line["post"] == fl.literal_names(props, ex["labels"][1])
     assert seen == set(by_id) and seen
     report = json.loads(fl.report_path(out).read_text())
-    built = json.loads((twentybn_data / bd.REPORT_FILE).read_text())
+    built = json.loads((twentybn_data / stages.REPORT_FILE).read_text())
     assert report["skipped"] == built["skipped"]
 
 

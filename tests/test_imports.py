@@ -106,3 +106,13 @@ def test_no_module_outside_the_environments_knows_ssv2(module):
 def test_the_data_package_has_no_ssv2_module():
     assert not [m for m in MODULES if _is(m, "gp_jax.data") and "ssv2" in m]
     assert "gp_jax.envs.twentybn.ssv2" in MODULES and "gp_jax.envs.twentybn.sample" in MODULES
+
+
+def test_no_two_modules_import_each_other_even_inside_a_function():
+    # An import inside a function hides a circle from the module-level check, not from a
+    # reader: two modules that need each other are one module, or share a third.
+    graph = {
+        m: {d for d in _imports(p, False) if d in MODULES and d != m} for m, p in MODULES.items()
+    }
+    pairs = sorted(f"{a} <-> {b}" for a in graph for b in graph[a] if a < b and a in graph[b])
+    assert not pairs

@@ -11,6 +11,7 @@ import pytest
 
 from data_prep import build_shards, make_example
 from gp_jax.data import build as bd
+from gp_jax.data import build_stages as stages
 from gp_jax.data import example, images, manifest, records
 from gp_jax.data.keyframes import OVERLAP, select_in_span
 
@@ -25,7 +26,9 @@ def collection(tmp_path_factory) -> Path:
 
 
 def _domain(root: Path) -> bd.Domain:
-    return bd.domain_from_files(root / "domain.pddl", root / "problem.pddl", volatile=("visible",))
+    return stages.domain_from_files(
+        root / "domain.pddl", root / "problem.pddl", volatile=("visible",)
+    )
 
 
 def _lines(root: Path) -> list[dict]:
@@ -52,7 +55,7 @@ def test_the_default_build_writes_every_video_of_the_default_example(tmp_path, c
          "--no-progress"]
     )  # fmt: skip
     assert rc == 0
-    report = json.loads((out / bd.REPORT_FILE).read_text())
+    report = json.loads((out / stages.REPORT_FILE).read_text())
     assert report["counts"]["skipped"] == 0, report["details"]
     assert report["counts"]["written"] == len(_lines(src)) == 40
 
@@ -159,7 +162,7 @@ def test_a_malformed_manifest_is_reported_by_the_command_line(collection, tmp_pa
          str(tmp_path / "o"), "--no-progress"]
     )  # fmt: skip
     assert rc == 0
-    report = json.loads((tmp_path / "o" / bd.REPORT_FILE).read_text())
+    report = json.loads((tmp_path / "o" / stages.REPORT_FILE).read_text())
     assert report["skipped"]["malformed_line"] == ["m.jsonl:1", "m.jsonl:2"]
     first, second = report["details"]["m.jsonl:1"], report["details"]["m.jsonl:2"]
     assert f"{path}:1: at $: 'video' is a required property (expected: a video file" in first

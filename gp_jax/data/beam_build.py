@@ -9,18 +9,18 @@ its videos' boxes (no join).
 
 Steps (the planning and the metadata are the local build's own code):
 
-1. The driver plans as the local build does (`build.start_build`): label files, action
+1. The driver plans as the local build does (`build_stages.start_build`): label files, action
    calls, splits, chunks of `videos_per_shard` videos, and which chunks are done already. It
    streams the box files once to learn which videos have boxes, but keeps none of them.
 2. The pipeline: the pending tasks (read by workers from one file per chunk that the driver
    writes under `<out>/beam_tasks/`), keyed by video id, are joined (`CoGroupByKey`) with the
    boxes that workers stream out of the part files (one part per worker, only the videos of
    the tasks kept). Each joined video is decoded, keyframed and encoded by
-   `build.process_video`; the results are grouped by chunk and each chunk's shard and
-   summary are written by a worker (`build.write_chunk`: to local scratch, then copied to
+   `build_stages.process_video`; the results are grouped by chunk and each chunk's shard and
+   summary are written by a worker (`build_stages.write_chunk`: to local scratch, then copied to
    the output, which appears complete or not at all).
 3. The driver reads the chunk summaries back and finalises the metadata once
-   (`build.finish_build`): readable by `tfds.builder_from_directory` without TensorFlow.
+   (`build_stages.finish_build`): readable by `tfds.builder_from_directory` without TensorFlow.
 
 Runners: the DirectRunner (`--direct_num_workers`, default `--workers`), Dask
 (`apache_beam.runners.dask`, on `dask.distributed`: `Runner.dask_address` joins a running
@@ -52,8 +52,8 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from gp_jax.data import build as bd
 from gp_jax.data import build_files as files
+from gp_jax.data import build_stages as stages
 from gp_jax.data import storage
 from gp_jax.data.listing import BoxSource, Listing, VideoBoxes
 
@@ -78,7 +78,7 @@ TASKS_DIR = "beam_tasks"  # under the output folder while a Beam build runs
 
 
 def _write_tasks(
-    task_dir: str, split: str, index: int, chunk: Sequence[bd._Task], keep_boxes: bool = False
+    task_dir: str, split: str, index: int, chunk: Sequence[stages._Task], keep_boxes: bool = False
 ) -> str:
     """Pickles a chunk's tasks, without their per-call labels and literals (and boxes,
     unless `keep_boxes`: no join will bring them); returns the path."""
@@ -93,7 +93,7 @@ def _write_tasks(
     return path
 
 
-def _read_tasks(path: str) -> Iterator[tuple[str, tuple[int, bd._Task]]]:
+def _read_tasks(path: str) -> Iterator[tuple[str, tuple[int, stages._Task]]]:
     """A chunk's task file -> (video id, (position in the chunk, task))."""
     for pos, task in enumerate(pickle.loads(storage.read_bytes(path))):
         yield task.id, (pos, task)
@@ -133,13 +133,13 @@ class _ProcessVideo(beam.DoFn):
             for _, vb in parts:  # a video in two files: merged as the local build does
                 boxes = vb if boxes is None else self.source.merge(boxes, vb)
             if boxes is None:  # the box files changed since planning
-                res = bd._Result(task.id, task.split, task.shard, None, "no_boxes")
+                res = stages._Result(task.id, task.split, task.shard, None, "no_boxes")
             else:
                 labels, lits, strict = self.per_call[task.call]
                 full = dataclasses.replace(
                     task, labels=labels, lits=lits, contact_lits=strict, boxes=boxes
                 )
-                res = bd.process_video(full)
+                res = stages.process_video(full)
             Metrics.counter(_METRICS, "videos").inc()
             if res.reason:
                 Metrics.counter(_METRICS, f"skipped_{res.reason}").inc()
@@ -161,12 +161,12 @@ class _WriteShard(beam.DoFn):
     def process(self, element: tuple[tuple[str, int], Iterable]) -> Iterator[tuple[str, int, int]]:
         (split, index), items = element
         results = [r for _, r in sorted(items, key=lambda x: x[0])]  # chunk order
-        summary = bd.write_chunk(self.out, split, index, results, self.feats, self.domain_hash)
+        summary = stages.write_chunk(self.out, split, index, results, self.feats, self.domain_hash)
         Metrics.counter(_METRICS, "shards").inc()
         yield split, index, len(summary["written"])
 
 
-def pipeline_options(runner: bd.Runner, workers: int, dask_address: str | None = None) -> Any:
+def pipeline_options(runner: stages.Runner, workers: int, dask_address: str | None = None) -> Any:
     """Beam options (apache_beam's PipelineOptions) from the runner and its own flags.
 
     The DirectRunner runs in multi_processing mode with `workers` processes unless
@@ -177,7 +177,9 @@ def pipeline_options(runner: bd.Runner, workers: int, dask_address: str | None =
     from apache_beam.options.pipeline_options import PipelineOptions
 
     if runner.name not in RUNNERS:
-        raise bd.BuildError(f"--runner must be one of {', '.join(RUNNERS)}, got {runner.name!r}")
+        raise stages.BuildError(
+            f"--runner must be one of {', '.join(RUNNERS)}, got {runner.name!r}"
+        )
     args = list(runner.pipeline_args)
     if runner.name == "direct":
         if not any(a.startswith("--direct_running_mode") for a in args):
@@ -196,7 +198,7 @@ def pipeline_options(runner: bd.Runner, workers: int, dask_address: str | None =
 
 
 @contextlib.contextmanager
-def _dask_scheduler(runner: bd.Runner, workers: int) -> Iterator[str | None]:
+def _dask_scheduler(runner: stages.Runner, workers: int) -> Iterator[str | None]:
     """The Dask scheduler's address: the given one, or a LocalCluster's for the build (none
     when Beam's own `--dask_client_address` or `--dask_scheduler_file` names the cluster)."""
     own = ("--dask_client_address", "--dask_scheduler_file")
@@ -210,7 +212,7 @@ def _dask_scheduler(runner: bd.Runner, workers: int) -> Iterator[str | None]:
     try:
         from dask.distributed import LocalCluster
     except ImportError as e:
-        raise bd.BuildError(
+        raise stages.BuildError(
             f"--runner dask needs dask.distributed: pip install -e '.[beam]' ({e})"
         ) from e
 
@@ -255,9 +257,9 @@ def _counters(result: Any) -> dict[str, int] | None:
 def run(
     listing: Listing,
     out: str | os.PathLike,
-    domain: bd.Domain,
-    config: bd.BuildConfig,
-    runner: bd.Runner,
+    domain: stages.Domain,
+    config: stages.BuildConfig,
+    runner: stages.Runner,
     resume: bool = False,
     progress: bool = True,
     t_start: float | None = None,
@@ -268,7 +270,7 @@ def run(
     """
     source = listing.box_source
     parts = list(enumerate(source.files)) if source is not None and source.files else None
-    st = bd.start_build(listing, out, domain, config, resume)
+    st = stages.start_build(listing, out, domain, config, resume)
     if t_start is not None:  # the report's total includes reading the source
         st.t_start = t_start
     per_call = {t.call: (t.labels, t.lits, t.contact_lits) for _, _, c in st.pending for t in c}
@@ -342,11 +344,11 @@ def run(
     for s, i, _chunk in st.pending:
         path = files.summary_path(st.out, s, i)
         if path.rsplit("/", 1)[-1] not in done:
-            raise bd.BuildError(f"{path}: the pipeline finished without writing this chunk")
+            raise stages.BuildError(f"{path}: the pipeline finished without writing this chunk")
         summary = files.read_json(path)
         for k, v in summary.get("timing", {}).items():
             timing[k] += v
         st.add_chunk(s, i, summary)
-    return bd.finish_build(
+    return stages.finish_build(
         st, domain, config, timing, process_s, num_pending, workers=f"beam:{runner.name}"
     )

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from gp_jax.data import build as bd
+from gp_jax.data import build_stages as stages
 from gp_jax.data import keyframes as kf
 from gp_jax.data import pool
 from gp_jax.data.listing import Listing, sorted_ids
@@ -81,7 +81,7 @@ def pick_keyframes(task: Any) -> _Picked:
     vb = task.boxes
     sel = kf.select(task.lits, vb.boxes, vb.present, vb.frames, task.k, task.span)
     if sel is None:
-        detail = bd.no_keyframes_detail(task, vb)
+        detail = stages.no_keyframes_detail(task, vb)
         return _Picked(task.id, detail=f"{task.where}: {detail}" if task.where else detail)
     pre, post = (tuple(int(t) for t in vb.frames[pos]) for pos in sel)
     return _Picked(task.id, pre, post)
@@ -96,8 +96,8 @@ def report_path(out: str | os.PathLike) -> Path:
 
 def export_labels(
     listing: Listing,
-    domain: bd.Domain,
-    config: bd.BuildConfig,
+    domain: stages.Domain,
+    config: stages.BuildConfig,
     out: str | os.PathLike,
     tracks: Mapping[str, str] | None = None,
     check_files: bool = False,
@@ -113,8 +113,8 @@ def export_labels(
       progress: progress bar over the videos; `config.workers` processes pick keyframes.
     """
     if listing.box_source is not None:
-        raise bd.BuildError("export needs a listing with its boxes (with_boxes=True)")
-    plan = bd.plan_listing(listing, domain, config, check_files=check_files)
+        raise stages.BuildError("export needs a listing with its boxes (with_boxes=True)")
+    plan = stages.plan_listing(listing, domain, config, check_files=check_files)
     p = domain.pddl
     objects = list(p.objects)
     tracks = {o: (tracks or {}).get(o, o) for o in objects}
@@ -132,10 +132,10 @@ def export_labels(
     }
     skipped = {r: list(v) for r, v in plan.skipped.items()}
     details = dict(plan.details)
-    exported: dict[str, list[str]] = {s: [] for s in bd.SPLITS}
+    exported: dict[str, list[str]] = {s: [] for s in stages.SPLITS}
     labels: dict[str, str] = {}  # call -> the end of its lines (the literals), as JSON
     objects_json = json.dumps(tracks, separators=_SEP)
-    tasks = [t for s in bd.SPLITS for c in plan.chunks[s] for t in c]
+    tasks = [t for s in stages.SPLITS for c in plan.chunks[s] for t in c]
     out = Path(out)
     tmp = out.with_name(out.name + ".tmp")
     with gzip.open(tmp, "wt", encoding="utf-8", compresslevel=6) as f:
