@@ -36,14 +36,13 @@ from collections.abc import Callable
 import ml_collections
 
 from configs import base
-
-LOSSES = ("ce", "wce")
+from gp_jax.configs import LOSS_TITLES
 
 
 def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     """DNF CE ("ce") or DNF WCE ("wce") on the records at ``data_dir``."""
-    if loss not in LOSSES:
-        raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
+    if loss not in LOSS_TITLES:
+        raise ValueError(f"loss: expected one of {tuple(LOSS_TITLES)}, got {loss!r}")
     config = base.get_config("paper")
     config.data_dir = ""
     config.mode = "train"

@@ -292,11 +292,17 @@ class Schema:
         return config
 
 
+# The records experiment's losses (by the title its report gives each) and what a run of it
+# does (`configs/records.py`, `gp_jax.experiment.RecordsExperiment.modes`).
+LOSS_TITLES = {"ce": "DNF CE", "wce": "DNF WCE"}
+RUN_MODES = ("train", "report")
+
+
 @functools.cache
 def _schemas() -> dict[str, Schema]:
     """Every experiment kind's :class:`Schema`, by the name of its experiment
     (``gp_jax.experiment.Experiment.name``). The enumerations are the library's own."""
-    from gp_jax import experiment, model
+    from gp_jax import model
     from gp_jax.data import pipeline
     from gp_jax.model import dinov2, predicate_net, resnet
     from gp_jax.pddl import planner
@@ -389,9 +395,9 @@ def _schemas() -> dict[str, Schema]:
         "records",
         {
             "data_dir": TEXT,
-            "mode": one_of(*experiment.MODES),
+            "mode": one_of(*RUN_MODES),
             "preset": one_of("paper", "original", "dinov2"),
-            "loss": one_of(*experiment.LOSSES),
+            "loss": one_of(*LOSS_TITLES),
             "box_evidence.visible": TEXT,
             "box_evidence.contact": TEXT,
             "box_evidence.margin": number(0.0),
@@ -420,7 +426,7 @@ def _schemas() -> dict[str, Schema]:
     twentybn = records.extend(
         "twentybn",
         {
-            "mode": one_of(*experiment.MODES, "predict"),
+            "mode": one_of(*RUN_MODES, "predict"),
             "predict.videos": TEXT,
             "predict.count": integer(1),
             "predict.split": one_of("train", "val", "test"),

@@ -48,9 +48,6 @@ from gp_jax.pddl.combos import Layout
 from gp_jax.pddl.evidence import BoxEvidence
 from gp_jax.train import distributed
 
-LOSSES = ("ce", "wce")
-TITLES = {"ce": "DNF CE", "wce": "DNF WCE"}
-MODES = ("train", "report")
 REPORT_FILE = "report.md"
 RESULTS_FILE = report_lib.RESULTS_FILE
 COUNTS_FILE = "label_counts.json"
@@ -284,7 +281,7 @@ class Records:
 
     @property
     def title(self) -> str:
-        return TITLES[str(self.config.loss)]
+        return configs.LOSS_TITLES[str(self.config.loss)]
 
     def heading(self) -> str:
         """What the report and plots are titled with: the domain."""

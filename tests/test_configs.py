@@ -137,6 +137,15 @@ def test_enumerated_rules_are_the_experiments_own_names():
 
     words = configs.schema("gridworld").rules["models"].words
     assert words == gridworld.MODELS == gridworld_config.MODELS
+    from gp_jax import experiment
+    from gp_jax.envs.twentybn import experiment as twentybn
+
+    assert configs.schema("records").rules["mode"].words == tuple(
+        experiment.RecordsExperiment.modes
+    )
+    assert configs.schema("twentybn").rules["mode"].words == tuple(
+        twentybn.TwentyBnExperiment.modes
+    )
 
 
 def _command_config(monkeypatch, kind: str, *args: str):
