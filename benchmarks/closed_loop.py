@@ -45,7 +45,7 @@ def random_predictor(pddl, preset: str, seed: int = 0):
     from gp_jax.infer import Predictor
 
     # Only the combinations some proposition uses (33 of 585), like experiments.gridworld.
-    layout = experiment.layout_of(pddl)
+    layout = experiment.selected_layout(pddl)
     # "gridworld": the model experiments.gridworld trains
     config = gridworld.get_config() if preset == "gridworld" else base.get_config(preset)
     net = train.build_net(config, layout)

@@ -21,6 +21,7 @@ from gp_jax import configs
 from gp_jax.envs import twentybn
 from gp_jax.envs.twentybn import experiment as tb
 from gp_jax.envs.twentybn import report as tb_report
+from gp_jax.pddl.combos import Layout
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -142,7 +143,7 @@ def test_records_of_another_domain_are_refused(data_dir, tmp_path):
     meta["propositions"] = meta["propositions"][:-1]
     (other / "metadata.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="another 20BN domain"):
-        tb.check_records(other, twentybn.load_pddl())
+        tb.TwentyBnRecords(run_config(small_config("wce"), other), tmp_path / "run")
 
 
 def test_paper_defaults():
@@ -350,7 +351,7 @@ def _labelled_entries(data_dir: Path, split: str) -> tuple[int, int]:
     what Table I counts under absent_objects "score" and "mask" (brute force)."""
     from gp_jax.data import records
 
-    layout = tb.layout_of(twentybn.load_pddl())
+    layout = Layout.from_pddl(twentybn.load_pddl())
     objects = [[o for o in layout.table[c] if o >= 0] for c in layout.prop_combination]
     total = boxed = 0
     for ex in records.open_split(data_dir, split):

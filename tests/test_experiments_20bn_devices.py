@@ -229,9 +229,9 @@ def test_an_examples_eval_logits_do_not_depend_on_the_examples_batched_beside_it
 
     from gp_jax import train
     from gp_jax.envs import twentybn
-    from gp_jax.envs.twentybn.experiment import layout_of
+    from gp_jax.pddl.combos import Layout
 
-    layout = layout_of(twentybn.load_pddl())
+    layout = Layout.from_pddl(twentybn.load_pddl())
     counts = np.full((2, layout.num_predicates), 5)  # [2, P] training label counts
     run = train.setup(small_config("wce", preset="original"), layout, 1, label_counts=counts)
     # [B, 2, O, 4] x1 y1 x2 y2: the float32 boxes of the sample's val videos to the last

@@ -135,7 +135,7 @@ def test_state_scores_count_every_proposition_against_the_full_states(finished):
 
     workdir, _ = finished
     config = tiny_config()
-    layout = experiment.layout_of(load_pddl())
+    layout = experiment.selected_layout(load_pddl())
     test = experiment.load_split(experiment.data_dir_for(config, workdir), "test")
     cfg = pipeline.from_config(config, 8, shuffle=False, with_state=True)
     batches = list(experiment._source(cfg, test)(None))
@@ -170,7 +170,7 @@ def test_state_scores_count_every_proposition_against_the_full_states(finished):
 
 def test_layout_keeps_only_the_combinations_propositions_use():
     pddl = load_pddl()
-    layout = experiment.layout_of(pddl)
+    layout = experiment.selected_layout(pddl)
     assert layout.num_combinations < 100  # of 585 ordered tuples of up to 3 of 9 objects
     for n, prop in enumerate(pddl.propositions):
         name, args = pddl.proposition_parts(n)

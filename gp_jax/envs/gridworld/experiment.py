@@ -64,7 +64,7 @@ SHARED = ("dnf_ce", "half_dnf", "dnf_wce")  # the models whose static literals a
 # Data
 
 
-def layout_of(pddl: Pddl) -> Layout:
+def selected_layout(pddl: Pddl) -> Layout:
     """The domain layout with only the argument combinations some proposition uses.
 
     With the ternary ``connects`` the full table has 585 combinations of 9 objects, of which
@@ -370,7 +370,7 @@ class GridworldExperiment(Experiment):
         pddl = load_pddl()
         if meta["propositions"] != list(pddl.propositions):
             raise ValueError(f"{data_dir}: made with another Gridworld domain; remove it")
-        layout = layout_of(pddl)
+        layout = selected_layout(pddl)
         changeable = np.asarray(meta["changeable"], bool)  # what actions can change: perceived
         train_examples = load_split(data_dir, "train")
         extra_examples = load_split(data_dir, "train_extra")

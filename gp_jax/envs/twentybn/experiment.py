@@ -41,51 +41,6 @@ from gp_jax.experiment import MissingRecordsError  # noqa: F401 (its API)
 from gp_jax.pddl import stored as stored_pddl
 from gp_jax.pddl.combos import Layout
 
-SPLITS = ("train", "val", "test")
-
-
-# ---------------------------------------------------------------------------------------
-# Data
-
-
-def missing_records_message(data_dir: str | os.PathLike, why: str) -> str:
-    """What to do when ``data_dir`` has no records: build them, or try the sample."""
-    d = os.fspath(data_dir)
-    return (
-        f"no 20BN records at {d}: {why}.\n"
-        "Build them from Something-Something v2 and the Something-Else boxes:\n"
-        f"    python -m data_prep.build_shards --ssv2 SSV2_DIR --boxes BOXES_DIR --out {d}\n"
-        "or try the pipeline on a small generated sample first:\n"
-        "    python -m data_prep.make_sample --out runs/sample\n"
-        "    python -m data_prep.build_shards --ssv2 runs/sample --boxes runs/sample/boxes "
-        f"--out {d}\n"
-        "then pass that folder as --config.data_dir (see BUILD.md)."
-    )
-
-
-def check_records(data_dir: str | os.PathLike, pddl: Any) -> dict[str, Any]:
-    """The metadata of ``data_dir`` after checking it holds usable 20BN records.
-
-    Raises:
-      MissingRecordsError: no finalized records, or an empty train or test split.
-      ValueError: records of another domain.
-    """
-    path = Path(data_dir)
-    meta = records_experiment.check_records(path, lambda why: missing_records_message(path, why))
-    if list(meta.get("propositions", [])) != list(pddl.propositions):
-        raise ValueError(
-            f"{path / records.METADATA_FILE}: the records were built with "
-            f"another 20BN domain (domain_hash {meta.get('domain_hash')}, "
-            f"{len(meta.get('propositions', []))} propositions; this code has "
-            f"{len(pddl.propositions)}). Rebuild them with python -m data_prep.build_shards."
-        )
-    return meta
-
-
-def layout_of(pddl: Any) -> Layout:
-    """The 20BN layout: every argument combination (16 for hand, a, b, c)."""
-    return Layout.from_pddl(pddl)
-
 
 class TwentyBnRecords(records_experiment.Records):
     """The data, domain and config of one 20BN run (shared by the three modes): the
@@ -100,11 +55,42 @@ class TwentyBnRecords(records_experiment.Records):
         self.pddl = twentybn.load_pddl()
         super().__init__(config, workdir)
 
+    def missing_records_message(self, why: str) -> str:
+        """What to do when ``data_dir`` has no records: build them, or try the sample."""
+        d = os.fspath(self.data_dir)
+        return (
+            f"no 20BN records at {d}: {why}.\n"
+            "Build them from Something-Something v2 and the Something-Else boxes:\n"
+            f"    python -m data_prep.build_shards --ssv2 SSV2_DIR --boxes BOXES_DIR --out {d}\n"
+            "or try the pipeline on a small generated sample first:\n"
+            "    python -m data_prep.make_sample --out runs/sample\n"
+            "    python -m data_prep.build_shards --ssv2 runs/sample --boxes runs/sample/boxes "
+            f"--out {d}\n"
+            "then pass that folder as --config.data_dir (see BUILD.md)."
+        )
+
     def check_records(self) -> dict[str, Any]:
-        return check_records(self.data_dir, self.pddl)
+        """The metadata of ``data_dir`` after checking it holds usable records of this
+        code's 20BN domain.
+
+        Raises:
+          MissingRecordsError: no finalized records, or an empty train or test split.
+          ValueError: records of another domain.
+        """
+        meta = super().check_records()
+        if list(meta.get("propositions", [])) != list(self.pddl.propositions):
+            raise ValueError(
+                f"{self.data_dir / records.METADATA_FILE}: the records were built with "
+                f"another 20BN domain (domain_hash {meta.get('domain_hash')}, "
+                f"{len(meta.get('propositions', []))} propositions; this code has "
+                f"{len(self.pddl.propositions)}). Rebuild them with "
+                "python -m data_prep.build_shards."
+            )
+        return meta
 
     def make_layout(self) -> Layout:
-        return layout_of(self.pddl)
+        # every argument combination (16 for hand, a, b, c)
+        return Layout.from_pddl(self.pddl)
 
     def heading(self) -> str:
         return "20BN"
