@@ -31,6 +31,7 @@ from gp_jax.closed_loop import (
     sample_episodes,
 )
 from gp_jax.envs.gridworld import load_pddl
+from gp_jax.envs.gridworld.dataset import IMAGE_SIZE
 from gp_jax.pddl.planner import Planner
 
 
@@ -114,7 +115,7 @@ def main() -> None:
 
     pddl = load_pddl()
     planner = Planner(pddl)
-    world = GridworldWorld(pddl, args.image_size or 64)
+    world = GridworldWorld(pddl, args.image_size or IMAGE_SIZE)
     executor = Executor(planner, LoopConfig(fail=0.2, disturb=0.05, max_steps=30), world)
     specs, _ = sample_episodes(planner, world.sample_state, args.episodes, args.seed)
     rows = [("perfect", time_perceiver(executor, specs, TruePerceiver(pddl), args.seed))]

@@ -12,7 +12,8 @@ stage) on 64 x 64 frames, trained from scratch, RoIAlign 4 x 4, one 32-wide bott
 in the head.
 
 Fields beyond :mod:`configs.base`:
-  models: comma-separated, some of `gp_jax.envs.gridworld.experiment.MODELS`.
+  models: comma-separated, some of `gp_jax.envs.gridworld.experiment.MODELS`
+    (those of `gp_jax.envs.gridworld.report.MODEL_TITLES`).
   data_dir: the generated records' folder; "" = ``WORKDIR/data-TRAIN-TEST-SIZEpx-seedSEED``.
   generate.train, generate.test, generate.seed: the actions the data is sampled from (the
     ``train_extra`` split of Half DNF has ``generate.train`` more).
@@ -26,8 +27,8 @@ from __future__ import annotations
 import ml_collections
 
 from configs import base
-
-MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")
+from gp_jax.envs.gridworld.dataset import IMAGE_SIZE
+from gp_jax.envs.gridworld.report import MODEL_TITLES
 
 
 def full() -> ml_collections.ConfigDict:
@@ -49,8 +50,8 @@ def full() -> ml_collections.ConfigDict:
     config.eval_target = "state"  # tested against the full states
     config.log_every_steps = 50
     config.checkpoint_max_to_keep = 2
-    config.models = ",".join(MODELS)
-    config.input = base.input_config(64, 64)  # square renderings of this side
+    config.models = ",".join(MODEL_TITLES)
+    config.input = base.input_config(IMAGE_SIZE, IMAGE_SIZE)  # square renderings of this side
     config.data_dir = ""
     config.generate = ml_collections.ConfigDict({"train": 10000, "test": 10000, "seed": 0})
     config.curve_examples = 2000

@@ -19,16 +19,17 @@ from __future__ import annotations
 import ml_collections
 
 from configs import base, records
+from gp_jax.envs.twentybn import BOX_EVIDENCE
 
 
 def get_config(loss: str = "wce") -> ml_collections.ConfigDict:
     """The paper's 20BN configuration for ``loss`` ("ce" = DNF CE, "wce" = DNF WCE)."""
     config = records.get_config(loss)
     config.input = base.input_config(240, 496)
-    # gp_jax.envs.twentybn.BOX_EVIDENCE: visible iff boxed; contact relations need close boxes
-    config.box_evidence.visible = "visible"
-    config.box_evidence.contact = "touching,in,on,attached"
-    config.box_evidence.margin = 10.0
+    # visible iff boxed; contact relations need close boxes
+    config.box_evidence.visible = BOX_EVIDENCE.visible
+    config.box_evidence.contact = ",".join(BOX_EVIDENCE.contact)
+    config.box_evidence.margin = BOX_EVIDENCE.margin
     config.predict = ml_collections.ConfigDict(
         {"videos": "", "count": 4, "split": "test", "step": -1}
     )

@@ -43,8 +43,10 @@ METADATA_KEY = "temperatures"  # checkpoint metadata: {predicate: T}
 _LOG_B_RANGE = (np.log(1e-3), np.log(1e3))
 
 
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * x))  # no overflow for large |x|
+def sigmoid(x: np.ndarray) -> np.ndarray:
+    """The logistic function in float64, of ``x``'s shape (through tanh: no overflow for
+    large |x|)."""
+    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(x, np.float64)))
 
 
 def labelled_entries(
@@ -107,7 +109,7 @@ def fit_temperatures(
 
     def gradient(log_b: np.ndarray) -> np.ndarray:  # d NLL / d b per group, increasing in b
         b = np.exp(log_b)[g]
-        return np.bincount(g, (_sigmoid(b * z) - t) * z, minlength=num_groups)
+        return np.bincount(g, (sigmoid(b * z) - t) * z, minlength=num_groups)
 
     lo = np.full(num_groups, _LOG_B_RANGE[0])
     hi = np.full(num_groups, _LOG_B_RANGE[1])
@@ -173,7 +175,7 @@ def ece_table(
     z = np.asarray(logits, np.float64)
     if temperatures is not None:
         z = z / np.asarray(temperatures, np.float64)[groups]
-    p = _sigmoid(z)
+    p = sigmoid(z)
     t = np.asarray(targets, bool)
     return {
         "overall": ece(p, t),

@@ -46,16 +46,11 @@ __all__ = [
 ]
 
 CALIBRATION_PLOT = "calibration.png"
-DECODINGS = ("threshold", "decoded")
-TITLES = {
+DECODING_TITLES = {
     "threshold": "threshold at 0.5",
     "enumeration": "most likely enumerated state",
     "decoded": "most likely consistent state",
 }
-
-
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(x, np.float64)))
 
 
 def probabilities(
@@ -68,7 +63,7 @@ def probabilities(
     z = np.asarray(logits, np.float64)
     if temperatures is not None:
         z = calibration.apply_temperatures(z, temperatures, prop_predicate)
-    return np.where(np.asarray(valid, bool), _sigmoid(z), np.nan)
+    return np.where(np.asarray(valid, bool), calibration.sigmoid(z), np.nan)
 
 
 def threshold(probs: np.ndarray) -> np.ndarray:
@@ -214,10 +209,10 @@ def score_outputs(
         if ckpt_dir is not None:
             ckpt_lib.update_metadata(ckpt_dir, {calibration.METADATA_KEY: cal["temperatures"]})
     if plot_path is not None:
-        curves = {"uncalibrated": (_sigmoid(z), t)}
+        curves = {"uncalibrated": (calibration.sigmoid(z), t)}
         if temps is not None:
             curves["calibrated"] = (
-                _sigmoid(z / temps[np.asarray(layout.prop_predicate)[props]]),
+                calibration.sigmoid(z / temps[np.asarray(layout.prop_predicate)[props]]),
                 t,
             )
         calibration.plot_reliability(curves, Path(plot_path), title)
@@ -250,7 +245,7 @@ def _num(x: float | None) -> str:
 
 def decoded_table(decoded: Mapping[str, Any]) -> list[str]:
     """Markdown rows: threshold vs decoded (F1, accuracy, axiom-breaking share, exact)."""
-    names = [k for k in TITLES if k in decoded]
+    names = [k for k in DECODING_TITLES if k in decoded]
     exact = any(decoded[k].get("exact_state") is not None for k in names)
     head = "| decoding | Overall F1 | Average F1 | accuracy | break an axiom |"
     rule = "| --- | ---: | ---: | ---: | ---: |"
@@ -260,7 +255,7 @@ def decoded_table(decoded: Mapping[str, Any]) -> list[str]:
     for k in names:
         r = decoded[k]
         row = (
-            f"| {TITLES[k]} | {_num(r['overall_f1'])} | {_num(r['average_f1'])} | "
+            f"| {DECODING_TITLES[k]} | {_num(r['overall_f1'])} | {_num(r['average_f1'])} | "
             f"{_num(r['overall_accuracy'])} | {_pct(r['breaks_axioms'])} "
             f"({r['num_breaking']} of {r['num_states']}) |"
         )

@@ -12,7 +12,6 @@ from pathlib import Path
 import pytest
 from absl import flags
 
-from configs import gridworld as gridworld_config
 from gp_jax import configs, experiment, train
 
 REPO = Path(__file__).resolve().parents[1]
@@ -136,8 +135,8 @@ def test_enumerated_rules_are_the_experiments_own_names():
     from gp_jax.envs.gridworld import experiment as gridworld
 
     words = configs.schema("gridworld").rules["models"].words
-    assert words == gridworld.MODELS == gridworld_config.MODELS
-    from gp_jax import experiment
+    assert words == gridworld.MODELS
+    assert configs.load(CONFIGS / "gridworld.py").models == ",".join(gridworld.MODELS)  # all
     from gp_jax.envs.twentybn import experiment as twentybn
 
     assert configs.schema("records").rules["mode"].words == tuple(

@@ -44,7 +44,7 @@ def test_run_writes_report_plot_and_scores_for_every_model(finished):
     workdir, summary = finished
     assert set(summary["models"]) == set(experiment.MODELS)
     report = (workdir / "report.md").read_text()
-    for title in report_lib.TITLES.values():
+    for title in report_lib.MODEL_TITLES.values():
         assert f"| {title} |" in report
     assert (workdir / "f1.png").stat().st_size > 1000
     for r in summary["models"].values():
@@ -267,7 +267,7 @@ def test_decoded_states_break_no_axiom_and_score_beside_thresholded_ones(finishe
             assert 0.0 <= row["exact_state"] <= 1.0
         assert d["decoded"]["num_breaking"] == d["enumeration"]["num_breaking"] == 0
         assert d["threshold"]["overall_f1"] == pytest.approx(r["test_changeable"]["overall_f1"])
-        assert f"### {report_lib.TITLES[mode]}" in report
+        assert f"### {report_lib.MODEL_TITLES[mode]}" in report
     assert "| most likely consistent state |" in report
     # predict_state through a restored checkpoint: the checkpoint alone holds the domain
     pddl = load_pddl()

@@ -31,7 +31,7 @@ from gp_jax.closed_loop.executor import (
     sample_episodes,
     summarize,
 )
-from gp_jax.closed_loop.gridworld import GridworldWorld
+from gp_jax.closed_loop.gridworld import RENDER_SIZE, GridworldWorld
 from gp_jax.closed_loop.perceive import (
     Perceiver,
     PredictorPerceiver,
@@ -47,8 +47,6 @@ from gp_jax.closed_loop.report import (
 from gp_jax.experiment import Experiment
 from gp_jax.pddl import Pddl, PddlError
 from gp_jax.pddl.planner import Planner
-
-DEFAULT_IMAGE_SIZE = 128  # the Gridworld records' (gp_jax.envs.gridworld.dataset.IMAGE_SIZE)
 
 
 def loop_config(config: ml_collections.ConfigDict) -> LoopConfig:
@@ -92,7 +90,7 @@ def load_predictor_perceiver(
             f"--checkpoint {checkpoint}: a classifier of the '{env}' environment, not Gridworld"
         )
     trained = (predictor.input_size or {}).get("height")  # the training frames' side
-    size = image_size or int(trained or DEFAULT_IMAGE_SIZE)
+    size = image_size or int(trained or RENDER_SIZE)
     world = GridworldWorld(pddl, size)
     try:
         perceiver = PredictorPerceiver(
@@ -127,7 +125,7 @@ def run_experiment(
     planner = Planner(pddl)
     perceivers: list[Perceiver] = []
     notes: list[str] = []
-    world = GridworldWorld(pddl, image_size or DEFAULT_IMAGE_SIZE)
+    world = GridworldWorld(pddl, image_size or RENDER_SIZE)
     if checkpoint:
         predicted, world = load_predictor_perceiver(
             checkpoint, pddl, image_size, config.fill_static

@@ -23,16 +23,21 @@ from gp_jax.envs.gridworld.render import render
 from gp_jax.envs.gridworld.sampler import consistent_states
 from gp_jax.pddl import Pddl
 
+# The side the closed loop renders at when neither its config nor a checkpoint names one
+# (Gridworld's training frames are `gp_jax.envs.gridworld.dataset.IMAGE_SIZE`, which a
+# checkpoint records as its input size).
+RENDER_SIZE = 128
+
 
 class GridworldWorld:
     """Start states, disturbances and a renderer for the Gridworld domain.
 
     Args:
       pddl: the Gridworld domain and problem (`gp_jax.envs.gridworld.load_pddl()`).
-      image_size: side of rendered images in pixels (the Gridworld records use 128).
+      image_size: side of rendered images in pixels.
     """
 
-    def __init__(self, pddl: Pddl, image_size: int = 128) -> None:
+    def __init__(self, pddl: Pddl, image_size: int = RENDER_SIZE) -> None:
         self.pddl = pddl
         self.image_size = int(image_size)
         self.states = consistent_states(pddl)  # bool [S, N]

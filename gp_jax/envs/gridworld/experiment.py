@@ -50,13 +50,13 @@ from gp_jax import workdir as workdir_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.gridworld import BOX_EVIDENCE, dataset, load_pddl
 from gp_jax.envs.gridworld import decoded as decoded_lib
-from gp_jax.envs.gridworld.report import TITLES, format_report, plot_curves
+from gp_jax.envs.gridworld.report import MODEL_TITLES, format_report, plot_curves
 from gp_jax.experiment import Experiment
 from gp_jax.pddl import Pddl
 from gp_jax.pddl import stored as stored_pddl
 from gp_jax.pddl.combos import Layout
 
-MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")  # = configs/gridworld.py
+MODELS = tuple(MODEL_TITLES)
 SHARED = ("dnf_ce", "half_dnf", "dnf_wce")  # the models whose static literals are shared
 
 
@@ -408,7 +408,7 @@ class GridworldExperiment(Experiment):
         with open(workdir / "results.json", "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=1, sort_keys=True)
         plot_curves(results, workdir / "f1.png")
-        report = format_report(summary) + decoded_lib.report_section(results, TITLES)
+        report = format_report(summary) + decoded_lib.report_section(results, MODEL_TITLES)
         (workdir / "report.md").write_text(report, encoding="utf-8")
         return summary
 

@@ -9,7 +9,8 @@ from typing import Any
 
 from gp_jax import report as report_lib
 
-TITLES = {
+# the models of the experiment, in the report's order, by their titles
+MODEL_TITLES = {
     "oracle": "Oracle",
     "dnf_ce": "DNF CE",
     "half_dnf": "Half DNF",
@@ -32,7 +33,7 @@ def plot_curves(results: Mapping[str, dict], path: Path) -> None:
     for mode, r in results.items():
         xs = [p["epoch"] for p in r["curve"]]
         ys = [p["f1"] for p in r["curve"]]
-        ax.plot(xs, ys, marker="o", label=TITLES[mode])
+        ax.plot(xs, ys, marker="o", label=MODEL_TITLES[mode])
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("epoch")
     ax.set_ylabel("test F1 (full state, all propositions)")
@@ -77,7 +78,7 @@ def format_report(summary: Mapping[str, Any]) -> str:
         "",
         "## Test F1 per predicate (all propositions)",
         "",
-        "| predicate | " + " | ".join(TITLES[m] for m in results) + " |",
+        "| predicate | " + " | ".join(MODEL_TITLES[m] for m in results) + " |",
         "| --- |" + " ---: |" * len(results),
     ]
     first = next(iter(results.values()))["test"]["metrics"]
@@ -88,7 +89,7 @@ def format_report(summary: Mapping[str, Any]) -> str:
         "",
         f"## Test F1 per epoch (first {cfg['curve_examples']} test actions; see f1.png)",
         "",
-        "| epoch | " + " | ".join(TITLES[m] for m in results) + " |",
+        "| epoch | " + " | ".join(MODEL_TITLES[m] for m in results) + " |",
         "| ---: |" + " ---: |" * len(results),
     ]
     epochs = sorted({p["epoch"] for r in results.values() for p in r["curve"]})
@@ -102,7 +103,7 @@ def format_report(summary: Mapping[str, Any]) -> str:
         "",
         "## Test errors per proposition (false positives / false negatives, images)",
         "",
-        "| proposition | " + " | ".join(TITLES[m] for m in results) + " |",
+        "| proposition | " + " | ".join(MODEL_TITLES[m] for m in results) + " |",
         "| --- |" + " ---: |" * len(results),
     ]
     names = sorted(
@@ -149,7 +150,7 @@ def format_table(summary: Mapping[str, Any]) -> str:
         train_f1 = "-" if r["train"] is None else f"{r['train']['overall_f1']:.4f}"
         paper_f1 = "-" if paper is None else f"{paper:.2f}"
         lines.append(
-            f"| {TITLES[mode]} | {t['overall_f1']:.4f} | {t['average_f1']:.4f} | "
+            f"| {MODEL_TITLES[mode]} | {t['overall_f1']:.4f} | {t['average_f1']:.4f} | "
             f"{t['overall_accuracy']:.4f} | {r['test_changeable']['overall_f1']:.4f} | "
             f"{train_f1} | {r['labels_per_image']:.1f} | {paper_f1} | "
             f"{r['train_seconds'] / 60:.1f} | {r['eval_seconds'] / 60:.1f} |"
