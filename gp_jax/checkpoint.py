@@ -361,11 +361,3 @@ def checkpoint_dir(path: str | os.PathLike[str]) -> str:
     path = os.fspath(path)
     nested = os.path.join(path, "checkpoints")
     return nested if os.path.isdir(nested) else path
-
-
-def latest_step(directory: str | os.PathLike[str]) -> int:
-    """The newest complete step (epochs completed by ``fit``) in ``directory``, 0 if none."""
-    if not os.path.isdir(directory):
-        return 0
-    with Checkpointer(directory, max_to_keep=None, create=False) as ckpt:
-        return int(ckpt.latest_step() or 0)

@@ -147,9 +147,6 @@ def run_pipeline(config: ml_collections.ConfigDict) -> pipeline.PipelineConfig:
     return distributed.process_shard(pipeline.from_config(config, with_state=False))
 
 
-eval_batch_size = pipeline.eval_batch_size
-
-
 def train_label_counts(
     source: Sequence, layout: Layout, cache: Path | None, domain_hash: str | None
 ) -> np.ndarray:

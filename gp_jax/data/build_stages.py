@@ -602,7 +602,7 @@ def finish_build(
         "skipped": skipped,
         "counts": counts,
         "details": details,
-        "keyframes": kfa.summarise(st.keyframes, config.keyframe_rule),
+        "keyframes": kfa.summarize(st.keyframes, config.keyframe_rule),
         "timing": {
             **{k: round(v, 4) for k, v in timing.items()},
             "process_s": round(process_s, 4),

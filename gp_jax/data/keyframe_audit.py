@@ -2,7 +2,7 @@
 
 Each video is audited where it is processed (`audit_video`, in the worker of a local or a
 Beam build, so that both see the same boxes); its chunk's summary counts the entries per
-action (`add`) and the report sums the chunks (`merge`, `summarise`): per action, how many
+action (`add`) and the report sums the chunks (`merge`, `summarize`): per action, how many
 videos it has, how many the build's keyframe rule can pick frames for, the share of those
 whose picked frames also satisfy the `contact` rule's evidence (1.0 by construction under
 `contact`; the measure of the first rule's picks under `overlap`), and, for the videos with
@@ -123,7 +123,7 @@ def merge(into: dict[str, dict[str, Any]], other: Mapping[str, Mapping[str, Any]
             row["skipped"][why] = row["skipped"].get(why, 0) + n
 
 
-def summarise(per_action: Mapping[str, Mapping[str, Any]], rule: kf.Rule) -> dict[str, Any]:
+def summarize(per_action: Mapping[str, Mapping[str, Any]], rule: kf.Rule) -> dict[str, Any]:
     """The report's section from the per-action counts of every chunk (`add`, `merge`): per
     action and in total, videos, picked, satisfied (picked frames with the evidence of the
     `contact` rule), the satisfied share and why the rest were skipped."""

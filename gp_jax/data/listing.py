@@ -17,9 +17,6 @@ from typing import Protocol
 
 import numpy as np
 
-#: The splits of a candidate; None = the train pool (`val_fraction` of it goes to val).
-CANDIDATE_SPLITS = ("train", "val", "test")
-
 
 @dataclasses.dataclass(frozen=True)
 class VideoBoxes:

@@ -37,7 +37,7 @@ from gp_jax.train.loop import (
     read_metrics,
     shard_batches,
 )
-from gp_jax.train.optimizer import OptimizerSpec, learning_rate_schedule, make_optimizer
+from gp_jax.train.optimizer import OptimizerSpec, learning_rate_schedule
 from gp_jax.train.steps import (
     Batch,
     Steps,
@@ -74,7 +74,6 @@ __all__ = [
     "evaluate_outputs",
     "fit",
     "learning_rate_schedule",
-    "make_optimizer",
     "make_steps",
     "read_metrics",
     "resolve_loss_weights",

@@ -14,7 +14,7 @@ import jax
 import ml_collections
 import optax
 
-__all__ = ["OptimizerSpec", "learning_rate_schedule", "make_optimizer"]
+__all__ = ["OptimizerSpec", "learning_rate_schedule"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,14 +80,3 @@ def learning_rate_schedule(
 ) -> optax.Schedule:
     """Step decay: ``lr * factor ** floor(step / (decay_epochs * steps_per_epoch))``."""
     return OptimizerSpec.from_config(config, steps_per_epoch).schedule()
-
-
-def make_optimizer(
-    config: ml_collections.ConfigDict, steps_per_epoch: int, params: Any
-) -> optax.GradientTransformation:
-    """clip_by_global_norm(config.grad_clip_norm) -> AdamW with the step-decay schedule.
-
-    Parameters of a backbone that ``config.model`` freezes (``gp_jax.model.backbone_mask``)
-    get no update at all.
-    """
-    return OptimizerSpec.from_config(config, steps_per_epoch).build(params)

@@ -96,7 +96,7 @@ class TrainState(struct.PyTreeNode):
       params: model parameters (``variables["params"]``).
       batch_stats: BatchNorm statistics (``variables["batch_stats"]``, ``{}`` if none).
         Frozen layers (the backbone) keep theirs fixed; trainable head layers update them.
-      opt_state: optax state of :func:`make_optimizer`.
+      opt_state: optax state of :meth:`OptimizerSpec.build`'s optimizer.
       rng: ``[2]`` uint32 key, split once per step (dropout etc.).
     """
 

@@ -30,7 +30,6 @@ from gp_jax.envs.gridworld.render import render
 from gp_jax.envs.gridworld.sampler import Sample, StateSampler
 from gp_jax.pddl import Pddl
 
-SPLITS = ("train", "train_extra", "test")
 IMAGE_SIZE = 64  # the experiment's frame size (gp_jax.envs.gridworld.experiment)
 JPEG_QUALITY = 95
 
