@@ -44,7 +44,7 @@ def test_run_writes_report_plot_and_scores_for_every_model(finished):
     workdir, summary = finished
     assert set(summary["models"]) == set(experiment.MODELS)
     report = (workdir / "report.md").read_text()
-    for title in report_lib.TITLES.values():
+    for title in report_lib.MODEL_TITLES.values():
         assert f"| {title} |" in report
     assert (workdir / "f1.png").stat().st_size > 1000
     for r in summary["models"].values():
@@ -135,7 +135,7 @@ def test_state_scores_count_every_proposition_against_the_full_states(finished):
 
     workdir, _ = finished
     config = tiny_config()
-    layout = experiment.layout_of(load_pddl())
+    layout = experiment.selected_layout(load_pddl())
     test = experiment.load_split(experiment.data_dir_for(config, workdir), "test")
     cfg = pipeline.from_config(config, 8, shuffle=False, with_state=True)
     batches = list(experiment._source(cfg, test)(None))
@@ -170,7 +170,7 @@ def test_state_scores_count_every_proposition_against_the_full_states(finished):
 
 def test_layout_keeps_only_the_combinations_propositions_use():
     pddl = load_pddl()
-    layout = experiment.layout_of(pddl)
+    layout = experiment.selected_layout(pddl)
     assert layout.num_combinations < 100  # of 585 ordered tuples of up to 3 of 9 objects
     for n, prop in enumerate(pddl.propositions):
         name, args = pddl.proposition_parts(n)
@@ -267,7 +267,7 @@ def test_decoded_states_break_no_axiom_and_score_beside_thresholded_ones(finishe
             assert 0.0 <= row["exact_state"] <= 1.0
         assert d["decoded"]["num_breaking"] == d["enumeration"]["num_breaking"] == 0
         assert d["threshold"]["overall_f1"] == pytest.approx(r["test_changeable"]["overall_f1"])
-        assert f"### {report_lib.TITLES[mode]}" in report
+        assert f"### {report_lib.MODEL_TITLES[mode]}" in report
     assert "| most likely consistent state |" in report
     # predict_state through a restored checkpoint: the checkpoint alone holds the domain
     pddl = load_pddl()

@@ -50,13 +50,13 @@ from gp_jax import workdir as workdir_lib
 from gp_jax.data import pipeline, records
 from gp_jax.envs.gridworld import BOX_EVIDENCE, dataset, load_pddl
 from gp_jax.envs.gridworld import decoded as decoded_lib
-from gp_jax.envs.gridworld.report import TITLES, format_report, plot_curves
+from gp_jax.envs.gridworld.report import MODEL_TITLES, format_report, plot_curves
 from gp_jax.experiment import Experiment
 from gp_jax.pddl import Pddl
 from gp_jax.pddl import stored as stored_pddl
 from gp_jax.pddl.combos import Layout
 
-MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")  # = configs/gridworld.py
+MODELS = tuple(MODEL_TITLES)
 SHARED = ("dnf_ce", "half_dnf", "dnf_wce")  # the models whose static literals are shared
 
 
@@ -64,7 +64,7 @@ SHARED = ("dnf_ce", "half_dnf", "dnf_wce")  # the models whose static literals a
 # Data
 
 
-def layout_of(pddl: Pddl) -> Layout:
+def selected_layout(pddl: Pddl) -> Layout:
     """The domain layout with only the argument combinations some proposition uses.
 
     With the ternary ``connects`` the full table has 585 combinations of 9 objects, of which
@@ -370,7 +370,7 @@ class GridworldExperiment(Experiment):
         pddl = load_pddl()
         if meta["propositions"] != list(pddl.propositions):
             raise ValueError(f"{data_dir}: made with another Gridworld domain; remove it")
-        layout = layout_of(pddl)
+        layout = selected_layout(pddl)
         changeable = np.asarray(meta["changeable"], bool)  # what actions can change: perceived
         train_examples = load_split(data_dir, "train")
         extra_examples = load_split(data_dir, "train_extra")
@@ -408,7 +408,7 @@ class GridworldExperiment(Experiment):
         with open(workdir / "results.json", "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=1, sort_keys=True)
         plot_curves(results, workdir / "f1.png")
-        report = format_report(summary) + decoded_lib.report_section(results, TITLES)
+        report = format_report(summary) + decoded_lib.report_section(results, MODEL_TITLES)
         (workdir / "report.md").write_text(report, encoding="utf-8")
         return summary
 
