@@ -21,6 +21,9 @@ Fields:
   grad_clip_norm: clip_by_global_norm; <= 0 disables.
   loss_weighting: "none" (DNF CE) or "class_balanced" (DNF WCE, Cui et al.);
     cb_beta: beta of the class-balanced weights, < 0 = from the geometric mean of the counts.
+  constraint_weight: weight of the constraint loss (``gp_jax.loss.constraint_loss``: the
+    expected number of the domain's ground axiom clauses each example's images break,
+    under independent Bernoullis); 0 (default) trains without it.
   absent_objects: propositions of a combination whose argument has no box in the image:
     "mask" (leave them out of loss and metrics) or "score" (the original code's: zero
     features for the absent argument, trained and scored with the action's labels).
@@ -67,6 +70,7 @@ def get_config(model_name: str = "tiny") -> ml_collections.ConfigDict:
     config.grad_clip_norm = 1.0
     config.loss_weighting = "none"
     config.cb_beta = -1.0
+    config.constraint_weight = 0.0
     config.absent_objects = "mask"
     config.loss_reduction = "mean"
     config.eval_target = "labels"

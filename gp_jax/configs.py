@@ -340,6 +340,7 @@ def _schemas() -> dict[str, Schema]:
                 "a finite number < 0 (from the counts) or in [0, 1)",
                 lambda v: _is_number(v) and v < 1.0,
             ),
+            "constraint_weight": number(0.0),  # 0: no constraint loss
             "absent_objects": one_of(*model.ABSENT_MODES),
             "loss_reduction": one_of(*steps.LOSS_REDUCTIONS),
             "eval_target": one_of("labels"),

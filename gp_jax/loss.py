@@ -10,17 +10,34 @@ proposition to its predicate.
 
 The loss functions are pure JAX and jit-friendly; the weight helpers run on the host
 with NumPy (they are computed once from the training split's label counts).
+
+The constraint loss (:func:`constraint_loss`) uses the domain's ground axiom clauses
+(:class:`Clauses`, from :func:`gp_jax.pddl.consistent.axiom_clauses`, built once on the
+host as padded ``[K, L]`` index arrays: K clauses of at most L literals): for each image, the
+expected number of clauses broken under independent Bernoullis ``sigmoid(y)`` per
+proposition. It needs no label: it teaches the propositions that no action labels what the
+axioms say of them.
 """
 
 from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+if TYPE_CHECKING:
+    from gp_jax.pddl import Pddl
+
 __all__ = [
+    "Clauses",
     "beta_from_counts",
     "class_balanced_weights",
+    "constraint_loss",
     "dnf_cross_entropy",
     "label_counts",
 ]
@@ -154,3 +171,124 @@ def class_balanced_weights(counts: np.ndarray, beta: float) -> np.ndarray:
     if occurs.any():
         w = w / w[occurs].mean()
     return w.astype(np.float32)
+
+
+@dataclasses.dataclass(frozen=True)
+class Clauses:
+    """Ground clauses over N propositions, hashable (a compile-time constant of the steps).
+
+    Attributes:
+      literals: one tuple per clause of signed 1-based literals (DIMACS): ``n + 1`` says
+        proposition n is true, ``-(n + 1)`` that it is false.
+      num_propositions: N.
+    """
+
+    literals: tuple[tuple[int, ...], ...]
+    num_propositions: int
+
+    def __post_init__(self) -> None:
+        for k, clause in enumerate(self.literals):
+            if not clause or any(not 0 < abs(d) <= self.num_propositions for d in clause):
+                raise ValueError(
+                    f"Clauses: clause {k} {clause} is empty or names a proposition outside "
+                    f"1..{self.num_propositions}"
+                )
+
+    @classmethod
+    def from_pddl(cls, pddl: Pddl, propositions: Sequence[str]) -> Clauses:
+        """The ground axiom clauses of a ``gp_jax.pddl.Pddl``, the MaxSAT decoder's
+        (:func:`gp_jax.pddl.consistent.axiom_clauses`), over ``propositions`` (the layout's
+        order; each of the domain's propositions must be one of them)."""
+        from gp_jax.pddl import consistent
+
+        where = {name: i for i, name in enumerate(propositions)}
+        missing = [name for name in pddl.propositions if name not in where]
+        if missing:
+            raise ValueError(
+                f"Clauses.from_pddl: the layout lacks the domain's propositions {missing[:5]}"
+            )
+        index = [where[name] for name in pddl.propositions]
+        return cls(
+            tuple(
+                tuple((index[abs(d) - 1] + 1) * (1 if d > 0 else -1) for d in clause)
+                for clause in consistent.axiom_clauses(pddl)
+            ),
+            len(propositions),
+        )
+
+    def __len__(self) -> int:
+        return len(self.literals)
+
+    @functools.cached_property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(index int32 [K, L], negated bool [K, L], mask bool [K, L])``: each clause's
+        propositions, whether each literal is negated, and which entries are literals (the
+        rest pad a clause shorter than L)."""
+        k = len(self.literals)
+        width = max((len(c) for c in self.literals), default=1)
+        index = np.zeros((k, width), np.int32)
+        negated = np.zeros((k, width), bool)
+        mask = np.zeros((k, width), bool)
+        for i, clause in enumerate(self.literals):
+            index[i, : len(clause)] = [abs(d) - 1 for d in clause]
+            negated[i, : len(clause)] = [d < 0 for d in clause]
+            mask[i, : len(clause)] = True
+        return index, negated, mask
+
+
+def constraint_loss(
+    logits_props: jax.Array,
+    clauses: Clauses,
+    mask: jax.Array | None = None,
+    entry_mask: jax.Array | None = None,
+    reduction: str = "mean",
+) -> jax.Array:
+    """The expected number of broken ground clauses per example, under independent Bernoullis.
+
+    A clause of literals l1..lk is broken when every literal is false: with ``p_n =
+    sigmoid(y_n)``, ``P(broken) = prod_i P(l_i false)``, computed in log space as
+    ``exp(-sum_i softplus(s_i * y_i))`` (``s = +1`` for a positive literal, whose ``P(false) =
+    sigmoid(-y)``; ``-1`` for a negated one). Summed over the clauses of the pre and the post
+    image of each example, then averaged (``"mean"``) or summed (``"sum"``) over the real
+    examples, as :func:`dnf_cross_entropy` does. Bounded in ``[0, K]`` per image, with a
+    gradient bounded by 1 per literal; zero (to float precision) on confident predictions
+    that obey every clause.
+
+    A clause with a literal outside ``entry_mask`` (a proposition the network does not score
+    in that image, e.g. an argument without a box) does not count: that proposition is free,
+    as it is for the decoder.
+
+    Args:
+      logits_props: ``[B, 2, N]`` float, proposition logits of the pre and post image.
+      clauses: the K ground clauses (:class:`Clauses`; their arrays become constants).
+      mask: ``[B]`` float, 1 for real examples and 0 for padding; None means all real.
+      entry_mask: ``[B, 2, N]`` bool/float, the scored entries; None means all.
+      reduction: "mean" or "sum" over the real examples.
+
+    Returns:
+      Scalar float32.
+    """
+    if reduction not in ("mean", "sum"):
+        raise ValueError(f"constraint_loss: reduction must be 'mean' or 'sum', got {reduction!r}")
+    y = logits_props.astype(jnp.float32)
+    if clauses.num_propositions != y.shape[-1]:
+        raise ValueError(
+            f"constraint_loss: clauses over {clauses.num_propositions} propositions, logits "
+            f"have {y.shape[-1]}"
+        )
+    if not len(clauses):
+        return jnp.zeros((), jnp.float32)
+    index, negated, lit_mask = clauses.arrays
+    sign = np.where(negated, -1.0, 1.0).astype(np.float32)  # [K, L]
+    lit = y[..., index]  # [B, 2, K, L]
+    log_false = -jax.nn.softplus(sign * lit) * lit_mask  # log P(literal false); 0 on padding
+    broken = jnp.exp(log_false.sum(axis=-1))  # [B, 2, K]
+    if entry_mask is not None:
+        scored = entry_mask.astype(bool)[..., index] | ~lit_mask  # [B, 2, K, L]
+        broken = broken * scored.all(axis=-1)
+    per_example = broken.sum(axis=(-2, -1))  # [B]
+    if mask is None:
+        return per_example.sum() if reduction == "sum" else per_example.mean()
+    mask = mask.astype(jnp.float32)
+    total = (per_example * mask).sum()
+    return total if reduction == "sum" else total / jnp.maximum(mask.sum(), 1.0)

@@ -423,6 +423,12 @@ def _satisfies(enc: _Encoding, states: np.ndarray) -> np.ndarray:
     return ((s @ enc.pos.T) > 0) | (((1 - s) @ enc.neg.T) > 0)
 
 
+def axiom_clauses(pddl: Pddl) -> tuple[tuple[int, ...], ...]:
+    """The ground axiom clauses the decoder obeys, as DIMACS literals (``n + 1``: proposition
+    n of `pddl.propositions` is true, ``-(n + 1)``: false), one tuple per clause: [K]."""
+    return _encoding(pddl).clauses
+
+
 def breaks_axioms(pddl: Pddl, states: np.ndarray) -> np.ndarray:
     """Whether each complete state breaks some ground axiom clause: bool [B, N] -> bool [B]."""
     s = np.asarray(states, dtype=bool)

@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import ml_collections
 import numpy as np
 
+from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
 from gp_jax import model as model_lib
 from gp_jax import workdir as workdir_lib
@@ -343,6 +344,7 @@ def fit(
     final_sources: Mapping[str, BatchSource] | None = None,
     final_evaluators: Mapping[str, Evaluator] | None = None,
     train: bool = True,
+    clauses: loss_lib.Clauses | None = None,
 ) -> FitResult:
     """Trains ``config.num_epochs`` epochs with per-epoch evaluation and checkpoints, then
     evaluates the final state once (e.g. on the test split).
@@ -386,6 +388,9 @@ def fit(
         a resumed run replaces the earlier final records).
       train: False evaluates the latest checkpoint without training (a finished run's
         report); there must be one.
+      clauses: the domain's ground axiom clauses over ``layout.propositions``
+        (:meth:`gp_jax.loss.Clauses.from_pddl`), which ``config.constraint_weight > 0``
+        trains against.
 
     Returns:
       A :class:`FitResult`: the state, the steps, the run's metrics and the final records.
@@ -402,7 +407,7 @@ def fit(
 
     workdir = os.fspath(workdir)
     # the config's one entry into the steps: net, loss weights, optimizer spec, weights file
-    run = setup(config, layout, steps_per_epoch, label_counts, net)
+    run = setup(config, layout, steps_per_epoch, label_counts, net, clauses)
     evaluators = dict(evaluators or {})
     final_sources = dict(final_sources or {})
     final_evaluators = dict(final_evaluators or {})
@@ -505,7 +510,8 @@ def fit(
                 sums = _tree_sum(sums, {k: m[k] for k in ("loss_sum", "num_examples", "counts")})
                 if step % log_every == 0:
                     _check_finite(pending, epoch)
-                    last = _to_host({k: m[k] for k in ("loss", "grad_norm", "learning_rate")})
+                    logged = ("loss", "grad_norm", "learning_rate", "constraint")
+                    last = _to_host({k: m[k] for k in logged if k in m})
                     record = {"kind": "train_step", "epoch": epoch + 1, "step": step}
                     record.update({k: float(v) for k, v in last.items()})
                     log.write(record)

@@ -25,6 +25,12 @@ without a box in that image): "mask" (default) counts them neither in the loss n
 metrics; "score" (the original code's) trains and scores them on the network's zero features
 for the absent argument, with the action's labels as usual.
 
+``config.constraint_weight`` (default 0: no term) adds that weight times
+:func:`gp_jax.loss.constraint_loss`, the expected number of the domain's ground axiom
+clauses each example's images break, to the objective; the clauses (:class:`gp_jax.loss.Clauses`)
+come from the caller (:func:`setup`'s ``clauses``), and the step metrics gain ``constraint``
+(its per-example mean, unweighted).
+
 ``config.loss_reduction`` is what is differentiated: "mean" (default) the loss averaged over
 the real examples of the batch, "sum" (the original code's) summed over them, so gradient
 clipping sees a batch-size times larger gradient. The logged ``loss`` is the per-example mean
@@ -332,6 +338,12 @@ class TrainSetup:
         """``train_step(state, batch) -> (state, metrics)`` and ``eval_step(state, batch) ->
         metrics`` (:func:`make_steps`)."""
         spec = self.spec
+        if spec.constraint_weight > 0.0 and spec.clauses is None:
+            raise ValueError(
+                f"config.constraint_weight={spec.constraint_weight} needs the domain's axiom "
+                "clauses, and this run has none (records without the domain text: rebuild "
+                "them with python -m data_prep.build_shards)"
+            )
         eval_keys = _TRAIN_KEYS + (("state",) if spec.eval_target == "state" else ())
 
         def train_step(state: TrainState, batch: Batch) -> tuple[TrainState, dict[str, Any]]:
@@ -349,12 +361,15 @@ def setup(
     steps_per_epoch: int,
     label_counts: np.ndarray | None = None,
     net: nn.Module | None = None,
+    clauses: loss_lib.Clauses | None = None,
 ) -> TrainSetup:
     """The one reading of a training config: the net (:func:`build_net`, unless given), the
     loss weights of ``config.loss_weighting`` from the training split's ``label_counts``
     ``[2, P]`` (:func:`resolve_loss_weights`), the optimizer spec, the modes and the
-    backbone's weights file, checked."""
-    return _setup(config, layout, steps_per_epoch, resolve_loss_weights(config, label_counts), net)
+    backbone's weights file, checked. ``clauses``: the domain's ground axiom clauses over
+    ``layout.propositions``, which ``config.constraint_weight > 0`` needs."""
+    weights = resolve_loss_weights(config, label_counts)
+    return _setup(config, layout, steps_per_epoch, weights, net, clauses)
 
 
 def _setup(
@@ -363,6 +378,7 @@ def _setup(
     steps_per_epoch: int,
     loss_weights: np.ndarray | None,
     net: nn.Module | None,
+    clauses: loss_lib.Clauses | None = None,
 ) -> TrainSetup:
     """:func:`setup` with the loss weights given (``[2, P]`` or None)."""
     if config.eval_target not in ("labels", "state"):
@@ -381,6 +397,18 @@ def _setup(
         if w.shape != (2, p):
             raise ValueError(f"loss_weights: expected shape [2, {p}], got {w.shape}")
         weights = tuple(tuple(float(v) for v in row) for row in w)
+    constraint = float(config.get("constraint_weight", 0.0))  # 0 for configs before the key
+    if not (np.isfinite(constraint) and constraint >= 0.0):
+        raise ValueError(f"config.constraint_weight: expected a number >= 0, got {constraint}")
+    if (
+        constraint > 0.0
+        and clauses is not None
+        and (clauses.num_propositions != layout.num_propositions)
+    ):
+        raise ValueError(
+            f"clauses over {clauses.num_propositions} propositions, the layout has "
+            f"{layout.num_propositions}"
+        )
     spec = StepSpec(
         net=build_net(config, layout) if net is None else net,
         optimizer=OptimizerSpec.from_config(config, steps_per_epoch),
@@ -389,6 +417,8 @@ def _setup(
         absent_objects=absent_objects(config),
         loss_reduction=reduction,
         eval_target=str(config.eval_target),
+        constraint_weight=constraint,
+        clauses=clauses if constraint > 0.0 else None,
     )
     return TrainSetup(spec, loss_weights, BackboneWeights.from_config(config))
 
@@ -487,6 +517,8 @@ class StepSpec:
     absent_objects: str
     loss_reduction: str
     eval_target: str
+    constraint_weight: float = 0.0
+    clauses: loss_lib.Clauses | None = None  # set when constraint_weight > 0
 
     def __post_init__(self) -> None:
         # jit hashes static arguments on every call: compute the hash once.
@@ -537,11 +569,18 @@ def _train_step(state: TrainState, batch: Batch, *, spec: StepSpec):
             props, batch["labels"], _weights(spec), pp, mask=mask, entry_mask=entry_mask,
             reduction=spec.loss_reduction,
         )  # fmt: skip
-        return objective, (props, entry_mask, new_stats)
+        constraint = None
+        if spec.constraint_weight > 0.0:  # static: the default step is today's exactly
+            constraint = loss_lib.constraint_loss(
+                props, spec.clauses, mask=mask, entry_mask=entry_mask,
+                reduction=spec.loss_reduction,
+            )  # fmt: skip
+            objective = objective + spec.constraint_weight * constraint
+        return objective, (props, entry_mask, new_stats, constraint)
 
-    (objective, (props, entry_mask, new_stats)), grads = jax.value_and_grad(loss_fn, has_aux=True)(
-        state.params
-    )
+    (objective, (props, entry_mask, new_stats, constraint)), grads = jax.value_and_grad(
+        loss_fn, has_aux=True
+    )(state.params)
     updates, opt_state = tx.update(grads, state.opt_state, state.params)
     params = optax.apply_updates(state.params, updates)
     num = mask.sum()
@@ -559,6 +598,10 @@ def _train_step(state: TrainState, batch: Batch, *, spec: StepSpec):
             props, batch["labels"], pp, spec.layout.num_predicates, mask, entry_mask
         ),
     }
+    if constraint is not None:  # per real example, unweighted, whatever the reduction
+        metrics["constraint"] = (
+            constraint / jnp.maximum(num, 1.0) if spec.loss_reduction == "sum" else constraint
+        )
     new_state = state.replace(
         step=state.step + 1, params=params, batch_stats=new_stats, opt_state=opt_state, rng=rng
     )
@@ -598,6 +641,7 @@ def make_steps(
     steps_per_epoch: int,
     loss_weights: np.ndarray | None = None,
     net: nn.Module | None = None,
+    clauses: loss_lib.Clauses | None = None,
 ) -> Steps:
     """``train_step(state, batch) -> (state, metrics)`` and ``eval_step(state, batch) -> metrics``.
 
@@ -613,8 +657,9 @@ def make_steps(
       steps_per_epoch: for the learning-rate schedule.
       loss_weights: ``[2, P]`` (pos row, neg row) or None (:func:`resolve_loss_weights`).
       net: the model; default :func:`build_net`.
+      clauses: the domain's ground axiom clauses (``config.constraint_weight > 0`` needs them).
     """
-    return _setup(config, layout, steps_per_epoch, loss_weights, net).steps()
+    return _setup(config, layout, steps_per_epoch, loss_weights, net, clauses).steps()
 
 
 _TRAIN_KEYS = ("images", "boxes", "present", "labels", "mask")
