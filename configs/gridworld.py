@@ -17,6 +17,8 @@ Fields beyond :mod:`configs.base`:
   generate.train, generate.test, generate.seed: the actions the data is sampled from (the
     ``train_extra`` split of Half DNF has ``generate.train`` more).
   curve_examples: test examples evaluated after every epoch (the F1 curve).
+  constraint_weight: the constraint loss's weight in the ``dnf_ce_constraint`` model (the
+    other models train without it).
   input.height = input.width: the side of the square renderings.
   data.eval_batch_size: the evaluation batches (curve and test).
 """
@@ -27,7 +29,7 @@ import ml_collections
 
 from configs import base
 
-MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")
+MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared", "dnf_ce_constraint")
 
 
 def full() -> ml_collections.ConfigDict:
@@ -54,6 +56,7 @@ def full() -> ml_collections.ConfigDict:
     config.data_dir = ""
     config.generate = ml_collections.ConfigDict({"train": 10000, "test": 10000, "seed": 0})
     config.curve_examples = 2000
+    config.constraint_weight = 1.0
     config.data = base.data_config(eval_batch_size=64)
     return config
 

@@ -433,7 +433,9 @@ def _schemas() -> dict[str, Schema]:
     gridworld = base.extend(
         "gridworld",
         {
-            "models": some_of("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared"),
+            "models": some_of(
+                "oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared", "dnf_ce_constraint"
+            ),
             "eval_target": one_of("state"),
             "data_dir": TEXT,
             "generate.train": integer(1),

@@ -314,6 +314,29 @@ class Records:
     def format_report(self, results: Mapping[str, Any]) -> str:
         return report_lib.format_run_report(results, self.heading())
 
+    def clauses(self) -> loss_lib.Clauses | None:
+        """The domain's ground axiom clauses that ``config.constraint_weight > 0`` trains
+        against (None: a weight of 0), from the environment's domain or the records' own.
+
+        Raises:
+          ValueError: a positive weight, and records that carry no domain text.
+        """
+        if not float(self.config.get("constraint_weight", 0.0)) > 0.0:
+            return None
+        pddl = getattr(self, "pddl", None)
+        if pddl is None:
+            from gp_jax.pddl import stored
+
+            where = f"{self.data_dir / records.METADATA_FILE}"
+            if not self.meta.get(stored.METADATA_KEY):
+                raise ValueError(
+                    f"{where}: no domain text, which config.constraint_weight > 0 needs (records "
+                    "built before they carried it); rebuild them with python -m "
+                    "data_prep.build_shards"
+                )
+            pddl = stored.pddl_from_metadata(self.meta, self.layout.propositions, where)
+        return loss_lib.Clauses.from_pddl(pddl, self.layout.propositions)
+
 
 def box_evidence_of(
     config: ml_collections.ConfigDict, predicates: Sequence[str]
@@ -385,7 +408,7 @@ def fit_records(recs: Records, train_now: bool = True) -> tuple[train.FitResult,
             config, recs.workdir, batches_of(pipe, recs.split("train")), evals, recs.layout,
             mesh=mesh, steps_per_epoch=recs.steps_per_epoch, label_counts=recs.label_counts(),
             metadata=recs.ckpt_metadata(), final_sources=final_sources,
-            final_evaluators=final_evaluators, train=train_now,
+            final_evaluators=final_evaluators, train=train_now, clauses=recs.clauses(),
         )  # fmt: skip
     trained = int(result.state.step) - result.start_step
     timing = {

@@ -12,7 +12,10 @@ test actions against the full ground-truth state (every proposition counts):
   epoch equals DNF CE's;
 * ``dnf_wce``: partial labels, class-balanced cross entropy (Cui et al.);
 * ``dnf_ce_unshared``: DNF CE with each example labelled by its own action alone,
-  as in the paper.
+  as in the paper;
+* ``dnf_ce_constraint``: DNF CE plus the constraint loss (`gp_jax.loss.constraint_loss`,
+  weight ``config.constraint_weight``, which the other models train without): every
+  image is also trained on the domain's ground axiom clauses, which need no label.
 
 The three DNF models share static literals across their training examples
 (`Pddl.share_static`): every scene shows the same problem, whose layout
@@ -56,8 +59,16 @@ from gp_jax.pddl import Pddl
 from gp_jax.pddl import stored as stored_pddl
 from gp_jax.pddl.combos import Layout
 
-MODELS = ("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared")  # = configs/gridworld.py
-SHARED = ("dnf_ce", "half_dnf", "dnf_wce")  # the models whose static literals are shared
+MODELS = (  # = configs/gridworld.py
+    "oracle",
+    "dnf_ce",
+    "half_dnf",
+    "dnf_wce",
+    "dnf_ce_unshared",
+    "dnf_ce_constraint",
+)
+SHARED = ("dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_constraint")  # static literals shared
+CONSTRAINED = ("dnf_ce_constraint",)  # trained with config.constraint_weight
 
 
 # ---------------------------------------------------------------------------------------
@@ -191,10 +202,12 @@ def _source(cfg: pipeline.PipelineConfig, examples: Sequence[dict]) -> train.Bat
 
 
 def _model_config(config: ml_collections.ConfigDict, mode: str) -> ml_collections.ConfigDict:
-    """A locked copy of ``config`` with the loss weighting of ``mode``, validated (a caller
-    of :func:`train_model` may pass any config)."""
+    """A locked copy of ``config`` with the loss weighting and constraint weight of ``mode``,
+    validated (a caller of :func:`train_model` may pass any config)."""
     c = ml_collections.ConfigDict(config.to_dict())
     c.loss_weighting = "class_balanced" if mode == "dnf_wce" else "none"
+    if mode not in CONSTRAINED:
+        c.constraint_weight = 0.0
     return configs.lock(configs.validate(c, GridworldExperiment.name))
 
 
@@ -280,6 +293,9 @@ def train_model(
         final_evaluators={
             "test": state_scores(_source(evaluation, test_examples), layout, changeable, True)
         },
+        clauses=loss_lib.Clauses.from_pddl(load_pddl(), layout.propositions)
+        if c.constraint_weight > 0
+        else None,
     )
     final = result.final["test"]
     confusion = final["confusion"]

@@ -15,6 +15,7 @@ TITLES = {
     "half_dnf": "Half DNF",
     "dnf_wce": "DNF WCE",
     "dnf_ce_unshared": "DNF CE unshared",
+    "dnf_ce_constraint": "DNF CE + constraint",
 }
 # The paper's labels are never shared: its DNF CE figure applies to both of ours.
 PAPER_TEST_F1 = {"oracle": 1.00, "dnf_ce": 0.96, "half_dnf": 0.94, "dnf_ce_unshared": 0.96}
