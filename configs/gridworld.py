@@ -16,9 +16,14 @@ Fields beyond :mod:`configs.base`:
   data_dir: the generated records' folder; "" = ``WORKDIR/data-TRAIN-TEST-SIZEpx-seedSEED``.
   generate.train, generate.test, generate.seed: the actions the data is sampled from (the
     ``train_extra`` split of Half DNF has ``generate.train`` more).
+  generate.val: the validation actions, sampled like test on their own stream, that each
+    model's calibration is fitted on (0: none, the checkpoints stay uncalibrated).
   curve_examples: test examples evaluated after every epoch (the F1 curve).
-  constraint_weight: the constraint loss's weight in the ``dnf_ce_constraint`` model (the
-    other models train without it).
+  calibration: what each model's probabilities are calibrated by, fitted per predicate on
+    the val split (`gp_jax.envs.gridworld.decoded.CALIBRATIONS`): "none", "temperature" or
+    "platt" (a temperature and a bias).
+  dnf_ce_constraint_weight: the constraint loss's weight in the ``dnf_ce_constraint`` model
+    (``constraint_weight``, 0 by default, is every other model's).
   input.height = input.width: the side of the square renderings.
   data.eval_batch_size: the evaluation batches (curve and test).
 """
@@ -54,9 +59,12 @@ def full() -> ml_collections.ConfigDict:
     config.models = ",".join(MODELS)
     config.input = base.input_config(64, 64)  # square renderings of this side
     config.data_dir = ""
-    config.generate = ml_collections.ConfigDict({"train": 10000, "test": 10000, "seed": 0})
+    config.generate = ml_collections.ConfigDict(
+        {"train": 10000, "test": 10000, "val": 2000, "seed": 0}
+    )
     config.curve_examples = 2000
-    config.constraint_weight = 1.0
+    config.dnf_ce_constraint_weight = 0.1
+    config.calibration = "platt"
     config.data = base.data_config(eval_batch_size=64)
     return config
 
@@ -66,6 +74,7 @@ def quick(config: ml_collections.ConfigDict) -> ml_collections.ConfigDict:
     config = ml_collections.ConfigDict(config.to_dict())
     config.generate.train = 1000
     config.generate.test = 256
+    config.generate.val = 256
     config.num_epochs = 3
     config.curve_examples = 256
     config.log_every_steps = 8

@@ -11,6 +11,12 @@ The fit is exact and needs no optimiser library: with ``b = 1 / T`` the NLL
 ``sum softplus(-s * b * z)`` (``s = +-1``) is convex in ``b``, so its minimum is the root of
 the increasing gradient ``sum (sigmoid(b z) - t) z``, found by bisection on ``log b``.
 
+Platt scaling (:func:`fit_platt`) fits a bias per predicate beside the temperature,
+``sigmoid(logit / T + b)``: a class-balanced loss weighs the positives and negatives of a
+predicate differently, which shifts its logits by about the log of the weights' ratio, and
+no temperature undoes a shift. The NLL is convex in ``(1 / T, b)``; Newton's method on the
+2 x 2 system of each group reaches its minimum.
+
 The expected calibration error (ECE) pools the labelled entries into 15 equal-width bins of
 the predicted probability: ``sum_b n_b / n * |mean(p in b) - mean(t in b)|``.
 
@@ -28,8 +34,10 @@ import numpy as np
 __all__ = [
     "NUM_BINS",
     "apply_temperatures",
+    "biases_from_metadata",
     "ece",
     "ece_table",
+    "fit_platt",
     "fit_temperatures",
     "labelled_entries",
     "plot_reliability",
@@ -39,6 +47,7 @@ __all__ = [
 
 NUM_BINS = 15
 METADATA_KEY = "temperatures"  # checkpoint metadata: {predicate: T}
+BIAS_KEY = "biases"  # checkpoint metadata: {predicate: b}, beside the temperatures (Platt)
 # bisection range of 1 / T: temperatures from 1e-3 to 1e3
 _LOG_B_RANGE = (np.log(1e-3), np.log(1e3))
 
@@ -124,11 +133,78 @@ def fit_temperatures(
     return temps
 
 
+def fit_platt(
+    logits: np.ndarray,
+    targets: np.ndarray,
+    groups: np.ndarray,
+    num_groups: int,
+    iterations: int = 50,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The NLL-minimising temperature and bias of each group: ``sigmoid(z / T + b)``.
+
+    Args:
+      logits, targets, groups, num_groups: as :func:`fit_temperatures`.
+      iterations: Newton steps (each halved until the NLL does not rise).
+
+    Returns:
+      ``(T float [G], b float [G])``; ``(1, 0)`` for a group without entries, with entries of
+      one class only, or whose entries are all correctly signed (no finite optimum); ``T``
+      within ``[1e-3, 1e3]``.
+    """
+    z = np.asarray(logits, np.float64)
+    t = np.asarray(targets, bool).astype(np.float64)
+    g = np.asarray(groups, np.int64)
+    if not (z.shape == t.shape == g.shape and z.ndim == 1):
+        raise ValueError(
+            f"logits, targets, groups: expected equal [M], got {z.shape, t.shape, g.shape}"
+        )
+    lo, hi = np.exp(_LOG_B_RANGE[0]), np.exp(_LOG_B_RANGE[1])
+
+    def nll(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # per group
+        x = a[g] * z + b[g]
+        return np.bincount(g, np.logaddexp(0.0, x) - t * x, minlength=num_groups)
+
+    a, b = np.ones(num_groups), np.zeros(num_groups)
+    current = nll(a, b)
+    for _ in range(iterations):
+        p = _sigmoid(a[g] * z + b[g])
+        r, w = p - t, p * (1.0 - p)
+        ga, gb = (np.bincount(g, v, minlength=num_groups) for v in (r * z, r))
+        haa, hab, hbb = (np.bincount(g, v, minlength=num_groups) for v in (w * z * z, w * z, w))
+        det = haa * hbb - hab * hab
+        ok = det > 1e-12 * np.maximum(haa * hbb, 1e-300)
+        safe = np.where(ok, det, 1.0)
+        da = np.where(ok, (hbb * ga - hab * gb) / safe, 0.0)
+        db = np.where(ok, (haa * gb - hab * ga) / safe, 0.0)
+        step = np.ones(num_groups)
+        for _ in range(30):  # halve each group's step until its NLL does not rise
+            na, nb = np.clip(a - step * da, lo, hi), b - step * db
+            new = nll(na, nb)
+            worse = new > current + 1e-12 * np.abs(current)
+            if not worse.any():
+                break
+            step = np.where(worse, 0.5 * step, step)
+        a, b = np.where(worse, a, na), np.where(worse, b, nb)
+        current = np.where(worse, current, new)
+    count = np.bincount(g, minlength=num_groups)
+    positives = np.bincount(g, t, minlength=num_groups)
+    wrong = np.bincount(g, ((z > 0) != (t > 0.5)) | (z == 0), minlength=num_groups)
+    keep = (count == 0) | (positives == 0) | (positives == count) | (wrong == 0)
+    a[keep], b[keep] = 1.0, 0.0
+    return 1.0 / a, b
+
+
 def apply_temperatures(
-    logits: np.ndarray, temperatures: np.ndarray, prop_predicate: np.ndarray
+    logits: np.ndarray,
+    temperatures: np.ndarray,
+    prop_predicate: np.ndarray,
+    biases: np.ndarray | None = None,
 ) -> np.ndarray:
-    """``float [..., N]`` logits divided by their predicate's temperature (``[P]``)."""
-    return np.asarray(logits) / np.asarray(temperatures)[np.asarray(prop_predicate)]
+    """``float [..., N]`` logits divided by their predicate's temperature (``[P]``), plus its
+    bias (``[P]``, Platt scaling) when given."""
+    pp = np.asarray(prop_predicate)
+    out = np.asarray(logits) / np.asarray(temperatures)[pp]
+    return out if biases is None else out + np.asarray(biases)[pp]
 
 
 def reliability(
@@ -165,14 +241,17 @@ def ece_table(
     prop_predicate: np.ndarray,
     predicates: Sequence[str],
     temperatures: np.ndarray | None = None,
+    biases: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """``{"overall": ECE, "per_predicate": {predicate: ECE | None}, "count": {...}}`` of
     labelled entries (``z [M]``, ``t [M]``, proposition ``n [M]``), after ``temperatures
-    [P]`` when given."""
+    [P]`` (and ``biases [P]``, Platt scaling) when given."""
     groups = np.asarray(prop_predicate)[np.asarray(props, np.int64)]
     z = np.asarray(logits, np.float64)
     if temperatures is not None:
         z = z / np.asarray(temperatures, np.float64)[groups]
+    if biases is not None:
+        z = z + np.asarray(biases, np.float64)[groups]
     p = _sigmoid(z)
     t = np.asarray(targets, bool)
     return {
@@ -204,6 +283,32 @@ def temperatures_from_metadata(
     out = np.asarray([saved[p] for p in predicates], np.float64)
     if not (np.all(np.isfinite(out)) and np.all(out > 0)):
         raise ValueError(f"{where}: 'temperatures' must be positive numbers, got {saved!r}")
+    return out
+
+
+def biases_from_metadata(
+    metadata: Mapping[str, Any], predicates: Sequence[str], where: str = "metadata"
+) -> np.ndarray | None:
+    """``float [P]`` biases of a checkpoint's metadata (``"biases": {predicate: b}``, fitted
+    beside its temperatures by :func:`fit_platt`), None when it holds none.
+
+    Raises:
+      ValueError: an entry names an unknown predicate, misses one, or is not a finite number;
+        or biases without temperatures.
+    """
+    saved = metadata.get(BIAS_KEY)
+    if saved is None:
+        return None
+    if not isinstance(saved, Mapping) or set(saved) != set(predicates):
+        raise ValueError(
+            f"{where}: 'biases' must map every predicate {list(predicates)} to a number, got "
+            f"{saved!r}"
+        )
+    if metadata.get(METADATA_KEY) is None:
+        raise ValueError(f"{where}: 'biases' without 'temperatures'")
+    out = np.asarray([saved[p] for p in predicates], np.float64)
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"{where}: 'biases' must be finite numbers, got {saved!r}")
     return out
 
 

@@ -440,6 +440,9 @@ def _schemas() -> dict[str, Schema]:
             "data_dir": TEXT,
             "generate.train": integer(1),
             "generate.test": integer(1),
+            "generate.val": integer(0),  # 0: no calibration
+            "calibration": one_of("none", "temperature", "platt"),
+            "dnf_ce_constraint_weight": number(0.0),
             "generate.seed": SEED,
             "curve_examples": integer(1),
         },

@@ -23,8 +23,9 @@ one shape are compiled once; each new image size compiles again.
 
 Calibration: a checkpoint whose metadata holds ``"temperatures"`` (``{predicate: T}``, fitted
 on the validation split after training, :mod:`gp_jax.calibration`) predicts
-``sigmoid(logit / T)``; one without them predicts uncalibrated ``sigmoid(logit)``
-(:attr:`Predictor.calibrated` says which).
+``sigmoid(logit / T)``, or ``sigmoid(logit / T + b)`` when it also holds ``"biases"``
+(``{predicate: b}``, Platt scaling); one without them predicts uncalibrated
+``sigmoid(logit)`` (:attr:`Predictor.calibrated` says which).
 
 States: :meth:`Predictor.predict_state` decodes the most likely state that obeys the
 domain's axioms (:func:`gp_jax.pddl.consistent.most_likely_state`), with the literals the
@@ -65,14 +66,15 @@ __all__ = ["Predictor", "input_size", "load_boxes", "load_image", "main"]
 
 
 @functools.partial(jax.jit, static_argnames=("net", "layout"))
-def _forward(variables, images, boxes, present, inverse_temperature, *, net, layout):
-    """uint8 [B, H, W, 3], [B, O, 4], [B, O], float [N] -> probabilities [B, N], NaN where
-    invalid; ``sigmoid(logit / T)`` with ``inverse_temperature`` = 1 / T of each proposition.
+def _forward(variables, images, boxes, present, inverse_temperature, bias, *, net, layout):
+    """uint8 [B, H, W, 3], [B, O, 4], [B, O], float [N], float [N] -> probabilities [B, N],
+    NaN where invalid; ``sigmoid(logit / T + b)`` with ``inverse_temperature`` = 1 / T and
+    ``bias`` = b of each proposition.
 
     Module-level with hashable static parts, so predictors of equal models share the code.
     """
     logits, valid, _ = model_lib.proposition_logits(net, variables, images, boxes, present, layout)
-    return jnp.where(valid, jax.nn.sigmoid(logits * inverse_temperature), jnp.nan)
+    return jnp.where(valid, jax.nn.sigmoid(logits * inverse_temperature + bias), jnp.nan)
 
 
 def input_size(metadata: Mapping[str, Any]) -> dict[str, Any] | None:
@@ -112,6 +114,8 @@ class Predictor:
       input_size: the training frames' size (:func:`input_size`), None = images as given.
       temperatures: ``float [P]`` per predicate (the metadata's ``"temperatures"``), None for
         an uncalibrated checkpoint; ``calibrated`` says whether there are some.
+      biases: ``float [P]`` per predicate (the metadata's ``"biases"``, beside the
+        temperatures), None for none.
     """
 
     def __init__(
@@ -130,6 +134,9 @@ class Predictor:
         self.temperatures = calibration.temperatures_from_metadata(
             self.metadata, layout.predicates, "checkpoint metadata"
         )
+        self.biases = calibration.biases_from_metadata(
+            self.metadata, layout.predicates, "checkpoint metadata"
+        )
         self._pddl: Pddl | None = None
 
     @property
@@ -144,6 +151,14 @@ class Predictor:
         if self.temperatures is None:
             return np.ones(layout.num_propositions, np.float32)
         return (1.0 / self.temperatures[np.asarray(layout.prop_predicate)]).astype(np.float32)
+
+    def bias(self, layout: Layout | None = None) -> np.ndarray:
+        """``float32 [N]`` b of each proposition of ``layout`` (default all; zeros without
+        biases): the probabilities are ``sigmoid(logit * inverse_temperature + bias)``."""
+        layout = self.layout if layout is None else layout
+        if self.biases is None:
+            return np.zeros(layout.num_propositions, np.float32)
+        return self.biases[np.asarray(layout.prop_predicate)].astype(np.float32)
 
     @property
     def pddl(self) -> Pddl:
@@ -279,7 +294,7 @@ class Predictor:
         return np.asarray(
             _forward(
                 self.variables, images, box_arr, pres, self.inverse_temperature(layout),
-                net=self.net, layout=layout,
+                self.bias(layout), net=self.net, layout=layout,
             )
         )  # fmt: skip
 

@@ -102,3 +102,42 @@ def test_reliability_diagram_is_a_png(tmp_path):
     path = tmp_path / "calibration.png"
     cal.plot_reliability({"before": (p, rng.random(1000) < p)}, path, "test")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_platt_recovers_known_temperatures_and_biases():
+    """Entries with true log-odds u, logits (u - b) * T: the fit finds T and b per group, and
+    a temperature alone cannot undo the shift."""
+    rng = np.random.default_rng(4)
+    temps, biases = np.array([0.5, 2.0, 1.0]), np.array([1.5, -2.0, 0.0])
+    g = rng.integers(0, 3, 300_000)
+    u = rng.normal(0.0, 2.0, g.size)
+    t = rng.random(g.size) < 1.0 / (1.0 + np.exp(-u))
+    z = (u - biases[g]) * temps[g]
+    fitted_t, fitted_b = cal.fit_platt(z, t, g, 3)
+    np.testing.assert_allclose(fitted_t, temps, rtol=0.05)
+    np.testing.assert_allclose(fitted_b, biases, atol=0.05)
+    only_t = cal.fit_temperatures(z, t, g, 3)
+    platt = cal.ece_table(z, t, g, np.arange(3), ["a", "b", "c"], fitted_t, fitted_b)
+    temp = cal.ece_table(z, t, g, np.arange(3), ["a", "b", "c"], only_t)
+    assert platt["overall"] < 0.01 < temp["overall"]
+
+
+def test_platt_keeps_the_identity_where_there_is_no_finite_optimum():
+    z = np.array([3.0, -2.0, 1.0, -1.0, 0.5, 0.2, -0.4])
+    t = np.array([True, False, False, False, True, True, False])
+    g = np.array([0, 0, 1, 1, 2, 2, 2])
+    temps, biases = cal.fit_platt(z, t, g, 4)
+    assert (temps[[0, 1, 3]] == 1.0).all() and (biases[[0, 1, 3]] == 0.0).all()  # separable,
+    assert np.isfinite(temps).all() and np.isfinite(biases).all()  # one class, no entries
+
+
+def test_biases_from_metadata():
+    meta = {"temperatures": {"a": 2.0, "b": 0.5}, "biases": {"a": 0.25, "b": -1.0}}
+    assert cal.biases_from_metadata({"temperatures": {"a": 1.0}}, ["a"]) is None
+    assert cal.biases_from_metadata(meta, ["b", "a"]).tolist() == [-1.0, 0.25]
+    with pytest.raises(ValueError, match="every predicate"):
+        cal.biases_from_metadata({**meta, "biases": {"a": 0.0}}, ["a", "b"])
+    with pytest.raises(ValueError, match="without 'temperatures'"):
+        cal.biases_from_metadata({"biases": {"a": 0.0}}, ["a"])
+    with pytest.raises(ValueError, match="finite"):
+        cal.biases_from_metadata({**meta, "biases": {"a": float("nan"), "b": 0.0}}, ["a", "b"])

@@ -24,6 +24,7 @@ def tiny_config():
     m.head_width = 8
     config.generate.train = 16
     config.generate.test = 12
+    config.generate.val = 12
     config.input = base_config.input_config(32, 32)
     config.num_epochs = 1
     config.batch_size = 8
@@ -58,7 +59,7 @@ def test_run_writes_report_plot_and_scores_for_every_model(finished):
     shared, own = (summary["models"][m]["labels_per_image"] for m in ("dnf_ce", "dnf_ce_unshared"))
     assert shared > own > 0
     assert summary["models"]["oracle"]["labels_per_image"] == summary["data"]["num_propositions"]
-    assert summary["data"]["split_sizes"] == {"train": 16, "train_extra": 16, "test": 12}
+    assert summary["data"]["split_sizes"] == {"train": 16, "train_extra": 16, "test": 12, "val": 12}
     saved = json.loads((workdir / "results.json").read_text())
     assert saved["models"]["oracle"]["test"] == summary["models"]["oracle"]["test"]
 
@@ -266,7 +267,8 @@ def test_decoded_states_break_no_axiom_and_score_beside_thresholded_ones(finishe
             assert row["num_states"] == 12 * 2  # pre and post image of each test action
             assert 0.0 <= row["exact_state"] <= 1.0
         assert d["decoded"]["num_breaking"] == d["enumeration"]["num_breaking"] == 0
-        assert d["threshold"]["overall_f1"] == pytest.approx(r["test_changeable"]["overall_f1"])
+        if "biases" not in r["calibration"]:  # a temperature keeps every logit's sign
+            assert d["threshold"]["overall_f1"] == pytest.approx(r["test_changeable"]["overall_f1"])
         assert f"### {report_lib.TITLES[mode]}" in report
     assert "| most likely consistent state |" in report
     # predict_state through a restored checkpoint: the checkpoint alone holds the domain
@@ -287,3 +289,53 @@ def test_decoded_states_break_no_axiom_and_score_beside_thresholded_ones(finishe
         assert not consistent.breaks_axioms(pddl, full[None])[0], consistent.broken_clauses(
             pddl, full
         )
+
+
+def test_each_checkpoint_stores_the_calibration_its_report_rows_use(finished):
+    """Platt scaling fitted per predicate on the val split: stored in the checkpoint, which
+    then predicts the probabilities the report's thresholded row counts; the report gives
+    the test ECE raw and after each calibration."""
+    from gp_jax import decoding
+    from gp_jax.data.images import decode_jpeg
+    from gp_jax.infer import Predictor
+
+    workdir, summary = finished
+    report = (workdir / "report.md").read_text()
+    assert "## Calibration (test images, changeable propositions)" in report
+    layout = experiment.layout_of(load_pddl())
+    for mode, r in summary["models"].items():
+        cal = r["calibration"]
+        assert cal["method"] == "platt" and cal["fitted_per"] == "predicate"
+        assert cal["val_entries"] > 0 and set(cal["ece"]) == {"none", "temperature", "platt"}
+        meta = Predictor.restore(workdir / "models" / mode).metadata
+        assert meta["temperatures"] == cal["temperatures"] and meta["biases"] == cal["biases"]
+    # the thresholded row of a model is the restored checkpoint's calibrated prediction
+    r = summary["models"]["dnf_ce"]
+    predictor = Predictor.restore(workdir / "models" / "dnf_ce")
+    test = experiment.load_split(experiment.data_dir_for(tiny_config(), workdir), "test")
+    images = np.stack([decode_jpeg(e[f"{ph}_frames"][0]) for e in test for ph in ("pre", "post")])
+    boxes = np.stack([e[f"{ph}_boxes"][0] for e in test for ph in ("pre", "post")])
+    probs = predictor.predict_batch(images, boxes)
+    state = np.stack([e["state"] for e in test]).reshape(-1, layout.num_propositions)
+    changeable = np.asarray(records_meta(workdir)["changeable"], bool)
+    pred = decoding.threshold(probs)
+    exact = np.all((pred == state) | ~changeable, axis=1).mean()
+    assert exact == pytest.approx(r["decoded"]["threshold"]["exact_state"])
+    tp = (pred & state)[:, changeable].sum()
+    fp, fn = (pred & ~state)[:, changeable].sum(), (~pred & state)[:, changeable].sum()
+    assert 2 * tp / max(1, 2 * tp + fp + fn) == pytest.approx(
+        r["decoded"]["threshold"]["overall_f1"], abs=1e-6
+    )
+
+
+def records_meta(workdir):
+    from gp_jax.data import records
+
+    return records.read_metadata(experiment.data_dir_for(tiny_config(), workdir))
+
+
+def test_only_the_constraint_model_trains_on_the_axiom_clauses(finished):
+    workdir, _ = finished
+    for mode in experiment.MODELS:
+        steps = train.read_metrics(workdir / "models" / mode, "train_step")
+        assert steps and all(("constraint" in r) == (mode == "dnf_ce_constraint") for r in steps)

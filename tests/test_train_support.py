@@ -146,5 +146,7 @@ def network_on(predictor, image: np.ndarray, boxes: np.ndarray, present: np.ndar
         lambda v, i, b, p: model.proposition_logits(predictor.net, v, i, b, p, predictor.layout)
     )
     logits, valid, _ = run(predictor.variables, image[None], boxes[None], present[None])
-    probs = np.asarray(jax.nn.sigmoid(logits * predictor.inverse_temperature()))[0]
+    probs = np.asarray(jax.nn.sigmoid(logits * predictor.inverse_temperature() + predictor.bias()))[
+        0
+    ]
     return np.where(np.asarray(valid)[0], probs, np.nan)

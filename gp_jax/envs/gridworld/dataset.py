@@ -8,7 +8,10 @@ every object in `Pddl` order (all present), the action's partial-state labels
 * ``train_extra``: as many further actions, so that Half DNF can keep only the
   pre image of each ``train`` action and only the post image of each
   ``train_extra`` action (twice the actions, the same number of images);
-* ``test``: evaluated against the full states.
+* ``test``: evaluated against the full states;
+* ``val``: sampled like ``test``, on its own stream: what each model's calibration is
+  fitted on (extra data: the other splits do not change with it). :func:`add_splits`
+  adds it to records generated without it.
 
 Every split has its own random stream, derived from the seed, so a split's
 content does not depend on the size of the others.
@@ -30,9 +33,10 @@ from gp_jax.envs.gridworld.render import render
 from gp_jax.envs.gridworld.sampler import Sample, StateSampler
 from gp_jax.pddl import Pddl
 
-SPLITS = ("train", "train_extra", "test")
+SPLITS = ("train", "train_extra", "test", "val")
 IMAGE_SIZE = 64  # the experiment's frame size (gp_jax.envs.gridworld.experiment)
 JPEG_QUALITY = 95
+DESCRIPTION = "gp_jax Gridworld: sampled actions"
 
 
 def split_rng(seed: int, split: str) -> np.random.Generator:
@@ -136,5 +140,53 @@ def build(
             gen = examples(pddl, sampler, split, n, split_rng(seed, split), size, bar)
             records.write_split(out_dir, split, gen, feats, examples_per_shard, domain_hash=stamp)
     meta = metadata(pddl, sampler, size, seed)
-    records.finalize(out_dir, feats, meta, description="gp_jax Gridworld: sampled actions")
+    records.finalize(out_dir, feats, meta, description=DESCRIPTION)
+    return records.read_metadata(out_dir)
+
+
+def add_splits(
+    out_dir: str | os.PathLike,
+    sizes: Mapping[str, int],
+    examples_per_shard: int = 2048,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Samples and writes the splits of `sizes` into finalized records at `out_dir` (with the
+    seed and image size they were made with; a split there already is replaced), then
+    finalizes them again. The other splits are left as they are: every split has its own
+    random stream.
+
+    Returns the metadata written (the sampler's counts add those of the new splits).
+
+    Raises:
+      records.RecordError: `out_dir` holds no finalized Gridworld records of this domain.
+    """
+    from tqdm import tqdm
+
+    old = records.read_metadata(out_dir)
+    if old.get("env") != "gridworld" or old.get("domain_hash") != domain_hash():
+        raise records.RecordError(f"{out_dir}: not Gridworld records of this domain")
+    pddl = load_pddl()
+    sampler = StateSampler(pddl)
+    feats = records.features(pddl.num_propositions, len(pddl.objects), with_state=True)
+    seed, size, stamp = int(old["seed"]), int(old["image_size"]), str(old["domain_hash"])
+    for split, n in sizes.items():
+        with tqdm(total=n, desc=f"gridworld {split}", disable=not progress, unit="ex") as bar:
+            gen = examples(pddl, sampler, split, n, split_rng(seed, split), size, bar)
+            records.write_split(out_dir, split, gen, feats, examples_per_shard, domain_hash=stamp)
+    meta = metadata(pddl, sampler, size, seed)
+    before, added = old.get("sampler") or {}, meta["sampler"]
+    if before:  # the counts of every split generated
+        calls = dict(before.get("rejected_calls", {}))
+        for k, v in added["rejected_calls"].items():
+            calls[k] = calls.get(k, 0) + v
+        emitted = before["emitted"] + added["emitted"]
+        flips = before["mean_repair_flips"] * before["emitted"]
+        flips += added["mean_repair_flips"] * added["emitted"]
+        meta["sampler"] = {
+            "emitted": emitted,
+            "rejected": before["rejected"] + added["rejected"],
+            "rejected_calls": dict(sorted(calls.items())),
+            "mean_repair_flips": flips / max(1, emitted),
+        }
+    records.finalize(out_dir, feats, meta, description=DESCRIPTION)
     return records.read_metadata(out_dir)

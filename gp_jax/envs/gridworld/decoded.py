@@ -12,6 +12,12 @@ layout fixed from ``:init``, as a robot knows its map:
 
 Each row has F1 and accuracy over the changeable propositions, the share of images whose
 state breaks an axiom, and the share whose changeable propositions are all right.
+
+The probabilities are calibrated first (:func:`calibrate`): fitted per predicate on the
+``val`` split's labelled entries, labelled as the model's training split is (full states for
+the Oracle, the actions' partial labels for the others), by one of :data:`CALIBRATIONS`;
+the expected calibration error is measured on the test images' changeable propositions
+against their full states, raw and after each calibration.
 """
 
 from __future__ import annotations
@@ -21,14 +27,83 @@ from typing import Any
 
 import numpy as np
 
-from gp_jax import decoding
+from gp_jax import calibration, decoding
 from gp_jax.envs.gridworld import BOX_EVIDENCE, sampler
 from gp_jax.pddl import Pddl
 from gp_jax.pddl.combos import Layout
 
-__all__ = ["enumeration_states", "evaluate", "report_section"]
+__all__ = ["CALIBRATIONS", "calibrate", "enumeration_states", "evaluate", "report_section"]
 
 EPS = 1e-3  # the closed loop's projection clamps alike (gp_jax.closed_loop.perceive)
+#: "none": raw probabilities; "temperature": one temperature per predicate; "platt": a
+#: temperature and a bias per predicate (``gp_jax.calibration.fit_platt``).
+CALIBRATIONS = ("none", "temperature", "platt")
+_FITTED = ("temperature", "platt")
+
+
+def _test_entries(
+    outputs: Mapping[str, np.ndarray], changeable: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(z [M], t [M], n [M])``: logit, full-state truth and proposition of every scored
+    changeable entry of ``outputs`` (``[E, 2, N]`` rows)."""
+    logits = np.asarray(outputs["logits"], np.float64)
+    keep = np.asarray(outputs["valid"], bool) & np.asarray(changeable, bool)
+    props = np.broadcast_to(np.arange(logits.shape[-1]), logits.shape)
+    return logits[keep], np.asarray(outputs["state"], bool)[keep], props[keep]
+
+
+def calibrate(
+    layout: Layout,
+    val_out: Mapping[str, np.ndarray] | None,
+    test_out: Mapping[str, np.ndarray],
+    changeable: np.ndarray,
+    method: str,
+) -> tuple[dict[str, Any], np.ndarray | None, np.ndarray | None]:
+    """Fits every calibration of :data:`CALIBRATIONS` per predicate on ``val_out``'s labelled
+    entries and measures each one's ECE on ``test_out``'s changeable propositions.
+
+    Args:
+      val_out, test_out: a split's outputs (:func:`gp_jax.train.evaluate_outputs`): ``logits``,
+        ``valid``, ``labels`` (val: those the model's training is labelled like), ``state``
+        (test) ``[E, 2, ...]``; ``val_out`` None: no calibration.
+      method: the calibration kept (one of :data:`CALIBRATIONS`).
+
+    Returns:
+      ``(record, temperatures [P] | None, biases [P] | None)``: the JSON record (``method``,
+      ``fitted_per``, ``val_entries``, ``ece`` {calibration: overall test ECE}, ``ece_before``
+      and ``ece_after`` tables, the fitted values) and the kept calibration's parameters.
+    """
+    if method not in CALIBRATIONS:
+        raise ValueError(f"calibration: expected one of {CALIBRATIONS}, got {method!r}")
+    pp, names = np.asarray(layout.prop_predicate), layout.predicates
+    z, t, props = _test_entries(test_out, changeable)
+    before = calibration.ece_table(z, t, props, pp, names)
+    record: dict[str, Any] = {"method": method, "ece_before": before, "ece": {"none": before}}
+    if val_out is None:
+        record["method"] = "none"
+        record["note"] = "no validation split: the checkpoint stays uncalibrated"
+        record["ece"] = {"none": before["overall"]}
+        return record, None, None
+    vz, vt, vprops = calibration.labelled_entries(
+        val_out["logits"], val_out["labels"], val_out["valid"]
+    )
+    groups = pp[vprops]
+    fitted = {
+        "temperature": (calibration.fit_temperatures(vz, vt, groups, layout.num_predicates), None),
+        "platt": calibration.fit_platt(vz, vt, groups, layout.num_predicates),
+    }
+    for name in _FITTED:
+        record["ece"][name] = calibration.ece_table(z, t, props, pp, names, *fitted[name])
+    record.update(fitted_per="predicate", val_entries=int(len(vz)))
+    record["ece"] = {k: v["overall"] for k, v in record["ece"].items()}
+    if method == "none":
+        return record, None, None
+    temps, biases = fitted[method]
+    record["temperatures"] = dict(zip(names, temps.tolist(), strict=True))
+    if biases is not None:
+        record["biases"] = dict(zip(names, biases.tolist(), strict=True))
+    record["ece_after"] = calibration.ece_table(z, t, props, pp, names, temps, biases)
+    return record, temps, biases
 
 
 def enumeration_states(states: np.ndarray, probs: np.ndarray, eps: float = EPS) -> np.ndarray:
@@ -47,6 +122,8 @@ def evaluate(
     layout: Layout,
     outputs: Mapping[str, np.ndarray],
     changeable: np.ndarray,
+    temperatures: np.ndarray | None = None,
+    biases: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """:func:`gp_jax.decoding.compare` of threshold, enumeration and decoded test states.
 
@@ -55,9 +132,13 @@ def evaluate(
         :func:`gp_jax.train.evaluate_outputs`): ``logits``, ``valid``, ``state`` ``[E, 2, N]``,
         ``boxes [E, 2, O, 4]``, ``present [E, 2, O]``.
       changeable: ``bool [N]``, the propositions scored.
+      temperatures, biases: ``[P]`` calibration (:func:`calibrate`); None: raw.
     """
     flat = {k: np.reshape(v, (-1, *np.shape(v)[2:])) for k, v in outputs.items()}
-    probs = decoding.probabilities(flat["logits"], flat["valid"], layout.prop_predicate)
+    logits = flat["logits"]
+    if temperatures is not None:
+        logits = calibration.apply_temperatures(logits, temperatures, layout.prop_predicate, biases)
+    probs = decoding.probabilities(logits, flat["valid"], layout.prop_predicate)
     changeable = np.asarray(changeable, bool)
     init = np.asarray(pddl.initial_state, bool)
     probs = np.where(changeable[None], probs, init[None].astype(np.float64))  # the map
@@ -92,5 +173,52 @@ def report_section(models: Mapping[str, Mapping[str, Any]], titles: Mapping[str,
     for mode, r in models.items():
         if not r.get("decoded"):
             continue
-        lines += ["", f"### {titles.get(mode, mode)}", "", *decoding.decoded_table(r["decoded"])]
+        method = (r.get("calibration") or {}).get("method", "none")
+        lines += [
+            "",
+            f"### {titles.get(mode, mode)} ({_METHOD_TEXT[method]} probabilities)",
+            "",
+            *decoding.decoded_table(r["decoded"]),
+        ]
+    return "\n".join(lines) + "\n" + calibration_section(models, titles)
+
+
+_METHOD_TEXT = {
+    "none": "uncalibrated",
+    "temperature": "temperature-scaled",
+    "platt": "Platt-scaled",
+}
+
+
+def _ece(x: float | None) -> str:
+    return "-" if x is None else f"{x:.4f}"
+
+
+def calibration_section(models: Mapping[str, Mapping[str, Any]], titles: Mapping[str, str]) -> str:
+    """report.md's "Calibration" section: per model, the test ECE raw and after each fit."""
+    rows = {m: r["calibration"] for m, r in models.items() if r.get("calibration")}
+    if not rows:
+        return ""
+    lines = [
+        "",
+        "## Calibration (test images, changeable propositions)",
+        "",
+        "Expected calibration error (15 bins) of the test images' changeable propositions "
+        "against their full states: raw, after one temperature per predicate, and after a "
+        "temperature and a bias per predicate (Platt scaling), each fitted on the validation "
+        "split's labelled entries (labelled as the model's training split is: full states for "
+        "the Oracle, the actions' labels for the others). *Kept*: the calibration the "
+        "checkpoint stores and the decoded states above use.",
+        "",
+        "| model | val entries | ECE raw | ECE temperature | ECE temperature + bias | kept |",
+        "| --- | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for mode, c in rows.items():
+        ece = c["ece"]
+        lines.append(
+            f"| {titles.get(mode, mode)} | {c.get('val_entries', '-')} | {_ece(ece.get('none'))} "
+            f"| {_ece(ece.get('temperature'))} | {_ece(ece.get('platt'))} | {c['method']} |"
+        )
+    notes = sorted({c["note"] for c in rows.values() if "note" in c})
+    lines += [*(["", *(f"Uncalibrated: {n}." for n in notes)] if notes else [])]
     return "\n".join(lines) + "\n"

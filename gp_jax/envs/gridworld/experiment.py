@@ -14,8 +14,9 @@ test actions against the full ground-truth state (every proposition counts):
 * ``dnf_ce_unshared``: DNF CE with each example labelled by its own action alone,
   as in the paper;
 * ``dnf_ce_constraint``: DNF CE plus the constraint loss (`gp_jax.loss.constraint_loss`,
-  weight ``config.constraint_weight``, which the other models train without): every
-  image is also trained on the domain's ground axiom clauses, which need no label.
+  weight ``config.dnf_ce_constraint_weight``; the other models train with
+  ``config.constraint_weight``, 0 by default): every image is also trained on the domain's
+  ground axiom clauses, which need no label.
 
 The three DNF models share static literals across their training examples
 (`Pddl.share_static`): every scene shows the same problem, whose layout
@@ -46,7 +47,8 @@ from typing import Any
 import ml_collections
 import numpy as np
 
-from gp_jax import configs, train
+from gp_jax import calibration, configs, train
+from gp_jax import checkpoint as ckpt_lib
 from gp_jax import loss as loss_lib
 from gp_jax import metrics as metrics_lib
 from gp_jax import workdir as workdir_lib
@@ -68,7 +70,7 @@ MODELS = (  # = configs/gridworld.py
     "dnf_ce_constraint",
 )
 SHARED = ("dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_constraint")  # static literals shared
-CONSTRAINED = ("dnf_ce_constraint",)  # trained with config.constraint_weight
+CONSTRAINED = ("dnf_ce_constraint",)  # trained with config.dnf_ce_constraint_weight
 
 
 # ---------------------------------------------------------------------------------------
@@ -104,24 +106,35 @@ def ensure_data(config: ml_collections.ConfigDict, out: Path) -> dict[str, Any]:
     d = config.generate
     size = image_size(config)
     want = {"train": d.train, "train_extra": d.train, "test": d.test}
+    val = {"val": int(d.val)} if d.val else {}  # extra data: the other splits stay as they are
     try:
         meta = records.read_metadata(out)
     except records.RecordError:
         meta = None
+    gen = out / "generation.json"
     if meta is not None:
-        if meta.get("split_sizes") != want or meta.get("image_size") != size:
+        have = dict(meta.get("split_sizes") or {})
+        core = {k: have.get(k) for k in want if k in have}
+        if core != want or meta.get("image_size") != size:
             raise ValueError(
                 f"{out} holds other Gridworld data (splits {meta.get('split_sizes')}, "
                 f"{meta.get('image_size')} px); expected {want}, {size} px. "
                 "Remove it or set --config.data_dir elsewhere."
             )
-        gen = out / "generation.json"
         seconds = json.loads(gen.read_text())["seconds"] if gen.is_file() else None
+        if val and have.get("val") != val["val"]:  # records made before the val split
+            t0 = time.perf_counter()
+            meta = dataset.add_splits(out, val, progress=bool(config.progress))
+            if seconds is not None:
+                seconds += time.perf_counter() - t0
+                gen.write_text(json.dumps({"seconds": seconds}), encoding="utf-8")
         return {**meta, "generation_seconds": None if seconds is None else float(seconds)}
     t0 = time.perf_counter()
-    meta = dataset.build(out, want, seed=d.seed, size=size, progress=bool(config.progress))
+    meta = dataset.build(
+        out, {**want, **val}, seed=d.seed, size=size, progress=bool(config.progress)
+    )
     meta["generation_seconds"] = time.perf_counter() - t0
-    with open(out / "generation.json", "w", encoding="utf-8") as f:
+    with open(gen, "w", encoding="utf-8") as f:
         json.dump({"seconds": meta["generation_seconds"]}, f)
     return meta
 
@@ -206,8 +219,8 @@ def _model_config(config: ml_collections.ConfigDict, mode: str) -> ml_collection
     validated (a caller of :func:`train_model` may pass any config)."""
     c = ml_collections.ConfigDict(config.to_dict())
     c.loss_weighting = "class_balanced" if mode == "dnf_wce" else "none"
-    if mode not in CONSTRAINED:
-        c.constraint_weight = 0.0
+    if mode in CONSTRAINED:
+        c.constraint_weight = float(config.dnf_ce_constraint_weight)
     return configs.lock(configs.validate(c, GridworldExperiment.name))
 
 
@@ -239,6 +252,23 @@ def state_scores(
     return evaluator
 
 
+# the labels a model's calibration is fitted on: its training split's kind (full states,
+# the actions' own labels, or those shared across the split's examples)
+_VAL_LABELS = {"oracle": "oracle", "dnf_ce_unshared": "dnf_ce_unshared"}
+
+
+def row_outputs(source: train.BatchSource, layout: Layout) -> train.Evaluator:
+    """A final evaluator of a split's rows' outputs (:func:`gp_jax.train.evaluate_outputs`,
+    under ``train.OUTPUTS``) and its scores against the full states (all propositions)."""
+
+    def evaluator(state: train.TrainState, steps: train.Steps) -> dict[str, Any]:
+        record, rows = train.evaluate_outputs(steps, state, source(None), layout.predicates)
+        record.pop("proposition_counts", None)
+        return {**record, train.OUTPUTS: rows}
+
+    return evaluator
+
+
 def train_model(
     config: ml_collections.ConfigDict,
     mode: str,
@@ -250,11 +280,14 @@ def train_model(
     changeable: np.ndarray,
     metadata: Mapping[str, Any],
     pipe: pipeline.PipelineConfig | None = None,
+    val_examples: Sequence[dict] = (),
 ) -> dict[str, Any]:
     """Trains one model (resuming if interrupted) with one :func:`gp_jax.train.fit` call,
     scoring the first ``curve_examples`` test actions after each epoch (the F1 curve) and the
     whole test split at the end, both with :func:`state_scores`; the thresholded, enumerated
-    and decoded states are scored from the final pass's outputs.
+    and decoded states are scored from the final pass's outputs, calibrated by
+    ``config.calibration`` fitted on the final pass over ``val_examples`` (labelled as the
+    model's training split is; none: uncalibrated) and stored in the latest checkpoint.
 
     Scores are against the full states, over all N propositions and over the ``changeable``
     ones (bool [N]). ``pipe``: the run's pipeline settings (default: read from ``config``).
@@ -280,6 +313,12 @@ def train_model(
             "f1_changeable": scores["test_changeable"]["overall_f1"],
         }
 
+    final_evaluators = {
+        "test": state_scores(_source(evaluation, test_examples), layout, changeable, True)
+    }
+    if len(val_examples):
+        val = LabelledView(val_examples, _VAL_LABELS.get(mode, "dnf_ce"))
+        final_evaluators["val"] = row_outputs(_source(evaluation, val), layout)
     result = train.fit(
         c,
         workdir,
@@ -290,20 +329,32 @@ def train_model(
         label_counts=counts,
         metadata=dict(metadata),
         evaluators={"curve": curve},
-        final_evaluators={
-            "test": state_scores(_source(evaluation, test_examples), layout, changeable, True)
-        },
+        final_evaluators=final_evaluators,
         clauses=loss_lib.Clauses.from_pddl(load_pddl(), layout.propositions)
         if c.constraint_weight > 0
         else None,
     )
     final = result.final["test"]
+    val_out = result.final["val"][train.OUTPUTS] if "val" in result.final else None
+    cal, temps, biases = decoded_lib.calibrate(
+        layout, val_out, final[train.OUTPUTS], changeable, str(c.calibration)
+    )
+    if val_out is not None:  # what the checkpoint predicts with (gp_jax.infer.Predictor)
+        ckpt_lib.update_metadata(
+            workdir / "checkpoints",
+            {
+                calibration.METADATA_KEY: cal.get("temperatures"),
+                calibration.BIAS_KEY: cal.get("biases"),
+            },
+        )
     confusion = final["confusion"]
     train_records = result.epochs("train")
     # thresholded, enumerated and decoded states (docs/design.md section 8), from the outputs
     # of the final test pass
     t0 = time.perf_counter()
-    decoded = decoded_lib.evaluate(load_pddl(), layout, final[train.OUTPUTS], changeable)
+    decoded = decoded_lib.evaluate(
+        load_pddl(), layout, final[train.OUTPUTS], changeable, temps, biases
+    )
     decode_seconds = time.perf_counter() - t0
     errors = {
         name: {"fp": int(confusion["fp"][n]), "fn": int(confusion["fn"][n])}
@@ -330,6 +381,7 @@ def train_model(
         "eval_seconds": final["seconds"],
         "decoded": decoded,
         "decode_seconds": decode_seconds,
+        "calibration": cal,
         "train_actions": len(view) * (2 if mode == "half_dnf" else 1),
         "train_images": 2 * len(view),
         "labels_per_image": float(train_labels.any(axis=2).sum() / max(1, 2 * len(view))),
@@ -391,6 +443,7 @@ class GridworldExperiment(Experiment):
         train_examples = load_split(data_dir, "train")
         extra_examples = load_split(data_dir, "train_extra")
         test_examples = load_split(data_dir, "test")
+        val_examples = load_split(data_dir, "val") if meta["split_sizes"].get("val") else []
         ckpt_meta = {
             "domain_hash": meta["domain_hash"],
             "label_rule": meta.get("label_rule", pddl.label_rule),
@@ -405,7 +458,7 @@ class GridworldExperiment(Experiment):
         for mode in models:
             results[mode] = train_model(
                 config, mode, workdir / "models" / mode, train_examples, extra_examples,
-                test_examples, layout, changeable, ckpt_meta, pipe,
+                test_examples, layout, changeable, ckpt_meta, pipe, val_examples,
             )  # fmt: skip
         summary = {
             "models": results,
