@@ -198,3 +198,23 @@ def test_a_workdir_that_is_a_file_or_another_runs_is_one_error_line(trained, tmp
     assert len(err) == 1 and err[0].startswith(f"error: workdir {tmp_path / 'busy'} is in use")
     assert f"(pid {proc.pid} on host " in err[0]
     assert sorted(p.name for p in (tmp_path / "busy").iterdir()) == [workdir.LOCK_FILE]
+
+
+def test_the_constraint_loss_takes_the_records_own_domain_clauses(trained, tmp_path):
+    """``constraint_weight > 0`` trains on the clauses of the domain text the records carry
+    (none at weight 0); records without that text are refused with the repair."""
+    from gp_jax import loss
+    from gp_jax.pddl import consistent
+
+    src, data, _ = trained
+    config = _config(data)
+    assert experiment.Records(config, tmp_path / "a").clauses() is None
+    config.constraint_weight = 0.5
+    recs = experiment.Records(config, tmp_path / "b")
+    pddl = example_pddl(src)
+    clauses = recs.clauses()
+    assert len(clauses) == len(consistent.axiom_clauses(pddl))  # the example states none
+    assert clauses == loss.Clauses.from_pddl(pddl, recs.layout.propositions)
+    del recs.meta["pddl"]
+    with pytest.raises(ValueError, match="no domain text, which config.constraint_weight"):
+        recs.clauses()
