@@ -441,6 +441,7 @@ def _schemas() -> dict[str, Schema]:
             "generate.train": integer(1),
             "generate.test": integer(1),
             "generate.val": integer(0),  # 0: no calibration
+            # = gp_jax.envs.gridworld.decoded.CALIBRATIONS (the core imports no environment)
             "calibration": one_of("none", "temperature", "platt"),
             "dnf_ce_constraint_weight": number(0.0),
             "generate.seed": SEED,

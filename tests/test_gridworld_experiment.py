@@ -212,6 +212,9 @@ def test_config_file_and_its_overrides():
     full, quick = gridworld_config.get_config(), parse(f"--config={path}:quick")
     assert quick.generate.train < full.generate.train and quick.num_epochs < full.num_epochs
     assert quick.to_dict() == gridworld_config.quick(full).to_dict()
+    from gp_jax.envs.gridworld import decoded
+
+    assert configs.schema("gridworld").rules["calibration"].words == decoded.CALIBRATIONS
 
 
 def test_predictor_on_a_raw_rendering_sees_what_the_training_pipeline_saw(finished):

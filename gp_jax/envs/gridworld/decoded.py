@@ -38,7 +38,6 @@ EPS = 1e-3  # the closed loop's projection clamps alike (gp_jax.closed_loop.perc
 #: "none": raw probabilities; "temperature": one temperature per predicate; "platt": a
 #: temperature and a bias per predicate (``gp_jax.calibration.fit_platt``).
 CALIBRATIONS = ("none", "temperature", "platt")
-_FITTED = ("temperature", "platt")
 
 
 def _test_entries(
@@ -78,11 +77,10 @@ def calibrate(
     pp, names = np.asarray(layout.prop_predicate), layout.predicates
     z, t, props = _test_entries(test_out, changeable)
     before = calibration.ece_table(z, t, props, pp, names)
-    record: dict[str, Any] = {"method": method, "ece_before": before, "ece": {"none": before}}
+    record: dict[str, Any] = {"method": method, "ece_before": before}
     if val_out is None:
-        record["method"] = "none"
+        record.update(method="none", ece={"none": before["overall"]})
         record["note"] = "no validation split: the checkpoint stays uncalibrated"
-        record["ece"] = {"none": before["overall"]}
         return record, None, None
     vz, vt, vprops = calibration.labelled_entries(
         val_out["logits"], val_out["labels"], val_out["valid"]
@@ -92,17 +90,19 @@ def calibrate(
         "temperature": (calibration.fit_temperatures(vz, vt, groups, layout.num_predicates), None),
         "platt": calibration.fit_platt(vz, vt, groups, layout.num_predicates),
     }
-    for name in _FITTED:
-        record["ece"][name] = calibration.ece_table(z, t, props, pp, names, *fitted[name])
-    record.update(fitted_per="predicate", val_entries=int(len(vz)))
-    record["ece"] = {k: v["overall"] for k, v in record["ece"].items()}
+    after = {k: calibration.ece_table(z, t, props, pp, names, *v) for k, v in fitted.items()}
+    record.update(
+        fitted_per="predicate",
+        val_entries=int(len(vz)),
+        ece={"none": before["overall"], **{k: v["overall"] for k, v in after.items()}},
+    )
     if method == "none":
         return record, None, None
     temps, biases = fitted[method]
     record["temperatures"] = dict(zip(names, temps.tolist(), strict=True))
     if biases is not None:
         record["biases"] = dict(zip(names, biases.tolist(), strict=True))
-    record["ece_after"] = calibration.ece_table(z, t, props, pp, names, temps, biases)
+    record["ece_after"] = after[method]
     return record, temps, biases
 
 

@@ -443,7 +443,8 @@ class GridworldExperiment(Experiment):
         train_examples = load_split(data_dir, "train")
         extra_examples = load_split(data_dir, "train_extra")
         test_examples = load_split(data_dir, "test")
-        val_examples = load_split(data_dir, "val") if meta["split_sizes"].get("val") else []
+        # the calibration's split (ensure_data made it generate.val long)
+        val_examples = load_split(data_dir, "val") if config.generate.val else []
         ckpt_meta = {
             "domain_hash": meta["domain_hash"],
             "label_rule": meta.get("label_rule", pddl.label_rule),
