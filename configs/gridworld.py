@@ -22,6 +22,9 @@ Fields beyond :mod:`configs.base`:
   calibration: what each model's probabilities are calibrated by, fitted per predicate on
     the val split (`gp_jax.envs.gridworld.decoded.CALIBRATIONS`): "none", "temperature" or
     "platt" (a temperature and a bias).
+  calibration_fit: what it is fitted against on the val split
+    (`gp_jax.envs.gridworld.decoded.CALIBRATION_FITS`): "state", the full states of its
+    changeable propositions, or "labels", the entries the model's own kind of labels decides.
   dnf_ce_constraint_weight: the constraint loss's weight in the ``dnf_ce_constraint`` model
     (``constraint_weight``, 0 by default, is every other model's).
   input.height = input.width: the side of the square renderings.
@@ -65,6 +68,7 @@ def full() -> ml_collections.ConfigDict:
     config.curve_examples = 2000
     config.dnf_ce_constraint_weight = 0.1
     config.calibration = "platt"
+    config.calibration_fit = "state"
     config.data = base.data_config(eval_batch_size=64)
     return config
 

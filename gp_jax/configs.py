@@ -443,6 +443,7 @@ def _schemas() -> dict[str, Schema]:
             "generate.val": integer(0),  # 0: no calibration
             # = gp_jax.envs.gridworld.decoded.CALIBRATIONS (the core imports no environment)
             "calibration": one_of("none", "temperature", "platt"),
+            "calibration_fit": one_of("state", "labels"),  # = ...decoded.CALIBRATION_FITS
             "dnf_ce_constraint_weight": number(0.0),
             "generate.seed": SEED,
             "curve_examples": integer(1),

@@ -215,6 +215,7 @@ def test_config_file_and_its_overrides():
     from gp_jax.envs.gridworld import decoded
 
     assert configs.schema("gridworld").rules["calibration"].words == decoded.CALIBRATIONS
+    assert configs.schema("gridworld").rules["calibration_fit"].words == decoded.CALIBRATION_FITS
 
 
 def test_predictor_on_a_raw_rendering_sees_what_the_training_pipeline_saw(finished):
@@ -309,6 +310,7 @@ def test_each_checkpoint_stores_the_calibration_its_report_rows_use(finished):
     for mode, r in summary["models"].items():
         cal = r["calibration"]
         assert cal["method"] == "platt" and cal["fitted_per"] == "predicate"
+        assert cal["fitted_on"] == "state"
         assert cal["val_entries"] > 0 and set(cal["ece"]) == {"none", "temperature", "platt"}
         meta = Predictor.restore(workdir / "models" / mode).metadata
         assert meta["temperatures"] == cal["temperatures"] and meta["biases"] == cal["biases"]

@@ -14,10 +14,12 @@ Each row has F1 and accuracy over the changeable propositions, the share of imag
 state breaks an axiom, and the share whose changeable propositions are all right.
 
 The probabilities are calibrated first (:func:`calibrate`): fitted per predicate on the
-``val`` split's labelled entries, labelled as the model's training split is (full states for
-the Oracle, the actions' partial labels for the others), by one of :data:`CALIBRATIONS`;
-the expected calibration error is measured on the test images' changeable propositions
-against their full states, raw and after each calibration.
+``val`` split by one of :data:`CALIBRATIONS`, against what :data:`CALIBRATION_FITS` names:
+the full states of its changeable propositions (default: a held-out sample of full states,
+which no training step sees), or its labelled entries, labelled as the model's training split
+is (full states for the Oracle, the actions' partial labels for the others). The expected
+calibration error is measured on the test images' changeable propositions against their
+full states, raw and after each calibration.
 """
 
 from __future__ import annotations
@@ -38,9 +40,12 @@ EPS = 1e-3  # the closed loop's projection clamps alike (gp_jax.closed_loop.perc
 #: "none": raw probabilities; "temperature": one temperature per predicate; "platt": a
 #: temperature and a bias per predicate (``gp_jax.calibration.fit_platt``).
 CALIBRATIONS = ("none", "temperature", "platt")
+#: What the calibration is fitted against on the val split: "state", the full states of the
+#: changeable propositions; "labels", the entries the model's kind of labels decides.
+CALIBRATION_FITS = ("state", "labels")
 
 
-def _test_entries(
+def _state_entries(
     outputs: Mapping[str, np.ndarray], changeable: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(z [M], t [M], n [M])``: logit, full-state truth and proposition of every scored
@@ -57,15 +62,17 @@ def calibrate(
     test_out: Mapping[str, np.ndarray],
     changeable: np.ndarray,
     method: str,
+    fit: str = "state",
 ) -> tuple[dict[str, Any], np.ndarray | None, np.ndarray | None]:
-    """Fits every calibration of :data:`CALIBRATIONS` per predicate on ``val_out``'s labelled
-    entries and measures each one's ECE on ``test_out``'s changeable propositions.
+    """Fits every calibration of :data:`CALIBRATIONS` per predicate on ``val_out`` and
+    measures each one's ECE on ``test_out``'s changeable propositions.
 
     Args:
       val_out, test_out: a split's outputs (:func:`gp_jax.train.evaluate_outputs`): ``logits``,
         ``valid``, ``labels`` (val: those the model's training is labelled like), ``state``
-        (test) ``[E, 2, ...]``; ``val_out`` None: no calibration.
+        ``[E, 2, ...]``; ``val_out`` None: no calibration.
       method: the calibration kept (one of :data:`CALIBRATIONS`).
+      fit: what it is fitted against (one of :data:`CALIBRATION_FITS`).
 
     Returns:
       ``(record, temperatures [P] | None, biases [P] | None)``: the JSON record (``method``,
@@ -74,17 +81,22 @@ def calibrate(
     """
     if method not in CALIBRATIONS:
         raise ValueError(f"calibration: expected one of {CALIBRATIONS}, got {method!r}")
+    if fit not in CALIBRATION_FITS:
+        raise ValueError(f"calibration_fit: expected one of {CALIBRATION_FITS}, got {fit!r}")
     pp, names = np.asarray(layout.prop_predicate), layout.predicates
-    z, t, props = _test_entries(test_out, changeable)
+    z, t, props = _state_entries(test_out, changeable)
     before = calibration.ece_table(z, t, props, pp, names)
     record: dict[str, Any] = {"method": method, "ece_before": before}
     if val_out is None:
         record.update(method="none", ece={"none": before["overall"]})
         record["note"] = "no validation split: the checkpoint stays uncalibrated"
         return record, None, None
-    vz, vt, vprops = calibration.labelled_entries(
-        val_out["logits"], val_out["labels"], val_out["valid"]
-    )
+    if fit == "state":
+        vz, vt, vprops = _state_entries(val_out, changeable)
+    else:
+        vz, vt, vprops = calibration.labelled_entries(
+            val_out["logits"], val_out["labels"], val_out["valid"]
+        )
     groups = pp[vprops]
     fitted = {
         "temperature": (calibration.fit_temperatures(vz, vt, groups, layout.num_predicates), None),
@@ -93,6 +105,7 @@ def calibrate(
     after = {k: calibration.ece_table(z, t, props, pp, names, *v) for k, v in fitted.items()}
     record.update(
         fitted_per="predicate",
+        fitted_on=fit,
         val_entries=int(len(vz)),
         ece={"none": before["overall"], **{k: v["overall"] for k, v in after.items()}},
     )
@@ -206,18 +219,22 @@ def calibration_section(models: Mapping[str, Mapping[str, Any]], titles: Mapping
         "Expected calibration error (15 bins) of the test images' changeable propositions "
         "against their full states: raw, after one temperature per predicate, and after a "
         "temperature and a bias per predicate (Platt scaling), each fitted on the validation "
-        "split's labelled entries (labelled as the model's training split is: full states for "
-        "the Oracle, the actions' labels for the others). *Kept*: the calibration the "
-        "checkpoint stores and the decoded states above use.",
+        "split, against what *fitted on* says: `state`, the full states of its changeable "
+        "propositions (held-out full states, which no training step sees); `labels`, its "
+        "labelled entries, labelled as the model's training split is (full states for the "
+        "Oracle, the actions' labels for the others). *Kept*: the calibration the checkpoint "
+        "stores and the decoded states above use.",
         "",
-        "| model | val entries | ECE raw | ECE temperature | ECE temperature + bias | kept |",
-        "| --- | ---: | ---: | ---: | ---: | --- |",
+        "| model | fitted on | val entries | ECE raw | ECE temperature | ECE temperature + bias "
+        "| kept |",
+        "| --- | --- | ---: | ---: | ---: | ---: | --- |",
     ]
     for mode, c in rows.items():
         ece = c["ece"]
         lines.append(
-            f"| {titles.get(mode, mode)} | {c.get('val_entries', '-')} | {_ece(ece.get('none'))} "
-            f"| {_ece(ece.get('temperature'))} | {_ece(ece.get('platt'))} | {c['method']} |"
+            f"| {titles.get(mode, mode)} | {c.get('fitted_on', '-')} | "
+            f"{c.get('val_entries', '-')} | {_ece(ece.get('none'))} | "
+            f"{_ece(ece.get('temperature'))} | {_ece(ece.get('platt'))} | {c['method']} |"
         )
     notes = sorted({c["note"] for c in rows.values() if "note" in c})
     lines += [*(["", *(f"Uncalibrated: {n}." for n in notes)] if notes else [])]

@@ -286,8 +286,8 @@ def train_model(
     scoring the first ``curve_examples`` test actions after each epoch (the F1 curve) and the
     whole test split at the end, both with :func:`state_scores`; the thresholded, enumerated
     and decoded states are scored from the final pass's outputs, calibrated by
-    ``config.calibration`` fitted on the final pass over ``val_examples`` (labelled as the
-    model's training split is; none: uncalibrated) and stored in the latest checkpoint.
+    ``config.calibration`` fitted on the final pass over ``val_examples`` against
+    ``config.calibration_fit`` (none: uncalibrated) and stored in the latest checkpoint.
 
     Scores are against the full states, over all N propositions and over the ``changeable``
     ones (bool [N]). ``pipe``: the run's pipeline settings (default: read from ``config``).
@@ -337,8 +337,9 @@ def train_model(
     final = result.final["test"]
     val_out = result.final["val"][train.OUTPUTS] if "val" in result.final else None
     cal, temps, biases = decoded_lib.calibrate(
-        layout, val_out, final[train.OUTPUTS], changeable, str(c.calibration)
-    )
+        layout, val_out, final[train.OUTPUTS], changeable, str(c.calibration),
+        str(c.calibration_fit),
+    )  # fmt: skip
     if val_out is not None:  # what the checkpoint predicts with (gp_jax.infer.Predictor)
         ckpt_lib.update_metadata(
             workdir / "checkpoints",
