@@ -1,5 +1,6 @@
 """Gridworld: Oracle vs DNF CE vs Half DNF vs DNF WCE (and DNF CE with the paper's
-unshared labels), tested against full states.
+unshared labels, and DNF CE trained on the domain's axiom clauses too), tested against full
+states.
 
 ```
 python -m experiments.gridworld                      # the full run (generates its data)

@@ -1,6 +1,6 @@
 """The Gridworld experiment (paper Sec. V-A, Fig. 5): full vs partial labels.
 
-Four models are trained on the same sampled actions and tested on the same
+The models are trained on the same sampled actions and tested on the same
 test actions against the full ground-truth state (every proposition counts):
 
 * ``oracle``: labels from the full pre and post states;
@@ -18,7 +18,7 @@ test actions against the full ground-truth state (every proposition counts):
   ``config.constraint_weight``, 0 by default): every image is also trained on the domain's
   ground axiom clauses, which need no label.
 
-The three DNF models share static literals across their training examples
+The DNF models but ``dnf_ce_unshared`` share static literals across their training examples
 (`Pddl.share_static`): every scene shows the same problem, whose layout
 (which key matches which lock, what the door connects) no action changes, so
 ``matches(door_key, door)``, labelled where the key unlocks the door, is known in
