@@ -346,6 +346,7 @@ def _schemas() -> dict[str, Schema]:
                 "a finite number < 0 (from the counts) or in [0, 1)",
                 lambda v: _is_number(v) and v < 1.0,
             ),
+            "constraint_weight": number(0.0),  # 0: no constraint loss
             "absent_objects": one_of(*model.ABSENT_MODES),
             "loss_reduction": one_of(*steps.LOSS_REDUCTIONS),
             "eval_target": one_of("labels"),
@@ -438,11 +439,18 @@ def _schemas() -> dict[str, Schema]:
     gridworld = base.extend(
         "gridworld",
         {
-            "models": some_of("oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared"),
+            "models": some_of(
+                "oracle", "dnf_ce", "half_dnf", "dnf_wce", "dnf_ce_unshared", "dnf_ce_constraint"
+            ),
             "eval_target": one_of("state"),
             "data_dir": TEXT,
             "generate.train": integer(1),
             "generate.test": integer(1),
+            "generate.val": integer(0),  # 0: no calibration
+            # = gp_jax.envs.gridworld.decoded.CALIBRATIONS (the core imports no environment)
+            "calibration": one_of("none", "temperature", "platt"),
+            "calibration_fit": one_of("state", "labels"),  # = ...decoded.CALIBRATION_FITS
+            "dnf_ce_constraint_weight": number(0.0),
             "generate.seed": SEED,
             "curve_examples": integer(1),
         },
