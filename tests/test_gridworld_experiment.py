@@ -306,7 +306,7 @@ def test_each_checkpoint_stores_the_calibration_its_report_rows_use(finished):
     workdir, summary = finished
     report = (workdir / "report.md").read_text()
     assert "## Calibration (test images, changeable propositions)" in report
-    layout = experiment.layout_of(load_pddl())
+    layout = experiment.selected_layout(load_pddl())
     for mode, r in summary["models"].items():
         cal = r["calibration"]
         assert cal["method"] == "platt" and cal["fitted_per"] == "predicate"
