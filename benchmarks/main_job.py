@@ -94,6 +94,36 @@ ROWS = (
     ("run other", "run: other (results.json, lock, ...)"),
 )
 
+# the rows' groups in the short table
+GROUPS = (
+    ("start-up", ("startup",)),
+    ("data: generation, checks, load", ("data generation", "data check", "load splits")),
+    ("compiles (all)", None),  # every "compile: *" stage
+    ("train steps", ("train steps",)),
+    (
+        "waiting for batches (all)",
+        ("train input wait", "curve eval input wait", "test pass input wait"),
+    ),
+    ("per-epoch curve evaluations", ("curve eval steps", "curve eval")),
+    ("final test pass", ("test pass steps", "test pass")),
+    ("decoding the test states", ("decoding",)),
+    ("checkpoints, loop, logs, init, labels", ("checkpoint saves", "fit other", "init", "labels")),
+    ("report and the rest", ("report", "model other", "run other")),
+)
+
+
+def grouped(p: dict[str, Any]) -> list[tuple[str, float, float]]:
+    """``(group, seconds, fraction of the wall)`` of a profile's stages, in :data:`GROUPS`'
+    order (a stage no group names goes to the last)."""
+    totals: dict[str, float] = collections.defaultdict(float)
+    named = {s: g for g, stages in GROUPS if stages for s in stages}
+    for row in p["stages"]:
+        s = row["stage"]
+        g = "compiles (all)" if s.startswith("compile: ") else named.get(s, GROUPS[-1][0])
+        totals[g] += row["seconds"]
+    wall = p["wall_seconds"]
+    return [(g, totals[g], totals[g] / wall) for g, _ in GROUPS]
+
 
 class Profile:
     """Self times of nested stages, ``(model, stage) -> seconds``, on the main thread.
@@ -367,6 +397,7 @@ def profile_run(config: Any, workdir: str) -> dict[str, Any]:
         "results": {
             m: {
                 "test_f1": r["test"]["overall_f1"],
+                "decoded_exact_state": r["decoded"]["decoded"]["exact_state"],
                 "train_seconds": r["train_seconds"],
                 "eval_seconds": r["eval_seconds"],
             }
@@ -384,6 +415,9 @@ def print_profile(p: dict[str, Any], argv: list[str]) -> None:
         f"CPU {p['run_cpu_seconds']:.1f} s over it ({p['run_cpu_seconds'] / p['run_seconds']:.2f} "
         f"of {p['cpu_count']} cores busy on average)"
     )
+    print()
+    for g, sec, frac in grouped(p):
+        print(f"  {g:<40} {sec:>8.1f} s {frac:>6.1%}")
     print()
     print(*p["_table"], sep="\n")
     print()
@@ -415,10 +449,9 @@ def print_profile(p: dict[str, Any], argv: list[str]) -> None:
     for key, v in p["pipeline_cpu_seconds"].items():
         print(f"  {key:<26} {v:>7.1f} s  {p['pipeline_calls'].get(key, 0):>7} calls")
     print()
-    print(
-        "test F1 (overall): "
-        + ", ".join(f"{m} {r['test_f1']:.4f}" for m, r in p["results"].items())
-    )
+    print(f"{'model':<18} {'test F1':>8} {'decoded exact state':>19}")
+    for m, r in p["results"].items():
+        print(f"{m:<18} {r['test_f1']:>8.4f} {r['decoded_exact_state']:>19.4f}")
 
 
 def main(argv: list[str]) -> int:
