@@ -16,9 +16,10 @@ timers wrapped around the library's stages, and prints where the wall time went:
 
 Each stage's time is its own, less the stages inside it (a compile inside a train step counts
 as compile, not as step). Every step is timed to its end (``jax.block_until_ready``), which
-costs the overlap of one step's dispatch with the previous step's work: a few milliseconds a
-step. The pipeline's JPEG decoding runs in a thread beside the steps; its CPU time is printed
-apart (it overlaps the wall time, and on two cores competes with XLA's threads).
+gives up the overlap of one step's dispatch with the previous step's work (compare the CPU
+time with a plain run's). The pipeline's JPEG decoding runs in grain's reader threads beside
+the steps; their CPU time is printed apart (it overlaps the wall time, and competes with XLA's
+threads for the cores).
 
 Nothing of the library changes; the wrappers live here and are removed afterwards. Timings
 on a shared machine are noisy: say so when quoting them.
