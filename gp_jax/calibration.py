@@ -274,17 +274,9 @@ def temperatures_from_metadata(
     Raises:
       ValueError: an entry names an unknown predicate, misses one, or is not a positive number.
     """
-    saved = metadata.get(METADATA_KEY)
-    if saved is None:
-        return None
-    if not isinstance(saved, Mapping) or set(saved) != set(predicates):
-        raise ValueError(
-            f"{where}: 'temperatures' must map every predicate {list(predicates)} to a "
-            f"number, got {saved!r}"
-        )
-    out = np.asarray([saved[p] for p in predicates], np.float64)
-    if not (np.all(np.isfinite(out)) and np.all(out > 0)):
-        raise ValueError(f"{where}: 'temperatures' must be positive numbers, got {saved!r}")
+    out = _per_predicate(metadata, METADATA_KEY, predicates, where)
+    if out is not None and not np.all(out > 0):
+        raise ValueError(f"{where}: '{METADATA_KEY}' must be positive numbers, got {out.tolist()}")
     return out
 
 
@@ -298,20 +290,30 @@ def biases_from_metadata(
       ValueError: an entry names an unknown predicate, misses one, or is not a finite number;
         or biases without temperatures.
     """
-    saved = metadata.get(BIAS_KEY)
+    out = _per_predicate(metadata, BIAS_KEY, predicates, where)
+    if out is not None and metadata.get(METADATA_KEY) is None:
+        raise ValueError(f"{where}: '{BIAS_KEY}' without '{METADATA_KEY}'")
+    return out
+
+
+def _per_predicate(
+    metadata: Mapping[str, Any], key: str, predicates: Sequence[str], where: str
+) -> np.ndarray | None:
+    """``float [P]``: ``metadata[key]``, a map of every predicate to a finite number, in
+    predicate order; None where the key is absent."""
+    saved = metadata.get(key)
     if saved is None:
         return None
     if not isinstance(saved, Mapping) or set(saved) != set(predicates):
         raise ValueError(
-            f"{where}: 'biases' must map every predicate {list(predicates)} to a number, got "
+            f"{where}: '{key}' must map every predicate {list(predicates)} to a number, got "
             f"{saved!r}"
         )
-    if metadata.get(METADATA_KEY) is None:
-        raise ValueError(f"{where}: 'biases' without 'temperatures'")
-    out = np.asarray([saved[p] for p in predicates], np.float64)
-    if not np.all(np.isfinite(out)):
-        raise ValueError(f"{where}: 'biases' must be finite numbers, got {saved!r}")
-    return out
+    values = [saved[p] for p in predicates]
+    numbers = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+    if not (numbers and np.all(np.isfinite(values))):
+        raise ValueError(f"{where}: '{key}' must be finite numbers, got {saved!r}")
+    return np.asarray(values, np.float64)
 
 
 def plot_reliability(

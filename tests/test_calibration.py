@@ -94,6 +94,19 @@ def test_temperatures_from_metadata():
         cal.temperatures_from_metadata({"temperatures": {"a": 2.0}}, ["a", "b"])
     with pytest.raises(ValueError, match="positive"):
         cal.temperatures_from_metadata({"temperatures": {"a": -1.0}}, ["a"])
+    for bad in ("x", None, float("nan"), [1.0]):  # a clear error, not numpy's
+        with pytest.raises(ValueError, match="'temperatures' must be finite numbers"):
+            cal.temperatures_from_metadata({"temperatures": {"a": bad}}, ["a"])
+
+
+def test_biases_from_metadata_go_with_temperatures():
+    meta = {"temperatures": {"a": 2.0, "b": 0.5}, "biases": {"a": -1.0, "b": 3.0}}
+    assert cal.biases_from_metadata(meta, ["b", "a"]).tolist() == [3.0, -1.0]
+    assert cal.biases_from_metadata({"temperatures": {"a": 1.0}}, ["a"]) is None
+    with pytest.raises(ValueError, match="'biases' without 'temperatures'"):
+        cal.biases_from_metadata({"biases": {"a": 1.0}}, ["a"])
+    with pytest.raises(ValueError, match="'biases' must be finite numbers"):
+        cal.biases_from_metadata({"temperatures": {"a": 1.0}, "biases": {"a": "x"}}, ["a"])
 
 
 def test_reliability_diagram_is_a_png(tmp_path):
