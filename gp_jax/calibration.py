@@ -108,13 +108,7 @@ def fit_temperatures(
       of one class and correctly signed (the NLL then falls without bound as T -> 0: the
       range's bound 1e-3 would be no estimate); within ``[1e-3, 1e3]`` otherwise.
     """
-    z = np.asarray(logits, np.float64)
-    t = np.asarray(targets, bool).astype(np.float64)
-    g = np.asarray(groups, np.int64)
-    if not (z.shape == t.shape == g.shape and z.ndim == 1):
-        raise ValueError(
-            f"logits, targets, groups: expected equal [M], got {z.shape, t.shape, g.shape}"
-        )
+    z, t, g = _entries(logits, targets, groups)
 
     def gradient(log_b: np.ndarray) -> np.ndarray:  # d NLL / d b per group, increasing in b
         b = np.exp(log_b)[g]
@@ -128,11 +122,34 @@ def fit_temperatures(
         lo = np.where(up, mid, lo)
         hi = np.where(up, hi, mid)
     temps = np.exp(-0.5 * (lo + hi))
-    count = np.bincount(g, minlength=num_groups)
+    count, _, wrong = _group_counts(z, t, g, num_groups)
     # separable groups (every logit correctly signed) have no finite optimum
-    wrong = np.bincount(g, ((z > 0) != (t > 0.5)) | (z == 0), minlength=num_groups)
     temps[(count == 0) | (wrong == 0)] = 1.0
     return temps
+
+
+def _entries(
+    logits: np.ndarray, targets: np.ndarray, groups: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Labelled entries as ``(z float64 [M], t float64 [M] in {0, 1}, g int64 [M])``."""
+    z = np.asarray(logits, np.float64)
+    t = np.asarray(targets, bool).astype(np.float64)
+    g = np.asarray(groups, np.int64)
+    if not (z.shape == t.shape == g.shape and z.ndim == 1):
+        raise ValueError(
+            f"logits, targets, groups: expected equal [M], got {z.shape, t.shape, g.shape}"
+        )
+    return z, t, g
+
+
+def _group_counts(
+    z: np.ndarray, t: np.ndarray, g: np.ndarray, num_groups: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``int [G]`` each group's entries, positives, and wrongly signed (or zero) logits."""
+    count = np.bincount(g, minlength=num_groups)
+    positives = np.bincount(g, t, minlength=num_groups)
+    wrong = np.bincount(g, ((z > 0) != (t > 0.5)) | (z == 0), minlength=num_groups)
+    return count, positives, wrong
 
 
 def fit_platt(
@@ -153,13 +170,7 @@ def fit_platt(
       one class only, or whose entries are all correctly signed (no finite optimum); ``T``
       within ``[1e-3, 1e3]``.
     """
-    z = np.asarray(logits, np.float64)
-    t = np.asarray(targets, bool).astype(np.float64)
-    g = np.asarray(groups, np.int64)
-    if not (z.shape == t.shape == g.shape and z.ndim == 1):
-        raise ValueError(
-            f"logits, targets, groups: expected equal [M], got {z.shape, t.shape, g.shape}"
-        )
+    z, t, g = _entries(logits, targets, groups)
     lo, hi = np.exp(_LOG_B_RANGE[0]), np.exp(_LOG_B_RANGE[1])
 
     def nll(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # per group
@@ -188,9 +199,7 @@ def fit_platt(
             step = np.where(worse, 0.5 * step, step)
         a, b = np.where(worse, a, na), np.where(worse, b, nb)
         current = np.where(worse, current, new)
-    count = np.bincount(g, minlength=num_groups)
-    positives = np.bincount(g, t, minlength=num_groups)
-    wrong = np.bincount(g, ((z > 0) != (t > 0.5)) | (z == 0), minlength=num_groups)
+    count, positives, wrong = _group_counts(z, t, g, num_groups)
     keep = (count == 0) | (positives == 0) | (positives == count) | (wrong == 0)
     a[keep], b[keep] = 1.0, 0.0
     return 1.0 / a, b
