@@ -89,6 +89,7 @@ ROWS = (
     ("test pass steps", "test pass: steps"),
     ("test pass input wait", "test pass: waiting for batches"),
     ("test pass", "test pass: scoring, rows"),
+    ("calibration", "calibration (fitted on the val pass)"),
     ("decoding", "decoding (threshold, enumeration, consistent)"),
     ("model other", "model: other (result.json, ...)"),
     ("report", "report (plot, report.md)"),
@@ -107,7 +108,7 @@ GROUPS = (
     ),
     ("per-epoch curve evaluations", ("curve eval steps", "curve eval")),
     ("final test pass", ("test pass steps", "test pass")),
-    ("decoding the test states", ("decoding",)),
+    ("calibration and decoding", ("calibration", "decoding")),
     ("checkpoints, loop, logs, init, labels", ("checkpoint saves", "fit other", "init", "labels")),
     ("report and the rest", ("report", "model other", "run other")),
 )
@@ -283,35 +284,25 @@ def instrumented(prof: Profile) -> Iterator[None]:
             pipeline._Collate, "__call__", prof.host_work(pipeline._Collate.__call__, "collate")
         ),
         mock.patch.object(steps_lib.TrainSetup, "steps", make_steps),
-        mock.patch.object(
-            steps_lib.TrainSetup,
-            "init_state",
-            _staged(prof, "init", steps_lib.TrainSetup.init_state),
-        ),
-        mock.patch.object(dataset, "build", _staged(prof, "data generation", dataset.build)),
-        mock.patch.object(
-            experiment, "ensure_data", _staged(prof, "data check", experiment.ensure_data)
-        ),
-        mock.patch.object(
-            experiment, "load_split", _staged(prof, "load splits", experiment.load_split)
-        ),
         mock.patch.object(experiment, "LabelledView", _staged(prof, "labels", labelled_view_of)),
-        mock.patch.object(train, "fit", _staged(prof, "fit other", train.fit)),
-        mock.patch.object(
-            ckpt_lib.Checkpointer,
-            "save",
-            _staged(prof, "checkpoint saves", ckpt_lib.Checkpointer.save),
-        ),
-        mock.patch.object(decoded, "evaluate", _staged(prof, "decoding", decoded.evaluate)),
-        mock.patch.object(
-            decoded, "report_section", _staged(prof, "report", decoded.report_section)
-        ),
-        mock.patch.object(
-            experiment, "plot_curves", _staged(prof, "report", experiment.plot_curves)
-        ),
-        mock.patch.object(
-            experiment, "format_report", _staged(prof, "report", experiment.format_report)
-        ),
+    ]
+    # (owner, attribute, stage): the library function timed as that stage
+    staged = [
+        (steps_lib.TrainSetup, "init_state", "init"),
+        (dataset, "build", "data generation"),
+        (experiment, "ensure_data", "data check"),
+        (experiment, "load_split", "load splits"),
+        (train, "fit", "fit other"),
+        (ckpt_lib.Checkpointer, "save", "checkpoint saves"),
+        (decoded, "calibrate", "calibration"),
+        (decoded, "evaluate", "decoding"),
+        (decoded, "report_section", "report"),
+        (experiment, "plot_curves", "report"),
+        (experiment, "format_report", "report"),
+    ]
+    patches += [
+        mock.patch.object(owner, name, _staged(prof, stage, getattr(owner, name)))
+        for owner, name, stage in staged
     ]
     jax.monitoring.register_event_duration_secs_listener(prof.on_duration)
     with contextlib.ExitStack() as stack:
